@@ -1,0 +1,20 @@
+# The outcome of one calibration (pre-mission or offline), also the row the regression database keeps.
+std_msgs/Header header
+string calibration_id
+string decision          # "accepted", "blended" (Eq. 15), "extrapolated", "failed"
+float64 err_roll         # rad, ErrR
+float64 err_pitch        # rad, ErrP
+float64 err_heading      # rad, ErrH
+float64 fusion_roll      # dR in [0, 1] (Eq. 9 fusion weight for roll)
+float64 fusion_pitch     # dP in [0, 1]
+float64 sea_state_ks     # Ks, Eq. 13
+float64 rms_azimuth_before    # rad
+float64 rms_elevation_before  # rad
+float64 rms_azimuth_after     # rad
+float64 rms_elevation_after   # rad
+uint32 samples
+string message           # human-readable reason, always set for "failed"
+# Additions beyond the contract (standard errors of the estimates, rad).
+float64 err_roll_stddev
+float64 err_pitch_stddev
+float64 err_heading_stddev

@@ -1,0 +1,33 @@
+"""ament_python package theodolite_comp (also pip-installable into a plain venv)."""
+
+from pathlib import Path
+
+from setuptools import find_packages, setup
+
+PACKAGE = "theodolite_comp"
+HERE = Path(__file__).parent
+
+# Executables: the CLI plus the three nodes' `ros2 run` names (CONTRACT.md).
+CONSOLE_SCRIPTS = [
+    "theodolite-comp = theodolite_comp.cli:main",
+]
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(include=[PACKAGE, f"{PACKAGE}.*"]),
+    package_data={PACKAGE: ["py.typed"]},
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", sorted(str(p.relative_to(HERE)) for p in (HERE / "config").glob("*.yaml"))),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="theodolite_comp developers",
+    maintainer_email="theodolite-comp@example.invalid",
+    description="Ship-attitude error regression and compensation for a shipboard theodolite",
+    license="Apache-2.0",
+    python_requires=">=3.11",
+    entry_points={"console_scripts": CONSOLE_SCRIPTS},
+)

@@ -1,0 +1,56 @@
+"""The `theodolite-comp` command line (CONTRACT.md, "Command line").
+
+Exit status: 0 success, 2 bad usage or bad input (one-line reason on stderr),
+1 anything else.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from theodolite_comp import __version__
+from theodolite_comp.errors import TheodoliteCompError
+
+EXIT_OK = 0
+EXIT_FAILURE = 1
+EXIT_BAD_INPUT = 2
+
+
+class UsageError(TheodoliteCompError, ValueError):
+    """The command line was well-formed but asks for something that cannot be done."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser with every subcommand registered."""
+    parser = argparse.ArgumentParser(
+        prog="theodolite-comp",
+        description="Regression and compensation of ship-attitude errors for a shipboard "
+        "theodolite (simulate, regress, compensate, database, nodes).",
+    )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    parser.add_subparsers(dest="command", metavar="COMMAND")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the console script; returns the process exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    handler = getattr(args, "handler", None)
+    if handler is None:
+        parser.print_help(sys.stderr)
+        return EXIT_BAD_INPUT
+    try:
+        return int(handler(args))
+    except (ValueError, FileNotFoundError, FileExistsError) as exc:
+        print(f"theodolite-comp {args.command}: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except TheodoliteCompError as exc:
+        print(f"theodolite-comp {args.command}: {exc}", file=sys.stderr)
+        return EXIT_FAILURE
+
+
+if __name__ == "__main__":
+    sys.exit(main())
