@@ -29,10 +29,11 @@ def rclpy_context() -> Iterator[object]:
     """An initialised rclpy context of its own, shut down after the test."""
     import rclpy
     from rclpy.context import Context
+    from rclpy.utilities import try_shutdown
 
     context = Context()
     rclpy.init(context=context)
     try:
         yield context
     finally:
-        rclpy.try_shutdown(context=context)
+        try_shutdown(context=context)

@@ -8,12 +8,24 @@ definitions (the .msg text), independently of the rclpy classes under test.
 from __future__ import annotations
 
 import importlib
+import itertools
 from typing import Any
 
 import numpy as np
 from rosbags.typesys.store import Typestore
 
-_INT_TYPES = {"uint8", "int8", "uint16", "int16", "uint32", "int32", "uint64", "int64", "byte", "char"}
+_INT_TYPES = {
+    "uint8",
+    "int8",
+    "uint16",
+    "int16",
+    "uint32",
+    "int32",
+    "uint64",
+    "int64",
+    "byte",
+    "char",
+}
 
 
 def _base_value(basetype: str, seed: int) -> Any:
@@ -29,9 +41,14 @@ def _base_value(basetype: str, seed: int) -> Any:
     raise AssertionError(msg)
 
 
+def _fields(store: Typestore, typename: str) -> list[tuple[str, Any]]:
+    """(name, rosbags field descriptor) of each field, untyped for easy unpacking."""
+    return list(store.fielddefs[typename][1])
+
+
 def values_for(store: Typestore, typename: str, seed: int = 1) -> dict[str, Any]:
     """Nested dict of field values for `typename` (rosbags name, e.g. pkg/msg/Name)."""
-    _, fields = store.fielddefs[typename]
+    fields = _fields(store, typename)
     out: dict[str, Any] = {}
     for index, (name, desc) in enumerate(fields):
         field_seed = seed * 31 + index
@@ -51,7 +68,7 @@ def values_for(store: Typestore, typename: str, seed: int = 1) -> dict[str, Any]
 
 def rosbags_message(store: Typestore, typename: str, values: dict[str, Any]) -> Any:
     """A rosbags message object holding `values`."""
-    _, fields = store.fielddefs[typename]
+    fields = _fields(store, typename)
     kwargs: dict[str, Any] = {}
     for name, desc in fields:
         kind = desc[0].name
@@ -74,7 +91,7 @@ def rclpy_class(typename: str) -> Any:
 
 def rclpy_message(store: Typestore, typename: str, values: dict[str, Any]) -> Any:
     """An rclpy message object holding `values`."""
-    _, fields = store.fielddefs[typename]
+    fields = _fields(store, typename)
     msg = rclpy_class(typename)()
     for name, desc in fields:
         if desc[0].name == "NAME":
@@ -86,7 +103,7 @@ def rclpy_message(store: Typestore, typename: str, values: dict[str, Any]) -> An
 
 def as_values(store: Typestore, typename: str, msg: Any) -> dict[str, Any]:
     """Nested dict of the field values of an rclpy or rosbags message."""
-    _, fields = store.fielddefs[typename]
+    fields = _fields(store, typename)
     out: dict[str, Any] = {}
     for name, desc in fields:
         value = getattr(msg, name)
@@ -113,7 +130,7 @@ def dont_care_positions(store: Typestore, typename: str, raw: bytes) -> set[int]
         mutated[index] ^= 0xFF
         try:
             decoded = as_values(store, typename, store.deserialize_cdr(bytes(mutated), typename))
-        except Exception:  # noqa: BLE001 - a byte that breaks decoding carries information
+        except Exception:
             continue
         if decoded == reference:
             positions.add(index)
@@ -123,12 +140,14 @@ def dont_care_positions(store: Typestore, typename: str, raw: bytes) -> set[int]
 def assert_cdr_equal(store: Typestore, typename: str, ours: bytes, theirs: bytes) -> None:
     """Equal length, equal bytes outside alignment padding, and padding only in small gaps."""
     assert len(ours) == len(theirs), f"{typename}: {len(ours)} != {len(theirs)} bytes"
-    padding = dont_care_positions(store, typename, ours) | dont_care_positions(store, typename, theirs)
+    padding = dont_care_positions(store, typename, ours) | dont_care_positions(
+        store, typename, theirs
+    )
     differing = {i for i, (a, b) in enumerate(zip(ours, theirs, strict=True)) if a != b}
     assert differing <= padding, f"{typename}: bytes differ at {sorted(differing - padding)}"
     runs = sorted(padding)
     longest = run = 1
-    for a, b in zip(runs, runs[1:], strict=False):
+    for a, b in itertools.pairwise(runs):
         run = run + 1 if b == a + 1 else 1
         longest = max(longest, run)
     assert not padding or longest <= 8, f"{typename}: {longest} don't-care bytes in a row"

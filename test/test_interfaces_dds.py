@@ -10,11 +10,15 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy
 
-from message_values import as_values, rclpy_class, rclpy_message, values_for
 from theodolite_comp.interfaces import MESSAGE_TYPES, typestore
 
-RELIABLE = QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE,
-                      durability=QoSDurabilityPolicy.TRANSIENT_LOCAL)
+from message_values import as_values, rclpy_class, rclpy_message, values_for
+
+RELIABLE = QoSProfile(
+    depth=10,
+    reliability=QoSReliabilityPolicy.RELIABLE,
+    durability=QoSDurabilityPolicy.TRANSIENT_LOCAL,
+)
 
 
 def _spin_until(executor: SingleThreadedExecutor, done: Any, timeout: float = 10.0) -> None:
@@ -71,7 +75,8 @@ def test_services_client_to_server(rclpy_context: Any) -> None:
     assert abort_client.wait_for_service(timeout_sec=10.0)
 
     future = start_client.call_async(
-        StartCalibration.Request(warm_up_s=120.5, observation_s=600.25, max_attempts=3))
+        StartCalibration.Request(warm_up_s=120.5, observation_s=600.25, max_attempts=3)
+    )
     _spin_until(executor, future.done)
     result = future.result()
     assert seen == [(120.5, 600.25, 3)]
