@@ -11,6 +11,7 @@ import sys
 from collections.abc import Sequence
 
 from theodolite_comp import __version__
+from theodolite_comp.commands import register_all
 from theodolite_comp.errors import TheodoliteCompError
 
 EXIT_OK = 0
@@ -30,7 +31,7 @@ def build_parser() -> argparse.ArgumentParser:
         "theodolite (simulate, regress, compensate, database, nodes).",
     )
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
-    parser.add_subparsers(dest="command", metavar="COMMAND")
+    register_all(parser.add_subparsers(dest="command", metavar="COMMAND"))
     return parser
 
 

@@ -1,0 +1,219 @@
+"""The parameter file shared by the nodes and the command line (CONTRACT.md, "Configuration").
+
+A ROS 2 parameter file: ``node_name: ros__parameters: {...}``, with ``/**`` for
+keys every node shares. The command line reads the ``/**`` section (plus one
+node's section when asked), with the same typing rules as ROS 2 parameters:
+a double must be written as a double (``50.0``, not ``50``), lists are of one
+type. A bad file is refused with the file, the key and what was expected.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from theodolite_comp.errors import ConfigError
+
+SHARED_SECTION = "/**"
+
+
+@dataclass(frozen=True)
+class Target:
+    """A cooperative target surveyed in WGS-84."""
+
+    target_id: str
+    latitude: float  # deg
+    longitude: float  # deg
+    height: float  # m, ellipsoidal
+
+
+@dataclass(frozen=True)
+class Settings:
+    """The validated shared parameters (METHOD.md thresholds with their defaults)."""
+
+    lever_arm_gps1: tuple[float, float, float]  # m, deck frame: T as seen from antenna 1
+    lever_arm_gps2: tuple[float, float, float]
+    targets: tuple[Target, ...]
+    database_url: str
+    epsilon_roll: float = 0.02
+    epsilon_pitch: float = 0.02
+    min_segment_samples: int = 20
+    heading_estimator: str = "mean"
+    refraction_coefficient: float = 0.0
+    agreement_tolerance_arcsec: float = 6.0
+    source: str = "<parameters>"
+    #: Every parameter of the merged sections, including ones not modelled above.
+    parameters: Mapping[str, Any] = field(default_factory=dict, repr=False, compare=False)
+
+    def target(self, target_id: str) -> Target:
+        """The target of that id; ConfigError when the file does not define it."""
+        for target in self.targets:
+            if target.target_id == target_id:
+                return target
+        msg = f"{self.source}: no target {target_id!r} (targets: {', '.join(self.target_ids)})"
+        raise ConfigError(msg)
+
+    @property
+    def target_ids(self) -> tuple[str, ...]:
+        return tuple(t.target_id for t in self.targets)
+
+
+def load_parameters(path: Path | str, node_name: str | None = None) -> dict[str, Any]:
+    """The ``/**`` parameters of a ROS 2 parameter file, overlaid by `node_name`'s own.
+
+    Raises:
+        ConfigError: Unreadable file, not a parameter file, or no such section.
+    """
+    path = Path(path)
+    try:
+        document = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except OSError as err:
+        msg = f"cannot read parameter file {path}: {err.strerror}"
+        raise ConfigError(msg) from err
+    except yaml.YAMLError as err:
+        msg = f"{path} is not valid YAML: {err}"
+        raise ConfigError(msg) from err
+    if not isinstance(document, dict):
+        msg = f"{path}: expected a ROS 2 parameter file (node_name: ros__parameters: ...)"
+        raise ConfigError(msg)
+    merged: dict[str, Any] = {}
+    wanted = [SHARED_SECTION] + ([node_name] if node_name else [])
+    for section in wanted:
+        candidates = [section, section.lstrip("/"), "/" + section.lstrip("/")]
+        body = next((document[c] for c in candidates if c in document), None)
+        if body is None:
+            if section == SHARED_SECTION:
+                msg = f"{path}: no '/**' section with the shared parameters"
+                raise ConfigError(msg)
+            continue
+        params = body.get("ros__parameters") if isinstance(body, dict) else None
+        if not isinstance(params, dict):
+            msg = f"{path}: section {section!r} has no 'ros__parameters' mapping"
+            raise ConfigError(msg)
+        merged.update(params)
+    return merged
+
+
+def _double(source: str, key: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, float):
+        hint = (
+            f" (write {value}.0)" if isinstance(value, int) and not isinstance(value, bool) else ""
+        )
+        msg = f"{source}: {key} must be a double, got {value!r}{hint}"
+        raise ConfigError(msg)
+    if not math.isfinite(value):
+        msg = f"{source}: {key} must be finite, got {value!r}"
+        raise ConfigError(msg)
+    return value
+
+
+def _doubles(source: str, key: str, value: Any, length: int | None = None) -> list[float]:
+    if not isinstance(value, list):
+        msg = f"{source}: {key} must be a list of doubles, got {value!r}"
+        raise ConfigError(msg)
+    if length is not None and len(value) != length:
+        msg = f"{source}: {key} must have {length} elements, got {len(value)}"
+        raise ConfigError(msg)
+    return [_double(source, f"{key}[{i}]", v) for i, v in enumerate(value)]
+
+
+def _required(source: str, params: Mapping[str, Any], key: str) -> Any:
+    if key not in params:
+        msg = f"{source}: missing required parameter {key!r} under '/**'"
+        raise ConfigError(msg)
+    return params[key]
+
+
+def _in_range(source: str, key: str, values: list[float], low: float, high: float) -> None:
+    for i, v in enumerate(values):
+        if not low <= v <= high:
+            msg = f"{source}: {key}[{i}] = {v} is outside [{low}, {high}]"
+            raise ConfigError(msg)
+
+
+def settings_from_parameters(params: Mapping[str, Any], source: str = "<parameters>") -> Settings:
+    """Validate merged parameters into :class:`Settings`.
+
+    Raises:
+        ConfigError: A key is missing, of the wrong type, or out of range.
+    """
+    arms = [
+        tuple(_doubles(source, k, _required(source, params, k), 3))
+        for k in ("lever_arm_gps1", "lever_arm_gps2")
+    ]
+    ids = _required(source, params, "target_ids")
+    if not isinstance(ids, list) or not all(isinstance(i, str) and i for i in ids):
+        msg = f"{source}: target_ids must be a list of non-empty strings, got {ids!r}"
+        raise ConfigError(msg)
+    if len(set(ids)) != len(ids):
+        duplicates = sorted({i for i in ids if ids.count(i) > 1})
+        msg = f"{source}: target_ids repeats {', '.join(duplicates)}"
+        raise ConfigError(msg)
+    columns = {
+        k: _doubles(source, k, _required(source, params, k), len(ids))
+        for k in ("target_latitudes", "target_longitudes", "target_heights")
+    }
+    _in_range(source, "target_latitudes", columns["target_latitudes"], -90.0, 90.0)
+    _in_range(source, "target_longitudes", columns["target_longitudes"], -180.0, 180.0)
+    targets = tuple(
+        Target(i, lat, lon, h)
+        for i, lat, lon, h in zip(
+            ids,
+            columns["target_latitudes"],
+            columns["target_longitudes"],
+            columns["target_heights"],
+            strict=True,
+        )
+    )
+    url = _required(source, params, "database_url")
+    if not isinstance(url, str) or not url:
+        msg = f"{source}: database_url must be a non-empty string (sqlite:///file.db or postgresql+psycopg://...)"
+        raise ConfigError(msg)
+
+    optional: dict[str, Any] = {}
+    for key in (
+        "epsilon_roll",
+        "epsilon_pitch",
+        "refraction_coefficient",
+        "agreement_tolerance_arcsec",
+    ):
+        if key in params:
+            optional[key] = _double(source, key, params[key])
+    for key in ("epsilon_roll", "epsilon_pitch"):
+        if key in optional and not 0.0 < optional[key] < 1.0:
+            msg = f"{source}: {key} must be in (0, 1), got {optional[key]}"
+            raise ConfigError(msg)
+    if "agreement_tolerance_arcsec" in optional and optional["agreement_tolerance_arcsec"] <= 0.0:
+        msg = f"{source}: agreement_tolerance_arcsec must be > 0"
+        raise ConfigError(msg)
+    if "min_segment_samples" in params:
+        value = params["min_segment_samples"]
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            msg = f"{source}: min_segment_samples must be an integer >= 1, got {value!r}"
+            raise ConfigError(msg)
+        optional["min_segment_samples"] = value
+    if "heading_estimator" in params:
+        if params["heading_estimator"] not in ("mean", "rms"):
+            got = params["heading_estimator"]
+            msg = f"{source}: heading_estimator must be 'mean' or 'rms', got {got!r}"
+            raise ConfigError(msg)
+        optional["heading_estimator"] = params["heading_estimator"]
+    return Settings(
+        lever_arm_gps1=arms[0],  # type: ignore[arg-type]
+        lever_arm_gps2=arms[1],  # type: ignore[arg-type]
+        targets=targets,
+        database_url=url,
+        source=source,
+        parameters=dict(params),
+        **optional,
+    )
+
+
+def load_settings(path: Path | str, node_name: str | None = None) -> Settings:
+    """Read and validate a parameter file (the ``--config FILE`` of the command line)."""
+    return settings_from_parameters(load_parameters(path, node_name), source=str(path))
