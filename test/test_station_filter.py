@@ -1,0 +1,101 @@
+"""Station T from two GPS antennas: accuracy, disagreement, one-antenna mode."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pymap3d
+import pytest
+
+from theodolite_comp.attitude import Attitude
+from theodolite_comp.frames import attitude_matrix
+from theodolite_comp.station_filter import StationFilter
+
+ARM1 = np.array([12.0, 4.0, -1.5])
+ARM2 = np.array([-18.0, 4.5, 2.0])
+T0 = (30.0, 122.0, 10.0)  # deg, deg, m
+
+
+def _antenna_fix(
+    t_enu: np.ndarray, r: float, p: float, h: float, arm: np.ndarray
+) -> tuple[float, ...]:
+    """Antenna geodetic position such that T = antenna + M·arm (built in ENU at T0)."""
+    n, u, e = attitude_matrix(r, p, h) @ arm  # station frame (N, U, E)
+    east, north, up = t_enu - np.array([e, n, u])
+    lat, lon, alt = pymap3d.enu2geodetic(east, north, up, *T0)
+    return float(lat), float(lon), float(alt)
+
+
+def _run(
+    filt: StationFilter,
+    seconds: float,
+    *,
+    sigma: float,
+    skip: int | None = None,
+    arm2_error: float = 0.0,
+) -> tuple[np.ndarray, float]:
+    rng = np.random.default_rng(4)
+    velocity = np.array([3.0, 4.0, 0.0])  # m/s, ENU
+    errors = []
+    for k in range(int(seconds * 10)):
+        t = 0.1 * k
+        truth = velocity * t
+        r, p, h = 0.05 * math.sin(0.8 * t), 0.02 * math.cos(0.5 * t), 0.6435
+        att = Attitude(np.array(r), np.array(p), np.array(h))
+        for antenna, arm in ((1, ARM1), (2, ARM2 + np.array([0.0, 0.0, arm2_error]))):
+            if antenna == skip and t > 5.0:
+                continue
+            lat, lon, alt = _antenna_fix(truth, r, p, h, arm)
+            dn, de, du = rng.normal(0.0, sigma, 3)
+            lat += math.degrees(dn / 6.37e6)
+            lon += math.degrees(de / (6.37e6 * math.cos(math.radians(lat))))
+            filt.update_fix(
+                antenna,
+                t + 0.001 * antenna,
+                lat,
+                lon,
+                alt + du,
+                att,
+                covariance=np.eye(3).ravel() * sigma**2,
+                covariance_type=2,
+            )
+        est = filt.estimate(t + 0.002)
+        e, n, u = pymap3d.geodetic2enu(est.latitude, est.longitude, est.height, *T0)
+        errors.append(np.array([e, n, u]) - (truth + velocity * 0.002))
+    return np.array(errors), t
+
+
+def test_fused_station_is_accurate_and_consistent() -> None:
+    filt = StationFilter(ARM1, ARM2)
+    errors, t = _run(filt, 30.0, sigma=0.05)
+    settled = np.linalg.norm(errors[100:], axis=1)
+    assert np.sqrt(np.mean(settled**2)) < 0.05  # better than one 5 cm fix
+    est = filt.estimate(t)
+    assert est.antennas_in_use == 2 and est.valid and est.gps_ok == (True, True)
+    assert est.disagreement < 0.3
+    assert np.all(np.diag(est.covariance_enu) < 0.05**2)
+
+
+def test_wrong_lever_arm_shows_as_disagreement() -> None:
+    filt = StationFilter(ARM1, ARM2)
+    _, t = _run(filt, 10.0, sigma=0.01, arm2_error=1.0)  # antenna 2 surveyed 1 m off
+    assert filt.estimate(t).disagreement == pytest.approx(1.0, abs=0.1)
+
+
+def test_one_antenna_lost_keeps_going() -> None:
+    filt = StationFilter(ARM1, ARM2)
+    errors, t = _run(filt, 20.0, sigma=0.05, skip=2)
+    est = filt.estimate(t)
+    assert (est.antennas_in_use, est.gps_ok, est.valid) == (1, (True, False), True)
+    assert "gps2 lost" in est.message and math.isnan(est.disagreement)
+    assert np.sqrt(np.mean(np.sum(errors[-50:] ** 2, axis=1))) < 0.1
+
+
+def test_no_fix_is_invalid() -> None:
+    filt = StationFilter(ARM1, ARM2)
+    assert not filt.estimate(0.0).valid
+    _run(filt, 2.0, sigma=0.05)
+    late = filt.estimate(10.0)
+    assert (late.valid, late.antennas_in_use) == (False, 0)
+    assert "no GPS fix within 1 s" in late.message
