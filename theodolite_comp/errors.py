@@ -34,3 +34,54 @@ class DatabaseError(TheodoliteCompError):
 
 class BagError(TheodoliteCompError):
     """A rosbag2 is missing, truncated, corrupt or lacks the topics needed."""
+
+
+class SegmentShortfallError(EmptySegmentError):
+    """One or more segments of Eq. 8 cannot give their parameter.
+
+    Attributes:
+        shortfalls: One entry per failing segment: (segment name, samples
+            selected, samples needed, where targets would fill it).
+    """
+
+    def __init__(self, shortfalls: tuple[tuple[str, int, int, str], ...], detail: str) -> None:
+        """Build the message from the shortfalls.
+
+        Args:
+            shortfalls: (segment, n_samples, min_samples, sectors text) per segment.
+            detail: Extra context (selection thresholds, the attitude planned for).
+        """
+        self.shortfalls = shortfalls
+        lines = [
+            f"segment {name}: {n} usable sample(s), at least {need} needed; "
+            f"targets at (A, E) that would fill it:\n    {where}"
+            for name, n, need, where in shortfalls
+        ]
+        super().__init__(
+            "segmented regression (Eq. 8) cannot estimate every parameter. "
+            + detail
+            + "\n"
+            + "\n".join(lines)
+        )
+
+    @property
+    def segment(self) -> str:
+        """The first failing segment's name (e.g. "ErrP_A")."""
+        return self.shortfalls[0][0]
+
+    @property
+    def n_samples(self) -> int:
+        """The first failing segment's usable sample count."""
+        return self.shortfalls[0][1]
+
+    @property
+    def min_samples(self) -> int:
+        """The minimum the first failing segment needed."""
+        return self.shortfalls[0][2]
+
+
+class TransitionError(TheodoliteCompError, RuntimeError):
+    """An event that the pre-mission state machine does not accept in its current state.
+
+    The message names the state and the event.
+    """

@@ -1,0 +1,162 @@
+"""Sea-state parameter Ks (Eq. 13) from simulated swings."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from theodolite_comp.errors import EstimationError, InputError
+from theodolite_comp.sea_state import (
+    estimate_sea_state,
+    sea_state_ks,
+    swing_amplitude_deg,
+)
+
+RNG_SEED = 20140901
+NOISE_DEG = 0.01  # attitude noise, about 36″: far above a real INS, still small
+KS_REL_TOL = 0.01  # Ks within 1 %: noise adds at most a few σ to each amplitude
+PERIOD_TOL_S = 0.04  # 0.5 % of 8 s: 8x zero-padding plus a parabolic peak refinement
+AMPLITUDE_TOL_DEG = 0.05  # 5 σ of the noise
+
+
+def swing(
+    t: np.ndarray, amplitude_deg: float, period_s: float, phase: float, offset_deg: float = 0.0
+) -> np.ndarray:
+    return np.radians(offset_deg + amplitude_deg * np.sin(2.0 * math.pi * t / period_s + phase))
+
+
+def test_ks_of_sinusoidal_swing_matches_eq_13_by_hand() -> None:
+    rng = np.random.default_rng(RNG_SEED)
+    t = np.arange(0.0, 180.0, 0.1)  # 10 Hz, 3 minutes
+    noise = np.radians(NOISE_DEG)
+    roll = swing(t, 5.0, 8.0, 0.3, offset_deg=1.5) + rng.normal(0.0, noise, t.size)
+    pitch = swing(t, 2.0, 8.0, 1.9, offset_deg=-0.7) + rng.normal(0.0, noise, t.size)
+
+    sea = estimate_sea_state(t, roll, pitch)
+
+    expected_ks = (5.0 + 2.0) * math.exp(-8.0 / 60.0)  # Eq. 13 by hand: 6.1262
+    assert sea.ks == pytest.approx(expected_ks, rel=KS_REL_TOL)
+    assert sea.period_s == pytest.approx(8.0, abs=PERIOD_TOL_S)
+    assert sea.roll_period_s == pytest.approx(8.0, abs=PERIOD_TOL_S)
+    assert sea.pitch_period_s == pytest.approx(8.0, abs=PERIOD_TOL_S)
+    assert sea.swing_roll_deg == pytest.approx(5.0, abs=AMPLITUDE_TOL_DEG)
+    assert sea.swing_pitch_deg == pytest.approx(2.0, abs=AMPLITUDE_TOL_DEG)
+    assert sea.method == "periodogram"
+    assert sea.samples == t.size
+    # Ks is Eq. 13 of the reported parts, exactly.
+    assert sea.ks == pytest.approx(
+        sea_state_ks(sea.swing_roll_deg, sea.swing_pitch_deg, sea.period_s), rel=1e-12
+    )
+
+
+def test_uneven_sampling_uses_lomb_scargle() -> None:
+    rng = np.random.default_rng(RNG_SEED + 1)
+    t = np.sort(rng.uniform(0.0, 180.0, 1500))
+    roll = swing(t, 5.0, 8.0, 0.3) + rng.normal(0.0, np.radians(NOISE_DEG), t.size)
+    pitch = swing(t, 2.0, 8.0, 1.9) + rng.normal(0.0, np.radians(NOISE_DEG), t.size)
+
+    sea = estimate_sea_state(t, roll, pitch)
+
+    assert sea.method == "lombscargle"
+    assert sea.period_s == pytest.approx(8.0, abs=PERIOD_TOL_S)
+    # Random sampling may miss the crests: allow 1 % of amplitude more.
+    assert sea.ks == pytest.approx(7.0 * math.exp(-8.0 / 60.0), rel=0.02)
+
+
+def test_dominant_period_of_summed_spectra_follows_the_larger_swing() -> None:
+    t = np.arange(0.0, 240.0, 0.2)
+    roll = swing(t, 4.0, 11.0, 0.0)
+    pitch = swing(t, 1.0, 6.0, 0.5)
+
+    sea = estimate_sea_state(t, roll, pitch)
+
+    assert sea.roll_period_s == pytest.approx(11.0, rel=0.005)
+    assert sea.pitch_period_s == pytest.approx(6.0, rel=0.005)
+    assert sea.period_s == pytest.approx(11.0, rel=0.005)
+    assert sea.ks == pytest.approx(5.0 * math.exp(-11.0 / 60.0), rel=0.005)
+
+
+def test_pitch_dominant_swing_sets_the_period() -> None:
+    t = np.arange(0.0, 240.0, 0.2)
+    sea = estimate_sea_state(t, swing(t, 0.5, 12.0, 0.0), swing(t, 3.0, 7.0, 0.0))
+    assert sea.period_s == pytest.approx(7.0, rel=0.005)
+
+
+@settings(max_examples=15, deadline=None)
+@given(
+    roll_deg=st.floats(0.5, 15.0),
+    pitch_deg=st.floats(0.2, 6.0),
+    period=st.floats(4.0, 20.0),
+    phase=st.floats(0.0, 2.0 * math.pi),
+)
+def test_recovers_any_clean_swing(
+    roll_deg: float, pitch_deg: float, period: float, phase: float
+) -> None:
+    t = np.arange(0.0, 10.0 * period, period / 40.0)
+    sea = estimate_sea_state(t, swing(t, roll_deg, period, phase), swing(t, pitch_deg, period, 0.0))
+    assert sea.period_s == pytest.approx(period, rel=0.005)
+    # 40 samples per period: a sampled crest lies within cos(π/40) of the true one.
+    assert sea.swing_roll_deg == pytest.approx(roll_deg, rel=0.004)
+    assert sea.ks == pytest.approx((roll_deg + pitch_deg) * math.exp(-period / 60.0), rel=0.01)
+
+
+def test_static_ship_has_ks_zero_and_no_period() -> None:
+    t = np.arange(0.0, 60.0, 0.1)
+    list_rad = np.full(t.size, math.radians(2.0))
+    sea = estimate_sea_state(t, list_rad, np.zeros(t.size))
+    assert sea.ks == 0.0
+    assert math.isnan(sea.period_s)
+    assert sea.swing_roll_deg == 0.0
+
+
+def test_amplitude_is_half_peak_to_peak_whatever_the_list() -> None:
+    x = np.radians(np.array([3.0, 7.0, 3.0, -1.0] * 8))
+    assert swing_amplitude_deg(x) == pytest.approx(4.0)
+
+
+def test_eq_13() -> None:
+    assert sea_state_ks(5.0, 2.0, 8.0) == pytest.approx(7.0 * math.exp(-8.0 / 60.0), rel=1e-15)
+    assert sea_state_ks(0.6, 0.3, 10.0) == pytest.approx(0.9 * math.exp(-1.0 / 6.0))
+    with pytest.raises(InputError, match="period_s"):
+        sea_state_ks(1.0, 1.0, 0.0)
+    with pytest.raises(InputError, match="swing_roll_deg"):
+        sea_state_ks(math.nan, 1.0, 8.0)
+
+
+def test_nan_input_is_refused_with_its_position() -> None:
+    t = np.arange(0.0, 60.0, 0.1)
+    roll = swing(t, 3.0, 8.0, 0.0)
+    roll[17] = math.nan
+    with pytest.raises(InputError, match=r"roll_rad: 1 non-finite value\(s\), first at sample 17"):
+        estimate_sea_state(t, roll, roll)
+
+
+def test_too_few_samples_are_refused() -> None:
+    t = np.arange(10.0)
+    with pytest.raises(InputError, match="at least 16 samples"):
+        estimate_sea_state(t, np.zeros(10), np.zeros(10))
+
+
+def test_too_short_segment_for_the_period_range() -> None:
+    t = np.arange(0.0, 3.0, 0.1)  # 3 s: no two swings of 2 s or more
+    with pytest.raises(EstimationError, match="cannot resolve swing periods"):
+        estimate_sea_state(t, swing(t, 3.0, 8.0, 0.0), swing(t, 1.0, 8.0, 0.0))
+
+
+def test_shape_and_time_errors() -> None:
+    t = np.arange(0.0, 60.0, 0.1)
+    x = swing(t, 3.0, 8.0, 0.0)
+    with pytest.raises(InputError, match="lengths differ"):
+        estimate_sea_state(t, x, x[:-1])
+    t_bad = t.copy()
+    t_bad[50] = t_bad[49]
+    with pytest.raises(InputError, match="strictly increasing"):
+        estimate_sea_state(t_bad, x, x)
+    with pytest.raises(InputError, match="1-D"):
+        estimate_sea_state(t, np.vstack([x, x]), x)
+    with pytest.raises(InputError, match="min_period_s"):
+        estimate_sea_state(t, x, x, min_period_s=10.0, max_period_s=5.0)

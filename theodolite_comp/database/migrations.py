@@ -1,0 +1,261 @@
+"""Versioned schema migrations of the regression database.
+
+Each migration is frozen: it holds its own table definitions (SQLAlchemy
+Core, so that one text serves SQLite and PostgreSQL) and is never edited once
+released; a change of schema is a new migration appended to `MIGRATIONS`.
+`table schema_version` records every migration applied (version,
+description, time); the schema version of a database is the largest one.
+
+`upgrade` applies the missing migrations in one transaction, after taking
+the database's write lock (SQLite ``BEGIN IMMEDIATE``, PostgreSQL a
+transaction-level advisory lock), and re-reads the version under the lock,
+so two processes opening a new database at once migrate it once. A database
+of a newer version than `SCHEMA_VERSION`, or one holding other tables but no
+``schema_version``, is refused with `DatabaseError` before anything is written.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Final
+
+from sqlalchemy import (
+    BigInteger,
+    CheckConstraint,
+    Column,
+    Connection,
+    Double,
+    Engine,
+    ForeignKey,
+    Index,
+    Integer,
+    MetaData,
+    String,
+    Table,
+    Text,
+    UniqueConstraint,
+    func,
+    inspect,
+    select,
+    text,
+)
+
+from theodolite_comp.errors import DatabaseError
+
+VERSION_TABLE: Final = "schema_version"
+ADVISORY_LOCK_KEY: Final = 0x7468_656F_646F  # "theodo": serializes migrations on PostgreSQL
+
+
+@dataclass(frozen=True)
+class Migration:
+    """One schema step: from ``version - 1`` to ``version``."""
+
+    version: int
+    description: str
+    apply: Callable[[Connection], None]
+
+
+def _v1_initial(conn: Connection) -> None:
+    """Campaigns, runs, conditions, results, schema_version."""
+    md = MetaData()
+    Table(
+        VERSION_TABLE,
+        md,
+        Column("version", Integer, primary_key=True, autoincrement=False),
+        Column("description", String(200), nullable=False),
+        Column("applied_at_ns", BigInteger, nullable=False),
+    )
+    Table(
+        "campaigns",
+        md,
+        Column("id", Integer, primary_key=True),
+        Column("name", String(128), nullable=False, unique=True),
+        Column("created_at_ns", BigInteger, nullable=False),
+    )
+    Table(
+        "runs",
+        md,
+        Column("id", Integer, primary_key=True),
+        Column(
+            "campaign_id",
+            Integer,
+            ForeignKey("campaigns.id", ondelete="RESTRICT"),
+            nullable=False,
+        ),
+        Column("name", String(128), nullable=False),
+        Column("created_at_ns", BigInteger, nullable=False),
+        UniqueConstraint("campaign_id", "name", name="uq_runs_campaign_name"),
+    )
+    Table(
+        "conditions",
+        md,
+        Column("id", Integer, primary_key=True),
+        Column("ks", Double),
+        Column("swing_roll_deg", Double),
+        Column("swing_pitch_deg", Double),
+        Column("swing_period_s", Double),
+        Column("power_on_s", Double),
+        Column("source", String(16), nullable=False),
+        Column("ship_id", String(128), nullable=False),
+        Column("device_id", String(128), nullable=False),
+        Column("sea_state", Integer),
+        CheckConstraint(
+            "source IN ('swing_table', 'pre_mission', 'mission')", name="ck_conditions_source"
+        ),
+        CheckConstraint(
+            "sea_state IS NULL OR (sea_state >= 1 AND sea_state <= 5)",
+            name="ck_conditions_sea_state",
+        ),
+    )
+    floats = [
+        "err_roll",
+        "err_pitch",
+        "err_heading",
+        "fusion_roll",
+        "fusion_pitch",
+        "sea_state_ks",
+        "rms_azimuth_before",
+        "rms_elevation_before",
+        "rms_azimuth_after",
+        "rms_elevation_after",
+        "err_roll_se",
+        "err_pitch_se",
+        "err_heading_se",
+        "fusion_roll_se",
+        "fusion_pitch_se",
+        "err_pitch_from_azimuth",
+        "err_roll_from_azimuth",
+        "err_pitch_from_elevation",
+        "err_roll_from_elevation",
+    ]
+    counts = [
+        "samples_pitch_from_azimuth",
+        "samples_roll_from_azimuth",
+        "samples_pitch_from_elevation",
+        "samples_roll_from_elevation",
+    ]
+    Table(
+        "results",
+        md,
+        Column("id", Integer, primary_key=True),
+        Column("calibration_id", String(128), nullable=False, unique=True),
+        Column("run_id", Integer, ForeignKey("runs.id", ondelete="RESTRICT"), nullable=False),
+        Column(
+            "conditions_id",
+            Integer,
+            ForeignKey("conditions.id", ondelete="RESTRICT"),
+            nullable=False,
+            unique=True,
+        ),
+        Column("stamp_ns", BigInteger, nullable=False),
+        Column("stored_at_ns", BigInteger, nullable=False),
+        Column("decision", String(16), nullable=False),
+        Column("message", Text, nullable=False),
+        Column("samples", Integer, nullable=False),
+        Column("heading_estimator", String(8), nullable=False),
+        *(Column(name, Double) for name in floats),
+        *(Column(name, Integer, nullable=False) for name in counts),
+        CheckConstraint(
+            "decision IN ('accepted', 'blended', 'extrapolated', 'failed')",
+            name="ck_results_decision",
+        ),
+        CheckConstraint("heading_estimator IN ('mean', 'rms')", name="ck_results_heading"),
+    )
+    md.create_all(conn)
+
+
+def _v2_lookup_indexes(conn: Connection) -> None:
+    """Indexes for `latest_in_force`, `list` by time and decision, `similar` by Ks."""
+    md = MetaData()
+    results = Table("results", md, autoload_with=conn)
+    conditions = Table("conditions", md, autoload_with=conn)
+    Index("ix_results_stamp_ns", results.c.stamp_ns).create(conn)
+    Index("ix_results_decision", results.c.decision).create(conn)
+    Index("ix_conditions_ks", conditions.c.ks).create(conn)
+
+
+MIGRATIONS: Final[tuple[Migration, ...]] = (
+    Migration(1, "initial schema: campaigns, runs, conditions, results", _v1_initial),
+    Migration(
+        2,
+        "lookup indexes on results.stamp_ns, results.decision, conditions.ks",
+        _v2_lookup_indexes,
+    ),
+)
+
+SCHEMA_VERSION: Final = MIGRATIONS[-1].version
+"""The schema version this code writes and reads."""
+
+
+def read_version(conn: Connection, where: str) -> int:
+    """The schema version of the database on ``conn``: 0 for an empty database.
+
+    Raises:
+        DatabaseError: the database holds tables but no ``schema_version``
+            (not a regression database), or an empty version table.
+    """
+    tables = set(inspect(conn).get_table_names())
+    if VERSION_TABLE not in tables:
+        if tables:
+            shown = ", ".join(sorted(tables)[:8])
+            raise DatabaseError(
+                f"{where} holds tables ({shown}) but no {VERSION_TABLE} table: not a "
+                "theodolite_comp regression database; refusing to touch it"
+            )
+        return 0
+    version_column = Table(VERSION_TABLE, MetaData(), autoload_with=conn).c.version
+    found = conn.execute(select(func.max(version_column))).scalar()
+    if found is None:
+        raise DatabaseError(f"{where}: its {VERSION_TABLE} table is empty; refusing to touch it")
+    return int(found)
+
+
+def refuse_newer(version: int, where: str) -> None:
+    """Raise DatabaseError when ``version`` is newer than this code's schema."""
+    if version > SCHEMA_VERSION:
+        raise DatabaseError(
+            f"{where} has schema version {version}, newer than the {SCHEMA_VERSION} this "
+            "theodolite_comp knows; upgrade theodolite_comp to use it (the database was "
+            "left untouched)"
+        )
+
+
+def upgrade(
+    read_engine: Engine, write_engine: Engine, where: str, *, target: int = SCHEMA_VERSION
+) -> int:
+    """Bring the database to version ``target`` (default: the newest); return the version before.
+
+    Reads the version first without writing; only when migrations are due
+    does it open a write transaction, lock, re-read and migrate.
+
+    Raises:
+        DatabaseError: newer or foreign database (nothing written).
+    """
+    with read_engine.connect() as conn:
+        before = read_version(conn, where)
+    refuse_newer(before, where)
+    if before >= target:
+        return before
+    with write_engine.begin() as conn:
+        if conn.dialect.name == "postgresql":
+            conn.execute(text("SELECT pg_advisory_xact_lock(:key)"), {"key": ADVISORY_LOCK_KEY})
+        current = read_version(conn, where)
+        refuse_newer(current, where)
+        for migration in MIGRATIONS:
+            if not current < migration.version <= target:
+                continue
+            migration.apply(conn)
+            conn.execute(
+                text(
+                    f"INSERT INTO {VERSION_TABLE} (version, description, applied_at_ns) "
+                    "VALUES (:version, :description, :at)"
+                ),
+                {
+                    "version": migration.version,
+                    "description": migration.description,
+                    "at": time.time_ns(),
+                },
+            )
+    return before

@@ -1,0 +1,273 @@
+"""Sea-state parameter Ks (Eq. 13) from a segment of roll and pitch.
+
+    Ks = |S_R + S_P| · exp(-T_per / 60)                       (Eq. 13)
+
+Definitions used here (METHOD.md §6 leaves them to us):
+
+* **Swing amplitude** S_R, S_P (degrees): half the peak-to-peak excursion of
+  the segment, ``(max(x) - min(x)) / 2``. For a sinusoid of amplitude S about
+  any mean this is S, so a static list or trim does not count as swing
+  (a drift of it during the segment does; keep segments to minutes). It is
+  the largest swing of the segment: a larger swing anywhere in it raises the
+  value. Measurement noise of standard deviation σ adds at most a few σ,
+  negligible for attitude noise at the arcsecond level. (A least-squares
+  line is *not* removed first: over a finite window a sinusoid correlates
+  with a ramp, and removing the ramp would distort the amplitude by percents.)
+* **Swing period** T_per (seconds): the period of the highest peak of the
+  *sum* of the roll and the pitch power spectra (mean removed, in radians),
+  i.e. the dominant swing of the ship whichever axis carries it; the larger
+  swing weighs more, as it does in S_R + S_P. The spectra are
+  `scipy.signal.periodogram` (Hann window, zero-padded 8x) for even sampling,
+  `scipy.signal.lombscargle` for uneven sampling (time steps differing by
+  more than 1 % of the median step). The peak is refined by a parabola
+  through the three highest bins. Only periods from `min_period_s` up to
+  `max_period_s` and to half the segment length (two full swings at least)
+  are searched. The per-axis periods are reported too.
+
+Input angles are radians (REP-103), times seconds; S_R, S_P and Ks are in
+degrees, as in the paper (which reports Ks = 0.76 at sea state 1).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Final
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy import signal
+
+from theodolite_comp.errors import EstimationError, InputError
+
+MIN_SAMPLES: Final = 16
+"""Fewest samples a segment may have."""
+
+EVEN_SAMPLING_TOLERANCE: Final = 0.01
+"""Steps within this fraction of the median step count as even sampling."""
+
+PAD_FACTOR: Final = 8
+"""Zero-padding of the periodogram (finer frequency grid for the peak search)."""
+
+_FLAT_RAD: Final = 1e-12
+"""Below this peak-to-peak (rad) a signal has no swing at all."""
+
+
+@dataclass(frozen=True)
+class SeaState:
+    """The swing of a segment and its Ks.
+
+    Attributes:
+        ks: Eq. 13 (degrees).
+        swing_roll_deg: S_R (degrees), half the peak-to-peak of roll.
+        swing_pitch_deg: S_P (degrees).
+        period_s: T_per (s) from the summed spectra; NaN when the segment
+            has no swing at all (then ks is 0).
+        roll_period_s: period of the roll spectrum's peak alone (NaN if flat).
+        pitch_period_s: period of the pitch spectrum's peak alone (NaN if flat).
+        method: "periodogram" or "lombscargle".
+        samples: number of samples used.
+    """
+
+    ks: float
+    swing_roll_deg: float
+    swing_pitch_deg: float
+    period_s: float
+    roll_period_s: float
+    pitch_period_s: float
+    method: str
+    samples: int
+
+
+def sea_state_ks(swing_roll_deg: float, swing_pitch_deg: float, period_s: float) -> float:
+    """Eq. 13: ``|S_R + S_P| · exp(-T_per / 60)``.
+
+    Args:
+        swing_roll_deg: S_R (degrees).
+        swing_pitch_deg: S_P (degrees).
+        period_s: T_per (s), > 0.
+
+    Raises:
+        InputError: a value is not finite or the period is not positive.
+    """
+    for name, value in (
+        ("swing_roll_deg", swing_roll_deg),
+        ("swing_pitch_deg", swing_pitch_deg),
+        ("period_s", period_s),
+    ):
+        if not math.isfinite(value):
+            raise InputError(f"{name}: must be finite, got {value}")
+    if period_s <= 0.0:
+        raise InputError(f"period_s: must be > 0, got {period_s}")
+    return abs(swing_roll_deg + swing_pitch_deg) * math.exp(-period_s / 60.0)
+
+
+def swing_amplitude_deg(angle_rad: ArrayLike) -> float:
+    """Largest swing amplitude (degrees): half the peak-to-peak excursion.
+
+    Raises:
+        InputError: not a 1-D array of at least `MIN_SAMPLES` finite values.
+    """
+    x = _as_series("angle_rad", angle_rad)
+    return _amplitude_deg(x)
+
+
+def estimate_sea_state(
+    time_s: ArrayLike,
+    roll_rad: ArrayLike,
+    pitch_rad: ArrayLike,
+    *,
+    min_period_s: float = 2.0,
+    max_period_s: float = 120.0,
+) -> SeaState:
+    """S_R, S_P, T_per and Ks (Eq. 13) of one data segment.
+
+    Args:
+        time_s: sample times (s), strictly increasing; even or uneven steps.
+        roll_rad: roll (rad), same length.
+        pitch_rad: pitch (rad), same length.
+        min_period_s: shortest swing period searched (s).
+        max_period_s: longest swing period searched (s); also capped at half
+            the segment duration.
+
+    Returns:
+        The `SeaState` of the segment.
+
+    Raises:
+        InputError: arrays of different lengths, fewer than `MIN_SAMPLES`
+            samples, NaN or infinite values, times not increasing, bad bounds.
+        EstimationError: the segment is too short for the period range (no
+            period from `min_period_s` to half its duration can be searched).
+    """
+    t = _as_series("time_s", time_s)
+    roll = _as_series("roll_rad", roll_rad)
+    pitch = _as_series("pitch_rad", pitch_rad)
+    if not (t.size == roll.size == pitch.size):
+        raise InputError(
+            f"time_s, roll_rad, pitch_rad: lengths differ ({t.size}, {roll.size}, {pitch.size})"
+        )
+    if not (math.isfinite(min_period_s) and math.isfinite(max_period_s)):
+        raise InputError("min_period_s, max_period_s: must be finite")
+    if not 0.0 < min_period_s < max_period_s:
+        raise InputError(
+            f"min_period_s, max_period_s: need 0 < min < max, got {min_period_s}, {max_period_s}"
+        )
+    steps = np.diff(t)
+    if np.any(steps <= 0.0):
+        index = int(np.argmax(steps <= 0.0))
+        raise InputError(f"time_s: must be strictly increasing (sample {index + 1})")
+    duration = float(t[-1] - t[0])
+    longest = min(max_period_s, duration / 2.0)
+    median_step = float(np.median(steps))
+    shortest = max(min_period_s, 2.0 * median_step)
+    if longest <= shortest:
+        raise EstimationError(
+            f"segment of {duration:.3g} s with steps of {median_step:.3g} s cannot resolve "
+            f"swing periods from {min_period_s:g} s (needs at least two swings of the period)"
+        )
+
+    roll_d = roll - np.mean(roll)
+    pitch_d = pitch - np.mean(pitch)
+    s_r = _amplitude_deg(roll_d)
+    s_p = _amplitude_deg(pitch_d)
+
+    even = bool(np.all(np.abs(steps - median_step) <= EVEN_SAMPLING_TOLERANCE * median_step))
+    freqs, p_roll, p_pitch = (
+        _even_spectra(roll_d, pitch_d, median_step)
+        if even
+        else _uneven_spectra(t, roll_d, pitch_d, 1.0 / longest, 1.0 / shortest)
+    )
+    band = (freqs >= 1.0 / longest) & (freqs <= 1.0 / shortest)
+    roll_swings = float(np.ptp(roll_d)) > _FLAT_RAD
+    pitch_swings = float(np.ptp(pitch_d)) > _FLAT_RAD
+    period = (
+        _peak_period(freqs, p_roll + p_pitch, band) if roll_swings or pitch_swings else math.nan
+    )
+    roll_period = _peak_period(freqs, p_roll, band) if roll_swings else math.nan
+    pitch_period = _peak_period(freqs, p_pitch, band) if pitch_swings else math.nan
+    ks = 0.0 if math.isnan(period) else sea_state_ks(s_r, s_p, period)
+    return SeaState(
+        ks=ks,
+        swing_roll_deg=s_r,
+        swing_pitch_deg=s_p,
+        period_s=period,
+        roll_period_s=roll_period,
+        pitch_period_s=pitch_period,
+        method="periodogram" if even else "lombscargle",
+        samples=int(t.size),
+    )
+
+
+def _as_series(name: str, values: ArrayLike) -> NDArray[np.float64]:
+    try:
+        x = np.asarray(values, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InputError(f"{name}: expected an array of numbers") from None
+    if x.ndim != 1:
+        raise InputError(f"{name}: expected a 1-D array, got shape {x.shape}")
+    if x.size < MIN_SAMPLES:
+        raise InputError(f"{name}: needs at least {MIN_SAMPLES} samples, got {x.size}")
+    bad = ~np.isfinite(x)
+    if np.any(bad):
+        raise InputError(
+            f"{name}: {int(np.count_nonzero(bad))} non-finite value(s), first at sample "
+            f"{int(np.argmax(bad))}"
+        )
+    return x
+
+
+def _amplitude_deg(x: NDArray[np.float64]) -> float:
+    return math.degrees(float(np.max(x) - np.min(x)) / 2.0)
+
+
+def _even_spectra(
+    roll: NDArray[np.float64], pitch: NDArray[np.float64], step: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    nfft = 1 << math.ceil(math.log2(PAD_FACTOR * roll.size))
+    freqs, p_roll = signal.periodogram(roll, fs=1.0 / step, window="hann", nfft=nfft, detrend=False)
+    _, p_pitch = signal.periodogram(pitch, fs=1.0 / step, window="hann", nfft=nfft, detrend=False)
+    return (
+        np.asarray(freqs, dtype=np.float64),
+        np.asarray(p_roll, dtype=np.float64),
+        np.asarray(p_pitch, dtype=np.float64),
+    )
+
+
+def _uneven_spectra(
+    t: NDArray[np.float64],
+    roll: NDArray[np.float64],
+    pitch: NDArray[np.float64],
+    f_low: float,
+    f_high: float,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    duration = float(t[-1] - t[0])
+    # A grid PAD_FACTOR times finer than the natural resolution 1/duration.
+    count = max(64, math.ceil(PAD_FACTOR * (f_high - f_low) * duration) + 1)
+    freqs = np.linspace(f_low, f_high, count)
+    omega = 2.0 * math.pi * freqs
+    p_roll = signal.lombscargle(t, roll, omega)
+    p_pitch = signal.lombscargle(t, pitch, omega)
+    # lombscargle's power scales with N·A²/4 per axis; the sum keeps the ratio.
+    return freqs, np.asarray(p_roll, dtype=np.float64), np.asarray(p_pitch, dtype=np.float64)
+
+
+def _peak_period(
+    freqs: NDArray[np.float64], power: NDArray[np.float64], band: NDArray[np.bool_]
+) -> float:
+    """Period of the highest peak of ``power`` inside ``band`` (NaN if none)."""
+    indices = np.flatnonzero(band)
+    if indices.size == 0:
+        return math.nan
+    local = power[indices]
+    if not float(np.max(local)) > 0.0:
+        return math.nan
+    k = int(indices[int(np.argmax(local))])
+    f_peak = float(freqs[k])
+    if 0 < k < freqs.size - 1:
+        y0, y1, y2 = (float(power[k - 1]), float(power[k]), float(power[k + 1]))
+        denominator = y0 - 2.0 * y1 + y2
+        if denominator < 0.0:
+            shift = 0.5 * (y0 - y2) / denominator
+            if abs(shift) <= 1.0:
+                f_peak = float(freqs[k]) + shift * float(freqs[k + 1] - freqs[k])
+    return 1.0 / f_peak
