@@ -1,0 +1,159 @@
+"""Ship attitude ↔ REP-103 quaternions, the Imu route to the station angles, heading wrap."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.spatial.transform import Rotation
+
+from theodolite_comp.attitude import (
+    attitude_to_quaternion,
+    interpolate_attitude,
+    quaternion_to_attitude,
+    station_angles_from_quaternion,
+    unwrap_heading,
+)
+from theodolite_comp.errors import InputError
+from theodolite_comp.frames import deck_to_station, direction_vector
+from theodolite_comp.validation import FloatArray
+
+D = math.radians
+
+full_attitude = st.tuples(
+    st.floats(0.0, 2 * math.pi),  # A
+    st.floats(-D(89.9), D(89.9)),  # E
+    st.floats(-D(89.0), D(89.0)),  # R
+    st.floats(-D(89.0), D(89.0)),  # P
+    st.floats(0.0, 2 * math.pi),  # H
+)
+
+
+def scipy_rotation(R: float, P: float, H: float) -> Rotation:
+    """Independent route: intrinsic Z-Y-X, yaw = π/2 - H, pitch = -P, roll = R (METHOD.md)."""
+    return Rotation.from_euler("ZYX", [math.pi / 2 - H, -P, R])
+
+
+def enu_of_deck(rot: Rotation, A: float, E: float) -> FloatArray:
+    # Deck (bow, up, starboard) → FLU (x, -z, y).
+    x, y, z = (math.cos(E) * math.cos(A), math.sin(E), math.cos(E) * math.sin(A))
+    out: FloatArray = rot.apply([x, -z, y])
+    return out
+
+
+def test_test_vector_via_imu() -> None:
+    q = attitude_to_quaternion(D(3.0), D(-3.0), D(198.0))
+    ca, ce = station_angles_from_quaternion(D(100.0), D(10.0), q)
+    assert abs(float(ca) - D(297.54341308)) < 1e-7
+    assert abs(float(ce) - D(7.55247998)) < 1e-7
+
+
+@settings(max_examples=200, deadline=None)
+@given(full_attitude)
+def test_scipy_route_equals_matrix_route(x: tuple[float, ...]) -> None:
+    A, E, R, P, H = x
+    e, n, u = enu_of_deck(scipy_rotation(R, P, H), A, E)
+    ca, ce = deck_to_station(A, E, R, P, H)
+    s = np.array(direction_vector(ca, ce))  # station (N, U, E)
+    assert np.allclose(s, [n, u, e], atol=1e-12)
+    if abs(float(ce)) < D(89.0):
+        ca_ref = math.atan2(e, n) % (2 * math.pi)
+        d = (float(ca) - ca_ref + math.pi) % (2 * math.pi) - math.pi
+        assert abs(d) < 1e-12 / math.cos(float(ce))
+        assert abs(float(ce) - math.atan2(u, math.hypot(e, n))) < 1e-12
+
+
+@settings(max_examples=200, deadline=None)
+@given(full_attitude)
+def test_our_quaternion_equals_scipy(x: tuple[float, ...]) -> None:
+    _, _, R, P, H = x
+    q = attitude_to_quaternion(R, P, H)
+    q_ref = scipy_rotation(R, P, H).as_quat()  # (x, y, z, w)
+    assert min(np.abs(q - q_ref).max(), np.abs(q + q_ref).max()) < 1e-12
+    assert q[3] >= 0.0
+
+
+@settings(max_examples=200, deadline=None)
+@given(full_attitude)
+def test_imu_route_equals_matrix_route(x: tuple[float, ...]) -> None:
+    A, E, R, P, H = x
+    q = attitude_to_quaternion(R, P, H)
+    ca_q, ce_q = station_angles_from_quaternion(A, E, q)
+    ca, ce = deck_to_station(A, E, R, P, H)
+    assert np.allclose(direction_vector(ca_q, ce_q), direction_vector(ca, ce), atol=1e-12)
+
+
+@settings(max_examples=200, deadline=None)
+@given(full_attitude)
+def test_quaternion_round_trip(x: tuple[float, ...]) -> None:
+    _, _, R, P, H = x
+    att = quaternion_to_attitude(attitude_to_quaternion(R, P, H))
+    assert abs(float(att.roll) - R) < 1e-9
+    assert abs(float(att.pitch) - P) < 1e-9
+    dh = (float(att.heading) - H + math.pi) % (2 * math.pi) - math.pi
+    assert abs(dh) < 1e-9
+    assert 0.0 <= float(att.heading) < 2 * math.pi
+
+
+def test_quaternion_sign_does_not_matter() -> None:
+    q = attitude_to_quaternion(D(3.0), D(-3.0), D(198.0))
+    a, b = quaternion_to_attitude(q), quaternion_to_attitude(-q)
+    assert np.allclose([a.roll, a.pitch, a.heading], [b.roll, b.pitch, b.heading], atol=1e-14)
+
+
+def test_heading_north_is_yaw_ninety() -> None:
+    # H = 0 (bow north): FLU x points to ENU north, i.e. yaw = +90° about up.
+    q = attitude_to_quaternion(0.0, 0.0, 0.0)
+    assert np.allclose(q, [0, 0, math.sin(math.pi / 4), math.cos(math.pi / 4)], atol=1e-15)
+
+
+def test_vectorised_quaternions() -> None:
+    R = np.linspace(-0.1, 0.1, 5)
+    q = attitude_to_quaternion(R, 0.02, 1.0)
+    assert q.shape == (5, 4)
+    ca, _ = station_angles_from_quaternion(np.zeros(5), 0.1, q)
+    assert ca.shape == (5,)
+
+
+@pytest.mark.parametrize(
+    ("q", "match"),
+    [
+        ([0.0, 0.0, 0.0, 2.0], "unit quaternions"),
+        ([0.0, 0.0, 1.0], "shape"),
+        ([0.0, 0.0, math.nan, 1.0], "finite"),
+    ],
+)
+def test_bad_quaternion(q: list[float], match: str) -> None:
+    with pytest.raises(InputError, match=rf"^q: .*{match}"):
+        quaternion_to_attitude(q)
+
+
+def test_interpolation_across_north() -> None:
+    t_att = np.array([0.0, 1.0, 2.0])
+    H = np.array([D(358.0), D(0.5), D(3.0)])  # crosses 0/2π
+    att = interpolate_attitude(np.array([0.5, 1.5]), t_att, 0.0, 0.0, H)
+    assert np.allclose(np.degrees(att.heading), [359.25, 1.75], atol=1e-9)
+    assert att.valid.all()
+
+
+def test_interpolation_outside_and_gaps_are_flagged() -> None:
+    t_att = np.array([0.0, 1.0, 5.0])
+    att = interpolate_attitude(
+        np.array([-0.1, 0.5, 3.0, 6.0]), t_att, 0.01, 0.02, 1.0, max_gap=2.0
+    )
+    assert att.valid.tolist() == [False, True, False, False]
+    assert np.isnan(att.roll[[0, 2, 3]]).all()
+    assert math.isclose(float(att.pitch[1]), 0.02)
+
+
+def test_interpolation_needs_increasing_epochs() -> None:
+    with pytest.raises(InputError, match="t_attitude: expected strictly increasing"):
+        interpolate_attitude(0.5, [0.0, 1.0, 1.0], 0.0, 0.0, 0.0)
+
+
+def test_unwrap_heading() -> None:
+    h = unwrap_heading([D(359.0), D(1.0), D(3.0)])
+    assert np.allclose(np.degrees(h), [359.0, 361.0, 363.0])
