@@ -27,8 +27,11 @@ from theodolite_comp.partials import attitude_partials
 from theodolite_comp.residuals import Observations
 from theodolite_comp.segmented_regression import SegmentedRegressionResult, segmented_regression
 
-TARGETS = {"segmented regression": 1.0, "compensation (linearized)": 0.5,
-           "compensation (exact)": 0.5}
+TARGETS = {
+    "segmented regression": 1.0,
+    "compensation (linearized)": 0.5,
+    "compensation (exact)": 0.5,
+}
 
 
 def make_data(n: int, seed: int = 0) -> dict[str, np.ndarray]:
@@ -76,20 +79,23 @@ def main() -> None:
     model = AttitudeErrorModel(15 * ARCSEC, -20 * ARCSEC, 50 * ARCSEC, calibration_id="bench")
 
     def regress() -> SegmentedRegressionResult:
-        obs = Observations(A=d["A"], E=d["E"], R=d["R"], P=d["P"], H=d["H"],
-                           err_a=d["err_a"], err_e=d["err_e"])
+        obs = Observations(
+            A=d["A"], E=d["E"], R=d["R"], P=d["P"], H=d["H"], err_a=d["err_a"], err_e=d["err_e"]
+        )
         return segmented_regression(obs)
 
     def comp_lin() -> object:
         return compensate(d["A"], d["E"], d["R"], d["P"], d["H"], calibration=model)
 
     def comp_exact() -> object:
-        return compensate(d["A"], d["E"], d["R"], d["P"], d["H"], calibration=model,
-                          method="exact")
+        return compensate(d["A"], d["E"], d["R"], d["P"], d["H"], calibration=model, method="exact")
 
     rows = []
-    for name, fn in (("segmented regression", regress), ("compensation (linearized)", comp_lin),
-                     ("compensation (exact)", comp_exact)):
+    for name, fn in (
+        ("segmented regression", regress),
+        ("compensation (linearized)", comp_lin),
+        ("compensation (exact)", comp_exact),
+    ):
         seconds, peak = measure(fn, args.repeats)
         rows.append((name, seconds, n / seconds, peak, TARGETS[name]))
 

@@ -141,9 +141,7 @@ def test_interpolation_across_north() -> None:
 
 def test_interpolation_outside_and_gaps_are_flagged() -> None:
     t_att = np.array([0.0, 1.0, 5.0])
-    att = interpolate_attitude(
-        np.array([-0.1, 0.5, 3.0, 6.0]), t_att, 0.01, 0.02, 1.0, max_gap=2.0
-    )
+    att = interpolate_attitude(np.array([-0.1, 0.5, 3.0, 6.0]), t_att, 0.01, 0.02, 1.0, max_gap=2.0)
     assert att.valid.tolist() == [False, True, False, False]
     assert np.isnan(att.roll[[0, 2, 3]]).all()
     assert math.isclose(float(att.pitch[1]), 0.02)

@@ -63,8 +63,9 @@ def test_linearized_and_exact_disagree_near_zenith() -> None:
 
 def test_compensation_recovers_true_angles() -> None:
     A, E, R, P, H = random_angles(5000, 2)  # R, P, H are the measured attitude
-    ca_true, ce_true = deck_to_station(A, E, R - MODEL.err_roll, P - MODEL.err_pitch,
-                                       H - MODEL.err_heading)
+    ca_true, ce_true = deck_to_station(
+        A, E, R - MODEL.err_roll, P - MODEL.err_pitch, H - MODEL.err_heading
+    )
     ex = compensate(A, E, R, P, H, calibration=MODEL, method="exact")
     assert np.max(np.abs(angle_difference(ex.azimuth, ca_true))) < 1e-9
     assert np.max(np.abs(ex.elevation - ce_true)) < 1e-9
@@ -105,8 +106,14 @@ def test_status_per_sample() -> None:
     assert res.status.dtype == np.uint8
     assert res.status.tolist() == [COMPENSATED, INVALID, INVALID, INVALID, COMPENSATED]
     bad = res.status == INVALID
-    for arr in (res.azimuth, res.elevation, res.raw_azimuth, res.raw_elevation,
-                res.correction_azimuth, res.correction_elevation):
+    for arr in (
+        res.azimuth,
+        res.elevation,
+        res.raw_azimuth,
+        res.raw_elevation,
+        res.correction_azimuth,
+        res.correction_elevation,
+    ):
         assert np.isnan(arr[bad]).all()
         assert np.isfinite(arr[~bad]).all()
 

@@ -39,11 +39,19 @@ def segments(
         return SegmentFit(name, "", "", v, 0.1 * ARCSEC, 100, 0.5, 5 * ARCSEC)
 
     return SegmentEstimates(
-        pitch_a=fit("ErrP_A", p_a), roll_a=fit("ErrR_A", r_a),
-        pitch_e=fit("ErrP_E", p_e), roll_e=fit("ErrR_E", r_e),
-        err_heading_initial=mean_err_a, heading_estimator="mean",
-        eps_roll=0.02, eps_pitch=0.02, n_samples=1000,
-        mean_err_a=mean_err_a, mean_dap=mean_dap, mean_dar=mean_dar, cov_terms=(0.0,) * 9,
+        pitch_a=fit("ErrP_A", p_a),
+        roll_a=fit("ErrR_A", r_a),
+        pitch_e=fit("ErrP_E", p_e),
+        roll_e=fit("ErrR_E", r_e),
+        err_heading_initial=mean_err_a,
+        heading_estimator="mean",
+        eps_roll=0.02,
+        eps_pitch=0.02,
+        n_samples=1000,
+        mean_err_a=mean_err_a,
+        mean_dap=mean_dap,
+        mean_dar=mean_dar,
+        cov_terms=(0.0,) * 9,
     )
 
 
@@ -82,8 +90,14 @@ TRUE = (WR * R_A + (1 - WR) * R_E, WP * P_A + (1 - WP) * P_E, 40 * ARCSEC)
 
 def test_recovers_weights_within_three_sigma() -> None:
     g1, g2, att = scenario(1500, TRUE, 0.001, seed=1, roll_amp=8.0)
-    fw = estimate_fusion_weights(g1, g2, att, segments(P_A, R_A, P_E, R_E, mean_err_a=TRUE[2]),
-                                 lever_arm_1=C1, lever_arm_2=C2)
+    fw = estimate_fusion_weights(
+        g1,
+        g2,
+        att,
+        segments(P_A, R_A, P_E, R_E, mean_err_a=TRUE[2]),
+        lever_arm_1=C1,
+        lever_arm_2=C2,
+    )
     assert not fw.fallback, fw.reason
     assert abs(fw.fusion_pitch - WP) < 3 * fw.sigma_pitch
     assert abs(fw.fusion_roll - WR) < 3 * fw.sigma_roll
@@ -96,8 +110,15 @@ def test_recovers_weights_within_three_sigma() -> None:
 
 def test_fixed_heading_is_used() -> None:
     g1, g2, att = scenario(1500, TRUE, 0.001, seed=2, roll_amp=8.0)
-    fw = estimate_fusion_weights(g1, g2, att, segments(P_A, R_A, P_E, R_E),
-                                 lever_arm_1=C1, lever_arm_2=C2, err_heading=TRUE[2])
+    fw = estimate_fusion_weights(
+        g1,
+        g2,
+        att,
+        segments(P_A, R_A, P_E, R_E),
+        lever_arm_1=C1,
+        lever_arm_2=C2,
+        err_heading=TRUE[2],
+    )
     assert fw.heading_source == "given"
     assert fw.err_heading == TRUE[2]
     assert not fw.fallback, fw.reason
@@ -108,8 +129,14 @@ def test_fixed_heading_is_used() -> None:
 def test_undetermined_weight_falls_back_with_reason() -> None:
     # ErrP_A = ErrP_E: the pitch weight does not enter Eq. 12 at all.
     g1, g2, att = scenario(300, TRUE, 0.001, seed=3)
-    fw = estimate_fusion_weights(g1, g2, att, segments(P_A, R_A, P_A, R_E, mean_err_a=TRUE[2]),
-                                 lever_arm_1=C1, lever_arm_2=C2)
+    fw = estimate_fusion_weights(
+        g1,
+        g2,
+        att,
+        segments(P_A, R_A, P_A, R_E, mean_err_a=TRUE[2]),
+        lever_arm_1=C1,
+        lever_arm_2=C2,
+    )
     assert fw.pitch_fallback
     assert fw.fusion_pitch == 0.5
     assert fw.sigma_pitch == math.inf
@@ -119,8 +146,15 @@ def test_undetermined_weight_falls_back_with_reason() -> None:
 def test_noisy_gps_falls_back_on_standard_error() -> None:
     # 5 cm GPS over 100 epochs cannot resolve millimetre effects (METHOD.md §5).
     g1, g2, att = scenario(100, TRUE, 0.05, seed=4)
-    fw = estimate_fusion_weights(g1, g2, att, segments(P_A, R_A, P_E, R_E, mean_err_a=TRUE[2]),
-                                 lever_arm_1=C1, lever_arm_2=C2, max_std_error=0.2)
+    fw = estimate_fusion_weights(
+        g1,
+        g2,
+        att,
+        segments(P_A, R_A, P_E, R_E, mean_err_a=TRUE[2]),
+        lever_arm_1=C1,
+        lever_arm_2=C2,
+        max_std_error=0.2,
+    )
     assert fw.pitch_fallback
     assert fw.roll_fallback
     assert (fw.fusion_pitch, fw.fusion_roll) == (0.5, 0.5)
@@ -139,8 +173,8 @@ def test_missing_lever_arm_and_bad_input() -> None:
         estimate_fusion_weights(g1, short, att, seg, lever_arm_1=C1, lever_arm_2=C2)
     two = Geodetic(np.asarray(g1.lat)[:2], np.asarray(g1.lon)[:2], np.asarray(g1.h)[:2])
     with pytest.raises(InputError, match="at least 3 samples"):
-        estimate_fusion_weights(two, two, Attitude(0.0, 0.0, 0.0), seg,
-                                lever_arm_1=C1, lever_arm_2=C2)
+        estimate_fusion_weights(
+            two, two, Attitude(0.0, 0.0, 0.0), seg, lever_arm_1=C1, lever_arm_2=C2
+        )
     with pytest.raises(InputError, match="fallback"):
-        estimate_fusion_weights(g1, g2, att, seg, lever_arm_1=C1, lever_arm_2=C2,
-                                fallback=2.0)
+        estimate_fusion_weights(g1, g2, att, seg, lever_arm_1=C1, lever_arm_2=C2, fallback=2.0)

@@ -50,8 +50,12 @@ def test_recover_known_errors_exact_geometry(
 def test_conventional_matches_numpy_lstsq_by_hand() -> None:
     obs = eq6_observations(50, TRUE, seed=4)
     p = obs.partials
-    x = np.vstack((np.column_stack((p.dar, p.dap, np.ones(50))),
-                   np.column_stack((p.der, p.dep, np.zeros(50)))))
+    x = np.vstack(
+        (
+            np.column_stack((p.dar, p.dap, np.ones(50))),
+            np.column_stack((p.der, p.dep, np.zeros(50))),
+        )
+    )
     y = np.concatenate((obs.err_a, obs.err_e))
     beta = np.linalg.solve(x.T @ x, x.T @ y)
     r = y - x @ beta
@@ -69,8 +73,7 @@ def test_robust_fit_resists_outliers() -> None:
     bad = rng.choice(3000, 150, replace=False)  # 5 % gross errors of 300″
     err_a = obs.err_a.copy()
     err_a[bad] += 300 * ARCSEC * rng.choice([-1, 1], 150)
-    dirty = Observations(A=obs.A, E=obs.E, R=obs.R, P=obs.P, H=obs.H, err_a=err_a,
-                         err_e=obs.err_e)
+    dirty = Observations(A=obs.A, E=obs.E, R=obs.R, P=obs.P, H=obs.H, err_a=err_a, err_e=obs.err_e)
     robust = joint_robust_fit(dirty)
     check_within_three_sigma(robust)
     plain = conventional_regression(dirty)
@@ -89,8 +92,9 @@ def test_bounds_are_enforced_and_reported() -> None:
 
 def test_degenerate_design_is_refused() -> None:
     # One direction only: three unknowns, two independent equations.
-    obs = Observations(A=np.full(10, 1.0), E=0.3, R=0.0, P=0.0, H=0.0,
-                       err_a=np.zeros(10), err_e=np.zeros(10))
+    obs = Observations(
+        A=np.full(10, 1.0), E=0.3, R=0.0, P=0.0, H=0.0, err_a=np.zeros(10), err_e=np.zeros(10)
+    )
     for fit in (conventional_regression, joint_robust_fit):
         with pytest.raises(EstimationError, match="rank-deficient"):
             fit(obs)

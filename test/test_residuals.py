@@ -17,8 +17,9 @@ D = math.radians
 
 
 def test_azimuth_residual_wraps_across_north() -> None:
-    r = angle_residuals([0.001, 2 * math.pi - 0.001], [0.1, 0.1], [2 * math.pi - 0.001, 0.001],
-                        [0.1, 0.1])
+    r = angle_residuals(
+        [0.001, 2 * math.pi - 0.001], [0.1, 0.1], [2 * math.pi - 0.001, 0.001], [0.1, 0.1]
+    )
     assert np.allclose(r.err_a, [0.002, -0.002], atol=1e-12)
     assert np.all(r.err_a > -math.pi)
     assert np.all(r.err_a <= math.pi)
@@ -57,8 +58,15 @@ def test_observations_broadcast_scalars() -> None:
     ],
 )
 def test_observations_reject_bad_input(change: dict[str, Any], match: str) -> None:
-    args: dict[str, Any] = {"A": np.zeros(3), "E": 0.1, "R": 0.0, "P": 0.0, "H": 1.0,
-            "err_a": np.zeros(3), "err_e": np.zeros(3)}
+    args: dict[str, Any] = {
+        "A": np.zeros(3),
+        "E": 0.1,
+        "R": 0.0,
+        "P": 0.0,
+        "H": 1.0,
+        "err_a": np.zeros(3),
+        "err_e": np.zeros(3),
+    }
     args.update(change)
     with pytest.raises(InputError, match=match):
         Observations(**args)

@@ -33,8 +33,9 @@ HAND_ERR_E = np.array([-14.0, 16.0, -15.5, -21.0, 19.0, -20.5, 2.0, 13.0]) * ARC
 
 
 def hand_observations() -> Observations:
-    return Observations(A=HAND_A, E=HAND_E, R=0.0, P=0.0, H=D(198.0),
-                        err_a=HAND_ERR_A, err_e=HAND_ERR_E)
+    return Observations(
+        A=HAND_A, E=HAND_E, R=0.0, P=0.0, H=D(198.0), err_a=HAND_ERR_A, err_e=HAND_ERR_E
+    )
 
 
 def through_origin(x: FloatArray, y: FloatArray) -> tuple[float, float]:
@@ -59,8 +60,7 @@ def test_hand_computed_case() -> None:
     err_r = wr * r_a[0] + (1 - wr) * r_e[0]
     err_h = np.mean(HAND_ERR_A - dap * err_p - dar * err_r)
 
-    res = segmented_regression(hand_observations(), fusion_pitch=wp, fusion_roll=wr,
-                               min_samples=3)
+    res = segmented_regression(hand_observations(), fusion_pitch=wp, fusion_roll=wr, min_samples=3)
     s = res.segments
     assert s.pitch_a.n_samples == 4
     assert s.roll_a.n_samples == 3
@@ -73,9 +73,7 @@ def test_hand_computed_case() -> None:
     assert math.isclose(res.err_pitch, err_p, rel_tol=1e-12)
     assert math.isclose(res.err_roll, err_r, rel_tol=1e-12)
     assert math.isclose(res.err_heading, err_h, rel_tol=1e-12)
-    assert math.isclose(
-        res.sigma_pitch, math.hypot(wp * p_a[1], (1 - wp) * p_e[1]), rel_tol=1e-12
-    )
+    assert math.isclose(res.sigma_pitch, math.hypot(wp * p_a[1], (1 - wp) * p_e[1]), rel_tol=1e-12)
     assert res.heading_estimator == "mean"
     assert res.method == "segmented"
 
@@ -144,8 +142,7 @@ def test_empty_segment_names_segment_count_minimum_and_sectors() -> None:
     A = np.where(rng.random(n) < 0.5, 0.0, math.pi) + rng.normal(0, D(2.0), n)
     A = np.mod(A, 2 * math.pi)
     E = np.radians(rng.uniform(10, 60, n))
-    obs = Observations(A=A, E=E, R=D(1.0), P=D(-0.5), H=0.0,
-                       err_a=np.zeros(n), err_e=np.zeros(n))
+    obs = Observations(A=A, E=E, R=D(1.0), P=D(-0.5), H=0.0, err_a=np.zeros(n), err_e=np.zeros(n))
     with pytest.raises(SegmentShortfallError) as info:
         fit_segments(obs, min_samples=5)
     err = info.value

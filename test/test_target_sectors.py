@@ -45,11 +45,15 @@ def test_sector_edges_match_the_partials() -> None:
             continue
         name = {"dAR": "dar", "dAP": "dap", "dER": "der", "dEP": "dep"}[s.partial]
         eps = plan.eps_roll if s.partial in ("dAR", "dER") else plan.eps_pitch
-        inside = attitude_partials(np.array([s.azimuth_start, s.azimuth_end]), s.elevation,
-                                   plan.roll, plan.pitch)
+        inside = attitude_partials(
+            np.array([s.azimuth_start, s.azimuth_end]), s.elevation, plan.roll, plan.pitch
+        )
         outside = attitude_partials(
             np.array([s.azimuth_start - step, s.azimuth_end + step]) % (2 * math.pi),
-            s.elevation, plan.roll, plan.pitch)
+            s.elevation,
+            plan.roll,
+            plan.pitch,
+        )
         assert np.all(np.abs(getattr(inside, name)) <= eps)
         assert np.all(np.abs(getattr(outside, name)) > eps)
 
@@ -65,8 +69,9 @@ def test_planned_sectors_fill_the_segments() -> None:
             A += [mid] * 3
             E += [s.elevation] * 3
     n = len(A)
-    obs = Observations(A=np.array(A), E=np.array(E), R=R, P=P, H=0.0,
-                       err_a=np.zeros(n), err_e=np.zeros(n))
+    obs = Observations(
+        A=np.array(A), E=np.array(E), R=R, P=P, H=0.0, err_a=np.zeros(n), err_e=np.zeros(n)
+    )
     seg = fit_segments(obs, min_samples=5)
     assert min(f.n_samples for f in (seg.pitch_a, seg.roll_a, seg.pitch_e, seg.roll_e)) >= 5
 

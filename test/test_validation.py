@@ -31,8 +31,11 @@ def test_missing_and_non_numeric() -> None:
 
 
 def test_non_finite_reports_count_and_index() -> None:
-    with pytest.raises(InputError, match=r"^E: expected finite values, got 2 non-finite "
-                                         r"\(first at index 1: "):
+    with pytest.raises(
+        InputError,
+        match=r"^E: expected finite values, got 2 non-finite "
+        r"\(first at index 1: ",
+    ):
         elevation_array("E", [0.0, math.nan, math.inf])
 
 

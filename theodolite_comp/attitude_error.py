@@ -198,9 +198,7 @@ class AttitudeErrorModel:
             P=elevation_array("P", P),
             H=azimuth_array("H", H),
         )
-        return _station_to_deck(
-            ca, ce, r - self.err_roll, p - self.err_pitch, h - self.err_heading
-        )
+        return _station_to_deck(ca, ce, r - self.err_roll, p - self.err_pitch, h - self.err_heading)
 
     # --- construction ------------------------------------------------------------
 
@@ -312,12 +310,21 @@ class AttitudeErrorModel:
                 f"record: missing field(s) {', '.join(missing)}; expected err_roll, "
                 "err_pitch, err_heading in rad"
             )
-        fields = ("err_roll", "err_pitch", "err_heading", "sigma_roll", "sigma_pitch",
-                  "sigma_heading", "calibration_id", "method")
+        fields = (
+            "err_roll",
+            "err_pitch",
+            "err_heading",
+            "sigma_roll",
+            "sigma_pitch",
+            "sigma_heading",
+            "calibration_id",
+            "method",
+        )
         return cls(**{k: record[k] for k in fields if k in record})
 
     def __str__(self) -> str:
         """E.g. ``ErrR = 12.3″ ± 0.4″, ErrP = ..., ErrH = ... [segmented, id abc]``."""
+
         def one(label: str, value: float, sigma: float | None) -> str:
             text = f"{label} = {value / ARCSEC:.2f}″"
             return text + (f" ± {sigma / ARCSEC:.2f}″" if sigma is not None else "")

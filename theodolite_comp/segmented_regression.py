@@ -262,7 +262,8 @@ def fit_segments(
                 name,
                 n,
                 need,
-                why + "; "
+                why
+                + "; "
                 + plan.describe(vanishing_of[name], min_leverage=max(lev_min, 0.05)).replace(
                     "\n", "\n    "
                 ),
@@ -320,11 +321,7 @@ def fuse_segments(
     c = np.asarray(segments.cov_terms).reshape(3, 3)
     g = np.array([1.0, -err_pitch, -err_roll])
     var_q = max(float(g @ c @ g), 0.0)
-    var_h = (
-        var_q / segments.n_samples
-        + segments.mean_dap**2 * var_p
-        + segments.mean_dar**2 * var_r
-    )
+    var_h = var_q / segments.n_samples + segments.mean_dap**2 * var_p + segments.mean_dar**2 * var_r
     return SegmentedRegressionResult(
         err_roll=err_roll,
         err_pitch=err_pitch,

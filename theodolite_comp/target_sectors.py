@@ -161,9 +161,7 @@ def _runs(mask: BoolArray) -> list[tuple[int, int]]:
     edges = np.diff(np.concatenate(([0], rolled, [0])))
     starts = np.flatnonzero(edges == 1)
     ends = np.flatnonzero(edges == -1) - 1
-    return [
-        (int((s + shift) % n), int((e + shift) % n)) for s, e in zip(starts, ends, strict=True)
-    ]
+    return [(int((s + shift) % n), int((e + shift) % n)) for s, e in zip(starts, ends, strict=True)]
 
 
 def _select(p: Partials, name: str) -> FloatArray:
