@@ -77,3 +77,19 @@ def test_lever_arm_and_scalars() -> None:
     with pytest.raises(InputError, match=r"^m: expected one of 'a', 'b', got 'c'"):
         choice("m", "c", ("a", "b"))
     assert finite_array("d", [1.0, 2.0], 0.0, 3.0, unit="m").dtype == np.float64
+
+
+def test_roll_accepts_the_whole_euler_range() -> None:
+    """A rolled INS mount (shared recording: roll ≈ 90°) is a valid attitude; 4 rad is not."""
+    from theodolite_comp.validation import roll_array
+
+    assert roll_array("R", [1.5716, -3.0, 3.14159]).tolist() == [1.5716, -3.0, 3.14159]
+    with pytest.raises(InputError, match="R"):
+        roll_array("R", 4.0)
+
+
+def test_roll_interpolates_across_pi() -> None:
+    from theodolite_comp.attitude import interpolate_attitude
+
+    out = interpolate_attitude([0.5], [0.0, 1.0], [3.1, -3.1], [0.0, 0.0], [0.0, 0.0])
+    assert abs(abs(float(out.roll[0])) - 3.14159265) < 1e-6

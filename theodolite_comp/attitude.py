@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from theodolite_comp.angles import wrap_two_pi
+from theodolite_comp.angles import wrap_pi, wrap_two_pi
 from theodolite_comp.errors import InputError
 from theodolite_comp.frames import AnglePair, Vector3, direction_vector, vector_angles
 from theodolite_comp.validation import (
@@ -32,6 +32,7 @@ from theodolite_comp.validation import (
     finite_array,
     positive_scalar,
     require_finite,
+    roll_array,
     same_length_1d,
 )
 
@@ -91,7 +92,7 @@ def attitude_to_quaternion(R: ArrayLike, P: ArrayLike, H: ArrayLike) -> FloatArr
     """REP-103 orientation (FLU body in ENU world) of a ship attitude.
 
     Args:
-        R: Roll, rad, in [-π/2, π/2].
+        R: Roll, rad, in [-π, π].
         P: Pitch, rad, in [-π/2, π/2].
         H: Heading, rad, in [-2π, 2π].
 
@@ -101,9 +102,7 @@ def attitude_to_quaternion(R: ArrayLike, P: ArrayLike, H: ArrayLike) -> FloatArr
     Raises:
         InputError: an angle is missing, not finite or out of range.
     """
-    r, p, h = broadcast(
-        R=elevation_array("R", R), P=elevation_array("P", P), H=azimuth_array("H", H)
-    )
+    r, p, h = broadcast(R=roll_array("R", R), P=elevation_array("P", P), H=azimuth_array("H", H))
     # Intrinsic Z-Y-X: q = q_z(yaw) ⊗ q_y(pitch) ⊗ q_x(roll), half angles.
     cy, sy = np.cos(0.5 * (0.5 * math.pi - h)), np.sin(0.5 * (0.5 * math.pi - h))
     cp, sp = np.cos(-0.5 * p), np.sin(-0.5 * p)
@@ -264,7 +263,7 @@ def interpolate_attitude(
     ta, r, p, h = same_length_1d(
         2,
         t_attitude=finite_array("t_attitude", t_attitude, unit="s"),
-        R=elevation_array("R", R),
+        R=roll_array("R", R),
         P=elevation_array("P", P),
         H=azimuth_array("H", H),
     )
@@ -283,7 +282,8 @@ def interpolate_attitude(
     nan = np.full(tt.shape, np.nan)
     heading = wrap_two_pi(np.interp(tt, ta, np.unwrap(h)))
     return InterpolatedAttitude(
-        roll=np.where(valid, np.interp(tt, ta, r), nan),
+        # Roll unwrapped too: an INS mounted on its side reports rolls near ±π.
+        roll=np.where(valid, wrap_pi(np.interp(tt, ta, np.unwrap(r))), nan),
         pitch=np.where(valid, np.interp(tt, ta, p), nan),
         heading=np.where(valid, heading, nan),
         valid=valid,

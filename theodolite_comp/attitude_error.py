@@ -44,6 +44,7 @@ from theodolite_comp.validation import (
     broadcast,
     elevation_array,
     finite_scalar,
+    roll_array,
 )
 
 #: One-line meaning of each parameter (katpoint style).
@@ -194,7 +195,7 @@ class AttitudeErrorModel:
         ca, ce, r, p, h = broadcast(
             CA=azimuth_array("CA", CA),
             CE=elevation_array("CE", CE),
-            R=elevation_array("R", R),
+            R=roll_array("R", R),
             P=elevation_array("P", P),
             H=azimuth_array("H", H),
         )

@@ -20,6 +20,7 @@ raise InputError.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -140,7 +141,7 @@ def compensate(
     for name, arr, lim in (
         ("A", a, AZIMUTH_LIMIT),
         ("E", e, HALF_PI),
-        ("R", r, HALF_PI),
+        ("R", r, math.pi),
         ("P", p, HALF_PI),
         ("H", h, AZIMUTH_LIMIT),
     ):

@@ -40,6 +40,7 @@ from theodolite_comp.validation import (
     broadcast,
     elevation_array,
     finite_array,
+    roll_array,
 )
 
 
@@ -180,7 +181,7 @@ def deck_to_station(
     a, e, r, p, h = broadcast(
         A=azimuth_array("A", A),
         E=elevation_array("E", E),
-        R=elevation_array("R", R),
+        R=roll_array("R", R),
         P=elevation_array("P", P),
         H=azimuth_array("H", H),
     )
@@ -210,7 +211,7 @@ def station_to_deck(
     ca, ce, r, p, h = broadcast(
         CA=azimuth_array("CA", CA),
         CE=elevation_array("CE", CE),
-        R=elevation_array("R", R),
+        R=roll_array("R", R),
         P=elevation_array("P", P),
         H=azimuth_array("H", H),
     )
@@ -234,9 +235,7 @@ def attitude_matrix(R: ArrayLike, P: ArrayLike, H: ArrayLike) -> FloatArray:
         InputError: an argument is missing, not finite, out of range, or the
             shapes do not broadcast.
     """
-    r, p, h = broadcast(
-        R=elevation_array("R", R), P=elevation_array("P", P), H=azimuth_array("H", H)
-    )
+    r, p, h = broadcast(R=roll_array("R", R), P=elevation_array("P", P), H=azimuth_array("H", H))
     return _attitude_matrices(r, p, h)[0]
 
 
@@ -297,9 +296,7 @@ def attitude_matrix_derivatives(
     Raises:
         InputError: as for :func:`attitude_matrix`.
     """
-    r, p, h = broadcast(
-        R=elevation_array("R", R), P=elevation_array("P", P), H=azimuth_array("H", H)
-    )
+    r, p, h = broadcast(R=roll_array("R", R), P=elevation_array("P", P), H=azimuth_array("H", H))
     _, dr, dp, dh = _attitude_matrices(r, p, h)
     return dr, dp, dh
 

@@ -36,6 +36,7 @@ from theodolite_comp.validation import (
     broadcast,
     elevation_array,
     finite_scalar,
+    roll_array,
 )
 
 #: Floor on ρ² = cos²(CE): keeps the azimuth partials finite within ~0.2 mrad of the zenith.
@@ -99,7 +100,7 @@ def attitude_partials(A: ArrayLike, E: ArrayLike, R: ArrayLike, P: ArrayLike) ->
     Args:
         A: Deck azimuth, rad, in [-2π, 2π].
         E: Deck elevation, rad, in [-π/2, π/2].
-        R: Roll, rad, in [-π/2, π/2].
+        R: Roll, rad, in [-π, π].
         P: Pitch, rad, in [-π/2, π/2].
 
     Returns:
@@ -112,7 +113,7 @@ def attitude_partials(A: ArrayLike, E: ArrayLike, R: ArrayLike, P: ArrayLike) ->
     a, e, r, p = broadcast(
         A=azimuth_array("A", A),
         E=elevation_array("E", E),
-        R=elevation_array("R", R),
+        R=roll_array("R", R),
         P=elevation_array("P", P),
     )
     return _partials(a, e, r, p)

@@ -25,6 +25,7 @@ from theodolite_comp.validation import (
     azimuth_array,
     elevation_array,
     finite_array,
+    roll_array,
     same_length_1d,
 )
 
@@ -119,7 +120,7 @@ class Observations:
             1,
             A=azimuth_array("A", A),
             E=elevation_array("E", E),
-            R=elevation_array("R", R),
+            R=roll_array("R", R),
             P=elevation_array("P", P),
             H=azimuth_array("H", H),
             err_a=finite_array("err_a", err_a, -np.pi, np.pi),
@@ -169,7 +170,7 @@ class Observations:
             1,
             A=azimuth_array("A", A),
             E=elevation_array("E", E),
-            R=elevation_array("R", R),
+            R=roll_array("R", R),
             P=elevation_array("P", P),
             H=azimuth_array("H", H),
         )

@@ -153,8 +153,19 @@ def azimuth_array(name: str, value: ArrayLike | None) -> FloatArray:
 
 
 def elevation_array(name: str, value: ArrayLike | None) -> FloatArray:
-    """An elevation, roll or pitch: finite, within [-π/2, π/2]."""
+    """An elevation or pitch: finite, within [-π/2, π/2]."""
     return finite_array(name, value, -HALF_PI, HALF_PI)
+
+
+def roll_array(name: str, value: ArrayLike | None) -> FloatArray:
+    """A roll: finite, within [-π, π].
+
+    Ships never roll past 90°, but the roll of a Z-Y-X Euler attitude is
+    defined on (-π, π], and an INS mounted rolled (e.g. on its side, as in the
+    shared robot_localization recording) reports rolls near ±π/2 and beyond.
+    The rotation formulas hold for any roll; only pitch must stay within ±π/2.
+    """
+    return finite_array(name, value, -math.pi, math.pi)
 
 
 def broadcast(**arrays: FloatArray) -> tuple[FloatArray, ...]:

@@ -1,0 +1,110 @@
+"""The fusion node over real DDS, on the real robot_localization recording (one GPS)."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import pytest
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rclpy.qos import qos_profile_sensor_data
+from rclpy.serialization import deserialize_message
+from ros_replay import replay, spin_for
+from sensor_msgs.msg import Imu, NavSatFix
+
+from theodolite_comp.bag_io import BagReader
+from theodolite_comp.config import load_parameters
+from theodolite_comp.nodes.fusion_node import FusionNode
+from theodolite_comp_msgs.msg import ShipState
+
+from conftest import REPO, shared_data
+
+SECONDS = 40.0
+
+
+def _overrides(**extra: Any) -> list[Parameter]:
+    params = load_parameters(REPO / "config" / "theodolite_comp.yaml")
+    params.update(extra)
+    return [Parameter(k, value=v) for k, v in params.items()]
+
+
+def _recorded(seconds: float) -> list[tuple[float, str, Any]]:
+    out: list[tuple[float, str, Any]] = []
+    with BagReader(shared_data("robot_localization_test1")) as reader:
+        t0 = None
+        for topic, _, stamp, raw in reader.raw_messages(["/imu/data", "/fix"]):
+            t0 = stamp if t0 is None else t0
+            if (stamp - t0) * 1e-9 > seconds:
+                break
+            if topic == "/imu/data":
+                out.append(((stamp - t0) * 1e-9, "imu", deserialize_message(raw, Imu)))
+            else:
+                out.append(((stamp - t0) * 1e-9, "gps1/fix", deserialize_message(raw, NavSatFix)))
+    return out
+
+
+def _heading_of(msg: Imu) -> float:
+    """H = π/2 - yaw of the REP-103 orientation (METHOD.md), computed here independently."""
+    q = msg.orientation
+    yaw = math.atan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y**2 + q.z**2))
+    return (math.pi / 2 - yaw) % (2 * math.pi)
+
+
+def test_real_recording_one_antenna(rclpy_context: Any) -> None:
+    node = FusionNode(context=rclpy_context, parameter_overrides=_overrides(attitude_source="imu"))
+    player = rclpy.create_node("player", context=rclpy_context)
+    listener = rclpy.create_node("listener", context=rclpy_context)
+    states: list[ShipState] = []
+    listener.create_subscription(ShipState, "ship_state", states.append, 1000)
+    executor = SingleThreadedExecutor(context=rclpy_context)
+    for n in (node, player, listener):
+        executor.add_node(n)
+    recorded = _recorded(SECONDS)
+    imu = {
+        (m.header.stamp.sec, m.header.stamp.nanosec): m
+        for _, topic, m in recorded
+        if topic == "imu"
+    }
+    replay(
+        executor,
+        player,
+        recorded,
+        {"imu": qos_profile_sensor_data, "gps1/fix": qos_profile_sensor_data},
+        speed=8.0,
+    )
+    spin_for(executor, 0.5)
+    executor.shutdown()
+    for n in (node, player, listener):
+        n.destroy_node()
+
+    assert node.params.problems == []
+    matched = [s for s in states if (s.header.stamp.sec, s.header.stamp.nanosec) in imu]
+    assert len(matched) > 0.9 * len(imu), f"{len(matched)} states for {len(imu)} Imu messages"
+    for state in matched:
+        expected = _heading_of(imu[(state.header.stamp.sec, state.header.stamp.nanosec)])
+        diff = (state.attitude.heading - expected + math.pi) % (2 * math.pi) - math.pi
+        assert abs(diff) < 1e-9, state.status_message
+    late = [s for s in matched if s.antennas_in_use > 0]
+    assert late, "the real GPS was never fused"
+    assert all(s.valid and s.antennas_in_use == 1 and s.gps1_ok and not s.gps2_ok for s in late[5:])
+    assert all("one-antenna mode on gps1" in s.status_message for s in late[5:])
+    assert all(math.isnan(s.antenna_disagreement) for s in late)
+    first_fix = next(m for _, topic, m in recorded if topic == "gps1/fix")
+    # T is within the lever arm (≈13 m) of the antenna.
+    dlat = (late[-1].latitude - first_fix.latitude) * 111e3
+    dlon = (late[-1].longitude - first_fix.longitude) * 111e3 * math.cos(math.radians(42.4))
+    assert math.hypot(dlat, dlon) < 100.0
+
+
+def test_wrong_parameter_type_keeps_running(rclpy_context: Any) -> None:
+    node = FusionNode(context=rclpy_context, parameter_overrides=_overrides(attitude_timeout=50))
+    assert node.params["attitude_timeout"] == pytest.approx(0.5)
+    assert any("attitude_timeout" in p for p in node.params.problems)
+    result = node.set_parameters([Parameter("attitude_source", value="gyro")])[0]
+    assert not result.successful and "attitude_source must be one of" in result.reason
+    assert node.params["attitude_source"] == "attitude"
+    result = node.set_parameters([Parameter("gps_timeout", value=2.5)])[0]
+    assert result.successful and node.params["gps_timeout"] == 2.5
+    node.destroy_node()

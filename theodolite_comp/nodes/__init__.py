@@ -1,0 +1,1 @@
+"""The ROS 2 nodes: thin adapters between DDS and the method modules."""

@@ -1,0 +1,336 @@
+"""Fusion node: attitude (ShipAttitude or REP-103 Imu) + two GPS antennas → ShipState.
+
+Publishes ``ship_state`` (theodolite_comp_msgs/ShipState) once per attitude
+message: the measured attitude, station T from both antennas through their
+lever arms (:class:`theodolite_comp.station_filter.StationFilter`), the
+antennas' disagreement and how many are in use. GPS fixes are fused with the
+attitude interpolated to each fix's own stamp; a fix newer than the latest
+attitude waits for it. Attitude stale → an invalid state is published each
+``attitude_timeout`` so that nobody uses an old attitude unknowingly.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data
+from sensor_msgs.msg import Imu, NavSatFix, NavSatStatus
+
+from theodolite_comp.attitude import Attitude, interpolate_attitude, quaternion_to_attitude
+from theodolite_comp.errors import InputError
+from theodolite_comp.nodes.ros_support import (
+    ERROR,
+    OK,
+    SHARED_SPECS,
+    WARN,
+    Diagnostics,
+    NodeParameters,
+    ParameterSpec,
+    RateMeter,
+    run_node,
+    shared_settings,
+    stamp_seconds,
+)
+from theodolite_comp.station_filter import StationFilter
+from theodolite_comp_msgs.msg import ShipAttitude, ShipState
+
+NODE_NAME = "fusion_node"
+
+SPECS: tuple[ParameterSpec, ...] = (
+    *SHARED_SPECS,
+    ParameterSpec(
+        "attitude_source",
+        "attitude",
+        "Attitude input: the ShipAttitude topic "
+        "'attitude' or the REP-103 sensor_msgs/Imu topic 'imu'.",
+        choices=("attitude", "imu"),
+    ),
+    ParameterSpec(
+        "attitude_timeout",
+        0.5,
+        "Attitude older than this (s) makes the state invalid.",
+        low=0.001,
+        high=60.0,
+    ),
+    ParameterSpec(
+        "gps_timeout",
+        1.0,
+        "An antenna silent longer than this (s) is out of use.",
+        low=0.01,
+        high=600.0,
+    ),
+    ParameterSpec(
+        "acceleration_sigma",
+        0.5,
+        "Ship acceleration noise of the T filter, m/s^2.",
+        low=1e-4,
+        high=100.0,
+    ),
+    ParameterSpec(
+        "default_fix_sigma",
+        0.05,
+        "Fix sigma (m) when NavSatFix has no covariance.",
+        low=1e-4,
+        high=1000.0,
+    ),
+    ParameterSpec(
+        "attitude_buffer_s",
+        10.0,
+        "Attitude history kept for interpolation, s.",
+        low=0.1,
+        high=600.0,
+    ),
+    ParameterSpec("station_frame_id", "station", "frame_id of the published state."),
+)
+
+
+class FusionNode(Node):
+    """Attitude + GPS 1/2 → fused ShipState (see the module docstring)."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(NODE_NAME, **kwargs)
+        self.params = NodeParameters(self, SPECS, on_change=self._parameters_changed)
+        self.settings = shared_settings(self.params)
+        self._filter: StationFilter | None = None
+        self._make_filter()
+        self._attitude: deque[tuple[float, float, float, float]] = deque()
+        self._pending: list[tuple[int, float, NavSatFix]] = []
+        self._meters = {"attitude": RateMeter(), "gps1": RateMeter(), "gps2": RateMeter()}
+        self._counts = {
+            "invalid_attitude": 0,
+            "out_of_order_attitude": 0,
+            "fix_no_attitude": 0,
+            "fix_rejected": 0,
+        }
+        self._last_state_valid = False
+        self._last_message = "waiting for attitude"
+        self._last_disagreement = math.nan
+        self._pub = self.create_publisher(ShipState, "ship_state", 50)
+        self._att_sub: Any = None
+        self._subscribe_attitude()
+        self.create_subscription(
+            NavSatFix, "gps1/fix", lambda m: self._on_fix(1, m), qos_profile_sensor_data
+        )
+        self.create_subscription(
+            NavSatFix, "gps2/fix", lambda m: self._on_fix(2, m), qos_profile_sensor_data
+        )
+        self._stale_reported_at = -math.inf
+        self._watchdog = self.create_timer(self.params["attitude_timeout"], self._check_stale)
+        self._diagnostics = Diagnostics(self, self._diagnostic_report)
+
+    # --- configuration ----------------------------------------------------
+    def _make_filter(self) -> None:
+        if self.settings is None:
+            self._filter = None
+            return
+        self._filter = StationFilter(
+            self.settings.lever_arm_gps1,
+            self.settings.lever_arm_gps2,
+            acceleration_sigma=self.params["acceleration_sigma"],
+            default_fix_sigma=self.params["default_fix_sigma"],
+            antenna_timeout=self.params["gps_timeout"],
+        )
+
+    def _subscribe_attitude(self) -> None:
+        if self._att_sub is not None:
+            self.destroy_subscription(self._att_sub)
+        if self.params["attitude_source"] == "imu":
+            self._att_sub = self.create_subscription(
+                Imu, "imu", self._on_imu, qos_profile_sensor_data
+            )
+        else:
+            self._att_sub = self.create_subscription(
+                ShipAttitude, "attitude", self._on_attitude, qos_profile_sensor_data
+            )
+
+    def _parameters_changed(self, names: list[str]) -> None:
+        if "attitude_source" in names:
+            self._subscribe_attitude()
+        if any(
+            n in names for n in ("acceleration_sigma", "default_fix_sigma", "gps_timeout")
+        ) or any(n in names for n in (s.name for s in SHARED_SPECS)):
+            self.settings = shared_settings(self.params)
+            self._make_filter()
+        if "attitude_timeout" in names:
+            self._watchdog.cancel()
+            self._watchdog = self.create_timer(self.params["attitude_timeout"], self._check_stale)
+
+    # --- inputs -----------------------------------------------------------
+    def _on_imu(self, msg: Imu) -> None:
+        o = msg.orientation
+        out = ShipAttitude(header=msg.header)
+        try:
+            att = quaternion_to_attitude(np.array([o.x, o.y, o.z, o.w]))
+        except InputError as err:
+            self._counts["invalid_attitude"] += 1
+            self._publish_invalid(msg.header, f"imu orientation unusable: {err}")
+            return
+        out.roll, out.pitch, out.heading = float(att.roll), float(att.pitch), float(att.heading)
+        self._on_attitude(out)
+
+    def _on_attitude(self, msg: ShipAttitude) -> None:
+        now = self._now()
+        self._meters["attitude"].tick(now)
+        t = stamp_seconds(msg.header.stamp)
+        values = (msg.roll, msg.pitch, msg.heading)
+        if (
+            not all(math.isfinite(v) for v in values)
+            or abs(msg.roll) > math.pi
+            or abs(msg.pitch) > math.pi / 2
+        ):
+            self._counts["invalid_attitude"] += 1
+            self._publish_invalid(
+                msg.header, f"attitude not usable: roll, pitch, heading = {values}"
+            )
+            return
+        if self._attitude and t <= self._attitude[-1][0]:
+            self._counts["out_of_order_attitude"] += 1
+            self._publish_invalid(
+                msg.header,
+                f"attitude stamp {t:.9f} not after the previous one ({self._attitude[-1][0]:.9f})",
+                attitude=msg,
+            )
+            return
+        self._attitude.append((t, msg.roll, msg.pitch, msg.heading % (2 * math.pi)))
+        while self._attitude and self._attitude[0][0] < t - self.params["attitude_buffer_s"]:
+            self._attitude.popleft()
+        self._fuse_pending(t)
+        self._publish_state(msg, t)
+
+    def _on_fix(self, antenna: int, msg: NavSatFix) -> None:
+        self._meters[f"gps{antenna}"].tick(self._now())
+        if msg.status.status < NavSatStatus.STATUS_FIX or not all(
+            math.isfinite(v) for v in (msg.latitude, msg.longitude, msg.altitude)
+        ):
+            self._counts["fix_rejected"] += 1
+            return
+        self._pending.append((antenna, stamp_seconds(msg.header.stamp), msg))
+        if self._attitude:
+            self._fuse_pending(self._attitude[-1][0])
+
+    # --- fusion -----------------------------------------------------------
+    def _attitude_at(self, times: Sequence[float]) -> Attitude | None:
+        if len(self._attitude) < 2:
+            return None
+        buf = np.array(self._attitude)
+        interp = interpolate_attitude(
+            np.array(times),
+            buf[:, 0],
+            buf[:, 1],
+            buf[:, 2],
+            buf[:, 3],
+            max_gap=self.params["attitude_timeout"],
+        )
+        return interp if bool(np.all(interp.valid)) else None
+
+    def _fuse_pending(self, latest: float) -> None:
+        if self._filter is None:
+            self._pending.clear()
+            return
+        ready = sorted((p for p in self._pending if p[1] <= latest), key=lambda p: p[1])
+        # Fixes newer than the latest attitude wait for it; a bounded number, so a
+        # dead attitude input cannot grow the queue.
+        waiting = [p for p in self._pending if p[1] > latest][-100:]
+        for antenna, t, fix in ready:
+            attitude = self._attitude_at([t])
+            if attitude is None:
+                self._counts["fix_no_attitude"] += 1
+                continue
+            self._filter.update_fix(
+                antenna,
+                t,
+                fix.latitude,
+                fix.longitude,
+                fix.altitude,
+                Attitude(attitude.roll[0], attitude.pitch[0], attitude.heading[0]),
+                covariance=np.array(fix.position_covariance),
+                covariance_type=fix.position_covariance_type,
+            )
+        self._pending = waiting
+
+    # --- outputs ----------------------------------------------------------
+    def _frame(self) -> str:
+        return str(self.params["station_frame_id"])
+
+    def _publish_state(self, attitude: ShipAttitude, t: float) -> None:
+        state = ShipState(attitude=attitude)
+        state.header.stamp = attitude.header.stamp
+        state.header.frame_id = self._frame()
+        if self._filter is None:
+            self._fill_invalid(state, "no usable lever arms/targets in the parameters")
+        else:
+            est = self._filter.estimate(t)
+            state.latitude, state.longitude, state.height = est.latitude, est.longitude, est.height
+            state.position_covariance = [float(v) for v in est.covariance_enu.ravel()]
+            state.antenna_disagreement = est.disagreement
+            state.antennas_in_use = est.antennas_in_use
+            state.gps1_ok, state.gps2_ok = est.gps_ok
+            state.valid = est.valid
+            state.status_message = est.message
+            self._last_disagreement = est.disagreement
+        self._last_state_valid = state.valid
+        self._last_message = state.status_message
+        self._pub.publish(state)
+
+    def _fill_invalid(self, state: ShipState, reason: str) -> None:
+        state.latitude = state.longitude = state.height = math.nan
+        state.position_covariance = [math.nan] * 9
+        state.antenna_disagreement = math.nan
+        state.valid = False
+        state.status_message = reason
+
+    def _publish_invalid(
+        self, header: Any, reason: str, attitude: ShipAttitude | None = None
+    ) -> None:
+        state = ShipState()
+        state.header.stamp = header.stamp
+        state.header.frame_id = self._frame()
+        state.attitude = (
+            attitude
+            if attitude is not None
+            else ShipAttitude(header=header, roll=math.nan, pitch=math.nan, heading=math.nan)
+        )
+        self._fill_invalid(state, reason)
+        self._last_state_valid = False
+        self._last_message = reason
+        self._pub.publish(state)
+
+    def _check_stale(self) -> None:
+        now = self._now()
+        age = self._meters["attitude"].age(now)
+        if age > self.params["attitude_timeout"]:
+            header = ShipAttitude().header
+            header.stamp = self.get_clock().now().to_msg()
+            what = (
+                "no attitude received yet" if math.isinf(age) else f"attitude stale ({age:.2f} s)"
+            )
+            self._publish_invalid(header, what)
+
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _diagnostic_report(self) -> tuple[bytes, str, dict[str, Any]]:
+        now = self._now()
+        values: dict[str, Any] = {}
+        for name, meter in self._meters.items():
+            values[f"{name} rate (Hz)"] = meter.rate(now)
+            values[f"{name} age (s)"] = meter.age(now)
+        values["antenna disagreement (m)"] = self._last_disagreement
+        values.update(self._counts)
+        for i, problem in enumerate(self.params.problems):
+            values[f"problem {i + 1}"] = problem
+        if self.params.problems or self._filter is None:
+            return ERROR, "; ".join(self.params.problems) or "not configured", values
+        if not self._last_state_valid:
+            return WARN, self._last_message, values
+        return (WARN if "lost" in self._last_message else OK), self._last_message, values
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """`ros2 run theodolite_comp fusion_node`."""
+    return run_node(FusionNode, args)

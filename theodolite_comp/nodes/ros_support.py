@@ -1,0 +1,318 @@
+"""What every node shares: main(), validated parameters, /diagnostics, stamps.
+
+Nothing here computes the method; it moves values between ROS and the plain
+modules. Parameters are declared with descriptors (description, range) and
+checked on set: a refused value keeps the old one and says why. A parameter
+file with a value of the wrong type (``50`` for a double) does not stop the
+node: the default stays in force, and the log and /diagnostics say so.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    ParameterType,
+    SetParametersResult,
+)
+from rclpy.exceptions import (
+    InvalidParameterTypeException,
+    InvalidParameterValueException,
+    ParameterUninitializedException,
+)
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.utilities import try_shutdown
+
+from theodolite_comp.config import Settings, settings_from_parameters
+from theodolite_comp.errors import ConfigError
+
+# Diagnostic levels (bytes in rclpy's DiagnosticStatus).
+OK: bytes = DiagnosticStatus.OK
+WARN: bytes = DiagnosticStatus.WARN
+ERROR: bytes = DiagnosticStatus.ERROR
+
+
+def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
+    """Init, spin one node until shutdown, clean up (the ros2/demos main pattern)."""
+    rclpy.init(args=list(args) if args is not None else None)
+    node: Node | None = None
+    try:
+        node = factory()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        try_shutdown()
+    return 0
+
+
+def stamp_seconds(stamp: Any) -> float:
+    """builtin_interfaces/Time as float seconds."""
+    return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
+
+
+def stamp_ns(stamp: Any) -> int:
+    """builtin_interfaces/Time as integer nanoseconds."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+_TYPES = {
+    float: ParameterType.PARAMETER_DOUBLE,
+    int: ParameterType.PARAMETER_INTEGER,
+    str: ParameterType.PARAMETER_STRING,
+    bool: ParameterType.PARAMETER_BOOL,
+}
+_ARRAY_TYPES = {
+    float: ParameterType.PARAMETER_DOUBLE_ARRAY,
+    str: ParameterType.PARAMETER_STRING_ARRAY,
+    int: ParameterType.PARAMETER_INTEGER_ARRAY,
+}
+
+
+@dataclass(frozen=True)
+class ParameterSpec:
+    """One node parameter: its default (which fixes its type), meaning and bounds.
+
+    ``default=None`` with ``kind`` set declares a parameter that has no default
+    and must come from the parameter file (e.g. the lever arms).
+    """
+
+    name: str
+    default: Any
+    description: str
+    low: float | None = None
+    high: float | None = None
+    choices: tuple[str, ...] = ()
+    kind: type | None = None  # element type for list parameters, or the type without a default
+    is_list: bool = False
+
+    def parameter_type(self) -> int:
+        element = self.kind or (type(self.default[0]) if self.is_list else type(self.default))
+        return int((_ARRAY_TYPES if self.is_list else _TYPES)[element])
+
+    def descriptor(self) -> ParameterDescriptor:
+        text = self.description + (f" One of: {', '.join(self.choices)}." if self.choices else "")
+        d = ParameterDescriptor(name=self.name, type=self.parameter_type(), description=text)
+        if self.low is not None and self.high is not None:
+            if d.type == ParameterType.PARAMETER_INTEGER:
+                d.integer_range = [IntegerRange(from_value=int(self.low), to_value=int(self.high))]
+            elif d.type == ParameterType.PARAMETER_DOUBLE:
+                d.floating_point_range = [
+                    FloatingPointRange(from_value=float(self.low), to_value=float(self.high))
+                ]
+        return d
+
+    def check(self, value: Any) -> str | None:
+        """Why `value` is refused (beyond ROS's own type/range checks), or None."""
+        if self.choices and value not in self.choices:
+            return f"{self.name} must be one of {', '.join(self.choices)}, got {value!r}"
+        if isinstance(value, float) and not math.isfinite(value):
+            return f"{self.name} must be finite, got {value!r}"
+        return None
+
+
+#: The CONTRACT keys every node reads from `/**` (the parameter file's shared section).
+SHARED_SPECS: tuple[ParameterSpec, ...] = (
+    ParameterSpec(
+        "lever_arm_gps1",
+        None,
+        "T as seen from GPS antenna 1, deck frame [x bow, y up, z starboard], m.",
+        kind=float,
+        is_list=True,
+    ),
+    ParameterSpec(
+        "lever_arm_gps2",
+        None,
+        "T as seen from GPS antenna 2, deck frame, m.",
+        kind=float,
+        is_list=True,
+    ),
+    ParameterSpec(
+        "target_ids", None, "Cooperative target ids (parallel arrays).", kind=str, is_list=True
+    ),
+    ParameterSpec(
+        "target_latitudes", None, "Target latitudes, deg, WGS-84.", kind=float, is_list=True
+    ),
+    ParameterSpec(
+        "target_longitudes", None, "Target longitudes, deg, WGS-84.", kind=float, is_list=True
+    ),
+    ParameterSpec(
+        "target_heights", None, "Target ellipsoidal heights, m.", kind=float, is_list=True
+    ),
+    ParameterSpec("database_url", "sqlite:///regression.db", "Regression database URL."),
+    ParameterSpec(
+        "epsilon_roll", 0.02, "Eq. 8 selection threshold on |dAR|, |dER|.", low=1e-6, high=0.5
+    ),
+    ParameterSpec(
+        "epsilon_pitch", 0.02, "Eq. 8 selection threshold on |dAP|, |dEP|.", low=1e-6, high=0.5
+    ),
+    ParameterSpec(
+        "min_segment_samples", 20, "Fewest samples per Eq. 8 segment.", low=1, high=1_000_000
+    ),
+    ParameterSpec("heading_estimator", "mean", "ErrH estimator of Eq. 7.", choices=("mean", "rms")),
+    ParameterSpec(
+        "refraction_coefficient", 0.0, "Refraction coefficient k (0 = off).", low=0.0, high=1.0
+    ),
+    ParameterSpec(
+        "agreement_tolerance_arcsec",
+        6.0,
+        "Pre-mission agreement tolerance, ″.",
+        low=1e-3,
+        high=3600.0,
+    ),
+)
+
+
+@dataclass
+class NodeParameters:
+    """Declares specs on a node, keeps their current values, refuses bad updates."""
+
+    node: Node
+    specs: Sequence[ParameterSpec]
+    on_change: Callable[[list[str]], None] | None = None
+    values: dict[str, Any] = field(default_factory=dict)
+    problems: list[str] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self._by_name = {s.name: s for s in self.specs}
+        for spec in self.specs:
+            self.values[spec.name] = self._declare(spec)
+        self.node.add_on_set_parameters_callback(self._validate)
+        self.node.add_post_set_parameters_callback(self._applied)
+
+    def _declare(self, spec: ParameterSpec) -> Any:
+        descriptor = spec.descriptor()
+        value: Any = spec.default if spec.default is not None else Parameter.Type(descriptor.type)
+        try:
+            param = self.node.declare_parameter(spec.name, value, descriptor)
+        except (InvalidParameterTypeException, InvalidParameterValueException) as err:
+            problem = f"parameter {spec.name}: {err}; default {spec.default!r} kept"
+            self._report(problem)
+            param = self.node.declare_parameter(spec.name, value, descriptor, ignore_override=True)
+        try:
+            current = param.value
+        except ParameterUninitializedException:
+            return None
+        reason = spec.check(current)
+        if reason is not None:
+            self._report(f"parameter {reason}; default {spec.default!r} kept")
+            self.node.set_parameters([Parameter(spec.name, value=spec.default)])
+            return spec.default
+        return current
+
+    def _report(self, problem: str) -> None:
+        self.problems.append(problem)
+        self.node.get_logger().error(problem)
+
+    def _validate(self, params: list[Parameter]) -> SetParametersResult:
+        for param in params:
+            spec = self._by_name.get(param.name)
+            if spec is None:
+                continue
+            reason = spec.check(param.value)
+            if reason is not None:
+                self.node.get_logger().warning(
+                    f"refused: {reason}; keeping {self.values[param.name]!r}"
+                )
+                return SetParametersResult(successful=False, reason=reason)
+        return SetParametersResult(successful=True)
+
+    def _applied(self, params: list[Parameter]) -> None:
+        changed = []
+        for param in params:
+            if param.name in self._by_name:
+                self.values[param.name] = param.value
+                changed.append(param.name)
+        if changed and self.on_change is not None:
+            self.on_change(changed)
+
+    def __getitem__(self, name: str) -> Any:
+        return self.values[name]
+
+
+def shared_settings(params: NodeParameters) -> Settings | None:
+    """Validated shared settings from a node's parameters; None (and a problem) if unusable."""
+    values = {
+        k: (list(v) if isinstance(v, Sequence) and not isinstance(v, str) else v)
+        for k, v in params.values.items()
+        if v is not None
+    }
+    try:
+        return settings_from_parameters(values, source=f"node {params.node.get_name()} parameters")
+    except ConfigError as err:
+        params._report(
+            f"{err} (start the node with --ros-args --params-file config/theodolite_comp.yaml)"
+        )
+        return None
+
+
+class Diagnostics:
+    """Publishes one DiagnosticStatus of this node on /diagnostics, once per period."""
+
+    def __init__(
+        self,
+        node: Node,
+        report: Callable[[], tuple[bytes, str, dict[str, Any]]],
+        period: float = 1.0,
+    ) -> None:
+        self._node = node
+        self._report = report
+        self._pub = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self._timer = node.create_timer(period, self.publish)
+
+    def publish(self) -> None:
+        level, message, values = self._report()
+        status = DiagnosticStatus(
+            level=level,
+            name=f"theodolite_comp: {self._node.get_name()}",
+            message=message,
+            hardware_id="theodolite_comp",
+            values=[KeyValue(key=k, value=_format(v)) for k, v in values.items()],
+        )
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self._node.get_clock().now().to_msg()
+        self._pub.publish(array)
+
+
+def _format(value: Any) -> str:
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    return str(value)
+
+
+class RateMeter:
+    """Message rate and staleness of one input, for /diagnostics."""
+
+    def __init__(self, window: float = 5.0) -> None:
+        self.window = window
+        self._times: deque[float] = deque()
+        self.count = 0
+
+    def _expire(self, now: float) -> None:
+        while self._times and self._times[0] < now - self.window:
+            self._times.popleft()
+
+    def tick(self, now: float) -> None:
+        self.count += 1
+        self._times.append(now)
+        self._expire(now)
+
+    def rate(self, now: float) -> float:
+        self._expire(now)
+        return len(self._times) / self.window
+
+    def age(self, now: float) -> float:
+        return now - self._times[-1] if self._times else math.inf
