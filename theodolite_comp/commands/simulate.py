@@ -1,0 +1,188 @@
+"""``theodolite-comp simulate OUT_BAG ...``: write a simulated scenario as a rosbag2.
+
+Writes the CONTRACT topics, the truth (``OUT_BAG/simulation/truth.json`` and
+``truth.npz``) and a parameter file for ``theodolite-comp regress OUT_BAG
+--config OUT_BAG/simulation/theodolite_comp.yaml``. Prints a summary on
+stdout and progress on stderr. Bad input (an unknown sea state, a negative
+duration or rate, an existing output path) exits 2 with a one-line reason
+before anything is written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+import numpy as np
+
+from theodolite_comp.angles import ARCSEC
+from theodolite_comp.errors import InputError
+from theodolite_comp.progress import ProgressLine
+from theodolite_comp.simulation.bag_output import check_output_path, write_scenario_bag
+from theodolite_comp.simulation.error_model import ErrorModel
+from theodolite_comp.simulation.scenario import Rates, ScenarioConfig, simulate
+
+#: --errors choices.
+ERROR_CHOICES: tuple[str, ...] = ("default", "random", "none")
+
+
+def _rates(text: str) -> dict[str, float]:
+    """``attitude=50,gps=5,theodolite=10`` (any subset) or three numbers ``50,5,10``."""
+    parts = [p.strip() for p in text.split(",") if p.strip()]
+    keys = ("attitude", "gps", "theodolite")
+    out: dict[str, float] = {}
+    if parts and all("=" not in p for p in parts):
+        if len(parts) != 3:
+            raise InputError(
+                f"--rates: expected attitude,gps,theodolite in Hz or key=value, got {text!r}"
+            )
+        pairs = list(zip(keys, parts, strict=True))
+    else:
+        pairs = []
+        for p in parts:
+            key, sep, value = p.partition("=")
+            if not sep or key.strip() not in keys:
+                raise InputError(
+                    f"--rates: expected key=Hz with key in {', '.join(keys)}, got {p!r}"
+                )
+            pairs.append((key.strip(), value))
+    for key, value in pairs:
+        try:
+            out[key] = float(value)
+        except ValueError:
+            raise InputError(f"--rates: {key} rate is not a number: {value!r}") from None
+    return out
+
+
+def _triple_arcsec(text: str) -> tuple[float, float, float]:
+    parts = text.split(",")
+    try:
+        values = [float(p) for p in parts]
+    except ValueError:
+        raise InputError(
+            f"--bias: expected three numbers R,P,H in arcseconds, got {text!r}"
+        ) from None
+    if len(values) != 3 or not all(math.isfinite(v) for v in values):
+        raise InputError(f"--bias: expected three finite numbers R,P,H in arcseconds, got {text!r}")
+    return (values[0] * ARCSEC, values[1] * ARCSEC, values[2] * ARCSEC)
+
+
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Add the ``simulate`` parser."""
+    p = subparsers.add_parser(
+        "simulate",
+        help="write a simulated scenario (swing table, pre-mission, mission) as a rosbag2",
+        description="Simulate ship motion, attitude-system errors, two GPS antennas and the "
+        "theodolite, and write them as a rosbag2 with the truth and a parameter file in "
+        "OUT_BAG/simulation/.",
+    )
+    p.add_argument("out_bag", metavar="OUT_BAG", help="bag directory to create (must not exist)")
+    p.add_argument(
+        "--kind", choices=("swing_table", "pre_mission", "mission"), default="pre_mission"
+    )
+    p.add_argument("--sea-state", type=int, default=3, help="WMO sea state 1-5 (default 3)")
+    p.add_argument("--duration", type=float, default=600.0, help="scenario length, s (default 600)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
+    p.add_argument(
+        "--rates",
+        default="",
+        help="sampling rates in Hz: attitude=50,gps=5,theodolite=10 (any subset) or 50,5,10",
+    )
+    p.add_argument(
+        "--clock-offset", type=float, default=0.0, help="theodolite clock minus attitude clock, s"
+    )
+    p.add_argument(
+        "--power-on",
+        type=float,
+        default=1800.0,
+        help="attitude system on-time at the start, s (default 1800)",
+    )
+    p.add_argument(
+        "--errors",
+        choices=ERROR_CHOICES,
+        default="default",
+        help="attitude-system errors: the reference system (default), one drawn from --seed, "
+        "or none",
+    )
+    p.add_argument("--bias", type=str, default=None, help="constant bias only: R,P,H in arcseconds")
+    p.add_argument("--no-noise", action="store_true", help="turn off every noise")
+    p.add_argument("--imu", action="store_true", help="also write the imu topic (sensor_msgs/Imu)")
+    p.add_argument(
+        "--no-attitude", action="store_true", help="omit the attitude topic (use with --imu)"
+    )
+    p.add_argument("--heading", type=float, default=45.0, help="initial heading, deg")
+    p.add_argument("--speed", type=float, default=5.0, help="speed when underway (mission), m/s")
+    p.add_argument("--latitude", type=float, default=30.0, help="start latitude of T, deg")
+    p.add_argument("--longitude", type=float, default=122.0, help="start longitude of T, deg")
+    p.add_argument(
+        "--refraction", type=float, default=0.0, help="refraction coefficient k (0: none)"
+    )
+    p.add_argument(
+        "--database-url",
+        default="sqlite:///regression.db",
+        help="database_url of the parameter file",
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    p.set_defaults(handler=run)
+
+
+def build_config(args: argparse.Namespace) -> ScenarioConfig:
+    """The ScenarioConfig of the command line (checks every value)."""
+    rates = Rates(**_rates(args.rates)) if args.rates else Rates()
+    if args.bias is not None:
+        errors = ErrorModel.constant(_triple_arcsec(args.bias))
+    elif args.errors == "none":
+        errors = ErrorModel.zero()
+    elif args.errors == "random":
+        if args.seed < 0:
+            raise InputError(f"seed: expected an integer >= 0, got {args.seed!r}")
+        errors = ErrorModel.random(np.random.default_rng([args.seed, 1]))
+    else:
+        errors = ErrorModel()
+    return ScenarioConfig(
+        kind=args.kind,
+        sea_state=args.sea_state,
+        duration_s=args.duration,
+        seed=args.seed,
+        rates=rates,
+        power_on_s=args.power_on,
+        clock_offset_s=args.clock_offset,
+        errors=errors,
+        noise=not args.no_noise,
+        heading_deg=args.heading,
+        speed_mps=args.speed,
+        origin_latitude_deg=args.latitude,
+        origin_longitude_deg=args.longitude,
+        refraction_k=args.refraction,
+        database_url=args.database_url,
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    """Handler of ``simulate``."""
+    out = check_output_path(args.out_bag)
+    if args.no_attitude and not args.imu:
+        raise InputError("--no-attitude needs --imu: the bag must carry an attitude topic")
+    config = build_config(args)
+    scenario = simulate(config)
+    summary = write_scenario_bag(
+        scenario,
+        out,
+        storage=args.storage,
+        attitude=not args.no_attitude,
+        imu=args.imu,
+        progress=ProgressLine("simulate: writing bag", enabled=not args.quiet),
+    )
+    truth = scenario.truth
+    bias = ", ".join(f"{v / ARCSEC:+.2f}" for v in truth.constant_bias)
+    print(f"wrote {summary.path} ({summary.storage})")
+    for topic, count in summary.counts.items():
+        print(f"  {topic}: {count} messages")
+    print(
+        f"kind {config.kind}, sea state {config.sea_state}, Ks {truth.ks:.3f}, seed {config.seed}"
+    )
+    print(f"injected constant bias (ErrR, ErrP, ErrH): {bias} arcsec")
+    print(f"truth: {summary.truth_dir}")
+    print(f"parameters: {summary.parameters_file}")
+    return 0
