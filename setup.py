@@ -20,7 +20,10 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
-        (f"share/{PACKAGE}/config", sorted(str(p.relative_to(HERE)) for p in (HERE / "config").glob("*.yaml"))),
+        (
+            f"share/{PACKAGE}/config",
+            sorted(str(p.relative_to(HERE)) for p in (HERE / "config").glob("*.yaml")),
+        ),
     ],
     install_requires=["setuptools"],
     zip_safe=True,

@@ -8,7 +8,7 @@ measurements keep their order, since each one must lead to one output.
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -92,6 +92,25 @@ class BagData:
     topics: dict[str, tuple[str, int]] = field(default_factory=dict)
 
 
+Progress = Callable[[int, int], None]
+
+
+class _Counter:
+    """Counts messages read across topics and reports them to a progress callback."""
+
+    def __init__(self, total: int, progress: Progress | None) -> None:
+        self.total = total
+        self.done = 0
+        self.progress = progress
+
+    def each(self, reader: BagReader, topic: str) -> Iterator[Any]:
+        for msg in reader.messages([topic]):
+            self.done += 1
+            if self.progress is not None and self.done % 20000 == 0:
+                self.progress(self.done, self.total)
+            yield msg.message
+
+
 def _stamp_ns(header: Any) -> int:
     return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
 
@@ -123,8 +142,10 @@ def _sorted_attitude(
     )
 
 
-def _read_theodolite(reader: BagReader, topic: str) -> TheodoliteSeries:
-    msgs = [m.message for m in reader.messages([topic])]
+def _read_theodolite(
+    reader: BagReader, topic: str, counter: _Counter | None = None
+) -> TheodoliteSeries:
+    msgs = list((counter or _Counter(0, None)).each(reader, topic))
     return TheodoliteSeries(
         stamp_ns=np.fromiter((_stamp_ns(m.header) for m in msgs), np.int64, len(msgs)),
         target_id=np.array([m.target_id for m in msgs], dtype=np.str_),
@@ -134,8 +155,10 @@ def _read_theodolite(reader: BagReader, topic: str) -> TheodoliteSeries:
     )
 
 
-def _read_attitude(reader: BagReader, topic: str) -> AttitudeSeries:
-    msgs = [m.message for m in reader.messages([topic])]
+def _read_attitude(
+    reader: BagReader, topic: str, counter: _Counter | None = None
+) -> AttitudeSeries:
+    msgs = list((counter or _Counter(0, None)).each(reader, topic))
     n = len(msgs)
     return _sorted_attitude(
         np.fromiter((_stamp_ns(m.header) for m in msgs), np.int64, n),
@@ -146,8 +169,8 @@ def _read_attitude(reader: BagReader, topic: str) -> AttitudeSeries:
     )
 
 
-def _read_imu(reader: BagReader, topic: str) -> AttitudeSeries:
-    msgs = [m.message for m in reader.messages([topic])]
+def _read_imu(reader: BagReader, topic: str, counter: _Counter | None = None) -> AttitudeSeries:
+    msgs = list((counter or _Counter(0, None)).each(reader, topic))
     n = len(msgs)
     q = np.empty((n, 4))
     for i, m in enumerate(msgs):
@@ -162,9 +185,9 @@ def _read_imu(reader: BagReader, topic: str) -> AttitudeSeries:
     return _sorted_attitude(stamps, att.roll, att.pitch, att.heading, topic)
 
 
-def read_fixes(reader: BagReader, topic: str) -> FixSeries:
+def read_fixes(reader: BagReader, topic: str, counter: _Counter | None = None) -> FixSeries:
     """The NavSatFix messages of one topic, sorted by stamp."""
-    msgs = [m.message for m in reader.messages([topic])]
+    msgs = list((counter or _Counter(0, None)).each(reader, topic))
     n = len(msgs)
     stamps = np.fromiter((_stamp_ns(m.header) for m in msgs), np.int64, n)
     order = np.argsort(stamps, kind="stable")
@@ -179,16 +202,18 @@ def read_fixes(reader: BagReader, topic: str) -> FixSeries:
     )
 
 
-def read_attitude(reader: BagReader, names: TopicNames | None = None) -> AttitudeSeries:
+def read_attitude(
+    reader: BagReader, names: TopicNames | None = None, counter: _Counter | None = None
+) -> AttitudeSeries:
     """Attitude from the ShipAttitude topic, or else from the Imu topic (REP-103)."""
     names = names or TopicNames()
     present = reader.topics()
     att = _resolve(present, names.attitude)
     if att is not None:
-        return _read_attitude(reader, att)
+        return _read_attitude(reader, att, counter)
     imu = _resolve(present, names.imu)
     if imu is not None:
-        return _read_imu(reader, imu)
+        return _read_imu(reader, imu, counter)
     msg = (
         f"bag {reader.path} lacks topic(s) {names.attitude} (or {names.imu}); it has: "
         f"{', '.join(sorted(present)) or 'none'}"
@@ -197,9 +222,21 @@ def read_attitude(reader: BagReader, names: TopicNames | None = None) -> Attitud
 
 
 def read_bag_data(
-    path: Path | str, topics: TopicNames | None = None, *, need_gps: bool = False
+    path: Path | str,
+    topics: TopicNames | None = None,
+    *,
+    need_gps: bool = False,
+    read_gps: bool = True,
+    progress: Progress | None = None,
 ) -> BagData:
     """Read the theodolite, attitude (or Imu) and GPS topics of a bag.
+
+    Args:
+        path: The bag (directory, or its .mcap/.db3 file).
+        topics: Topic names (CONTRACT defaults).
+        need_gps: Refuse a bag with neither GPS topic.
+        read_gps: Read the GPS topics (compensation does not need them).
+        progress: Called as ``progress(messages_read, total)``.
 
     Raises:
         BagError: The bag is unreadable, or lacks a needed topic (named, with
@@ -226,12 +263,19 @@ def read_bag_data(
             )
             raise BagError(msg)
         assert theo is not None
-        attitude = read_attitude(reader, names)
-        return BagData(
+        if not read_gps:
+            gps = [None, None]
+        wanted = [theo, att if att is not None else imu, *gps]
+        counter = _Counter(sum(present[t][1] for t in wanted if t is not None), progress)
+        attitude = read_attitude(reader, names, counter)
+        data = BagData(
             path=Path(path),
-            theodolite=_read_theodolite(reader, theo),
+            theodolite=_read_theodolite(reader, theo, counter),
             attitude=attitude,
-            gps1=read_fixes(reader, gps[0]) if gps[0] else None,
-            gps2=read_fixes(reader, gps[1]) if gps[1] else None,
+            gps1=read_fixes(reader, gps[0], counter) if gps[0] else None,
+            gps2=read_fixes(reader, gps[1], counter) if gps[1] else None,
             topics=present,
         )
+        if progress is not None:
+            progress(counter.total, counter.total)
+        return data

@@ -18,7 +18,10 @@ from typing import Any, Literal
 
 from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.interfaces import Connection
+from rosbags.rosbag2 import Reader as Rosbag2Reader
 from rosbags.rosbag2 import ReaderError, StoragePlugin, Writer, WriterError
+from rosbags.typesys import Stores, get_typestore
+from rosbags.typesys.store import Typestore
 
 from theodolite_comp.errors import BagError
 from theodolite_comp.interfaces import typestore
@@ -107,6 +110,27 @@ class BagWriter:
             shutil.rmtree(self._tmpdir, ignore_errors=True)
 
 
+class _Rosbag2Directory(AnyReader):
+    """AnyReader for a rosbag2 directory whatever its name.
+
+    AnyReader (rosbags 0.11) takes every path ending in '.bag' for a ROS 1 bag,
+    so a rosbag2 directory named like `mission.bag` would not open. The
+    attributes set here are AnyReader.__init__'s for one rosbag2 path.
+    """
+
+    def __init__(self, path: Path, default_typestore: Typestore) -> None:
+        self.paths = [path]
+        self.is2 = True
+        self.stack = None
+        self.connections = []
+        self.default_typestore = default_typestore
+        self.typestore = get_typestore(Stores.EMPTY)
+        try:
+            self.readers = [Rosbag2Reader(path)]
+        except ReaderError as err:
+            raise AnyReaderError(*err.args) from None
+
+
 @dataclass(frozen=True)
 class BagMessage:
     """One deserialized message of a bag."""
@@ -133,7 +157,10 @@ class BagReader:
 
     def __enter__(self) -> BagReader:
         try:
-            self._reader = AnyReader([self.path], default_typestore=typestore())
+            if self.path.is_dir():
+                self._reader = _Rosbag2Directory(self.path, typestore())
+            else:
+                self._reader = AnyReader([self.path], default_typestore=typestore())
             self._reader.open()
         except (AnyReaderError, ReaderError, OSError, KeyError, ValueError) as err:
             msg = f"cannot read bag {self.path}: {err}"

@@ -12,7 +12,7 @@ from collections.abc import Sequence
 
 from theodolite_comp import __version__
 from theodolite_comp.commands import register_all
-from theodolite_comp.errors import TheodoliteCompError
+from theodolite_comp.errors import BagError, TheodoliteCompError
 
 EXIT_OK = 0
 EXIT_FAILURE = 1
@@ -45,7 +45,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_BAD_INPUT
     try:
         return int(handler(args))
-    except (ValueError, FileNotFoundError, FileExistsError) as exc:
+    except (ValueError, BagError, FileNotFoundError, FileExistsError) as exc:
         print(f"theodolite-comp {args.command}: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except TheodoliteCompError as exc:

@@ -1,0 +1,103 @@
+"""Options and output shared by the commands: --config, --database-url, --json, records."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+from theodolite_comp.angles import to_arcsec
+from theodolite_comp.calibration_record import CalibrationRecord
+from theodolite_comp.config import Settings, load_settings
+from theodolite_comp.errors import InputError
+
+
+def add_config_argument(parser: argparse.ArgumentParser, required: bool = True) -> None:
+    parser.add_argument(
+        "--config",
+        metavar="CFG",
+        required=required,
+        type=Path,
+        help="ROS 2 parameter file (config/theodolite_comp.yaml shape)",
+    )
+
+
+def add_database_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--database-url",
+        metavar="URL",
+        default=None,
+        help="regression database (default: database_url of --config)",
+    )
+
+
+def settings_of(args: argparse.Namespace) -> Settings:
+    return load_settings(args.config)
+
+
+def database_url_of(args: argparse.Namespace) -> str:
+    """--database-url, else the config's database_url."""
+    if getattr(args, "database_url", None):
+        return str(args.database_url)
+    if getattr(args, "config", None) is not None:
+        return load_settings(args.config).database_url
+    msg = "no database: give --database-url URL or --config CFG"
+    raise InputError(msg)
+
+
+def write_json(document: Any, target: str | Path) -> None:
+    """JSON to a file ("-" = stdout); NaN written as null."""
+    text = json.dumps(_nan_to_none(document), indent=2, sort_keys=False) + "\n"
+    if str(target) == "-":
+        sys.stdout.write(text)
+    else:
+        Path(target).write_text(text, encoding="utf-8")
+
+
+def _nan_to_none(value: Any) -> Any:
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _nan_to_none(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_nan_to_none(v) for v in value]
+    return value
+
+
+def arcsec_text(value: float | None, signed: bool = True) -> str:
+    """An angle in rad as arcseconds for people ("n/a" when unknown)."""
+    if value is None or not math.isfinite(value):
+        return "n/a"
+    return f"{float(to_arcsec(value)):{'+' if signed else ''}.2f}″"
+
+
+def record_summary(record: CalibrationRecord) -> str:
+    """A few human lines about a calibration (angles in arcseconds)."""
+
+    def estimate(name: str, value: float, se: float | None) -> str:
+        return f"{name} {arcsec_text(value)} ± {arcsec_text(se, signed=False)}"
+
+    def size(value: float) -> str:
+        return arcsec_text(value, signed=False)
+
+    lines = [
+        f"calibration {record.calibration_id}: {record.decision}, {record.samples} samples, "
+        f"Ks {record.sea_state_ks:.3f}",
+        "  "
+        + "   ".join(
+            (
+                estimate("ErrR", record.err_roll, record.err_roll_se),
+                estimate("ErrP", record.err_pitch, record.err_pitch_se),
+                estimate("ErrH", record.err_heading, record.err_heading_se),
+            )
+        ),
+        f"  fusion weights dR {record.fusion_roll:.3f}, dP {record.fusion_pitch:.3f}",
+        f"  RMS before: A {size(record.rms_azimuth_before)}, E {size(record.rms_elevation_before)};"
+        f" after: A {size(record.rms_azimuth_after)}, E {size(record.rms_elevation_after)}",
+    ]
+    if record.message:
+        lines.append(f"  {record.message}")
+    return "\n".join(lines)
