@@ -1,0 +1,156 @@
+"""The compensation node over real DDS: same numbers as the offline path, one output per input."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from ros_replay import spin_for, spin_until
+
+from theodolite_comp.angles import ARCSEC, to_arcsec, wrap_pi
+from theodolite_comp.attitude_error import AttitudeErrorModel
+from theodolite_comp.bag_data import read_bag_data
+from theodolite_comp.compensation import COMPENSATED, INVALID, UNCOMPENSATED
+from theodolite_comp.config import load_parameters
+from theodolite_comp.measurement_compensation import compensate_measurements
+from theodolite_comp.nodes.compensation_node import RESULT_QOS, CompensationNode
+from theodolite_comp.nodes.fusion_node import FusionNode
+from theodolite_comp.simulation.bag_output import write_scenario_bag
+from theodolite_comp.simulation.live import ScenarioPublisher
+from theodolite_comp.simulation.scenario import simulate
+from theodolite_comp_msgs.msg import CalibrationResult, CompensatedAngles, TheodoliteAngles
+
+CAL = AttitudeErrorModel(
+    err_roll=11.0 * ARCSEC,
+    err_pitch=-9.0 * ARCSEC,
+    err_heading=40.0 * ARCSEC,
+    calibration_id="cal-test",
+)
+
+
+def _overrides(params_file: Path, **extra: Any) -> list[Parameter]:
+    params = load_parameters(params_file)
+    params.update(extra)
+    return [Parameter(k, value=v) for k, v in params.items()]
+
+
+def _result_msg() -> CalibrationResult:
+    msg = CalibrationResult(
+        calibration_id=CAL.calibration_id,
+        decision="accepted",
+        err_roll=CAL.err_roll,
+        err_pitch=CAL.err_pitch,
+        err_heading=CAL.err_heading,
+        samples=100,
+    )
+    return msg
+
+
+def test_live_equals_offline(tmp_path: Path, rclpy_context: Any) -> None:
+    scenario = simulate(kind="mission", sea_state=3, duration_s=30.0, seed=21)
+    bag = tmp_path / "mission"
+    write_scenario_bag(scenario, bag)
+    params_file = bag / "simulation" / "theodolite_comp.yaml"
+
+    # Offline: the bag tool's path.
+    data = read_bag_data(bag, read_gps=False)
+    offline = compensate_measurements(data.theodolite, data.attitude, CAL, deck_frame_id="deck")
+
+    # Live: fusion → compensation over DDS, the calibration from calibration/result.
+    overrides = _overrides(params_file, load_calibration_from_database=False)
+    fusion = FusionNode(context=rclpy_context, parameter_overrides=_overrides(params_file))
+    comp = CompensationNode(context=rclpy_context, parameter_overrides=overrides)
+    helper = rclpy.create_node("test_helper", context=rclpy_context)
+    outputs: list[CompensatedAngles] = []
+    helper.create_subscription(CompensatedAngles, "theodolite/compensated", outputs.append, 10000)
+    result_pub = helper.create_publisher(CalibrationResult, "calibration/result", RESULT_QOS)
+    executor = SingleThreadedExecutor(context=rclpy_context)
+    for n in (fusion, comp, helper):
+        executor.add_node(n)
+    result_pub.publish(_result_msg())
+    assert spin_until(executor, lambda: comp.calibration is not None, 10.0)
+
+    publisher = ScenarioPublisher(scenario, context=rclpy_context, rate_factor=6.0, depth=1000)
+    executor.add_node(publisher.node)
+    assert publisher.wait_for_subscribers(timeout_s=10.0)
+    spin_for(executor, 0.5)
+    publisher.start()
+    expected = publisher.expected_counts["theodolite/angles"]
+    spin_until(executor, lambda: publisher.done and len(outputs) >= expected, 60.0)
+    spin_for(executor, 0.3)
+    publisher.close()
+    executor.shutdown()
+    for n in (fusion, comp, helper):
+        n.destroy_node()
+
+    assert len(outputs) == expected == len(data.theodolite), "one output per input"
+    live = {(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec, m.target_id): m for m in outputs}
+    assert len(live) == expected
+    status = np.array(
+        [
+            live[(int(s), str(t))].status
+            for s, t in zip(data.theodolite.stamp_ns, data.theodolite.target_id, strict=True)
+        ]
+    )
+    assert np.array_equal(status, offline.result.status)
+    ok = status == COMPENSATED
+    assert ok.mean() > 0.95, f"only {ok.mean():.0%} compensated"
+    keys = list(
+        zip(data.theodolite.stamp_ns.tolist(), data.theodolite.target_id.tolist(), strict=True)
+    )
+    for field, ours in (
+        ("azimuth", offline.result.azimuth),
+        ("elevation", offline.result.elevation),
+        ("correction_azimuth", offline.result.correction_azimuth),
+    ):
+        theirs = np.array([getattr(live[k], field) for k in keys])
+        diff = to_arcsec(wrap_pi(theirs[ok] - ours[ok]))
+        assert np.max(np.abs(diff)) < 0.01, f"{field}: live and offline differ by {diff.max()}″"
+    assert all(m.calibration_id == "cal-test" for m in outputs if m.status == COMPENSATED)
+
+
+def test_bad_measurements_are_answered_invalid(tmp_path: Path, rclpy_context: Any) -> None:
+    """Wrong frame, NaN, no attitude: each gets one INVALID output; the node keeps running."""
+    scenario = simulate(kind="pre_mission", sea_state=2, duration_s=5.0, seed=2)
+    bag = tmp_path / "b"
+    write_scenario_bag(scenario, bag)
+    comp = CompensationNode(
+        context=rclpy_context,
+        parameter_overrides=_overrides(
+            bag / "simulation" / "theodolite_comp.yaml",
+            load_calibration_from_database=False,
+            max_wait_s=0.05,
+        ),
+    )
+    helper = rclpy.create_node("test_helper2", context=rclpy_context)
+    outputs: list[CompensatedAngles] = []
+    helper.create_subscription(CompensatedAngles, "theodolite/compensated", outputs.append, 100)
+    pub = helper.create_publisher(TheodoliteAngles, "theodolite/angles", 100)
+    executor = SingleThreadedExecutor(context=rclpy_context)
+    executor.add_node(comp)
+    executor.add_node(helper)
+    spin_until(executor, lambda: pub.get_subscription_count() > 0, 10.0)
+    spin_for(executor, 0.3)
+    cases = [("deck", 1.0, 0.2), ("camera", 1.0, 0.2), ("deck", math.nan, 0.2), ("deck", 1.0, 0.2)]
+    for k, (frame, az, el) in enumerate(cases):
+        m = TheodoliteAngles(target_id="M1" if k else "X9", azimuth=az, elevation=el)
+        m.header.frame_id = frame
+        m.header.stamp.sec = 100 + k
+        pub.publish(m)
+    assert spin_until(executor, lambda: len(outputs) == len(cases), 10.0)
+    spin_for(executor, 0.2)
+    executor.shutdown()
+    comp.destroy_node()
+    helper.destroy_node()
+    assert len(outputs) == len(cases)
+    assert all(o.status == INVALID for o in outputs)  # no attitude at all yet
+    assert all(math.isnan(o.azimuth) and math.isnan(o.elevation) for o in outputs)
+    assert comp._invalid["frame_id is not the deck frame"] == 1
+    assert comp._invalid["azimuth or elevation not finite or out of range"] == 1
+    assert comp._unknown_targets["X9"] == 1
+    assert UNCOMPENSATED not in {o.status for o in outputs}

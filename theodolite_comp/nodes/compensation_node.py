@@ -1,0 +1,325 @@
+"""Compensation node: theodolite/angles + ship state + calibration → theodolite/compensated.
+
+Every measurement leads to exactly one CompensatedAngles, computed by
+:func:`theodolite_comp.measurement_compensation.compensate_measurements` — the
+same function the offline `compensate` uses. The attitude of the fused ship
+state is buffered and interpolated to each measurement's own stamp. A
+measurement newer than the latest attitude waits for it at most ``max_wait_s``
+(wall clock); then it is computed with what there is (INVALID if its epoch is
+not covered). Measurements are answered in the order they arrived.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+import time
+from collections import Counter, deque
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from rclpy.node import Node
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+)
+
+from theodolite_comp.attitude_error import AttitudeErrorModel
+from theodolite_comp.bag_data import AttitudeSeries, TheodoliteSeries
+from theodolite_comp.database import RegressionDatabase
+from theodolite_comp.errors import DatabaseError
+from theodolite_comp.measurement_compensation import compensate_measurements
+from theodolite_comp.nodes.messages import result_in_force
+from theodolite_comp.nodes.ros_support import (
+    ERROR,
+    OK,
+    SHARED_SPECS,
+    WARN,
+    Diagnostics,
+    NodeParameters,
+    ParameterSpec,
+    RateMeter,
+    run_node,
+    shared_settings,
+    stamp_ns,
+)
+from theodolite_comp_msgs.msg import (
+    CalibrationResult,
+    CompensatedAngles,
+    ShipState,
+    TheodoliteAngles,
+)
+
+NODE_NAME = "compensation_node"
+
+SPECS: tuple[ParameterSpec, ...] = (
+    *SHARED_SPECS,
+    ParameterSpec(
+        "method",
+        "linearized",
+        "Compensation: Eq. 6/16 'linearized' or 'exact' (recomputed with the corrected attitude).",
+        choices=("linearized", "exact"),
+    ),
+    ParameterSpec(
+        "max_wait_s",
+        0.1,
+        "Longest wait (s, wall clock) for attitude newer than a "
+        "measurement before answering it anyway.",
+        low=0.0,
+        high=10.0,
+    ),
+    ParameterSpec(
+        "max_attitude_gap",
+        0.2,
+        "Longest attitude gap interpolated across, s.",
+        low=0.001,
+        high=10.0,
+    ),
+    ParameterSpec("attitude_buffer_s", 10.0, "Attitude history kept, s.", low=0.5, high=600.0),
+    ParameterSpec("deck_frame_id", "deck", "Required frame_id of theodolite/angles ('' = any)."),
+    ParameterSpec("station_frame_id", "station", "frame_id of theodolite/compensated."),
+    ParameterSpec(
+        "input_queue_depth",
+        1000,
+        "Depth of the best-effort theodolite input "
+        "queue (sensor-data QoS with a deeper history for kHz rates).",
+        low=1,
+        high=100000,
+    ),
+    ParameterSpec(
+        "load_calibration_from_database",
+        True,
+        "At start-up, use the database's result in force until calibration/result brings one.",
+    ),
+)
+
+RESULT_QOS = QoSProfile(
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    history=HistoryPolicy.KEEP_LAST,
+)
+
+
+def sensor_qos(depth: int) -> QoSProfile:
+    """Sensor-data QoS (best effort, volatile) with a given history depth."""
+    return QoSProfile(
+        depth=depth,
+        reliability=ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.VOLATILE,
+        history=HistoryPolicy.KEEP_LAST,
+    )
+
+
+def output_qos(depth: int) -> QoSProfile:
+    """Reliable, volatile: matches reliable and best-effort subscribers alike."""
+    return QoSProfile(
+        depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.VOLATILE,
+        history=HistoryPolicy.KEEP_LAST,
+    )
+
+
+class CompensationNode(Node):
+    """theodolite/angles → theodolite/compensated (see the module docstring)."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(NODE_NAME, **kwargs)
+        self.params = NodeParameters(self, SPECS)
+        self.settings = shared_settings(self.params)
+        self.calibration: AttitudeErrorModel | None = None
+        self.calibration_source = "none"
+        # Attitude history as parallel lists (sorted by stamp): a batch slices out
+        # only the samples around its epochs, so kHz input stays cheap.
+        self._att_t: list[int] = []
+        self._att_rph: list[tuple[float, float, float]] = []
+        self._pending: deque[tuple[float, TheodoliteAngles]] = deque()
+        self._meters = {"theodolite": RateMeter(), "ship_state": RateMeter()}
+        self._status = Counter[str]()
+        self._invalid = Counter[str]()
+        self._unknown_targets = Counter[str]()
+        self._db_problem = ""
+        self._pub = self.create_publisher(
+            CompensatedAngles,
+            "theodolite/compensated",
+            output_qos(self.params["input_queue_depth"]),
+        )
+        self.create_subscription(
+            TheodoliteAngles,
+            "theodolite/angles",
+            self._on_measurement,
+            sensor_qos(self.params["input_queue_depth"]),
+        )
+        self.create_subscription(ShipState, "ship_state", self._on_state, sensor_qos(200))
+        self.create_subscription(
+            CalibrationResult, "calibration/result", self._on_result, RESULT_QOS
+        )
+        if self.params["load_calibration_from_database"]:
+            self._load_from_database()
+        self._timer = self.create_timer(0.01, self._flush_expired)
+        self._diagnostics = Diagnostics(self, self._report)
+
+    # --- calibration in force ---------------------------------------------
+    def _load_from_database(self) -> None:
+        url = self.params["database_url"]
+        try:
+            with RegressionDatabase(url) as db:
+                record = db.latest_in_force()
+        except DatabaseError as err:
+            self._db_problem = str(err)
+            self.get_logger().error(
+                f"database unreachable at start-up: {err}; waiting for calibration/result"
+            )
+            return
+        if record is not None and self.calibration is None:
+            self.calibration = AttitudeErrorModel(
+                err_roll=record.err_roll,
+                err_pitch=record.err_pitch,
+                err_heading=record.err_heading,
+                calibration_id=record.calibration_id,
+                method="segmented",
+            )
+            self.calibration_source = "database"
+            self.get_logger().info(f"calibration {record.calibration_id} in force (database)")
+
+    def _on_result(self, msg: CalibrationResult) -> None:
+        model = result_in_force(msg)
+        if model is None:
+            self.get_logger().warning(
+                f"calibration/result {msg.calibration_id!r} "
+                f"({msg.decision}) is not usable; keeping "
+                f"{self.calibration.calibration_id if self.calibration else 'none'}"
+            )
+            return
+        self.calibration = model
+        self.calibration_source = "calibration/result"
+        self.get_logger().info(f"calibration {model.calibration_id} in force ({msg.decision})")
+
+    # --- inputs -------------------------------------------------------------
+    def _on_state(self, msg: ShipState) -> None:
+        self._meters["ship_state"].tick(time.monotonic())
+        a = msg.attitude
+        if not all(math.isfinite(v) for v in (a.roll, a.pitch, a.heading)):
+            return  # an invalid state carries no attitude; measurements at it become INVALID
+        t = stamp_ns(a.header.stamp)
+        if self._att_t and t <= self._att_t[-1]:
+            return  # late or repeated: the buffer must stay increasing
+        self._att_t.append(t)
+        self._att_rph.append((a.roll, a.pitch, a.heading))
+        old = bisect.bisect_left(self._att_t, t - int(self.params["attitude_buffer_s"] * 1e9))
+        if old > 256:  # trim in chunks, not per message
+            del self._att_t[:old]
+            del self._att_rph[:old]
+        self._flush(ready_until=t)
+
+    def _on_measurement(self, msg: TheodoliteAngles) -> None:
+        now = time.monotonic()
+        self._meters["theodolite"].tick(now)
+        self._pending.append((now, msg))
+        if self._att_t and stamp_ns(msg.header.stamp) <= self._att_t[-1]:
+            self._flush(ready_until=self._att_t[-1])
+
+    def _flush_expired(self) -> None:
+        latest = self._att_t[-1] if self._att_t else -1
+        self._flush(ready_until=latest, expire_before=time.monotonic() - self.params["max_wait_s"])
+
+    # --- compensation ------------------------------------------------------------
+    def _attitude_series(self, first_ns: int, last_ns: int) -> AttitudeSeries:
+        """The buffered attitude around [first_ns, last_ns], one sample beyond each end."""
+        lo = max(bisect.bisect_left(self._att_t, first_ns) - 1, 0)
+        hi = min(bisect.bisect_right(self._att_t, last_ns) + 1, len(self._att_t))
+        # Stamps stay integer ns: float64 holds epoch nanoseconds only to ~0.2 µs.
+        stamps = np.array(self._att_t[lo:hi], dtype=np.int64)
+        angles = np.array(self._att_rph[lo:hi], dtype=np.float64).reshape(-1, 3)
+        return AttitudeSeries(stamps, angles[:, 0], angles[:, 1], angles[:, 2], "ship_state")
+
+    def _flush(self, ready_until: int, expire_before: float | None = None) -> None:
+        """Answer the arrival-ordered prefix of measurements that are ready or waited enough."""
+        batch: list[TheodoliteAngles] = []
+        while self._pending:
+            arrived, msg = self._pending[0]
+            stamp = stamp_ns(msg.header.stamp)
+            # Interpolation needs a sample on each side (or two, at the last one).
+            ready = stamp < ready_until or (stamp == ready_until and len(self._att_t) >= 2)
+            expired = expire_before is not None and arrived <= expire_before
+            if not (ready or expired):
+                break
+            self._pending.popleft()
+            batch.append(msg)
+        if batch:
+            self._publish(batch)
+
+    def _publish(self, batch: Sequence[TheodoliteAngles]) -> None:
+        n = len(batch)
+        series = TheodoliteSeries(
+            stamp_ns=np.fromiter((stamp_ns(m.header.stamp) for m in batch), np.int64, n),
+            target_id=np.array([m.target_id for m in batch], dtype=np.str_),
+            azimuth=np.fromiter((m.azimuth for m in batch), np.float64, n),
+            elevation=np.fromiter((m.elevation for m in batch), np.float64, n),
+            frame_id=np.array([m.header.frame_id for m in batch], dtype=np.str_),
+        )
+        attitude = self._attitude_series(int(series.stamp_ns.min()), int(series.stamp_ns.max()))
+        result = compensate_measurements(
+            series,
+            attitude,
+            self.calibration,
+            method=self.params["method"],
+            max_attitude_gap=self.params["max_attitude_gap"],
+            deck_frame_id=self.params["deck_frame_id"],
+        )
+        r = result.result
+        frame = self.params["station_frame_id"]
+        known = set(self.settings.target_ids) if self.settings else set()
+        for i, m in enumerate(batch):
+            out = CompensatedAngles(
+                target_id=m.target_id, calibration_id=r.calibration_id, status=int(r.status[i])
+            )
+            out.header.stamp = m.header.stamp
+            out.header.frame_id = frame
+            out.azimuth = float(r.azimuth[i])
+            out.elevation = float(r.elevation[i])
+            out.raw_azimuth = float(r.raw_azimuth[i])
+            out.raw_elevation = float(r.raw_elevation[i])
+            out.correction_azimuth = float(r.correction_azimuth[i])
+            out.correction_elevation = float(r.correction_elevation[i])
+            self._pub.publish(out)
+            if m.target_id and m.target_id not in known:
+                self._unknown_targets[m.target_id] += 1
+        self._status.update(result.status_counts)
+        self._invalid.update(result.counts)
+
+    # --- diagnostics ---------------------------------------------------------
+    def _report(self) -> tuple[bytes, str, dict[str, Any]]:
+        now = time.monotonic()
+        values: dict[str, Any] = {
+            "calibration in force": self.calibration.calibration_id if self.calibration else "none",
+            "calibration source": self.calibration_source,
+            "pending measurements": len(self._pending),
+        }
+        for name, meter in self._meters.items():
+            values[f"{name} rate (Hz)"] = meter.rate(now)
+            values[f"{name} age (s)"] = meter.age(now)
+        values.update({f"outputs {k}": v for k, v in self._status.items()})
+        values.update({f"invalid: {k}": v for k, v in self._invalid.items()})
+        values.update({f"unknown target {k!r}": v for k, v in self._unknown_targets.items()})
+        problems = list(self.params.problems)
+        if self._db_problem:
+            problems.append(f"database: {self._db_problem}")
+        for i, p in enumerate(problems):
+            values[f"problem {i + 1}"] = p
+        if problems:
+            return ERROR, "; ".join(problems), values
+        if self.calibration is None:
+            return WARN, "no calibration in force: outputs UNCOMPENSATED", values
+        if self._meters["ship_state"].age(now) > 1.0:
+            return WARN, "ship state stale: outputs INVALID", values
+        return OK, f"compensating with {self.calibration.calibration_id}", values
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """`ros2 run theodolite_comp compensation_node`."""
+    return run_node(CompensationNode, args)

@@ -1,0 +1,64 @@
+"""Conversions between the method's records and the ROS messages (no method here)."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from builtin_interfaces.msg import Time
+
+from theodolite_comp.attitude_error import AttitudeErrorModel
+from theodolite_comp.calibration_record import IN_FORCE_DECISIONS, CalibrationRecord
+from theodolite_comp_msgs.msg import CalibrationResult
+
+
+def time_from_ns(stamp_ns: int) -> Time:
+    sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
+    return Time(sec=sec, nanosec=nanosec)
+
+
+def _or_nan(value: float | None) -> float:
+    return math.nan if value is None else float(value)
+
+
+def record_to_result(record: CalibrationRecord, frame_id: str = "") -> CalibrationResult:
+    """The CONTRACT CalibrationResult of a stored record (same field names)."""
+    msg = CalibrationResult()
+    msg.header.stamp = time_from_ns(record.stamp_ns)
+    msg.header.frame_id = frame_id
+    for name in ("calibration_id", "decision", "message"):
+        setattr(msg, name, str(getattr(record, name)))
+    for name in (
+        "err_roll",
+        "err_pitch",
+        "err_heading",
+        "fusion_roll",
+        "fusion_pitch",
+        "sea_state_ks",
+        "rms_azimuth_before",
+        "rms_elevation_before",
+        "rms_azimuth_after",
+        "rms_elevation_after",
+    ):
+        setattr(msg, name, float(getattr(record, name)))
+    msg.samples = int(record.samples)
+    msg.err_roll_stddev = _or_nan(record.err_roll_se)
+    msg.err_pitch_stddev = _or_nan(record.err_pitch_se)
+    msg.err_heading_stddev = _or_nan(record.err_heading_se)
+    return msg
+
+
+def result_in_force(msg: Any) -> AttitudeErrorModel | None:
+    """The calibration a CalibrationResult puts in force; None if it is not usable."""
+    if msg.decision not in IN_FORCE_DECISIONS:
+        return None
+    values = (msg.err_roll, msg.err_pitch, msg.err_heading)
+    if not all(math.isfinite(v) for v in values):
+        return None
+    return AttitudeErrorModel(
+        err_roll=msg.err_roll,
+        err_pitch=msg.err_pitch,
+        err_heading=msg.err_heading,
+        calibration_id=msg.calibration_id,
+        method="segmented",
+    )
