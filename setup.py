@@ -10,6 +10,10 @@ HERE = Path(__file__).parent
 # Executables: the CLI plus the three nodes' `ros2 run` names (CONTRACT.md).
 CONSOLE_SCRIPTS = [
     "theodolite-comp = theodolite_comp.cli:main",
+    "fusion_node = theodolite_comp.nodes.fusion_node:main",
+    "calibration_node = theodolite_comp.nodes.calibration_node:main",
+    "compensation_node = theodolite_comp.nodes.compensation_node:main",
+    "theodolite_comp_nodes = theodolite_comp.nodes.all_nodes:main",
 ]
 
 setup(

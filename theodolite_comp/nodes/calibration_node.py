@@ -1,0 +1,488 @@
+"""Calibration node: the pre-mission procedure (METHOD.md §7) behind a service.
+
+``calibration/start`` (StartCalibration) starts a calibration and returns at
+once with its id; ``calibration/abort`` stops it. The procedure is
+:class:`theodolite_comp.premission.PreMission`, driven by a timer with the
+node's clock; each observation window's measurements go through the same
+code as the offline `regress` (:mod:`theodolite_comp.premission_batches`).
+Every attempt is stored in the regression database; ``calibration/state``
+reports state, progress and attempt; the outcome in force is published on
+``calibration/result`` (reliable, transient-local: a late joiner gets it). At
+start-up the node republishes the result in force from the database.
+
+Inputs are the raw sensors, as for the offline `regress`: ``theodolite/angles``,
+``attitude`` (or ``imu``), ``gps1/fix``, ``gps2/fix``.
+"""
+
+from __future__ import annotations
+
+import functools
+import itertools
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data
+from sensor_msgs.msg import Imu, NavSatFix
+
+from theodolite_comp.angles import ARCSEC
+from theodolite_comp.attitude import quaternion_to_attitude
+from theodolite_comp.bag_data import AttitudeSeries, FixSeries, TheodoliteSeries
+from theodolite_comp.calibration import new_calibration_id, paired_gps_epochs
+from theodolite_comp.calibration_record import CalibrationRecord
+from theodolite_comp.database import RegressionDatabase
+from theodolite_comp.errors import DatabaseError, EstimationError, InputError
+from theodolite_comp.extrapolation import ExtrapolatedErrors
+from theodolite_comp.nodes.compensation_node import RESULT_QOS, sensor_qos
+from theodolite_comp.nodes.messages import record_to_result
+from theodolite_comp.nodes.ros_support import (
+    ERROR,
+    OK,
+    SHARED_SPECS,
+    WARN,
+    Diagnostics,
+    NodeParameters,
+    ParameterSpec,
+    RateMeter,
+    run_node,
+    shared_settings,
+    stamp_ns,
+)
+from theodolite_comp.premission import (
+    TERMINAL_STATES,
+    Abort,
+    Observation,
+    PreMission,
+    PreMissionConfig,
+    Start,
+    State,
+    Tick,
+)
+from theodolite_comp.premission_batches import (
+    BatchRegressor,
+    ObservationBatch,
+    rescore_batches,
+    sea_state_of_batches,
+)
+from theodolite_comp.target_observations import observe_targets, station_track
+from theodolite_comp_msgs.msg import (
+    CalibrationResult,
+    CalibrationState,
+    ShipAttitude,
+    TheodoliteAngles,
+)
+from theodolite_comp_msgs.srv import AbortCalibration, StartCalibration
+
+NODE_NAME = "calibration_node"
+
+SPECS: tuple[ParameterSpec, ...] = (
+    *SHARED_SPECS,
+    ParameterSpec(
+        "attitude_source",
+        "attitude",
+        "Attitude input: 'attitude' (ShipAttitude) or 'imu' (REP-103 sensor_msgs/Imu).",
+        choices=("attitude", "imu"),
+    ),
+    ParameterSpec(
+        "warm_up_s",
+        1800.0,
+        "Settling time of the attitude system after power-on, s.",
+        low=0.0,
+        high=86400.0,
+    ),
+    ParameterSpec(
+        "power_on_stamp",
+        0.0,
+        "ROS time (s) the attitude system was powered on; 0 = when this node started.",
+        low=0.0,
+        high=1e10,
+    ),
+    ParameterSpec(
+        "observation_s", 600.0, "Observation window of one attempt, s.", low=1.0, high=86400.0
+    ),
+    ParameterSpec(
+        "min_samples", 200, "Target observations an attempt needs.", low=1, high=10_000_000
+    ),
+    ParameterSpec("retry_delay_s", 600.0, "Wait between attempts, s.", low=0.0, high=86400.0),
+    ParameterSpec("max_attempts", 3, "Attempts before the Eq. 15 blend.", low=1, high=100),
+    ParameterSpec(
+        "require_extrapolation",
+        False,
+        "Fail an attempt that cannot be checked "
+        "against the extrapolation (fewer than 3 Ks stored) instead of accepting it.",
+    ),
+    ParameterSpec(
+        "mission_start_stamp",
+        0.0,
+        "ROS time (s) of the mission start: the procedure finalizes by then (0 = no deadline).",
+        low=0.0,
+        high=1e10,
+    ),
+    ParameterSpec("campaign", "pre_mission", "Database campaign of the records."),
+    ParameterSpec("run", "", "Database run of the records ('' = the calibration id)."),
+    ParameterSpec("ship_id", "", "Ship id stored with the records."),
+    ParameterSpec("device_id", "", "Theodolite id stored with the records."),
+    ParameterSpec(
+        "tick_period_s", 1.0, "Period of the procedure's clock ticks, s.", low=0.01, high=60.0
+    ),
+)
+
+TERMINAL_IN_FORCE = (State.ACCEPTED, State.BLENDED, State.EXTRAPOLATED)
+
+
+class CalibrationNode(Node):
+    """The pre-mission calibration service (see the module docstring)."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(NODE_NAME, **kwargs)
+        self.params = NodeParameters(self, SPECS)
+        self.settings = shared_settings(self.params)
+        self.started_at = self._now()
+        self.machine: PreMission[ObservationBatch] | None = None
+        self.session_id = ""
+        self.in_force: CalibrationRecord | None = None
+        self._db: RegressionDatabase | None = None
+        self._db_problem = ""
+        self._window_start: float | None = None
+        self._theodolite: list[tuple[int, str, float, float, str]] = []
+        self._attitude: list[tuple[int, float, float, float]] = []
+        self._fixes: dict[int, list[tuple[int, float, float, float, int]]] = {1: [], 2: []}
+        self._meters = {k: RateMeter() for k in ("theodolite", "attitude", "gps1", "gps2")}
+        self._result_pub = self.create_publisher(
+            CalibrationResult, "calibration/result", RESULT_QOS
+        )
+        self._state_pub = self.create_publisher(CalibrationState, "calibration/state", 10)
+        self.create_subscription(
+            TheodoliteAngles, "theodolite/angles", self._on_theodolite, sensor_qos(1000)
+        )
+        if self.params["attitude_source"] == "imu":
+            self.create_subscription(Imu, "imu", self._on_imu, qos_profile_sensor_data)
+        else:
+            self.create_subscription(ShipAttitude, "attitude", self._on_attitude, sensor_qos(200))
+        for antenna in (1, 2):
+            self.create_subscription(
+                NavSatFix,
+                f"gps{antenna}/fix",
+                functools.partial(self._on_fix, antenna),
+                sensor_qos(50),
+            )
+        self.create_service(StartCalibration, "calibration/start", self._start)
+        self.create_service(AbortCalibration, "calibration/abort", self._abort)
+        self._connect_database()
+        self._republish_in_force()
+        self._timer = self.create_timer(self.params["tick_period_s"], self._tick)
+        self._diagnostics = Diagnostics(self, self._report)
+
+    # --- database -----------------------------------------------------------
+    def _connect_database(self) -> bool:
+        if self._db is not None:
+            return True
+        try:
+            self._db = RegressionDatabase(self.params["database_url"]).__enter__()
+        except DatabaseError as err:
+            self._db_problem = str(err)
+            self.get_logger().error(f"regression database unreachable: {err}")
+            return False
+        self._db_problem = ""
+        return True
+
+    def _republish_in_force(self) -> None:
+        if self._db is None:
+            return
+        try:
+            record = self._db.latest_in_force()
+        except DatabaseError as err:
+            self._db_problem = str(err)
+            return
+        if record is not None:
+            self.in_force = record
+            self._result_pub.publish(record_to_result(record))
+            self.get_logger().info(f"republished the result in force: {record.calibration_id}")
+
+    def _store(self, record: CalibrationRecord) -> None:
+        if not self._connect_database():
+            raise DatabaseError(f"database unreachable: {self._db_problem}")
+        assert self._db is not None
+        self._db.store(
+            record, campaign=self.params["campaign"], run=self.params["run"] or self.session_id
+        )
+
+    def _extrapolate(self, ks: float, power_on_s: float | None) -> ExtrapolatedErrors:
+        if not self._connect_database():
+            raise EstimationError(f"no extrapolation: database unreachable: {self._db_problem}")
+        assert self._db is not None
+        return self._db.extrapolate(ks, power_on_s).at(ks)
+
+    # --- inputs ----------------------------------------------------------------
+    def _collecting(self) -> bool:
+        return self.machine is not None and not self.machine.state.terminal
+
+    def _on_theodolite(self, msg: TheodoliteAngles) -> None:
+        self._meters["theodolite"].tick(self._now())
+        if self._collecting() and msg.target_id:
+            self._theodolite.append(
+                (
+                    stamp_ns(msg.header.stamp),
+                    msg.target_id,
+                    msg.azimuth,
+                    msg.elevation,
+                    msg.header.frame_id,
+                )
+            )
+
+    def _on_attitude(self, msg: ShipAttitude) -> None:
+        self._meters["attitude"].tick(self._now())
+        if self._collecting():
+            self._attitude.append((stamp_ns(msg.header.stamp), msg.roll, msg.pitch, msg.heading))
+
+    def _on_imu(self, msg: Imu) -> None:
+        o = msg.orientation
+        try:
+            att = quaternion_to_attitude(np.array([o.x, o.y, o.z, o.w]))
+        except InputError:
+            return  # not a usable orientation: no attitude sample
+        self._on_attitude(
+            ShipAttitude(
+                header=msg.header,
+                roll=float(att.roll),
+                pitch=float(att.pitch),
+                heading=float(att.heading),
+            )
+        )
+
+    def _on_fix(self, antenna: int, msg: NavSatFix) -> None:
+        self._meters[f"gps{antenna}"].tick(self._now())
+        if self._collecting():
+            self._fixes[antenna].append(
+                (
+                    stamp_ns(msg.header.stamp),
+                    msg.latitude,
+                    msg.longitude,
+                    msg.altitude,
+                    msg.status.status,
+                )
+            )
+
+    # --- services ----------------------------------------------------------------
+    def _start(self, request: Any, response: Any) -> Any:
+        if self._collecting():
+            assert self.machine is not None
+            response.accepted = False
+            response.calibration_id = self.session_id
+            response.message = (
+                f"calibration {self.session_id} is already running ({self.machine.state.value})"
+            )
+            return response
+        if self.settings is None:
+            response.accepted = False
+            response.message = "not configured: " + "; ".join(self.params.problems)
+            return response
+        tol = self.settings.agreement_tolerance_arcsec * ARCSEC
+        observation_s = (
+            request.observation_s if request.observation_s > 0 else self.params["observation_s"]
+        )
+        try:
+            config = PreMissionConfig(
+                tolerance_roll=tol,
+                tolerance_pitch=tol,
+                tolerance_heading=tol,
+                warm_up_s=request.warm_up_s if request.warm_up_s > 0 else self.params["warm_up_s"],
+                min_samples=self.params["min_samples"],
+                observe_timeout_s=3.0 * observation_s,
+                retry_delay_s=self.params["retry_delay_s"],
+                max_attempts=request.max_attempts or self.params["max_attempts"],
+                require_extrapolation=self.params["require_extrapolation"],
+                ship_id=self.params["ship_id"],
+                device_id=self.params["device_id"],
+            )
+        except InputError as err:
+            response.accepted = False
+            response.message = f"invalid options: {err}"
+            return response
+        self.session_id = new_calibration_id("pm")
+        counter = itertools.count(1)
+        power_on = self.params["power_on_stamp"] or self.started_at
+        deadline = self.params["mission_start_stamp"] or None
+        self._observation_s = observation_s
+        self._clear_buffers()
+        self.machine = PreMission(
+            config,
+            regress=BatchRegressor(self.settings),
+            sea_state=sea_state_of_batches,
+            extrapolate=self._extrapolate,
+            store=self._store,
+            clock=self._now,
+            power_on_at=power_on,
+            deadline=deadline,
+            new_id=lambda: f"{self.session_id}-{next(counter)}",
+            rescore=rescore_batches,
+        )
+        self.machine.handle(Start())
+        self.get_logger().info(f"calibration {self.session_id} started ({self.machine.message})")
+        self._publish_state()
+        response.accepted = True
+        response.calibration_id = self.session_id
+        response.message = self.machine.message
+        return response
+
+    def _abort(self, request: Any, response: Any) -> Any:
+        wanted = request.calibration_id
+        if not self._collecting() or (wanted and wanted != self.session_id):
+            response.aborted = False
+            response.message = (
+                f"no calibration {wanted!r} running" if wanted else "no calibration running"
+            )
+            return response
+        assert self.machine is not None
+        self.machine.handle(Abort("aborted by the operator"))
+        self._publish_state()
+        response.aborted = True
+        response.message = f"calibration {self.session_id} aborted"
+        return response
+
+    # --- the procedure's clock ---------------------------------------------------
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _clear_buffers(self) -> None:
+        self._theodolite.clear()
+        self._attitude.clear()
+        for fixes in self._fixes.values():
+            fixes.clear()
+        self._window_start = None
+
+    def _tick(self) -> None:
+        machine = self.machine
+        if machine is None or machine.state.terminal:
+            self._publish_state()
+            return
+        now = self._now()
+        try:
+            if machine.wants_observations:
+                if self._window_start is None:
+                    self._window_start = now
+                    self._theodolite.clear()  # this window's measurements only
+                if now - self._window_start >= self._observation_s:
+                    machine.handle(Observation(self._batch()))
+                    self._window_start = None
+                else:
+                    machine.handle(Tick())
+            else:
+                machine.handle(Tick())
+        except (InputError, EstimationError) as err:
+            self.get_logger().error(f"calibration {self.session_id}: {err}")
+        if machine.state in TERMINAL_STATES:  # (the event may have ended it)
+            self._finish(machine)
+        self._publish_state()
+
+    def _batch(self) -> ObservationBatch:
+        """This window's measurements, with the attitude and GPS around them."""
+        assert self.settings is not None
+        theo = TheodoliteSeries(
+            stamp_ns=np.array([m[0] for m in self._theodolite], dtype=np.int64),
+            target_id=np.array([m[1] for m in self._theodolite], dtype=np.str_),
+            azimuth=np.array([m[2] for m in self._theodolite], dtype=np.float64),
+            elevation=np.array([m[3] for m in self._theodolite], dtype=np.float64),
+            frame_id=np.array([m[4] for m in self._theodolite], dtype=np.str_),
+        )
+        att = _attitude_series(self._attitude)
+        gps = [_fix_series(self._fixes[a]) for a in (1, 2)]
+        track = station_track(gps[0], gps[1], att, self.settings)
+        observations = observe_targets(theo, att, track, self.settings)
+        for reason, count in observations.excluded.items():
+            self.get_logger().warning(f"{count} measurement(s) not used: {reason}")
+        self._theodolite.clear()
+        return ObservationBatch(observations, att, paired_gps_epochs(gps[0], gps[1], att))
+
+    def _finish(self, machine: PreMission[ObservationBatch]) -> None:
+        outcome = machine.outcome
+        self.get_logger().info(
+            f"calibration {self.session_id}: {machine.state.value}: {machine.message}"
+        )
+        if outcome is not None and machine.state in TERMINAL_IN_FORCE:
+            self.in_force = outcome
+            self._result_pub.publish(record_to_result(outcome))
+        for record, reason in machine.unstored:
+            self.get_logger().error(f"record {record.calibration_id} not stored: {reason}")
+        self._clear_buffers()
+
+    def _publish_state(self) -> None:
+        msg = CalibrationState()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        machine = self.machine
+        if machine is None:
+            msg.state, msg.message = "idle", "no calibration started"
+        else:
+            msg.calibration_id = self.session_id
+            msg.state = machine.state.value
+            msg.progress = float(machine.progress)
+            msg.attempt = machine.attempt
+            msg.max_attempts = machine.config.max_attempts
+            msg.samples = machine.samples
+            msg.message = machine.message
+            if machine.outcome is not None:
+                msg.message = f"{machine.message} [result {machine.outcome.calibration_id}]"
+        self._state_pub.publish(msg)
+
+    def _report(self) -> tuple[bytes, str, dict[str, Any]]:
+        now = self._now()
+        values: dict[str, Any] = {f"{k} rate (Hz)": m.rate(now) for k, m in self._meters.items()}
+        values["state"] = self.machine.state.value if self.machine else "idle"
+        values["result in force"] = self.in_force.calibration_id if self.in_force else "none"
+        if self.in_force is not None:
+            values["calibration age (s)"] = now - self.in_force.stamp_ns * 1e-9
+        problems = list(self.params.problems)
+        if self._db_problem:
+            problems.append(f"database: {self._db_problem}")
+        for i, p in enumerate(problems):
+            values[f"problem {i + 1}"] = p
+        if problems:
+            return ERROR, "; ".join(problems), values
+        if self.in_force is None:
+            return WARN, "no calibration in force", values
+        return OK, f"result in force: {self.in_force.calibration_id}", values
+
+    def destroy_node(self) -> None:
+        if self._db is not None:
+            self._db.close()
+            self._db = None
+        super().destroy_node()
+
+
+def _attitude_series(samples: list[tuple[int, float, float, float]]) -> AttitudeSeries:
+    stamps = np.array([s[0] for s in samples], dtype=np.int64)
+    angles = np.array([s[1:] for s in samples], dtype=np.float64).reshape(-1, 3)
+    order = np.argsort(stamps, kind="stable")
+    stamps, angles = stamps[order], angles[order]
+    keep = np.r_[True, np.diff(stamps) > 0] if stamps.size else np.zeros(0, dtype=bool)
+    good = keep & np.all(np.isfinite(angles), axis=1)
+    return AttitudeSeries(
+        stamps[good],
+        angles[good, 0],
+        angles[good, 1],
+        np.mod(angles[good, 2], 2 * math.pi),
+        "attitude",
+    )
+
+
+def _fix_series(fixes: list[tuple[int, float, float, float, int]]) -> FixSeries | None:
+    if not fixes:
+        return None
+    a = np.array(fixes, dtype=np.float64)
+    stamps = np.array([f[0] for f in fixes], dtype=np.int64)
+    order = np.argsort(stamps, kind="stable")
+    return FixSeries(
+        stamps[order],
+        a[order, 1],
+        a[order, 2],
+        a[order, 3],
+        np.zeros((len(fixes), 9)),
+        a[order, 4].astype(np.int8),
+    )
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """`ros2 run theodolite_comp calibration_node`."""
+    return run_node(CalibrationNode, args)
