@@ -219,9 +219,9 @@ class CompensationNode(Node):
     def _on_measurement(self, msg: TheodoliteAngles) -> None:
         now = time.monotonic()
         self._meters["theodolite"].tick(now)
+        # Answered in batches (on the next attitude sample or the 10 ms timer), not one by
+        # one: per-call overhead would otherwise cap the rate below 1 kHz.
         self._pending.append((now, msg))
-        if self._att_t and stamp_ns(msg.header.stamp) <= self._att_t[-1]:
-            self._flush(ready_until=self._att_t[-1])
 
     def _flush_expired(self) -> None:
         latest = self._att_t[-1] if self._att_t else -1

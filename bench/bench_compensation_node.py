@@ -1,0 +1,242 @@
+"""The compensation node under 1 kHz theodolite input, beside a plain rclpy echo node.
+
+Three processes on this machine's DDS (LOCALHOST, a domain id of this run's
+own): the node under test; a load generator publishing ``ship_state`` at
+100 Hz and ``theodolite/angles`` at 1 kHz, each stamped with the wall clock
+at publication; and a receiver of ``theodolite/compensated`` that records,
+per message, receive time minus stamp. The same load is run against a plain
+rclpy echo node (TheodoliteAngles in, CompensatedAngles out, no computation)
+and the compensation node, and the figures are printed side by side.
+
+Latency of the compensation node includes waiting for the attitude sample
+after each measurement (up to one 10 ms attitude period at 100 Hz): a
+measurement cannot be compensated before the attitude that brackets it.
+
+Usage: ``python bench/bench_compensation_node.py [--seconds S] [--rate HZ]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import multiprocessing as mp
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from theodolite_comp.dds_isolation import isolate_dds
+
+REPO = Path(__file__).resolve().parents[1]
+CONFIG = REPO / "config" / "theodolite_comp.yaml"
+
+
+def _echo_node() -> Any:
+    from rclpy.node import Node
+
+    from theodolite_comp.nodes.compensation_node import output_qos, sensor_qos
+    from theodolite_comp_msgs.msg import CompensatedAngles, TheodoliteAngles
+
+    class Echo(Node):
+        def __init__(self) -> None:
+            super().__init__("echo_node")
+            self.pub = self.create_publisher(
+                CompensatedAngles, "theodolite/compensated", output_qos(1000)
+            )
+            self.create_subscription(
+                TheodoliteAngles, "theodolite/angles", self.on_msg, sensor_qos(1000)
+            )
+
+        def on_msg(self, msg: Any) -> None:
+            out = CompensatedAngles(
+                target_id=msg.target_id, azimuth=msg.azimuth, elevation=msg.elevation
+            )
+            out.header = msg.header
+            self.pub.publish(out)
+
+    return Echo()
+
+
+def _compensation_node() -> Any:
+    from rclpy.parameter import Parameter
+
+    from theodolite_comp.config import load_parameters
+    from theodolite_comp.nodes.compensation_node import CompensationNode
+
+    params = load_parameters(CONFIG)
+    params["load_calibration_from_database"] = False
+    return CompensationNode(parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
+
+
+def run_node(kind: str, ready: Any, stop: Any) -> None:
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.utilities import try_shutdown
+
+    rclpy.init()
+    node = _echo_node() if kind == "echo" else _compensation_node()
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    ready.set()
+    while not stop.is_set():
+        executor.spin_once(timeout_sec=0.05)
+    node.destroy_node()
+    try_shutdown()
+
+
+def run_receiver(expected: int, ready: Any, done: Any, out: Any, seconds: float) -> None:
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.utilities import try_shutdown
+
+    from theodolite_comp.nodes.compensation_node import sensor_qos
+    from theodolite_comp_msgs.msg import CompensatedAngles
+
+    rclpy.init()
+    node = rclpy.create_node("bench_receiver")
+    latencies: list[float] = []
+    statuses: list[int] = []
+
+    def on_msg(msg: Any) -> None:
+        now = time.time_ns()
+        latencies.append((now - (msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)) * 1e-6)
+        statuses.append(msg.status)
+
+    node.create_subscription(CompensatedAngles, "theodolite/compensated", on_msg, sensor_qos(10000))
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    ready.set()
+    deadline = None
+    while len(latencies) < expected:
+        executor.spin_once(timeout_sec=0.05)
+        if done.is_set():
+            deadline = deadline or time.monotonic() + 2.0
+            if time.monotonic() > deadline:
+                break
+    out.put((latencies, statuses))
+    node.destroy_node()
+    try_shutdown()
+
+
+def _ship_state(cls: Any, t: float) -> Any:
+    """A valid ship state stamped now, swinging gently."""
+    s = cls(valid=True)
+    s.header.stamp.sec, s.header.stamp.nanosec = divmod(time.time_ns(), 10**9)
+    s.attitude.header.stamp = s.header.stamp
+    s.attitude.roll = 0.05 * math.sin(0.6 * t)
+    s.attitude.pitch = 0.02 * math.sin(0.8 * t)
+    s.attitude.heading = 1.0
+    return s
+
+
+def run_load(seconds: float, rate: float) -> int:
+    """Publish ship_state at 100 Hz and theodolite/angles at `rate`; returns measurements sent."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.utilities import try_shutdown
+
+    from theodolite_comp.nodes.compensation_node import output_qos
+    from theodolite_comp_msgs.msg import ShipState, TheodoliteAngles
+
+    rclpy.init()
+    node = rclpy.create_node("bench_load")
+    theo = node.create_publisher(TheodoliteAngles, "theodolite/angles", output_qos(1000))
+    state = node.create_publisher(ShipState, "ship_state", output_qos(200))
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    deadline = time.monotonic() + 10.0
+    while (
+        theo.get_subscription_count() < 1 or state.get_subscription_count() < 1
+    ) and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.05)
+    time.sleep(1.0)
+    period = 1.0 / rate
+    sent = 0
+    start = time.perf_counter()
+    next_state = start
+    k = 0
+    while True:
+        now = time.perf_counter()
+        if now - start >= seconds:
+            break
+        if now >= next_state:
+            state.publish(_ship_state(ShipState, now - start))
+            next_state += 0.01
+        due = start + k * period
+        if now >= due:
+            m = TheodoliteAngles(target_id="M1", azimuth=1.0 + 1e-4 * (k % 1000), elevation=0.1)
+            m.header.frame_id = "deck"
+            m.header.stamp.sec, m.header.stamp.nanosec = divmod(time.time_ns(), 10**9)
+            theo.publish(m)
+            sent += 1
+            k += 1
+        else:
+            time.sleep(max(0.0, min(due, next_state) - time.perf_counter() - 0.0002))
+    # A last attitude sample after the last measurement, so every measurement is bracketed.
+    time.sleep(0.005)
+    state.publish(_ship_state(ShipState, seconds))
+    node.destroy_node()
+    try_shutdown()
+    return sent
+
+
+def measure(kind: str, seconds: float, rate: float) -> dict[str, float]:
+    ctx = mp.get_context("spawn")
+    node_ready, stop, recv_ready, done = ctx.Event(), ctx.Event(), ctx.Event(), ctx.Event()
+    out = ctx.Queue()
+    expected = int(seconds * rate)
+    node = ctx.Process(target=run_node, args=(kind, node_ready, stop))
+    recv = ctx.Process(target=run_receiver, args=(expected, recv_ready, done, out, seconds))
+    node.start()
+    recv.start()
+    node_ready.wait(30)
+    recv_ready.wait(30)
+    sent = run_load(seconds, rate)
+    done.set()
+    latencies, statuses = out.get(timeout=60)
+    recv.join(10)
+    stop.set()
+    node.join(10)
+    lat = np.array(latencies)
+    return {
+        "sent": sent,
+        "received": lat.size,
+        "drops": sent - lat.size,
+        "p50_ms": float(np.percentile(lat, 50)) if lat.size else math.nan,
+        "p99_ms": float(np.percentile(lat, 99)) if lat.size else math.nan,
+        "max_ms": float(lat.max()) if lat.size else math.nan,
+        "compensated": int(np.count_nonzero(np.array(statuses) == 1)),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=10.0)
+    parser.add_argument("--rate", type=float, default=1000.0, help="theodolite rate, Hz")
+    args = parser.parse_args()
+    domain = isolate_dds()  # children inherit it: all three processes share this domain
+    print(
+        f"ROS_DOMAIN_ID={domain}, ROS_AUTOMATIC_DISCOVERY_RANGE="
+        f"{os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']}; {args.rate:g} Hz for {args.seconds:g} s"
+    )
+    rows = {kind: measure(kind, args.seconds, args.rate) for kind in ("echo", "compensation")}
+    print(
+        f"{'node':<14}{'sent':>8}{'received':>10}{'drops':>7}{'p50 ms':>9}{'p99 ms':>9}"
+        f"{'max ms':>9}"
+    )
+    for kind, r in rows.items():
+        print(
+            f"{kind:<14}{r['sent']:>8}{r['received']:>10}{r['drops']:>7}{r['p50_ms']:>9.2f}"
+            f"{r['p99_ms']:>9.2f}{r['max_ms']:>9.2f}"
+        )
+    e, c = rows["echo"], rows["compensation"]
+    print(
+        f"compensation / echo: p50 {c['p50_ms'] / e['p50_ms']:.1f}x, "
+        f"p99 {c['p99_ms'] / e['p99_ms']:.1f}x; drops {c['drops']} (target 0)"
+    )
+
+
+if __name__ == "__main__":
+    main()
