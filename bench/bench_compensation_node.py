@@ -62,12 +62,18 @@ def _echo_node() -> Any:
 def _compensation_node() -> Any:
     from rclpy.parameter import Parameter
 
+    from theodolite_comp.attitude_error import AttitudeErrorModel
     from theodolite_comp.config import load_parameters
     from theodolite_comp.nodes.compensation_node import CompensationNode
 
     params = load_parameters(CONFIG)
     params["load_calibration_from_database"] = False
-    return CompensationNode(parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
+    node = CompensationNode(parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
+    # A calibration in force, so the node does the whole correction (not a pass-through).
+    node.calibration = AttitudeErrorModel(
+        err_roll=1e-4, err_pitch=-5e-5, err_heading=2e-4, calibration_id="bench"
+    )
+    return node
 
 
 def run_node(kind: str, ready: Any, stop: Any) -> None:
@@ -232,6 +238,7 @@ def main() -> None:
             f"{r['p99_ms']:>9.2f}{r['max_ms']:>9.2f}"
         )
     e, c = rows["echo"], rows["compensation"]
+    print(f"compensation node outputs with status COMPENSATED: {c['compensated']} of {c['sent']}")
     print(
         f"compensation / echo: p50 {c['p50_ms'] / e['p50_ms']:.1f}x, "
         f"p99 {c['p99_ms'] / e['p99_ms']:.1f}x; drops {c['drops']} (target 0)"
