@@ -50,3 +50,95 @@
     # Pre-mission check (METHOD.md §7b): regression and extrapolation agree
     # when every axis differs by at most this much, arcseconds.
     agreement_tolerance_arcsec: 6.0
+
+# --- fusion node: attitude + two GPS antennas → ship_state ------------------
+fusion_node:
+  ros__parameters:
+    # Attitude input: "attitude" (theodolite_comp_msgs/ShipAttitude, the ship's
+    # own convention) or "imu" (sensor_msgs/Imu, REP-103 orientation of the
+    # INS's FLU body in ENU). Default "attitude".
+    attitude_source: "attitude"
+    # Attitude older than this (s) marks ship_state invalid; an invalid state
+    # is then published every attitude_timeout. Default 0.5. Raise only for a
+    # slow INS (it must stay above the INS period).
+    attitude_timeout: 0.5
+    # An antenna silent longer than this (s) is out of use: one-antenna mode.
+    # Default 1.0 (10 fixes at 10 Hz).
+    gps_timeout: 1.0
+    # Process noise of T's constant-velocity Kalman filter: the ship's
+    # acceleration, m/s². Default 0.5; raise for a small fast craft.
+    acceleration_sigma: 0.5
+    # Per-axis sigma (m) for fixes whose NavSatFix covariance is unknown.
+    # Default 0.05 (differential GPS).
+    default_fix_sigma: 0.05
+    # Attitude history kept to interpolate to each GPS fix's epoch, s. Default 10.
+    attitude_buffer_s: 10.0
+    # frame_id of ship_state. Default "station".
+    station_frame_id: "station"
+
+# --- calibration node: the pre-mission procedure (METHOD.md §7) ------------
+calibration_node:
+  ros__parameters:
+    # Attitude input, as for the fusion node. Default "attitude".
+    attitude_source: "attitude"
+    # Settling time of the attitude system after power-on before observing, s.
+    # Default 1800 (the paper observed 30 min after power-on). The service
+    # request may override it.
+    warm_up_s: 1800.0
+    # ROS time (s since the epoch) the attitude system was powered on;
+    # 0 = when the calibration node started. Default 0.
+    power_on_stamp: 0.0
+    # Observation window of one attempt, s. Default 600. Overridable per request.
+    observation_s: 600.0
+    # Target observations an attempt needs before its regression. Default 200.
+    min_samples: 200
+    # Wait between a failed attempt and the next, s. Default 600.
+    retry_delay_s: 600.0
+    # Attempts before blending the last observation with the extrapolation
+    # (Eq. 15, 0.8·fj + 0.2·wt). Default 3. Overridable per request.
+    max_attempts: 3
+    # true: an attempt that cannot be checked against the Eq. 14
+    # extrapolation (fewer than 3 distinct Ks stored) fails; false (default):
+    # it is accepted unchecked and the message says so.
+    require_extrapolation: false
+    # ROS time (s) of the mission start: the procedure finalizes by then
+    # (blend or extrapolation). 0 = no deadline. Default 0.
+    mission_start_stamp: 0.0
+    # Database campaign the records are stored under. Default "pre_mission".
+    campaign: "pre_mission"
+    # Database run of the records; "" (default): the calibration id.
+    run: ""
+    # Ship id stored with each record's conditions (for similarity search).
+    ship_id: ""
+    # Theodolite id stored with each record's conditions.
+    device_id: ""
+    # Period of the procedure's clock ticks, s. Default 1.0.
+    tick_period_s: 1.0
+
+# --- compensation node: theodolite/angles → theodolite/compensated ----------
+compensation_node:
+  ros__parameters:
+    # "linearized" (Eq. 6 and 16, default) or "exact" (station angles
+    # recomputed with the corrected attitude). They agree to < 0.1″ below 70°
+    # of elevation; use "exact" for targets near the zenith.
+    method: "linearized"
+    # Longest wait (s, wall clock) for an attitude sample newer than a
+    # measurement before answering it anyway (INVALID if not covered).
+    # Default 0.1; it must exceed the attitude period.
+    max_wait_s: 0.1
+    # Longest attitude gap (s) interpolated across; measurements in a longer
+    # gap are INVALID. Default 0.2. At 6°/s of roll rate 1 ms is 22″.
+    max_attitude_gap: 0.2
+    # Attitude history kept, s. Default 10.
+    attitude_buffer_s: 10.0
+    # Required frame_id of theodolite/angles ("" accepts any); other frames
+    # are answered INVALID. Default "deck".
+    deck_frame_id: "deck"
+    # frame_id of theodolite/compensated. Default "station".
+    station_frame_id: "station"
+    # History depth of the best-effort theodolite input (and the output
+    # queue). Default 1000: enough for 1 kHz with a busy executor.
+    input_queue_depth: 1000
+    # At start-up, use the database's result in force until calibration/result
+    # brings one (true, default); false waits for calibration/result.
+    load_calibration_from_database: true
