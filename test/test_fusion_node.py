@@ -108,3 +108,37 @@ def test_wrong_parameter_type_keeps_running(rclpy_context: Any) -> None:
     result = node.set_parameters([Parameter("gps_timeout", value=2.5)])[0]
     assert result.successful and node.params["gps_timeout"] == 2.5
     node.destroy_node()
+
+
+def test_bad_attitude_inputs_are_marked(rclpy_context: Any) -> None:
+    """Out-of-order, duplicate and NaN attitude: one invalid state each, with the reason."""
+    from theodolite_comp_msgs.msg import ShipAttitude
+
+    node = FusionNode(context=rclpy_context, parameter_overrides=_overrides())
+    helper = rclpy.create_node("bad_inputs", context=rclpy_context)
+    states: list[ShipState] = []
+    helper.create_subscription(ShipState, "ship_state", states.append, 100)
+    pub = helper.create_publisher(ShipAttitude, "attitude", 100)
+    executor = SingleThreadedExecutor(context=rclpy_context)
+    executor.add_node(node)
+    executor.add_node(helper)
+    spin_for(executor, 0.5)
+    inputs = [(10, 0.01), (12, 0.02), (11, 0.03), (12, 0.04), (13, math.nan)]
+    for sec, roll in inputs:
+        msg = ShipAttitude(roll=roll, pitch=0.0, heading=1.0)
+        msg.header.stamp.sec = sec
+        pub.publish(msg)
+        spin_for(executor, 0.02)
+    spin_for(executor, 0.3)
+    executor.shutdown()
+    node.destroy_node()
+    helper.destroy_node()
+    answers = [s for s in states if s.header.stamp.sec in (10, 11, 12, 13)]
+    assert len(answers) == len(inputs)
+    # No GPS yet: never valid, but the first two carry the attitude.
+    assert [a.valid for a in answers] == [False] * 5
+    assert answers[0].attitude.roll == 0.01 and answers[1].attitude.roll == 0.02
+    assert "not after the previous one" in answers[2].status_message
+    assert "not after the previous one" in answers[3].status_message
+    assert "attitude not usable" in answers[4].status_message
+    assert node._counts["out_of_order_attitude"] == 2 and node._counts["invalid_attitude"] == 1
