@@ -14,7 +14,6 @@ import io
 import json
 import math
 import multiprocessing
-import os
 import sqlite3
 import traceback
 import uuid
@@ -39,41 +38,15 @@ from theodolite_comp.database.models import Base
 from theodolite_comp.errors import DatabaseError, EstimationError, InputError
 from theodolite_comp.extrapolation import SimilarityKernel
 
-PG_ENV = "THEODOLITE_TEST_POSTGRES_URL"
-PG_DEFAULT = "postgresql+psycopg://postgres@127.0.0.1:5432/test"
+from conftest import new_pg_schema
+
 ARCSEC = math.radians(1.0 / 3600.0)
 
 
 # -- fixtures ---------------------------------------------------------------------------
 
 
-@pytest.fixture(scope="session")
-def pg_database() -> Iterator[str]:
-    """URL of a PostgreSQL database of this session's own."""
-    admin_url = os.environ.get(PG_ENV, PG_DEFAULT)
-    if admin_url == "skip":
-        pytest.skip(f"PostgreSQL tests skipped: {PG_ENV}=skip")
-    name = f"theodolite_test_{os.getpid()}_{uuid.uuid4().hex[:8]}"
-    admin = create_engine(
-        admin_url, isolation_level="AUTOCOMMIT", connect_args={"connect_timeout": 5}
-    )
-    try:
-        with admin.connect() as conn:
-            conn.execute(text(f'CREATE DATABASE "{name}"'))
-    except Exception as exc:
-        admin.dispose()
-        pytest.fail(
-            f"PostgreSQL at {mask_url(admin_url)} is unusable ({type(exc).__name__}: "
-            f"{str(exc).splitlines()[0]}); start it, point {PG_ENV} at another server, "
-            f"or set {PG_ENV}=skip",
-            pytrace=False,
-        )
-    try:
-        yield make_url(admin_url).set(database=name).render_as_string(hide_password=False)
-    finally:
-        with admin.connect() as conn:
-            conn.execute(text(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)'))
-        admin.dispose()
+# pg_database (a PostgreSQL database of this session) and new_pg_schema are in conftest.py.
 
 
 @pytest.fixture(params=["sqlite", "postgresql"])
@@ -83,24 +56,14 @@ def db_url(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[str]:
         yield f"sqlite:///{tmp_path / 'regression.db'}"
         return
     base: str = request.getfixturevalue("pg_database")
-    yield _new_pg_schema(base)
-
-
-def _new_pg_schema(base: str) -> str:
-    schema = f"t_{uuid.uuid4().hex[:12]}"
-    engine = create_engine(base, isolation_level="AUTOCOMMIT")
-    with engine.connect() as conn:
-        conn.execute(text(f'CREATE SCHEMA "{schema}"'))
-    engine.dispose()
-    url = make_url(base).update_query_dict({"options": f"-csearch_path={schema}"})
-    return url.render_as_string(hide_password=False)
+    yield new_pg_schema(base)
 
 
 def _another_db_url(db_url: str, tmp_path: Path) -> str:
     """A second fresh database of the same backend as ``db_url``."""
     if db_url.startswith("sqlite"):
         return f"sqlite:///{tmp_path / f'other-{uuid.uuid4().hex[:6]}.db'}"
-    return _new_pg_schema(
+    return new_pg_schema(
         make_url(db_url).difference_update_query(["options"]).render_as_string(hide_password=False)
     )
 
@@ -243,7 +206,10 @@ def test_latest_in_force_skips_failed(db_url: str) -> None:
         latest = db.latest_in_force()
         assert latest is not None
         assert latest.calibration_id == "pm-2"  # pm-3 is newer but failed
-        only_ship_2 = db.latest_in_force(ship_id="ship-2")
+        # Swing-table results are regression history, not a calibration in force...
+        assert db.latest_in_force(ship_id="ship-2") is None
+        # ...unless asked for.
+        only_ship_2 = db.latest_in_force(ship_id="ship-2", sources=("swing_table",))
         assert only_ship_2 is not None
         assert only_ship_2.calibration_id == "swing-3"
 

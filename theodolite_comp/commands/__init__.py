@@ -12,7 +12,15 @@ import argparse
 import importlib
 
 #: Command modules, in the order `--help` lists them. Add a module here to add a command.
-COMMAND_MODULES: tuple[str, ...] = ("simulate", "regress", "compensate", "db", "node", "calibrate")
+COMMAND_MODULES: tuple[str, ...] = (
+    "demo",
+    "simulate",
+    "regress",
+    "compensate",
+    "db",
+    "node",
+    "calibrate",
+)
 
 
 def register_all(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:

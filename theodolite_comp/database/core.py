@@ -387,13 +387,30 @@ class RegressionDatabase:
             return int(session.scalar(select(func.count(ResultRow.id))) or 0)
 
     def latest_in_force(
-        self, *, ship_id: str | None = None, device_id: str | None = None
+        self,
+        *,
+        ship_id: str | None = None,
+        device_id: str | None = None,
+        sources: Iterable[Source] = ("pre_mission", "mission"),
     ) -> CalibrationRecord | None:
-        """The newest accepted, blended or extrapolated result (None when there is none)."""
-        found = self.list(
-            decision=IN_FORCE_DECISIONS, ship_id=ship_id, device_id=device_id, limit=1
-        )
-        return found[0] if found else None
+        """The newest accepted, blended or extrapolated result (None when there is none).
+
+        Swing-table results are the regression history Eq. 14 is fitted to, not
+        a calibration of the ship, so by default only pre-mission and mission
+        results can be in force.
+        """
+        found = [
+            r
+            for source in sources
+            for r in self.list(
+                decision=IN_FORCE_DECISIONS,
+                source=source,
+                ship_id=ship_id,
+                device_id=device_id,
+                limit=1,
+            )
+        ]
+        return max(found, key=lambda r: r.stamp_ns) if found else None
 
     def similar(
         self,

@@ -1,0 +1,166 @@
+"""The whole demo, in order: campaign, pre-mission calibration, mission, report, plots.
+
+Output directory (assembled aside, renamed into place at the end; see
+:mod:`theodolite_comp.demo.output`)::
+
+    OUT/
+      report.txt      the printed report
+      report.json     its numbers
+      regression.db   the regression database (SQLite): every swing-table result
+                      and every pre-mission attempt, with their conditions
+      plots/*.png     the figures (:mod:`theodolite_comp.demo.plots`)
+      bags/           the simulated rosbag2 directories (only with keep_bags)
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from theodolite_comp.angles import to_arcsec
+from theodolite_comp.database import RegressionDatabase
+from theodolite_comp.demo.campaign import SwingTableRun, run_swing_table, swing_table_plan
+from theodolite_comp.demo.mission import MissionSegment, run_mission_segment
+from theodolite_comp.demo.options import MISSION_HEADINGS_DEG, DemoOptions
+from theodolite_comp.demo.output import staged_output
+from theodolite_comp.demo.plots import write_plots
+from theodolite_comp.demo.pre_mission import PreMissionResult, run_pre_mission
+from theodolite_comp.demo.progress import Steps
+from theodolite_comp.demo.report import TableRow, report_json, report_text, table_rows
+
+DATABASE_FILE = "regression.db"
+REPORT_TEXT = "report.txt"
+REPORT_JSON = "report.json"
+PLOTS_DIR = "plots"
+BAGS_DIR = "bags"
+
+#: Number of mission segments (the paper's Table 1 has three).
+MISSION_SEGMENTS = len(MISSION_HEADINGS_DEG)
+
+
+@dataclass(frozen=True)
+class DemoResult:
+    """Everything the demo computed, and where it wrote it."""
+
+    options: DemoOptions
+    out: Path
+    swing: list[SwingTableRun]
+    pre_mission: PreMissionResult
+    mission: list[MissionSegment]
+    rows: list[TableRow]
+    text: str
+    document: dict[str, Any]
+    plots: list[Path]
+    elapsed_s: float
+
+
+def _arcsec(value: float) -> str:
+    return f"{float(to_arcsec(value)):+.2f}″"
+
+
+def run_demo(
+    options: DemoOptions, out: Path, *, force: bool = False, steps: Steps | None = None
+) -> DemoResult:
+    """Run the demo into ``out`` (see the module docstring).
+
+    Raises:
+        InputError: ``out`` may not be written (it exists; see ``output.check_target``).
+    """
+    plan = swing_table_plan(options)
+    progress = steps or Steps(len(plan) + 1 + MISSION_SEGMENTS + 1 + int(options.plots), False)
+    with staged_output(out, force=force) as staged:
+        bag_dir = staged / BAGS_DIR if options.keep_bags else staged.parent / BAGS_DIR
+        bag_dir.mkdir()
+        url = f"sqlite:///{(staged / DATABASE_FILE).absolute()}"
+        swing: list[SwingTableRun] = []
+        mission: list[MissionSegment] = []
+        with RegressionDatabase(url) as db:
+            for index, (state, number) in enumerate(plan):
+                progress.step(
+                    f"swing table, sea state {state}, run {number + 1} of "
+                    f"{options.runs_per_sea_state}: simulate, bag, regress, store, compensate"
+                )
+                run = run_swing_table(options, state, number, index, bag_dir, db)
+                swing.append(run)
+                rec = run.record
+                progress.note(
+                    f"Ks {rec.sea_state_ks:.3f}: {rec.decision}, ErrR {_arcsec(rec.err_roll)} "
+                    f"ErrP {_arcsec(rec.err_pitch)} ErrH {_arcsec(rec.err_heading)}, "
+                    f"{rec.samples} samples"
+                )
+            progress.step(
+                f"pre-mission calibration at sea state {options.premission_sea_state}: "
+                "observation windows → PreMission machine (simulated clock) → Eq. 14 check"
+            )
+            pre = run_pre_mission(options, len(plan), bag_dir, db)
+            progress.note(f"{pre.decision}: {pre.machine.message}")
+            in_force = db.latest_in_force()
+            pre_end = options.warm_up_s + pre.run.scenario.config.duration_s
+            for k in range(MISSION_SEGMENTS):
+                power_on = (
+                    pre_end + (k + 1) * options.mission_gap_s + k * options.mission_duration_s
+                )
+                progress.step(
+                    f"mission segment {k + 1} of {MISSION_SEGMENTS}: simulate, bag, compensate "
+                    f"with {in_force.calibration_id if in_force else 'no calibration'}"
+                )
+                segment = run_mission_segment(
+                    options,
+                    k + 1,
+                    len(plan) + 1 + k,
+                    bag_dir,
+                    power_on,
+                    in_force,
+                    pre.calibrations,
+                )
+                mission.append(segment)
+            stored = db.count()
+        rows = table_rows(swing, mission)
+        plots: list[Path] = []
+        if options.plots:
+            progress.step("plots: Fig. 1-2 partials, Fig. 5-6 residuals, Ks extrapolation")
+            plots = write_plots(staged / PLOTS_DIR, swing, pre, mission)
+        progress.step("report")
+        outputs = [
+            f"{out}/{REPORT_TEXT}",
+            f"{out}/{REPORT_JSON}",
+            f"{out}/{DATABASE_FILE} ({stored} results)",
+            *(f"{out}/{PLOTS_DIR}/{p.name}" for p in plots),
+        ]
+        if options.keep_bags:
+            outputs.append(f"{out}/{BAGS_DIR}/")
+        elapsed = progress.elapsed_s
+        text = report_text(options, swing, pre, mission, rows, elapsed_s=elapsed, outputs=outputs)
+        document = report_json(
+            options, swing, pre, mission, rows, elapsed_s=elapsed, outputs=outputs
+        )
+        (staged / REPORT_TEXT).write_text(text, encoding="utf-8")
+        (staged / REPORT_JSON).write_text(
+            json.dumps(_finite(document), indent=2) + "\n", encoding="utf-8"
+        )
+    return DemoResult(
+        options=options,
+        out=out,
+        swing=swing,
+        pre_mission=pre,
+        mission=mission,
+        rows=rows,
+        text=text,
+        document=document,
+        plots=[out / PLOTS_DIR / p.name for p in plots],
+        elapsed_s=elapsed,
+    )
+
+
+def _finite(value: Any) -> Any:
+    """NaN and infinities as null (strict JSON)."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_finite(v) for v in value]
+    return value
