@@ -7,6 +7,7 @@ machine) and the demo call these functions; the equations themselves live in
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 import uuid
@@ -310,36 +311,13 @@ def record_from_outcome(
     message: str = "",
 ) -> CalibrationRecord:
     """The database/CONTRACT record of an outcome."""
-    e = outcome.estimate()
+    # Every field of the estimate is a field of the record, under the same name.
     return CalibrationRecord(
         calibration_id=calibration_id or new_calibration_id(),
         decision=decision,
-        err_roll=e.err_roll,
-        err_pitch=e.err_pitch,
-        err_heading=e.err_heading,
-        fusion_roll=e.fusion_roll,
-        fusion_pitch=e.fusion_pitch,
         sea_state_ks=conditions.ks if conditions.ks is not None else math.nan,
-        rms_azimuth_before=e.rms_azimuth_before,
-        rms_elevation_before=e.rms_elevation_before,
-        rms_azimuth_after=e.rms_azimuth_after,
-        rms_elevation_after=e.rms_elevation_after,
-        samples=e.samples,
         message=message or outcome.weights_note,
         stamp_ns=time.time_ns(),
         conditions=conditions,
-        heading_estimator=e.heading_estimator,
-        err_roll_se=e.err_roll_se,
-        err_pitch_se=e.err_pitch_se,
-        err_heading_se=e.err_heading_se,
-        fusion_roll_se=e.fusion_roll_se,
-        fusion_pitch_se=e.fusion_pitch_se,
-        err_pitch_from_azimuth=e.err_pitch_from_azimuth,
-        err_roll_from_azimuth=e.err_roll_from_azimuth,
-        err_pitch_from_elevation=e.err_pitch_from_elevation,
-        err_roll_from_elevation=e.err_roll_from_elevation,
-        samples_pitch_from_azimuth=e.samples_pitch_from_azimuth,
-        samples_roll_from_azimuth=e.samples_roll_from_azimuth,
-        samples_pitch_from_elevation=e.samples_pitch_from_elevation,
-        samples_roll_from_elevation=e.samples_roll_from_elevation,
+        **dataclasses.asdict(outcome.estimate()),
     )

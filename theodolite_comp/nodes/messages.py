@@ -8,7 +8,11 @@ from typing import Any
 from builtin_interfaces.msg import Time
 
 from theodolite_comp.attitude_error import AttitudeErrorModel
-from theodolite_comp.calibration_record import IN_FORCE_DECISIONS, CalibrationRecord
+from theodolite_comp.calibration_record import (
+    IN_FORCE_DECISIONS,
+    RECORD_FIELD_KINDS,
+    CalibrationRecord,
+)
 from theodolite_comp_msgs.msg import CalibrationResult
 
 
@@ -26,21 +30,15 @@ def record_to_result(record: CalibrationRecord, frame_id: str = "") -> Calibrati
     msg = CalibrationResult()
     msg.header.stamp = time_from_ns(record.stamp_ns)
     msg.header.frame_id = frame_id
-    for name in ("calibration_id", "decision", "message"):
-        setattr(msg, name, str(getattr(record, name)))
-    for name in (
-        "err_roll",
-        "err_pitch",
-        "err_heading",
-        "fusion_roll",
-        "fusion_pitch",
-        "sea_state_ks",
-        "rms_azimuth_before",
-        "rms_elevation_before",
-        "rms_azimuth_after",
-        "rms_elevation_after",
-    ):
-        setattr(msg, name, float(getattr(record, name)))
+    # The CONTRACT fields of the record and the message share their names.
+    for name, kind in RECORD_FIELD_KINDS.items():
+        if kind == "float":
+            setattr(msg, name, float(getattr(record, name)))
+    msg.calibration_id, msg.decision, msg.message = (
+        record.calibration_id,
+        record.decision,
+        record.message,
+    )
     msg.samples = int(record.samples)
     msg.err_roll_stddev = _or_nan(record.err_roll_se)
     msg.err_pitch_stddev = _or_nan(record.err_pitch_se)
