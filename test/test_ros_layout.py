@@ -27,29 +27,55 @@ def _console_scripts() -> list[str]:
 
 
 def test_colcon_install_layout(tmp_path: Path) -> None:
+    """Both packages build with colcon as in a ROS workspace (the venv as the underlay)."""
     colcon = Path(sys.executable).with_name("colcon")
+    env = dict(os.environ, AMENT_PREFIX_PATH=sys.prefix, CMAKE_PREFIX_PATH=sys.prefix)
     result = subprocess.run(
         [
             str(colcon),
             "--log-base",
             str(tmp_path / "log"),
             "build",
-            "--base-paths",
+            "--paths",
             str(REPO),
-            "--packages-select",
-            "theodolite_comp",
+            str(REPO / "msg_defs"),
             "--build-base",
             str(tmp_path / "build"),
             "--install-base",
             str(tmp_path / "install"),
+            "--cmake-args",
+            f"-DPython3_EXECUTABLE={sys.executable}",
+            "-DBUILD_TESTING=OFF",
         ],
         cwd=tmp_path,
+        env=env,
         capture_output=True,
         text=True,
-        timeout=300,
+        timeout=600,
         check=False,
     )
-    assert result.returncode == 0, result.stdout + result.stderr
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    pyver = f"python{sys.version_info.major}.{sys.version_info.minor}"
+    msgs = tmp_path / "install" / "theodolite_comp_msgs"
+    probe = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            "import theodolite_comp_msgs.msg as m; from rclpy.serialization import "
+            "serialize_message as s; print(m.__file__); print(len(s(m.CompensatedAngles())))",
+        ],
+        env=dict(
+            os.environ,
+            PYTHONPATH=str(msgs / "lib" / pyver / "site-packages"),
+            LD_LIBRARY_PATH=f"{msgs / 'lib'}:{os.environ.get('LD_LIBRARY_PATH', '')}",
+        ),
+        capture_output=True,
+        text=True,
+        check=False,
+        cwd=tmp_path,
+    )
+    assert probe.returncode == 0, probe.stderr
+    assert probe.stdout.splitlines()[0].startswith(str(msgs)), "imported another build"
     prefix = tmp_path / "install" / "theodolite_comp"
     assert (prefix / "share/ament_index/resource_index/packages/theodolite_comp").is_file()
     assert (prefix / "share/theodolite_comp/package.xml").read_text() == (
