@@ -154,3 +154,18 @@ def test_bad_measurements_are_answered_invalid(tmp_path: Path, rclpy_context: An
     assert comp._invalid["azimuth or elevation not finite or out of range"] == 1
     assert comp._unknown_targets["X9"] == 1
     assert UNCOMPENSATED not in {o.status for o in outputs}
+
+
+def test_unreachable_database_at_start_up(rclpy_context: Any) -> None:
+    params_file = Path(__file__).resolve().parents[1] / "config" / "theodolite_comp.yaml"
+    node = CompensationNode(
+        context=rclpy_context,
+        parameter_overrides=_overrides(
+            params_file, database_url="postgresql+psycopg://ops:hunter2@127.0.0.1:1/none"
+        ),
+    )
+    level, message, values = node._report()
+    node.destroy_node()
+    assert node.calibration is None
+    assert level == b"\x02" and "database" in message
+    assert "hunter2" not in message and all("hunter2" not in str(v) for v in values.values())
