@@ -8,7 +8,7 @@ measurements keep their order, since each one must lead to one output.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -17,7 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from theodolite_comp.attitude import quaternion_to_attitude
-from theodolite_comp.bag_io import BagReader
+from theodolite_comp.bag_io import READ_ERRORS, BagReader
 from theodolite_comp.errors import BagError, InputError
 
 IntArray = NDArray[np.int64]
@@ -94,6 +94,9 @@ class BagData:
 
 Progress = Callable[[int, int], None]
 
+#: How often (messages) the progress callback is called while reading.
+_PROGRESS_EVERY = 20000
+
 
 class _Counter:
     """Counts messages read across topics and reports them to a progress callback."""
@@ -103,16 +106,39 @@ class _Counter:
         self.done = 0
         self.progress = progress
 
-    def each(self, reader: BagReader, topic: str) -> Iterator[Any]:
-        for msg in reader.messages([topic]):
-            self.done += 1
-            if self.progress is not None and self.done % 20000 == 0:
-                self.progress(self.done, self.total)
-            yield msg.message
+    def feed(self, reader: BagReader, adders: dict[str, Callable[[Any], None]]) -> None:
+        """Deserialize every message of the adders' topics, in one pass, into its adder.
 
-
-def _stamp_ns(header: Any) -> int:
-    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
+        Raises:
+            BagError: The bag is damaged, including when it yields fewer
+                messages of a topic than its index declares (damage that the
+                storage did not flag).
+        """
+        deserialize = reader.deserializer()
+        progress, every = self.progress, _PROGRESS_EVERY
+        read = dict.fromkeys(adders, 0)
+        done = self.done
+        try:
+            for conn, _, raw in reader.connection_messages(list(adders)):
+                adders[conn.topic](deserialize(raw, conn.msgtype))
+                read[conn.topic] += 1
+                done += 1
+                if progress is not None and done % every == 0:
+                    progress(done, self.total)
+        except READ_ERRORS as err:
+            msg = f"bag {reader.path} is corrupt or truncated: {err}"
+            raise BagError(msg) from err
+        finally:
+            self.done = done
+        declared = reader.topics()
+        short = [
+            f"{t} ({n} of {declared[t][1]} messages)"
+            for t, n in read.items()
+            if t in declared and n < declared[t][1]
+        ]
+        if short:
+            msg = f"bag {reader.path} is corrupt or truncated: read only {', '.join(short)}"
+            raise BagError(msg)
 
 
 def _resolve(present: Iterable[str], name: str) -> str | None:
@@ -127,79 +153,188 @@ def _sorted_attitude(
     stamps: IntArray, r: FloatArray, p: FloatArray, h: FloatArray, topic: str
 ) -> AttitudeSeries:
     out_of_order = int(np.count_nonzero(np.diff(stamps) < 0)) if stamps.size > 1 else 0
-    order = np.argsort(stamps, kind="stable")
-    stamps, r, p, h = stamps[order], r[order], p[order], h[order]
+    if out_of_order:
+        order = np.argsort(stamps, kind="stable")
+        stamps, r, p, h = stamps[order], r[order], p[order], h[order]
     keep = np.ones(stamps.size, dtype=bool)
     keep[1:] = np.diff(stamps) != 0
+    dropped = int(np.count_nonzero(~keep))
+    if dropped:
+        stamps, r, p, h = stamps[keep], r[keep], p[keep], h[keep]
     return AttitudeSeries(
-        stamps[keep],
-        r[keep],
-        p[keep],
-        h[keep],
-        topic,
-        duplicates_dropped=int(np.count_nonzero(~keep)),
-        out_of_order=out_of_order,
+        stamps, r, p, h, topic, duplicates_dropped=dropped, out_of_order=out_of_order
     )
 
 
-def _read_theodolite(
-    reader: BagReader, topic: str, counter: _Counter | None = None
-) -> TheodoliteSeries:
-    msgs = list((counter or _Counter(0, None)).each(reader, topic))
-    return TheodoliteSeries(
-        stamp_ns=np.fromiter((_stamp_ns(m.header) for m in msgs), np.int64, len(msgs)),
-        target_id=np.array([m.target_id for m in msgs], dtype=np.str_),
-        azimuth=np.fromiter((m.azimuth for m in msgs), np.float64, len(msgs)),
-        elevation=np.fromiter((m.elevation for m in msgs), np.float64, len(msgs)),
-        frame_id=np.array([m.header.frame_id for m in msgs], dtype=np.str_),
-    )
+class _Columns:
+    """Per-topic field columns, fed one deserialized message at a time (one bag pass).
+
+    One plain list per field: appending floats, ints and strings allocates no
+    object the garbage collector tracks, whatever the bag's length.
+    """
+
+    def __init__(self, width: int) -> None:
+        self.fields: list[list[Any]] = [[] for _ in range(width)]
+
+    def __len__(self) -> int:
+        return len(self.fields[0])
 
 
-def _read_attitude(
-    reader: BagReader, topic: str, counter: _Counter | None = None
-) -> AttitudeSeries:
-    msgs = list((counter or _Counter(0, None)).each(reader, topic))
-    n = len(msgs)
-    return _sorted_attitude(
-        np.fromiter((_stamp_ns(m.header) for m in msgs), np.int64, n),
-        np.fromiter((m.roll for m in msgs), np.float64, n),
-        np.fromiter((m.pitch for m in msgs), np.float64, n),
-        np.fromiter((m.heading for m in msgs), np.float64, n),
-        topic,
-    )
+def _collect_theodolite(cols: _Columns) -> Callable[[Any], None]:
+    stamp, az, el, target, frame = (f.append for f in cols.fields)
+
+    def add(m: Any) -> None:
+        h = m.header
+        t = h.stamp
+        stamp(t.sec * 1_000_000_000 + t.nanosec)
+        az(m.azimuth)
+        el(m.elevation)
+        target(m.target_id)
+        frame(h.frame_id)
+
+    return add
 
 
-def _read_imu(reader: BagReader, topic: str, counter: _Counter | None = None) -> AttitudeSeries:
-    msgs = list((counter or _Counter(0, None)).each(reader, topic))
-    n = len(msgs)
-    q = np.empty((n, 4))
-    for i, m in enumerate(msgs):
+def _collect_attitude(cols: _Columns) -> Callable[[Any], None]:
+    stamp, roll, pitch, heading = (f.append for f in cols.fields)
+
+    def add(m: Any) -> None:
+        t = m.header.stamp
+        stamp(t.sec * 1_000_000_000 + t.nanosec)
+        roll(m.roll)
+        pitch(m.pitch)
+        heading(m.heading)
+
+    return add
+
+
+def _collect_imu(cols: _Columns) -> Callable[[Any], None]:
+    stamp, x, y, z, w = (f.append for f in cols.fields)
+
+    def add(m: Any) -> None:
+        t = m.header.stamp
         o = m.orientation
-        q[i] = (o.x, o.y, o.z, o.w)
+        stamp(t.sec * 1_000_000_000 + t.nanosec)
+        x(o.x)
+        y(o.y)
+        z(o.z)
+        w(o.w)
+
+    return add
+
+
+def _collect_fix(cols: _Columns) -> Callable[[Any], None]:
+    stamp, lat, lon, alt, status, cov = (f.append for f in cols.fields)
+
+    def add(m: Any) -> None:
+        t = m.header.stamp
+        stamp(t.sec * 1_000_000_000 + t.nanosec)
+        lat(m.latitude)
+        lon(m.longitude)
+        alt(m.altitude)
+        status(m.status.status)
+        cov(m.position_covariance)
+
+    return add
+
+
+#: Fields each collector fills.
+_WIDTH: dict[Callable[[_Columns], Callable[[Any], None]], int] = {
+    _collect_theodolite: 5,
+    _collect_attitude: 4,
+    _collect_imu: 5,
+    _collect_fix: 6,
+}
+
+
+def _new_columns(collect: Callable[[_Columns], Callable[[Any], None]]) -> _Columns:
+    return _Columns(_WIDTH[collect])
+
+
+def _ints(values: list[Any]) -> IntArray:
+    return np.array(values, dtype=np.int64).reshape(len(values))
+
+
+def _floats(values: list[Any]) -> FloatArray:
+    return np.array(values, dtype=np.float64).reshape(len(values))
+
+
+def _texts(values: list[Any]) -> NDArray[np.str_]:
+    return np.array(values, dtype=np.str_).reshape(len(values))
+
+
+def _theodolite_series(cols: _Columns) -> TheodoliteSeries:
+    stamp, az, el, target, frame = cols.fields
+    return TheodoliteSeries(
+        stamp_ns=_ints(stamp),
+        target_id=_texts(target),
+        azimuth=_floats(az),
+        elevation=_floats(el),
+        frame_id=_texts(frame),
+    )
+
+
+def _attitude_series(cols: _Columns, topic: str) -> AttitudeSeries:
+    stamp, roll, pitch, heading = cols.fields
+    return _sorted_attitude(_ints(stamp), _floats(roll), _floats(pitch), _floats(heading), topic)
+
+
+def _imu_series(cols: _Columns, topic: str) -> AttitudeSeries:
+    stamp, *xyzw = cols.fields
+    q = np.column_stack([_floats(c) for c in xyzw]) if len(cols) else np.empty((0, 4))
     try:
         att = quaternion_to_attitude(q)
     except InputError as err:
         msg = f"{topic}: orientation is not a usable REP-103 quaternion: {err}"
         raise BagError(msg) from err
-    stamps = np.fromiter((_stamp_ns(m.header) for m in msgs), np.int64, n)
-    return _sorted_attitude(stamps, att.roll, att.pitch, att.heading, topic)
+    return _sorted_attitude(_ints(stamp), att.roll, att.pitch, att.heading, topic)
+
+
+def _fix_series(cols: _Columns) -> FixSeries:
+    stamp, lat, lon, alt, status, cov = cols.fields
+    stamps = _ints(stamp)
+    order = np.argsort(stamps, kind="stable")
+    covariance = np.array(cov, dtype=np.float64).reshape(len(cov), 9)
+    return FixSeries(
+        stamp_ns=stamps[order],
+        latitude=_floats(lat)[order],
+        longitude=_floats(lon)[order],
+        altitude=_floats(alt)[order],
+        covariance=covariance[order],
+        status=np.array(status, dtype=np.int8).reshape(len(status))[order],
+    )
+
+
+def _read_topic(
+    reader: BagReader,
+    topic: str,
+    collect: Callable[[_Columns], Callable[[Any], None]],
+    counter: _Counter | None,
+) -> _Columns:
+    cols = _new_columns(collect)
+    (counter or _Counter(0, None)).feed(reader, {topic: collect(cols)})
+    return cols
+
+
+def _read_theodolite(
+    reader: BagReader, topic: str, counter: _Counter | None = None
+) -> TheodoliteSeries:
+    return _theodolite_series(_read_topic(reader, topic, _collect_theodolite, counter))
+
+
+def _read_attitude(
+    reader: BagReader, topic: str, counter: _Counter | None = None
+) -> AttitudeSeries:
+    return _attitude_series(_read_topic(reader, topic, _collect_attitude, counter), topic)
+
+
+def _read_imu(reader: BagReader, topic: str, counter: _Counter | None = None) -> AttitudeSeries:
+    return _imu_series(_read_topic(reader, topic, _collect_imu, counter), topic)
 
 
 def read_fixes(reader: BagReader, topic: str, counter: _Counter | None = None) -> FixSeries:
     """The NavSatFix messages of one topic, sorted by stamp."""
-    msgs = list((counter or _Counter(0, None)).each(reader, topic))
-    n = len(msgs)
-    stamps = np.fromiter((_stamp_ns(m.header) for m in msgs), np.int64, n)
-    order = np.argsort(stamps, kind="stable")
-    cov = np.array([m.position_covariance for m in msgs], dtype=np.float64).reshape(n, 9)
-    return FixSeries(
-        stamp_ns=stamps[order],
-        latitude=np.fromiter((m.latitude for m in msgs), np.float64, n)[order],
-        longitude=np.fromiter((m.longitude for m in msgs), np.float64, n)[order],
-        altitude=np.fromiter((m.altitude for m in msgs), np.float64, n)[order],
-        covariance=cov[order],
-        status=np.fromiter((m.status.status for m in msgs), np.int8, n)[order],
-    )
+    return _fix_series(_read_topic(reader, topic, _collect_fix, counter))
 
 
 def read_attitude(
@@ -240,15 +375,18 @@ def read_bag_data(
 
     Raises:
         BagError: The bag is unreadable, or lacks a needed topic (named, with
-            the topics it does have).
+            the topics it does have); a topic declared without any message
+            counts as missing (said so).
     """
     names = topics or TopicNames()
     with BagReader(path) as reader:
         present = reader.topics()
-        theo = _resolve(present, names.theodolite)
-        att = _resolve(present, names.attitude)
-        imu = _resolve(present, names.imu)
-        gps = [_resolve(present, names.gps1), _resolve(present, names.gps2)]
+        # Only topics with messages count: an empty one is missing for the tools.
+        usable = {t: v for t, v in present.items() if v[1] > 0}
+        theo = _resolve(usable, names.theodolite)
+        att = _resolve(usable, names.attitude)
+        imu = _resolve(usable, names.imu)
+        gps = [_resolve(usable, names.gps1), _resolve(usable, names.gps2)]
         missing = []
         if theo is None:
             missing.append(names.theodolite)
@@ -257,23 +395,38 @@ def read_bag_data(
         if need_gps and gps[0] is None and gps[1] is None:
             missing.append(f"{names.gps1} or {names.gps2}")
         if missing:
+            empty = sorted(set(present) - set(usable))
             msg = (
                 f"bag {Path(path)} lacks topic(s) {', '.join(missing)}; it has: "
-                f"{', '.join(sorted(present)) or 'none'}"
+                f"{', '.join(sorted(usable)) or 'none'}"
+                + (f" (and, without messages: {', '.join(empty)})" if empty else "")
             )
             raise BagError(msg)
         assert theo is not None
         if not read_gps:
             gps = [None, None]
-        wanted = [theo, att if att is not None else imu, *gps]
-        counter = _Counter(sum(present[t][1] for t in wanted if t is not None), progress)
-        attitude = read_attitude(reader, names, counter)
+        att_topic = att if att is not None else imu
+        assert att_topic is not None
+        wanted = [theo, att_topic, *(g for g in gps if g is not None)]
+        counter = _Counter(sum(present[t][1] for t in wanted), progress)
+        # One pass over the bag for every topic (the storage decodes each chunk once).
+        collect_att = _collect_attitude if att is not None else _collect_imu
+        collectors = {theo: _collect_theodolite, att_topic: collect_att}
+        collectors.update({g: _collect_fix for g in gps if g is not None})
+        columns = {t: _new_columns(c) for t, c in collectors.items()}
+        adders = {t: c(columns[t]) for t, c in collectors.items()}
+        counter.feed(reader, adders)
+        attitude = (
+            _attitude_series(columns[att_topic], att_topic)
+            if att is not None
+            else _imu_series(columns[att_topic], att_topic)
+        )
         data = BagData(
             path=Path(path),
-            theodolite=_read_theodolite(reader, theo, counter),
+            theodolite=_theodolite_series(columns[theo]),
             attitude=attitude,
-            gps1=read_fixes(reader, gps[0], counter) if gps[0] else None,
-            gps2=read_fixes(reader, gps[1], counter) if gps[1] else None,
+            gps1=_fix_series(columns[gps[0]]) if gps[0] else None,
+            gps2=_fix_series(columns[gps[1]]) if gps[1] else None,
             topics=present,
         )
         if progress is not None:

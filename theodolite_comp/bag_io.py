@@ -9,8 +9,10 @@ error never leaves a half-written bag under the requested name.
 from __future__ import annotations
 
 import shutil
+import sqlite3
+import struct
 import tempfile
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
@@ -20,11 +22,26 @@ from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.interfaces import Connection
 from rosbags.rosbag2 import Reader as Rosbag2Reader
 from rosbags.rosbag2 import ReaderError, StoragePlugin, Writer, WriterError
+from rosbags.serde import SerdeError
 from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
 
 from theodolite_comp.errors import BagError
 from theodolite_comp.interfaces import typestore
+
+#: What rosbags raises on a damaged bag, opening or reading (turned into BagError).
+READ_ERRORS: tuple[type[BaseException], ...] = (
+    AnyReaderError,
+    ReaderError,
+    OSError,
+    ValueError,
+    IndexError,
+    KeyError,
+    OverflowError,  # a garbled record length in an MCAP chunk
+    struct.error,
+    sqlite3.Error,
+    SerdeError,
+)
 
 Storage = Literal["mcap", "sqlite3"]
 _PLUGINS: dict[str, StoragePlugin] = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
@@ -162,7 +179,7 @@ class BagReader:
             else:
                 self._reader = AnyReader([self.path], default_typestore=typestore())
             self._reader.open()
-        except (AnyReaderError, ReaderError, OSError, KeyError, ValueError) as err:
+        except READ_ERRORS as err:
             msg = f"cannot read bag {self.path}: {err}"
             raise BagError(msg) from err
         return self
@@ -202,16 +219,41 @@ class BagReader:
             )
             raise BagError(msg)
 
+    def deserializer(self) -> Callable[[bytes, str], Any]:
+        """``deserialize(raw, msgtype)`` with the typestore AnyReader built from the bag.
+
+        For tight loops; it raises one of `READ_ERRORS` on bad data.
+        """
+        reader = self.reader
+        return reader.typestore.deserialize_cdr if reader.is2 else reader.deserialize
+
+    def connection_messages(
+        self, topics: Iterable[str] | None = None
+    ) -> Iterator[tuple[Connection, int, bytes]]:
+        """(connection, timestamp_ns, CDR bytes) in time order; storage errors are BagError."""
+        return self._raw(topics)
+
+    def _connections(self, topics: Iterable[str] | None) -> list[Connection]:
+        wanted = None if topics is None else set(topics)
+        return [c for c in self.reader.connections if wanted is None or c.topic in wanted]
+
     def messages(self, topics: Iterable[str] | None = None) -> Iterator[BagMessage]:
         """Deserialized messages in time order, of the given topics (all by default)."""
-        wanted = None if topics is None else set(topics)
-        conns = [c for c in self.reader.connections if wanted is None or c.topic in wanted]
+        for conn, timestamp, raw in self._raw(topics):
+            try:
+                message = self.reader.deserialize(raw, conn.msgtype)
+            except READ_ERRORS as err:
+                msg = f"bag {self.path} is corrupt or truncated: {err}"
+                raise BagError(msg) from err
+            yield BagMessage(conn.topic, conn.msgtype, timestamp, message)
+
+    def topic_messages(self, topics: Iterable[str]) -> Iterator[tuple[str, Any]]:
+        """(topic, deserialized message) in time order: `messages` without the wrapper."""
+        deserialize = self.deserializer()
         try:
-            for conn, timestamp, raw in self.reader.messages(connections=conns):
-                yield BagMessage(
-                    conn.topic, conn.msgtype, timestamp, self.reader.deserialize(raw, conn.msgtype)
-                )
-        except (AnyReaderError, ReaderError, OSError, ValueError, IndexError) as err:
+            for conn, _, raw in self._raw(topics):
+                yield conn.topic, deserialize(raw, conn.msgtype)
+        except READ_ERRORS as err:
             msg = f"bag {self.path} is corrupt or truncated: {err}"
             raise BagError(msg) from err
 
@@ -219,11 +261,19 @@ class BagReader:
         self, topics: Iterable[str] | None = None
     ) -> Iterator[tuple[str, str, int, bytes]]:
         """(topic, msgtype, timestamp_ns, CDR bytes) in time order, without deserializing."""
-        wanted = None if topics is None else set(topics)
-        conns = [c for c in self.reader.connections if wanted is None or c.topic in wanted]
+        for conn, timestamp, raw in self._raw(topics):
+            yield conn.topic, conn.msgtype, timestamp, bytes(raw)
+
+    def _raw(self, topics: Iterable[str] | None) -> Iterator[tuple[Connection, int, bytes]]:
+        conns = self._connections(topics)
+        if not conns:
+            # AnyReader reads every topic when given no connection: none wanted is none read.
+            return
+        readers = self.reader.readers
+        # One rosbag2 reader: read it directly (AnyReader would merge its one stream by time).
+        source = readers[0] if len(readers) == 1 else self.reader
         try:
-            for conn, timestamp, raw in self.reader.messages(connections=conns):
-                yield conn.topic, conn.msgtype, timestamp, bytes(raw)
-        except (AnyReaderError, ReaderError, OSError, ValueError, IndexError) as err:
+            yield from source.messages(connections=conns)
+        except READ_ERRORS as err:
             msg = f"bag {self.path} is corrupt or truncated: {err}"
             raise BagError(msg) from err

@@ -7,6 +7,7 @@ Exit status: 0 success, 2 bad usage or bad input (one-line reason on stderr),
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
 
@@ -43,14 +44,31 @@ def main(argv: Sequence[str] | None = None) -> int:
     if handler is None:
         parser.print_help(sys.stderr)
         return EXIT_BAD_INPUT
+    # "db list", "db show", ...: the subcommand named in messages too.
+    name = " ".join(str(n) for n in (args.command, getattr(args, "db_command", None)) if n)
     try:
         return int(handler(args))
     except (ValueError, BagError, FileNotFoundError, FileExistsError) as exc:
-        print(f"theodolite-comp {args.command}: {exc}", file=sys.stderr)
+        print(f"theodolite-comp {name}: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except TheodoliteCompError as exc:
-        print(f"theodolite-comp {args.command}: {exc}", file=sys.stderr)
+        print(f"theodolite-comp {name}: {exc}", file=sys.stderr)
         return EXIT_FAILURE
+    except BrokenPipeError:  # stdout closed early (`... | head`): stop quietly
+        _silence_stdout()
+        return EXIT_FAILURE
+    except OSError as exc:  # a disk full, a permission refused: say so, without a traceback
+        print(f"theodolite-comp {name}: {exc}", file=sys.stderr)
+        return EXIT_FAILURE
+
+
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null so that the interpreter's final flush does not fail again."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass
 
 
 if __name__ == "__main__":

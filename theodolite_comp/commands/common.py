@@ -7,7 +7,7 @@ import json
 import math
 import sys
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 from theodolite_comp.angles import to_arcsec
 from theodolite_comp.calibration_record import CalibrationRecord
@@ -46,6 +46,24 @@ def database_url_of(args: argparse.Namespace) -> str:
         return load_settings(args.config).database_url
     msg = "no database: give --database-url URL or --config CFG"
     raise InputError(msg)
+
+
+def check_json_target(args: argparse.Namespace) -> None:
+    """Refuse a --json FILE whose directory does not exist, before any work is done."""
+    target = getattr(args, "json", None)
+    if isinstance(target, str | Path) and str(target) != "-":
+        parent = Path(target).parent
+        if not parent.is_dir():
+            msg = f"--json {target}: directory {parent} does not exist"
+            raise InputError(msg)
+
+
+def human_stream(args: argparse.Namespace) -> TextIO:
+    """Where the human summary goes: stderr when --json writes to stdout ('-'), else stdout.
+
+    So that ``--json -`` leaves exactly one JSON document on stdout.
+    """
+    return sys.stderr if str(getattr(args, "json", None) or "") == "-" else sys.stdout
 
 
 def write_json(document: Any, target: str | Path) -> None:

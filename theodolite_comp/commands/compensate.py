@@ -13,7 +13,9 @@ from theodolite_comp.calibration_record import CalibrationRecord
 from theodolite_comp.commands.common import (
     add_config_argument,
     add_database_argument,
+    check_json_target,
     database_url_of,
+    human_stream,
     record_summary,
     settings_of,
     write_json,
@@ -101,6 +103,7 @@ def calibration_in_force(args: argparse.Namespace) -> CalibrationRecord | None:
 
 def run(args: argparse.Namespace) -> int:
     settings = settings_of(args)
+    check_json_target(args)
     if args.out.exists():
         msg = f"--out {args.out} exists already; choose a new output path"
         raise BagError(msg)
@@ -125,15 +128,17 @@ def run(args: argparse.Namespace) -> int:
             progress=ProgressLine("compensate: writing bag", not args.quiet),
         )
     counts = batch.status_counts
+    out = human_stream(args)
     if calibration is not None:
-        print(record_summary(calibration))
+        print(record_summary(calibration), file=out)
     print(
         f"wrote {args.out}: {written} {COMPENSATED_TOPIC} messages for {len(data.theodolite)} "
         f"measurements ({counts['compensated']} compensated, {counts['uncompensated']} "
-        f"uncompensated, {counts['invalid']} invalid)"
+        f"uncompensated, {counts['invalid']} invalid)",
+        file=out,
     )
     for reason, count in batch.counts.items():
-        print(f"  invalid: {count} × {reason}")
+        print(f"  invalid: {count} × {reason}", file=out)
     if args.json:
         write_json(
             {

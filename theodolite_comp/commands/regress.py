@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from contextlib import ExitStack
 
 from theodolite_comp.bag_data import read_bag_data
 from theodolite_comp.calibration import (
@@ -19,7 +20,9 @@ from theodolite_comp.calibration_record import CalibrationRecord
 from theodolite_comp.commands.common import (
     add_config_argument,
     add_database_argument,
+    check_json_target,
     database_url_of,
+    human_stream,
     record_summary,
     settings_of,
     write_json,
@@ -79,42 +82,46 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
 
 def run(args: argparse.Namespace) -> int:
     settings = settings_of(args)
+    check_json_target(args)
     if args.power_on is not None and not (math.isfinite(args.power_on) and args.power_on >= 0):
         msg = f"--power-on: expected a duration >= 0 s, got {args.power_on}"
         raise ValueError(msg)
+    out = human_stream(args)
     url = database_url_of(args)
-    data = read_bag_data(
-        args.bag, need_gps=True, progress=ProgressLine("regress: reading bag", not args.quiet)
-    )
-    track = station_track(data.gps1, data.gps2, data.attitude, settings)
-    observations = observe_targets(data.theodolite, data.attitude, track, settings)
-    for reason, count in observations.excluded.items():
-        print(f"regress: {count} measurement(s) not used: {reason}", file=sys.stderr)
-    sea = sea_state_of(data.attitude)
-    gps = paired_gps_epochs(data.gps1, data.gps2, data.attitude)
-    conditions = conditions_of(
-        sea,
-        source=args.source,
-        power_on_s=args.power_on,
-        ship_id=args.ship_id,
-        device_id=args.device_id,
-        sea_state_code=args.sea_state,
-    )
-    record: CalibrationRecord
-    try:
-        outcome = regress(observations, settings, gps, heading_estimator=args.heading_estimator)
-    except EstimationError as err:
-        record = failed_record(str(err), conditions, samples=len(observations))
-        status = 1
-    else:
-        record = record_from_outcome(outcome, decision="accepted", conditions=conditions)
-        status = 0
-    if not args.no_store:
-        with RegressionDatabase(url) as db:
+    with ExitStack() as stack:
+        # Opened first: an unreachable database or one of a newer schema fails before the work.
+        db = None if args.no_store else stack.enter_context(RegressionDatabase(url))
+        data = read_bag_data(
+            args.bag, need_gps=True, progress=ProgressLine("regress: reading bag", not args.quiet)
+        )
+        track = station_track(data.gps1, data.gps2, data.attitude, settings)
+        observations = observe_targets(data.theodolite, data.attitude, track, settings)
+        for reason, count in observations.excluded.items():
+            print(f"regress: {count} measurement(s) not used: {reason}", file=sys.stderr)
+        sea = sea_state_of(data.attitude)
+        gps = paired_gps_epochs(data.gps1, data.gps2, data.attitude)
+        conditions = conditions_of(
+            sea,
+            source=args.source,
+            power_on_s=args.power_on,
+            ship_id=args.ship_id,
+            device_id=args.device_id,
+            sea_state_code=args.sea_state,
+        )
+        record: CalibrationRecord
+        try:
+            outcome = regress(observations, settings, gps, heading_estimator=args.heading_estimator)
+        except EstimationError as err:
+            record = failed_record(str(err), conditions, samples=len(observations))
+            status = 1
+        else:
+            record = record_from_outcome(outcome, decision="accepted", conditions=conditions)
+            status = 0
+        if db is not None:
             db.store(record, campaign=args.campaign, run=args.run)
-    print(record_summary(record))
+    print(record_summary(record), file=out)
     if not args.no_store:
-        print(f"stored in {mask_url(url)}")
+        print(f"stored in {mask_url(url)}", file=out)
     if args.json:
         write_json(record.to_json_dict(), args.json)
     if status:
