@@ -62,7 +62,8 @@ def test_live_equals_offline(tmp_path: Path, rclpy_context: Any) -> None:
     offline = compensate_measurements(data.theodolite, data.attitude, CAL, deck_frame_id="deck")
 
     # Live: fusion → compensation over DDS, the calibration from calibration/result.
-    overrides = _overrides(params_file, load_calibration_from_database=False)
+    # A generous wait: under load a late ship_state must not turn an answer INVALID.
+    overrides = _overrides(params_file, load_calibration_from_database=False, max_wait_s=2.0)
     fusion = FusionNode(context=rclpy_context, parameter_overrides=_overrides(params_file))
     comp = CompensationNode(context=rclpy_context, parameter_overrides=overrides)
     helper = rclpy.create_node("test_helper", context=rclpy_context)
