@@ -3,7 +3,11 @@
 from __future__ import annotations
 
 import math
+import os
+import subprocess
+import sys
 import time
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -72,3 +76,55 @@ def test_bad_rate_factor_is_refused(rclpy_context: Any) -> None:
     for bad in (0.0, -1.0, math.nan):
         with pytest.raises(InputError, match="rate_factor"):
             ScenarioPublisher(scenario, context=rclpy_context, rate_factor=bad)
+
+
+def test_simulate_live_command_publishes(tmp_path: Path, rclpy_context: Any) -> None:
+    """`theodolite-comp simulate OUT --live` publishes the scenario for the nodes."""
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from sensor_msgs.msg import NavSatFix
+
+    from theodolite_comp_msgs.msg import ShipAttitude, TheodoliteAngles
+
+    node = Node("live_cli_listener", context=rclpy_context)
+    got: list[Any] = []
+    node.create_subscription(TheodoliteAngles, "theodolite/angles", got.append, 1000)
+    # --wait-for-subscribers waits for a subscriber on every topic.
+    node.create_subscription(ShipAttitude, "attitude", lambda _: None, 1000)
+    node.create_subscription(NavSatFix, "gps1/fix", lambda _: None, 1000)
+    node.create_subscription(NavSatFix, "gps2/fix", lambda _: None, 1000)
+    executor = SingleThreadedExecutor(context=rclpy_context)
+    executor.add_node(node)
+    exe = Path(sys.executable).with_name("theodolite-comp")
+    proc = subprocess.Popen(
+        [
+            str(exe),
+            "simulate",
+            str(tmp_path / "live"),
+            "--kind",
+            "pre_mission",
+            "--duration",
+            "5",
+            "--quiet",
+            "--live",
+            "--rate-factor",
+            "10",
+            "--wait-for-subscribers",
+            "1",
+        ],
+        env=dict(os.environ),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    deadline = time.monotonic() + 60
+    while proc.poll() is None and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.05)
+    for _ in range(20):
+        executor.spin_once(timeout_sec=0.05)
+    out, err = proc.communicate(timeout=10)
+    executor.shutdown()
+    node.destroy_node()
+    assert proc.returncode == 0, err
+    assert "published: " in out
+    assert len(got) == 51  # 5 s at the default 10 Hz, both ends included

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 
 import numpy as np
 
@@ -20,7 +21,8 @@ from theodolite_comp.errors import InputError
 from theodolite_comp.progress import ProgressLine
 from theodolite_comp.simulation.bag_output import check_output_path, write_scenario_bag
 from theodolite_comp.simulation.error_model import ErrorModel
-from theodolite_comp.simulation.scenario import Rates, ScenarioConfig, simulate
+from theodolite_comp.simulation.live import publish_scenario
+from theodolite_comp.simulation.scenario import Rates, Scenario, ScenarioConfig, simulate
 
 #: --errors choices.
 ERROR_CHOICES: tuple[str, ...] = ("default", "random", "none")
@@ -124,6 +126,26 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         help="database_url of the parameter file",
     )
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    p.add_argument(
+        "--live",
+        action="store_true",
+        help="after writing the bag, also publish the scenario over ROS 2 (stamped "
+        "with the wall clock), for the nodes; uses the environment's DDS settings",
+    )
+    p.add_argument(
+        "--rate-factor",
+        type=float,
+        default=1.0,
+        metavar="X",
+        help="with --live: scenario seconds per wall-clock second (default 1)",
+    )
+    p.add_argument(
+        "--wait-for-subscribers",
+        type=int,
+        default=0,
+        metavar="N",
+        help="with --live: wait for N subscribers on every topic first",
+    )
     p.set_defaults(handler=run)
 
 
@@ -162,6 +184,8 @@ def build_config(args: argparse.Namespace) -> ScenarioConfig:
 def run(args: argparse.Namespace) -> int:
     """Handler of ``simulate``."""
     out = check_output_path(args.out_bag)
+    if args.live and not (math.isfinite(args.rate_factor) and args.rate_factor > 0):
+        raise InputError(f"--rate-factor: expected a number > 0, got {args.rate_factor}")
     if args.no_attitude and not args.imu:
         raise InputError("--no-attitude needs --imu: the bag must carry an attitude topic")
     config = build_config(args)
@@ -185,4 +209,24 @@ def run(args: argparse.Namespace) -> int:
     print(f"injected constant bias (ErrR, ErrP, ErrH): {bias} arcsec")
     print(f"truth: {summary.truth_dir}")
     print(f"parameters: {summary.parameters_file}")
+    if args.live:
+        publish_live(scenario, args)
     return 0
+
+
+def publish_live(scenario: Scenario, args: argparse.Namespace) -> None:
+    """Publish the scenario over ROS 2 too (the environment's DDS settings), stamped now."""
+    print(
+        f"publishing live at {args.rate_factor:g}x real time (ROS_DOMAIN_ID="
+        f"{os.environ.get('ROS_DOMAIN_ID', '0')}) ...",
+        flush=True,
+    )
+    counts = publish_scenario(
+        scenario,
+        rate_factor=args.rate_factor,
+        restamp=True,
+        imu=args.imu,
+        attitude=not args.no_attitude,
+        wait_for_subscribers=args.wait_for_subscribers,
+    )
+    print("published: " + ", ".join(f"{t} {n}" for t, n in counts.items()))
