@@ -60,6 +60,10 @@ if fresh "$venv/.stamp-deps" "$deps_hash"; then
   say "packages up to date"
 else
   say "installing pinned packages (requirements.txt, constraints.txt)"
+  # A current pip first: older ones install an editable setup.py project the
+  # legacy way, which puts console scripts where setup.cfg sends colcon's.
+  pip_quiet install --quiet -c "$here/constraints.txt" pip ||
+    die "pip could not upgrade itself to the pinned version (see above)"
   pip_quiet install --quiet -r "$here/requirements.txt" -c "$here/constraints.txt" ||
     die "pip could not install the pinned packages (see above)"
   pip_quiet check >/dev/null || die "inconsistent packages after install: $("$py" -m pip check)"
@@ -92,13 +96,15 @@ fi
 
 # --- theodolite_comp itself (editable: the checkout is the code that runs) ---
 pkg_hash=$(stamp_of "$here/setup.py" "$here/setup.cfg" "$here/package.xml")
-if fresh "$venv/.stamp-pkg" "$pkg_hash" && (cd / && "$py" -c 'import theodolite_comp') 2>/dev/null; then
+if fresh "$venv/.stamp-pkg" "$pkg_hash" && [ -x "$venv/bin/theodolite-comp" ] &&
+  (cd / && "$py" -c 'import theodolite_comp') 2>/dev/null; then
   say "theodolite_comp up to date"
 else
   say "installing theodolite_comp (editable)"
   pip_quiet install --quiet --no-deps --no-build-isolation -e "$here" ||
     die "pip could not install theodolite_comp (see above)"
   (cd / && "$py" -c 'import theodolite_comp') || die "theodolite_comp installed but does not import"
+  [ -x "$venv/bin/theodolite-comp" ] || die "theodolite_comp installed without its console scripts in $venv/bin"
   echo "$pkg_hash" >"$venv/.stamp-pkg"
 fi
 say "ready: $venv (activate with: . $venv/bin/activate)"
