@@ -664,3 +664,61 @@ def test_existing_out_is_refused(bags: Bags, tmp_path: Path) -> None:
     assert "exists already" in done.stderr
     assert sorted(p.name for p in out_bag.iterdir()) == ["keep.txt"]
     assert (out_bag / "keep.txt").read_text(encoding="utf-8") == "mine"
+
+
+def test_topic_options_read_a_namespaced_bag(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A ship's bag with its own topic names: --*-topic finds them, the result is the same."""
+    from theodolite_comp.bag_data import TopicNames
+
+    scenario = simulate(
+        kind="pre_mission", duration_s=PRE_MISSION_S, sea_state=SEA_STATE, seed=SEED
+    )
+    names = TopicNames(
+        theodolite="/ship/theo/angles",
+        attitude="/ship/ins/attitude",
+        gps1="/ship/gps_fore/fix",
+        gps2="/ship/gps_aft/fix",
+    )
+    plain, spaced = tmp_path / "plain", tmp_path / "spaced"
+    write_scenario_bag(scenario, plain)
+    write_scenario_bag(scenario, spaced, names=names)
+    config = plain / TRUTH_DIR / PARAMETERS_FILE
+    db = f"sqlite:///{tmp_path / 'r.db'}"
+    status, _, err = run(capsys, "regress", spaced, "--config", config, "--database-url", db)
+    assert status == 2 and "theodolite/angles" in err  # the CONTRACT names are not there
+    results = []
+    for bag, extra in (
+        (plain, []),
+        (
+            spaced,
+            [
+                "--theodolite-topic",
+                "ship/theo/angles",
+                "--attitude-topic",
+                "/ship/ins/attitude",
+                "--gps1-topic",
+                "/ship/gps_fore/fix",
+                "--gps2-topic",
+                "/ship/gps_aft/fix",
+            ],
+        ),
+    ):
+        out_json = tmp_path / f"{bag.name}.json"
+        status, _, err = run(
+            capsys,
+            "regress",
+            bag,
+            "--config",
+            config,
+            "--database-url",
+            db,
+            "--json",
+            out_json,
+            *extra,
+        )
+        assert status == 0, err
+        results.append(json.loads(out_json.read_text()))
+    for key in ("err_roll", "err_pitch", "err_heading", "samples"):
+        assert results[0][key] == results[1][key], key

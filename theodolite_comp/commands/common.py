@@ -10,9 +10,40 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from theodolite_comp.angles import to_arcsec
+from theodolite_comp.bag_data import TopicNames
 from theodolite_comp.calibration_record import CalibrationRecord
 from theodolite_comp.config import Settings, load_settings
 from theodolite_comp.errors import InputError
+
+
+def add_topic_arguments(parser: argparse.ArgumentParser) -> None:
+    """--*-topic options: the bag's topic names when they differ from CONTRACT's."""
+    defaults = TopicNames()
+    group = parser.add_argument_group("topics (a leading '/' in the bag is accepted)")
+    for field, what in (
+        ("theodolite", "TheodoliteAngles"),
+        ("attitude", "ShipAttitude"),
+        ("imu", "sensor_msgs/Imu, used when there is no attitude topic"),
+        ("gps1", "NavSatFix of antenna 1"),
+        ("gps2", "NavSatFix of antenna 2"),
+    ):
+        group.add_argument(
+            f"--{field}-topic",
+            default=getattr(defaults, field),
+            metavar="TOPIC",
+            help=f"{what} (default {getattr(defaults, field)})",
+        )
+
+
+def topics_of(args: argparse.Namespace) -> TopicNames:
+    """The topic names given with --*-topic."""
+    return TopicNames(
+        theodolite=args.theodolite_topic,
+        attitude=args.attitude_topic,
+        imu=args.imu_topic,
+        gps1=args.gps1_topic,
+        gps2=args.gps2_topic,
+    )
 
 
 def add_config_argument(parser: argparse.ArgumentParser, required: bool = True) -> None:

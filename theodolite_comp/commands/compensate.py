@@ -13,11 +13,13 @@ from theodolite_comp.calibration_record import CalibrationRecord
 from theodolite_comp.commands.common import (
     add_config_argument,
     add_database_argument,
+    add_topic_arguments,
     check_json_target,
     database_url_of,
     human_stream,
     record_summary,
     settings_of,
+    topics_of,
     write_json,
 )
 from theodolite_comp.compensated_bag import COMPENSATED_TOPIC, write_compensated
@@ -37,6 +39,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     p.add_argument("bag", metavar="BAG", help="input rosbag2 directory")
     add_config_argument(p)
     add_database_argument(p)
+    add_topic_arguments(p)
     p.add_argument(
         "--out",
         metavar="OUT_BAG",
@@ -109,7 +112,10 @@ def run(args: argparse.Namespace) -> int:
         raise BagError(msg)
     calibration = calibration_in_force(args)
     data = read_bag_data(
-        args.bag, read_gps=False, progress=ProgressLine("compensate: reading bag", not args.quiet)
+        args.bag,
+        topics_of(args),
+        read_gps=False,
+        progress=ProgressLine("compensate: reading bag", not args.quiet),
     )
     batch = compensate_measurements(
         data.theodolite,

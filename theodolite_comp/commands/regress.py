@@ -20,11 +20,13 @@ from theodolite_comp.calibration_record import CalibrationRecord
 from theodolite_comp.commands.common import (
     add_config_argument,
     add_database_argument,
+    add_topic_arguments,
     check_json_target,
     database_url_of,
     human_stream,
     record_summary,
     settings_of,
+    topics_of,
     write_json,
 )
 from theodolite_comp.database import RegressionDatabase, mask_url
@@ -43,6 +45,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     p.add_argument("bag", metavar="BAG", help="rosbag2 directory (mcap or sqlite3)")
     add_config_argument(p)
     add_database_argument(p)
+    add_topic_arguments(p)
     p.add_argument("--json", metavar="FILE", help="also write the result as JSON ('-': stdout)")
     p.add_argument(
         "--source",
@@ -92,7 +95,10 @@ def run(args: argparse.Namespace) -> int:
         # Opened first: an unreachable database or one of a newer schema fails before the work.
         db = None if args.no_store else stack.enter_context(RegressionDatabase(url))
         data = read_bag_data(
-            args.bag, need_gps=True, progress=ProgressLine("regress: reading bag", not args.quiet)
+            args.bag,
+            topics_of(args),
+            need_gps=True,
+            progress=ProgressLine("regress: reading bag", not args.quiet),
         )
         track = station_track(data.gps1, data.gps2, data.attitude, settings)
         observations = observe_targets(data.theodolite, data.attitude, track, settings)
