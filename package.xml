@@ -19,10 +19,11 @@
   <exec_depend>python3-psycopg</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <!-- Not in rosdep's Debian keys as of Jazzy: install from PyPI (see README). -->
-  <exec_depend>python3-rosbags-pip</exec_depend>
-  <exec_depend>python3-pymap3d-pip</exec_depend>
-  <exec_depend>python3-filterpy-pip</exec_depend>
+  <exec_depend>python3-filterpy</exec_depend>
+  <!-- rosdep's key for pymap3d installs it from PyPI. -->
+  <exec_depend>pymap3d-pip</exec_depend>
+  <!-- rosbags (bag tools) has no rosdep key: pip install rosbags (README). Declaring
+       an unknown key would make `rosdep install` fail for the whole workspace. -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
