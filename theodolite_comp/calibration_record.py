@@ -178,8 +178,36 @@ class Conditions:
             raise InputError(f"field '{where}': {exc}") from None
 
 
+@dataclass(frozen=True, kw_only=True)
+class EstimateDetails:
+    """What a regression knows beyond the three errors (shared by record and estimate).
+
+    Attributes:
+        heading_estimator: "mean" (METHOD.md §4) or "rms" (the paper's).
+        err_*_se: standard errors (rad) of the error estimates.
+        fusion_*_se: standard errors of ∂R, ∂P.
+        err_*_from_*: the Eq. 8 segment estimates (rad), None when not estimated.
+        samples_*_from_*: the samples selected for each segment.
+    """
+
+    heading_estimator: HeadingEstimator = "mean"
+    err_roll_se: float | None = None
+    err_pitch_se: float | None = None
+    err_heading_se: float | None = None
+    fusion_roll_se: float | None = None
+    fusion_pitch_se: float | None = None
+    err_pitch_from_azimuth: float | None = None
+    err_roll_from_azimuth: float | None = None
+    err_pitch_from_elevation: float | None = None
+    err_roll_from_elevation: float | None = None
+    samples_pitch_from_azimuth: int = 0
+    samples_roll_from_azimuth: int = 0
+    samples_pitch_from_elevation: int = 0
+    samples_roll_from_elevation: int = 0
+
+
 @dataclass(frozen=True, eq=False)
-class CalibrationRecord:
+class CalibrationRecord(EstimateDetails):
     """The outcome of one calibration attempt, as CONTRACT.md's CalibrationResult.
 
     Angles are radians. `err_roll`, `err_pitch`, `err_heading` are ErrR,
@@ -222,20 +250,6 @@ class CalibrationRecord:
     message: str
     stamp_ns: int
     conditions: Conditions
-    heading_estimator: HeadingEstimator = "mean"
-    err_roll_se: float | None = None
-    err_pitch_se: float | None = None
-    err_heading_se: float | None = None
-    fusion_roll_se: float | None = None
-    fusion_pitch_se: float | None = None
-    err_pitch_from_azimuth: float | None = None
-    err_roll_from_azimuth: float | None = None
-    err_pitch_from_elevation: float | None = None
-    err_roll_from_elevation: float | None = None
-    samples_pitch_from_azimuth: int = 0
-    samples_roll_from_azimuth: int = 0
-    samples_pitch_from_elevation: int = 0
-    samples_roll_from_elevation: int = 0
 
     def __post_init__(self) -> None:
         self._validate_identity()

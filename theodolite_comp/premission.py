@@ -59,7 +59,7 @@ from theodolite_comp.calibration_record import (
     CalibrationRecord,
     Conditions,
     Decision,
-    HeadingEstimator,
+    EstimateDetails,
     Source,
 )
 from theodolite_comp.errors import (
@@ -141,7 +141,7 @@ Event = Start | Tick | Observation[Any] | Abort
 
 
 @dataclass(frozen=True)
-class RegressionEstimate:
+class RegressionEstimate(EstimateDetails):
     """What the segmented dual regression (Eq. 7-9) returns for one attempt (rad).
 
     Only the three errors and the sample count are required; the rest fills
@@ -158,20 +158,6 @@ class RegressionEstimate:
     rms_elevation_before: float = math.nan
     rms_azimuth_after: float = math.nan
     rms_elevation_after: float = math.nan
-    heading_estimator: HeadingEstimator = "mean"
-    err_roll_se: float | None = None
-    err_pitch_se: float | None = None
-    err_heading_se: float | None = None
-    fusion_roll_se: float | None = None
-    fusion_pitch_se: float | None = None
-    err_pitch_from_azimuth: float | None = None
-    err_roll_from_azimuth: float | None = None
-    err_pitch_from_elevation: float | None = None
-    err_roll_from_elevation: float | None = None
-    samples_pitch_from_azimuth: int = 0
-    samples_roll_from_azimuth: int = 0
-    samples_pitch_from_elevation: int = 0
-    samples_roll_from_elevation: int = 0
 
     def __post_init__(self) -> None:
         for name in ("err_roll", "err_pitch", "err_heading"):
