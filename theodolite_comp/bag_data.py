@@ -149,9 +149,10 @@ def _resolve(present: Iterable[str], name: str) -> str | None:
     return None
 
 
-def _sorted_attitude(
+def sorted_attitude_series(
     stamps: IntArray, r: FloatArray, p: FloatArray, h: FloatArray, topic: str
 ) -> AttitudeSeries:
+    """Attitude samples sorted by stamp, repeated stamps dropped (both counted)."""
     out_of_order = int(np.count_nonzero(np.diff(stamps) < 0)) if stamps.size > 1 else 0
     if out_of_order:
         order = np.argsort(stamps, kind="stable")
@@ -276,7 +277,9 @@ def _theodolite_series(cols: _Columns) -> TheodoliteSeries:
 
 def _attitude_series(cols: _Columns, topic: str) -> AttitudeSeries:
     stamp, roll, pitch, heading = cols.fields
-    return _sorted_attitude(_ints(stamp), _floats(roll), _floats(pitch), _floats(heading), topic)
+    return sorted_attitude_series(
+        _ints(stamp), _floats(roll), _floats(pitch), _floats(heading), topic
+    )
 
 
 def _imu_series(cols: _Columns, topic: str) -> AttitudeSeries:
@@ -287,21 +290,38 @@ def _imu_series(cols: _Columns, topic: str) -> AttitudeSeries:
     except InputError as err:
         msg = f"{topic}: orientation is not a usable REP-103 quaternion: {err}"
         raise BagError(msg) from err
-    return _sorted_attitude(_ints(stamp), att.roll, att.pitch, att.heading, topic)
+    return sorted_attitude_series(_ints(stamp), att.roll, att.pitch, att.heading, topic)
+
+
+def sorted_fix_series(
+    stamps: IntArray,
+    latitude: FloatArray,
+    longitude: FloatArray,
+    altitude: FloatArray,
+    covariance: FloatArray,
+    status: NDArray[np.int8],
+) -> FixSeries:
+    """GPS fixes sorted by stamp."""
+    order = np.argsort(stamps, kind="stable")
+    return FixSeries(
+        stamp_ns=stamps[order],
+        latitude=latitude[order],
+        longitude=longitude[order],
+        altitude=altitude[order],
+        covariance=covariance[order],
+        status=status[order],
+    )
 
 
 def _fix_series(cols: _Columns) -> FixSeries:
     stamp, lat, lon, alt, status, cov = cols.fields
-    stamps = _ints(stamp)
-    order = np.argsort(stamps, kind="stable")
-    covariance = np.array(cov, dtype=np.float64).reshape(len(cov), 9)
-    return FixSeries(
-        stamp_ns=stamps[order],
-        latitude=_floats(lat)[order],
-        longitude=_floats(lon)[order],
-        altitude=_floats(alt)[order],
-        covariance=covariance[order],
-        status=np.array(status, dtype=np.int8).reshape(len(status))[order],
+    return sorted_fix_series(
+        _ints(stamp),
+        _floats(lat),
+        _floats(lon),
+        _floats(alt),
+        np.array(cov, dtype=np.float64).reshape(len(cov), 9),
+        np.array(status, dtype=np.int8).reshape(len(status)),
     )
 
 

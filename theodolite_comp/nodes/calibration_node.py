@@ -29,7 +29,13 @@ from sensor_msgs.msg import Imu, NavSatFix
 
 from theodolite_comp.angles import ARCSEC
 from theodolite_comp.attitude import quaternion_to_attitude
-from theodolite_comp.bag_data import AttitudeSeries, FixSeries, TheodoliteSeries
+from theodolite_comp.bag_data import (
+    AttitudeSeries,
+    FixSeries,
+    TheodoliteSeries,
+    sorted_attitude_series,
+    sorted_fix_series,
+)
 from theodolite_comp.calibration import new_calibration_id, paired_gps_epochs
 from theodolite_comp.calibration_record import CalibrationRecord
 from theodolite_comp.database import RegressionDatabase
@@ -454,15 +460,15 @@ class CalibrationNode(Node):
 def _attitude_series(samples: list[tuple[int, float, float, float]]) -> AttitudeSeries:
     stamps = np.array([s[0] for s in samples], dtype=np.int64)
     angles = np.array([s[1:] for s in samples], dtype=np.float64).reshape(-1, 3)
-    order = np.argsort(stamps, kind="stable")
-    stamps, angles = stamps[order], angles[order]
-    keep = np.r_[True, np.diff(stamps) > 0] if stamps.size else np.zeros(0, dtype=bool)
-    good = keep & np.all(np.isfinite(angles), axis=1)
+    series = sorted_attitude_series(
+        stamps, angles[:, 0], angles[:, 1], np.mod(angles[:, 2], 2 * math.pi), "attitude"
+    )
+    good = np.isfinite(series.roll) & np.isfinite(series.pitch) & np.isfinite(series.heading)
     return AttitudeSeries(
-        stamps[good],
-        angles[good, 0],
-        angles[good, 1],
-        np.mod(angles[good, 2], 2 * math.pi),
+        series.stamp_ns[good],
+        series.roll[good],
+        series.pitch[good],
+        series.heading[good],
         "attitude",
     )
 
@@ -470,16 +476,14 @@ def _attitude_series(samples: list[tuple[int, float, float, float]]) -> Attitude
 def _fix_series(fixes: list[tuple[int, float, float, float, int]]) -> FixSeries | None:
     if not fixes:
         return None
-    a = np.array(fixes, dtype=np.float64)
-    stamps = np.array([f[0] for f in fixes], dtype=np.int64)
-    order = np.argsort(stamps, kind="stable")
-    return FixSeries(
-        stamps[order],
-        a[order, 1],
-        a[order, 2],
-        a[order, 3],
+    a = np.array([f[1:] for f in fixes], dtype=np.float64)
+    return sorted_fix_series(
+        np.array([f[0] for f in fixes], dtype=np.int64),
+        a[:, 0],
+        a[:, 1],
+        a[:, 2],
         np.zeros((len(fixes), 9)),
-        a[order, 4].astype(np.int8),
+        a[:, 3].astype(np.int8),
     )
 
 
