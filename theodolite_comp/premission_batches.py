@@ -15,13 +15,19 @@ from dataclasses import dataclass
 import numpy as np
 
 from theodolite_comp.attitude import Attitude
-from theodolite_comp.bag_data import AttitudeSeries
-from theodolite_comp.calibration import GpsEpochs, merge_observations, regress, residual_rms_after
+from theodolite_comp.bag_data import AttitudeSeries, sorted_attitude_series
+from theodolite_comp.calibration import (
+    GpsEpochs,
+    merge_observations,
+    regress,
+    residual_rms_after,
+    sea_state_of,
+)
 from theodolite_comp.config import Settings
 from theodolite_comp.geodesy import Geodetic
 from theodolite_comp.premission import RegressionEstimate
-from theodolite_comp.sea_state import SeaState, estimate_sea_state
-from theodolite_comp.target_observations import ObservationSet, seconds
+from theodolite_comp.sea_state import SeaState
+from theodolite_comp.target_observations import ObservationSet
 
 
 @dataclass(frozen=True)
@@ -64,13 +70,14 @@ class BatchRegressor:
 
 def sea_state_of_batches(batches: Sequence[ObservationBatch], /) -> SeaState:
     """Ks and the swing (Eq. 13) of the attempt's attitude (the state machine's estimator)."""
-    stamps = np.concatenate([b.attitude.stamp_ns for b in batches])
-    order = np.argsort(stamps, kind="stable")
-    stamps = stamps[order]
-    roll = np.concatenate([b.attitude.roll for b in batches])[order]
-    pitch = np.concatenate([b.attitude.pitch for b in batches])[order]
-    keep = np.r_[True, np.diff(stamps) > 0]
-    return estimate_sea_state(seconds(stamps[keep], int(stamps[0])), roll[keep], pitch[keep])
+
+    def cat(name: str) -> np.ndarray:
+        return np.concatenate([getattr(b.attitude, name) for b in batches])
+
+    merged = sorted_attitude_series(
+        cat("stamp_ns"), cat("roll"), cat("pitch"), cat("heading"), "attitude"
+    )
+    return sea_state_of(merged)
 
 
 def rescore_batches(
