@@ -17,5 +17,7 @@ ruff check .
 ruff format --check .
 echo "[test] mypy"
 mypy
+echo "[test] import layers (.importlinter)"
+lint-imports --no-cache
 echo "[test] pytest"
 python -m pytest "$@"

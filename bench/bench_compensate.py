@@ -43,9 +43,9 @@ from pathlib import Path
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 
 from theodolite_comp import cli
-from theodolite_comp.calibration_record import CalibrationRecord, Conditions
-from theodolite_comp.compensated_bag import COMPENSATED_TOPIC, COMPENSATED_TYPE
-from theodolite_comp.interfaces import typestore
+from theodolite_comp.io.bag_writing import COMPENSATED_TOPIC, COMPENSATED_TYPE
+from theodolite_comp.io.interfaces import typestore
+from theodolite_comp.procedure.calibration_record import CalibrationRecord, Conditions
 from theodolite_comp.simulation.bag_output import read_truth, write_scenario_bag
 from theodolite_comp.simulation.scenario import Rates, ScenarioConfig, simulate
 

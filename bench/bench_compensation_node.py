@@ -62,8 +62,8 @@ def _echo_node() -> Any:
 def _compensation_node() -> Any:
     from rclpy.parameter import Parameter
 
-    from theodolite_comp.attitude_error import AttitudeErrorModel
     from theodolite_comp.config import load_parameters
+    from theodolite_comp.method.attitude_error import AttitudeErrorModel
     from theodolite_comp.nodes.compensation_node import CompensationNode
 
     params = load_parameters(CONFIG)

@@ -20,12 +20,15 @@ from collections.abc import Callable
 
 import numpy as np
 
-from theodolite_comp.angles import ARCSEC
-from theodolite_comp.attitude_error import AttitudeErrorModel
-from theodolite_comp.compensation import compensate
-from theodolite_comp.partials import attitude_partials
-from theodolite_comp.residuals import Observations
-from theodolite_comp.segmented_regression import SegmentedRegressionResult, segmented_regression
+from theodolite_comp.method.angles import ARCSEC
+from theodolite_comp.method.attitude_error import AttitudeErrorModel
+from theodolite_comp.method.compensation import compensate
+from theodolite_comp.method.partials import attitude_partials
+from theodolite_comp.method.residuals import Observations
+from theodolite_comp.method.segmented_regression import (
+    SegmentedRegressionResult,
+    segmented_regression,
+)
 
 TARGETS = {
     "segmented regression": 1.0,

@@ -7,10 +7,10 @@ import math
 
 import numpy as np
 
-from theodolite_comp.angles import ARCSEC
-from theodolite_comp.frames import deck_to_station
-from theodolite_comp.partials import attitude_partials
-from theodolite_comp.residuals import Observations
+from theodolite_comp.method.angles import ARCSEC
+from theodolite_comp.method.frames import deck_to_station
+from theodolite_comp.method.partials import attitude_partials
+from theodolite_comp.method.residuals import Observations
 
 D = math.radians
 

@@ -8,7 +8,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from theodolite_comp.angles import (
+from theodolite_comp.method.angles import (
     ARCSEC,
     angle_difference,
     from_arcsec,

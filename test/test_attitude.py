@@ -10,16 +10,16 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from theodolite_comp.attitude import (
+from theodolite_comp.errors import InputError
+from theodolite_comp.method.attitude import (
     attitude_to_quaternion,
     interpolate_attitude,
     quaternion_to_attitude,
     station_angles_from_quaternion,
     unwrap_heading,
 )
-from theodolite_comp.errors import InputError
-from theodolite_comp.frames import deck_to_station, direction_vector
-from theodolite_comp.validation import FloatArray
+from theodolite_comp.method.frames import deck_to_station, direction_vector
+from theodolite_comp.method.validation import FloatArray
 
 D = math.radians
 

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 from method_data import eq6_observations
 
-from theodolite_comp.angles import ARCSEC
-from theodolite_comp.attitude_error import PARAMETERS, AttitudeErrorModel
 from theodolite_comp.errors import InputError
-from theodolite_comp.frames import deck_to_station
+from theodolite_comp.method.angles import ARCSEC
+from theodolite_comp.method.attitude_error import PARAMETERS, AttitudeErrorModel
+from theodolite_comp.method.frames import deck_to_station
 
 D = math.radians
 TRUE = (15 * ARCSEC, -20 * ARCSEC, 50 * ARCSEC)

@@ -12,18 +12,18 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from ros_replay import spin_for, spin_until
 
-from theodolite_comp.angles import ARCSEC, to_arcsec
-from theodolite_comp.bag_data import read_bag_data
-from theodolite_comp.calibration import paired_gps_epochs, regress
-from theodolite_comp.calibration_record import CalibrationRecord, Conditions
 from theodolite_comp.config import load_parameters, load_settings
 from theodolite_comp.database import RegressionDatabase
+from theodolite_comp.io.bag_reading import read_bag_data
+from theodolite_comp.method.angles import ARCSEC, to_arcsec
 from theodolite_comp.nodes.calibration_node import CalibrationNode
 from theodolite_comp.nodes.compensation_node import RESULT_QOS
+from theodolite_comp.procedure.calibration import paired_gps_epochs, regress
+from theodolite_comp.procedure.calibration_record import CalibrationRecord, Conditions
+from theodolite_comp.procedure.observations import observe_targets, station_track
 from theodolite_comp.simulation.bag_output import read_truth, write_scenario_bag
 from theodolite_comp.simulation.live import ScenarioPublisher
 from theodolite_comp.simulation.scenario import simulate
-from theodolite_comp.target_observations import observe_targets, station_track
 from theodolite_comp_msgs.msg import CalibrationResult
 from theodolite_comp_msgs.srv import StartCalibration
 

@@ -9,12 +9,12 @@ from typing import Any
 
 import pytest
 
-from theodolite_comp.calibration_record import (
+from theodolite_comp.errors import InputError
+from theodolite_comp.procedure.calibration_record import (
     FLAT_FIELDS,
     CalibrationRecord,
     Conditions,
 )
-from theodolite_comp.errors import InputError
 
 # CONTRACT.md, msg/CalibrationResult.msg, without the header.
 CONTRACT_FIELDS = (

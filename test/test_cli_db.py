@@ -12,10 +12,15 @@ import numpy as np
 import pytest
 import yaml
 
-from theodolite_comp.angles import ARCSEC
-from theodolite_comp.calibration_record import CalibrationRecord, Conditions, Decision, Source
 from theodolite_comp.cli import EXIT_BAD_INPUT, EXIT_FAILURE, EXIT_OK, main
 from theodolite_comp.database import RegressionDatabase
+from theodolite_comp.method.angles import ARCSEC
+from theodolite_comp.procedure.calibration_record import (
+    CalibrationRecord,
+    Conditions,
+    Decision,
+    Source,
+)
 
 from conftest import REPO, new_pg_schema
 

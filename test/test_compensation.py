@@ -11,12 +11,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from theodolite_comp.angles import ARCSEC, angle_difference
-from theodolite_comp.attitude_error import AttitudeErrorModel
-from theodolite_comp.compensation import COMPENSATED, INVALID, UNCOMPENSATED, compensate
 from theodolite_comp.errors import InputError
-from theodolite_comp.frames import deck_to_station
-from theodolite_comp.validation import FloatArray
+from theodolite_comp.method.angles import ARCSEC, angle_difference
+from theodolite_comp.method.attitude_error import AttitudeErrorModel
+from theodolite_comp.method.compensation import COMPENSATED, INVALID, UNCOMPENSATED, compensate
+from theodolite_comp.method.frames import deck_to_station
+from theodolite_comp.method.validation import FloatArray
 
 D = math.radians
 MODEL = AttitudeErrorModel(24 * ARCSEC, -24 * ARCSEC, 72 * ARCSEC, calibration_id="cal-7")

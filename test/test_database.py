@@ -26,7 +26,6 @@ import pytest
 from sqlalchemy import create_engine, inspect, text
 from sqlalchemy.engine import make_url
 
-from theodolite_comp.calibration_record import CalibrationRecord, Conditions, Decision, Source
 from theodolite_comp.database import (
     SCHEMA_VERSION,
     RegressionDatabase,
@@ -36,7 +35,13 @@ from theodolite_comp.database import (
 )
 from theodolite_comp.database.models import Base
 from theodolite_comp.errors import DatabaseError, EstimationError, InputError
-from theodolite_comp.extrapolation import SimilarityKernel
+from theodolite_comp.method.extrapolation import SimilarityKernel
+from theodolite_comp.procedure.calibration_record import (
+    CalibrationRecord,
+    Conditions,
+    Decision,
+    Source,
+)
 
 from conftest import new_pg_schema
 

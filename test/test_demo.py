@@ -19,18 +19,18 @@ import numpy as np
 import pytest
 from matplotlib.image import imread
 
-from theodolite_comp.angles import angle_difference, to_arcsec, wrap_two_pi
 from theodolite_comp.cli import EXIT_BAD_INPUT, EXIT_OK, main
 from theodolite_comp.database import RegressionDatabase
 from theodolite_comp.demo import DemoOptions, DemoResult, run_demo
 from theodolite_comp.demo import pipeline as demo_pipeline
 from theodolite_comp.demo.campaign import run_swing_table
 from theodolite_comp.demo.output import MARKER
-from theodolite_comp.demo.pre_mission import PreMissionResult, calibrate, run_pre_mission
+from theodolite_comp.demo.pre_mission_stage import PreMissionResult, calibrate, run_pre_mission
 from theodolite_comp.demo.report import PAPER_SWING_TABLE_FACTOR, PAPER_TABLE_1, TableRow
 from theodolite_comp.demo.runs import SimulatedRun
 from theodolite_comp.errors import TheodoliteCompError
-from theodolite_comp.frames import deck_to_station
+from theodolite_comp.method.angles import angle_difference, to_arcsec, wrap_two_pi
+from theodolite_comp.method.frames import deck_to_station
 from theodolite_comp.simulation.scenario import Scenario
 
 OPTIONS = DemoOptions.quick(runs_per_sea_state=1, seed=1)

@@ -7,12 +7,11 @@ import math
 import numpy as np
 import pytest
 
-from theodolite_comp.calibration_record import CalibrationRecord, Conditions, Decision
 from theodolite_comp.errors import EstimationError, InputError
-from theodolite_comp.extrapolation import (
-    SimilarityKernel,
+from theodolite_comp.method.extrapolation import SimilarityKernel, fit_quadratic
+from theodolite_comp.procedure.calibration_record import CalibrationRecord, Conditions, Decision
+from theodolite_comp.procedure.regression_history import (
     fit_extrapolation,
-    fit_quadratic,
     usable_for_extrapolation,
 )
 

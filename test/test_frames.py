@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from theodolite_comp.errors import InputError
-from theodolite_comp.frames import (
+from theodolite_comp.method.frames import (
     attitude_matrix,
     attitude_matrix_derivatives,
     deck_to_station,
@@ -20,7 +20,7 @@ from theodolite_comp.frames import (
     direction_vector,
     station_to_deck,
 )
-from theodolite_comp.validation import FloatArray
+from theodolite_comp.method.validation import FloatArray
 
 D = math.radians
 A0, E0, R0, P0, H0 = D(100.0), D(10.0), D(3.0), D(-3.0), D(198.0)

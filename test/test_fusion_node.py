@@ -14,8 +14,8 @@ from rclpy.serialization import deserialize_message
 from ros_replay import replay, spin_for
 from sensor_msgs.msg import Imu, NavSatFix
 
-from theodolite_comp.bag_io import BagReader
 from theodolite_comp.config import load_parameters
+from theodolite_comp.io.bag_files import BagReader
 from theodolite_comp.nodes.fusion_node import FusionNode
 from theodolite_comp_msgs.msg import ShipState
 

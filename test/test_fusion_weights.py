@@ -7,19 +7,19 @@ import math
 import numpy as np
 import pytest
 
-from theodolite_comp.angles import ARCSEC
-from theodolite_comp.attitude import Attitude
 from theodolite_comp.errors import InputError
-from theodolite_comp.frames import attitude_matrix
-from theodolite_comp.fusion_weights import estimate_fusion_weights
-from theodolite_comp.geodesy import (
+from theodolite_comp.method.angles import ARCSEC
+from theodolite_comp.method.attitude import Attitude
+from theodolite_comp.method.frames import attitude_matrix
+from theodolite_comp.method.fusion_weights import estimate_fusion_weights
+from theodolite_comp.method.geodesy import (
     Geodetic,
     ecef_to_geodetic,
     enu_to_ecef_rotation,
     geodetic_to_ecef,
 )
-from theodolite_comp.segmented_regression import SegmentEstimates, SegmentFit
-from theodolite_comp.validation import FloatArray
+from theodolite_comp.method.segmented_regression import SegmentEstimates, SegmentFit
+from theodolite_comp.method.validation import FloatArray
 
 D = math.radians
 C1 = np.array([12.0, 4.0, -1.5])  # CONTRACT example lever arms

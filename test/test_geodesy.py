@@ -22,10 +22,10 @@ import math
 import numpy as np
 import pytest
 
-from theodolite_comp.angles import ARCSEC
-from theodolite_comp.attitude import Attitude
 from theodolite_comp.errors import GeodesyError, InputError
-from theodolite_comp.geodesy import (
+from theodolite_comp.method.angles import ARCSEC
+from theodolite_comp.method.attitude import Attitude
+from theodolite_comp.method.geodesy import (
     Geodetic,
     ecef_to_geodetic,
     geodetic_to_ecef,
@@ -34,7 +34,7 @@ from theodolite_comp.geodesy import (
     station_position,
     target_direction,
 )
-from theodolite_comp.validation import FloatArray
+from theodolite_comp.method.validation import FloatArray
 
 D = math.radians
 WGS84_A = 6378137.0

@@ -9,7 +9,7 @@ from __future__ import annotations
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 
-from theodolite_comp.interfaces import MESSAGE_TYPES, typestore
+from theodolite_comp.io.interfaces import MESSAGE_TYPES, typestore
 
 from message_values import (
     as_values,

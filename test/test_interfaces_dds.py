@@ -10,7 +10,7 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy
 
-from theodolite_comp.interfaces import MESSAGE_TYPES, typestore
+from theodolite_comp.io.interfaces import MESSAGE_TYPES, typestore
 
 from message_values import as_values, rclpy_class, rclpy_message, values_for
 

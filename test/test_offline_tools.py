@@ -27,14 +27,14 @@ import yaml
 from numpy.typing import NDArray
 from sqlalchemy import create_engine, text
 
-from theodolite_comp.angles import ARCSEC, wrap_pi
-from theodolite_comp.bag_data import read_bag_data
-from theodolite_comp.bag_io import BagReader, BagWriter
 from theodolite_comp.cli import EXIT_BAD_INPUT, EXIT_FAILURE, EXIT_OK, main
-from theodolite_comp.compensated_bag import COMPENSATED_TOPIC
-from theodolite_comp.compensation import COMPENSATED, INVALID
 from theodolite_comp.database import RegressionDatabase
-from theodolite_comp.frames import deck_to_station
+from theodolite_comp.io.bag_files import BagReader, BagWriter
+from theodolite_comp.io.bag_reading import read_bag_data
+from theodolite_comp.io.bag_writing import COMPENSATED_TOPIC
+from theodolite_comp.method.angles import ARCSEC, wrap_pi
+from theodolite_comp.method.compensation import COMPENSATED, INVALID
+from theodolite_comp.method.frames import deck_to_station
 from theodolite_comp.simulation.bag_output import (
     PARAMETERS_FILE,
     TRUTH_DIR,
@@ -670,7 +670,7 @@ def test_topic_options_read_a_namespaced_bag(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     """A ship's bag with its own topic names: --*-topic finds them, the result is the same."""
-    from theodolite_comp.bag_data import TopicNames
+    from theodolite_comp.io.bag_reading import TopicNames
 
     scenario = simulate(
         kind="pre_mission", duration_s=PRE_MISSION_S, sea_state=SEA_STATE, seed=SEED

@@ -10,10 +10,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from theodolite_comp.angles import ARCSEC
 from theodolite_comp.errors import InputError
-from theodolite_comp.frames import deck_to_station
-from theodolite_comp.partials import angle_errors, attitude_partials
+from theodolite_comp.method.angles import ARCSEC
+from theodolite_comp.method.frames import deck_to_station
+from theodolite_comp.method.partials import angle_errors, attitude_partials
 
 D = math.radians
 A0, E0, R0, P0, H0 = D(100.0), D(10.0), D(3.0), D(-3.0), D(198.0)

@@ -8,10 +8,10 @@ from typing import Any
 import numpy as np
 import pytest
 
-from theodolite_comp.angles import ARCSEC
 from theodolite_comp.errors import InputError
-from theodolite_comp.frames import deck_to_station
-from theodolite_comp.residuals import Observations, angle_residuals, rms
+from theodolite_comp.method.angles import ARCSEC
+from theodolite_comp.method.frames import deck_to_station
+from theodolite_comp.method.residuals import Observations, angle_residuals, rms
 
 D = math.radians
 

@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from theodolite_comp.errors import EstimationError, InputError
-from theodolite_comp.sea_state import (
+from theodolite_comp.method.sea_state import (
     estimate_sea_state,
     sea_state_ks,
     swing_amplitude_deg,

@@ -10,16 +10,16 @@ import numpy as np
 import pytest
 from method_data import eq6_observations, exact_observations
 
-from theodolite_comp.angles import ARCSEC
 from theodolite_comp.errors import EmptySegmentError, InputError, SegmentShortfallError
-from theodolite_comp.residuals import Observations
-from theodolite_comp.segmented_regression import (
+from theodolite_comp.method.angles import ARCSEC
+from theodolite_comp.method.residuals import Observations
+from theodolite_comp.method.segmented_regression import (
     fit_segments,
     fuse_segments,
     heading_error_eq9,
     segmented_regression,
 )
-from theodolite_comp.validation import FloatArray
+from theodolite_comp.method.validation import FloatArray
 
 D = math.radians
 TRUE = (15 * ARCSEC, -20 * ARCSEC, 50 * ARCSEC)

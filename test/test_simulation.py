@@ -8,13 +8,18 @@ import math
 import numpy as np
 import pytest
 
-from theodolite_comp.angles import ARCSEC, angle_difference
-from theodolite_comp.attitude import Attitude, interpolate_attitude
 from theodolite_comp.errors import InputError
-from theodolite_comp.frames import deck_to_station
-from theodolite_comp.geodesy import Geodetic, geodetic_to_ecef, geodetic_to_enu, station_position
-from theodolite_comp.partials import attitude_partials
-from theodolite_comp.sea_state import estimate_sea_state
+from theodolite_comp.method.angles import ARCSEC, angle_difference
+from theodolite_comp.method.attitude import Attitude, interpolate_attitude
+from theodolite_comp.method.frames import deck_to_station
+from theodolite_comp.method.geodesy import (
+    Geodetic,
+    geodetic_to_ecef,
+    geodetic_to_enu,
+    station_position,
+)
+from theodolite_comp.method.partials import attitude_partials
+from theodolite_comp.method.sea_state import estimate_sea_state
 from theodolite_comp.simulation.error_model import BOUNDS, ErrorModel
 from theodolite_comp.simulation.scenario import Rates, Scenario, ScenarioConfig, simulate
 from theodolite_comp.simulation.sea_states import (

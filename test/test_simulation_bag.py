@@ -8,11 +8,11 @@ from typing import Any
 import numpy as np
 import pytest
 
-from theodolite_comp.attitude import attitude_to_quaternion
-from theodolite_comp.bag_io import BagReader
 from theodolite_comp.cli import EXIT_BAD_INPUT, EXIT_OK, main
 from theodolite_comp.config import load_settings
 from theodolite_comp.errors import InputError
+from theodolite_comp.io.bag_files import BagReader
+from theodolite_comp.method.attitude import attitude_to_quaternion
 from theodolite_comp.simulation import bag_output
 from theodolite_comp.simulation.bag_output import read_truth, truth_arrays, write_scenario_bag
 from theodolite_comp.simulation.scenario import Rates, Scenario, simulate

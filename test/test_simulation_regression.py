@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from theodolite_comp.angles import ARCSEC
-from theodolite_comp.attitude import interpolate_attitude
-from theodolite_comp.residuals import Observations
+from theodolite_comp.method.angles import ARCSEC
+from theodolite_comp.method.attitude import interpolate_attitude
+from theodolite_comp.method.residuals import Observations
 from theodolite_comp.simulation.scenario import simulate
 
-segmented_regression = pytest.importorskip("theodolite_comp.segmented_regression")
+segmented_regression = pytest.importorskip("theodolite_comp.method.segmented_regression")
 
 
 @pytest.mark.parametrize(("kind", "sea_state"), [("pre_mission", 2), ("swing_table", 5)])

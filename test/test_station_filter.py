@@ -8,9 +8,9 @@ import numpy as np
 import pymap3d
 import pytest
 
-from theodolite_comp.attitude import Attitude
-from theodolite_comp.frames import attitude_matrix
-from theodolite_comp.station_filter import StationFilter
+from theodolite_comp.method.attitude import Attitude
+from theodolite_comp.method.frames import attitude_matrix
+from theodolite_comp.procedure.station_filter import StationFilter
 
 ARM1 = np.array([12.0, 4.0, -1.5])
 ARM2 = np.array([-18.0, 4.5, 2.0])

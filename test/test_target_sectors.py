@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from theodolite_comp.errors import InputError
-from theodolite_comp.partials import attitude_partials
-from theodolite_comp.residuals import Observations
-from theodolite_comp.segmented_regression import fit_segments
-from theodolite_comp.target_sectors import plan_target_sectors
+from theodolite_comp.method.partials import attitude_partials
+from theodolite_comp.method.residuals import Observations
+from theodolite_comp.method.segmented_regression import fit_segments
+from theodolite_comp.method.target_sectors import plan_target_sectors
 
 D = math.radians
 

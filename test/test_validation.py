@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from theodolite_comp.errors import InputError
-from theodolite_comp.validation import (
+from theodolite_comp.method.validation import (
     as_float_array,
     broadcast,
     choice,
@@ -81,7 +81,7 @@ def test_lever_arm_and_scalars() -> None:
 
 def test_roll_accepts_the_whole_euler_range() -> None:
     """A rolled INS mount (shared recording: roll ≈ 90°) is a valid attitude; 4 rad is not."""
-    from theodolite_comp.validation import roll_array
+    from theodolite_comp.method.validation import roll_array
 
     assert roll_array("R", [1.5716, -3.0, 3.14159]).tolist() == [1.5716, -3.0, 3.14159]
     with pytest.raises(InputError, match="R"):
@@ -89,7 +89,7 @@ def test_roll_accepts_the_whole_euler_range() -> None:
 
 
 def test_roll_interpolates_across_pi() -> None:
-    from theodolite_comp.attitude import interpolate_attitude
+    from theodolite_comp.method.attitude import interpolate_attitude
 
     out = interpolate_attitude([0.5], [0.0, 1.0], [3.1, -3.1], [0.0, 0.0], [0.0, 0.0])
     assert abs(abs(float(out.roll[0])) - 3.14159265) < 1e-6

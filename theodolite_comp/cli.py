@@ -20,10 +20,6 @@ EXIT_FAILURE = 1
 EXIT_BAD_INPUT = 2
 
 
-class UsageError(TheodoliteCompError, ValueError):
-    """The command line was well-formed but asks for something that cannot be done."""
-
-
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand registered."""
     parser = argparse.ArgumentParser(

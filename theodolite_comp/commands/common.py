@@ -9,11 +9,11 @@ import sys
 from pathlib import Path
 from typing import Any, TextIO
 
-from theodolite_comp.angles import to_arcsec
-from theodolite_comp.bag_data import TopicNames
-from theodolite_comp.calibration_record import CalibrationRecord
 from theodolite_comp.config import Settings, load_settings
 from theodolite_comp.errors import InputError
+from theodolite_comp.io.bag_reading import TopicNames
+from theodolite_comp.method.angles import to_arcsec
+from theodolite_comp.procedure.calibration_record import CalibrationRecord
 
 
 def add_topic_arguments(parser: argparse.ArgumentParser) -> None:

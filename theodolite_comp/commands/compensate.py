@@ -7,9 +7,6 @@ import json
 import sys
 from pathlib import Path
 
-from theodolite_comp.bag_data import read_bag_data
-from theodolite_comp.bag_io import BagWriter
-from theodolite_comp.calibration_record import CalibrationRecord
 from theodolite_comp.commands.common import (
     add_config_argument,
     add_database_argument,
@@ -22,10 +19,13 @@ from theodolite_comp.commands.common import (
     topics_of,
     write_json,
 )
-from theodolite_comp.compensated_bag import COMPENSATED_TOPIC, write_compensated
 from theodolite_comp.database import RegressionDatabase, mask_url
 from theodolite_comp.errors import BagError, InputError
-from theodolite_comp.measurement_compensation import compensate_measurements
+from theodolite_comp.io.bag_files import BagWriter
+from theodolite_comp.io.bag_reading import read_bag_data
+from theodolite_comp.io.bag_writing import COMPENSATED_TOPIC, write_compensated
+from theodolite_comp.procedure.calibration_record import CalibrationRecord
+from theodolite_comp.procedure.stream_compensation import compensate_measurements
 from theodolite_comp.progress import ProgressLine
 
 

@@ -28,13 +28,18 @@ from typing import Any, Literal, TextIO
 from sqlalchemy.engine import make_url
 from sqlalchemy.exc import ArgumentError
 
-from theodolite_comp.angles import to_arcsec
-from theodolite_comp.calibration_record import DECISIONS, SEGMENTS, SOURCES, CalibrationRecord
 from theodolite_comp.commands.common import arcsec_text, database_url_of, record_summary
 from theodolite_comp.commands.common import write_json as write_json_document
 from theodolite_comp.database import RegressionDatabase, StoredResult, mask_url
 from theodolite_comp.errors import EstimationError, InputError
-from theodolite_comp.extrapolation import Extrapolation, QuadraticFit
+from theodolite_comp.method.angles import to_arcsec
+from theodolite_comp.method.extrapolation import Extrapolation, QuadraticFit
+from theodolite_comp.procedure.calibration_record import (
+    DECISIONS,
+    SEGMENTS,
+    SOURCES,
+    CalibrationRecord,
+)
 
 #: z of the band `db fit` shows: value ± z · prediction standard error (95 %).
 BAND_Z = 1.96

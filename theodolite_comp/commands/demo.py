@@ -11,7 +11,7 @@ from theodolite_comp.demo import DemoOptions, run_demo
 from theodolite_comp.demo.campaign import swing_table_plan
 from theodolite_comp.demo.output import check_target
 from theodolite_comp.demo.pipeline import MISSION_SEGMENTS
-from theodolite_comp.demo.progress import Steps
+from theodolite_comp.demo.steps import Steps
 from theodolite_comp.errors import InputError
 
 

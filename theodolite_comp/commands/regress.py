@@ -7,16 +7,6 @@ import math
 import sys
 from contextlib import ExitStack
 
-from theodolite_comp.bag_data import read_bag_data
-from theodolite_comp.calibration import (
-    conditions_of,
-    failed_record,
-    paired_gps_epochs,
-    record_from_outcome,
-    regress,
-    sea_state_of,
-)
-from theodolite_comp.calibration_record import CalibrationRecord
 from theodolite_comp.commands.common import (
     add_config_argument,
     add_database_argument,
@@ -31,8 +21,18 @@ from theodolite_comp.commands.common import (
 )
 from theodolite_comp.database import RegressionDatabase, mask_url
 from theodolite_comp.errors import EstimationError
+from theodolite_comp.io.bag_reading import read_bag_data
+from theodolite_comp.procedure.calibration import (
+    conditions_of,
+    failed_record,
+    paired_gps_epochs,
+    record_from_outcome,
+    regress,
+    sea_state_of,
+)
+from theodolite_comp.procedure.calibration_record import CalibrationRecord
+from theodolite_comp.procedure.observations import observe_targets, station_track
 from theodolite_comp.progress import ProgressLine
-from theodolite_comp.target_observations import observe_targets, station_track
 
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:

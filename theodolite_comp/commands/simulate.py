@@ -16,8 +16,8 @@ import os
 
 import numpy as np
 
-from theodolite_comp.angles import ARCSEC
 from theodolite_comp.errors import InputError
+from theodolite_comp.method.angles import ARCSEC
 from theodolite_comp.progress import ProgressLine
 from theodolite_comp.simulation.bag_output import check_output_path, write_scenario_bag
 from theodolite_comp.simulation.error_model import ErrorModel

@@ -20,105 +20,43 @@ are shown masked, see `mask_url`).
 from __future__ import annotations
 
 import builtins
-import math
-import re
-import time
 from collections.abc import Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
-from pathlib import Path
 from types import TracebackType
-from typing import Any, Final, Literal
+from typing import Any, Final, Literal, Unpack
 
-from sqlalchemy import Engine, create_engine, event, func, select
-from sqlalchemy.dialects.postgresql import insert as pg_insert
-from sqlalchemy.dialects.sqlite import insert as sqlite_insert
-from sqlalchemy.engine import URL, make_url
-from sqlalchemy.exc import ArgumentError, DBAPIError, IntegrityError, SQLAlchemyError
+from sqlalchemy import func, select
+from sqlalchemy.exc import DBAPIError, IntegrityError, SQLAlchemyError
 from sqlalchemy.orm import Session
-from sqlalchemy.pool import StaticPool
-from sqlalchemy.sql import Select
 
-from theodolite_comp.calibration_record import (
+from theodolite_comp.database import exchange, migrations
+from theodolite_comp.database.engines import is_connect_failure, make_engines, mask_url, parse_url
+from theodolite_comp.database.exchange import PathOrFile, StoredResult, check_name
+from theodolite_comp.database.models import ResultRow
+from theodolite_comp.database.rows import (
+    ResultFilters,
+    record_of_row,
+    results_query,
+    write_entries,
+)
+from theodolite_comp.errors import DatabaseError, InputError
+from theodolite_comp.method.extrapolation import Extrapolation, SimilarityKernel
+from theodolite_comp.procedure.calibration_record import (
     IN_FORCE_DECISIONS,
-    SEGMENTS,
     CalibrationRecord,
-    Conditions,
-    Decision,
     Source,
 )
-from theodolite_comp.database import exchange, migrations
-from theodolite_comp.database.exchange import PathOrFile, StoredResult, check_name
-from theodolite_comp.database.models import CampaignRow, ConditionsRow, ResultRow, RunRow
-from theodolite_comp.errors import DatabaseError, InputError
-from theodolite_comp.extrapolation import (
+from theodolite_comp.procedure.regression_history import (
     MEASURED_DECISIONS,
-    Extrapolation,
-    SimilarityKernel,
+    WeightedRecord,
     fit_extrapolation,
-    usable_for_extrapolation,
+    weigh_by_similarity,
 )
 
 DEFAULT_URL: Final = "sqlite:///regression.db"
 DEFAULT_CAMPAIGN: Final = "default"
 DEFAULT_RUN: Final = "default"
-
-_PLAIN_FLOATS: Final[tuple[str, ...]] = (
-    "err_roll",
-    "err_pitch",
-    "err_heading",
-    "fusion_roll",
-    "fusion_pitch",
-    "sea_state_ks",
-    "rms_azimuth_before",
-    "rms_elevation_before",
-    "rms_azimuth_after",
-    "rms_elevation_after",
-)
-_OPTIONAL_FLOATS: Final[tuple[str, ...]] = (
-    "err_roll_se",
-    "err_pitch_se",
-    "err_heading_se",
-    "fusion_roll_se",
-    "fusion_pitch_se",
-    *(f"err_{segment}" for segment in SEGMENTS),
-)
-_INTS: Final[tuple[str, ...]] = (
-    "samples",
-    "stamp_ns",
-    *(f"samples_{segment}" for segment in SEGMENTS),
-)
-_CONDITION_COLUMNS: Final[tuple[str, ...]] = (
-    "ks",
-    "swing_roll_deg",
-    "swing_pitch_deg",
-    "swing_period_s",
-    "power_on_s",
-    "source",
-    "ship_id",
-    "device_id",
-    "sea_state",
-)
-
-_URL_PASSWORD = re.compile(r"(?P<head>[a-zA-Z][\w+.-]*://[^:/@\s]*):(?P<secret>[^@\s]*)@")
-
-
-def mask_url(url: str | URL) -> str:
-    """The URL with its password replaced by ``***`` (also for unparsable URLs)."""
-    if isinstance(url, URL):
-        return url.render_as_string(hide_password=True)
-    try:
-        return make_url(url).render_as_string(hide_password=True)
-    except (ArgumentError, ValueError):
-        return _URL_PASSWORD.sub(r"\g<head>:***@", url)
-
-
-@dataclass(frozen=True)
-class WeightedRecord:
-    """A stored result with its similarity weight (`SimilarityKernel`) in (0, 1]."""
-
-    record: CalibrationRecord
-    weight: float
 
 
 @dataclass(frozen=True)
@@ -162,11 +100,10 @@ class RegressionDatabase:
         self._secret = ""
         self._masked = mask_url(url)
         self._closed = False
-        self._in_memory = False
-        parsed = self._parse(url)
+        parsed = parse_url(url, self._masked)
         self._secret = parsed.password if isinstance(parsed.password, str) else ""
-        self._engine, self._write_engine = self._make_engines(
-            parsed, busy_timeout_s, connect_timeout_s
+        self._engine, self._write_engine, self._in_memory = make_engines(
+            parsed, self._masked, busy_timeout_s, connect_timeout_s
         )
         try:
             with self._guard("open"):
@@ -287,97 +224,20 @@ class RegressionDatabase:
             raise DatabaseError(f"no result {calibration_id!r} in {self._masked}")
         return found[0].record
 
-    def list(
-        self,
-        *,
-        decision: Decision | Iterable[Decision] | None = None,
-        source: Source | None = None,
-        campaign: str | None = None,
-        run: str | None = None,
-        ship_id: str | None = None,
-        device_id: str | None = None,
-        since_ns: int | None = None,
-        until_ns: int | None = None,
-        ks_min: float | None = None,
-        ks_max: float | None = None,
-        limit: int | None = None,
-        newest_first: bool = True,
-    ) -> builtins.list[CalibrationRecord]:
+    def list(self, **filters: Unpack[ResultFilters]) -> builtins.list[CalibrationRecord]:
         """Results matching every filter given, by stamp (newest first by default).
 
         ``since_ns``/``until_ns`` bound the stamp (inclusive); ``ks_min``/``ks_max``
         the conditions' Ks (results with unknown Ks are left out when either is set).
         """
-        return [
-            e.record
-            for e in self.entries(
-                decision=decision,
-                source=source,
-                campaign=campaign,
-                run=run,
-                ship_id=ship_id,
-                device_id=device_id,
-                since_ns=since_ns,
-                until_ns=until_ns,
-                ks_min=ks_min,
-                ks_max=ks_max,
-                limit=limit,
-                newest_first=newest_first,
-            )
-        ]
+        return [e.record for e in self.entries(**filters)]
 
-    def entries(
-        self,
-        *,
-        calibration_id: str | None = None,
-        decision: Decision | Iterable[Decision] | None = None,
-        source: Source | None = None,
-        campaign: str | None = None,
-        run: str | None = None,
-        ship_id: str | None = None,
-        device_id: str | None = None,
-        since_ns: int | None = None,
-        until_ns: int | None = None,
-        ks_min: float | None = None,
-        ks_max: float | None = None,
-        limit: int | None = None,
-        newest_first: bool = True,
-    ) -> builtins.list[StoredResult]:
+    def entries(self, **filters: Unpack[ResultFilters]) -> builtins.list[StoredResult]:
         """As `list`, with each result's campaign and run."""
-        query = _joined()
-        if calibration_id is not None:
-            query = query.where(ResultRow.calibration_id == calibration_id)
-        if decision is not None:
-            wanted = [decision] if isinstance(decision, str) else builtins.list(decision)
-            query = query.where(ResultRow.decision.in_(wanted))
-        for column, value in (
-            (ConditionsRow.source, source),
-            (CampaignRow.name, campaign),
-            (RunRow.name, run),
-            (ConditionsRow.ship_id, ship_id),
-            (ConditionsRow.device_id, device_id),
-        ):
-            if value is not None:
-                query = query.where(column == value)
-        if since_ns is not None:
-            query = query.where(ResultRow.stamp_ns >= since_ns)
-        if until_ns is not None:
-            query = query.where(ResultRow.stamp_ns <= until_ns)
-        if ks_min is not None:
-            query = query.where(ConditionsRow.ks >= ks_min)
-        if ks_max is not None:
-            query = query.where(ConditionsRow.ks <= ks_max)
-        if newest_first:
-            query = query.order_by(ResultRow.stamp_ns.desc(), ResultRow.id.desc())
-        else:
-            query = query.order_by(ResultRow.stamp_ns, ResultRow.id)
-        if limit is not None:
-            if limit < 0:
-                raise InputError(f"limit: must be >= 0, got {limit}")
-            query = query.limit(limit)
+        query = results_query(**filters)
         with self._guard("read results"), Session(self._engine) as session:
             return [
-                _entry(result, conditions, run_row, campaign_row)
+                record_of_row(result, conditions, run_row, campaign_row)
                 for result, conditions, run_row, campaign_row in session.execute(query)
             ]
 
@@ -431,27 +291,23 @@ class RegressionDatabase:
             power_on_s: the attitude system's power-on duration now (s).
             kernel: the similarity kernel (default `SimilarityKernel()`).
             measured_only: keep only results usable by Eq. 14
-                (`extrapolation.usable_for_extrapolation`); else every
+                (`regression_history.usable_for_extrapolation`); else every
                 result with a known Ks.
             min_weight: drop results weighing less.
             limit: at most this many.
             ship_id, device_id: restrict to one ship or device.
         """
-        if not math.isfinite(ks):
-            raise InputError(f"ks: must be finite, got {ks}")
-        kern = kernel or SimilarityKernel()
         decisions = MEASURED_DECISIONS if measured_only else None
-        weighted = []
-        for record in self.list(decision=decisions, ship_id=ship_id, device_id=device_id):
-            if measured_only and not usable_for_extrapolation(record):
-                continue
-            if record.conditions.ks is None:
-                continue
-            weight = kern.weight(record.conditions.ks, record.conditions.power_on_s, ks, power_on_s)
-            if weight >= min_weight:
-                weighted.append(WeightedRecord(record=record, weight=weight))
-        weighted.sort(key=lambda w: (-w.weight, -w.record.stamp_ns))
-        return weighted[:limit] if limit is not None else weighted
+        records = self.list(decision=decisions, ship_id=ship_id, device_id=device_id)
+        return weigh_by_similarity(
+            records,
+            ks,
+            power_on_s,
+            kernel=kernel,
+            measured_only=measured_only,
+            min_weight=min_weight,
+            limit=limit,
+        )
 
     def extrapolate(
         self,
@@ -486,71 +342,6 @@ class RegressionDatabase:
 
     # -- internals -----------------------------------------------------------------
 
-    def _parse(self, url: str) -> URL:
-        if not isinstance(url, str) or not url.strip():
-            raise DatabaseError(f"database_url: expected a URL, got {url!r}")
-        try:
-            parsed = make_url(url)
-        except (ArgumentError, ValueError):
-            raise DatabaseError(f"database_url: cannot parse {self._masked!r}") from None
-        if parsed.drivername in ("postgresql", "postgres"):
-            parsed = parsed.set(drivername="postgresql+psycopg")
-        backend = parsed.get_backend_name()
-        driver = parsed.get_driver_name()
-        if backend == "sqlite" and driver == "pysqlite":
-            return parsed
-        if backend == "postgresql" and driver == "psycopg":
-            return parsed
-        raise DatabaseError(
-            f"database_url {self._masked!r}: unsupported backend {parsed.drivername!r}; "
-            "use sqlite:///FILE or postgresql+psycopg://USER@HOST:PORT/DB"
-        )
-
-    def _make_engines(
-        self, url: URL, busy_timeout_s: float, connect_timeout_s: float
-    ) -> tuple[Engine, Engine]:
-        if url.get_backend_name() == "postgresql":
-            engine = create_engine(
-                url,
-                connect_args={"connect_timeout": max(2, math.ceil(connect_timeout_s))},
-                pool_pre_ping=True,
-            )
-            return engine, engine
-        database = url.database or ""
-        in_memory = database in ("", ":memory:") or database.startswith("file::memory:")
-        if in_memory:
-            engine = create_engine(
-                url,
-                poolclass=StaticPool,
-                connect_args={"check_same_thread": False, "timeout": busy_timeout_s},
-            )
-        else:
-            parent = Path(database).expanduser().resolve().parent
-            if not parent.is_dir():
-                raise DatabaseError(
-                    f"cannot open {self._masked}: directory {parent} does not exist"
-                )
-            engine = create_engine(url, connect_args={"timeout": busy_timeout_s})
-        busy_ms = int(busy_timeout_s * 1000)
-
-        @event.listens_for(engine, "connect")
-        def _on_connect(dbapi_connection: Any, _record: Any) -> None:
-            # SQLAlchemy, not sqlite3, emits BEGIN (so DDL is transactional and
-            # writers can take the lock up front with BEGIN IMMEDIATE).
-            dbapi_connection.isolation_level = None
-            cursor = dbapi_connection.cursor()
-            cursor.execute("PRAGMA foreign_keys = ON")
-            cursor.execute(f"PRAGMA busy_timeout = {busy_ms}")
-            cursor.close()
-
-        @event.listens_for(engine, "begin")
-        def _on_begin(conn: Any) -> None:
-            immediate = conn.get_execution_options().get("theodolite_write", False)
-            conn.exec_driver_sql("BEGIN IMMEDIATE" if immediate else "BEGIN")
-
-        self._in_memory = in_memory
-        return engine, engine.execution_options(theodolite_write=True)
-
     def _open(self) -> None:
         with self._engine.connect() as conn:
             before = migrations.read_version(conn, self._masked)
@@ -573,37 +364,14 @@ class RegressionDatabase:
     ) -> ImportSummary:
         if on_conflict not in ("error", "skip"):
             raise InputError(f"on_conflict: expected 'error' or 'skip', got {on_conflict!r}")
-        ids = [e.record.calibration_id for e in entries]
         with (
             self._guard("write results"),
             Session(self._write_engine) as session,
             session.begin(),
         ):
-            existing: set[str] = set()
-            for start in range(0, len(ids), 500):
-                chunk = ids[start : start + 500]
-                existing.update(
-                    session.scalars(
-                        select(ResultRow.calibration_id).where(ResultRow.calibration_id.in_(chunk))
-                    )
-                )
-            if existing and on_conflict == "error":
-                number = next(i for i, c in enumerate(ids, start=1) if c in existing)
-                where = f"row {number}: " if len(ids) > 1 else ""
-                raise DatabaseError(
-                    f"{where}calibration_id {ids[number - 1]!r} is already stored "
-                    f"in {self._masked}; nothing was written"
-                )
-            runs: dict[tuple[str, str], int] = {}
-            written = 0
-            for entry in entries:
-                if entry.record.calibration_id in existing:
-                    continue
-                key = (entry.campaign, entry.run)
-                if key not in runs:
-                    runs[key] = _run_id(session, entry.campaign, entry.run)
-                _insert(session, entry.record, runs[key])
-                written += 1
+            written = write_entries(
+                session, entries, skip_stored=on_conflict == "skip", database=self._masked
+            )
         return ImportSummary(imported=written, skipped=len(entries) - written)
 
     @contextmanager
@@ -619,7 +387,7 @@ class RegressionDatabase:
                 f"({self._reason(exc)}); nothing was written"
             ) from None
         except DBAPIError as exc:
-            if exc.connection_invalidated or _is_connect_failure(exc):
+            if exc.connection_invalidated or is_connect_failure(exc):
                 raise DatabaseError(
                     f"cannot reach the regression database {self._masked}: {self._reason(exc)}"
                 ) from None
@@ -633,109 +401,3 @@ class RegressionDatabase:
         if self._secret:
             text = text.replace(self._secret, "***")
         return text[:300]
-
-
-def _is_connect_failure(exc: DBAPIError) -> bool:
-    text = str(exc.orig).lower()
-    return any(
-        token in text
-        for token in (
-            "connection refused",
-            "connection failed",
-            "could not connect",
-            "unable to open database",
-            "timeout expired",
-            "could not translate host name",
-            "no such host",
-        )
-    )
-
-
-def _joined() -> Select[ResultRow, ConditionsRow, RunRow, CampaignRow]:
-    return (
-        select(ResultRow, ConditionsRow, RunRow, CampaignRow)
-        .join(ConditionsRow, ResultRow.conditions_id == ConditionsRow.id)
-        .join(RunRow, ResultRow.run_id == RunRow.id)
-        .join(CampaignRow, RunRow.campaign_id == CampaignRow.id)
-    )
-
-
-def _run_id(session: Session, campaign: str, run: str) -> int:
-    """The id of (campaign, run), created if new; safe against concurrent creators."""
-    insert = pg_insert if session.get_bind().dialect.name == "postgresql" else sqlite_insert
-    now = time.time_ns()
-    session.execute(
-        insert(CampaignRow)
-        .values(name=campaign, created_at_ns=now)
-        .on_conflict_do_nothing(index_elements=["name"])
-    )
-    campaign_id = session.scalars(select(CampaignRow.id).where(CampaignRow.name == campaign)).one()
-    session.execute(
-        insert(RunRow)
-        .values(campaign_id=campaign_id, name=run, created_at_ns=now)
-        .on_conflict_do_nothing(index_elements=["campaign_id", "name"])
-    )
-    return session.scalars(
-        select(RunRow.id).where(RunRow.campaign_id == campaign_id, RunRow.name == run)
-    ).one()
-
-
-def _insert(session: Session, record: CalibrationRecord, run_id: int) -> None:
-    cond = record.conditions
-    conditions = ConditionsRow(**{name: getattr(cond, name) for name in _CONDITION_COLUMNS})
-    session.add(conditions)
-    session.flush()
-    values: dict[str, Any] = {
-        "calibration_id": record.calibration_id,
-        "run_id": run_id,
-        "conditions_id": conditions.id,
-        "stored_at_ns": time.time_ns(),
-        "decision": record.decision,
-        "message": record.message,
-        "heading_estimator": record.heading_estimator,
-    }
-    for name in _PLAIN_FLOATS:
-        value = getattr(record, name)
-        values[name] = None if math.isnan(value) else value
-    for name in (*_OPTIONAL_FLOATS, *_INTS):
-        values[name] = getattr(record, name)
-    session.add(ResultRow(**values))
-    session.flush()
-
-
-def _nan_if_null(value: float | None) -> float:
-    return math.nan if value is None else float(value)
-
-
-def _entry(
-    result: ResultRow, cond: ConditionsRow, run: RunRow, campaign: CampaignRow
-) -> StoredResult:
-    try:
-        conditions = Conditions(
-            ks=cond.ks,
-            swing_roll_deg=cond.swing_roll_deg,
-            swing_pitch_deg=cond.swing_pitch_deg,
-            swing_period_s=cond.swing_period_s,
-            power_on_s=cond.power_on_s,
-            source=cond.source,  # type: ignore[arg-type]  # CHECK constraint keeps it a Source
-            ship_id=cond.ship_id,
-            device_id=cond.device_id,
-            sea_state=cond.sea_state,
-        )
-        values: dict[str, Any] = {
-            name: _nan_if_null(getattr(result, name)) for name in _PLAIN_FLOATS
-        }
-        values.update({name: getattr(result, name) for name in (*_OPTIONAL_FLOATS, *_INTS)})
-        record = CalibrationRecord(
-            calibration_id=result.calibration_id,
-            decision=result.decision,  # type: ignore[arg-type]  # CHECK constraint
-            message=result.message,
-            heading_estimator=result.heading_estimator,  # type: ignore[arg-type]
-            conditions=conditions,
-            **values,
-        )
-    except InputError as exc:
-        raise DatabaseError(
-            f"stored result {result.calibration_id!r} is inconsistent: {exc}"
-        ) from None
-    return StoredResult(record=record, campaign=campaign.name, run=run.name)

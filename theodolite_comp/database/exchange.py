@@ -29,9 +29,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Final, TextIO, cast
 
-from theodolite_comp.calibration_record import FLAT_FIELDS, CalibrationRecord
 from theodolite_comp.database.models import NAME_LENGTH
 from theodolite_comp.errors import InputError
+from theodolite_comp.procedure.calibration_record import FLAT_FIELDS, CalibrationRecord
 
 EXPORT_FORMAT: Final = "theodolite_comp.regression_database"
 EXPORT_FORMAT_VERSION: Final = 1

@@ -15,8 +15,16 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from theodolite_comp.attitude_error import AttitudeErrorModel
-from theodolite_comp.calibration import (
+from theodolite_comp.database import RegressionDatabase
+from theodolite_comp.demo.evaluate import Evaluation, evaluate, floor_model
+from theodolite_comp.demo.options import SWING_TABLE_SEA_STATES, DemoOptions
+from theodolite_comp.demo.runs import SimulatedRun, simulate_run
+from theodolite_comp.errors import EstimationError
+from theodolite_comp.method.attitude_error import AttitudeErrorModel
+from theodolite_comp.method.compensation import Calibration
+from theodolite_comp.method.joint_regression import conventional_regression
+from theodolite_comp.method.residuals import Observations
+from theodolite_comp.procedure.calibration import (
     RegressionOutcome,
     conditions_of,
     failed_record,
@@ -25,16 +33,8 @@ from theodolite_comp.calibration import (
     regress,
     sea_state_of,
 )
-from theodolite_comp.calibration_record import CalibrationRecord
-from theodolite_comp.compensation import Calibration
-from theodolite_comp.database import RegressionDatabase
-from theodolite_comp.demo.evaluate import Evaluation, evaluate, floor_model
-from theodolite_comp.demo.options import SWING_TABLE_SEA_STATES, DemoOptions
-from theodolite_comp.demo.runs import SimulatedRun, simulate_run
-from theodolite_comp.errors import EstimationError
-from theodolite_comp.reference_estimators import conventional_regression
-from theodolite_comp.residuals import Observations
-from theodolite_comp.target_observations import ObservationSet, observe_targets, station_track
+from theodolite_comp.procedure.calibration_record import CalibrationRecord
+from theodolite_comp.procedure.observations import ObservationSet, observe_targets, station_track
 
 #: Database campaign of the swing-table runs.
 CAMPAIGN = "demo-swing-table"

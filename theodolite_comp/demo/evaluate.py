@@ -9,7 +9,7 @@ truth (``Scenario.theodolite.ca_true``, ``ce_true``):
 * **after**: the compensated angles (REA, REE of Eq. 16).
 
 Every compensation goes through
-:func:`theodolite_comp.measurement_compensation.compensate_measurements`, the
+:func:`theodolite_comp.procedure.stream_compensation.compensate_measurements`, the
 one path of the compensation node and ``theodolite-comp compensate``, with the
 calibration of each estimator; the **true-bias floor** is the same
 compensation with the true mean attitude error of the segment. So "after" is
@@ -24,12 +24,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from theodolite_comp.angles import angle_difference, to_arcsec
-from theodolite_comp.attitude_error import AttitudeErrorModel
-from theodolite_comp.compensation import INVALID, Calibration
 from theodolite_comp.demo.runs import SimulatedRun
-from theodolite_comp.measurement_compensation import CompensatedBatch, compensate_measurements
-from theodolite_comp.validation import FloatArray
+from theodolite_comp.method.angles import angle_difference, to_arcsec
+from theodolite_comp.method.attitude_error import AttitudeErrorModel
+from theodolite_comp.method.compensation import INVALID, Calibration
+from theodolite_comp.method.validation import FloatArray
+from theodolite_comp.procedure.stream_compensation import CompensatedBatch, compensate_measurements
 
 #: The estimators compared, in table order.
 ESTIMATORS: tuple[str, ...] = ("segmented", "conventional", "joint_robust", "floor")

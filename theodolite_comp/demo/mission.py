@@ -14,11 +14,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from theodolite_comp.calibration_record import CalibrationRecord
-from theodolite_comp.compensation import Calibration
 from theodolite_comp.demo.evaluate import Evaluation, evaluate, floor_model
 from theodolite_comp.demo.options import MISSION_HEADINGS_DEG, DemoOptions
 from theodolite_comp.demo.runs import SimulatedRun, simulate_run
+from theodolite_comp.method.compensation import Calibration
+from theodolite_comp.procedure.calibration_record import CalibrationRecord
 
 
 @dataclass(frozen=True)

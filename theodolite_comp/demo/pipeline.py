@@ -20,16 +20,16 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from theodolite_comp.angles import to_arcsec
 from theodolite_comp.database import RegressionDatabase
 from theodolite_comp.demo.campaign import SwingTableRun, run_swing_table, swing_table_plan
 from theodolite_comp.demo.mission import MissionSegment, run_mission_segment
 from theodolite_comp.demo.options import MISSION_HEADINGS_DEG, DemoOptions
 from theodolite_comp.demo.output import staged_output
 from theodolite_comp.demo.plots import write_plots
-from theodolite_comp.demo.pre_mission import PreMissionResult, run_pre_mission
-from theodolite_comp.demo.progress import Steps
+from theodolite_comp.demo.pre_mission_stage import PreMissionResult, run_pre_mission
 from theodolite_comp.demo.report import TableRow, report_json, report_text, table_rows
+from theodolite_comp.demo.steps import Steps
+from theodolite_comp.method.angles import to_arcsec
 
 DATABASE_FILE = "regression.db"
 REPORT_TEXT = "report.txt"

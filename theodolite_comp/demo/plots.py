@@ -11,7 +11,7 @@
 * ``ks_extrapolation.png``: stored ErrR, ErrP, ErrH against Ks, with the
   Eq. 14 fit the pre-mission decision used and its 95 % prediction band.
 
-The partials come from :func:`theodolite_comp.partials.attitude_partials`,
+The partials come from :func:`theodolite_comp.method.partials.attitude_partials`,
 the residuals from :mod:`theodolite_comp.demo.evaluate`, the fit from the
 database's :meth:`~theodolite_comp.database.RegressionDatabase.extrapolate`.
 """
@@ -26,14 +26,14 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
-from theodolite_comp.angles import to_arcsec
-from theodolite_comp.calibration_record import CalibrationRecord
 from theodolite_comp.demo.campaign import SwingTableRun
 from theodolite_comp.demo.evaluate import Evaluation
 from theodolite_comp.demo.mission import MissionSegment
-from theodolite_comp.demo.pre_mission import PreMissionResult
-from theodolite_comp.extrapolation import Extrapolation, QuadraticFit
-from theodolite_comp.partials import Partials, attitude_partials
+from theodolite_comp.demo.pre_mission_stage import PreMissionResult
+from theodolite_comp.method.angles import to_arcsec
+from theodolite_comp.method.extrapolation import Extrapolation, QuadraticFit
+from theodolite_comp.method.partials import Partials, attitude_partials
+from theodolite_comp.procedure.calibration_record import CalibrationRecord
 
 DPI = 100
 PARTIALS = (

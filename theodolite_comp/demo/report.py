@@ -14,14 +14,14 @@ from typing import Any
 
 import numpy as np
 
-from theodolite_comp.angles import to_arcsec
-from theodolite_comp.calibration import sea_state_of
 from theodolite_comp.demo.campaign import SwingTableRun
 from theodolite_comp.demo.evaluate import ESTIMATORS, Evaluation, pooled
 from theodolite_comp.demo.mission import MissionSegment
 from theodolite_comp.demo.options import SWING_TABLE_SEA_STATES, DemoOptions
-from theodolite_comp.demo.pre_mission import PreMissionResult
-from theodolite_comp.sea_state import SeaState
+from theodolite_comp.demo.pre_mission_stage import PreMissionResult
+from theodolite_comp.method.angles import to_arcsec
+from theodolite_comp.method.sea_state import SeaState
+from theodolite_comp.procedure.calibration import sea_state_of
 
 #: Format tag of the JSON report.
 REPORT_FORMAT = "theodolite_comp.demo.report/1"

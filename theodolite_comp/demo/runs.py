@@ -15,15 +15,10 @@ from typing import Any
 
 import numpy as np
 
-from theodolite_comp.bag_data import (
-    AttitudeSeries,
-    BagData,
-    FixSeries,
-    TheodoliteSeries,
-    read_bag_data,
-)
 from theodolite_comp.config import Settings, load_settings
 from theodolite_comp.errors import TheodoliteCompError
+from theodolite_comp.io.bag_reading import BagData, read_bag_data
+from theodolite_comp.procedure.series import AttitudeSeries, FixSeries, TheodoliteSeries
 from theodolite_comp.simulation.bag_output import PARAMETERS_FILE, TRUTH_DIR, write_scenario_bag
 from theodolite_comp.simulation.scenario import Scenario, simulate
 

@@ -2,9 +2,9 @@
 
 ``calibration/start`` (StartCalibration) starts a calibration and returns at
 once with its id; ``calibration/abort`` stops it. The procedure is
-:class:`theodolite_comp.premission.PreMission`, driven by a timer with the
+:class:`theodolite_comp.procedure.pre_mission.PreMission`, driven by a timer with the
 node's clock; each observation window's measurements go through the same
-code as the offline `regress` (:mod:`theodolite_comp.premission_batches`).
+code as the offline `regress` (:mod:`theodolite_comp.procedure.pre_mission_batches`).
 Every attempt is stored in the regression database; ``calibration/state``
 reports state, progress and attempt; the outcome in force is published on
 ``calibration/result`` (reliable, transient-local: a late joiner gets it). At
@@ -27,20 +27,10 @@ from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Imu, NavSatFix
 
-from theodolite_comp.angles import ARCSEC
-from theodolite_comp.attitude import quaternion_to_attitude
-from theodolite_comp.bag_data import (
-    AttitudeSeries,
-    FixSeries,
-    TheodoliteSeries,
-    sorted_attitude_series,
-    sorted_fix_series,
-)
-from theodolite_comp.calibration import new_calibration_id, paired_gps_epochs
-from theodolite_comp.calibration_record import CalibrationRecord
 from theodolite_comp.database import RegressionDatabase
 from theodolite_comp.errors import DatabaseError, EstimationError, InputError
-from theodolite_comp.extrapolation import ExtrapolatedErrors
+from theodolite_comp.method.attitude import quaternion_to_attitude
+from theodolite_comp.method.extrapolation import ExtrapolatedErrors
 from theodolite_comp.nodes.compensation_node import RESULT_QOS, sensor_qos
 from theodolite_comp.nodes.messages import record_to_result
 from theodolite_comp.nodes.ros_support import (
@@ -56,23 +46,30 @@ from theodolite_comp.nodes.ros_support import (
     shared_settings,
     stamp_ns,
 )
-from theodolite_comp.premission import (
+from theodolite_comp.procedure.calibration import new_calibration_id, paired_gps_epochs
+from theodolite_comp.procedure.calibration_record import CalibrationRecord
+from theodolite_comp.procedure.observations import observe_targets, station_track
+from theodolite_comp.procedure.pre_mission import (
     TERMINAL_STATES,
     Abort,
     Observation,
     PreMission,
-    PreMissionConfig,
     Start,
     State,
     Tick,
 )
-from theodolite_comp.premission_batches import (
-    BatchRegressor,
+from theodolite_comp.procedure.pre_mission_batches import (
     ObservationBatch,
-    rescore_batches,
-    sea_state_of_batches,
+    batch_pre_mission,
+    pre_mission_config,
 )
-from theodolite_comp.target_observations import observe_targets, station_track
+from theodolite_comp.procedure.series import (
+    AttitudeSeries,
+    FixSeries,
+    TheodoliteSeries,
+    sorted_attitude_series,
+    sorted_fix_series,
+)
 from theodolite_comp_msgs.msg import (
     CalibrationResult,
     CalibrationState,
@@ -285,18 +282,15 @@ class CalibrationNode(Node):
             response.accepted = False
             response.message = "not configured: " + "; ".join(self.params.problems)
             return response
-        tol = self.settings.agreement_tolerance_arcsec * ARCSEC
         observation_s = (
             request.observation_s if request.observation_s > 0 else self.params["observation_s"]
         )
         try:
-            config = PreMissionConfig(
-                tolerance_roll=tol,
-                tolerance_pitch=tol,
-                tolerance_heading=tol,
+            config = pre_mission_config(
+                self.settings,
                 warm_up_s=request.warm_up_s if request.warm_up_s > 0 else self.params["warm_up_s"],
                 min_samples=self.params["min_samples"],
-                observe_timeout_s=3.0 * observation_s,
+                window_s=observation_s,
                 retry_delay_s=self.params["retry_delay_s"],
                 max_attempts=request.max_attempts or self.params["max_attempts"],
                 require_extrapolation=self.params["require_extrapolation"],
@@ -313,17 +307,15 @@ class CalibrationNode(Node):
         deadline = self.params["mission_start_stamp"] or None
         self._observation_s = observation_s
         self._clear_buffers()
-        self.machine = PreMission(
+        self.machine = batch_pre_mission(
+            self.settings,
             config,
-            regress=BatchRegressor(self.settings),
-            sea_state=sea_state_of_batches,
             extrapolate=self._extrapolate,
             store=self._store,
             clock=self._now,
             power_on_at=power_on,
             deadline=deadline,
             new_id=lambda: f"{self.session_id}-{next(counter)}",
-            rescore=rescore_batches,
         )
         self.machine.handle(Start())
         self.get_logger().info(f"calibration {self.session_id} started ({self.machine.message})")

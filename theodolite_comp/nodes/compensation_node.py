@@ -1,7 +1,7 @@
 """Compensation node: theodolite/angles + ship state + calibration → theodolite/compensated.
 
 Every measurement leads to exactly one CompensatedAngles, computed by
-:func:`theodolite_comp.measurement_compensation.compensate_measurements` — the
+:func:`theodolite_comp.procedure.stream_compensation.compensate_measurements` — the
 same function the offline `compensate` uses. The attitude of the fused ship
 state is buffered and interpolated to each measurement's own stamp. A
 measurement newer than the latest attitude waits for it at most ``max_wait_s``
@@ -27,11 +27,9 @@ from rclpy.qos import (
     ReliabilityPolicy,
 )
 
-from theodolite_comp.attitude_error import AttitudeErrorModel
-from theodolite_comp.bag_data import AttitudeSeries, TheodoliteSeries
 from theodolite_comp.database import RegressionDatabase
 from theodolite_comp.errors import DatabaseError
-from theodolite_comp.measurement_compensation import compensate_measurements
+from theodolite_comp.method.attitude_error import AttitudeErrorModel
 from theodolite_comp.nodes.messages import result_in_force
 from theodolite_comp.nodes.ros_support import (
     ERROR,
@@ -46,6 +44,8 @@ from theodolite_comp.nodes.ros_support import (
     shared_settings,
     stamp_ns,
 )
+from theodolite_comp.procedure.series import AttitudeSeries, TheodoliteSeries
+from theodolite_comp.procedure.stream_compensation import compensate_measurements
 from theodolite_comp_msgs.msg import (
     CalibrationResult,
     CompensatedAngles,

@@ -2,7 +2,7 @@
 
 Publishes ``ship_state`` (theodolite_comp_msgs/ShipState) once per attitude
 message: the measured attitude, station T from both antennas through their
-lever arms (:class:`theodolite_comp.station_filter.StationFilter`), the
+lever arms (:class:`theodolite_comp.procedure.station_filter.StationFilter`), the
 antennas' disagreement and how many are in use. GPS fixes are fused with the
 attitude interpolated to each fix's own stamp; a fix newer than the latest
 attitude waits for it. Attitude stale → an invalid state is published each
@@ -21,8 +21,8 @@ from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Imu, NavSatFix, NavSatStatus
 
-from theodolite_comp.attitude import Attitude, interpolate_attitude, quaternion_to_attitude
 from theodolite_comp.errors import InputError
+from theodolite_comp.method.attitude import Attitude, interpolate_attitude, quaternion_to_attitude
 from theodolite_comp.nodes.ros_support import (
     ERROR,
     OK,
@@ -36,7 +36,7 @@ from theodolite_comp.nodes.ros_support import (
     shared_settings,
     stamp_seconds,
 )
-from theodolite_comp.station_filter import StationFilter
+from theodolite_comp.procedure.station_filter import StationFilter
 from theodolite_comp_msgs.msg import ShipAttitude, ShipState
 
 NODE_NAME = "fusion_node"

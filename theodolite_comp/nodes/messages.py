@@ -7,8 +7,8 @@ from typing import Any
 
 from builtin_interfaces.msg import Time
 
-from theodolite_comp.attitude_error import AttitudeErrorModel
-from theodolite_comp.calibration_record import (
+from theodolite_comp.method.attitude_error import AttitudeErrorModel
+from theodolite_comp.procedure.calibration_record import (
     IN_FORCE_DECISIONS,
     RECORD_FIELD_KINDS,
     CalibrationRecord,

@@ -35,12 +35,12 @@ from typing import Any
 import numpy as np
 import yaml
 
-from theodolite_comp.angles import ARCSEC
-from theodolite_comp.bag_data import TopicNames
-from theodolite_comp.bag_io import BagWriter, Storage
 from theodolite_comp.config import SHARED_SECTION, Settings
 from theodolite_comp.errors import BagError, InputError
-from theodolite_comp.interfaces import typestore
+from theodolite_comp.io.bag_files import BagWriter, Storage
+from theodolite_comp.io.bag_reading import TopicNames
+from theodolite_comp.io.interfaces import typestore
+from theodolite_comp.method.angles import ARCSEC
 from theodolite_comp.simulation import wire
 from theodolite_comp.simulation.scenario import Scenario
 

@@ -19,7 +19,7 @@ Per axis (roll, pitch, heading) the error is the sum of:
 Defaults are one "reference attitude system" (fixed numbers, so that scenarios
 of different sea states share the same Ks law, as a real system's database
 would); :meth:`ErrorModel.random` draws another, :meth:`ErrorModel.zero` has
-none. Every value is in radians (1″ = ``theodolite_comp.angles.ARCSEC``).
+none. Every value is in radians (1″ = ``theodolite_comp.method.angles.ARCSEC``).
 """
 
 from __future__ import annotations
@@ -30,9 +30,9 @@ from typing import Any
 
 import numpy as np
 
-from theodolite_comp.angles import ARCSEC
 from theodolite_comp.errors import InputError
-from theodolite_comp.validation import FloatArray
+from theodolite_comp.method.angles import ARCSEC
+from theodolite_comp.method.validation import FloatArray
 
 #: The paper's bounds on |ErrR|, |ErrP|, |ErrH|, rad.
 BOUNDS: tuple[float, float, float] = (24.0 * ARCSEC, 24.0 * ARCSEC, 72.0 * ARCSEC)

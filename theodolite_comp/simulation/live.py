@@ -31,8 +31,8 @@ from rclpy.utilities import ok, try_shutdown
 from sensor_msgs.msg import Imu, NavSatFix, NavSatStatus
 from std_msgs.msg import Header
 
-from theodolite_comp.bag_data import TopicNames
 from theodolite_comp.errors import InputError
+from theodolite_comp.io.bag_reading import TopicNames
 from theodolite_comp.simulation import wire
 from theodolite_comp.simulation.scenario import Scenario
 from theodolite_comp_msgs.msg import ShipAttitude, TheodoliteAngles

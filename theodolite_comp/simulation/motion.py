@@ -24,11 +24,11 @@ from dataclasses import dataclass
 import numpy as np
 import pymap3d
 
-from theodolite_comp.angles import wrap_two_pi
-from theodolite_comp.attitude import Attitude
-from theodolite_comp.geodesy import Geodetic
+from theodolite_comp.method.angles import wrap_two_pi
+from theodolite_comp.method.attitude import Attitude
+from theodolite_comp.method.geodesy import Geodetic
+from theodolite_comp.method.validation import FloatArray
 from theodolite_comp.simulation.sea_states import Component, MotionSpec
-from theodolite_comp.validation import FloatArray
 
 #: Scenario kinds.
 KINDS: tuple[str, ...] = ("swing_table", "pre_mission", "mission")

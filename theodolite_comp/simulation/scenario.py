@@ -22,11 +22,12 @@ import numpy as np
 import pymap3d
 from numpy.typing import NDArray
 
-from theodolite_comp.angles import ARCSEC, wrap_two_pi
-from theodolite_comp.attitude import Attitude
 from theodolite_comp.errors import InputError
-from theodolite_comp.geodesy import Geodetic, target_direction
-from theodolite_comp.sea_state import SeaState, estimate_sea_state
+from theodolite_comp.method.angles import ARCSEC, wrap_two_pi
+from theodolite_comp.method.attitude import Attitude
+from theodolite_comp.method.geodesy import Geodetic, target_direction
+from theodolite_comp.method.sea_state import SeaState, estimate_sea_state
+from theodolite_comp.method.validation import FloatArray, lever_arm
 from theodolite_comp.simulation.error_model import ErrorModel
 from theodolite_comp.simulation.motion import KINDS, ShipMotion, build_motion
 from theodolite_comp.simulation.sea_states import (
@@ -45,7 +46,6 @@ from theodolite_comp.simulation.sensors import (
     observation_schedule,
 )
 from theodolite_comp.simulation.targets import AircraftTrack, SimTarget, plan_targets
-from theodolite_comp.validation import FloatArray, lever_arm
 
 IntArray = NDArray[np.int64]
 StrArray = NDArray[np.str_]
@@ -386,7 +386,8 @@ class Truth:
         settling_bias_start: Settling term at the start, rad.
         settling_bias_end: Settling term at the end, rad.
         mean_error: Mean total error over the attitude samples, rad.
-        ks: Eq. 13 of the true motion (helper :func:`theodolite_comp.sea_state.estimate_sea_state`).
+        ks: Eq. 13 of the true motion
+            (:func:`theodolite_comp.method.sea_state.estimate_sea_state`).
         sea_state: The full estimate behind ``ks``.
         nominal_ks: Ks of the motion spec (:attr:`.MotionSpec.nominal_ks`).
         station_stamp_ns: Epochs of the station track (the attitude epochs), ns.

@@ -2,7 +2,7 @@
 
 GPS: antenna j sits at ``T - M(true attitude)·c_j`` (c_j: T as seen from the
 antenna, deck frame), the exact inverse of
-:func:`theodolite_comp.geodesy.station_position` (Eq. 10-11, local frame at the
+:func:`theodolite_comp.method.geodesy.station_position` (Eq. 10-11, local frame at the
 antenna): with noise off, ``station_position(fix_j, true attitude, c_j)``
 returns T to well under a micrometre. Differential-GPS noise is white, in the
 antenna's local east/north/up, and the fix carries its diagonal covariance.
@@ -19,17 +19,17 @@ import math
 
 import numpy as np
 
-from theodolite_comp.angles import wrap_two_pi
-from theodolite_comp.attitude import Attitude
-from theodolite_comp.frames import AnglePair, attitude_matrix, station_to_deck
-from theodolite_comp.geodesy import (
+from theodolite_comp.method.angles import wrap_two_pi
+from theodolite_comp.method.attitude import Attitude
+from theodolite_comp.method.frames import AnglePair, attitude_matrix, station_to_deck
+from theodolite_comp.method.geodesy import (
     Geodetic,
     ecef_to_geodetic,
     enu_to_ecef_rotation,
     geodetic_to_ecef,
     station_to_enu,
 )
-from theodolite_comp.validation import HALF_PI, FloatArray
+from theodolite_comp.method.validation import HALF_PI, FloatArray
 
 #: Fixed-point iterations of the antenna position (the local frame is taken at the antenna).
 ANTENNA_ITERATIONS: int = 3

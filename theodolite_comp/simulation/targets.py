@@ -1,6 +1,6 @@
 """Cooperative targets placed where the segments of Eq. 8 get samples, and the mission aircraft.
 
-Placement (METHOD.md §7a): :func:`theodolite_comp.target_sectors.plan_target_sectors`
+Placement (METHOD.md §7a): :func:`theodolite_comp.method.target_sectors.plan_target_sectors`
 gives, for the ship's static list and trim, the deck-azimuth sectors where
 each partial vanishes. Near a level deck the elevation segments (ErrP_E,
 ErrR_E) have leverage ≈ 1 at any elevation, the azimuth segments (ErrP_A,
@@ -14,7 +14,7 @@ ErrR_A) ≈ tan E, so:
 
 Each segment gets two targets on opposite sides, so its regressor takes both
 signs (the stage-1 mean of ErrA then does not leak into the fits, see
-:mod:`theodolite_comp.segmented_regression`). A target is put at the centre
+:mod:`theodolite_comp.method.segmented_regression`). A target is put at the centre
 of the sector with the largest leverage, at true azimuth ``CA`` of that deck
 direction for the ship's initial heading and a chosen slant range.
 
@@ -30,11 +30,11 @@ from dataclasses import dataclass
 import numpy as np
 import pymap3d
 
-from theodolite_comp.angles import TWO_PI
 from theodolite_comp.errors import InputError
-from theodolite_comp.frames import deck_to_station
-from theodolite_comp.target_sectors import SEGMENTS, Sector, plan_target_sectors
-from theodolite_comp.validation import FloatArray
+from theodolite_comp.method.angles import TWO_PI
+from theodolite_comp.method.frames import deck_to_station
+from theodolite_comp.method.target_sectors import SEGMENTS, Sector, plan_target_sectors
+from theodolite_comp.method.validation import FloatArray
 
 #: Target kinds.
 TARGET_KINDS: tuple[str, ...] = ("marker", "gps")

@@ -5,7 +5,7 @@ Topics and types (CONTRACT.md):
 ============================  ==========================================
 ``attitude``                  theodolite_comp_msgs/msg/ShipAttitude
 ``imu`` (optional)            sensor_msgs/msg/Imu, orientation from
-                              :func:`theodolite_comp.attitude.attitude_to_quaternion`
+                              :func:`theodolite_comp.method.attitude.attitude_to_quaternion`
 ``gps1/fix``, ``gps2/fix``    sensor_msgs/msg/NavSatFix, differential fix,
                               diagonal ENU covariance
 ``theodolite/angles``         theodolite_comp_msgs/msg/TheodoliteAngles,
@@ -25,15 +25,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from theodolite_comp.attitude import attitude_to_quaternion
-from theodolite_comp.bag_data import TopicNames
+from theodolite_comp.io.bag_reading import TopicNames
+from theodolite_comp.method.attitude import attitude_to_quaternion
+from theodolite_comp.method.validation import FloatArray
 from theodolite_comp.simulation.scenario import (
     COVARIANCE_TYPE_DIAGONAL_KNOWN,
     SERVICE_GPS,
     STATUS_GBAS_FIX,
     Scenario,
 )
-from theodolite_comp.validation import FloatArray
 
 #: Frame ids (header.frame_id).
 DECK_FRAME: str = "deck"

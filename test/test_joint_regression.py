@@ -1,0 +1,111 @@
+"""The conventional regression (Eq. 6 by OLS) and the joint bounded robust fit."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+import pytest
+from method_data import eq6_observations, exact_observations
+
+from theodolite_comp.errors import EstimationError, InputError
+from theodolite_comp.method.angles import ARCSEC
+from theodolite_comp.method.joint_regression import (
+    ReferenceFitResult,
+    conventional_regression,
+    design_matrix,
+    joint_robust_fit,
+)
+from theodolite_comp.method.residuals import Observations
+
+TRUE = (15 * ARCSEC, -20 * ARCSEC, 50 * ARCSEC)
+
+
+def check_within_three_sigma(
+    res: ReferenceFitResult, true: tuple[float, float, float] = TRUE
+) -> None:
+    for est, sig, t in (
+        (res.err_roll, res.sigma_roll, true[0]),
+        (res.err_pitch, res.sigma_pitch, true[1]),
+        (res.err_heading, res.sigma_heading, true[2]),
+    ):
+        assert abs(est - t) < 3 * sig, (est / ARCSEC, sig / ARCSEC, t / ARCSEC)
+        assert sig < 0.5 * ARCSEC
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+@pytest.mark.parametrize("fit", [conventional_regression, joint_robust_fit])
+def test_recover_known_errors(seed: int, fit: Callable[[Observations], ReferenceFitResult]) -> None:
+    check_within_three_sigma(fit(eq6_observations(3000, TRUE, seed=seed)))
+
+
+@pytest.mark.parametrize("fit", [conventional_regression, joint_robust_fit])
+def test_recover_known_errors_exact_geometry(
+    fit: Callable[[Observations], ReferenceFitResult],
+) -> None:
+    check_within_three_sigma(fit(exact_observations(3000, TRUE, seed=7)))
+
+
+def test_conventional_matches_numpy_lstsq_by_hand() -> None:
+    obs = eq6_observations(50, TRUE, seed=4)
+    p = obs.partials
+    x = np.vstack(
+        (
+            np.column_stack((p.dar, p.dap, np.ones(50))),
+            np.column_stack((p.der, p.dep, np.zeros(50))),
+        )
+    )
+    y = np.concatenate((obs.err_a, obs.err_e))
+    beta = np.linalg.solve(x.T @ x, x.T @ y)
+    r = y - x @ beta
+    cov = (r @ r) / (100 - 3) * np.linalg.inv(x.T @ x)
+    res = conventional_regression(obs)
+    assert np.allclose([res.err_roll, res.err_pitch, res.err_heading], beta, atol=1e-15)
+    assert np.allclose(res.covariance, cov, rtol=1e-9)
+    assert np.array_equal(design_matrix(obs), x)
+    assert res.method == "conventional"
+
+
+def test_robust_fit_resists_outliers() -> None:
+    obs = eq6_observations(3000, TRUE, seed=11)
+    rng = np.random.default_rng(0)
+    bad = rng.choice(3000, 150, replace=False)  # 5 % gross errors of 300″
+    err_a = obs.err_a.copy()
+    err_a[bad] += 300 * ARCSEC * rng.choice([-1, 1], 150)
+    dirty = Observations(A=obs.A, E=obs.E, R=obs.R, P=obs.P, H=obs.H, err_a=err_a, err_e=obs.err_e)
+    robust = joint_robust_fit(dirty)
+    check_within_three_sigma(robust)
+    plain = conventional_regression(dirty)
+    # OLS is dragged by the outliers: its errors are much larger.
+    assert plain.sigma_heading > 3 * robust.sigma_heading
+
+
+def test_bounds_are_enforced_and_reported() -> None:
+    big = (15 * ARCSEC, -20 * ARCSEC, 100 * ARCSEC)  # ErrH beyond the paper's 72″
+    res = joint_robust_fit(eq6_observations(2000, big, seed=5), bound_factor=1.0)
+    assert res.at_bound == (False, False, True)
+    assert math.isclose(res.err_heading, 72 * ARCSEC, rel_tol=1e-9)
+    res = joint_robust_fit(eq6_observations(2000, big, seed=5))  # default widening x3
+    assert res.at_bound == (False, False, False)
+
+
+def test_degenerate_design_is_refused() -> None:
+    # One direction only: three unknowns, two independent equations.
+    obs = Observations(
+        A=np.full(10, 1.0), E=0.3, R=0.0, P=0.0, H=0.0, err_a=np.zeros(10), err_e=np.zeros(10)
+    )
+    for fit in (conventional_regression, joint_robust_fit):
+        with pytest.raises(EstimationError, match="rank-deficient"):
+            fit(obs)
+
+
+def test_too_few_and_bad_options() -> None:
+    one = Observations(A=1.0, E=0.3, R=0.0, P=0.0, H=0.0, err_a=0.0, err_e=0.0)
+    with pytest.raises(EstimationError, match="at least 2 needed"):
+        conventional_regression(one)
+    obs = eq6_observations(100, TRUE, seed=1)
+    with pytest.raises(InputError, match="loss: expected one of"):
+        joint_robust_fit(obs, loss="cauchyish")
+    with pytest.raises(InputError, match="bound_factor"):
+        joint_robust_fit(obs, bound_factor=0.0)

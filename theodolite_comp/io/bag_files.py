@@ -1,0 +1,279 @@
+"""rosbag2 reading and writing with rosbags (no ROS needed), MCAP or sqlite3.
+
+Messages are typed by :func:`theodolite_comp.io.interfaces.typestore`, the same
+.msg text rclpy was built from. Writing goes to a temporary directory beside
+the target and is renamed into place only when the bag closes cleanly, so an
+error never leaves a half-written bag under the requested name.
+"""
+
+from __future__ import annotations
+
+import shutil
+import sqlite3
+import struct
+import tempfile
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from types import TracebackType
+from typing import Any, Literal
+
+from rosbags.highlevel import AnyReader, AnyReaderError
+from rosbags.interfaces import Connection
+from rosbags.rosbag2 import Reader as Rosbag2Reader
+from rosbags.rosbag2 import ReaderError, StoragePlugin, Writer, WriterError
+from rosbags.serde import SerdeError
+from rosbags.typesys import Stores, get_typestore
+from rosbags.typesys.store import Typestore
+
+from theodolite_comp.errors import BagError
+from theodolite_comp.io.interfaces import typestore
+
+#: What rosbags raises on a damaged bag, opening or reading (turned into BagError).
+READ_ERRORS: tuple[type[BaseException], ...] = (
+    AnyReaderError,
+    ReaderError,
+    OSError,
+    ValueError,
+    IndexError,
+    KeyError,
+    OverflowError,  # a garbled record length in an MCAP chunk
+    struct.error,
+    sqlite3.Error,
+    SerdeError,
+)
+
+Storage = Literal["mcap", "sqlite3"]
+_PLUGINS: dict[str, StoragePlugin] = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
+
+
+class BagWriter:
+    """Write a new rosbag2; use as a context manager.
+
+    Args:
+        path: The bag directory to create; must not exist.
+        storage: "mcap" (default) or "sqlite3".
+
+    Raises:
+        BagError: The path exists, or the storage is unknown.
+    """
+
+    def __init__(self, path: Path | str, storage: Storage = "mcap") -> None:
+        self.path = Path(path)
+        if storage not in _PLUGINS:
+            msg = f"unknown bag storage {storage!r}; expected 'mcap' or 'sqlite3'"
+            raise BagError(msg)
+        if self.path.exists():
+            msg = f"{self.path} exists already; choose a new output path"
+            raise BagError(msg)
+        self.storage = storage
+        self._store = typestore()
+        self._tmpdir: Path | None = None
+        self._writer: Writer | None = None
+        self._connections: dict[str, Connection] = {}
+        self.counts: dict[str, int] = {}
+
+    def __enter__(self) -> BagWriter:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._tmpdir = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.", dir=self.path.parent))
+        self._writer = Writer(
+            self._tmpdir / self.path.name, version=9, storage_plugin=_PLUGINS[self.storage]
+        )
+        self._writer.open()
+        return self
+
+    def add_topic(self, topic: str, msgtype: str) -> None:
+        """Declare a topic (done implicitly by :meth:`write`; explicit for empty topics)."""
+        if self._writer is None:
+            msg = "BagWriter used outside its `with` block"
+            raise BagError(msg)
+        if topic not in self._connections:
+            self._connections[topic] = self._writer.add_connection(
+                topic, msgtype, typestore=self._store
+            )
+            self.counts[topic] = 0
+
+    def write(self, topic: str, msgtype: str, timestamp_ns: int, message: object) -> None:
+        """Serialize `message` (a rosbags message of `msgtype`) and append it to `topic`."""
+        self.add_topic(topic, msgtype)
+        assert self._writer is not None
+        self._writer.write(
+            self._connections[topic], int(timestamp_ns), self._store.serialize_cdr(message, msgtype)
+        )
+        self.counts[topic] += 1
+
+    def write_raw(self, topic: str, msgtype: str, timestamp_ns: int, data: bytes) -> None:
+        """Append already serialized CDR bytes."""
+        self.add_topic(topic, msgtype)
+        assert self._writer is not None
+        self._writer.write(self._connections[topic], int(timestamp_ns), data)
+        self.counts[topic] += 1
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        assert self._tmpdir is not None and self._writer is not None
+        try:
+            if exc_type is None:
+                self._writer.close()
+                (self._tmpdir / self.path.name).rename(self.path)
+        except (OSError, WriterError) as err:
+            msg = f"could not finish writing {self.path}: {err}"
+            raise BagError(msg) from err
+        finally:
+            shutil.rmtree(self._tmpdir, ignore_errors=True)
+
+
+class _Rosbag2Directory(AnyReader):
+    """AnyReader for a rosbag2 directory whatever its name.
+
+    AnyReader (rosbags 0.11) takes every path ending in '.bag' for a ROS 1 bag,
+    so a rosbag2 directory named like `mission.bag` would not open. The
+    attributes set here are AnyReader.__init__'s for one rosbag2 path.
+    """
+
+    def __init__(self, path: Path, default_typestore: Typestore) -> None:
+        self.paths = [path]
+        self.is2 = True
+        self.stack = None
+        self.connections = []
+        self.default_typestore = default_typestore
+        self.typestore = get_typestore(Stores.EMPTY)
+        try:
+            self.readers = [Rosbag2Reader(path)]
+        except ReaderError as err:
+            raise AnyReaderError(*err.args) from None
+
+
+@dataclass(frozen=True)
+class BagMessage:
+    """One deserialized message of a bag."""
+
+    topic: str
+    msgtype: str
+    timestamp_ns: int
+    message: Any
+
+
+class BagReader:
+    """Read a rosbag2 (MCAP or sqlite3) with this package's types; a context manager.
+
+    Raises:
+        BagError: The path is missing, not a bag, truncated or corrupt.
+    """
+
+    def __init__(self, path: Path | str) -> None:
+        self.path = Path(path)
+        if not self.path.exists():
+            msg = f"bag {self.path} does not exist"
+            raise BagError(msg)
+        self._reader: AnyReader | None = None
+
+    def __enter__(self) -> BagReader:
+        try:
+            if self.path.is_dir():
+                self._reader = _Rosbag2Directory(self.path, typestore())
+            else:
+                self._reader = AnyReader([self.path], default_typestore=typestore())
+            self._reader.open()
+        except READ_ERRORS as err:
+            msg = f"cannot read bag {self.path}: {err}"
+            raise BagError(msg) from err
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        if self._reader is not None:
+            self._reader.close()
+
+    @property
+    def reader(self) -> AnyReader:
+        if self._reader is None:
+            msg = "BagReader used outside its `with` block"
+            raise BagError(msg)
+        return self._reader
+
+    def topics(self) -> dict[str, tuple[str, int]]:
+        """Topic name → (message type, message count)."""
+        out: dict[str, tuple[str, int]] = {}
+        for conn in self.reader.connections:
+            _, count = out.get(conn.topic, (conn.msgtype, 0))
+            out[conn.topic] = (conn.msgtype, count + conn.msgcount)
+        return out
+
+    def require_topics(self, topics: Iterable[str]) -> None:
+        """Raise BagError naming every wanted topic the bag lacks."""
+        present = self.topics()
+        missing = [t for t in topics if t not in present]
+        if missing:
+            msg = (
+                f"bag {self.path} lacks topic(s) {', '.join(missing)}; it has: "
+                f"{', '.join(sorted(present)) or 'none'}"
+            )
+            raise BagError(msg)
+
+    def deserializer(self) -> Callable[[bytes, str], Any]:
+        """``deserialize(raw, msgtype)`` with the typestore AnyReader built from the bag.
+
+        For tight loops; it raises one of `READ_ERRORS` on bad data.
+        """
+        reader = self.reader
+        return reader.typestore.deserialize_cdr if reader.is2 else reader.deserialize
+
+    def connection_messages(
+        self, topics: Iterable[str] | None = None
+    ) -> Iterator[tuple[Connection, int, bytes]]:
+        """(connection, timestamp_ns, CDR bytes) in time order; storage errors are BagError."""
+        return self._raw(topics)
+
+    def _connections(self, topics: Iterable[str] | None) -> list[Connection]:
+        wanted = None if topics is None else set(topics)
+        return [c for c in self.reader.connections if wanted is None or c.topic in wanted]
+
+    def messages(self, topics: Iterable[str] | None = None) -> Iterator[BagMessage]:
+        """Deserialized messages in time order, of the given topics (all by default)."""
+        for conn, timestamp, raw in self._raw(topics):
+            try:
+                message = self.reader.deserialize(raw, conn.msgtype)
+            except READ_ERRORS as err:
+                msg = f"bag {self.path} is corrupt or truncated: {err}"
+                raise BagError(msg) from err
+            yield BagMessage(conn.topic, conn.msgtype, timestamp, message)
+
+    def topic_messages(self, topics: Iterable[str]) -> Iterator[tuple[str, Any]]:
+        """(topic, deserialized message) in time order: `messages` without the wrapper."""
+        deserialize = self.deserializer()
+        try:
+            for conn, _, raw in self._raw(topics):
+                yield conn.topic, deserialize(raw, conn.msgtype)
+        except READ_ERRORS as err:
+            msg = f"bag {self.path} is corrupt or truncated: {err}"
+            raise BagError(msg) from err
+
+    def raw_messages(
+        self, topics: Iterable[str] | None = None
+    ) -> Iterator[tuple[str, str, int, bytes]]:
+        """(topic, msgtype, timestamp_ns, CDR bytes) in time order, without deserializing."""
+        for conn, timestamp, raw in self._raw(topics):
+            yield conn.topic, conn.msgtype, timestamp, bytes(raw)
+
+    def _raw(self, topics: Iterable[str] | None) -> Iterator[tuple[Connection, int, bytes]]:
+        conns = self._connections(topics)
+        if not conns:
+            # AnyReader reads every topic when given no connection: none wanted is none read.
+            return
+        readers = self.reader.readers
+        # One rosbag2 reader: read it directly (AnyReader would merge its one stream by time).
+        source = readers[0] if len(readers) == 1 else self.reader
+        try:
+            yield from source.messages(connections=conns)
+        except READ_ERRORS as err:
+            msg = f"bag {self.path} is corrupt or truncated: {err}"
+            raise BagError(msg) from err

@@ -1,0 +1,290 @@
+"""Ship attitude in ROS terms: REP-103 quaternions, heading wrap, interpolation.
+
+An INS publishing ``sensor_msgs/Imu`` gives the orientation of the body (FLU:
+x forward, y left, z up) in the world (ENU). The ship angles of METHOD.md §1
+map onto it as intrinsic Z-Y-X Euler angles (METHOD.md §2)::
+
+    yaw = π/2 - H,   pitch = -P,   roll = R
+
+A deck vector ``(x, y, z)`` (bow, up, starboard) is ``(x, -z, y)`` in FLU; an
+ENU vector ``(e, n, u)`` has ``CA = atan2(e, n)``, ``CE = asin(u)``. Quaternions
+are ``(x, y, z, w)``, the field order of ``geometry_msgs/Quaternion``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from theodolite_comp.errors import InputError
+from theodolite_comp.method.angles import wrap_pi, wrap_two_pi
+from theodolite_comp.method.frames import AnglePair, Vector3, direction_vector, vector_angles
+from theodolite_comp.method.validation import (
+    BoolArray,
+    FloatArray,
+    as_float_array,
+    azimuth_array,
+    broadcast,
+    elevation_array,
+    finite_array,
+    positive_scalar,
+    require_finite,
+    roll_array,
+    same_length_1d,
+)
+
+#: Quaternions whose norm is further than this from 1 are rejected rather than normalised.
+QUATERNION_NORM_TOLERANCE: float = 1e-3
+
+
+@dataclass(frozen=True, init=False)
+class Attitude:
+    """Ship attitude samples, rad (METHOD.md §1).
+
+    Construct from numbers or arrays (converted to float64 arrays, not
+    otherwise checked: functions that take an Attitude check what they use).
+
+    Attributes:
+        roll: ``R``, starboard down positive.
+        pitch: ``P``, bow up positive.
+        heading: ``H``, clockwise from true north.
+    """
+
+    roll: FloatArray
+    pitch: FloatArray
+    heading: FloatArray
+
+    def __init__(self, roll: ArrayLike, pitch: ArrayLike, heading: ArrayLike) -> None:
+        """Store the angles as float64 arrays.
+
+        Raises:
+            InputError: an angle is missing or not numeric.
+        """
+        object.__setattr__(self, "roll", as_float_array("roll", roll))
+        object.__setattr__(self, "pitch", as_float_array("pitch", pitch))
+        object.__setattr__(self, "heading", as_float_array("heading", heading))
+
+
+@dataclass(frozen=True, init=False)
+class InterpolatedAttitude(Attitude):
+    """Attitude interpolated to other epochs.
+
+    Attributes:
+        valid: True where the epoch lies within the attitude record and no gap
+            longer than ``max_gap`` surrounds it; roll, pitch and heading are NaN
+            elsewhere (compensation reports those samples as INVALID).
+    """
+
+    valid: BoolArray
+
+    def __init__(
+        self, roll: ArrayLike, pitch: ArrayLike, heading: ArrayLike, valid: BoolArray
+    ) -> None:
+        """Store the angles and the validity mask."""
+        super().__init__(roll, pitch, heading)
+        object.__setattr__(self, "valid", np.asarray(valid, dtype=np.bool_))
+
+
+def attitude_to_quaternion(R: ArrayLike, P: ArrayLike, H: ArrayLike) -> FloatArray:
+    """REP-103 orientation (FLU body in ENU world) of a ship attitude.
+
+    Args:
+        R: Roll, rad, in [-π, π].
+        P: Pitch, rad, in [-π/2, π/2].
+        H: Heading, rad, in [-2π, 2π].
+
+    Returns:
+        Unit quaternions ``(x, y, z, w)`` with ``w >= 0``, shape ``broadcast_shape + (4,)``.
+
+    Raises:
+        InputError: an angle is missing, not finite or out of range.
+    """
+    r, p, h = broadcast(R=roll_array("R", R), P=elevation_array("P", P), H=azimuth_array("H", H))
+    # Intrinsic Z-Y-X: q = q_z(yaw) ⊗ q_y(pitch) ⊗ q_x(roll), half angles.
+    cy, sy = np.cos(0.5 * (0.5 * math.pi - h)), np.sin(0.5 * (0.5 * math.pi - h))
+    cp, sp = np.cos(-0.5 * p), np.sin(-0.5 * p)
+    cr, sr = np.cos(0.5 * r), np.sin(0.5 * r)
+    q = np.stack(
+        [
+            sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy,
+            cr * cp * cy + sr * sp * sy,
+        ],
+        axis=-1,
+    )
+    return np.where(q[..., 3:4] < 0.0, -q, q)  # q and -q are one rotation; pick w >= 0
+
+
+def _unit_quaternion(q: ArrayLike) -> FloatArray:
+    arr = require_finite("q", as_float_array("q", q))
+    if arr.ndim == 0 or arr.shape[-1] != 4:
+        raise InputError(f"q: expected quaternions (x, y, z, w) of shape (..., 4), got {arr.shape}")
+    norm = np.linalg.norm(arr, axis=-1, keepdims=True)
+    if np.any(np.abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE):
+        worst = float(np.max(np.abs(norm - 1.0)))
+        raise InputError(
+            f"q: expected unit quaternions (norm within {QUATERNION_NORM_TOLERANCE} of 1), "
+            f"worst norm deviation {worst:.3g}"
+        )
+    unit: FloatArray = arr / norm
+    return unit
+
+
+def quaternion_to_attitude(q: ArrayLike) -> Attitude:
+    """Ship attitude of a REP-103 orientation (the inverse of :func:`attitude_to_quaternion`).
+
+    Args:
+        q: Quaternions ``(x, y, z, w)``, shape ``(..., 4)``, norm within 1e-3 of 1
+            (normalised here).
+
+    Returns:
+        Roll and pitch in [-π/2, π/2], heading wrapped to [0, 2π).
+
+    Raises:
+        InputError: not of shape (..., 4), not finite, or far from unit norm.
+    """
+    u = _unit_quaternion(q)
+    x, y, z, w = u[..., 0], u[..., 1], u[..., 2], u[..., 3]
+    roll = np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    pitch = np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0))
+    yaw = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return Attitude(roll=roll, pitch=-pitch, heading=wrap_two_pi(0.5 * math.pi - yaw))
+
+
+def deck_to_flu(v: Vector3) -> Vector3:
+    """Deck (bow, up, starboard) components to FLU (forward, left, up)."""
+    return Vector3(v.x, -v.z, v.y)
+
+
+def enu_to_station(e: FloatArray, n: FloatArray, u: FloatArray) -> Vector3:
+    """ENU components to station (north, up, east)."""
+    return Vector3(n, u, e)
+
+
+def rotate(q: FloatArray, v: Vector3) -> Vector3:
+    """Rotate vectors by unit quaternions ``(x, y, z, w)`` (no checks).
+
+    ``v' = v + 2w (q⃗ × v) + 2 q⃗ × (q⃗ × v)``, vectorised.
+    """
+    qx, qy, qz, qw = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    tx = 2.0 * (qy * v.z - qz * v.y)
+    ty = 2.0 * (qz * v.x - qx * v.z)
+    tz = 2.0 * (qx * v.y - qy * v.x)
+    return Vector3(
+        v.x + qw * tx + (qy * tz - qz * ty),
+        v.y + qw * ty + (qz * tx - qx * tz),
+        v.z + qw * tz + (qx * ty - qy * tx),
+    )
+
+
+def station_angles_from_quaternion(A: ArrayLike, E: ArrayLike, q: ArrayLike) -> AnglePair:
+    """Station angles (CA, CE) of a deck direction, attitude given as an Imu orientation.
+
+    The ROS route to the same numbers as :func:`theodolite_comp.method.frames.deck_to_station`.
+
+    Args:
+        A: Deck azimuth, rad.
+        E: Deck elevation, rad.
+        q: REP-103 orientations ``(x, y, z, w)``, shape ``(..., 4)``.
+
+    Returns:
+        ``(CA, CE)``, rad.
+
+    Raises:
+        InputError: bad angles or quaternions, or shapes that do not broadcast.
+    """
+    unit = _unit_quaternion(q)
+    a, e = broadcast(A=azimuth_array("A", A), E=elevation_array("E", E))
+    try:
+        shape = np.broadcast_shapes(a.shape, unit.shape[:-1])
+    except ValueError as exc:
+        raise InputError(
+            f"mismatched array shapes: A {a.shape}, q {unit.shape}; "
+            "expected q of shape A.shape + (4,)"
+        ) from exc
+    unit = np.broadcast_to(unit, (*shape, 4))
+    flu = deck_to_flu(direction_vector(a, e))
+    enu = rotate(unit, flu)
+    s = enu_to_station(enu.x, enu.y, enu.z)
+    return vector_angles(s.x, s.y, s.z)
+
+
+def unwrap_heading(H: ArrayLike) -> FloatArray:
+    """Remove the 2π jumps of a heading time series (for interpolation and filtering).
+
+    Args:
+        H: Headings in time order, rad.
+
+    Returns:
+        A continuous heading series (may leave [0, 2π)); wrap back with
+        :func:`theodolite_comp.method.angles.wrap_two_pi`.
+
+    Raises:
+        InputError: not finite.
+    """
+    return np.unwrap(finite_array("H", H))
+
+
+def interpolate_attitude(
+    t: ArrayLike,
+    t_attitude: ArrayLike,
+    R: ArrayLike,
+    P: ArrayLike,
+    H: ArrayLike,
+    *,
+    max_gap: float | None = None,
+) -> InterpolatedAttitude:
+    """Attitude at other epochs (theodolite epochs), linear, heading across 0/2π.
+
+    At 6°/s of roll rate 1 ms of timing is 22″ (METHOD.md §9): interpolate to
+    each measurement epoch, never take the latest message.
+
+    Args:
+        t: Epochs to interpolate to, s (any clock shared with ``t_attitude``).
+        t_attitude: Attitude epochs, s, strictly increasing, at least 2.
+        R: Roll at ``t_attitude``, rad.
+        P: Pitch at ``t_attitude``, rad.
+        H: Heading at ``t_attitude``, rad (any wrap; unwrapped here).
+        max_gap: Longest attitude gap, s, to interpolate across; None = no limit.
+
+    Returns:
+        Interpolated attitude with a ``valid`` mask; epochs outside the attitude
+        record or inside a longer gap are NaN and not valid (documented, per
+        sample, so a stream keeps going).
+
+    Raises:
+        InputError: bad or non-increasing epochs, mismatched lengths, bad angles.
+    """
+    tt = finite_array("t", t, unit="s")
+    ta, r, p, h = same_length_1d(
+        2,
+        t_attitude=finite_array("t_attitude", t_attitude, unit="s"),
+        R=roll_array("R", R),
+        P=elevation_array("P", P),
+        H=azimuth_array("H", H),
+    )
+    steps = np.diff(ta)
+    if np.any(steps <= 0.0):
+        i = int(np.flatnonzero(steps <= 0.0)[0])
+        raise InputError(
+            f"t_attitude: expected strictly increasing epochs, got {ta[i]!r} then {ta[i + 1]!r} "
+            f"at index {i}"
+        )
+    valid = (tt >= ta[0]) & (tt <= ta[-1])
+    if max_gap is not None:
+        gap = positive_scalar("max_gap", max_gap)
+        right = np.clip(np.searchsorted(ta, tt, side="left"), 1, ta.size - 1)
+        valid &= (ta[right] - ta[right - 1]) <= gap
+    nan = np.full(tt.shape, np.nan)
+    heading = wrap_two_pi(np.interp(tt, ta, np.unwrap(h)))
+    return InterpolatedAttitude(
+        # Roll unwrapped too: an INS mounted on its side reports rolls near ±π.
+        roll=np.where(valid, wrap_pi(np.interp(tt, ta, np.unwrap(r))), nan),
+        pitch=np.where(valid, np.interp(tt, ta, p), nan),
+        heading=np.where(valid, heading, nan),
+        valid=valid,
+    )

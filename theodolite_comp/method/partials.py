@@ -1,0 +1,169 @@
+"""Partials of the station angles with respect to the attitude (Eq. 4-5) and the
+error model built from them (Eq. 6).
+
+With ``w = Rz(P)^T Rx(R)^T d`` the levelled deck direction and
+``u = Rx(R)^T d`` the intermediate one (see :mod:`theodolite_comp.method.frames`),
+``CA = atan2(w_z, w_x) + H`` and ``CE = atan2(w_y, ρ)`` with
+``ρ = sqrt(w_x² + w_z²) = cos CE``. Differentiating::
+
+    dw/dR = [sP·u_z, -cP·u_z, u_y]       dw/dP = [-w_y, w_x, 0]
+
+    dAR = (w_x·u_y - w_z·sP·u_z) / ρ²     dAP = w_y·w_z / ρ²
+    dER = -cP·u_z / ρ                     dEP = w_x / ρ
+    dAH = 1                               dEH = 0
+
+The heading does not enter any partial: the sectors where a partial vanishes
+(METHOD.md §7a) depend on (A, E, R, P) only.
+
+Singularity: at the station zenith (ρ → 0) the azimuth is undefined and the
+azimuth partials grow like 1/ρ. ρ² is floored at ``RHO2_FLOOR`` so the result
+stays finite; such samples have huge |dAR|, |dAP| and are never selected by the
+segmented regression's |d..| ≤ ε tests.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from theodolite_comp.method.frames import (
+    AnglePair,
+    Vector3,
+    direction_vector,
+    level,
+    levelled_to_station,
+)
+from theodolite_comp.method.validation import (
+    FloatArray,
+    azimuth_array,
+    broadcast,
+    elevation_array,
+    finite_scalar,
+    roll_array,
+)
+
+#: Floor on ρ² = cos²(CE): keeps the azimuth partials finite within ~0.2 mrad of the zenith.
+RHO2_FLOOR: float = 1e-16
+
+
+@dataclass(frozen=True)
+class Partials:
+    """The four partials of Eq. 4-5, rad/rad, arrays of one shape.
+
+    Attributes:
+        dar: dCA/dR.
+        dap: dCA/dP.
+        der: dCE/dR.
+        dep: dCE/dP.
+    """
+
+    dar: FloatArray
+    dap: FloatArray
+    der: FloatArray
+    dep: FloatArray
+
+
+def _from_levelled(u: Vector3, w: Vector3, P: FloatArray) -> Partials:
+    """Eq. 4-5 from the levelled vectors."""
+    sp, cp = np.sin(P), np.cos(P)
+    rho2 = np.maximum(w.x * w.x + w.z * w.z, RHO2_FLOOR)
+    rho = np.sqrt(rho2)
+    return Partials(
+        dar=(w.x * u.y - w.z * sp * u.z) / rho2,
+        dap=w.y * w.z / rho2,
+        der=-cp * u.z / rho,
+        dep=w.x / rho,
+    )
+
+
+def _partials(A: FloatArray, E: FloatArray, R: FloatArray, P: FloatArray) -> Partials:
+    """Eq. 4-5 without input checks (NaN propagates); the hot path."""
+    d = direction_vector(A, E)
+    u, w = level(d.x, d.y, d.z, R, P)
+    return _from_levelled(u, w, P)
+
+
+def _station_angles_and_partials(
+    A: FloatArray, E: FloatArray, R: FloatArray, P: FloatArray, H: FloatArray
+) -> tuple[AnglePair, Partials]:
+    """Eq. 1-3 and Eq. 4-5 sharing one levelling (no checks): compensation's hot path."""
+    d = direction_vector(A, E)
+    u, w = level(d.x, d.y, d.z, R, P)
+    return levelled_to_station(w, H), _from_levelled(u, w, P)
+
+
+def attitude_partials(A: ArrayLike, E: ArrayLike, R: ArrayLike, P: ArrayLike) -> Partials:
+    """The partials dAR, dAP, dER, dEP of (CA, CE) at deck direction (A, E), Eq. 4-5.
+
+    The heading is not an argument: dAH = 1 and dEH = 0 whatever it is.
+
+    Args:
+        A: Deck azimuth, rad, in [-2π, 2π].
+        E: Deck elevation, rad, in [-π/2, π/2].
+        R: Roll, rad, in [-π, π].
+        P: Pitch, rad, in [-π/2, π/2].
+
+    Returns:
+        The four partials, arrays of the broadcast shape.
+
+    Raises:
+        InputError: an argument is missing, not finite, out of range, or the
+            shapes do not broadcast.
+    """
+    a, e, r, p = broadcast(
+        A=azimuth_array("A", A),
+        E=elevation_array("E", E),
+        R=roll_array("R", R),
+        P=elevation_array("P", P),
+    )
+    return _partials(a, e, r, p)
+
+
+def _angle_errors(
+    partials: Partials, err_roll: float, err_pitch: float, err_heading: float
+) -> AnglePair:
+    """Eq. 6 from precomputed partials (no checks)."""
+    return AnglePair(
+        partials.dar * err_roll + partials.dap * err_pitch + err_heading,
+        partials.der * err_roll + partials.dep * err_pitch,
+    )
+
+
+def angle_errors(
+    A: ArrayLike,
+    E: ArrayLike,
+    R: ArrayLike,
+    P: ArrayLike,
+    *,
+    err_roll: float,
+    err_pitch: float,
+    err_heading: float,
+) -> AnglePair:
+    """Station-angle errors caused by attitude errors, Eq. 6 (first order).
+
+    ``ErrA = dAR·ErrR + dAP·ErrP + ErrH``, ``ErrE = dER·ErrR + dEP·ErrP``,
+    where an attitude error is measured minus true.
+
+    Args:
+        A: Deck azimuth, rad.
+        E: Deck elevation, rad.
+        R: Roll (measured), rad.
+        P: Pitch (measured), rad.
+        err_roll: ErrR, rad.
+        err_pitch: ErrP, rad.
+        err_heading: ErrH, rad.
+
+    Returns:
+        ``(ErrA, ErrE)``, rad: what the measured attitude adds to (CA, CE).
+
+    Raises:
+        InputError: bad angles (see :func:`attitude_partials`) or non-finite errors.
+    """
+    return _angle_errors(
+        attitude_partials(A, E, R, P),
+        finite_scalar("err_roll", err_roll),
+        finite_scalar("err_pitch", err_pitch),
+        finite_scalar("err_heading", err_heading),
+    )

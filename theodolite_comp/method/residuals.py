@@ -1,0 +1,195 @@
+"""Residuals of target observations (METHOD.md §3) and the data the estimators share.
+
+A target whose true direction (CA_true, CE_true) from T is known (surveyed,
+:func:`theodolite_comp.method.geodesy.target_direction`) is observed at deck angles
+(A, E) while the attitude system reports (R, P, H). The residuals::
+
+    ErrA = CA(A, E, R, P, H) - CA_true     wrapped to (-π, π]
+    ErrE = CE(A, E, R, P, H) - CE_true
+
+are what the measured attitude's errors add to the station angles (Eq. 6).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from theodolite_comp.method.angles import wrap_pi
+from theodolite_comp.method.frames import _deck_to_station
+from theodolite_comp.method.partials import Partials, _partials
+from theodolite_comp.method.validation import (
+    FloatArray,
+    azimuth_array,
+    elevation_array,
+    finite_array,
+    roll_array,
+    same_length_1d,
+)
+
+
+@dataclass(frozen=True)
+class AngleResiduals:
+    """Station-angle residuals, rad.
+
+    Attributes:
+        err_a: ErrA, wrapped to (-π, π].
+        err_e: ErrE.
+    """
+
+    err_a: FloatArray
+    err_e: FloatArray
+
+
+def angle_residuals(
+    ca: ArrayLike, ce: ArrayLike, ca_true: ArrayLike, ce_true: ArrayLike
+) -> AngleResiduals:
+    """Residuals of computed against true station angles.
+
+    Args:
+        ca: Station azimuth computed with the measured attitude, rad.
+        ce: Station elevation computed with the measured attitude, rad.
+        ca_true: True azimuth of the target, rad.
+        ce_true: True (apparent, if refraction is modelled) elevation, rad.
+
+    Returns:
+        ``ErrA = wrap_pi(ca - ca_true)`` and ``ErrE = ce - ce_true``.
+
+    Raises:
+        InputError: an argument is missing, not finite, out of range, or the
+            lengths differ.
+    """
+    a, e, at, et = same_length_1d(
+        1,
+        ca=azimuth_array("ca", ca),
+        ce=elevation_array("ce", ce),
+        ca_true=azimuth_array("ca_true", ca_true),
+        ce_true=elevation_array("ce_true", ce_true),
+    )
+    return AngleResiduals(err_a=wrap_pi(a - at), err_e=e - et)
+
+
+@dataclass(frozen=True, init=False)
+class Observations:
+    """Target observations with their residuals: the input of every estimator.
+
+    Construct with keywords; every array is checked (finite, in range, one
+    length; scalars broadcast, e.g. one attitude for a static test) and
+    stored as a 1-D float64 array.
+
+    Attributes:
+        A: Deck azimuth, rad.
+        E: Deck elevation, rad.
+        R: Measured roll, rad.
+        P: Measured pitch, rad.
+        H: Measured heading, rad.
+        err_a: ErrA, rad, in (-π, π].
+        err_e: ErrE, rad.
+        partials: dAR, dAP, dER, dEP at each sample (Eq. 4-5), computed once.
+    """
+
+    A: FloatArray
+    E: FloatArray
+    R: FloatArray
+    P: FloatArray
+    H: FloatArray
+    err_a: FloatArray
+    err_e: FloatArray
+    partials: Partials = field(repr=False, compare=False)
+
+    def __init__(
+        self,
+        *,
+        A: ArrayLike,
+        E: ArrayLike,
+        R: ArrayLike,
+        P: ArrayLike,
+        H: ArrayLike,
+        err_a: ArrayLike,
+        err_e: ArrayLike,
+    ) -> None:
+        """Check the arrays and compute the partials.
+
+        Raises:
+            InputError: an argument is missing, not finite, out of range, or the
+                lengths differ.
+        """
+        arrays = same_length_1d(
+            1,
+            A=azimuth_array("A", A),
+            E=elevation_array("E", E),
+            R=roll_array("R", R),
+            P=elevation_array("P", P),
+            H=azimuth_array("H", H),
+            err_a=finite_array("err_a", err_a, -np.pi, np.pi),
+            err_e=finite_array("err_e", err_e, -np.pi, np.pi),
+        )
+        for name, arr in zip(("A", "E", "R", "P", "H", "err_a", "err_e"), arrays, strict=True):
+            # Broadcast views are read-only and may share memory: keep contiguous copies.
+            object.__setattr__(self, name, np.ascontiguousarray(arr))
+        object.__setattr__(self, "partials", _partials(self.A, self.E, self.R, self.P))
+
+    @property
+    def n_samples(self) -> int:
+        """Number of observations."""
+        return int(self.A.size)
+
+    @classmethod
+    def from_targets(
+        cls,
+        A: ArrayLike,
+        E: ArrayLike,
+        R: ArrayLike,
+        P: ArrayLike,
+        H: ArrayLike,
+        *,
+        ca_true: ArrayLike,
+        ce_true: ArrayLike,
+    ) -> Observations:
+        """Observations of targets of known direction; computes the residuals.
+
+        Args:
+            A: Deck azimuth of each observation, rad.
+            E: Deck elevation, rad.
+            R: Measured roll, rad.
+            P: Measured pitch, rad.
+            H: Measured heading, rad.
+            ca_true: True azimuth of the observed target from T, rad.
+            ce_true: True (apparent) elevation, rad.
+
+        Returns:
+            The observations with ErrA, ErrE.
+
+        Raises:
+            InputError: an argument is missing, not finite, out of range, or the
+                lengths differ.
+        """
+        a, e, r, p, h = same_length_1d(
+            1,
+            A=azimuth_array("A", A),
+            E=elevation_array("E", E),
+            R=roll_array("R", R),
+            P=elevation_array("P", P),
+            H=azimuth_array("H", H),
+        )
+        ca, ce = _deck_to_station(a, e, r, p, h)
+        res = angle_residuals(ca, ce, ca_true, ce_true)
+        return cls(A=a, E=e, R=r, P=p, H=h, err_a=res.err_a, err_e=res.err_e)
+
+
+def rms(x: ArrayLike) -> float:
+    """Root mean square (the paper's "std", Table 1).
+
+    Args:
+        x: Values (non-empty).
+
+    Returns:
+        ``sqrt(mean(x²))``.
+
+    Raises:
+        InputError: empty or not finite.
+    """
+    (arr,) = same_length_1d(1, x=finite_array("x", x))
+    return float(np.sqrt(np.mean(arr * arr)))

@@ -1,0 +1,414 @@
+"""Segmented dual regression (Eq. 7-9), as METHOD.md §4 reads it.
+
+1. ErrH from the azimuth residuals (Eq. 7): by default their **mean** (the
+   least-squares offset); ``heading_estimator="rms"`` keeps the paper's literal
+   ``std`` = RMS operator, which loses the sign. The result says which.
+2. Four one-parameter regressions through the origin (Eq. 8), each on the
+   samples where the other partial vanishes::
+
+       ErrP_A: (ErrA - ErrH) = dAP·ErrP_A   where |dAR| ≤ ε_R
+       ErrR_A: (ErrA - ErrH) = dAR·ErrR_A   where |dAP| ≤ ε_P
+       ErrP_E:  ErrE         = dEP·ErrP_E   where |dER| ≤ ε_R
+       ErrR_E:  ErrE         = dER·ErrR_E   where |dEP| ≤ ε_P
+
+   ε = 0.02 so that 24″·ε ≤ 0.5″ of the neglected term.
+3. Fusion (Eq. 9) with weights ∂P, ∂R ∈ [0, 1]::
+
+       ErrP = ∂P·ErrP_A + (1-∂P)·ErrP_E
+       ErrR = ∂R·ErrR_A + (1-∂R)·ErrR_E
+       ErrH = mean(ErrA - dAP·ErrP - dAR·ErrR)
+
+Standard errors: each through-origin fit gives ``s/sqrt(Σx²)`` with
+``s² = Σ(y - b·x)²/(n-1)``; the stage-1 ErrH is taken as exact inside the
+A-segment fits (as the paper does); the fusion propagates the four errors
+assuming independence; ErrH's error adds the scatter of its Eq. 9 terms.
+
+Note: the stage-1 mean of ErrA also contains ``mean(dAR)·ErrR + mean(dAP)·ErrP``;
+it cancels from the A-segment fits only when their regressors are balanced in
+sign (targets on both sides). Eq. 9's ErrH does not have that bias.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from theodolite_comp.errors import SegmentShortfallError
+from theodolite_comp.method.residuals import Observations
+from theodolite_comp.method.target_sectors import SEGMENTS, plan_target_sectors
+from theodolite_comp.method.validation import (
+    FloatArray,
+    choice,
+    finite_scalar,
+    positive_scalar,
+)
+
+#: Heading estimators of stage 1 (Eq. 7).
+HEADING_ESTIMATORS: tuple[str, ...] = ("mean", "rms")
+
+#: Paper's selection threshold ε_R = ε_P.
+DEFAULT_EPS: float = 0.02
+
+#: Fewest samples a segment needs by default (2 would leave one degree of freedom).
+DEFAULT_MIN_SAMPLES: int = 5
+
+#: Smallest RMS of a segment's regressor by default: below ε, the neglected
+#: term is as large as the fitted one and the slope is not determined.
+DEFAULT_MIN_LEVERAGE: float = DEFAULT_EPS
+
+
+@dataclass(frozen=True)
+class SegmentFit:
+    """One single-parameter regression through the origin (Eq. 8).
+
+    Attributes:
+        name: "ErrP_A", "ErrR_A", "ErrP_E" or "ErrR_E".
+        selection: The sample selection, e.g. ``|dAR| <= 0.02``.
+        regressor: The partial regressed on ("dAP", ...).
+        value: The estimate, rad.
+        std_error: Its standard error, rad.
+        n_samples: Samples selected.
+        leverage: RMS of the regressor over the selected samples.
+        rms_residual: RMS of the fit's residuals, rad.
+    """
+
+    name: str
+    selection: str
+    regressor: str
+    value: float
+    std_error: float
+    n_samples: int
+    leverage: float
+    rms_residual: float
+
+
+@dataclass(frozen=True)
+class SegmentEstimates:
+    """The four segment fits and what Eq. 9 needs for any fusion weights.
+
+    Attributes:
+        pitch_a: ErrP_A.
+        roll_a: ErrR_A.
+        pitch_e: ErrP_E.
+        roll_e: ErrR_E.
+        err_heading_initial: Stage-1 ErrH (Eq. 7), rad.
+        heading_estimator: "mean" or "rms" (stage 1).
+        eps_roll: ε_R used.
+        eps_pitch: ε_P used.
+        n_samples: Samples in the data.
+        mean_err_a: mean(ErrA), rad.
+        mean_dap: mean(dAP).
+        mean_dar: mean(dAR).
+        cov_terms: Covariance matrix (population, 3x3, row-major) of
+            (ErrA, dAP, dAR) over the data, for the scatter of Eq. 9's ErrH.
+    """
+
+    pitch_a: SegmentFit
+    roll_a: SegmentFit
+    pitch_e: SegmentFit
+    roll_e: SegmentFit
+    err_heading_initial: float
+    heading_estimator: str
+    eps_roll: float
+    eps_pitch: float
+    n_samples: int
+    mean_err_a: float
+    mean_dap: float
+    mean_dar: float
+    cov_terms: tuple[float, ...]
+
+    def fused(self, fusion_pitch: float, fusion_roll: float) -> tuple[float, float, float]:
+        """(ErrR, ErrP, ErrH) of Eq. 9 for given weights, rad (no checks)."""
+        err_pitch = fusion_pitch * self.pitch_a.value + (1.0 - fusion_pitch) * self.pitch_e.value
+        err_roll = fusion_roll * self.roll_a.value + (1.0 - fusion_roll) * self.roll_e.value
+        return err_roll, err_pitch, self.heading_eq9(err_pitch, err_roll)
+
+    def heading_eq9(self, err_pitch: float, err_roll: float) -> float:
+        """Eq. 9's ErrH over the data (:func:`eq9_heading`), rad."""
+        return eq9_heading(self.mean_err_a, self.mean_dap, self.mean_dar, err_pitch, err_roll)
+
+
+@dataclass(frozen=True)
+class SegmentedRegressionResult:
+    """Outcome of the segmented dual regression.
+
+    Attributes:
+        err_roll: ErrR, rad (measured minus true roll).
+        err_pitch: ErrP, rad.
+        err_heading: ErrH of Eq. 9, rad.
+        sigma_roll: Standard error of ErrR, rad.
+        sigma_pitch: Standard error of ErrP, rad.
+        sigma_heading: Standard error of ErrH, rad.
+        fusion_pitch: ∂P used.
+        fusion_roll: ∂R used.
+        heading_estimator: Stage-1 estimator used ("mean" or "rms").
+        segments: The four segment fits.
+        n_samples: Samples in the data.
+        method: "segmented".
+    """
+
+    err_roll: float
+    err_pitch: float
+    err_heading: float
+    sigma_roll: float
+    sigma_pitch: float
+    sigma_heading: float
+    fusion_pitch: float
+    fusion_roll: float
+    heading_estimator: str
+    segments: SegmentEstimates
+    n_samples: int
+    method: str = "segmented"
+
+
+def _through_origin(x: FloatArray, y: FloatArray) -> tuple[float, float, float]:
+    """Slope of y = b·x by least squares, its standard error, and the residual RMS."""
+    sxx = float(np.dot(x, x))
+    b = float(np.dot(x, y)) / sxx
+    r = y - b * x
+    rss = float(np.dot(r, r))
+    se = math.sqrt(rss / (x.size - 1) / sxx)
+    return b, se, math.sqrt(rss / x.size)
+
+
+def stage_one_heading(err_a: FloatArray, estimator: str = "mean") -> float:
+    """ErrH of Eq. 7 from all azimuth residuals.
+
+    Args:
+        err_a: ErrA, rad.
+        estimator: "mean" (METHOD.md's reading, signed) or "rms" (the paper's
+            literal std = RMS operator, always >= 0).
+
+    Returns:
+        ErrH, rad.
+
+    Raises:
+        InputError: unknown estimator.
+    """
+    choice("heading_estimator", estimator, HEADING_ESTIMATORS)
+    if estimator == "mean":
+        return float(np.mean(err_a))
+    return float(np.sqrt(np.mean(err_a * err_a)))
+
+
+def fit_segments(
+    obs: Observations,
+    *,
+    eps_roll: float = DEFAULT_EPS,
+    eps_pitch: float = DEFAULT_EPS,
+    heading_estimator: str = "mean",
+    min_samples: int = DEFAULT_MIN_SAMPLES,
+    min_leverage: float = DEFAULT_MIN_LEVERAGE,
+) -> SegmentEstimates:
+    """Stage 1 and the four segment regressions (Eq. 7-8).
+
+    Args:
+        obs: Target observations with residuals.
+        eps_roll: ε_R, bound on |dAR| and |dER| for selection.
+        eps_pitch: ε_P, bound on |dAP| and |dEP|.
+        heading_estimator: "mean" (default) or "rms" for the stage-1 ErrH.
+        min_samples: Fewest samples a segment needs (>= 2).
+        min_leverage: Smallest RMS of the regressor within a segment.
+
+    Returns:
+        The four fits and the stage-1 heading.
+
+    Raises:
+        InputError: bad thresholds or estimator name.
+        SegmentShortfallError: (an EmptySegmentError) a segment has fewer than
+            ``min_samples`` samples or too little leverage; the message names every
+            such segment, its count, the minimum and the (A, E) sectors that would
+            fill it for the data's median roll and pitch.
+    """
+    er = positive_scalar("eps_roll", eps_roll)
+    ep = positive_scalar("eps_pitch", eps_pitch)
+    lev_min = positive_scalar("min_leverage", min_leverage, allow_zero=True)
+    need = int(finite_scalar("min_samples", min_samples, 2, math.inf))
+    h0 = stage_one_heading(obs.err_a, heading_estimator)
+
+    p = obs.partials
+    columns = {"dAR": p.dar, "dAP": p.dap, "dER": p.der, "dEP": p.dep}
+    y_a = obs.err_a - h0
+    fits: dict[str, SegmentFit] = {}
+    short: list[tuple[str, int, str]] = []
+    for name, vanishing, kind, regressor in SEGMENTS:
+        eps = er if kind == "roll" else ep
+        mask = np.abs(columns[vanishing]) <= eps
+        x = columns[regressor][mask]
+        y = (y_a if name.endswith("_A") else obs.err_e)[mask]
+        n = int(x.size)
+        leverage = float(np.sqrt(np.mean(x * x))) if n else 0.0
+        selection = f"|{vanishing}| <= {eps:g}"
+        if n < need or leverage <= lev_min:
+            why = (
+                f"{n} sample(s) with {selection}"
+                if n < need
+                else f"{n} samples with {selection} but RMS |{regressor}| = {leverage:.3g} "
+                f"<= {lev_min:g} (no leverage)"
+            )
+            short.append((name, n, why))
+            continue
+        b, se, rms_res = _through_origin(x, y)
+        fits[name] = SegmentFit(name, selection, regressor, b, se, n, leverage, rms_res)
+
+    if short:
+        roll, pitch = float(np.median(obs.R)), float(np.median(obs.P))
+        plan = plan_target_sectors(roll, pitch, eps_roll=er, eps_pitch=ep)
+        vanishing_of = {s[0]: s[1] for s in SEGMENTS}
+        shortfalls = tuple(
+            (
+                name,
+                n,
+                need,
+                why
+                + "; "
+                + plan.describe(vanishing_of[name], min_leverage=max(lev_min, 0.05)).replace(
+                    "\n", "\n    "
+                ),
+            )
+            for name, n, why in short
+        )
+        raise SegmentShortfallError(
+            shortfalls,
+            f"{obs.n_samples} samples, eps_roll={er:g}, eps_pitch={ep:g}, "
+            f"min_samples={need}; sectors planned for roll={math.degrees(roll):.2f}°, "
+            f"pitch={math.degrees(pitch):.2f}° (deck azimuth A; true bearing ≈ A + heading).",
+        )
+
+    terms = np.vstack((obs.err_a, p.dap, p.dar))
+    cov = np.cov(terms, bias=True) if obs.n_samples > 1 else np.zeros((3, 3))
+    return SegmentEstimates(
+        pitch_a=fits["ErrP_A"],
+        roll_a=fits["ErrR_A"],
+        pitch_e=fits["ErrP_E"],
+        roll_e=fits["ErrR_E"],
+        err_heading_initial=h0,
+        heading_estimator=heading_estimator,
+        eps_roll=er,
+        eps_pitch=ep,
+        n_samples=obs.n_samples,
+        mean_err_a=float(np.mean(obs.err_a)),
+        mean_dap=float(np.mean(p.dap)),
+        mean_dar=float(np.mean(p.dar)),
+        cov_terms=tuple(float(c) for c in np.asarray(cov).ravel()),
+    )
+
+
+def fuse_segments(
+    segments: SegmentEstimates, *, fusion_pitch: float = 0.5, fusion_roll: float = 0.5
+) -> SegmentedRegressionResult:
+    """Eq. 9: fuse the four segment estimates with weights ∂P, ∂R.
+
+    Args:
+        segments: The segment fits (:func:`fit_segments`).
+        fusion_pitch: ∂P ∈ [0, 1], weight of ErrP_A.
+        fusion_roll: ∂R ∈ [0, 1], weight of ErrR_A.
+
+    Returns:
+        ErrR, ErrP, ErrH with standard errors.
+
+    Raises:
+        InputError: a weight outside [0, 1].
+    """
+    wp = finite_scalar("fusion_pitch", fusion_pitch, 0.0, 1.0)
+    wr = finite_scalar("fusion_roll", fusion_roll, 0.0, 1.0)
+    err_roll, err_pitch, err_heading = segments.fused(wp, wr)
+    var_p = (wp * segments.pitch_a.std_error) ** 2 + ((1 - wp) * segments.pitch_e.std_error) ** 2
+    var_r = (wr * segments.roll_a.std_error) ** 2 + ((1 - wr) * segments.roll_e.std_error) ** 2
+    # Scatter of q = ErrA - dAP·ErrP - dAR·ErrR over the data, then the mean's variance.
+    c = np.asarray(segments.cov_terms).reshape(3, 3)
+    g = np.array([1.0, -err_pitch, -err_roll])
+    var_q = max(float(g @ c @ g), 0.0)
+    var_h = var_q / segments.n_samples + segments.mean_dap**2 * var_p + segments.mean_dar**2 * var_r
+    return SegmentedRegressionResult(
+        err_roll=err_roll,
+        err_pitch=err_pitch,
+        err_heading=err_heading,
+        sigma_roll=math.sqrt(var_r),
+        sigma_pitch=math.sqrt(var_p),
+        sigma_heading=math.sqrt(var_h),
+        fusion_pitch=wp,
+        fusion_roll=wr,
+        heading_estimator=segments.heading_estimator,
+        segments=segments,
+        n_samples=segments.n_samples,
+    )
+
+
+def segmented_regression(
+    obs: Observations,
+    *,
+    fusion_pitch: float = 0.5,
+    fusion_roll: float = 0.5,
+    eps_roll: float = DEFAULT_EPS,
+    eps_pitch: float = DEFAULT_EPS,
+    heading_estimator: str = "mean",
+    min_samples: int = DEFAULT_MIN_SAMPLES,
+    min_leverage: float = DEFAULT_MIN_LEVERAGE,
+) -> SegmentedRegressionResult:
+    """The whole segmented dual regression (Eq. 7-9) with given fusion weights.
+
+    The weights come from :func:`theodolite_comp.method.fusion_weights.estimate_fusion_weights`
+    (two GPS antennas); 0.5 each when they are not known.
+
+    Args:
+        obs: Target observations with residuals.
+        fusion_pitch: ∂P ∈ [0, 1].
+        fusion_roll: ∂R ∈ [0, 1].
+        eps_roll: ε_R.
+        eps_pitch: ε_P.
+        heading_estimator: "mean" (default) or "rms".
+        min_samples: Fewest samples per segment.
+        min_leverage: Smallest RMS regressor per segment.
+
+    Returns:
+        ErrR, ErrP, ErrH with standard errors and the segment fits.
+
+    Raises:
+        InputError: bad thresholds, weights or estimator name.
+        SegmentShortfallError: a segment cannot be fitted (see :func:`fit_segments`).
+    """
+    segments = fit_segments(
+        obs,
+        eps_roll=eps_roll,
+        eps_pitch=eps_pitch,
+        heading_estimator=heading_estimator,
+        min_samples=min_samples,
+        min_leverage=min_leverage,
+    )
+    return fuse_segments(segments, fusion_pitch=fusion_pitch, fusion_roll=fusion_roll)
+
+
+def heading_error_eq9(obs: Observations, *, err_pitch: float, err_roll: float) -> float:
+    """Eq. 9's ErrH = mean(ErrA - dAP·ErrP - dAR·ErrR) over the observations.
+
+    Args:
+        obs: Target observations with residuals.
+        err_pitch: ErrP, rad.
+        err_roll: ErrR, rad.
+
+    Returns:
+        ErrH, rad.
+
+    Raises:
+        InputError: non-finite errors.
+    """
+    ep = finite_scalar("err_pitch", err_pitch)
+    er = finite_scalar("err_roll", err_roll)
+    p = obs.partials
+    return eq9_heading(
+        float(np.mean(obs.err_a)), float(np.mean(p.dap)), float(np.mean(p.dar)), ep, er
+    )
+
+
+def eq9_heading(
+    mean_err_a: float, mean_dap: float, mean_dar: float, err_pitch: float, err_roll: float
+) -> float:
+    """Eq. 9's heading error, ErrH = mean(ErrA - dAP·ErrP - dAR·ErrR).
+
+    The mean is linear: ``mean(ErrA) - mean(dAP)·ErrP - mean(dAR)·ErrR``, so
+    the data enter through three means only.
+    """
+    return mean_err_a - mean_dap * err_pitch - mean_dar * err_roll

@@ -1,0 +1,328 @@
+"""One calibration, end to end: observations → Eq. 7-9 (+ Eq. 10-12 weights) → a record.
+
+The offline `regress`, the calibration node (through the pre-mission state
+machine) and the demo call these functions; the equations themselves live in
+:mod:`theodolite_comp.method.segmented_regression` and :mod:`theodolite_comp.method.fusion_weights`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+import uuid
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from theodolite_comp.config import Settings
+from theodolite_comp.errors import EstimationError, InputError
+from theodolite_comp.method.angles import wrap_pi
+from theodolite_comp.method.attitude import Attitude
+from theodolite_comp.method.fusion_weights import FusionWeights, estimate_fusion_weights
+from theodolite_comp.method.geodesy import Geodetic
+from theodolite_comp.method.partials import _angle_errors
+from theodolite_comp.method.residuals import Observations, rms
+from theodolite_comp.method.sea_state import SeaState, estimate_sea_state
+from theodolite_comp.method.segmented_regression import (
+    SegmentedRegressionResult,
+    fit_segments,
+    fuse_segments,
+)
+from theodolite_comp.procedure.attempt_records import RegressionEstimate
+from theodolite_comp.procedure.calibration_record import (
+    CalibrationRecord,
+    Conditions,
+    Decision,
+    Source,
+)
+from theodolite_comp.procedure.observations import ObservationSet, attitude_at, seconds
+from theodolite_comp.procedure.series import AttitudeSeries, FixSeries
+
+#: The paper steps the GPS epochs of Eq. 12 by 200 ms (decorrelation from Eq. 8's samples).
+GPS_EPOCH_STEP_S = 0.2
+#: Fixes of the two antennas closer in time than this are one epoch.
+GPS_PAIR_SKEW_S = 0.005
+
+
+@dataclass(frozen=True)
+class GpsEpochs:
+    """Simultaneous fixes of both antennas with the measured attitude at each (Eq. 12)."""
+
+    antenna1: Geodetic
+    antenna2: Geodetic
+    attitude: Attitude
+
+    def __len__(self) -> int:
+        return int(np.size(self.antenna1.lat))
+
+
+def paired_gps_epochs(
+    gps1: FixSeries | None,
+    gps2: FixSeries | None,
+    attitude: AttitudeSeries,
+    *,
+    step_s: float = GPS_EPOCH_STEP_S,
+    max_skew_s: float = GPS_PAIR_SKEW_S,
+) -> GpsEpochs | None:
+    """Epochs, at least `step_s` apart, where both antennas have a fix within `max_skew_s`.
+
+    None when either antenna is missing or no epoch pairs up.
+    """
+    if gps1 is None or gps2 is None or len(gps1) == 0 or len(gps2) == 0 or len(attitude) < 2:
+        return None
+    ok1 = gps1.status >= 0
+    ok2 = gps2.status >= 0
+    t2 = gps2.stamp_ns[ok2]
+    if t2.size == 0:
+        return None
+    idx1 = np.flatnonzero(ok1)
+    right = np.clip(np.searchsorted(t2, gps1.stamp_ns[idx1]), 1, max(t2.size - 1, 1))
+    left = right - 1
+    near = (
+        np.where(
+            np.abs(t2[left] - gps1.stamp_ns[idx1]) <= np.abs(t2[right] - gps1.stamp_ns[idx1]),
+            left,
+            right,
+        )
+        if t2.size > 1
+        else np.zeros(idx1.size, dtype=np.int64)
+    )
+    skew = np.abs(t2[near] - gps1.stamp_ns[idx1]) * 1e-9
+    paired = skew <= max_skew_s
+    i1 = idx1[paired]
+    i2 = np.flatnonzero(ok2)[near[paired]]
+    if i1.size == 0:
+        return None
+    # Thin to one epoch per step (vectorized: the first fix of each step-long bin).
+    stamps = gps1.stamp_ns[i1]
+    bins = ((stamps - stamps[0]) // int(step_s * 1e9)).astype(np.int64)
+    first = np.flatnonzero(np.r_[True, np.diff(bins) > 0])
+    i1, i2 = i1[first], i2[first]
+    origin = int(attitude.stamp_ns[0])
+    att, valid = attitude_at(attitude, gps1.stamp_ns[i1], origin)
+    i1, i2 = i1[valid], i2[valid]
+    if i1.size == 0:
+        return None
+    return GpsEpochs(
+        Geodetic(np.radians(gps1.latitude[i1]), np.radians(gps1.longitude[i1]), gps1.altitude[i1]),
+        Geodetic(np.radians(gps2.latitude[i2]), np.radians(gps2.longitude[i2]), gps2.altitude[i2]),
+        Attitude(att.roll[valid], att.pitch[valid], att.heading[valid]),
+    )
+
+
+@dataclass(frozen=True)
+class RegressionOutcome:
+    """The segmented dual regression of one data segment, with its diagnostics."""
+
+    result: SegmentedRegressionResult
+    weights: FusionWeights | None
+    weights_note: str
+    rms_azimuth_before: float
+    rms_elevation_before: float
+    rms_azimuth_after: float
+    rms_elevation_after: float
+
+    def estimate(self) -> RegressionEstimate:
+        """The pre-mission state machine's view of this outcome."""
+        r = self.result
+        seg = r.segments
+        w = self.weights
+        return RegressionEstimate(
+            err_roll=r.err_roll,
+            err_pitch=r.err_pitch,
+            err_heading=r.err_heading,
+            samples=r.n_samples,
+            fusion_roll=r.fusion_roll,
+            fusion_pitch=r.fusion_pitch,
+            rms_azimuth_before=self.rms_azimuth_before,
+            rms_elevation_before=self.rms_elevation_before,
+            rms_azimuth_after=self.rms_azimuth_after,
+            rms_elevation_after=self.rms_elevation_after,
+            heading_estimator="rms" if r.heading_estimator == "rms" else "mean",
+            err_roll_se=r.sigma_roll,
+            err_pitch_se=r.sigma_pitch,
+            err_heading_se=r.sigma_heading,
+            fusion_roll_se=_finite_or_none(w.sigma_roll) if w and not w.roll_fallback else None,
+            fusion_pitch_se=_finite_or_none(w.sigma_pitch) if w and not w.pitch_fallback else None,
+            err_pitch_from_azimuth=seg.pitch_a.value,
+            err_roll_from_azimuth=seg.roll_a.value,
+            err_pitch_from_elevation=seg.pitch_e.value,
+            err_roll_from_elevation=seg.roll_e.value,
+            samples_pitch_from_azimuth=seg.pitch_a.n_samples,
+            samples_roll_from_azimuth=seg.roll_a.n_samples,
+            samples_pitch_from_elevation=seg.pitch_e.n_samples,
+            samples_roll_from_elevation=seg.roll_e.n_samples,
+        )
+
+
+def _finite_or_none(x: float) -> float | None:
+    return x if math.isfinite(x) else None
+
+
+def residual_rms_after(
+    obs: Observations, err_roll: float, err_pitch: float, err_heading: float
+) -> tuple[float, float]:
+    """RMS of ErrA, ErrE left after removing Eq. 6's error for the given attitude errors."""
+    model = _angle_errors(obs.partials, err_roll, err_pitch, err_heading)
+    return rms(wrap_pi(obs.err_a - model[0])), rms(obs.err_e - model[1])
+
+
+def regress(
+    observations: ObservationSet | Sequence[ObservationSet],
+    settings: Settings,
+    gps: GpsEpochs | None = None,
+    *,
+    heading_estimator: str | None = None,
+) -> RegressionOutcome:
+    """Segmented dual regression (Eq. 7-9) with weights from both antennas (Eq. 10-12).
+
+    Without two antennas the weights fall back to 0.5 (METHOD.md §5) and the
+    outcome says so.
+
+    Raises:
+        EstimationError: No usable observation, or a segment cannot be fitted
+            (SegmentShortfallError names it and the sectors that would fill it).
+    """
+    obs = merge_observations(observations)
+    segments = fit_segments(
+        obs,
+        eps_roll=settings.epsilon_roll,
+        eps_pitch=settings.epsilon_pitch,
+        heading_estimator=heading_estimator or settings.heading_estimator,
+        min_samples=settings.min_segment_samples,
+    )
+    weights: FusionWeights | None = None
+    note = "fusion weights 0.5 (fallback): fewer than two GPS antennas with simultaneous fixes"
+    if gps is not None and len(gps) >= 3:
+        try:
+            weights = estimate_fusion_weights(
+                gps.antenna1,
+                gps.antenna2,
+                gps.attitude,
+                segments,
+                lever_arm_1=settings.lever_arm_gps1,
+                lever_arm_2=settings.lever_arm_gps2,
+            )
+        except (EstimationError, InputError) as err:
+            note = f"fusion weights 0.5 (fallback): {err}"
+        else:
+            note = (
+                f"fusion weights fell back to 0.5: {weights.reason}"
+                if weights.fallback
+                else f"fusion weights from {weights.n_epochs} two-antenna epochs"
+            )
+    result = fuse_segments(
+        segments,
+        fusion_pitch=weights.fusion_pitch if weights else 0.5,
+        fusion_roll=weights.fusion_roll if weights else 0.5,
+    )
+    after = residual_rms_after(obs, result.err_roll, result.err_pitch, result.err_heading)
+    return RegressionOutcome(result, weights, note, rms(obs.err_a), rms(obs.err_e), *after)
+
+
+def merge_observations(observations: ObservationSet | Sequence[ObservationSet]) -> Observations:
+    """One Observations of one or several batches.
+
+    Raises:
+        EstimationError: No usable observation in any batch (with the reasons).
+    """
+    batches = [observations] if isinstance(observations, ObservationSet) else list(observations)
+    usable = [b.observations for b in batches if b.observations is not None]
+    if not usable:
+        reasons: dict[str, int] = {}
+        for b in batches:
+            for k, v in b.excluded.items():
+                reasons[k] = reasons.get(k, 0) + v
+        detail = "; ".join(f"{v} × {k}" for k, v in reasons.items()) or "no measurements"
+        msg = f"no usable target observation ({detail})"
+        raise EstimationError(msg)
+    if len(usable) == 1:
+        return usable[0]
+    return Observations(
+        **{
+            name: np.concatenate([getattr(o, name) for o in usable])
+            for name in ("A", "E", "R", "P", "H", "err_a", "err_e")
+        }
+    )
+
+
+def sea_state_of(attitude: AttitudeSeries) -> SeaState:
+    """Ks and the swing (Eq. 13) of an attitude record."""
+    t = seconds(attitude.stamp_ns, int(attitude.stamp_ns[0])) if len(attitude) else np.empty(0)
+    return estimate_sea_state(t, attitude.roll, attitude.pitch)
+
+
+def new_calibration_id(prefix: str = "cal") -> str:
+    """A unique, sortable id: prefix, UTC time, random suffix."""
+    return f"{prefix}-{time.strftime('%Y%m%dT%H%M%SZ', time.gmtime())}-{uuid.uuid4().hex[:8]}"
+
+
+def conditions_of(
+    sea_state: SeaState,
+    *,
+    source: Source,
+    power_on_s: float | None = None,
+    ship_id: str = "",
+    device_id: str = "",
+    sea_state_code: int | None = None,
+) -> Conditions:
+    """The stored conditions of a data segment."""
+    return Conditions(
+        ks=sea_state.ks if math.isfinite(sea_state.ks) else None,
+        swing_roll_deg=sea_state.swing_roll_deg,
+        swing_pitch_deg=sea_state.swing_pitch_deg,
+        swing_period_s=sea_state.period_s if math.isfinite(sea_state.period_s) else None,
+        power_on_s=power_on_s,
+        source=source,
+        ship_id=ship_id,
+        device_id=device_id,
+        sea_state=sea_state_code,
+    )
+
+
+def failed_record(
+    reason: str, conditions: Conditions, *, samples: int = 0, calibration_id: str | None = None
+) -> CalibrationRecord:
+    """A "failed" record: the regression could not be made (every attempt is kept)."""
+    nan = math.nan
+    return CalibrationRecord(
+        calibration_id=calibration_id or new_calibration_id(),
+        decision="failed",
+        err_roll=nan,
+        err_pitch=nan,
+        err_heading=nan,
+        fusion_roll=nan,
+        fusion_pitch=nan,
+        sea_state_ks=conditions.ks if conditions.ks is not None else nan,
+        rms_azimuth_before=nan,
+        rms_elevation_before=nan,
+        rms_azimuth_after=nan,
+        rms_elevation_after=nan,
+        samples=samples,
+        message=reason,
+        stamp_ns=time.time_ns(),
+        conditions=conditions,
+    )
+
+
+def record_from_outcome(
+    outcome: RegressionOutcome,
+    *,
+    decision: Decision,
+    conditions: Conditions,
+    calibration_id: str | None = None,
+    message: str = "",
+) -> CalibrationRecord:
+    """The database/CONTRACT record of an outcome."""
+    # Every field of the estimate is a field of the record, under the same name.
+    return CalibrationRecord(
+        calibration_id=calibration_id or new_calibration_id(),
+        decision=decision,
+        sea_state_ks=conditions.ks if conditions.ks is not None else math.nan,
+        message=message or outcome.weights_note,
+        stamp_ns=time.time_ns(),
+        conditions=conditions,
+        **dataclasses.asdict(outcome.estimate()),
+    )

@@ -1,0 +1,551 @@
+"""One calibration outcome and the conditions it was measured in.
+
+`CalibrationRecord` carries the fields of `CalibrationResult` (CONTRACT.md)
+under the same names, plus what the regression database keeps about it
+(METHOD.md §6): the stamp, the standard errors, the four segment estimates of
+Eq. 8 with their sample counts, the heading estimator and the `Conditions`
+(sea state Ks of Eq. 13, swing amplitudes and period, power-on duration,
+source, ship and device).
+
+Unknown values:
+
+* a plain ``float`` field (the CONTRACT ones) that is unknown is NaN: the
+  error estimates of a ``"failed"`` attempt, the residual RMS when it was not
+  computed, the fusion weights or Ks when there was no observation. The error
+  estimates of any other decision must be finite.
+* an optional field (``float | None``, ``int | None``) that is unknown is
+  ``None``; it is never NaN.
+
+In JSON (`to_json_dict`) NaN is written as ``null``, since JSON has no NaN;
+``null`` in a plain float field reads back as NaN. Records compare equal
+when every field is equal, NaN counting as equal to NaN.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+from typing import Final, Literal, cast, get_args
+
+from theodolite_comp.errors import InputError
+
+Decision = Literal["accepted", "blended", "extrapolated", "failed"]
+"""How a calibration was decided (CONTRACT.md; METHOD.md §7)."""
+
+HeadingEstimator = Literal["mean", "rms"]
+"""ErrH from the azimuth residuals: their mean (METHOD.md §4) or the paper's RMS."""
+
+Source = Literal["swing_table", "pre_mission", "mission"]
+"""Where the data of a calibration came from (METHOD.md §6)."""
+
+DECISIONS: Final[tuple[Decision, ...]] = get_args(Decision)
+IN_FORCE_DECISIONS: Final[tuple[Decision, ...]] = ("accepted", "blended", "extrapolated")
+HEADING_ESTIMATORS: Final[tuple[HeadingEstimator, ...]] = get_args(HeadingEstimator)
+SOURCES: Final[tuple[Source, ...]] = get_args(Source)
+
+SEGMENTS: Final[tuple[str, ...]] = (
+    "pitch_from_azimuth",
+    "roll_from_azimuth",
+    "pitch_from_elevation",
+    "roll_from_elevation",
+)
+"""The four single-parameter regressions of Eq. 8, as field-name suffixes."""
+
+_MAX_ID_LENGTH: Final = 128
+
+# Field kinds drive validation, JSON and CSV parsing alike.
+_Kind = Literal["str", "float", "opt_float", "int", "opt_int", "decision", "estimator", "source"]
+
+
+def _check_float(owner: str, name: str, value: object) -> float:
+    """A real number (int or float, not bool) as float, else InputError."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise InputError(f"{owner}.{name}: expected a number, got {value!r}")
+    result = float(value)
+    if math.isinf(result):
+        raise InputError(f"{owner}.{name}: must not be infinite, got {result}")
+    return result
+
+
+def _check_int(owner: str, name: str, value: object) -> int:
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise InputError(f"{owner}.{name}: expected an integer, got {value!r}")
+    return int(value)
+
+
+def _check_str(owner: str, name: str, value: object) -> str:
+    if not isinstance(value, str):
+        raise InputError(f"{owner}.{name}: expected a string, got {value!r}")
+    return value
+
+
+def _nan_key(value: object) -> object:
+    """Value for equality and hashing: NaN equals NaN."""
+    if isinstance(value, float) and math.isnan(value):
+        return ("<nan>",)
+    return value
+
+
+@dataclass(frozen=True, eq=False)
+class Conditions:
+    """The conditions a calibration was measured in (METHOD.md §6).
+
+    Attributes:
+        ks: sea-state parameter Ks of Eq. 13 (degrees), None when unknown.
+        swing_roll_deg: S_R, largest roll swing amplitude of the segment (deg),
+            as defined in `theodolite_comp.method.sea_state`.
+        swing_pitch_deg: S_P, the same for pitch (deg).
+        swing_period_s: T_per, swing period (s), > 0.
+        power_on_s: time since the attitude system was powered on (s).
+        source: "swing_table", "pre_mission" or "mission".
+        ship_id: the ship ("" when not given).
+        device_id: the theodolite ("" when not given).
+        sea_state: the observed sea state 1-5, None when not given.
+    """
+
+    ks: float | None = None
+    swing_roll_deg: float | None = None
+    swing_pitch_deg: float | None = None
+    swing_period_s: float | None = None
+    power_on_s: float | None = None
+    source: Source = "pre_mission"
+    ship_id: str = ""
+    device_id: str = ""
+    sea_state: int | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("ks", "swing_roll_deg", "swing_pitch_deg", "power_on_s"):
+            self._set_optional_float(name, minimum=0.0, strict=False)
+        self._set_optional_float("swing_period_s", minimum=0.0, strict=True)
+        if self.source not in SOURCES:
+            raise InputError(
+                f"Conditions.source: expected one of {', '.join(SOURCES)}, got {self.source!r}"
+            )
+        _check_str("Conditions", "ship_id", self.ship_id)
+        _check_str("Conditions", "device_id", self.device_id)
+        if self.sea_state is not None:
+            level = _check_int("Conditions", "sea_state", self.sea_state)
+            if not 1 <= level <= 5:
+                raise InputError(f"Conditions.sea_state: expected 1-5 or None, got {level}")
+            object.__setattr__(self, "sea_state", level)
+
+    def _set_optional_float(self, name: str, *, minimum: float, strict: bool) -> None:
+        value = getattr(self, name)
+        if value is None:
+            return
+        number = _check_float("Conditions", name, value)
+        if math.isnan(number):
+            raise InputError(f"Conditions.{name}: NaN is not allowed, use None for unknown")
+        if number < minimum or (strict and number == minimum):
+            relation = ">" if strict else ">="
+            raise InputError(f"Conditions.{name}: must be {relation} {minimum}, got {number}")
+        object.__setattr__(self, name, number)
+
+    def _key(self) -> tuple[object, ...]:
+        return tuple(getattr(self, f.name) for f in fields(self))
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Conditions):
+            return NotImplemented
+        return self._key() == other._key()
+
+    def __hash__(self) -> int:
+        return hash(self._key())
+
+    def to_json_dict(self) -> dict[str, object]:
+        """The conditions as a JSON-ready dict (None stays None)."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+    @classmethod
+    def from_json_dict(cls, data: Mapping[str, object], *, where: str = "conditions") -> Conditions:
+        """Conditions from a dict as written by `to_json_dict`.
+
+        Raises:
+            InputError: a field is missing or of the wrong type; the message
+                names it (prefixed with ``where``).
+        """
+        if not isinstance(data, Mapping):
+            raise InputError(f"field '{where}': expected an object, got {data!r}")
+        values = {
+            name: _parse_json(f"{where}.{name}", kind, data, name)
+            for name, kind in CONDITION_FIELD_KINDS.items()
+        }
+        try:
+            return cls(**values)  # type: ignore[arg-type]
+        except InputError as exc:
+            raise InputError(f"field '{where}': {exc}") from None
+
+
+@dataclass(frozen=True, kw_only=True)
+class EstimateDetails:
+    """What a regression knows beyond the three errors (shared by record and estimate).
+
+    Attributes:
+        heading_estimator: "mean" (METHOD.md §4) or "rms" (the paper's).
+        err_*_se: standard errors (rad) of the error estimates.
+        fusion_*_se: standard errors of ∂R, ∂P.
+        err_*_from_*: the Eq. 8 segment estimates (rad), None when not estimated.
+        samples_*_from_*: the samples selected for each segment.
+    """
+
+    heading_estimator: HeadingEstimator = "mean"
+    err_roll_se: float | None = None
+    err_pitch_se: float | None = None
+    err_heading_se: float | None = None
+    fusion_roll_se: float | None = None
+    fusion_pitch_se: float | None = None
+    err_pitch_from_azimuth: float | None = None
+    err_roll_from_azimuth: float | None = None
+    err_pitch_from_elevation: float | None = None
+    err_roll_from_elevation: float | None = None
+    samples_pitch_from_azimuth: int = 0
+    samples_roll_from_azimuth: int = 0
+    samples_pitch_from_elevation: int = 0
+    samples_roll_from_elevation: int = 0
+
+
+@dataclass(frozen=True, eq=False)
+class CalibrationRecord(EstimateDetails):
+    """The outcome of one calibration attempt, as CONTRACT.md's CalibrationResult.
+
+    Angles are radians. `err_roll`, `err_pitch`, `err_heading` are ErrR,
+    ErrP, ErrH (Eq. 9); the segment estimates are Eq. 8's ErrP_A, ErrR_A,
+    ErrP_E, ErrR_E, None when that segment was not estimated.
+
+    Attributes:
+        calibration_id: unique id (non-empty, at most 128 characters).
+        decision: "accepted", "blended" (Eq. 15), "extrapolated" or "failed".
+        err_roll, err_pitch, err_heading: the attitude errors (rad); finite
+            unless the decision is "failed".
+        fusion_roll, fusion_pitch: ∂R, ∂P of Eq. 9 in [0, 1], NaN if unknown.
+        sea_state_ks: Ks (Eq. 13), equal to ``conditions.ks`` (NaN if None).
+        rms_azimuth_before ... rms_elevation_after: residual RMS (rad) before
+            and after compensation, NaN if not computed.
+        samples: number of observations used.
+        message: human-readable reason; never empty for "failed".
+        stamp_ns: when the calibration was made, UTC, ns since the epoch.
+        conditions: the measurement conditions.
+        heading_estimator: "mean" (METHOD.md §4) or "rms" (the paper's).
+        err_*_se: standard errors (rad) of the error estimates.
+        fusion_*_se: standard errors of ∂R, ∂P.
+        err_*_from_*: the Eq. 8 segment estimates (rad).
+        samples_*_from_*: the samples selected for each segment.
+    """
+
+    calibration_id: str
+    decision: Decision
+    err_roll: float
+    err_pitch: float
+    err_heading: float
+    fusion_roll: float
+    fusion_pitch: float
+    sea_state_ks: float
+    rms_azimuth_before: float
+    rms_elevation_before: float
+    rms_azimuth_after: float
+    rms_elevation_after: float
+    samples: int
+    message: str
+    stamp_ns: int
+    conditions: Conditions
+
+    def __post_init__(self) -> None:
+        self._validate_identity()
+        self._validate_estimates()
+        self._validate_conditions()
+        self._validate_extras()
+
+    def _validate_identity(self) -> None:
+        owner = "CalibrationRecord"
+        cid = _check_str(owner, "calibration_id", self.calibration_id)
+        if not cid.strip() or len(cid) > _MAX_ID_LENGTH:
+            raise InputError(
+                f"{owner}.calibration_id: expected 1-{_MAX_ID_LENGTH} characters, got {cid!r}"
+            )
+        if self.decision not in DECISIONS:
+            raise InputError(
+                f"{owner}.decision: expected one of {', '.join(DECISIONS)}, got {self.decision!r}"
+            )
+        message = _check_str(owner, "message", self.message)
+        if self.decision == "failed" and not message.strip():
+            raise InputError(f"{owner}.message: must give the reason for decision 'failed'")
+        self._set_count("stamp_ns")
+        self._set_count("samples")
+
+    def _validate_estimates(self) -> None:
+        owner = "CalibrationRecord"
+        failed = self.decision == "failed"
+        for name in ("err_roll", "err_pitch", "err_heading"):
+            value = self._set_float(name)
+            if math.isnan(value) and not failed:
+                raise InputError(
+                    f"{owner}.{name}: must be finite for decision {self.decision!r}, got NaN"
+                )
+        for name in ("fusion_roll", "fusion_pitch"):
+            value = self._set_float(name)
+            if not (math.isnan(value) or 0.0 <= value <= 1.0):
+                raise InputError(f"{owner}.{name}: must be in [0, 1] or NaN, got {value}")
+        for name in (
+            "sea_state_ks",
+            "rms_azimuth_before",
+            "rms_elevation_before",
+            "rms_azimuth_after",
+            "rms_elevation_after",
+        ):
+            value = self._set_float(name)
+            if value < 0.0:
+                raise InputError(f"{owner}.{name}: must be >= 0 or NaN, got {value}")
+
+    def _validate_conditions(self) -> None:
+        owner = "CalibrationRecord"
+        if not isinstance(self.conditions, Conditions):
+            raise InputError(f"{owner}.conditions: expected Conditions, got {self.conditions!r}")
+        ks_known = self.conditions.ks
+        if ks_known is None:
+            if not math.isnan(self.sea_state_ks):
+                raise InputError(
+                    f"{owner}.sea_state_ks: is {self.sea_state_ks} but conditions.ks is None"
+                )
+        elif self.sea_state_ks != ks_known:
+            raise InputError(
+                f"{owner}.sea_state_ks: {self.sea_state_ks} differs from conditions.ks {ks_known}"
+            )
+
+    def _validate_extras(self) -> None:
+        owner = "CalibrationRecord"
+        if self.heading_estimator not in HEADING_ESTIMATORS:
+            raise InputError(
+                f"{owner}.heading_estimator: expected 'mean' or 'rms', "
+                f"got {self.heading_estimator!r}"
+            )
+        for name in (
+            "err_roll_se",
+            "err_pitch_se",
+            "err_heading_se",
+            "fusion_roll_se",
+            "fusion_pitch_se",
+        ):
+            self._set_optional_float(name, nonnegative=True)
+        for segment in SEGMENTS:
+            self._set_optional_float(f"err_{segment}", nonnegative=False)
+            self._set_count(f"samples_{segment}")
+
+    def _set_float(self, name: str) -> float:
+        value = _check_float("CalibrationRecord", name, getattr(self, name))
+        object.__setattr__(self, name, value)
+        return value
+
+    def _set_optional_float(self, name: str, *, nonnegative: bool) -> None:
+        raw = getattr(self, name)
+        if raw is None:
+            return
+        value = _check_float("CalibrationRecord", name, raw)
+        if math.isnan(value):
+            raise InputError(f"CalibrationRecord.{name}: NaN is not allowed, use None")
+        if nonnegative and value < 0.0:
+            raise InputError(f"CalibrationRecord.{name}: must be >= 0, got {value}")
+        object.__setattr__(self, name, value)
+
+    def _set_count(self, name: str) -> None:
+        value = _check_int("CalibrationRecord", name, getattr(self, name))
+        if value < 0:
+            raise InputError(f"CalibrationRecord.{name}: must be >= 0, got {value}")
+        object.__setattr__(self, name, value)
+
+    def _key(self) -> tuple[object, ...]:
+        return tuple(_nan_key(getattr(self, f.name)) for f in fields(self))
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, CalibrationRecord):
+            return NotImplemented
+        return self._key() == other._key()
+
+    def __hash__(self) -> int:
+        return hash(self._key())
+
+    @property
+    def in_force(self) -> bool:
+        """True when this result may be used to compensate (not "failed")."""
+        return self.decision in IN_FORCE_DECISIONS
+
+    def to_json_dict(self) -> dict[str, object]:
+        """The record as a JSON-ready dict.
+
+        The CalibrationResult fields sit at the top level under their CONTRACT
+        names, the extras beside them, the conditions under ``"conditions"``.
+        NaN becomes None (JSON ``null``).
+        """
+        out: dict[str, object] = {}
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.name == "conditions":
+                out[f.name] = cast(Conditions, value).to_json_dict()
+            elif isinstance(value, float) and math.isnan(value):
+                out[f.name] = None
+            else:
+                out[f.name] = value
+        return out
+
+    @classmethod
+    def from_json_dict(cls, data: Mapping[str, object]) -> CalibrationRecord:
+        """A record from a dict as written by `to_json_dict`; unknown keys are ignored.
+
+        Raises:
+            InputError: a field is missing, of the wrong type or out of range;
+                the message names the field.
+        """
+        if not isinstance(data, Mapping):
+            raise InputError(f"a calibration result must be a JSON object, got {data!r}")
+        values: dict[str, object] = {
+            name: _parse_json(name, kind, data, name) for name, kind in RECORD_FIELD_KINDS.items()
+        }
+        if "conditions" not in data:
+            raise InputError("field 'conditions' is missing")
+        values["conditions"] = Conditions.from_json_dict(
+            cast(Mapping[str, object], data["conditions"])
+        )
+        try:
+            return cls(**values)  # type: ignore[arg-type]
+        except InputError as exc:
+            raise InputError(f"field '{_field_of(exc)}': {exc}") from None
+
+    def to_flat_dict(self) -> dict[str, object]:
+        """The record as one flat row, keys in `FLAT_FIELDS` order; NaN stays NaN.
+
+        The conditions come last, as ``conditions.<name>``.
+        """
+        out: dict[str, object] = {name: getattr(self, name) for name in RECORD_FIELD_KINDS}
+        for key, inner in self.conditions.to_json_dict().items():
+            out[f"conditions.{key}"] = inner
+        return out
+
+    @classmethod
+    def from_text_row(cls, row: Mapping[str, str | None]) -> CalibrationRecord:
+        """A record from a flat row of strings (CSV), keys as in `to_flat_dict`.
+
+        Empty text is None for optional fields and NaN for plain float fields.
+
+        Raises:
+            InputError: naming the field that is missing or malformed.
+        """
+        values: dict[str, object] = {
+            name: _parse_text(name, kind, row) for name, kind in RECORD_FIELD_KINDS.items()
+        }
+        cond = {
+            name: _parse_text(f"conditions.{name}", kind, row)
+            for name, kind in CONDITION_FIELD_KINDS.items()
+        }
+        try:
+            values["conditions"] = Conditions(**cond)  # type: ignore[arg-type]
+            return cls(**values)  # type: ignore[arg-type]
+        except InputError as exc:
+            raise InputError(f"field '{_field_of(exc)}': {exc}") from None
+
+
+def _field_of(exc: InputError) -> str:
+    """The field named by a validation message 'Owner.field: ...'."""
+    head = str(exc).split(":", 1)[0]
+    owner, _, name = head.partition(".")
+    return f"conditions.{name}" if owner == "Conditions" else name or head
+
+
+RECORD_FIELD_KINDS: Final[dict[str, _Kind]] = {
+    "calibration_id": "str",
+    "decision": "decision",
+    "err_roll": "float",
+    "err_pitch": "float",
+    "err_heading": "float",
+    "fusion_roll": "float",
+    "fusion_pitch": "float",
+    "sea_state_ks": "float",
+    "rms_azimuth_before": "float",
+    "rms_elevation_before": "float",
+    "rms_azimuth_after": "float",
+    "rms_elevation_after": "float",
+    "samples": "int",
+    "message": "str",
+    "stamp_ns": "int",
+    "heading_estimator": "estimator",
+    "err_roll_se": "opt_float",
+    "err_pitch_se": "opt_float",
+    "err_heading_se": "opt_float",
+    "fusion_roll_se": "opt_float",
+    "fusion_pitch_se": "opt_float",
+    **{f"err_{segment}": "opt_float" for segment in SEGMENTS},
+    **{f"samples_{segment}": "int" for segment in SEGMENTS},
+}
+"""Every CalibrationRecord field except ``conditions``, with its kind."""
+
+CONDITION_FIELD_KINDS: Final[dict[str, _Kind]] = {
+    "ks": "opt_float",
+    "swing_roll_deg": "opt_float",
+    "swing_pitch_deg": "opt_float",
+    "swing_period_s": "opt_float",
+    "power_on_s": "opt_float",
+    "source": "source",
+    "ship_id": "str",
+    "device_id": "str",
+    "sea_state": "opt_int",
+}
+
+FLAT_FIELDS: Final[tuple[str, ...]] = (
+    *RECORD_FIELD_KINDS,
+    *(f"conditions.{name}" for name in CONDITION_FIELD_KINDS),
+)
+"""The columns of `CalibrationRecord.to_flat_dict`, in order (CSV header)."""
+
+
+def _parse_json(label: str, kind: _Kind, data: Mapping[str, object], key: str) -> object:
+    if key not in data:
+        raise InputError(f"field '{label}' is missing")
+    value = data[key]
+    if kind == "float":
+        if value is None:
+            return math.nan
+        return _typed_number(label, value, integer=False)
+    if kind == "opt_float":
+        return None if value is None else _typed_number(label, value, integer=False)
+    if kind == "int":
+        return _typed_number(label, value, integer=True)
+    if kind == "opt_int":
+        return None if value is None else _typed_number(label, value, integer=True)
+    if not isinstance(value, str):
+        raise InputError(f"field '{label}': expected a string, got {value!r}")
+    return value
+
+
+def _typed_number(label: str, value: object, *, integer: bool) -> object:
+    if isinstance(value, bool):
+        raise InputError(f"field '{label}': expected a number, got {value!r}")
+    if integer:
+        if not isinstance(value, int):
+            raise InputError(f"field '{label}': expected an integer, got {value!r}")
+        return value
+    if not isinstance(value, int | float):
+        raise InputError(f"field '{label}': expected a number, got {value!r}")
+    return float(value)
+
+
+def _parse_text(label: str, kind: _Kind, row: Mapping[str, str | None]) -> object:
+    if label not in row:
+        raise InputError(f"field '{label}' is missing")
+    text = row[label]
+    text = "" if text is None else text
+    if kind in ("str", "decision", "estimator", "source"):
+        return text
+    stripped = text.strip()
+    if not stripped:
+        if kind == "float":
+            return math.nan
+        if kind in ("opt_float", "opt_int"):
+            return None
+        raise InputError(f"field '{label}': expected an integer, got an empty value")
+    try:
+        if kind in ("int", "opt_int"):
+            return int(stripped)
+        return float(stripped)
+    except ValueError:
+        expected = "an integer" if kind in ("int", "opt_int") else "a number"
+        raise InputError(f"field '{label}': expected {expected}, got {text!r}") from None

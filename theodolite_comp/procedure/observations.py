@@ -1,0 +1,230 @@
+"""Target observations from raw streams: attitude at each theodolite epoch, T, true directions.
+
+The offline `regress`, the calibration node and the demo all turn theodolite
+measurements of cooperative targets into :class:`~theodolite_comp.method.residuals.Observations`
+here: the attitude is interpolated to each measurement's own stamp (never the
+latest message, METHOD.md §9), the station T comes from the GPS antennas
+through their lever arms (Eq. 10-11) interpolated to the same epoch, and the
+target's true direction from T is computed in ECEF (pymap3d), with the
+optional refraction correction. Measurements that cannot be used are counted
+by reason (unknown target ids named), never silently dropped.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from theodolite_comp.config import Settings
+from theodolite_comp.errors import InputError
+from theodolite_comp.method.attitude import Attitude, interpolate_attitude
+from theodolite_comp.method.geodesy import (
+    Geodetic,
+    ecef_to_geodetic,
+    station_position,
+    target_direction,
+)
+from theodolite_comp.method.residuals import Observations
+from theodolite_comp.method.validation import FloatArray
+from theodolite_comp.procedure.series import AttitudeSeries, FixSeries, TheodoliteSeries
+
+NS = 1e-9
+
+#: Attitude gaps longer than this (s) are not interpolated across by default.
+DEFAULT_MAX_ATTITUDE_GAP = 0.2
+#: GPS gaps longer than this (s) are not interpolated across by default.
+DEFAULT_MAX_GPS_GAP = 2.0
+
+
+def seconds(stamp_ns: NDArray[np.int64], origin_ns: int) -> FloatArray:
+    """Stamps as float seconds from an origin (exact to the ns for any mission length)."""
+    return (stamp_ns - origin_ns).astype(np.float64) * NS
+
+
+def attitude_at(
+    attitude: AttitudeSeries,
+    stamp_ns: NDArray[np.int64],
+    origin_ns: int,
+    max_gap: float = DEFAULT_MAX_ATTITUDE_GAP,
+) -> tuple[Attitude, NDArray[np.bool_]]:
+    """Attitude interpolated to epochs, with a mask of where it exists.
+
+    Epochs outside the attitude record or inside a gap longer than `max_gap`
+    are not valid (their angles NaN); so is everything when the record holds
+    fewer than two samples.
+    """
+    n = stamp_ns.size
+    if len(attitude) < 2:
+        nan = np.full(n, np.nan)
+        return Attitude(nan, nan.copy(), nan.copy()), np.zeros(n, dtype=bool)
+    interp = interpolate_attitude(
+        seconds(stamp_ns, origin_ns),
+        seconds(attitude.stamp_ns, origin_ns),
+        attitude.roll,
+        attitude.pitch,
+        attitude.heading,
+        max_gap=max_gap,
+    )
+    return Attitude(interp.roll, interp.pitch, interp.heading), interp.valid
+
+
+@dataclass(frozen=True)
+class StationTrack:
+    """T in ECEF at the fix epochs of each antenna (Eq. 10-11)."""
+
+    origin_ns: int
+    t: tuple[FloatArray, FloatArray]  # s from origin_ns, per antenna
+    ecef: tuple[FloatArray, FloatArray]  # (n_j, 3) m, per antenna
+
+    def at(
+        self, stamp_ns: NDArray[np.int64], max_gap: float = DEFAULT_MAX_GPS_GAP
+    ) -> tuple[FloatArray, NDArray[np.bool_]]:
+        """T at epochs: each antenna's track interpolated, the two averaged where both exist."""
+        t = seconds(stamp_ns, self.origin_ns)
+        total = np.zeros((t.size, 3))
+        count = np.zeros(t.size)
+        for tj, xj in zip(self.t, self.ecef, strict=True):
+            if tj.size < 2:
+                continue
+            right = np.clip(np.searchsorted(tj, t), 1, tj.size - 1)
+            ok = (t >= tj[0]) & (t <= tj[-1]) & ((tj[right] - tj[right - 1]) <= max_gap)
+            for k in range(3):
+                total[:, k] += np.where(ok, np.interp(t, tj, xj[:, k]), 0.0)
+            count += ok
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return total / count[:, None], count > 0
+
+
+def station_track(
+    gps1: FixSeries | None,
+    gps2: FixSeries | None,
+    attitude: AttitudeSeries,
+    settings: Settings,
+    max_attitude_gap: float = DEFAULT_MAX_ATTITUDE_GAP,
+) -> StationTrack:
+    """T from each antenna's usable fixes (status ≥ 0) and the attitude at each fix."""
+    origin = int(attitude.stamp_ns[0]) if len(attitude) else 0
+    times: list[FloatArray] = []
+    points: list[FloatArray] = []
+    for fixes, arm in ((gps1, settings.lever_arm_gps1), (gps2, settings.lever_arm_gps2)):
+        if fixes is None or len(fixes) == 0:
+            times.append(np.empty(0))
+            points.append(np.empty((0, 3)))
+            continue
+        att, ok = attitude_at(attitude, fixes.stamp_ns, origin, max_attitude_gap)
+        ok &= (
+            (fixes.status >= 0)
+            & np.isfinite(fixes.latitude)
+            & np.isfinite(fixes.longitude)
+            & np.isfinite(fixes.altitude)
+        )
+        antenna = Geodetic(
+            np.radians(fixes.latitude[ok]), np.radians(fixes.longitude[ok]), fixes.altitude[ok]
+        )
+        att_ok = Attitude(att.roll[ok], att.pitch[ok], att.heading[ok])
+        ecef = station_position(antenna, att_ok, arm) if np.any(ok) else np.empty((0, 3))
+        times.append(seconds(fixes.stamp_ns[ok], origin))
+        points.append(np.asarray(ecef, dtype=np.float64).reshape(-1, 3))
+    return StationTrack(origin, (times[0], times[1]), (points[0], points[1]))
+
+
+@dataclass(frozen=True)
+class ObservationSet:
+    """The usable target observations of some measurements, and why the rest were not used.
+
+    Attributes:
+        observations: A, E, measured attitude and residuals (None when nothing is usable).
+        index: Position of each observation in the input measurements.
+        stamp_ns: Epoch of each observation.
+        target_id: Target of each observation.
+        excluded: Reason → number of measurements not used.
+    """
+
+    observations: Observations | None
+    index: NDArray[np.int64]
+    stamp_ns: NDArray[np.int64]
+    target_id: NDArray[np.str_]
+    excluded: dict[str, int] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return int(self.index.size)
+
+    @property
+    def unknown_targets(self) -> dict[str, int]:
+        """Unknown target id → count."""
+        prefix = "unknown target id "
+        return {
+            k[len(prefix) :].strip("'"): v for k, v in self.excluded.items() if k.startswith(prefix)
+        }
+
+
+def observe_targets(
+    theodolite: TheodoliteSeries,
+    attitude: AttitudeSeries,
+    station: StationTrack | Geodetic,
+    settings: Settings,
+    *,
+    max_attitude_gap: float = DEFAULT_MAX_ATTITUDE_GAP,
+) -> ObservationSet:
+    """Residuals of the cooperative-target measurements among `theodolite`.
+
+    Args:
+        theodolite: Measurements (any targets; "" = not a cooperative target).
+        attitude: Measured attitude.
+        station: T from the GPS antennas, or a fixed position (rad, rad, m).
+        settings: Targets, refraction coefficient.
+        max_attitude_gap: Longest attitude gap interpolated across, s.
+    """
+    excluded: Counter[str] = Counter()
+    ids = theodolite.target_id
+    known = np.isin(ids, np.array(settings.target_ids, dtype=np.str_))
+    cooperative = ids != ""
+    excluded["not a cooperative target (target_id '')"] = int(np.count_nonzero(~cooperative))
+    for name, count in Counter(ids[cooperative & ~known].tolist()).items():
+        excluded[f"unknown target id {name!r}"] = count
+    finite = np.isfinite(theodolite.azimuth) & np.isfinite(theodolite.elevation)
+    excluded["non-finite azimuth or elevation"] = int(np.count_nonzero(known & ~finite))
+    use = known & finite
+    origin = int(attitude.stamp_ns[0]) if len(attitude) else 0
+    att, att_ok = attitude_at(attitude, theodolite.stamp_ns, origin, max_attitude_gap)
+    excluded["no attitude at the epoch (gap or outside the record)"] = int(
+        np.count_nonzero(use & ~att_ok)
+    )
+    use &= att_ok
+    if isinstance(station, StationTrack):
+        t_ecef, t_ok = station.at(theodolite.stamp_ns)
+        excluded["no station position at the epoch (no GPS fix near it)"] = int(
+            np.count_nonzero(use & ~t_ok)
+        )
+        use &= t_ok
+    index = np.flatnonzero(use).astype(np.int64)
+    reasons = {k: v for k, v in excluded.items() if v}
+    if index.size == 0:
+        return ObservationSet(None, index, theodolite.stamp_ns[index], ids[index], reasons)
+
+    t_geo = ecef_to_geodetic(t_ecef[index]) if isinstance(station, StationTrack) else station
+    lookup = {t.target_id: t for t in settings.targets}
+    chosen = [lookup[i] for i in ids[index].tolist()]
+    target = Geodetic(
+        np.radians([t.latitude for t in chosen]),
+        np.radians([t.longitude for t in chosen]),
+        np.array([t.height for t in chosen]),
+    )
+    truth = target_direction(t_geo, target, refraction_k=settings.refraction_coefficient)
+    try:
+        obs = Observations.from_targets(
+            theodolite.azimuth[index],
+            theodolite.elevation[index],
+            att.roll[index],
+            att.pitch[index],
+            att.heading[index],
+            ca_true=truth.azimuth,
+            ce_true=truth.elevation,
+        )
+    except InputError as err:
+        msg = f"theodolite measurements: {err}"
+        raise InputError(msg) from err
+    return ObservationSet(obs, index, theodolite.stamp_ns[index], ids[index], reasons)

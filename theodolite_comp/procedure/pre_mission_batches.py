@@ -1,0 +1,173 @@
+"""The pre-mission state machine's injected work, for real data batches.
+
+:class:`theodolite_comp.procedure.pre_mission.PreMission` depends on no implementation:
+it is given a regression, a sea-state estimator and a rescorer over
+"batches". Here a batch is what arrives during an observation window: the
+usable target observations, the attitude record and the two-antenna GPS
+epochs of that window. The calibration node and the demo both use these.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from theodolite_comp.config import Settings
+from theodolite_comp.method.angles import ARCSEC
+from theodolite_comp.method.attitude import Attitude
+from theodolite_comp.method.geodesy import Geodetic
+from theodolite_comp.method.sea_state import SeaState
+from theodolite_comp.procedure.attempt_records import RegressionEstimate
+from theodolite_comp.procedure.calibration import (
+    GpsEpochs,
+    merge_observations,
+    regress,
+    residual_rms_after,
+    sea_state_of,
+)
+from theodolite_comp.procedure.calibration_record import Source
+from theodolite_comp.procedure.observations import ObservationSet
+from theodolite_comp.procedure.pre_mission import Extrapolator, PreMission, PreMissionConfig, Store
+from theodolite_comp.procedure.series import AttitudeSeries, sorted_attitude_series
+
+
+@dataclass(frozen=True)
+class ObservationBatch:
+    """One window of pre-mission data; ``len()`` = usable target observations."""
+
+    observations: ObservationSet
+    attitude: AttitudeSeries
+    gps: GpsEpochs | None = None
+
+    def __len__(self) -> int:
+        return len(self.observations)
+
+
+def _concat_gps(batches: Sequence[ObservationBatch]) -> GpsEpochs | None:
+    parts = [b.gps for b in batches if b.gps is not None and len(b.gps) > 0]
+    if not parts:
+        return None
+
+    def cat(get: str, field: str) -> np.ndarray:
+        return np.concatenate([np.atleast_1d(getattr(getattr(p, get), field)) for p in parts])
+
+    return GpsEpochs(
+        Geodetic(cat("antenna1", "lat"), cat("antenna1", "lon"), cat("antenna1", "h")),
+        Geodetic(cat("antenna2", "lat"), cat("antenna2", "lon"), cat("antenna2", "h")),
+        Attitude(cat("attitude", "roll"), cat("attitude", "pitch"), cat("attitude", "heading")),
+    )
+
+
+@dataclass(frozen=True)
+class BatchRegressor:
+    """Eq. 7-12 over all batches of an attempt (the state machine's `Regressor`)."""
+
+    settings: Settings
+
+    def __call__(self, batches: Sequence[ObservationBatch], /) -> RegressionEstimate:
+        outcome = regress([b.observations for b in batches], self.settings, _concat_gps(batches))
+        return outcome.estimate()
+
+
+def sea_state_of_batches(batches: Sequence[ObservationBatch], /) -> SeaState:
+    """Ks and the swing (Eq. 13) of the attempt's attitude (the state machine's estimator)."""
+
+    def cat(name: str) -> np.ndarray:
+        return np.concatenate([getattr(b.attitude, name) for b in batches])
+
+    merged = sorted_attitude_series(
+        cat("stamp_ns"), cat("roll"), cat("pitch"), cat("heading"), "attitude"
+    )
+    return sea_state_of(merged)
+
+
+def rescore_batches(
+    batches: Sequence[ObservationBatch], err_roll: float, err_pitch: float, err_heading: float, /
+) -> tuple[float, float]:
+    """Residual RMS (azimuth, elevation) after correcting by the given errors (rad)."""
+    return residual_rms_after(
+        merge_observations([b.observations for b in batches]), err_roll, err_pitch, err_heading
+    )
+
+
+#: Observation windows an attempt may overrun before it fails ("no observation possible").
+OBSERVE_SLACK_WINDOWS = 2
+
+
+def pre_mission_config(
+    settings: Settings,
+    *,
+    warm_up_s: float,
+    min_samples: int,
+    window_s: float,
+    windows_per_attempt: int = 1,
+    retry_delay_s: float,
+    max_attempts: int,
+    tolerance_arcsec: float | None = None,
+    require_extrapolation: bool = False,
+    source: Source = "pre_mission",
+    ship_id: str = "",
+    device_id: str = "",
+    sea_state: int | None = None,
+) -> PreMissionConfig:
+    """The state machine's thresholds for observation windows of ``window_s`` seconds.
+
+    The tolerance is the same on every axis (``tolerance_arcsec``, default the
+    settings' ``agreement_tolerance_arcsec``); an attempt observes
+    ``windows_per_attempt`` windows and fails when it has not collected
+    ``min_samples`` within `OBSERVE_SLACK_WINDOWS` windows more.
+
+    Raises:
+        InputError: a threshold out of range (see `PreMissionConfig`).
+    """
+    arcsec = settings.agreement_tolerance_arcsec if tolerance_arcsec is None else tolerance_arcsec
+    tolerance = arcsec * ARCSEC
+    return PreMissionConfig(
+        tolerance_roll=tolerance,
+        tolerance_pitch=tolerance,
+        tolerance_heading=tolerance,
+        warm_up_s=warm_up_s,
+        min_samples=min_samples,
+        observe_timeout_s=(windows_per_attempt + OBSERVE_SLACK_WINDOWS) * window_s,
+        retry_delay_s=retry_delay_s,
+        max_attempts=max_attempts,
+        require_extrapolation=require_extrapolation,
+        source=source,
+        ship_id=ship_id,
+        device_id=device_id,
+        sea_state=sea_state,
+    )
+
+
+def batch_pre_mission(
+    settings: Settings,
+    config: PreMissionConfig,
+    *,
+    extrapolate: Extrapolator,
+    store: Store,
+    clock: Callable[[], float],
+    power_on_at: float,
+    deadline: float | None = None,
+    new_id: Callable[[], str] | None = None,
+) -> PreMission[ObservationBatch]:
+    """The pre-mission procedure over observation batches, with this module's injected work.
+
+    The regression (`BatchRegressor`), the sea state (`sea_state_of_batches`)
+    and the rescoring of a blend (`rescore_batches`) are the same for the
+    calibration node and the demo; the database, the clock and the deadline
+    are theirs.
+    """
+    return PreMission(
+        config,
+        regress=BatchRegressor(settings),
+        sea_state=sea_state_of_batches,
+        extrapolate=extrapolate,
+        store=store,
+        clock=clock,
+        power_on_at=power_on_at,
+        deadline=deadline,
+        new_id=new_id,
+        rescore=rescore_batches,
+    )
