@@ -32,19 +32,14 @@ from theodolite_comp.demo.runs import (
 from theodolite_comp.errors import EstimationError, TheodoliteCompError
 from theodolite_comp.method.compensation import Calibration
 from theodolite_comp.method.extrapolation import ExtrapolatedErrors, Extrapolation
-from theodolite_comp.procedure.calibration import merge_observations, paired_gps_epochs
+from theodolite_comp.procedure.calibration import merge_observations
 from theodolite_comp.procedure.calibration_record import CalibrationRecord
-from theodolite_comp.procedure.observations import observe_targets, station_track
-from theodolite_comp.procedure.pre_mission import (
-    Observation,
-    PreMission,
-    Start,
-    State,
-    Tick,
-)
+from theodolite_comp.procedure.pre_mission import Observation, Start, State, Tick
 from theodolite_comp.procedure.pre_mission_batches import (
+    BatchPreMission,
     ObservationBatch,
     batch_pre_mission,
+    observation_batch,
     pre_mission_config,
 )
 from theodolite_comp.simulation.scenario import Scenario, simulate
@@ -91,7 +86,7 @@ class PreMissionResult:
     """
 
     run: SimulatedRun
-    machine: PreMission[ObservationBatch]
+    machine: BatchPreMission
     decision: str
     outcome: CalibrationRecord | None
     window_s: float
@@ -126,13 +121,11 @@ def make_batch(run: SimulatedRun, lo_ns: int, hi_ns: int) -> ObservationBatch:
     gps1 = fix_window(data.gps1, lo_ns, hi_ns)
     gps2 = fix_window(data.gps2, lo_ns, hi_ns)
     theodolite = theodolite_window(data.theodolite, lo_ns, hi_ns)
-    track = station_track(gps1, gps2, attitude, settings)
-    observations = observe_targets(theodolite, attitude, track, settings)
-    return ObservationBatch(observations, attitude, paired_gps_epochs(gps1, gps2, attitude))
+    return observation_batch(theodolite, attitude, gps1, gps2, settings)
 
 
 def drive(
-    machine: PreMission[ObservationBatch],
+    machine: BatchPreMission,
     run: SimulatedRun,
     clock: list[float],
     start: float,

@@ -46,21 +46,21 @@ from theodolite_comp.nodes.ros_support import (
     shared_settings,
     stamp_ns,
 )
-from theodolite_comp.procedure.calibration import new_calibration_id, paired_gps_epochs
+from theodolite_comp.procedure.calibration import new_calibration_id
 from theodolite_comp.procedure.calibration_record import CalibrationRecord
-from theodolite_comp.procedure.observations import observe_targets, station_track
 from theodolite_comp.procedure.pre_mission import (
     TERMINAL_STATES,
     Abort,
     Observation,
-    PreMission,
     Start,
     State,
     Tick,
 )
 from theodolite_comp.procedure.pre_mission_batches import (
+    BatchPreMission,
     ObservationBatch,
     batch_pre_mission,
+    observation_batch,
     pre_mission_config,
 )
 from theodolite_comp.procedure.series import (
@@ -143,7 +143,7 @@ class CalibrationNode(Node):
         self.params = NodeParameters(self, SPECS)
         self.settings = shared_settings(self.params)
         self.started_at = self._now()
-        self.machine: PreMission[ObservationBatch] | None = None
+        self.machine: BatchPreMission | None = None
         self.session_id = ""
         self.in_force: CalibrationRecord | None = None
         self._db: RegressionDatabase | None = None
@@ -387,14 +387,13 @@ class CalibrationNode(Node):
         )
         att = _attitude_series(self._attitude)
         gps = [_fix_series(self._fixes[a]) for a in (1, 2)]
-        track = station_track(gps[0], gps[1], att, self.settings)
-        observations = observe_targets(theo, att, track, self.settings)
-        for reason, count in observations.excluded.items():
+        batch = observation_batch(theo, att, gps[0], gps[1], self.settings)
+        for reason, count in batch.observations.excluded.items():
             self.get_logger().warning(f"{count} measurement(s) not used: {reason}")
         self._theodolite.clear()
-        return ObservationBatch(observations, att, paired_gps_epochs(gps[0], gps[1], att))
+        return batch
 
-    def _finish(self, machine: PreMission[ObservationBatch]) -> None:
+    def _finish(self, machine: BatchPreMission) -> None:
         outcome = machine.outcome
         self.get_logger().info(
             f"calibration {self.session_id}: {machine.state.value}: {machine.message}"

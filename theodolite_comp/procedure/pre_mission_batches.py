@@ -23,14 +23,20 @@ from theodolite_comp.procedure.attempt_records import RegressionEstimate
 from theodolite_comp.procedure.calibration import (
     GpsEpochs,
     merge_observations,
+    paired_gps_epochs,
     regress,
     residual_rms_after,
     sea_state_of,
 )
 from theodolite_comp.procedure.calibration_record import Source
-from theodolite_comp.procedure.observations import ObservationSet
+from theodolite_comp.procedure.observations import ObservationSet, observe_targets, station_track
 from theodolite_comp.procedure.pre_mission import Extrapolator, PreMission, PreMissionConfig, Store
-from theodolite_comp.procedure.series import AttitudeSeries, sorted_attitude_series
+from theodolite_comp.procedure.series import (
+    AttitudeSeries,
+    FixSeries,
+    TheodoliteSeries,
+    sorted_attitude_series,
+)
 
 
 @dataclass(frozen=True)
@@ -43,6 +49,24 @@ class ObservationBatch:
 
     def __len__(self) -> int:
         return len(self.observations)
+
+
+BatchPreMission = PreMission[ObservationBatch]
+"""The pre-mission procedure over observation batches (what `batch_pre_mission` makes)."""
+
+
+def observation_batch(
+    theodolite: TheodoliteSeries,
+    attitude: AttitudeSeries,
+    gps1: FixSeries | None,
+    gps2: FixSeries | None,
+    settings: Settings,
+) -> ObservationBatch:
+    """The batch of one window's data: T from both antennas, the target observations,
+    and the two-antenna epochs of Eq. 12 (as the offline `regress` builds them)."""
+    track = station_track(gps1, gps2, attitude, settings)
+    observations = observe_targets(theodolite, attitude, track, settings)
+    return ObservationBatch(observations, attitude, paired_gps_epochs(gps1, gps2, attitude))
 
 
 def _concat_gps(batches: Sequence[ObservationBatch]) -> GpsEpochs | None:
@@ -151,7 +175,7 @@ def batch_pre_mission(
     power_on_at: float,
     deadline: float | None = None,
     new_id: Callable[[], str] | None = None,
-) -> PreMission[ObservationBatch]:
+) -> BatchPreMission:
     """The pre-mission procedure over observation batches, with this module's injected work.
 
     The regression (`BatchRegressor`), the sea state (`sea_state_of_batches`)
