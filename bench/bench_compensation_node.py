@@ -36,7 +36,7 @@ CONFIG = REPO / "config" / "theodolite_comp.yaml"
 def _echo_node() -> Any:
     from rclpy.node import Node
 
-    from theodolite_comp.nodes.compensation_node import output_qos, sensor_qos
+    from theodolite_comp.nodes.qos import output_qos, sensor_qos
     from theodolite_comp_msgs.msg import CompensatedAngles, TheodoliteAngles
 
     class Echo(Node):
@@ -97,7 +97,7 @@ def run_receiver(expected: int, ready: Any, done: Any, out: Any, seconds: float)
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.utilities import try_shutdown
 
-    from theodolite_comp.nodes.compensation_node import sensor_qos
+    from theodolite_comp.nodes.qos import sensor_qos
     from theodolite_comp_msgs.msg import CompensatedAngles
 
     rclpy.init()
@@ -143,7 +143,7 @@ def run_load(seconds: float, rate: float) -> int:
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.utilities import try_shutdown
 
-    from theodolite_comp.nodes.compensation_node import output_qos
+    from theodolite_comp.nodes.qos import output_qos
     from theodolite_comp_msgs.msg import ShipState, TheodoliteAngles
 
     rclpy.init()

@@ -82,8 +82,9 @@ calibration_node:
     # Attitude input, as for the fusion node. Default "attitude".
     attitude_source: "attitude"
     # Settling time of the attitude system after power-on before observing, s.
-    # Default 1800 (the paper observed 30 min after power-on). The service
-    # request may override it.
+    # Default 1800 (the paper observed 30 min after power-on). A
+    # calibration/start request overrides it with its own warm_up_s >= 0
+    # (0 = no warm-up: observe at once); NaN or negative keeps this value.
     warm_up_s: 1800.0
     # ROS time (s since the epoch) the attitude system was powered on;
     # 0 = when the calibration node started. Default 0.
@@ -124,8 +125,19 @@ compensation_node:
     method: "linearized"
     # Longest wait (s, wall clock) for an attitude sample newer than a
     # measurement before answering it anyway (INVALID if not covered).
-    # Default 0.1; it must exceed the attitude period.
-    max_wait_s: 0.1
+    # Default 0.5, the fusion node's attitude_timeout: an attitude that is
+    # only late (a busy machine) is waited for, a missing one is not for
+    # longer. It must exceed the attitude period.
+    max_wait_s: 0.5
+    # Answer a measurement that is newer than the latest attitude sample at
+    # once, with the attitude extrapolated linearly from its last two samples
+    # up to this far past the latest one (s), instead of waiting for the
+    # sample after it. 0 (default) = always interpolate (wait). At 200 Hz
+    # attitude 0.01 answers almost every measurement at once; the error the
+    # extrapolation adds is estimated per measurement from the recent motion
+    # (docs/method.md, "Extrapolated attitude"; at most about 1″ at 10 ms in
+    # sea state 5) and reported on /diagnostics.
+    max_extrapolation_s: 0.0
     # Longest attitude gap (s) interpolated across; measurements in a longer
     # gap are INVALID. Default 0.2. At 6°/s of roll rate 1 ms is 22″.
     max_attitude_gap: 0.2

@@ -17,7 +17,7 @@ from theodolite_comp.database import RegressionDatabase
 from theodolite_comp.io.bag_reading import read_bag_data
 from theodolite_comp.method.angles import ARCSEC, to_arcsec
 from theodolite_comp.nodes.calibration_node import CalibrationNode
-from theodolite_comp.nodes.compensation_node import RESULT_QOS
+from theodolite_comp.nodes.qos import RESULT_QOS
 from theodolite_comp.procedure.calibration import paired_gps_epochs, regress
 from theodolite_comp.procedure.calibration_record import CalibrationRecord, Conditions
 from theodolite_comp.procedure.observations import observe_targets, station_track

@@ -17,8 +17,9 @@ from theodolite_comp.io.bag_reading import read_bag_data
 from theodolite_comp.method.angles import ARCSEC, to_arcsec, wrap_pi
 from theodolite_comp.method.attitude_error import AttitudeErrorModel
 from theodolite_comp.method.compensation import COMPENSATED, INVALID, UNCOMPENSATED
-from theodolite_comp.nodes.compensation_node import RESULT_QOS, CompensationNode
+from theodolite_comp.nodes.compensation_node import CompensationNode
 from theodolite_comp.nodes.fusion_node import FusionNode
+from theodolite_comp.nodes.qos import RESULT_QOS
 from theodolite_comp.procedure.stream_compensation import compensate_measurements
 from theodolite_comp.simulation.bag_output import write_scenario_bag
 from theodolite_comp.simulation.live import ScenarioPublisher

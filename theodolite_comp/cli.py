@@ -20,22 +20,23 @@ EXIT_FAILURE = 1
 EXIT_BAD_INPUT = 2
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser with every subcommand registered."""
+def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
+    """The argument parser: the subcommand ``argv`` names, or every subcommand."""
     parser = argparse.ArgumentParser(
         prog="theodolite-comp",
         description="Regression and compensation of ship-attitude errors for a shipboard "
         "theodolite (simulate, regress, compensate, database, nodes).",
     )
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
-    register_all(parser.add_subparsers(dest="command", metavar="COMMAND"))
+    register_all(parser.add_subparsers(dest="command", metavar="COMMAND"), argv)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the console script; returns the process exit status."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    words = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser(words)
+    args = parser.parse_args(words)
     handler = getattr(args, "handler", None)
     if handler is None:
         parser.print_help(sys.stderr)

@@ -13,7 +13,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.utilities import try_shutdown
 
 from theodolite_comp.commands.common import arcsec_text
-from theodolite_comp.nodes.compensation_node import RESULT_QOS
+from theodolite_comp.nodes.qos import RESULT_QOS
 from theodolite_comp_msgs.msg import CalibrationResult, CalibrationState
 from theodolite_comp_msgs.srv import StartCalibration
 

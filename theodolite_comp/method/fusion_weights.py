@@ -27,7 +27,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.optimize import least_squares
 
 from theodolite_comp.errors import EstimationError
 from theodolite_comp.method.attitude import Attitude
@@ -184,6 +183,9 @@ def _fit(
         w = full.copy()
         w[free] = x
         return float(w[0]), float(w[1])
+
+    # Imported here: scipy.optimize costs 0.3-1 s of start-up to every node importing this module.
+    from scipy.optimize import least_squares  # noqa: PLC0415
 
     if free:
         sol = least_squares(

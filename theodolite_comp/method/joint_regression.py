@@ -17,7 +17,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import least_squares
 
 from theodolite_comp.errors import EstimationError
 from theodolite_comp.method.angles import ARCSEC
@@ -256,6 +255,9 @@ def joint_robust_fit(
     def jac(p: FloatArray) -> FloatArray:
         out: FloatArray = xw * scale
         return out
+
+    # Imported here: scipy.optimize costs 0.3-1 s of start-up to every node importing this module.
+    from scipy.optimize import least_squares  # noqa: PLC0415
 
     sol = least_squares(
         fun,

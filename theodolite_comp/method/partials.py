@@ -167,3 +167,22 @@ def angle_errors(
         finite_scalar("err_pitch", err_pitch),
         finite_scalar("err_heading", err_heading),
     )
+
+
+def angle_error_stddev(
+    partials: Partials, sigma_roll: ArrayLike, sigma_pitch: ArrayLike, sigma_heading: ArrayLike
+) -> AnglePair:
+    """Standard deviations of (CA, CE) from independent attitude errors, Eq. 6 in variance form.
+
+    ``σA² = (dAR·σR)² + (dAP·σP)² + σH²``, ``σE² = (dER·σR)² + (dEP·σP)²``: the
+    first-order propagation of Eq. 6 when ErrR, ErrP, ErrH are independent with
+    standard deviations σR, σP, σH (arrays broadcast against the partials).
+
+    Returns:
+        ``(σA, σE)``, rad.
+    """
+    sr, sp, sh = (np.asarray(s, dtype=np.float64) for s in (sigma_roll, sigma_pitch, sigma_heading))
+    return AnglePair(
+        np.sqrt((partials.dar * sr) ** 2 + (partials.dap * sp) ** 2 + sh**2),
+        np.sqrt((partials.der * sr) ** 2 + (partials.dep * sp) ** 2),
+    )

@@ -36,7 +36,6 @@ from typing import Final
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy import signal
 
 from theodolite_comp.errors import EstimationError, InputError
 
@@ -223,6 +222,9 @@ def _amplitude_deg(x: NDArray[np.float64]) -> float:
 def _even_spectra(
     roll: NDArray[np.float64], pitch: NDArray[np.float64], step: float
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    # Imported here: scipy.signal costs 0.3-1 s of start-up to every node importing this module.
+    from scipy import signal  # noqa: PLC0415
+
     nfft = 1 << math.ceil(math.log2(PAD_FACTOR * roll.size))
     freqs, p_roll = signal.periodogram(roll, fs=1.0 / step, window="hann", nfft=nfft, detrend=False)
     _, p_pitch = signal.periodogram(pitch, fs=1.0 / step, window="hann", nfft=nfft, detrend=False)
@@ -245,6 +247,8 @@ def _uneven_spectra(
     count = max(64, math.ceil(PAD_FACTOR * (f_high - f_low) * duration) + 1)
     freqs = np.linspace(f_low, f_high, count)
     omega = 2.0 * math.pi * freqs
+    from scipy import signal  # noqa: PLC0415 (see _even_spectra)
+
     p_roll = signal.lombscargle(t, roll, omega)
     p_pitch = signal.lombscargle(t, pitch, omega)
     # lombscargle's power scales with N·A²/4 per axis; the sum keeps the ratio.

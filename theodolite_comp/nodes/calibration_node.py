@@ -12,6 +12,12 @@ start-up the node republishes the result in force from the database.
 
 Inputs are the raw sensors, as for the offline `regress`: ``theodolite/angles``,
 ``attitude`` (or ``imu``), ``gps1/fix``, ``gps2/fix``.
+
+The long work — building a window's observations, the regression, the Eq. 14
+extrapolation and the database writes — runs on a worker thread of the node's
+own, one step at a time, so that its subscriptions keep taking the sensors'
+messages meanwhile (none is lost at 1 kHz) and the services keep answering. An
+abort that comes during such a step takes effect when the step ends.
 """
 
 from __future__ import annotations
@@ -19,20 +25,27 @@ from __future__ import annotations
 import functools
 import itertools
 import math
-from collections.abc import Sequence
+import sys
+from collections.abc import Callable, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
 from rclpy.node import Node
-from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Imu, NavSatFix
 
 from theodolite_comp.database import RegressionDatabase
 from theodolite_comp.errors import DatabaseError, EstimationError, InputError
 from theodolite_comp.method.attitude import quaternion_to_attitude
 from theodolite_comp.method.extrapolation import ExtrapolatedErrors
-from theodolite_comp.nodes.compensation_node import RESULT_QOS, sensor_qos
 from theodolite_comp.nodes.messages import record_to_result
+from theodolite_comp.nodes.qos import (
+    ATTITUDE_DEPTH,
+    GPS_DEPTH,
+    RESULT_QOS,
+    THEODOLITE_DEPTH,
+    sensor_qos,
+)
 from theodolite_comp.nodes.ros_support import (
     ERROR,
     OK,
@@ -42,6 +55,8 @@ from theodolite_comp.nodes.ros_support import (
     NodeParameters,
     ParameterSpec,
     RateMeter,
+    batch_subscription,
+    input_values,
     run_node,
     shared_settings,
     stamp_ns,
@@ -91,7 +106,8 @@ SPECS: tuple[ParameterSpec, ...] = (
     ParameterSpec(
         "warm_up_s",
         1800.0,
-        "Settling time of the attitude system after power-on, s.",
+        "Settling time of the attitude system after power-on, s (the default of "
+        "calibration/start; a request's own value >= 0 overrides it, 0 = no warm-up).",
         low=0.0,
         high=86400.0,
     ),
@@ -153,23 +169,37 @@ class CalibrationNode(Node):
         self._attitude: list[tuple[int, float, float, float]] = []
         self._fixes: dict[int, list[tuple[int, float, float, float, int]]] = {1: [], 2: []}
         self._meters = {k: RateMeter() for k in ("theodolite", "attitude", "gps1", "gps2")}
+        # One step of the procedure at a time, off the executor's thread.
+        self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="calibration")
+        self._step: Future[None] | None = None
+        self._abort_requested = ""
         self._result_pub = self.create_publisher(
             CalibrationResult, "calibration/result", RESULT_QOS
         )
         self._state_pub = self.create_publisher(CalibrationState, "calibration/state", 10)
-        self.create_subscription(
-            TheodoliteAngles, "theodolite/angles", self._on_theodolite, sensor_qos(1000)
+        batch_subscription(
+            self,
+            TheodoliteAngles,
+            "theodolite/angles",
+            self._on_theodolite,
+            sensor_qos(THEODOLITE_DEPTH),
         )
         if self.params["attitude_source"] == "imu":
-            self.create_subscription(Imu, "imu", self._on_imu, qos_profile_sensor_data)
+            self.create_subscription(Imu, "imu", self._on_imu, sensor_qos(ATTITUDE_DEPTH))
         else:
-            self.create_subscription(ShipAttitude, "attitude", self._on_attitude, sensor_qos(200))
+            batch_subscription(
+                self,
+                ShipAttitude,
+                "attitude",
+                self._on_attitudes,
+                sensor_qos(ATTITUDE_DEPTH),
+            )
         for antenna in (1, 2):
             self.create_subscription(
                 NavSatFix,
                 f"gps{antenna}/fix",
                 functools.partial(self._on_fix, antenna),
-                sensor_qos(50),
+                sensor_qos(GPS_DEPTH),
             )
         self.create_service(StartCalibration, "calibration/start", self._start)
         self.create_service(AbortCalibration, "calibration/abort", self._abort)
@@ -222,18 +252,25 @@ class CalibrationNode(Node):
     def _collecting(self) -> bool:
         return self.machine is not None and not self.machine.state.terminal
 
-    def _on_theodolite(self, msg: TheodoliteAngles) -> None:
-        self._meters["theodolite"].tick(self._now())
-        if self._collecting() and msg.target_id:
-            self._theodolite.append(
-                (
-                    stamp_ns(msg.header.stamp),
-                    msg.target_id,
-                    msg.azimuth,
-                    msg.elevation,
-                    msg.header.frame_id,
+    def _on_theodolite(self, measurements: list[TheodoliteAngles]) -> None:
+        now = self._now()
+        collecting = self._collecting()
+        for m in measurements:
+            self._meters["theodolite"].tick(now)
+            if collecting and m.target_id:
+                self._theodolite.append(
+                    (
+                        stamp_ns(m.header.stamp),
+                        m.target_id,
+                        m.azimuth,
+                        m.elevation,
+                        m.header.frame_id,
+                    )
                 )
-            )
+
+    def _on_attitudes(self, batch: list[ShipAttitude]) -> None:
+        for msg in batch:
+            self._on_attitude(msg)
 
     def _on_attitude(self, msg: ShipAttitude) -> None:
         self._meters["attitude"].tick(self._now())
@@ -270,7 +307,8 @@ class CalibrationNode(Node):
 
     # --- services ----------------------------------------------------------------
     def _start(self, request: Any, response: Any) -> Any:
-        if self._collecting():
+        self._collect_step()
+        if self._collecting() or self._step is not None:
             assert self.machine is not None
             response.accepted = False
             response.calibration_id = self.session_id
@@ -285,10 +323,13 @@ class CalibrationNode(Node):
         observation_s = (
             request.observation_s if request.observation_s > 0 else self.params["observation_s"]
         )
+        # NaN or negative: the node's default; 0 is a real value (no warm-up).
+        wanted_warm_up = request.warm_up_s
+        default_warm_up = math.isnan(wanted_warm_up) or wanted_warm_up < 0
         try:
             config = pre_mission_config(
                 self.settings,
-                warm_up_s=request.warm_up_s if request.warm_up_s > 0 else self.params["warm_up_s"],
+                warm_up_s=self.params["warm_up_s"] if default_warm_up else wanted_warm_up,
                 min_samples=self.params["min_samples"],
                 window_s=observation_s,
                 retry_delay_s=self.params["retry_delay_s"],
@@ -334,9 +375,24 @@ class CalibrationNode(Node):
             )
             return response
         assert self.machine is not None
-        self.machine.handle(Abort("aborted by the operator"))
-        self._publish_state()
         response.aborted = True
+        if self._step is not None and not self._step.done():
+            self._abort_requested = "aborted by the operator"
+            response.message = (
+                f"calibration {self.session_id}: aborting when its running step "
+                f"({self.machine.state.value}) ends; calibration/state says when"
+            )
+            return response
+        self._collect_step()
+        if self.machine.state.terminal:  # the step that just ended finished it
+            response.aborted = False
+            response.message = (
+                f"calibration {self.session_id} already ended: {self.machine.message}"
+            )
+            return response
+        self.machine.handle(Abort("aborted by the operator"))
+        self._finish(self.machine)
+        self._publish_state()
         response.message = f"calibration {self.session_id} aborted"
         return response
 
@@ -352,45 +408,86 @@ class CalibrationNode(Node):
         self._window_start = None
 
     def _tick(self) -> None:
+        if not self._collect_step():
+            self._publish_state()  # a step is still running: its state, progress
+            return
         machine = self.machine
         if machine is None or machine.state.terminal:
             self._publish_state()
             return
-        now = self._now()
-        try:
-            if machine.wants_observations:
-                if self._window_start is None:
-                    self._window_start = now
-                    self._theodolite.clear()  # this window's measurements only
-                if now - self._window_start >= self._observation_s:
-                    machine.handle(Observation(self._batch()))
-                    self._window_start = None
-                else:
-                    machine.handle(Tick())
-            else:
-                machine.handle(Tick())
-        except (InputError, EstimationError) as err:
-            self.get_logger().error(f"calibration {self.session_id}: {err}")
-        if machine.state in TERMINAL_STATES:  # (the event may have ended it)
-            self._finish(machine)
+        if machine.wants_observations:
+            now = self._now()
+            if self._window_start is None:
+                self._window_start = now
+                self._theodolite.clear()  # this window's measurements only
+            if now - self._window_start >= self._observation_s:
+                window = self._take_window()
+                self._window_start = None
+                self._run_step(machine, lambda: machine.handle(Observation(self._batch(*window))))
+                return
+        self._run_step(machine, lambda: machine.handle(Tick()))
+
+    def _run_step(self, machine: BatchPreMission, step: Callable[[], object]) -> None:
+        """Run one event of the procedure on the worker thread (the regression may take seconds)."""
+
+        def run() -> None:
+            try:
+                step()
+            except (InputError, EstimationError) as err:
+                self.get_logger().error(f"calibration {self.session_id}: {err}")
+
+        self._step = self._worker.submit(run)
         self._publish_state()
 
-    def _batch(self) -> ObservationBatch:
-        """This window's measurements, with the attitude and GPS around them."""
+    def _collect_step(self) -> bool:
+        """Finish after the worker's last step, if it has ended; False while it runs."""
+        step = self._step
+        if step is None:
+            return True
+        if not step.done():
+            return False
+        self._step = None
+        step.result()  # an unexpected error of the step is the node's own: raise it here
+        machine = self.machine
+        assert machine is not None
+        if self._abort_requested and not machine.state.terminal:
+            machine.handle(Abort(self._abort_requested))
+        elif self._abort_requested:
+            self.get_logger().warning(
+                f"calibration {self.session_id}: the abort came after its outcome "
+                f"({machine.state.value})"
+            )
+        self._abort_requested = ""
+        if machine.state in TERMINAL_STATES:  # (the step may have ended it)
+            self._finish(machine)
+        self._publish_state()
+        return True
+
+    def _take_window(self) -> tuple[list[Any], list[Any], dict[int, list[Any]]]:
+        """This window's measurements and the attitude and GPS so far; collecting goes on."""
+        theodolite, self._theodolite = self._theodolite, []
+        return theodolite, list(self._attitude), {a: list(f) for a, f in self._fixes.items()}
+
+    def _batch(
+        self,
+        theodolite: list[tuple[int, str, float, float, str]],
+        attitude: list[tuple[int, float, float, float]],
+        fixes: dict[int, list[tuple[int, float, float, float, int]]],
+    ) -> ObservationBatch:
+        """A window's measurements, with the attitude and GPS around them."""
         assert self.settings is not None
         theo = TheodoliteSeries(
-            stamp_ns=np.array([m[0] for m in self._theodolite], dtype=np.int64),
-            target_id=np.array([m[1] for m in self._theodolite], dtype=np.str_),
-            azimuth=np.array([m[2] for m in self._theodolite], dtype=np.float64),
-            elevation=np.array([m[3] for m in self._theodolite], dtype=np.float64),
-            frame_id=np.array([m[4] for m in self._theodolite], dtype=np.str_),
+            stamp_ns=np.array([m[0] for m in theodolite], dtype=np.int64),
+            target_id=np.array([m[1] for m in theodolite], dtype=np.str_),
+            azimuth=np.array([m[2] for m in theodolite], dtype=np.float64),
+            elevation=np.array([m[3] for m in theodolite], dtype=np.float64),
+            frame_id=np.array([m[4] for m in theodolite], dtype=np.str_),
         )
-        att = _attitude_series(self._attitude)
-        gps = [_fix_series(self._fixes[a]) for a in (1, 2)]
+        att = _attitude_series(attitude)
+        gps = [_fix_series(fixes[a]) for a in (1, 2)]
         batch = observation_batch(theo, att, gps[0], gps[1], self.settings)
         for reason, count in batch.observations.excluded.items():
             self.get_logger().warning(f"{count} measurement(s) not used: {reason}")
-        self._theodolite.clear()
         return batch
 
     def _finish(self, machine: BatchPreMission) -> None:
@@ -425,7 +522,7 @@ class CalibrationNode(Node):
 
     def _report(self) -> tuple[bytes, str, dict[str, Any]]:
         now = self._now()
-        values: dict[str, Any] = {f"{k} rate (Hz)": m.rate(now) for k, m in self._meters.items()}
+        values: dict[str, Any] = input_values(self._meters, now)
         values["state"] = self.machine.state.value if self.machine else "idle"
         values["result in force"] = self.in_force.calibration_id if self.in_force else "none"
         if self.in_force is not None:
@@ -442,6 +539,7 @@ class CalibrationNode(Node):
         return OK, f"result in force: {self.in_force.calibration_id}", values
 
     def destroy_node(self) -> None:
+        self._worker.shutdown(wait=True, cancel_futures=True)
         if self._db is not None:
             self._db.close()
             self._db = None
@@ -481,3 +579,7 @@ def _fix_series(fixes: list[tuple[int, float, float, float, int]]) -> FixSeries 
 def main(args: Sequence[str] | None = None) -> int:
     """`ros2 run theodolite_comp calibration_node`."""
     return run_node(CalibrationNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

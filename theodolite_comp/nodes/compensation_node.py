@@ -7,12 +7,22 @@ state is buffered and interpolated to each measurement's own stamp. A
 measurement newer than the latest attitude waits for it at most ``max_wait_s``
 (wall clock); then it is computed with what there is (INVALID if its epoch is
 not covered). Measurements are answered in the order they arrived.
+
+With ``max_extrapolation_s`` > 0 a measurement at most that much newer than
+the latest attitude is answered at once, with the attitude extrapolated to its
+stamp (:mod:`theodolite_comp.procedure.attitude_extrapolation`); the error
+that adds is estimated per measurement and reported on /diagnostics.
+
+Each callback takes the whole backlog of its input queue
+(:func:`batch_subscription`) and answers what is ready in one batch: at 1 kHz
+rclpy's one-message-per-wait executor would otherwise fall behind.
 """
 
 from __future__ import annotations
 
 import bisect
 import math
+import sys
 import time
 from collections import Counter, deque
 from collections.abc import Sequence
@@ -20,17 +30,13 @@ from typing import Any
 
 import numpy as np
 from rclpy.node import Node
-from rclpy.qos import (
-    DurabilityPolicy,
-    HistoryPolicy,
-    QoSProfile,
-    ReliabilityPolicy,
-)
 
 from theodolite_comp.database import RegressionDatabase
 from theodolite_comp.errors import DatabaseError
+from theodolite_comp.method.angles import ARCSEC
 from theodolite_comp.method.attitude_error import AttitudeErrorModel
 from theodolite_comp.nodes.messages import result_in_force
+from theodolite_comp.nodes.qos import ATTITUDE_DEPTH, RESULT_QOS, output_qos, sensor_qos
 from theodolite_comp.nodes.ros_support import (
     ERROR,
     OK,
@@ -40,12 +46,18 @@ from theodolite_comp.nodes.ros_support import (
     NodeParameters,
     ParameterSpec,
     RateMeter,
+    batch_subscription,
+    input_values,
     run_node,
     shared_settings,
     stamp_ns,
 )
+from theodolite_comp.procedure.attitude_extrapolation import ERROR_WINDOW_S
 from theodolite_comp.procedure.series import AttitudeSeries, TheodoliteSeries
-from theodolite_comp.procedure.stream_compensation import compensate_measurements
+from theodolite_comp.procedure.stream_compensation import (
+    ExtrapolationError,
+    compensate_measurements,
+)
 from theodolite_comp_msgs.msg import (
     CalibrationResult,
     CompensatedAngles,
@@ -65,11 +77,19 @@ SPECS: tuple[ParameterSpec, ...] = (
     ),
     ParameterSpec(
         "max_wait_s",
-        0.1,
+        0.5,
         "Longest wait (s, wall clock) for attitude newer than a "
         "measurement before answering it anyway.",
         low=0.0,
         high=10.0,
+    ),
+    ParameterSpec(
+        "max_extrapolation_s",
+        0.0,
+        "Answer a measurement newer than the latest attitude at once, extrapolating the "
+        "attitude up to this far (s; 0 = wait for the attitude sample after it).",
+        low=0.0,
+        high=0.1,
     ),
     ParameterSpec(
         "max_attitude_gap",
@@ -96,33 +116,6 @@ SPECS: tuple[ParameterSpec, ...] = (
     ),
 )
 
-RESULT_QOS = QoSProfile(
-    depth=1,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL,
-    history=HistoryPolicy.KEEP_LAST,
-)
-
-
-def sensor_qos(depth: int) -> QoSProfile:
-    """Sensor-data QoS (best effort, volatile) with a given history depth."""
-    return QoSProfile(
-        depth=depth,
-        reliability=ReliabilityPolicy.BEST_EFFORT,
-        durability=DurabilityPolicy.VOLATILE,
-        history=HistoryPolicy.KEEP_LAST,
-    )
-
-
-def output_qos(depth: int) -> QoSProfile:
-    """Reliable, volatile: matches reliable and best-effort subscribers alike."""
-    return QoSProfile(
-        depth=depth,
-        reliability=ReliabilityPolicy.RELIABLE,
-        durability=DurabilityPolicy.VOLATILE,
-        history=HistoryPolicy.KEEP_LAST,
-    )
-
 
 class CompensationNode(Node):
     """theodolite/angles → theodolite/compensated (see the module docstring)."""
@@ -142,19 +135,25 @@ class CompensationNode(Node):
         self._status = Counter[str]()
         self._invalid = Counter[str]()
         self._unknown_targets = Counter[str]()
+        self._extrapolation = _ExtrapolationStats()
         self._db_problem = ""
         self._pub = self.create_publisher(
             CompensatedAngles,
             "theodolite/compensated",
             output_qos(self.params["input_queue_depth"]),
         )
-        self.create_subscription(
+        batch_subscription(
+            self,
             TheodoliteAngles,
             "theodolite/angles",
-            self._on_measurement,
+            self._on_measurements,
             sensor_qos(self.params["input_queue_depth"]),
         )
-        self.create_subscription(ShipState, "ship_state", self._on_state, sensor_qos(200))
+        # Reliable: ship_state is our own, and a lost sample is a gap in the attitude
+        # (best effort loses samples in transport when this process is short of CPU).
+        batch_subscription(
+            self, ShipState, "ship_state", self._on_states, output_qos(ATTITUDE_DEPTH)
+        )
         self.create_subscription(
             CalibrationResult, "calibration/result", self._on_result, RESULT_QOS
         )
@@ -200,36 +199,49 @@ class CompensationNode(Node):
         self.get_logger().info(f"calibration {model.calibration_id} in force ({msg.decision})")
 
     # --- inputs -------------------------------------------------------------
-    def _on_state(self, msg: ShipState) -> None:
-        self._meters["ship_state"].tick(time.monotonic())
-        a = msg.attitude
-        if not all(math.isfinite(v) for v in (a.roll, a.pitch, a.heading)):
-            return  # an invalid state carries no attitude; measurements at it become INVALID
-        t = stamp_ns(a.header.stamp)
-        if self._att_t and t <= self._att_t[-1]:
-            return  # late or repeated: the buffer must stay increasing
-        self._att_t.append(t)
-        self._att_rph.append((a.roll, a.pitch, a.heading))
-        old = bisect.bisect_left(self._att_t, t - int(self.params["attitude_buffer_s"] * 1e9))
-        if old > 256:  # trim in chunks, not per message
-            del self._att_t[:old]
-            del self._att_rph[:old]
-        self._flush(ready_until=t)
-
-    def _on_measurement(self, msg: TheodoliteAngles) -> None:
+    def _on_states(self, states: list[ShipState]) -> None:
         now = time.monotonic()
-        self._meters["theodolite"].tick(now)
-        # Answered in batches (on the next attitude sample or the 10 ms timer), not one by
-        # one: per-call overhead would otherwise cap the rate below 1 kHz.
-        self._pending.append((now, msg))
+        for msg in states:
+            self._meters["ship_state"].tick(now)
+            a = msg.attitude
+            if not all(math.isfinite(v) for v in (a.roll, a.pitch, a.heading)):
+                continue  # an invalid state carries no attitude; measurements at it: INVALID
+            t = stamp_ns(a.header.stamp)
+            if self._att_t and t <= self._att_t[-1]:
+                continue  # late or repeated: the buffer must stay increasing
+            self._att_t.append(t)
+            self._att_rph.append((a.roll, a.pitch, a.heading))
+        if self._att_t:
+            keep = self._att_t[-1] - int(self.params["attitude_buffer_s"] * 1e9)
+            old = bisect.bisect_left(self._att_t, keep)
+            if old > 256:  # trim in chunks, not per message
+                del self._att_t[:old]
+                del self._att_rph[:old]
+        self._flush()
+
+    def _on_measurements(self, measurements: list[TheodoliteAngles]) -> None:
+        now = time.monotonic()
+        meter = self._meters["theodolite"]
+        for m in measurements:
+            meter.tick(now)
+            self._pending.append((now, m))
+        # Answered in batches: what the attitude already covers (all of it when
+        # extrapolating), the rest on the next attitude sample or the 10 ms timer.
+        self._flush()
 
     def _flush_expired(self) -> None:
-        latest = self._att_t[-1] if self._att_t else -1
-        self._flush(ready_until=latest, expire_before=time.monotonic() - self.params["max_wait_s"])
+        self._flush(expire_before=time.monotonic() - self.params["max_wait_s"])
 
     # --- compensation ------------------------------------------------------------
     def _attitude_series(self, first_ns: int, last_ns: int) -> AttitudeSeries:
-        """The buffered attitude around [first_ns, last_ns], one sample beyond each end."""
+        """The buffered attitude around [first_ns, last_ns], one sample beyond each end.
+
+        When extrapolating, also the recent samples whose motion sets the error estimate.
+        """
+        if self.params["max_extrapolation_s"] > 0.0:
+            first_ns = min(first_ns, self._att_t[-1] if self._att_t else first_ns) - int(
+                ERROR_WINDOW_S * 1e9
+            )
         lo = max(bisect.bisect_left(self._att_t, first_ns) - 1, 0)
         hi = min(bisect.bisect_right(self._att_t, last_ns) + 1, len(self._att_t))
         # Stamps stay integer ns: float64 holds epoch nanoseconds only to ~0.2 µs.
@@ -237,14 +249,24 @@ class CompensationNode(Node):
         angles = np.array(self._att_rph[lo:hi], dtype=np.float64).reshape(-1, 3)
         return AttitudeSeries(stamps, angles[:, 0], angles[:, 1], angles[:, 2], "ship_state")
 
-    def _flush(self, ready_until: int, expire_before: float | None = None) -> None:
+    def _flush(self, expire_before: float | None = None) -> None:
         """Answer the arrival-ordered prefix of measurements that are ready or waited enough."""
+        if not self._pending:
+            return
+        latest = self._att_t[-1] if self._att_t else -1
+        # Extrapolation needs three samples (two for the slope, one more for its error).
+        horizon = int(self.params["max_extrapolation_s"] * 1e9) if len(self._att_t) >= 3 else 0
         batch: list[TheodoliteAngles] = []
         while self._pending:
             arrived, msg = self._pending[0]
             stamp = stamp_ns(msg.header.stamp)
-            # Interpolation needs a sample on each side (or two, at the last one).
-            ready = stamp < ready_until or (stamp == ready_until and len(self._att_t) >= 2)
+            # Interpolation needs a sample on each side (or two, at the last one);
+            # extrapolation answers up to the horizon past the latest sample.
+            ready = (
+                stamp < latest
+                or (stamp == latest and len(self._att_t) >= 2)
+                or (horizon > 0 and stamp <= latest + horizon)
+            )
             expired = expire_before is not None and arrived <= expire_before
             if not (ready or expired):
                 break
@@ -270,6 +292,7 @@ class CompensationNode(Node):
             method=self.params["method"],
             max_attitude_gap=self.params["max_attitude_gap"],
             deck_frame_id=self.params["deck_frame_id"],
+            max_extrapolation_s=self.params["max_extrapolation_s"],
         )
         r = result.result
         frame = self.params["station_frame_id"]
@@ -291,6 +314,8 @@ class CompensationNode(Node):
                 self._unknown_targets[m.target_id] += 1
         self._status.update(result.status_counts)
         self._invalid.update(result.counts)
+        if result.extrapolation is not None:
+            self._extrapolation.add(result.extrapolation)
 
     # --- diagnostics ---------------------------------------------------------
     def _report(self) -> tuple[bytes, str, dict[str, Any]]:
@@ -300,11 +325,10 @@ class CompensationNode(Node):
             "calibration source": self.calibration_source,
             "pending measurements": len(self._pending),
         }
-        for name, meter in self._meters.items():
-            values[f"{name} rate (Hz)"] = meter.rate(now)
-            values[f"{name} age (s)"] = meter.age(now)
+        values.update(input_values(self._meters, now))
         values.update({f"outputs {k}": v for k, v in self._status.items()})
         values.update({f"invalid: {k}": v for k, v in self._invalid.items()})
+        values.update(self._extrapolation.report())
         values.update({f"unknown target {k!r}": v for k, v in self._unknown_targets.items()})
         problems = list(self.params.problems)
         if self._db_problem:
@@ -320,6 +344,38 @@ class CompensationNode(Node):
         return OK, f"compensating with {self.calibration.calibration_id}", values
 
 
+class _ExtrapolationStats:
+    """Extrapolated outputs: a count since start-up, the largest horizon and σ per report."""
+
+    def __init__(self) -> None:
+        self.count = 0
+        self._horizon = self._sigma_a = self._sigma_e = 0.0
+
+    def add(self, ext: ExtrapolationError) -> None:
+        used = ext.extrapolated
+        if not bool(used.any()):
+            return
+        self.count += int(np.count_nonzero(used))
+        self._horizon = max(self._horizon, float(ext.horizon_s[used].max()))
+        self._sigma_a = max(self._sigma_a, float(ext.azimuth_stddev[used].max()))
+        self._sigma_e = max(self._sigma_e, float(ext.elevation_stddev[used].max()))
+
+    def report(self) -> dict[str, Any]:
+        """The /diagnostics values; the maxima start again after each report."""
+        values = {
+            "outputs extrapolated": self.count,
+            "extrapolation horizon max (ms)": 1e3 * self._horizon,
+            "extrapolation azimuth stddev max (arcsec)": self._sigma_a / ARCSEC,
+            "extrapolation elevation stddev max (arcsec)": self._sigma_e / ARCSEC,
+        }
+        self._horizon = self._sigma_a = self._sigma_e = 0.0
+        return values
+
+
 def main(args: Sequence[str] | None = None) -> int:
     """`ros2 run theodolite_comp compensation_node`."""
     return run_node(CompensationNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -12,17 +12,18 @@ attitude waits for it. Attitude stale → an invalid state is published each
 from __future__ import annotations
 
 import math
+import sys
 from collections import deque
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 from rclpy.node import Node
-from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Imu, NavSatFix, NavSatStatus
 
 from theodolite_comp.errors import InputError
 from theodolite_comp.method.attitude import Attitude, interpolate_attitude, quaternion_to_attitude
+from theodolite_comp.nodes.qos import ATTITUDE_DEPTH, GPS_DEPTH, output_qos, sensor_qos
 from theodolite_comp.nodes.ros_support import (
     ERROR,
     OK,
@@ -32,6 +33,8 @@ from theodolite_comp.nodes.ros_support import (
     NodeParameters,
     ParameterSpec,
     RateMeter,
+    batch_subscription,
+    input_values,
     run_node,
     shared_settings,
     stamp_seconds,
@@ -110,14 +113,14 @@ class FusionNode(Node):
         self._last_state_valid = False
         self._last_message = "waiting for attitude"
         self._last_disagreement = math.nan
-        self._pub = self.create_publisher(ShipState, "ship_state", 50)
+        self._pub = self.create_publisher(ShipState, "ship_state", output_qos(ATTITUDE_DEPTH))
         self._att_sub: Any = None
         self._subscribe_attitude()
         self.create_subscription(
-            NavSatFix, "gps1/fix", lambda m: self._on_fix(1, m), qos_profile_sensor_data
+            NavSatFix, "gps1/fix", lambda m: self._on_fix(1, m), sensor_qos(GPS_DEPTH)
         )
         self.create_subscription(
-            NavSatFix, "gps2/fix", lambda m: self._on_fix(2, m), qos_profile_sensor_data
+            NavSatFix, "gps2/fix", lambda m: self._on_fix(2, m), sensor_qos(GPS_DEPTH)
         )
         self._stale_reported_at = -math.inf
         self._watchdog = self.create_timer(self.params["attitude_timeout"], self._check_stale)
@@ -141,11 +144,15 @@ class FusionNode(Node):
             self.destroy_subscription(self._att_sub)
         if self.params["attitude_source"] == "imu":
             self._att_sub = self.create_subscription(
-                Imu, "imu", self._on_imu, qos_profile_sensor_data
+                Imu, "imu", self._on_imu, sensor_qos(ATTITUDE_DEPTH)
             )
         else:
-            self._att_sub = self.create_subscription(
-                ShipAttitude, "attitude", self._on_attitude, qos_profile_sensor_data
+            self._att_sub = batch_subscription(
+                self,
+                ShipAttitude,
+                "attitude",
+                self._on_attitudes,
+                sensor_qos(ATTITUDE_DEPTH),
             )
 
     def _parameters_changed(self, names: list[str]) -> None:
@@ -172,6 +179,10 @@ class FusionNode(Node):
             return
         out.roll, out.pitch, out.heading = float(att.roll), float(att.pitch), float(att.heading)
         self._on_attitude(out)
+
+    def _on_attitudes(self, batch: list[ShipAttitude]) -> None:
+        for msg in batch:
+            self._on_attitude(msg)
 
     def _on_attitude(self, msg: ShipAttitude) -> None:
         now = self._now()
@@ -316,10 +327,7 @@ class FusionNode(Node):
 
     def _diagnostic_report(self) -> tuple[bytes, str, dict[str, Any]]:
         now = self._now()
-        values: dict[str, Any] = {}
-        for name, meter in self._meters.items():
-            values[f"{name} rate (Hz)"] = meter.rate(now)
-            values[f"{name} age (s)"] = meter.age(now)
+        values: dict[str, Any] = input_values(self._meters, now)
         values["antenna disagreement (m)"] = self._last_disagreement
         values.update(self._counts)
         for i, problem in enumerate(self.params.problems):
@@ -334,3 +342,7 @@ class FusionNode(Node):
 def main(args: Sequence[str] | None = None) -> int:
     """`ros2 run theodolite_comp fusion_node`."""
     return run_node(FusionNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

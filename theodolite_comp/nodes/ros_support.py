@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -32,6 +32,8 @@ from rclpy.exceptions import (
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile
+from rclpy.subscription import Subscription
 from rclpy.utilities import try_shutdown
 
 from theodolite_comp.config import Settings, settings_from_parameters
@@ -57,6 +59,39 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
             node.destroy_node()
         try_shutdown()
     return 0
+
+
+def batch_subscription(
+    node: Node,
+    msg_type: Any,
+    topic: str,
+    on_batch: Callable[[list[Any]], None],
+    qos: QoSProfile,
+) -> Subscription:
+    """A subscription whose callback gets every message waiting, oldest first.
+
+    rclpy's executors take one message per subscription per wait and rebuild
+    the wait set in Python each time: a node whose loop takes longer than the
+    input period (1 ms at 1 kHz, 5 ms at 200 Hz; longer on a busy machine)
+    falls behind, and its KEEP_LAST queue then drops the oldest messages. This
+    callback takes the backlog itself (the take the executor makes, repeated
+    up to the queue depth) and hands it over in one call.
+    """
+    subscription: Subscription | None = None
+
+    def on_message(msg: Any) -> None:
+        assert subscription is not None
+        batch = [msg]
+        with subscription.handle:
+            while len(batch) <= qos.depth:
+                item = subscription.handle.take_message(subscription.msg_type, subscription.raw)
+                if item is None:
+                    break
+                batch.append(item[0])
+        on_batch(batch)
+
+    subscription = node.create_subscription(msg_type, topic, on_message, qos)
+    return subscription
 
 
 def stamp_seconds(stamp: Any) -> float:
@@ -316,3 +351,17 @@ class RateMeter:
 
     def age(self, now: float) -> float:
         return now - self._times[-1] if self._times else math.inf
+
+
+def input_values(meters: Mapping[str, RateMeter], now: float) -> dict[str, Any]:
+    """Rate, age and count of every input, as /diagnostics shows them.
+
+    The count (``<input> received``) is every message the node took since it
+    started; beside the publisher's count it tells whether any was lost.
+    """
+    values: dict[str, Any] = {}
+    for name, meter in meters.items():
+        values[f"{name} rate (Hz)"] = meter.rate(now)
+        values[f"{name} age (s)"] = meter.age(now)
+        values[f"{name} received"] = meter.count
+    return values

@@ -21,6 +21,7 @@ import threading
 import time
 from typing import Any
 
+import numpy as np
 import rclpy
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Quaternion
@@ -117,6 +118,8 @@ class ScenarioPublisher:
         namespace: Its namespace.
         depth: QoS history depth.
         restamp: Shift the stamps to the wall clock at start.
+        record_publication: Keep each message's publication time (wall clock, ns), for
+            latency measurements: :meth:`publication_ns`.
 
     Raises:
         InputError: a bad rate factor, depth, or no attitude topic.
@@ -135,6 +138,7 @@ class ScenarioPublisher:
         namespace: str = "",
         depth: int = 100,
         restamp: bool = False,
+        record_publication: bool = False,
     ) -> None:
         if isinstance(rate_factor, bool) or not isinstance(rate_factor, int | float):
             raise InputError(f"rate_factor: expected a number > 0, got {rate_factor!r}")
@@ -169,6 +173,13 @@ class ScenarioPublisher:
             self.node.create_publisher(types[s.msgtype], s.topic, qos) for s in self._streams
         ]
         self.counts: dict[str, int] = {s.topic: 0 for s in self._streams}
+        #: Shift added to the scenario's stamps on the wire (ns; 0 unless ``restamp``).
+        self.stamp_shift_ns = 0
+        self._published: list[np.ndarray] | None = (
+            [np.zeros(s.stamp_ns.size, dtype=np.int64) for s in self._streams]
+            if record_publication
+            else None
+        )
         self._stop = threading.Event()
         self._done = threading.Event()
         self._thread: threading.Thread | None = None
@@ -178,6 +189,29 @@ class ScenarioPublisher:
     def expected_counts(self) -> dict[str, int]:
         """Messages per topic once the whole scenario is published."""
         return {s.topic: int(s.stamp_ns.size) for s in self._streams}
+
+    def stamps_ns(self, topic: str) -> np.ndarray:
+        """The header stamps of a topic's messages as sent (with :attr:`stamp_shift_ns`)."""
+        return self._stream(topic)[1].stamp_ns + self.stamp_shift_ns
+
+    def publication_ns(self, topic: str) -> np.ndarray:
+        """Wall-clock publication time (ns, ``time.time_ns``) of each of a topic's messages.
+
+        0 for a message not (yet) published.
+
+        Raises:
+            RuntimeError: the publisher was made without ``record_publication``.
+        """
+        if self._published is None:
+            raise RuntimeError("ScenarioPublisher(record_publication=True) keeps these times")
+        return self._published[self._stream(topic)[0]]
+
+    def _stream(self, topic: str) -> tuple[int, wire.Stream]:
+        for k, s in enumerate(self._streams):
+            if s.topic == topic:
+                return k, s
+        known = ", ".join(s.topic for s in self._streams)
+        raise KeyError(f"topic {topic!r} is not published (published: {known})")
 
     @property
     def done(self) -> bool:
@@ -240,7 +274,9 @@ class ScenarioPublisher:
         which, index, stamps = self._order
         try:
             shift = time.time_ns() - int(stamps[0]) if (self.restamp and stamps.size) else 0
+            self.stamp_shift_ns = shift
             builder = _RclpyMessages(self.scenario, shift)
+            published = self._published
             keys = [s.key for s in self._streams]
             topics = [s.topic for s in self._streams]
             t0 = int(stamps[0]) if stamps.size else 0
@@ -253,7 +289,10 @@ class ScenarioPublisher:
                         break
                 if self._stop.is_set():
                     break
-                self._publishers[k].publish(builder.build(keys[k], i))
+                msg = builder.build(keys[k], i)
+                if published is not None:
+                    published[k][i] = time.time_ns()
+                self._publishers[k].publish(msg)
                 self.counts[topics[k]] += 1
         except BaseException as err:  # reported by wait()
             self.error = err

@@ -1,0 +1,147 @@
+"""Start-up time of the nodes: from the command to the node on the ROS graph, and to its status.
+
+Each command is started ``--repeat`` times (default 3) while a probe already on
+the same machine-local DDS domain watches: the time until the node's name is
+on the ROS graph (it can be discovered, its services called) and until its
+first /diagnostics status arrives (it has set itself up: parameters, database,
+calibration in force; the first status is sent 1 s after start-up). In the
+same run, for scale: ``python -c pass`` and ``python -c "import rclpy"`` (what
+any rclpy node pays), and ``theodolite-comp --help`` (every command's parser,
+the demo's imports included).
+
+Usage: ``python bench/bench_startup.py [--repeat N]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+from theodolite_comp.dds_isolation import isolate_dds
+
+REPO = Path(__file__).resolve().parents[1]
+CONFIG = REPO / "config" / "theodolite_comp.yaml"
+EXE = str(Path(sys.executable).with_name("theodolite-comp"))
+NODES = {
+    "fusion": ("fusion_node",),
+    "calibration": ("calibration_node",),
+    "compensation": ("compensation_node",),
+    "all": ("fusion_node", "calibration_node", "compensation_node"),
+}
+
+
+def _run_s(cmd: list[str]) -> float:
+    start = time.perf_counter()
+    subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, check=True)
+    return time.perf_counter() - start
+
+
+def _node_start(which: str, probe: Any, executor: Any, workdir: Path) -> tuple[float, float]:
+    """(s to every node on the graph, s to every node's first /diagnostics) of `node WHICH`."""
+    names = NODES[which]
+    seen: dict[str, float] = {}
+    probe.diag_callback = lambda name: seen.setdefault(name, time.perf_counter())
+    url = f"sqlite:///{workdir / 'startup.db'}"
+    start = time.perf_counter()
+    proc = subprocess.Popen(
+        [
+            EXE,
+            "node",
+            which,
+            "--ros-args",
+            "--params-file",
+            str(CONFIG),
+            "-p",
+            f"database_url:={url}",
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        cwd=workdir,
+    )
+    graph = float("nan")
+    try:
+        deadline = start + 60.0
+        while time.perf_counter() < deadline:
+            executor.spin_once(timeout_sec=0.005)
+            if graph != graph and set(names) <= set(probe.node.get_node_names()):
+                graph = time.perf_counter() - start
+            if set(names) <= set(seen) and graph == graph:
+                break
+    finally:
+        proc.send_signal(signal.SIGINT)
+        proc.wait(30)
+    return graph, max(seen.get(n, float("nan")) for n in names) - start
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeat", type=int, default=3)
+    args = parser.parse_args()
+    domain = isolate_dds()
+
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.executors import SingleThreadedExecutor
+
+    rclpy.init()
+    node = rclpy.create_node("startup_probe")
+
+    class Probe:
+        def __init__(self) -> None:
+            self.node = node
+            self.diag_callback: Any = lambda name: None
+
+    probe = Probe()
+
+    def on_diag(msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            probe.diag_callback(status.name.removeprefix("theodolite_comp: "))
+
+    node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 50)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    print(f"ROS_DOMAIN_ID={domain}, {os.cpu_count()} CPUs; {args.repeat} starts each")
+    print(
+        f"load before: {subprocess.run(['uptime'], capture_output=True, text=True).stdout.strip()}"
+    )
+    rows: list[tuple[str, list[float], list[float]]] = []
+    for label, cmd in (
+        ("python -c pass", [sys.executable, "-c", "pass"]),
+        ("python -c 'import rclpy'", [sys.executable, "-c", "import rclpy"]),
+        ("theodolite-comp --help", [EXE, "--help"]),
+        ("theodolite-comp node --help", [EXE, "node", "--help"]),
+    ):
+        rows.append((label, [_run_s(cmd) for _ in range(args.repeat)], []))
+    with tempfile.TemporaryDirectory() as tmp:
+        for which in NODES:
+            graph, status = [], []
+            for _ in range(args.repeat):
+                g, d = _node_start(which, probe, executor, Path(tmp))
+                graph.append(g)
+                status.append(d)
+            rows.append((f"theodolite-comp node {which}", graph, status))
+    print(
+        f"load after:  {subprocess.run(['uptime'], capture_output=True, text=True).stdout.strip()}"
+    )
+    print(f"{'command':<34}{'done / on graph (s)':>22}{'first status (s)':>20}")
+    for label, first, second in rows:
+        a = f"{statistics.median(first):.2f} (max {max(first):.2f})"
+        b = f"{statistics.median(second):.2f} (max {max(second):.2f})" if second else ""
+        print(f"{label:<34}{a:>22}{b:>20}")
+    print("(median of the starts; 'on graph' = discoverable; its first status comes 1 s later)")
+    executor.shutdown()
+    node.destroy_node()
+    rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,44 @@
+"""The QoS profiles of the nodes' topics (docs/nodes.md lists them per topic).
+
+Sensor inputs are best effort with a history deep enough for a second or more
+of input at the rates a ship sends (1 kHz theodolite, 200 Hz attitude, 20 Hz
+GPS): a node that is briefly busy takes the backlog afterwards instead of
+losing it. rclpy's ``qos_profile_sensor_data`` keeps only 5 messages, 25 ms at
+200 Hz, and is not used for that reason.
+"""
+
+from __future__ import annotations
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+#: History depths of the sensor inputs: about 1 s at the highest rates the nodes are built for.
+THEODOLITE_DEPTH = 1000
+ATTITUDE_DEPTH = 200
+GPS_DEPTH = 50
+
+RESULT_QOS = QoSProfile(
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    history=HistoryPolicy.KEEP_LAST,
+)
+
+
+def sensor_qos(depth: int) -> QoSProfile:
+    """Sensor-data QoS (best effort, volatile) with a given history depth."""
+    return QoSProfile(
+        depth=depth,
+        reliability=ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.VOLATILE,
+        history=HistoryPolicy.KEEP_LAST,
+    )
+
+
+def output_qos(depth: int) -> QoSProfile:
+    """Reliable, volatile: matches reliable and best-effort subscribers alike."""
+    return QoSProfile(
+        depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.VOLATILE,
+        history=HistoryPolicy.KEEP_LAST,
+    )
