@@ -36,7 +36,6 @@ from __future__ import annotations
 import argparse
 import math
 import os
-import signal
 import subprocess
 import sys
 import tempfile
@@ -125,7 +124,7 @@ def cpu_seconds(pid: int) -> float:
 
 
 def process_label(pid: int) -> str:
-    """A short name of a process: ``node all``, ``node fusion``, ``pipeline_executors.py events``."""
+    """A short name of a process: ``node all``, ``fusion_node``, ``pipeline_executors.py ...``."""
     try:
         argv = [a.decode() for a in Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0") if a]
     except OSError:
@@ -157,156 +156,77 @@ class Options:
     seed: int
 
 
-def _commands(deployment: str, ros_args: list[str]) -> list[list[str]]:
-    exe = str(Path(sys.executable).with_name("theodolite-comp"))
-    if deployment == "node-all":
-        return [[exe, "node", "all", *ros_args]]
-    nodes = ("fusion", "calibration", "compensation")
-    if deployment == "separate":
-        return [[exe, "node", n, *ros_args] for n in nodes]
+def _commands(deployment: str) -> Any:
+    from theodolite_comp.simulation.load_run import node_commands
+
+    if deployment in ("node-all", "separate"):
+        return node_commands(deployment)
+    script = str(BENCH / "pipeline_executors.py")
     if deployment == "separate-events":
-        script = str(BENCH / "pipeline_executors.py")
-        return [[sys.executable, script, "events", n, *ros_args] for n in nodes]
-    return [[sys.executable, str(BENCH / "pipeline_executors.py"), deployment, *ros_args]]
-
-
-def _store_in_force(url: str) -> str:
-    from theodolite_comp.database import RegressionDatabase
-    from theodolite_comp.method.angles import ARCSEC
-    from theodolite_comp.procedure.calibration_record import CalibrationRecord, Conditions
-
-    record = CalibrationRecord(
-        calibration_id="bench-in-force",
-        decision="accepted",
-        err_roll=10 * ARCSEC,
-        err_pitch=-6 * ARCSEC,
-        err_heading=30 * ARCSEC,
-        fusion_roll=0.5,
-        fusion_pitch=0.5,
-        sea_state_ks=0.8,
-        rms_azimuth_before=30 * ARCSEC,
-        rms_elevation_before=20 * ARCSEC,
-        rms_azimuth_after=5 * ARCSEC,
-        rms_elevation_after=3 * ARCSEC,
-        samples=500,
-        message="stored by bench_pipeline.py",
-        stamp_ns=time.time_ns(),
-        conditions=Conditions(ks=0.8),
-    )
-    with RegressionDatabase(url) as db:
-        db.store(record)
-    return record.calibration_id
+        nodes = ("fusion", "calibration", "compensation")
+        return lambda ros_args: [[sys.executable, script, "events", n, *ros_args] for n in nodes]
+    return lambda ros_args: [[sys.executable, script, deployment, *ros_args]]
 
 
 def run(deployment: str, opts: Options, workdir: Path) -> dict[str, Any]:
     """One fed run of a deployment beside the echo node; the figures."""
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.utilities import try_shutdown
-
     from theodolite_comp.method.compensation import COMPENSATED as OK
     from theodolite_comp.method.compensation import INVALID, UNCOMPENSATED
-    from theodolite_comp.simulation.bag_output import write_parameters
-    from theodolite_comp.simulation.live import ScenarioPublisher
-    from theodolite_comp.simulation.pipeline_probe import (
-        NODE_NAMES,
-        PipelineProbe,
-        feed_and_follow,
-    )
-    from theodolite_comp.simulation.scenario import Rates, simulate
+    from theodolite_comp.simulation.load_run import LoadRun, load_scenario
+    from theodolite_comp.simulation.scenario import Rates
 
     statuses = {OK: "compensated", UNCOMPENSATED: "uncompensated", INVALID: "invalid"}
-    scenario = simulate(
-        kind="pre_mission",
-        sea_state=3,
-        duration_s=opts.seconds,
+    scenario = load_scenario(
+        opts.seconds,
         rates=Rates(
             attitude=opts.attitude_rate, gps=opts.gps_rate, theodolite=opts.theodolite_rate
         ),
-        dwell_s=1.5,  # every target within the calibration's window
-        slew_s=0.0,  # measurements all the time: a steady 1 kHz
         seed=opts.seed,
     )
-    params = workdir / f"{deployment}.yaml"
-    write_parameters(scenario, params)
-    database = workdir / f"{deployment}.db"
-    database.unlink(missing_ok=True)  # a run of its own: only the calibration stored here
-    url = f"sqlite:///{database}"
-    in_force = _store_in_force(url)
-    ros_args = ["--ros-args", "--params-file", str(params), "-p", f"database_url:={url}"]
+    parameters = []
     if opts.extrapolation > 0:
-        ros_args += ["-p", f"compensation_node:max_extrapolation_s:={opts.extrapolation}"]
-    logs = [open(workdir / f"{deployment}-{k}.log", "w") for k in range(4)]  # noqa: SIM115
-    launched = time.monotonic()
-    procs = [
-        subprocess.Popen(cmd, stdout=logs[k], stderr=subprocess.STDOUT, cwd=workdir)
-        for k, cmd in enumerate(_commands(deployment, ros_args))
-    ]
-    echo = subprocess.Popen(
-        [sys.executable, __file__, "--serve-echo"], stdout=logs[3], stderr=subprocess.STDOUT
-    )
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    probe = PipelineProbe(context, compensated_topics=(COMPENSATED, ECHO_TOPIC))
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(probe.node)
-    publisher = ScenarioPublisher(
-        scenario, context=context, restamp=True, depth=1000, record_publication=True
-    )
-    try:
-        ready = _wait_until(
-            executor,
-            lambda: (
-                set(NODE_NAMES) <= set(probe.nodes)
-                and probe.nodes["compensation_node"].values.get("calibration in force") == in_force
-                and probe.service_ready()
-            ),
-            60.0,
-        )
-        if not ready:
-            raise RuntimeError(f"nodes not ready in 60 s (seen: {sorted(probe.nodes)})")
-        ready_s = time.monotonic() - launched
-        if not publisher.wait_for_subscribers(2, 20.0):
-            raise RuntimeError("the nodes' subscriptions were not matched in 20 s")
-        pids = [p for proc in procs for p in process_tree(proc.pid)] + [echo.pid, os.getpid()]
+        parameters.append(f"compensation_node:max_extrapolation_s:={opts.extrapolation}")
+    rundir = workdir / deployment
+    rundir.mkdir(parents=True, exist_ok=True)
+    cpu0: dict[int, float] = {}
+    labels: dict[int, str] = {}
+    with LoadRun(
+        scenario,
+        rundir,
+        _commands(deployment),
+        parameters=parameters,
+        extra_commands=[[sys.executable, __file__, "--serve-echo"]],
+        compensated_topics=(COMPENSATED, ECHO_TOPIC),
+        in_force_id="bench-in-force",
+    ) as load:
+        echo_pid = load.processes[-1].pid
+        pids = [p for proc in load.processes for p in process_tree(proc.pid)] + [os.getpid()]
         labels = {p: process_label(p) for p in pids}
+        labels[echo_pid] = "rclpy echo node"
+        labels[os.getpid()] = "bench (feeder, probe)"
         load_before = uptime()
-        cpu0 = {p: cpu_seconds(p) for p in pids}
-        t0 = time.monotonic()
-        timeline = feed_and_follow(
-            probe,
-            publisher,
-            executor,
+
+        def sample_cpu() -> None:
+            cpu0.update({p: cpu_seconds(p) for p in pids})
+            cpu0[0] = time.monotonic()
+
+        timeline = load.feed(
             calibrate_at_s=opts.calibrate_at,
             calibration=(0.0, opts.observation, 1),
+            on_start=sample_cpu,
         )
-        feed_s = timeline.published - timeline.started
-        cpu1 = {p: cpu_seconds(p) for p in pids}
-        elapsed = time.monotonic() - t0
+        elapsed = time.monotonic() - cpu0[0]
+        cpu = [(labels[p], p, 100.0 * (cpu_seconds(p) - cpu0[p]) / elapsed) for p in pids]
         load_after = uptime()
-        # The calibration's outcome may come after the stream: wait for it (bounded).
-        session = getattr(timeline.calibration_response, "calibration_id", "")
-        _wait_until(
-            executor,
-            lambda: any(r.calibration_id.startswith(session + "-") for r in probe.results),
-            30.0,
-        )
-    finally:
-        publisher.close()
-        for proc in [*procs, echo]:
-            proc.send_signal(signal.SIGINT)
-        for proc in [*procs, echo]:
-            try:
-                proc.wait(20)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-        executor.shutdown()
-        probe.close()
-        try_shutdown(context=context)
-        for log in logs:
-            log.close()
+        result = load.calibration_result(30.0)
+        inputs = load.inputs()
+        probe, publisher = load.probe, load.publisher
+        backlogs = {
+            (node, key): n for node, keys in probe.backlog_max.items() for key, n in keys.items()
+        }
+        exit_codes = load.stop()
 
-    sent = {t: publisher.counts[t] for t in publisher.counts}
+    sent = dict(publisher.counts)
     sent_stamps = publisher.stamps_ns(THEODOLITE)
     published = publisher.publication_ns(THEODOLITE)
     rows = []
@@ -337,62 +257,33 @@ def run(deployment: str, opts: Options, workdir: Path) -> dict[str, Any]:
             "latency": _percentiles(att_lat),
         }
     )
-    inputs = []
-    for node, topics in (
-        ("fusion_node", (("attitude", "attitude"), ("gps1", "gps1/fix"), ("gps2", "gps2/fix"))),
-        (
-            "calibration_node",
-            (
-                ("theodolite", THEODOLITE),
-                ("attitude", "attitude"),
-                ("gps1", "gps1/fix"),
-                ("gps2", "gps2/fix"),
-            ),
-        ),
-        ("compensation_node", (("theodolite", THEODOLITE), ("ship_state", None))),
-    ):
-        for key, topic in topics:
-            if topic is None:  # ship_state: what the probe got between the same two instants
-                since = timeline.nodes_before["compensation_node"].stamp_ns
-                until = probe.nodes["compensation_node"].stamp_ns
-                expected = sum(1 for r in states.received_ns if since < r <= until)
-            else:
-                expected = sent[topic]
-            inputs.append((node, key, expected, timeline.received(probe, node, f"{key} received")))
-    cpu = []
-    for p in pids:
-        used = cpu1[p] - cpu0[p]
-        label = "bench (feeder, probe)" if p == os.getpid() else labels[p]
-        if p == echo.pid:
-            label = "rclpy echo node"
-        cpu.append((label, p, 100.0 * used / elapsed))
     comp = probe.outputs[COMPENSATED]
-    new_ids = sorted({c for c in comp.calibration_id if c and c != in_force})
-    result = next(
-        (r for r in probe.results if session and r.calibration_id.startswith(session + "-")), None
-    )
+    comp_status = probe.nodes["compensation_node"].values
     return {
         "deployment": deployment,
-        "ready_s": ready_s,
-        "feed_s": feed_s,
+        "ready_s": load.ready_s,
+        "feed_s": timeline.published - timeline.started,
         "sent": sent,
-        "inputs": inputs,
+        "inputs": [
+            (c.node, c.input, c.published, c.received, backlogs.get((c.node, c.input), "?"))
+            for c in inputs
+        ],
         "rows": rows,
         "cpu": cpu,
+        "exit_codes": exit_codes,
+        "extrapolated": comp_status.get("outputs extrapolated", "0"),
         "load_before": load_before,
         "load_after": load_after,
-        "in_force": in_force,
+        "in_force": load.in_force_id,
         "calibration": {
             "called_at_s": timeline.calibration_called - timeline.started,
             "accepted": bool(getattr(timeline.calibration_response, "accepted", False)),
             "result": (result.decision, result.calibration_id, result.samples) if result else None,
-            "new_ids_in_outputs": new_ids,
-            "first_new_output_s": _first_new_output_s(comp, in_force, sent_stamps),
-            "invalid": {
-                k: v
-                for k, v in probe.nodes["compensation_node"].values.items()
-                if k.startswith("invalid: ")
-            },
+            "new_ids_in_outputs": sorted(
+                {c for c in comp.calibration_id if c and c != load.in_force_id}
+            ),
+            "first_new_output_s": _first_new_output_s(comp, load.in_force_id, sent_stamps),
+            "invalid": {k: v for k, v in comp_status.items() if k.startswith("invalid: ")},
             "last_state": (probe.states[-1].state, probe.states[-1].message)
             if probe.states
             else None,
@@ -405,7 +296,7 @@ def _first_new_output_s(comp: Any, in_force: str, sent_stamps: np.ndarray) -> fl
     later = np.flatnonzero((ids != in_force) & (ids != ""))
     if not later.size or not sent_stamps.size:
         return math.nan
-    return (comp.stamp_ns[int(later[0])] - int(sent_stamps[0])) * 1e-9
+    return float(comp.stamp_ns[int(later[0])] - int(sent_stamps[0])) * 1e-9
 
 
 def _percentiles(lat: np.ndarray) -> tuple[float, float, float]:
@@ -418,13 +309,6 @@ def _percentiles(lat: np.ndarray) -> tuple[float, float, float]:
     )
 
 
-def _wait_until(executor: Any, done: Any, timeout: float) -> bool:
-    deadline = time.monotonic() + timeout
-    while not done() and time.monotonic() < deadline:
-        executor.spin_once(timeout_sec=0.05)
-    return bool(done())
-
-
 # --- the report ----------------------------------------------------------------------------
 def report(r: dict[str, Any], opts: Options) -> list[str]:
     """Print one run; return the requirements it misses."""
@@ -435,11 +319,14 @@ def report(r: dict[str, Any], opts: Options) -> list[str]:
     )
     print(f"load before: {r['load_before']}")
     print(f"load after:  {r['load_after']}")
-    print(f"{'node':<19}{'input':<12}{'published':>10}{'received':>10}{'dropped':>9}")
+    print(
+        f"{'node':<19}{'input':<12}{'published':>10}{'received':>10}{'dropped':>9}"
+        f"{'backlog max':>13}"
+    )
     misses = []
-    for node, key, expected, got in r["inputs"]:
+    for node, key, expected, got, backlog in r["inputs"]:
         dropped = expected - got if got >= 0 else expected
-        print(f"{node:<19}{key:<12}{expected:>10}{got:>10}{dropped:>9}")
+        print(f"{node:<19}{key:<12}{expected:>10}{got:>10}{dropped:>9}{backlog:>13}")
         if dropped:
             misses.append(f"{node} dropped {dropped} {key} input(s)")
     print(
@@ -452,9 +339,10 @@ def report(r: dict[str, Any], opts: Options) -> list[str]:
         n_in = att if row["topic"] == "ship_state" else theo
         status = ", ".join(f"{k} {v}" for k, v in row["statuses"].items())
         p50, p99, pmax = row["latency"]
+        per_input = row["outputs"] / max(n_in, 1)
         print(
-            f"{row['label']:<19}{row['topic']:<24}{row['outputs']:>8}"
-            f"{row['outputs'] / max(n_in, 1):>10.4f}  {status:<44}{p50:>8.2f}{p99:>8.2f}{pmax:>8.2f}"
+            f"{row['label']:<19}{row['topic']:<24}{row['outputs']:>8}{per_input:>10.4f}  "
+            f"{status:<44}{p50:>8.2f}{p99:>8.2f}{pmax:>8.2f}"
         )
     comp, echo = r["rows"][0], r["rows"][1]
     if comp["outputs"] != theo or comp["duplicates"]:
@@ -471,6 +359,7 @@ def report(r: dict[str, Any], opts: Options) -> list[str]:
     print(f"compensation p99 - echo p99: {gap:+.2f} ms (requirement: at most +2 ms)")
     if not gap <= 2.0:
         misses.append(f"compensation p99 {gap:+.2f} ms from the echo's")
+    print(f"compensation outputs with the attitude extrapolated: {r['extrapolated']}")
     print(f"{'process':<36}{'pid':>8}{'CPU %':>8}")
     for label, pid, pct in r["cpu"]:
         print(f"{label:<36}{pid:>8}{pct:>8.1f}")
@@ -485,6 +374,8 @@ def report(r: dict[str, Any], opts: Options) -> list[str]:
         f"outputs under a new calibration from {c['first_new_output_s']:.1f} s: "
         f"{', '.join(c['new_ids_in_outputs']) or 'none'}"
     )
+    if any(code != 0 for code in r["exit_codes"]):
+        misses.append(f"processes exited with {r['exit_codes']} on SIGINT (expected 0)")
     if not c["accepted"] or c["result"] is None or c["result"][0] != "accepted":
         misses.append(f"the calibration started mid-stream was not accepted: {c['last_state']}")
     return misses

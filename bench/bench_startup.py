@@ -15,6 +15,7 @@ Usage: ``python bench/bench_startup.py [--repeat N]``
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import signal
 import statistics
@@ -36,6 +37,10 @@ NODES = {
     "compensation": ("compensation_node",),
     "all": ("fusion_node", "calibration_node", "compensation_node"),
 }
+
+
+def _uptime() -> str:
+    return subprocess.run(["uptime"], capture_output=True, text=True, check=False).stdout.strip()
 
 
 def _run_s(cmd: list[str]) -> float:
@@ -66,19 +71,19 @@ def _node_start(which: str, probe: Any, executor: Any, workdir: Path) -> tuple[f
         stderr=subprocess.DEVNULL,
         cwd=workdir,
     )
-    graph = float("nan")
+    graph: float | None = None
     try:
         deadline = start + 60.0
         while time.perf_counter() < deadline:
             executor.spin_once(timeout_sec=0.005)
-            if graph != graph and set(names) <= set(probe.node.get_node_names()):
+            if graph is None and set(names) <= set(probe.node.get_node_names()):
                 graph = time.perf_counter() - start
-            if set(names) <= set(seen) and graph == graph:
+            if set(names) <= set(seen) and graph is not None:
                 break
     finally:
         proc.send_signal(signal.SIGINT)
         proc.wait(30)
-    return graph, max(seen.get(n, float("nan")) for n in names) - start
+    return (math.nan if graph is None else graph), max(seen.get(n, math.nan) for n in names) - start
 
 
 def main() -> int:
@@ -90,6 +95,7 @@ def main() -> int:
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.executors import SingleThreadedExecutor
+    from rclpy.utilities import try_shutdown
 
     rclpy.init()
     node = rclpy.create_node("startup_probe")
@@ -109,9 +115,7 @@ def main() -> int:
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     print(f"ROS_DOMAIN_ID={domain}, {os.cpu_count()} CPUs; {args.repeat} starts each")
-    print(
-        f"load before: {subprocess.run(['uptime'], capture_output=True, text=True).stdout.strip()}"
-    )
+    print(f"load before: {_uptime()}")
     rows: list[tuple[str, list[float], list[float]]] = []
     for label, cmd in (
         ("python -c pass", [sys.executable, "-c", "pass"]),
@@ -128,9 +132,7 @@ def main() -> int:
                 graph.append(g)
                 status.append(d)
             rows.append((f"theodolite-comp node {which}", graph, status))
-    print(
-        f"load after:  {subprocess.run(['uptime'], capture_output=True, text=True).stdout.strip()}"
-    )
+    print(f"load after:  {_uptime()}")
     print(f"{'command':<34}{'done / on graph (s)':>22}{'first status (s)':>20}")
     for label, first, second in rows:
         a = f"{statistics.median(first):.2f} (max {max(first):.2f})"
@@ -139,7 +141,7 @@ def main() -> int:
     print("(median of the starts; 'on graph' = discoverable; its first status comes 1 s later)")
     executor.shutdown()
     node.destroy_node()
-    rclpy.try_shutdown()
+    try_shutdown()
     return 0
 
 

@@ -35,9 +35,9 @@ from rclpy.executors import (
     MultiThreadedExecutor,
     SingleThreadedExecutor,
 )
-from rclpy.experimental import EventsExecutor
+from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.node import Node
-from rclpy.utilities import try_shutdown
+from rclpy.utilities import ok, try_shutdown
 
 from theodolite_comp.nodes.calibration_node import CalibrationNode
 from theodolite_comp.nodes.compensation_node import CompensationNode
@@ -57,7 +57,7 @@ def _spin(executor: Any, events: bool) -> None:
         if not events:
             executor.spin()
             return
-        while rclpy.ok():
+        while ok():
             executor.spin_once(timeout_sec=0.1)
 
 

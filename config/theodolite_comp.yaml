@@ -125,18 +125,20 @@ compensation_node:
     method: "linearized"
     # Longest wait (s, wall clock) for an attitude sample newer than a
     # measurement before answering it anyway (INVALID if not covered).
-    # Default 0.5, the fusion node's attitude_timeout: an attitude that is
-    # only late (a busy machine) is waited for, a missing one is not for
-    # longer. It must exceed the attitude period.
-    max_wait_s: 0.5
+    # Default 1.0: an attitude that is only late (on a busy machine the fusion
+    # node's ship_state was seen up to 0.5 s late) is waited for; one that is
+    # missing costs each measurement this much before its INVALID answer.
+    # It must exceed the attitude period.
+    max_wait_s: 1.0
     # Answer a measurement that is newer than the latest attitude sample at
     # once, with the attitude extrapolated linearly from its last two samples
     # up to this far past the latest one (s), instead of waiting for the
     # sample after it. 0 (default) = always interpolate (wait). At 200 Hz
     # attitude 0.01 answers almost every measurement at once; the error the
     # extrapolation adds is estimated per measurement from the recent motion
-    # (docs/method.md, "Extrapolated attitude"; at most about 1″ at 10 ms in
-    # sea state 5) and reported on /diagnostics.
+    # (docs/method.md, "Extrapolated attitude": 0.2″ of roll at 10 ms in the
+    # simulator's sea state 5, about 1″ for 10° of roll at an 8 s period) and
+    # reported on /diagnostics.
     max_extrapolation_s: 0.0
     # Longest attitude gap (s) interpolated across; measurements in a longer
     # gap are INVALID. Default 0.2. At 6°/s of roll rate 1 ms is 22″.
@@ -149,8 +151,8 @@ compensation_node:
     # frame_id of theodolite/compensated. Default "station".
     station_frame_id: "station"
     # History depth of the best-effort theodolite input (and the output
-    # queue). Default 1000: enough for 1 kHz with a busy executor.
-    input_queue_depth: 1000
+    # queue). Default 5000: 5 s at 1 kHz, for a node held up on a busy machine.
+    input_queue_depth: 5000
     # At start-up, use the database's result in force until calibration/result
     # brings one (true, default); false waits for calibration/result.
     load_calibration_from_database: true

@@ -29,9 +29,10 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     p.add_argument(
         "--warm-up",
         type=float,
-        default=0.0,
+        default=None,
         metavar="S",
-        help="warm-up after power-on, s (default: the node's parameter)",
+        help="warm-up after power-on, s; 0 = none, observe at once "
+        "(default: the node's warm_up_s parameter)",
     )
     p.add_argument(
         "--observation",
@@ -70,9 +71,14 @@ def _topic(namespace: str, name: str) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.warm_up < 0 or args.observation < 0 or args.attempts < 0:
-        msg = "--warm-up, --observation and --attempts must be >= 0"
+    if args.warm_up is not None and not (math.isfinite(args.warm_up) and args.warm_up >= 0):
+        msg = f"--warm-up: expected a time >= 0 s (0 = no warm-up), got {args.warm_up:g}"
         raise ValueError(msg)
+    if args.observation < 0 or args.attempts < 0:
+        msg = "--observation and --attempts must be >= 0"
+        raise ValueError(msg)
+    # The service's NaN means "the node's default"; 0 is a warm-up of none.
+    warm_up = math.nan if args.warm_up is None else args.warm_up
     rclpy.init(args=[])
     node = rclpy.create_node("theodolite_comp_calibrate")
     executor = SingleThreadedExecutor()
@@ -100,7 +106,7 @@ def run(args: argparse.Namespace) -> int:
             )
         future = client.call_async(
             StartCalibration.Request(
-                warm_up_s=args.warm_up, observation_s=args.observation, max_attempts=args.attempts
+                warm_up_s=warm_up, observation_s=args.observation, max_attempts=args.attempts
             )
         )
         executor.spin_until_future_complete(future, timeout_sec=args.service_timeout)

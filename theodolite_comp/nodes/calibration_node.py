@@ -253,10 +253,9 @@ class CalibrationNode(Node):
         return self.machine is not None and not self.machine.state.terminal
 
     def _on_theodolite(self, measurements: list[TheodoliteAngles]) -> None:
-        now = self._now()
+        self._meters["theodolite"].took(self._now(), len(measurements))
         collecting = self._collecting()
         for m in measurements:
-            self._meters["theodolite"].tick(now)
             if collecting and m.target_id:
                 self._theodolite.append(
                     (
@@ -269,6 +268,7 @@ class CalibrationNode(Node):
                 )
 
     def _on_attitudes(self, batch: list[ShipAttitude]) -> None:
+        self._meters["attitude"].note_batch(len(batch))
         for msg in batch:
             self._on_attitude(msg)
 

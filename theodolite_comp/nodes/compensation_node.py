@@ -36,7 +36,13 @@ from theodolite_comp.errors import DatabaseError
 from theodolite_comp.method.angles import ARCSEC
 from theodolite_comp.method.attitude_error import AttitudeErrorModel
 from theodolite_comp.nodes.messages import result_in_force
-from theodolite_comp.nodes.qos import ATTITUDE_DEPTH, RESULT_QOS, output_qos, sensor_qos
+from theodolite_comp.nodes.qos import (
+    ATTITUDE_DEPTH,
+    RESULT_QOS,
+    THEODOLITE_DEPTH,
+    output_qos,
+    sensor_qos,
+)
 from theodolite_comp.nodes.ros_support import (
     ERROR,
     OK,
@@ -77,7 +83,7 @@ SPECS: tuple[ParameterSpec, ...] = (
     ),
     ParameterSpec(
         "max_wait_s",
-        0.5,
+        1.0,
         "Longest wait (s, wall clock) for attitude newer than a "
         "measurement before answering it anyway.",
         low=0.0,
@@ -103,7 +109,7 @@ SPECS: tuple[ParameterSpec, ...] = (
     ParameterSpec("station_frame_id", "station", "frame_id of theodolite/compensated."),
     ParameterSpec(
         "input_queue_depth",
-        1000,
+        THEODOLITE_DEPTH,
         "Depth of the best-effort theodolite input "
         "queue (sensor-data QoS with a deeper history for kHz rates).",
         low=1,
@@ -136,6 +142,8 @@ class CompensationNode(Node):
         self._invalid = Counter[str]()
         self._unknown_targets = Counter[str]()
         self._extrapolation = _ExtrapolationStats()
+        self._attitude_samples = 0  # ship states whose attitude entered the buffer
+        self._attitude_gaps = 0  # longer than max_attitude_gap
         self._db_problem = ""
         self._pub = self.create_publisher(
             CompensatedAngles,
@@ -200,17 +208,23 @@ class CompensationNode(Node):
 
     # --- inputs -------------------------------------------------------------
     def _on_states(self, states: list[ShipState]) -> None:
-        now = time.monotonic()
+        self._meters["ship_state"].took(time.monotonic(), len(states))
         for msg in states:
-            self._meters["ship_state"].tick(now)
             a = msg.attitude
             if not all(math.isfinite(v) for v in (a.roll, a.pitch, a.heading)):
                 continue  # an invalid state carries no attitude; measurements at it: INVALID
             t = stamp_ns(a.header.stamp)
             if self._att_t and t <= self._att_t[-1]:
                 continue  # late or repeated: the buffer must stay increasing
+            if self._att_t and t - self._att_t[-1] > self.params["max_attitude_gap"] * 1e9:
+                self._attitude_gaps += 1
+                self.get_logger().warning(
+                    f"ship_state: attitude gap of {(t - self._att_t[-1]) * 1e-9:.3f} s "
+                    f"before stamp {t * 1e-9:.3f}; measurements in it are INVALID"
+                )
             self._att_t.append(t)
             self._att_rph.append((a.roll, a.pitch, a.heading))
+            self._attitude_samples += 1
         if self._att_t:
             keep = self._att_t[-1] - int(self.params["attitude_buffer_s"] * 1e9)
             old = bisect.bisect_left(self._att_t, keep)
@@ -221,10 +235,8 @@ class CompensationNode(Node):
 
     def _on_measurements(self, measurements: list[TheodoliteAngles]) -> None:
         now = time.monotonic()
-        meter = self._meters["theodolite"]
-        for m in measurements:
-            meter.tick(now)
-            self._pending.append((now, m))
+        self._meters["theodolite"].took(now, len(measurements))
+        self._pending.extend((now, m) for m in measurements)
         # Answered in batches: what the attitude already covers (all of it when
         # extrapolating), the rest on the next attitude sample or the 10 ms timer.
         self._flush()
@@ -326,6 +338,8 @@ class CompensationNode(Node):
             "pending measurements": len(self._pending),
         }
         values.update(input_values(self._meters, now))
+        values["ship_state attitude samples"] = self._attitude_samples
+        values["ship_state attitude gaps"] = self._attitude_gaps
         values.update({f"outputs {k}": v for k, v in self._status.items()})
         values.update({f"invalid: {k}": v for k, v in self._invalid.items()})
         values.update(self._extrapolation.report())

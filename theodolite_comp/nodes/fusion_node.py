@@ -181,6 +181,7 @@ class FusionNode(Node):
         self._on_attitude(out)
 
     def _on_attitudes(self, batch: list[ShipAttitude]) -> None:
+        self._meters["attitude"].note_batch(len(batch))
         for msg in batch:
             self._on_attitude(msg)
 

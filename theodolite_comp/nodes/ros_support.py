@@ -329,12 +329,28 @@ def _format(value: Any) -> str:
 
 
 class RateMeter:
-    """Message rate and staleness of one input, for /diagnostics."""
+    """Message rate, staleness and backlog of one input, for /diagnostics.
+
+    ``backlog`` is the largest batch taken at once (:func:`batch_subscription`)
+    since the last report: 1 while the node keeps up message by message, more
+    when it is busy, near the queue depth before it would lose messages.
+    """
 
     def __init__(self, window: float = 5.0) -> None:
         self.window = window
         self._times: deque[float] = deque()
         self.count = 0
+        self.backlog = 0
+
+    def took(self, now: float, n: int) -> None:
+        """A batch of ``n`` messages taken at once (each counted)."""
+        for _ in range(n):
+            self.tick(now)
+        self.note_batch(n)
+
+    def note_batch(self, n: int) -> None:
+        """A batch of ``n`` messages taken at once, counted one by one elsewhere."""
+        self.backlog = max(self.backlog, n)
 
     def _expire(self, now: float) -> None:
         while self._times and self._times[0] < now - self.window:
@@ -357,11 +373,15 @@ def input_values(meters: Mapping[str, RateMeter], now: float) -> dict[str, Any]:
     """Rate, age and count of every input, as /diagnostics shows them.
 
     The count (``<input> received``) is every message the node took since it
-    started; beside the publisher's count it tells whether any was lost.
+    started; beside the publisher's count it tells whether any was lost. The
+    backlog (``<input> backlog max``, see :class:`RateMeter`) starts again after
+    each report.
     """
     values: dict[str, Any] = {}
     for name, meter in meters.items():
         values[f"{name} rate (Hz)"] = meter.rate(now)
         values[f"{name} age (s)"] = meter.age(now)
         values[f"{name} received"] = meter.count
+        values[f"{name} backlog max"] = meter.backlog
+        meter.backlog = 0
     return values

@@ -26,6 +26,13 @@ error actually seen: measured, not assumed. For d → 0 the extrapolated
 attitude is the latest sample and σ → 0: (X2) is the error beyond that of the
 measured attitude itself (which interpolation has too).
 
+The samples' white noise σn is amplified by extrapolation: (X1) weighs the
+last two samples by 1 + d/h and -d/h, so past d = h the noise, not the motion,
+dominates on a quiet sea (2″ of heading noise at 200 Hz becomes about 7″ at
+d = 10 ms). (X2) counts it: exactly at d = h (where waiting would have given
+the next sample), conservatively beyond (by (d + h) / 2h), optimistically
+below. Keep ``max_extrapolation_s`` near one attitude period.
+
 The compensation node's ``max_extrapolation_s`` bounds d; beyond it (or with
 fewer than three samples in the window, or a last gap longer than the
 attitude gap allowed) the epoch has no extrapolated attitude and waits, as

@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
@@ -48,6 +48,12 @@ _RELIABLE = QoSProfile(
     durability=DurabilityPolicy.VOLATILE,
     history=HistoryPolicy.KEEP_LAST,
 )
+_BEST_EFFORT = QoSProfile(
+    depth=PROBE_DEPTH,
+    reliability=ReliabilityPolicy.BEST_EFFORT,
+    durability=DurabilityPolicy.VOLATILE,
+    history=HistoryPolicy.KEEP_LAST,
+)
 _LATCHED = QoSProfile(
     depth=10,
     reliability=ReliabilityPolicy.RELIABLE,
@@ -68,6 +74,8 @@ class OutputLog:
     received_ns: list[int] = field(default_factory=list)
     status: list[int] = field(default_factory=list)
     calibration_id: list[str] = field(default_factory=list)
+    azimuth: list[float] = field(default_factory=list)  # rad (CompensatedAngles only)
+    elevation: list[float] = field(default_factory=list)
 
     def __len__(self) -> int:
         return len(self.stamp_ns)
@@ -103,7 +111,7 @@ class OutputLog:
             bad = stamps[~matched][:3].tolist()
             raise ValueError(f"{np.count_nonzero(~matched)} output(s) answer no input: {bad}")
         received = np.array(self.received_ns, dtype=np.int64)[matched]
-        return (received - published_ns[index[matched]]) * 1e-6
+        return np.asarray((received - published_ns[index[matched]]) * 1e-6, dtype=np.float64)
 
     def duplicates(self) -> int:
         """Outputs beyond the first for the same stamp."""
@@ -143,16 +151,25 @@ class PipelineProbe:
     ) -> None:
         self.node = Node(name, context=context)
         self.outputs: dict[str, OutputLog] = {t: OutputLog() for t in compensated_topics}
-        self.ship_state = OutputLog()
+        self.ship_state = OutputLog()  # status: 1 valid, 0 not
+        #: ship_state messages carrying a finite attitude (the compensation node buffers those).
+        self.attitude_states = 0
         self.results: list[CalibrationResult] = []
         self.states: list[CalibrationState] = []
         self.nodes: dict[str, NodeStatus] = {}
+        #: The largest backlog each node reported per input (``<input> backlog max``).
+        self.backlog_max: dict[str, dict[str, int]] = {}
         self._diagnosed_at: dict[str, float] = {}
-        for topic, log in self.outputs.items():
-            self.node.create_subscription(
-                CompensatedAngles, topic, self._compensated_logger(log), _RELIABLE
+        # Callbacks of two arguments get the message info (rclpy's stubs know only one).
+        self._subscriptions = {
+            topic: self.node.create_subscription(
+                CompensatedAngles, topic, cast(Any, self._compensated_logger(log)), _RELIABLE
             )
-        self.node.create_subscription(ShipState, "ship_state", self._on_state, _RELIABLE)
+            for topic, log in self.outputs.items()
+        }
+        self._subscriptions["ship_state"] = self.node.create_subscription(
+            ShipState, "ship_state", cast(Any, self._on_state), _BEST_EFFORT
+        )
         self.node.create_subscription(
             CalibrationResult, "calibration/result", self.results.append, _LATCHED
         )
@@ -169,6 +186,8 @@ class PipelineProbe:
             log.received_ns.append(int(info["received_timestamp"]))
             log.status.append(int(msg.status))
             log.calibration_id.append(msg.calibration_id)
+            log.azimuth.append(msg.azimuth)
+            log.elevation.append(msg.elevation)
 
         return on_message
 
@@ -178,6 +197,8 @@ class PipelineProbe:
         log.received_ns.append(int(info["received_timestamp"]))
         log.status.append(int(bool(msg.valid)))
         log.calibration_id.append("")
+        a = msg.attitude
+        self.attitude_states += int(all(math.isfinite(v) for v in (a.roll, a.pitch, a.heading)))
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         stamp = _stamp_ns(msg.header.stamp)
@@ -192,6 +213,11 @@ class PipelineProbe:
                 stamp_ns=stamp,
             )
             self._diagnosed_at[name] = time.monotonic()
+            backlogs = self.backlog_max.setdefault(name, {})
+            for kv in status.values:
+                if kv.key.endswith(" backlog max"):
+                    key = kv.key.removesuffix(" backlog max")
+                    backlogs[key] = max(backlogs.get(key, 0), int(kv.value))
 
     def diagnosed_since(self, names: tuple[str, ...], since: float) -> bool:
         """True once every named node has sent /diagnostics after ``since`` (monotonic s)."""
@@ -206,6 +232,10 @@ class PipelineProbe:
                 warm_up_s=warm_up_s, observation_s=observation_s, max_attempts=max_attempts
             )
         )
+
+    def outputs_matched(self) -> bool:
+        """True once every output topic the probe logs has a matched publisher."""
+        return all(sub.get_publisher_count() > 0 for sub in self._subscriptions.values())
 
     def service_ready(self) -> bool:
         """True once ``calibration/start`` is served."""
@@ -232,7 +262,7 @@ class FeedTimeline:
     nodes_before: dict[str, NodeStatus] = field(default_factory=dict)
 
     def received(self, probe: PipelineProbe, node: str, key: str) -> int:
-        """Messages of an input a node took during the feed (its /diagnostics count since)."""
+        """A /diagnostics count of a node over the feed (e.g. ``"theodolite received"``)."""
         before = self.nodes_before.get(node)
         after = probe.nodes[node].count(key)
         return after - (before.count(key) if before is not None else 0)

@@ -1,0 +1,111 @@
+"""The three nodes over real DDS at ship rates: 200 Hz attitude, 1 kHz theodolite, 2 x 20 Hz GPS.
+
+Both ways a ship runs them — ``theodolite-comp node all`` and one ``theodolite-comp
+node X`` per node — are started as commands, with a calibration in force in
+their database, and fed a simulated pre-mission scenario in real time. In the
+middle of the stream the operator starts a calibration (warm-up 0): it observes,
+regresses and stores while the measurements keep coming. Counted: every input
+at every node (none lost), every output by status (one per measurement, all
+COMPENSATED: the attitude stream is complete), the switch of the outputs from
+the stored calibration to the new one, and the values against the offline path.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from theodolite_comp.method.angles import ARCSEC, angle_difference
+from theodolite_comp.method.compensation import COMPENSATED, INVALID, UNCOMPENSATED
+from theodolite_comp.nodes.messages import result_in_force
+from theodolite_comp.procedure.series import AttitudeSeries, TheodoliteSeries
+from theodolite_comp.procedure.stream_compensation import compensate_measurements
+from theodolite_comp.simulation.load_run import (
+    LoadRun,
+    calibration_in_force,
+    load_scenario,
+    node_commands,
+)
+
+STATUSES = {COMPENSATED: "compensated", UNCOMPENSATED: "uncompensated", INVALID: "invalid"}
+FEED_S = 16.0
+
+
+@pytest.mark.parametrize(("deployment", "extrapolation_s"), [("node-all", 0.0), ("separate", 0.01)])
+def test_nodes_keep_up_at_ship_rates(
+    tmp_path: Path, deployment: str, extrapolation_s: float
+) -> None:
+    # All six targets within 6 s. Extrapolating, the sensors' noise is off: the values are
+    # then checked to 1″ (with 1-2″ of attitude noise, extrapolating 10 ms multiplies it by
+    # up to 3.6, which test_attitude_extrapolation covers).
+    scenario = load_scenario(FEED_S, dwell_s=1.0, noise=not extrapolation_s)
+    parameters = (
+        [f"compensation_node:max_extrapolation_s:={extrapolation_s}"] if extrapolation_s else []
+    )
+    with LoadRun(scenario, tmp_path, node_commands(deployment), parameters=parameters) as run:
+        timeline = run.feed(calibrate_at_s=1.0, calibration=(0.0, 6.0, 1))
+        result = run.calibration_result(60.0)
+        inputs = run.inputs()
+        status = dict(run.probe.nodes["compensation_node"].values)
+        codes = run.stop()
+    probe, publisher = run.probe, run.publisher
+
+    # Every input taken by every node: nothing lost at 1 kHz, nor during the regression.
+    lost = [c for c in inputs if c.dropped]
+    assert not lost, f"inputs lost: {lost}"
+    assert {c.published for c in inputs if c.input == "theodolite"} == {len(scenario.theodolite)}
+
+    # One output per measurement, each stamp answered once, and all COMPENSATED.
+    out = probe.outputs["theodolite/compensated"]
+    sent = publisher.stamps_ns("theodolite/angles")
+    assert len(out) == sent.size and out.duplicates() == 0
+    assert np.array_equal(np.sort(np.array(out.stamp_ns)), sent)
+    counts = out.status_counts(STATUSES)
+    assert counts == {"compensated": sent.size, "uncompensated": 0, "invalid": 0}, counts
+    assert int(status["outputs compensated"]) == sent.size  # the node's own count agrees
+    extrapolated = int(status["outputs extrapolated"])
+    if extrapolation_s:
+        assert extrapolated > sent.size // 2, f"only {extrapolated} answered at once"
+    else:
+        assert extrapolated == 0
+
+    # The calibration started mid-stream: accepted, in force for the later outputs.
+    assert timeline.calibration_response is not None and timeline.calibration_response.accepted
+    assert result is not None and result.decision == "accepted", result
+    ids = list(out.calibration_id)
+    assert set(ids) <= {run.in_force_id, result.calibration_id}
+    switch = ids.index(result.calibration_id) if result.calibration_id in ids else len(ids)
+    assert switch < len(ids), "no output under the new calibration before the stream ended"
+    assert set(ids[:switch]) == {run.in_force_id} and set(ids[switch:]) == {result.calibration_id}
+
+    # The values: those of the offline path on the same measurements and attitude.
+    shift = publisher.stamp_shift_ns
+    theo = TheodoliteSeries(
+        scenario.theodolite.stamp_ns + shift,
+        np.asarray(scenario.theodolite.target_id),
+        np.asarray(scenario.theodolite.azimuth),
+        np.asarray(scenario.theodolite.elevation),
+        np.full(sent.size, "deck"),
+    )
+    attitude = AttitudeSeries(
+        scenario.attitude.stamp_ns + shift,
+        np.asarray(scenario.attitude.roll),
+        np.asarray(scenario.attitude.pitch),
+        np.asarray(scenario.attitude.heading),
+        "attitude",
+    )
+    order = np.argsort(np.array(out.stamp_ns))  # outputs in the measurements' order
+    live_ids = np.array(ids)[order]
+    azimuth, elevation = np.array(out.azimuth)[order], np.array(out.elevation)[order]
+    new = result_in_force(result)
+    assert new is not None
+    tolerance = 1.0 * ARCSEC if extrapolation_s else 0.01 * ARCSEC
+    for calibration in (calibration_in_force(run.in_force_id), new):
+        mine = live_ids == calibration.calibration_id
+        offline = compensate_measurements(theo, attitude, calibration, deck_frame_id="deck")
+        diff_a = np.abs(angle_difference(azimuth, offline.result.azimuth))[mine]
+        diff_e = np.abs(elevation - offline.result.elevation)[mine]
+        assert max(diff_a.max(), diff_e.max()) < tolerance, (diff_a.max(), diff_e.max())
+    assert codes == [0] * len(codes), f"exit statuses on SIGINT: {codes}"
