@@ -10,9 +10,16 @@ and the compensation node, and the figures are printed side by side.
 
 Latency of the compensation node includes waiting for the attitude sample
 after each measurement (up to one 10 ms attitude period at 100 Hz): a
-measurement cannot be compensated before the attitude that brackets it.
+measurement cannot be interpolated before the attitude that brackets it.
+``--extrapolation S`` sets the node's ``max_extrapolation_s``: it then answers
+at once with the attitude extrapolated (the mode that trades that wait for a
+stated error). Every output must be COMPENSATED (a calibration is in force and
+the attitude stream is complete): the benchmark fails otherwise.
 
-Usage: ``python bench/bench_compensation_node.py [--seconds S] [--rate HZ]``
+The whole pipeline (fusion, calibration and compensation nodes at a ship's
+rates, with the calibration observing) is ``bench/bench_pipeline.py``.
+
+Usage: ``python bench/bench_compensation_node.py [--seconds S] [--rate HZ] [--extrapolation S]``
 """
 
 from __future__ import annotations
@@ -23,11 +30,12 @@ import multiprocessing as mp
 import os
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
 from theodolite_comp.dds_isolation import isolate_dds
+from theodolite_comp.method.compensation import COMPENSATED
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIG = REPO / "config" / "theodolite_comp.yaml"
@@ -59,7 +67,7 @@ def _echo_node() -> Any:
     return Echo()
 
 
-def _compensation_node() -> Any:
+def _compensation_node(extrapolation_s: float) -> Any:
     from rclpy.parameter import Parameter
 
     from theodolite_comp.config import load_parameters
@@ -68,6 +76,7 @@ def _compensation_node() -> Any:
 
     params = load_parameters(CONFIG)
     params["load_calibration_from_database"] = False
+    params["max_extrapolation_s"] = extrapolation_s
     node = CompensationNode(parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
     # A calibration in force, so the node does the whole correction (not a pass-through).
     node.calibration = AttitudeErrorModel(
@@ -76,13 +85,13 @@ def _compensation_node() -> Any:
     return node
 
 
-def run_node(kind: str, ready: Any, stop: Any) -> None:
+def run_node(kind: str, ready: Any, stop: Any, extrapolation_s: float = 0.0) -> None:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.utilities import try_shutdown
 
     rclpy.init()
-    node = _echo_node() if kind == "echo" else _compensation_node()
+    node = _echo_node() if kind == "echo" else _compensation_node(extrapolation_s)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     ready.set()
@@ -97,7 +106,7 @@ def run_receiver(expected: int, ready: Any, done: Any, out: Any, seconds: float)
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.utilities import try_shutdown
 
-    from theodolite_comp.nodes.qos import sensor_qos
+    from theodolite_comp.nodes.qos import output_qos
     from theodolite_comp_msgs.msg import CompensatedAngles
 
     rclpy.init()
@@ -105,21 +114,29 @@ def run_receiver(expected: int, ready: Any, done: Any, out: Any, seconds: float)
     latencies: list[float] = []
     statuses: list[int] = []
 
-    def on_msg(msg: Any) -> None:
-        now = time.time_ns()
+    def on_msg(msg: Any, info: Any) -> None:
+        # The middleware's reception time: a busy receiver does not add to the latency.
+        now = int(info["received_timestamp"])
         latencies.append((now - (msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)) * 1e-6)
         statuses.append(msg.status)
 
-    node.create_subscription(CompensatedAngles, "theodolite/compensated", on_msg, sensor_qos(10000))
+    # A callback of two arguments gets the message info (rclpy's stubs know only one).
+    sub = node.create_subscription(
+        CompensatedAngles, "theodolite/compensated", cast(Any, on_msg), output_qos(100000)
+    )
     executor = SingleThreadedExecutor()
     executor.add_node(node)
+    # Ready once matched with the node's output: outputs sent before would be lost.
+    deadline = time.monotonic() + 30.0
+    while sub.get_publisher_count() < 1 and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.05)
     ready.set()
-    deadline = None
+    settle = None
     while len(latencies) < expected:
         executor.spin_once(timeout_sec=0.05)
         if done.is_set():
-            deadline = deadline or time.monotonic() + 2.0
-            if time.monotonic() > deadline:
+            settle = settle or time.monotonic() + 5.0
+            if time.monotonic() > settle:
                 break
     out.put((latencies, statuses))
     node.destroy_node()
@@ -188,12 +205,12 @@ def run_load(seconds: float, rate: float) -> int:
     return sent
 
 
-def measure(kind: str, seconds: float, rate: float) -> dict[str, float]:
+def measure(kind: str, seconds: float, rate: float, extrapolation_s: float) -> dict[str, float]:
     ctx = mp.get_context("spawn")
     node_ready, stop, recv_ready, done = ctx.Event(), ctx.Event(), ctx.Event(), ctx.Event()
     out = ctx.Queue()
     expected = int(seconds * rate)
-    node = ctx.Process(target=run_node, args=(kind, node_ready, stop))
+    node = ctx.Process(target=run_node, args=(kind, node_ready, stop, extrapolation_s))
     recv = ctx.Process(target=run_receiver, args=(expected, recv_ready, done, out, seconds))
     node.start()
     recv.start()
@@ -213,7 +230,7 @@ def measure(kind: str, seconds: float, rate: float) -> dict[str, float]:
         "p50_ms": float(np.percentile(lat, 50)) if lat.size else math.nan,
         "p99_ms": float(np.percentile(lat, 99)) if lat.size else math.nan,
         "max_ms": float(lat.max()) if lat.size else math.nan,
-        "compensated": int(np.count_nonzero(np.array(statuses) == 1)),
+        "compensated": int(np.count_nonzero(np.array(statuses) == COMPENSATED)),
     }
 
 
@@ -221,13 +238,21 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=10.0)
     parser.add_argument("--rate", type=float, default=1000.0, help="theodolite rate, Hz")
+    parser.add_argument(
+        "--extrapolation", type=float, default=0.0, metavar="S", help="max_extrapolation_s"
+    )
     args = parser.parse_args()
     domain = isolate_dds()  # children inherit it: all three processes share this domain
     print(
         f"ROS_DOMAIN_ID={domain}, ROS_AUTOMATIC_DISCOVERY_RANGE="
         f"{os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']}; {args.rate:g} Hz for {args.seconds:g} s"
     )
-    rows = {kind: measure(kind, args.seconds, args.rate) for kind in ("echo", "compensation")}
+    print(f"load before: {_uptime()}")
+    rows = {
+        kind: measure(kind, args.seconds, args.rate, args.extrapolation)
+        for kind in ("echo", "compensation")
+    }
+    print(f"load after:  {_uptime()}")
     print(
         f"{'node':<14}{'sent':>8}{'received':>10}{'drops':>7}{'p50 ms':>9}{'p99 ms':>9}"
         f"{'max ms':>9}"
@@ -240,9 +265,18 @@ def main() -> None:
     e, c = rows["echo"], rows["compensation"]
     print(f"compensation node outputs with status COMPENSATED: {c['compensated']} of {c['sent']}")
     print(
-        f"compensation / echo: p50 {c['p50_ms'] / e['p50_ms']:.1f}x, "
-        f"p99 {c['p99_ms'] / e['p99_ms']:.1f}x; drops {c['drops']} (target 0)"
+        f"compensation - echo: p50 {c['p50_ms'] - e['p50_ms']:+.2f} ms, "
+        f"p99 {c['p99_ms'] - e['p99_ms']:+.2f} ms; drops {c['drops']} (target 0)"
     )
+    if c["compensated"] != c["sent"]:
+        msg = f"{c['sent'] - c['compensated']} of {c['sent']} measurements not COMPENSATED"
+        raise SystemExit(msg)
+
+
+def _uptime() -> str:
+    import subprocess
+
+    return subprocess.run(["uptime"], capture_output=True, text=True, check=False).stdout.strip()
 
 
 if __name__ == "__main__":

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 import subprocess
 import sys
@@ -116,3 +117,60 @@ def test_calibrate_without_node_says_so() -> None:
     result = _calibrate("--service-timeout", "1")
     assert result.returncode == 1
     assert "no calibration node answers" in result.stderr
+
+
+def test_warm_up_zero_means_none_and_unset_means_the_default(rclpy_context: Any) -> None:
+    """`--warm-up 0` observes at once; without it the node's warm_up_s (1800 s) holds; the
+    service's NaN or negative value is the default, and a negative option is refused."""
+    params_file = Path(__file__).resolve().parents[1] / "config" / "theodolite_comp.yaml"
+    params = load_parameters(params_file)
+    params.update(tick_period_s=0.1)
+    seen: dict[str, tuple[float, str]] = {}
+    for label, option in (("zero", ["--warm-up", "0"]), ("unset", [])):
+        node = CalibrationNode(
+            context=rclpy_context,
+            parameter_overrides=[Parameter(k, value=v) for k, v in params.items()],
+        )
+        executor = SingleThreadedExecutor(context=rclpy_context)
+        executor.add_node(node)
+        stop = threading.Event()
+        thread = _spin_in_thread(executor, stop)
+        try:
+            started = _calibrate(*option, "--observation", "60", timeout=30.0)
+            assert started.returncode == 0, started.stdout + started.stderr
+            # A few ticks later: observing (no warm-up), or still warming up.
+            threading.Event().wait(0.5)
+            assert node.machine is not None
+            seen[label] = (node.machine.config.warm_up_s, node.machine.state.value)
+        finally:
+            stop.set()
+            thread.join(5)
+            executor.shutdown()
+            node.destroy_node()
+    assert seen["zero"] == (0.0, "observe")
+    assert seen["unset"] == (1800.0, "warm_up")
+    refused = _calibrate("--warm-up", "-1", "--service-timeout", "1")
+    assert refused.returncode == 2 and "--warm-up" in refused.stderr
+
+
+def test_service_warm_up_nan_or_negative_is_the_default(rclpy_context: Any) -> None:
+    from theodolite_comp_msgs.srv import StartCalibration
+
+    params_file = Path(__file__).resolve().parents[1] / "config" / "theodolite_comp.yaml"
+    params = load_parameters(params_file)
+    params.update(warm_up_s=900.0)
+    for wanted, expected in ((math.nan, 900.0), (-5.0, 900.0), (0.0, 0.0), (12.5, 12.5)):
+        node = CalibrationNode(
+            context=rclpy_context,
+            parameter_overrides=[Parameter(k, value=v) for k, v in params.items()],
+        )
+        try:
+            response = node._start(
+                StartCalibration.Request(warm_up_s=wanted, observation_s=30.0, max_attempts=1),
+                StartCalibration.Response(),
+            )
+            assert response.accepted, response.message
+            assert node.machine is not None
+            assert node.machine.config.warm_up_s == expected, wanted
+        finally:
+            node.destroy_node()

@@ -3,7 +3,7 @@
 ``theodolite-comp node all --ros-args ...`` (and ``ros2 run theodolite_comp
 theodolite_comp_nodes``) starts ``python -m theodolite_comp.nodes.<node>`` for
 each node with the same ROS arguments, as a launch file would, and supervises
-them: SIGINT or SIGTERM is passed on to every node (each shuts down cleanly);
+them: SIGINT or SIGTERM stops every node (each shuts down cleanly);
 a node that exits on its own stops the others, and the command exits with that
 node's status (launch's ``on_exit=Shutdown``). The supervisor itself starts no
 ROS context and imports none of the nodes' code.
@@ -53,8 +53,10 @@ class Supervisor:
 
     The children get a process group of their own, so that a Ctrl-C at the
     terminal reaches them once, through the supervisor (rclpy's nodes shut down
-    cleanly on one SIGINT; a second one kills them), and they are sent SIGTERM
-    if the supervisor itself is killed.
+    cleanly on one SIGINT or SIGTERM; a second SIGINT kills them), and they are
+    sent SIGTERM if the supervisor itself is killed. The supervisor stops them
+    with SIGTERM: a node still starting (before rclpy handles signals) then
+    ends quietly instead of with a KeyboardInterrupt traceback.
     """
 
     def __init__(self, ros_args: Sequence[str], modules: Sequence[str] = NODE_MODULES) -> None:
@@ -80,13 +82,14 @@ class Supervisor:
         self._stopping = True
         for child in self.children.values():
             if child.poll() is None:
-                child.send_signal(signal.SIGINT)
+                child.send_signal(signal.SIGTERM)
 
     def wait(self) -> int:
         """Until every node has exited; the exit status of the command.
 
-        0 after a requested stop with every node stopping cleanly; otherwise
-        the status of the node that failed (1 if it ended on a signal or with 0).
+        0 after a requested stop with every node stopping cleanly (or ended by
+        the stop before it was up); otherwise the status of the node that failed
+        (1 if it ended on a signal or with 0).
         """
         failed: int | None = None
         while any(c.poll() is None for c in self.children.values()):
@@ -105,7 +108,7 @@ class Supervisor:
         if failed is not None:
             return failed
         codes = [c.returncode for c in self.children.values()]
-        return 0 if all(code == 0 for code in codes) else 1
+        return 0 if all(code in (0, -signal.SIGTERM) for code in codes) else 1
 
     def _reap(self) -> None:
         deadline = time.monotonic() + STOP_TIMEOUT_S

@@ -82,15 +82,13 @@ class ExtrapolatedAttitude:
     sigma_heading: FloatArray
 
 
-def _rms_second_derivative(t: FloatArray, y: FloatArray) -> float:
-    """a_rms of (X2) from samples (t, y), y continuous (unwrapped); NaN with < 3 samples."""
-    if t.size < 3:
-        return float("nan")
+def _rms_second_derivative(t: FloatArray, y: FloatArray) -> FloatArray:
+    """a_rms of (X2) per row of ``y`` (axes × samples, continuous) at epochs ``t``, >= 3 samples."""
     h = np.diff(t)
-    dy = np.diff(y)
-    residual = dy[1:] - dy[:-1] * h[1:] / h[:-1]
+    dy = np.diff(y, axis=1)
+    residual = dy[:, 1:] - dy[:, :-1] * (h[1:] / h[:-1])
     a = 2.0 * residual / (h[1:] * (h[1:] + h[:-1]))
-    return float(np.sqrt(np.mean(a * a)))
+    return np.asarray(np.sqrt(np.mean(a * a, axis=1)), dtype=np.float64)
 
 
 def extrapolate_attitude(
@@ -127,31 +125,23 @@ def extrapolate_attitude(
     h = float(t[-1] - t[-2])
     d = (stamp_ns - last).astype(np.float64) * _NS
     valid = (d > 0.0) & (d <= max_horizon_s) & (h <= max_gap_s)
-    out: dict[str, FloatArray] = {}
-    sigma: dict[str, FloatArray] = {}
-    for name, values in (
-        ("roll", attitude.roll),
-        ("pitch", attitude.pitch),
-        ("heading", attitude.heading),
-    ):
-        # Roll and heading unwrapped, as the interpolation does (an INS on its side
-        # reports rolls near ±π; headings cross 0/2π).
-        y = np.unwrap(values[window]) if name != "pitch" else values[window]
-        slope = (y[-1] - y[-2]) / h
-        value = y[-1] + slope * d  # (X1)
-        a_rms = _rms_second_derivative(t, y)
-        out[name] = np.where(valid, value, np.nan)
-        sigma[name] = np.where(valid, 0.5 * a_rms * d * (d + h), np.nan)  # (X2)
-    valid &= (
-        np.isfinite(sigma["roll"]) & np.isfinite(sigma["pitch"]) & np.isfinite(sigma["heading"])
-    )
+    # Roll, pitch, heading as rows, unwrapped as the interpolation does (an INS on its
+    # side reports rolls near ±π; headings cross 0/2π; pitch never jumps by π).
+    rows = (attitude.roll[window], attitude.pitch[window], attitude.heading[window])
+    y = np.unwrap(np.vstack(rows))
+    slope = (y[:, -1] - y[:, -2]) / h
+    value = y[:, -1:] + slope[:, None] * d  # (X1), axes × epochs
+    sigma = 0.5 * _rms_second_derivative(t, y)[:, None] * (d * (d + h))  # (X2)
+    valid &= np.all(np.isfinite(sigma), axis=0)
+    value[:, ~valid] = np.nan
+    sigma[:, ~valid] = np.nan
     return ExtrapolatedAttitude(
-        roll=np.where(valid, wrap_pi(out["roll"]), np.nan),
-        pitch=np.where(valid, out["pitch"], np.nan),
-        heading=np.where(valid, wrap_two_pi(out["heading"]), np.nan),
+        roll=wrap_pi(value[0]),
+        pitch=value[1],
+        heading=wrap_two_pi(value[2]),
         valid=valid,
         horizon_s=np.where(valid, d, np.nan),
-        sigma_roll=np.where(valid, sigma["roll"], np.nan),
-        sigma_pitch=np.where(valid, sigma["pitch"], np.nan),
-        sigma_heading=np.where(valid, sigma["heading"], np.nan),
+        sigma_roll=sigma[0],
+        sigma_pitch=sigma[1],
+        sigma_heading=sigma[2],
     )

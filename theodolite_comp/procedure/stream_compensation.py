@@ -31,7 +31,7 @@ from theodolite_comp.method.compensation import (
     CompensationResult,
     compensate,
 )
-from theodolite_comp.method.partials import angle_error_stddev, attitude_partials
+from theodolite_comp.method.partials import _partials, angle_error_stddev
 from theodolite_comp.method.validation import AZIMUTH_LIMIT, HALF_PI
 from theodolite_comp.procedure.attitude_extrapolation import extrapolate_attitude
 from theodolite_comp.procedure.observations import DEFAULT_MAX_ATTITUDE_GAP, attitude_at
@@ -183,7 +183,7 @@ def _extrapolation_error(
     """σA, σE that the extrapolated attitude adds (Eq. 6 in variance form), NaN where INVALID."""
     good = ~bad
     sa, se = np.full(a.size, np.nan), np.full(a.size, np.nan)
-    partials = attitude_partials(a[good], e[good], att.roll[good], att.pitch[good])
+    partials = _partials(a[good], e[good], att.roll[good], att.pitch[good])  # checked already
     sa[good], se[good] = angle_error_stddev(
         partials, sigma.roll[good], sigma.pitch[good], sigma.heading[good]
     )
