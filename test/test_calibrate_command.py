@@ -7,6 +7,8 @@ import os
 import subprocess
 import sys
 import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -30,6 +32,25 @@ def _spin_in_thread(executor: SingleThreadedExecutor, stop: threading.Event) -> 
     return thread
 
 
+@contextmanager
+def _running_node(params: dict[str, Any], context: Any) -> Iterator[CalibrationNode]:
+    """A calibration node with these parameters, spun in a thread of its own."""
+    node = CalibrationNode(
+        context=context, parameter_overrides=[Parameter(k, value=v) for k, v in params.items()]
+    )
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    stop = threading.Event()
+    thread = _spin_in_thread(executor, stop)
+    try:
+        yield node
+    finally:
+        stop.set()
+        thread.join(5)
+        executor.shutdown()
+        node.destroy_node()
+
+
 def _calibrate(*args: str, timeout: float = 60.0) -> subprocess.CompletedProcess[str]:
     exe = Path(sys.executable).with_name("theodolite-comp")
     return subprocess.run(
@@ -48,15 +69,7 @@ def test_calibrate_wait_success_and_failure(tmp_path: Path, rclpy_context: Any) 
     write_scenario_bag(scenario, bag)
     params = load_parameters(bag / "simulation" / "theodolite_comp.yaml")
     params.update(database_url=f"sqlite:///{tmp_path / 'r.db'}", min_samples=300, tick_period_s=0.1)
-    node = CalibrationNode(
-        context=rclpy_context,
-        parameter_overrides=[Parameter(k, value=v) for k, v in params.items()],
-    )
-    executor = SingleThreadedExecutor(context=rclpy_context)
-    executor.add_node(node)
-    stop = threading.Event()
-    thread = _spin_in_thread(executor, stop)
-    try:
+    with _running_node(params, rclpy_context) as node:
         # No sensor data: the attempt collects nothing and the procedure fails → exit 1.
         failed = _calibrate(
             "--wait",
@@ -106,11 +119,6 @@ def test_calibrate_wait_success_and_failure(tmp_path: Path, rclpy_context: Any) 
         publisher.close()
         assert proc.returncode == 0, out + err
         assert ": accepted," in out and "ErrR" in out and "RMS before" in out
-    finally:
-        stop.set()
-        thread.join(5)
-        executor.shutdown()
-        node.destroy_node()
 
 
 def test_calibrate_without_node_says_so() -> None:
@@ -127,26 +135,13 @@ def test_warm_up_zero_means_none_and_unset_means_the_default(rclpy_context: Any)
     params.update(tick_period_s=0.1)
     seen: dict[str, tuple[float, str]] = {}
     for label, option in (("zero", ["--warm-up", "0"]), ("unset", [])):
-        node = CalibrationNode(
-            context=rclpy_context,
-            parameter_overrides=[Parameter(k, value=v) for k, v in params.items()],
-        )
-        executor = SingleThreadedExecutor(context=rclpy_context)
-        executor.add_node(node)
-        stop = threading.Event()
-        thread = _spin_in_thread(executor, stop)
-        try:
+        with _running_node(params, rclpy_context) as node:
             started = _calibrate(*option, "--observation", "60", timeout=30.0)
             assert started.returncode == 0, started.stdout + started.stderr
             # A few ticks later: observing (no warm-up), or still warming up.
             threading.Event().wait(0.5)
             assert node.machine is not None
             seen[label] = (node.machine.config.warm_up_s, node.machine.state.value)
-        finally:
-            stop.set()
-            thread.join(5)
-            executor.shutdown()
-            node.destroy_node()
     assert seen["zero"] == (0.0, "observe")
     assert seen["unset"] == (1800.0, "warm_up")
     refused = _calibrate("--warm-up", "-1", "--service-timeout", "1")

@@ -15,14 +15,15 @@ from ros_replay import spin_for, spin_until
 from theodolite_comp.config import load_parameters, load_settings
 from theodolite_comp.database import RegressionDatabase
 from theodolite_comp.io.bag_reading import read_bag_data
-from theodolite_comp.method.angles import ARCSEC, to_arcsec
+from theodolite_comp.method.angles import to_arcsec
 from theodolite_comp.nodes.calibration_node import CalibrationNode
 from theodolite_comp.nodes.qos import RESULT_QOS
 from theodolite_comp.procedure.calibration import paired_gps_epochs, regress
-from theodolite_comp.procedure.calibration_record import CalibrationRecord, Conditions
+from theodolite_comp.procedure.calibration_record import CalibrationRecord
 from theodolite_comp.procedure.observations import observe_targets, station_track
 from theodolite_comp.simulation.bag_output import read_truth, write_scenario_bag
 from theodolite_comp.simulation.live import ScenarioPublisher
+from theodolite_comp.simulation.load_run import calibration_in_force
 from theodolite_comp.simulation.scenario import simulate
 from theodolite_comp_msgs.msg import CalibrationResult
 from theodolite_comp_msgs.srv import StartCalibration
@@ -105,24 +106,7 @@ def test_live_calibration_matches_offline_regress(tmp_path: Path, rclpy_context:
 
 
 def _stored_result(url: str) -> CalibrationRecord:
-    record = CalibrationRecord(
-        calibration_id="cal-restart",
-        decision="accepted",
-        err_roll=10 * ARCSEC,
-        err_pitch=-5 * ARCSEC,
-        err_heading=30 * ARCSEC,
-        fusion_roll=0.5,
-        fusion_pitch=0.5,
-        sea_state_ks=0.8,
-        rms_azimuth_before=30 * ARCSEC,
-        rms_elevation_before=20 * ARCSEC,
-        rms_azimuth_after=5 * ARCSEC,
-        rms_elevation_after=3 * ARCSEC,
-        samples=500,
-        message="",
-        stamp_ns=1_700_000_000_000_000_000,
-        conditions=Conditions(ks=0.8),
-    )
+    record = calibration_in_force("cal-restart")
     with RegressionDatabase(url) as db:
         db.store(record)
     return record

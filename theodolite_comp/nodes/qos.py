@@ -26,21 +26,20 @@ RESULT_QOS = QoSProfile(
 )
 
 
-def sensor_qos(depth: int) -> QoSProfile:
-    """Sensor-data QoS (best effort, volatile) with a given history depth."""
+def _volatile(depth: int, reliability: ReliabilityPolicy) -> QoSProfile:
     return QoSProfile(
         depth=depth,
-        reliability=ReliabilityPolicy.BEST_EFFORT,
+        reliability=reliability,
         durability=DurabilityPolicy.VOLATILE,
         history=HistoryPolicy.KEEP_LAST,
     )
+
+
+def sensor_qos(depth: int) -> QoSProfile:
+    """Sensor-data QoS (best effort, volatile) with a given history depth."""
+    return _volatile(depth, ReliabilityPolicy.BEST_EFFORT)
 
 
 def output_qos(depth: int) -> QoSProfile:
     """Reliable, volatile: matches reliable and best-effort subscribers alike."""
-    return QoSProfile(
-        depth=depth,
-        reliability=ReliabilityPolicy.RELIABLE,
-        durability=DurabilityPolicy.VOLATILE,
-        history=HistoryPolicy.KEEP_LAST,
-    )
+    return _volatile(depth, ReliabilityPolicy.RELIABLE)
