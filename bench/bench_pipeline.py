@@ -28,12 +28,13 @@ Deployments (``--deployment``, several allowed, each its own run beside its own 
                    (bench/pipeline_executors.py; what `node all` was chosen from)
 
 Usage: ``python bench/bench_pipeline.py [--seconds S] [--deployment D ...]
-[--compensation-extrapolation S]``
+[--compensation-extrapolation S ...]``
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import os
 import subprocess
@@ -313,7 +314,8 @@ def _percentiles(lat: np.ndarray) -> tuple[float, float, float]:
 def report(r: dict[str, Any], opts: Options) -> list[str]:
     """Print one run; return the requirements it misses."""
     print(
-        f"\n=== deployment {r['deployment']}: {opts.attitude_rate:g} Hz attitude, "
+        f"\n=== deployment {r['deployment']}, max_extrapolation_s {opts.extrapolation:g}: "
+        f"{opts.attitude_rate:g} Hz attitude, "
         f"{opts.theodolite_rate:g} Hz theodolite, 2 x {opts.gps_rate:g} Hz GPS for "
         f"{r['feed_s']:.1f} s (nodes ready {r['ready_s']:.1f} s after launch)"
     )
@@ -394,9 +396,11 @@ def main() -> int:
     parser.add_argument(
         "--compensation-extrapolation",
         type=float,
-        default=0.0,
+        nargs="+",
+        default=[0.0],
         metavar="S",
-        help="compensation_node max_extrapolation_s (0: wait for the bracketing attitude)",
+        help="compensation_node max_extrapolation_s, one run each "
+        "(0: wait for the bracketing attitude)",
     )
     parser.add_argument("--seed", type=int, default=5)
     parser.add_argument(
@@ -413,7 +417,7 @@ def main() -> int:
         gps_rate=args.gps_rate,
         calibrate_at=args.calibrate_at,
         observation=args.observation,
-        extrapolation=args.compensation_extrapolation,
+        extrapolation=0.0,
         seed=args.seed,
     )
     domain = isolate_dds()  # the children inherit it: every process of the run shares it
@@ -426,10 +430,12 @@ def main() -> int:
         workdir = args.workdir or Path(tmp)
         workdir.mkdir(parents=True, exist_ok=True)
         for deployment in args.deployment or ["node-all"]:
-            misses = report(run(deployment, opts, workdir), opts)
-            for m in misses:
-                print(f"NOT MET: {m}")
-            failed = failed or bool(misses)
+            for extrapolation in args.compensation_extrapolation:
+                these = dataclasses.replace(opts, extrapolation=extrapolation)
+                misses = report(run(deployment, these, workdir), these)
+                for m in misses:
+                    print(f"NOT MET: {m}")
+                failed = failed or bool(misses)
     return 1 if failed else 0
 
 

@@ -208,6 +208,8 @@ def test_compensation_answers_at_once_when_extrapolating(max_extrapolation_s: fl
     assert np.array_equal(ext.extrapolated, past)
     assert np.all(ext.azimuth_stddev[~past] == 0.0) and np.all(ext.elevation_stddev[~past] == 0.0)
     np.testing.assert_allclose(ext.horizon_s[past], np.arange(1, 9) * 1e-3, atol=1e-12)
+    assert np.all(ext.attitude_stddev.heading[~past] == 0.0)
+    assert np.all(ext.attitude_stddev.roll[past] > 0.0)
     # The same measurements with the true attitude at their epochs: the difference is the
     # extrapolation's, and σ states its size (here, well within 4σ + 0.05″).
     t = (stamps - T0) * 1e-9

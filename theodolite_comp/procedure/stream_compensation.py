@@ -55,11 +55,14 @@ class ExtrapolationError:
         horizon_s: Measurement stamp minus the latest attitude sample, s.
         azimuth_stddev, elevation_stddev: σA, σE of the extrapolated attitude's
             σ(d) (attitude_extrapolation (X2)) through Eq. 6, rad.
+        attitude_stddev: That σ(d) itself per axis, rad, for adding to other
+            attitude uncertainties before Eq. 6 (``partials.angle_error_stddev``).
     """
 
     horizon_s: NDArray[np.float64]
     azimuth_stddev: NDArray[np.float64]
     elevation_stddev: NDArray[np.float64]
+    attitude_stddev: Attitude
 
     @property
     def extrapolated(self) -> NDArray[np.bool_]:
@@ -187,4 +190,7 @@ def _extrapolation_error(
     sa[good], se[good] = angle_error_stddev(
         partials, sigma.roll[good], sigma.pitch[good], sigma.heading[good]
     )
-    return ExtrapolationError(np.where(good, horizon, np.nan), sa, se)
+    per_axis = Attitude(
+        *(np.where(good, x, np.nan) for x in (sigma.roll, sigma.pitch, sigma.heading))
+    )
+    return ExtrapolationError(np.where(good, horizon, np.nan), sa, se, per_axis)
