@@ -272,6 +272,7 @@ def run(deployment: str, opts: Options, workdir: Path) -> dict[str, Any]:
         "rows": rows,
         "cpu": cpu,
         "exit_codes": exit_codes,
+        "workdir": rundir,
         "extrapolated": comp_status.get("outputs extrapolated", "0"),
         "load_before": load_before,
         "load_after": load_after,
@@ -376,11 +377,22 @@ def report(r: dict[str, Any], opts: Options) -> list[str]:
         f"outputs under a new calibration from {c['first_new_output_s']:.1f} s: "
         f"{', '.join(c['new_ids_in_outputs']) or 'none'}"
     )
-    if any(code != 0 for code in r["exit_codes"]):
-        misses.append(f"processes exited with {r['exit_codes']} on SIGINT (expected 0)")
+    misses += _exit_codes(r)
     if not c["accepted"] or c["result"] is None or c["result"][0] != "accepted":
         misses.append(f"the calibration started mid-stream was not accepted: {c['last_state']}")
     return misses
+
+
+def _exit_codes(r: dict[str, Any]) -> list[str]:
+    """Every process must stop cleanly on SIGINT; the end of the log of any that did not."""
+    if all(code == 0 for code in r["exit_codes"]):
+        return []
+    for k, code in enumerate(r["exit_codes"]):
+        if code != 0:
+            log = r["workdir"] / f"process-{k}.log"
+            tail = log.read_text(errors="replace").splitlines()[-25:]
+            print(f"--- the end of {log.name} (exit {code}):", *tail, sep="\n")
+    return [f"processes exited with {r['exit_codes']} on SIGINT (expected 0)"]
 
 
 def main() -> int:

@@ -46,7 +46,13 @@ ERROR: bytes = DiagnosticStatus.ERROR
 
 
 def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
-    """Init, spin one node until shutdown, clean up (the ros2/demos main pattern)."""
+    """Init, spin one node until shutdown, clean up (the ros2/demos main pattern).
+
+    SIGINT or SIGTERM shuts rclpy's context down at once, also in the middle of
+    a callback: what that callback or the executor calls next then fails
+    (RCLError "context is invalid"). That is the shutdown, not an error: the
+    node exits with 0. Any error while the context is still up is raised.
+    """
     rclpy.init(args=list(args) if args is not None else None)
     node: Node | None = None
     try:
@@ -54,6 +60,9 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        if node is None or node.context.ok():
+            raise
     finally:
         if node is not None:
             node.destroy_node()
