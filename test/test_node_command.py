@@ -140,7 +140,8 @@ def test_node_all_runs_one_process_per_node_and_stops_them_all(tmp_path: Path) -
 
 def test_node_command_starts_without_the_other_commands_imports() -> None:
     """`node ...` registers only its own command (the demo imports matplotlib and the
-    simulator), and no node imports scipy to start (imported where a regression runs)."""
+    simulator), and no node module imports scipy (imported where a regression runs, and
+    for the fusion node's filter in the background once the node is up)."""
     script = (
         "import sys\n"
         "from theodolite_comp import cli\n"
@@ -148,8 +149,10 @@ def test_node_command_starts_without_the_other_commands_imports() -> None:
         "import theodolite_comp.nodes.all_nodes\n"
         "assert 'rclpy' not in sys.modules, 'node all (the supervisor) imports rclpy'\n"
         "import theodolite_comp.nodes.calibration_node, theodolite_comp.nodes.compensation_node\n"
+        "import theodolite_comp.nodes.fusion_node\n"
         "heavy = sorted(m for m in ('matplotlib', 'theodolite_comp.demo', "
-        "'theodolite_comp.simulation', 'scipy.optimize', 'scipy.signal', 'scipy.stats') "
+        "'theodolite_comp.simulation', 'scipy.optimize', 'scipy.signal', 'scipy.stats', "
+        "'filterpy') "
         "if m in sys.modules)\n"
         "print(heavy)\n"
     )

@@ -207,6 +207,7 @@ class CalibrationNode(Node):
         self._republish_in_force()
         self._timer = self.create_timer(self.params["tick_period_s"], self._tick)
         self._diagnostics = Diagnostics(self, self._report)
+        self.get_logger().info("ready")
 
     # --- database -----------------------------------------------------------
     def _connect_database(self) -> bool:

@@ -169,6 +169,7 @@ class CompensationNode(Node):
             self._load_from_database()
         self._timer = self.create_timer(0.01, self._flush_expired)
         self._diagnostics = Diagnostics(self, self._report)
+        self.get_logger().info("ready")
 
     # --- calibration in force ---------------------------------------------
     def _load_from_database(self) -> None:

@@ -11,11 +11,14 @@ attitude waits for it. Attitude stale → an invalid state is published each
 
 from __future__ import annotations
 
+import importlib
 import math
 import sys
 from collections import deque
 from collections.abc import Sequence
-from typing import Any
+from concurrent.futures import Future, ThreadPoolExecutor
+from types import ModuleType
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from rclpy.node import Node
@@ -39,10 +42,16 @@ from theodolite_comp.nodes.ros_support import (
     shared_settings,
     stamp_seconds,
 )
-from theodolite_comp.procedure.station_filter import StationFilter
+
+if TYPE_CHECKING:
+    from theodolite_comp.procedure.station_filter import StationFilter
 from theodolite_comp_msgs.msg import ShipAttitude, ShipState
 
 NODE_NAME = "fusion_node"
+
+#: The station filter imports filterpy, and with it scipy: 0.6 s of start-up. It is
+#: imported in the background while the node comes up, the filter made at the first fix.
+STATION_FILTER_MODULE = "theodolite_comp.procedure.station_filter"
 
 SPECS: tuple[ParameterSpec, ...] = (
     *SHARED_SPECS,
@@ -100,7 +109,11 @@ class FusionNode(Node):
         self.params = NodeParameters(self, SPECS, on_change=self._parameters_changed)
         self.settings = shared_settings(self.params)
         self._filter: StationFilter | None = None
-        self._make_filter()
+        loader = ThreadPoolExecutor(max_workers=1, thread_name_prefix="fusion-import")
+        self._filter_module: Future[ModuleType] = loader.submit(
+            importlib.import_module, STATION_FILTER_MODULE
+        )
+        loader.shutdown(wait=False)
         self._attitude: deque[tuple[float, float, float, float]] = deque()
         self._pending: list[tuple[int, float, NavSatFix]] = []
         self._meters = {"attitude": RateMeter(), "gps1": RateMeter(), "gps2": RateMeter()}
@@ -125,19 +138,25 @@ class FusionNode(Node):
         self._stale_reported_at = -math.inf
         self._watchdog = self.create_timer(self.params["attitude_timeout"], self._check_stale)
         self._diagnostics = Diagnostics(self, self._diagnostic_report)
+        self.get_logger().info("ready")
 
     # --- configuration ----------------------------------------------------
     def _make_filter(self) -> None:
-        if self.settings is None:
-            self._filter = None
-            return
-        self._filter = StationFilter(
-            self.settings.lever_arm_gps1,
-            self.settings.lever_arm_gps2,
-            acceleration_sigma=self.params["acceleration_sigma"],
-            default_fix_sigma=self.params["default_fix_sigma"],
-            antenna_timeout=self.params["gps_timeout"],
-        )
+        """A new filter for new settings (made at the next fix; the old one's track is gone)."""
+        self._filter = None
+
+    def _station_filter(self) -> StationFilter | None:
+        """The filter of T, made on first use; None without usable settings."""
+        if self._filter is None and self.settings is not None:
+            module = self._filter_module.result()  # imported by now, or shortly
+            self._filter = module.StationFilter(
+                self.settings.lever_arm_gps1,
+                self.settings.lever_arm_gps2,
+                acceleration_sigma=self.params["acceleration_sigma"],
+                default_fix_sigma=self.params["default_fix_sigma"],
+                antenna_timeout=self.params["gps_timeout"],
+            )
+        return self._filter
 
     def _subscribe_attitude(self) -> None:
         if self._att_sub is not None:
@@ -241,7 +260,10 @@ class FusionNode(Node):
         return interp if bool(np.all(interp.valid)) else None
 
     def _fuse_pending(self, latest: float) -> None:
-        if self._filter is None:
+        if not self._pending:
+            return
+        station = self._station_filter()
+        if station is None:
             self._pending.clear()
             return
         ready = sorted((p for p in self._pending if p[1] <= latest), key=lambda p: p[1])
@@ -253,7 +275,7 @@ class FusionNode(Node):
             if attitude is None:
                 self._counts["fix_no_attitude"] += 1
                 continue
-            self._filter.update_fix(
+            station.update_fix(
                 antenna,
                 t,
                 fix.latitude,
@@ -273,8 +295,10 @@ class FusionNode(Node):
         state = ShipState(attitude=attitude)
         state.header.stamp = attitude.header.stamp
         state.header.frame_id = self._frame()
-        if self._filter is None:
+        if self.settings is None:
             self._fill_invalid(state, "no usable lever arms/targets in the parameters")
+        elif self._filter is None:
+            self._fill_invalid(state, "no GPS fix yet")
         else:
             est = self._filter.estimate(t)
             state.latitude, state.longitude, state.height = est.latitude, est.longitude, est.height
@@ -333,7 +357,7 @@ class FusionNode(Node):
         values.update(self._counts)
         for i, problem in enumerate(self.params.problems):
             values[f"problem {i + 1}"] = problem
-        if self.params.problems or self._filter is None:
+        if self.params.problems or self.settings is None:
             return ERROR, "; ".join(self.params.problems) or "not configured", values
         if not self._last_state_valid:
             return WARN, self._last_message, values
