@@ -50,6 +50,28 @@
     # Pre-mission check (METHOD.md §7b): regression and extrapolation agree
     # when every axis differs by at most this much, arcseconds.
     agreement_tolerance_arcsec: 6.0
+    # How a calibration is computed (METHOD.md §4): "auto" (default) uses the
+    # paper's segmented regression when the targets fill all four Eq. 8
+    # segments, one-sided Eq. 9 when a parameter has one segment, and a joint
+    # robust fit of ErrR, ErrP, ErrH when it has none; "segmented" insists on
+    # the paper's method (refused unless every segment is filled); "joint"
+    # always fits jointly. Set "segmented" only to reproduce the paper.
+    estimator: "auto"
+    # A calibration is refused when an attitude error's standard error exceeds
+    # this, arcseconds (the refusal names the parameter and the headings or
+    # target sectors that would determine it). Raise it to accept weaker
+    # geometry; the compensated angles' stddev then says what that costs.
+    max_estimate_sigma_arcsec: 3.0
+    # Residuals closer in time than this may be correlated (the periodic error
+    # of a swing, the settling), seconds: the standard errors treat windows of
+    # this length as the independent units. Keep it at a few swing periods.
+    error_block_s: 30.0
+    # Random errors (1σ) for the compensated angles' uncertainty
+    # (CompensatedAngles.azimuth_stddev, elevation_stddev): one theodolite
+    # reading, arcseconds, and one attitude sample [roll, pitch, heading],
+    # arcseconds. Take them from the instruments' specifications.
+    theodolite_noise_arcsec: 2.0
+    attitude_noise_arcsec: [1.0, 1.0, 2.0]
 
 # --- fusion node: attitude + two GPS antennas → ship_state ------------------
 fusion_node:

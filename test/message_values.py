@@ -60,6 +60,10 @@ def values_for(store: Typestore, typename: str, seed: int = 1) -> dict[str, Any]
         elif kind == "ARRAY":
             (_, (basetype, _)), length = desc[1]
             out[name] = [_base_value(basetype, field_seed + k) for k in range(length)]
+        elif kind == "SEQUENCE":
+            (_, (basetype, _)), _ = desc[1]
+            # A length of its own per field (1-4), so that lost or swapped elements show.
+            out[name] = [_base_value(basetype, field_seed + k) for k in range(1 + field_seed % 4)]
         else:
             msg = f"no test values for {kind} field {typename}.{name}"
             raise AssertionError(msg)
@@ -74,10 +78,13 @@ def rosbags_message(store: Typestore, typename: str, values: dict[str, Any]) -> 
         kind = desc[0].name
         if kind == "NAME":
             kwargs[name] = rosbags_message(store, desc[1], values[name])
-        elif kind == "ARRAY":
+        elif kind in ("ARRAY", "SEQUENCE"):
             basetype = desc[1][0][1][0]
-            dtype = np.float32 if basetype == "float32" else np.float64
-            kwargs[name] = np.array(values[name], dtype=dtype)
+            if basetype == "string":
+                kwargs[name] = list(values[name])
+            else:
+                dtype = np.float32 if basetype == "float32" else np.float64
+                kwargs[name] = np.array(values[name], dtype=dtype)
         else:
             kwargs[name] = values[name]
     return store.types[typename](**kwargs)
@@ -110,7 +117,7 @@ def as_values(store: Typestore, typename: str, msg: Any) -> dict[str, Any]:
         kind = desc[0].name
         if kind == "NAME":
             out[name] = as_values(store, desc[1], value)
-        elif kind == "ARRAY":
+        elif kind in ("ARRAY", "SEQUENCE"):
             out[name] = [v.item() if hasattr(v, "item") else v for v in value]
         else:
             out[name] = value.item() if hasattr(value, "item") else value

@@ -10,7 +10,7 @@ type. A bad file is refused with the file, the key and what was expected.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -20,6 +20,9 @@ import yaml
 from theodolite_comp.errors import ConfigError
 
 SHARED_SECTION = "/**"
+
+#: The estimator choices (theodolite_comp.method.estimator_choice.ESTIMATORS).
+ESTIMATORS: tuple[str, ...] = ("auto", "segmented", "joint")
 
 
 @dataclass(frozen=True)
@@ -46,6 +49,11 @@ class Settings:
     heading_estimator: str = "mean"
     refraction_coefficient: float = 0.0
     agreement_tolerance_arcsec: float = 6.0
+    estimator: str = "auto"
+    max_estimate_sigma_arcsec: float = 3.0
+    error_block_s: float = 30.0
+    theodolite_noise_arcsec: float = 2.0
+    attitude_noise_arcsec: tuple[float, float, float] = (1.0, 1.0, 2.0)
     source: str = "<parameters>"
     #: Every parameter of the merged sections, including ones not modelled above.
     parameters: Mapping[str, Any] = field(default_factory=dict, repr=False, compare=False)
@@ -136,6 +144,53 @@ def _in_range(source: str, key: str, values: list[float], low: float, high: floa
             raise ConfigError(msg)
 
 
+def _choice(source: str, key: str, value: Any, allowed: tuple[str, ...]) -> str:
+    if value not in allowed:
+        names = [repr(a) for a in allowed]
+        expected = " or ".join(names) if len(names) == 2 else f"one of {', '.join(names)}"
+        msg = f"{source}: {key} must be {expected}, got {value!r}"
+        raise ConfigError(msg)
+    return str(value)
+
+
+#: Optional doubles of the shared section: (key, what a valid value is, test).
+_DOUBLE_RULES: tuple[tuple[str, str, Callable[[float], bool]], ...] = (
+    ("epsilon_roll", "in (0, 1)", lambda v: 0.0 < v < 1.0),
+    ("epsilon_pitch", "in (0, 1)", lambda v: 0.0 < v < 1.0),
+    ("refraction_coefficient", "finite", lambda v: True),
+    ("agreement_tolerance_arcsec", "> 0", lambda v: v > 0.0),
+    ("max_estimate_sigma_arcsec", "> 0", lambda v: v > 0.0),
+    ("error_block_s", "> 0", lambda v: v > 0.0),
+    ("theodolite_noise_arcsec", ">= 0", lambda v: v >= 0.0),
+)
+
+
+def _optional_settings(source: str, params: Mapping[str, Any]) -> dict[str, Any]:
+    """The optional keys of the shared section that are given, validated."""
+    optional: dict[str, Any] = {}
+    for key, expected, valid in _DOUBLE_RULES:
+        if key in params:
+            value = _double(source, key, params[key])
+            if not valid(value):
+                msg = f"{source}: {key} must be {expected}, got {value}"
+                raise ConfigError(msg)
+            optional[key] = value
+    if "attitude_noise_arcsec" in params:
+        noise = _doubles(source, "attitude_noise_arcsec", params["attitude_noise_arcsec"], 3)
+        _in_range(source, "attitude_noise_arcsec", noise, 0.0, 3600.0)
+        optional["attitude_noise_arcsec"] = tuple(noise)
+    if "min_segment_samples" in params:
+        value = params["min_segment_samples"]
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            msg = f"{source}: min_segment_samples must be an integer >= 1, got {value!r}"
+            raise ConfigError(msg)
+        optional["min_segment_samples"] = value
+    for key, allowed in (("heading_estimator", ("mean", "rms")), ("estimator", ESTIMATORS)):
+        if key in params:
+            optional[key] = _choice(source, key, params[key], allowed)
+    return optional
+
+
 def settings_from_parameters(params: Mapping[str, Any], source: str = "<parameters>") -> Settings:
     """Validate merged parameters into :class:`Settings`.
 
@@ -175,34 +230,7 @@ def settings_from_parameters(params: Mapping[str, Any], source: str = "<paramete
         msg = f"{source}: database_url must be a non-empty string (sqlite:///file.db or postgresql+psycopg://...)"
         raise ConfigError(msg)
 
-    optional: dict[str, Any] = {}
-    for key in (
-        "epsilon_roll",
-        "epsilon_pitch",
-        "refraction_coefficient",
-        "agreement_tolerance_arcsec",
-    ):
-        if key in params:
-            optional[key] = _double(source, key, params[key])
-    for key in ("epsilon_roll", "epsilon_pitch"):
-        if key in optional and not 0.0 < optional[key] < 1.0:
-            msg = f"{source}: {key} must be in (0, 1), got {optional[key]}"
-            raise ConfigError(msg)
-    if "agreement_tolerance_arcsec" in optional and optional["agreement_tolerance_arcsec"] <= 0.0:
-        msg = f"{source}: agreement_tolerance_arcsec must be > 0"
-        raise ConfigError(msg)
-    if "min_segment_samples" in params:
-        value = params["min_segment_samples"]
-        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-            msg = f"{source}: min_segment_samples must be an integer >= 1, got {value!r}"
-            raise ConfigError(msg)
-        optional["min_segment_samples"] = value
-    if "heading_estimator" in params:
-        if params["heading_estimator"] not in ("mean", "rms"):
-            got = params["heading_estimator"]
-            msg = f"{source}: heading_estimator must be 'mean' or 'rms', got {got!r}"
-            raise ConfigError(msg)
-        optional["heading_estimator"] = params["heading_estimator"]
+    optional = _optional_settings(source, params)
     return Settings(
         lever_arm_gps1=arms[0],  # type: ignore[arg-type]
         lever_arm_gps2=arms[1],  # type: ignore[arg-type]

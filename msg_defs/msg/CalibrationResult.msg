@@ -18,3 +18,13 @@ string message           # human-readable reason, always set for "failed"
 float64 err_roll_stddev
 float64 err_pitch_stddev
 float64 err_heading_stddev
+# How the errors were obtained (CONTRACT): "segmented" (the paper's Eq. 7-9), "joint"
+# (joint robust fit), or one entry per parameter, e.g.
+# "roll=segmented pitch=one-sided:E heading=segmented"; "" when not estimated.
+string estimator
+# Covariance of the estimated parameters (row-major, n x n, n = len(covariance_parameters));
+# parameter names as the fields above ("err_roll", "err_pitch", "err_heading", ...),
+# units theirs squared (rad^2). Empty when unknown.
+string[] covariance_parameters
+float64[] covariance
+float64 condition_number  # of the Eq. 6 design of the data; NaN when unknown

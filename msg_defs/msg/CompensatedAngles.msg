@@ -12,3 +12,9 @@ float64 correction_azimuth    # rad, ErrA = raw_azimuth - azimuth (wrapped)
 float64 correction_elevation  # rad, ErrE
 string calibration_id    # "" when none
 uint8 status
+# One standard deviation of the compensated angles (CONTRACT), rad: the calibration's
+# covariance, the theodolite's and the attitude's random errors propagated to this
+# measurement; for UNCOMPENSATED outputs the attitude errors' specification
+# (24", 24", 72" as uniform bounds) takes the calibration's place. NaN when INVALID.
+float64 azimuth_stddev
+float64 elevation_stddev

@@ -25,7 +25,10 @@ from theodolite_comp.io.bag_files import BagWriter
 from theodolite_comp.io.bag_reading import read_bag_data
 from theodolite_comp.io.bag_writing import COMPENSATED_TOPIC, write_compensated
 from theodolite_comp.procedure.calibration_record import CalibrationRecord
-from theodolite_comp.procedure.stream_compensation import compensate_measurements
+from theodolite_comp.procedure.stream_compensation import (
+    compensate_measurements,
+    measurement_noise,
+)
 from theodolite_comp.progress import ProgressLine
 
 
@@ -124,6 +127,7 @@ def run(args: argparse.Namespace) -> int:
         method=args.method,
         max_attitude_gap=args.max_attitude_gap,
         deck_frame_id=str(settings.parameters.get("deck_frame_id", "")),
+        noise=measurement_noise(settings),
     )
     with BagWriter(args.out, storage=args.storage) as writer:
         written = write_compensated(

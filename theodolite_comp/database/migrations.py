@@ -176,12 +176,35 @@ def _v2_lookup_indexes(conn: Connection) -> None:
     Index("ix_conditions_ks", conditions.c.ks).create(conn)
 
 
+def _v3_estimator_and_covariance(conn: Connection) -> None:
+    """Which estimator gave each parameter, the design's condition number, the covariance.
+
+    Rows of earlier versions were all made by the segmented regression when
+    they have numbers from a regression (accepted, blended, or failed after a
+    regression); the others (extrapolated, failed without numbers) get "".
+    """
+    conn.execute(text("ALTER TABLE results ADD COLUMN estimator VARCHAR(128) NOT NULL DEFAULT ''"))
+    conn.execute(text("ALTER TABLE results ADD COLUMN condition_number DOUBLE PRECISION"))
+    conn.execute(text("ALTER TABLE results ADD COLUMN covariance TEXT"))
+    conn.execute(
+        text(
+            "UPDATE results SET estimator = 'segmented' WHERE err_roll IS NOT NULL "
+            "AND decision IN ('accepted', 'blended', 'failed')"
+        )
+    )
+
+
 MIGRATIONS: Final[tuple[Migration, ...]] = (
     Migration(1, "initial schema: campaigns, runs, conditions, results", _v1_initial),
     Migration(
         2,
         "lookup indexes on results.stamp_ns, results.decision, conditions.ks",
         _v2_lookup_indexes,
+    ),
+    Migration(
+        3,
+        "results.estimator, results.condition_number, results.covariance (JSON)",
+        _v3_estimator_and_covariance,
     ),
 )
 

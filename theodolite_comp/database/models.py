@@ -143,6 +143,11 @@ class ResultRow(Base):
     samples_roll_from_azimuth: Mapped[int] = mapped_column(Integer)
     samples_pitch_from_elevation: Mapped[int] = mapped_column(Integer)
     samples_roll_from_elevation: Mapped[int] = mapped_column(Integer)
+    # Which estimator gave each parameter, the design's condition number, and the
+    # covariance of the parameters as JSON (``ParameterCovariance.to_json_dict``).
+    estimator: Mapped[str] = mapped_column(String(NAME_LENGTH), server_default="")
+    condition_number: Mapped[float | None] = mapped_column(Double)
+    covariance: Mapped[str | None] = mapped_column(Text)
 
     run: Mapped[RunRow] = relationship()
     conditions: Mapped[ConditionsRow] = relationship()

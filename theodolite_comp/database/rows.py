@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 import time
 from collections.abc import Iterable, Sequence
@@ -16,6 +17,7 @@ from sqlalchemy.sql import Select
 from theodolite_comp.database.exchange import StoredResult
 from theodolite_comp.database.models import CampaignRow, ConditionsRow, ResultRow, RunRow
 from theodolite_comp.errors import DatabaseError, InputError
+from theodolite_comp.method.covariance import ParameterCovariance
 from theodolite_comp.procedure.calibration_record import (
     SEGMENTS,
     CalibrationRecord,
@@ -43,6 +45,7 @@ _OPTIONAL_FLOATS: Final[tuple[str, ...]] = (
     "fusion_roll_se",
     "fusion_pitch_se",
     *(f"err_{segment}" for segment in SEGMENTS),
+    "condition_number",
 )
 _INTS: Final[tuple[str, ...]] = (
     "samples",
@@ -104,6 +107,10 @@ def insert_record(session: Session, record: CalibrationRecord, run_id: int) -> N
         "decision": record.decision,
         "message": record.message,
         "heading_estimator": record.heading_estimator,
+        "estimator": record.estimator,
+        "covariance": (
+            None if record.covariance is None else json.dumps(record.covariance.to_json_dict())
+        ),
     }
     for name in _PLAIN_FLOATS:
         value = getattr(record, name)
@@ -137,6 +144,12 @@ def record_of_row(
             name: _nan_if_null(getattr(result, name)) for name in _PLAIN_FLOATS
         }
         values.update({name: getattr(result, name) for name in (*_OPTIONAL_FLOATS, *_INTS)})
+        values["estimator"] = result.estimator
+        values["covariance"] = (
+            None
+            if result.covariance is None
+            else ParameterCovariance.from_json_dict(json.loads(result.covariance))
+        )
         record = CalibrationRecord(
             calibration_id=result.calibration_id,
             decision=result.decision,  # type: ignore[arg-type]  # CHECK constraint
@@ -145,7 +158,7 @@ def record_of_row(
             conditions=conditions,
             **values,
         )
-    except InputError as exc:
+    except (InputError, json.JSONDecodeError) as exc:
         raise DatabaseError(
             f"stored result {result.calibration_id!r} is inconsistent: {exc}"
         ) from None

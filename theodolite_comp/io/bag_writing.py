@@ -42,12 +42,16 @@ def write_compensated(
         r.correction_azimuth.tolist(),
         r.correction_elevation.tolist(),
         r.status.tolist(),
+        r.azimuth_stddev.tolist(),
+        r.elevation_stddev.tolist(),
         strict=True,
     )
     total = len(measurements)
     writer.add_topic(topic, COMPENSATED_TYPE)
     # One message per iteration: the writer's API is per message; the math is done.
-    for n, (stamp, target, az, el, raw_az, raw_el, c_az, c_el, status) in enumerate(columns):
+    for n, (stamp, target, az, el, raw_az, raw_el, c_az, c_el, status, s_az, s_el) in enumerate(
+        columns
+    ):
         header = header_cls(
             stamp=time_cls(sec=stamp // 1_000_000_000, nanosec=stamp % 1_000_000_000),
             frame_id=station_frame_id,
@@ -63,6 +67,8 @@ def write_compensated(
             correction_elevation=c_el,
             calibration_id=r.calibration_id,
             status=status,
+            azimuth_stddev=s_az,
+            elevation_stddev=s_el,
         )
         writer.write(topic, COMPENSATED_TYPE, stamp, msg)
         if progress is not None and n % 20000 == 0:

@@ -26,14 +26,17 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
+from dataclasses import fields as dataclass_fields
 from typing import Any, Protocol
 
+import numpy as np
 from numpy.typing import ArrayLike
 
 from theodolite_comp.errors import InputError
 from theodolite_comp.method.angles import ARCSEC
 from theodolite_comp.method.compensation import CompensationResult, compensate
+from theodolite_comp.method.covariance import ATTITUDE_PARAMETERS, ParameterCovariance
 from theodolite_comp.method.frames import AnglePair, _station_to_deck
 from theodolite_comp.method.joint_regression import conventional_regression, joint_robust_fit
 from theodolite_comp.method.partials import angle_errors
@@ -88,6 +91,8 @@ class AttitudeErrorModel:
         calibration_id: Id of the calibration ("" for a hand-made model).
         method: The estimator that produced it ("segmented", "conventional",
             "joint_robust", or "" when given by hand).
+        covariance: Covariance of the parameters, for the compensated angles'
+            uncertainty; None = unknown (the standard errors alone, if given).
     """
 
     err_roll: float = 0.0
@@ -98,9 +103,10 @@ class AttitudeErrorModel:
     sigma_heading: float | None = None
     calibration_id: str = ""
     method: str = ""
+    covariance: ParameterCovariance | None = None
 
     def __post_init__(self) -> None:
-        """Require finite errors and finite non-negative sigmas."""
+        """Require finite errors and finite non-negative sigmas; a covariance from the sigmas."""
         for name in ("err_roll", "err_pitch", "err_heading"):
             object.__setattr__(self, name, finite_scalar(name, getattr(self, name)))
         for name in ("sigma_roll", "sigma_pitch", "sigma_heading"):
@@ -109,6 +115,14 @@ class AttitudeErrorModel:
                 object.__setattr__(self, name, finite_scalar(name, value, 0.0, math.inf))
         if not isinstance(self.calibration_id, str):
             raise InputError(f"calibration_id: expected a string, got {self.calibration_id!r}")
+        if self.covariance is not None and not isinstance(self.covariance, ParameterCovariance):
+            raise InputError(f"covariance: expected a ParameterCovariance, got {self.covariance!r}")
+        sigmas = (self.sigma_roll, self.sigma_pitch, self.sigma_heading)
+        if self.covariance is None and all(v is not None for v in sigmas):
+            diagonal = np.diag(np.square(np.array(sigmas, dtype=np.float64)))
+            object.__setattr__(
+                self, "covariance", ParameterCovariance.of(ATTITUDE_PARAMETERS, diagonal)
+            )
 
     # --- the verbs ---------------------------------------------------------------
 
@@ -214,6 +228,7 @@ class AttitudeErrorModel:
         Returns:
             The model, with the estimate's standard errors and method.
         """
+        matrix = getattr(estimate, "covariance", None)
         return cls(
             err_roll=estimate.err_roll,
             err_pitch=estimate.err_pitch,
@@ -223,6 +238,9 @@ class AttitudeErrorModel:
             sigma_heading=estimate.sigma_heading,
             calibration_id=calibration_id,
             method=estimate.method,
+            covariance=(
+                None if matrix is None else ParameterCovariance.of(ATTITUDE_PARAMETERS, matrix)
+            ),
         )
 
     @classmethod
@@ -288,7 +306,10 @@ class AttitudeErrorModel:
 
     def to_dict(self) -> dict[str, Any]:
         """Fields under their CONTRACT names (err_roll, ..., calibration_id), rad."""
-        return asdict(self)
+        out = {f.name: getattr(self, f.name) for f in dataclass_fields(self)}
+        if self.covariance is not None:
+            out["covariance"] = self.covariance.to_json_dict()
+        return out
 
     @classmethod
     def from_dict(cls, record: Mapping[str, Any]) -> AttitudeErrorModel:
@@ -321,7 +342,13 @@ class AttitudeErrorModel:
             "calibration_id",
             "method",
         )
-        return cls(**{k: record[k] for k in fields if k in record})
+        values = {k: record[k] for k in fields if k in record}
+        covariance = record.get("covariance")
+        if isinstance(covariance, Mapping):
+            values["covariance"] = ParameterCovariance.from_json_dict(covariance)
+        elif isinstance(covariance, ParameterCovariance):
+            values["covariance"] = covariance
+        return cls(**values)
 
     def __str__(self) -> str:
         """E.g. ``ErrR = 12.3″ ± 0.4″, ErrP = ..., ErrH = ... [segmented, id abc]``."""

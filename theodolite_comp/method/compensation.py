@@ -11,6 +11,14 @@ The two agree to well under 0.1″ for errors within the paper's bounds
 (24″, 24″, 72″) below 70° of elevation (METHOD.md §7d); the exact form has
 no elevation limit but the station zenith, where the azimuth is undefined.
 
+Uncertainty (:func:`angle_uncertainty`): the standard deviation of each
+compensated angle propagates, to first order, the calibration's covariance
+through Eq. 6, the attitude system's random error of one sample through the
+partials (Eq. 4-5), and the theodolite's random error of one reading through
+the derivatives of Eq. 1-3 in A and E. Without a calibration (UNCOMPENSATED)
+the attitude errors are taken as uniform within the paper's bounds (24″,
+24″, 72″), i.e. σ = bound/√3, in the calibration's place.
+
 Status per sample: ``COMPENSATED`` (0), ``UNCOMPENSATED`` (1, no calibration:
 raw station angles passed through, correction 0), ``INVALID`` (2, A, E, R, P
 or H not finite at that sample: every angle NaN). Finite but impossible values
@@ -21,15 +29,21 @@ raise InputError.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from theodolite_comp.method.angles import angle_difference, wrap_two_pi
-from theodolite_comp.method.frames import _deck_to_station
-from theodolite_comp.method.partials import _angle_errors, _station_angles_and_partials
+from theodolite_comp.method.angles import ARCSEC, angle_difference, wrap_two_pi
+from theodolite_comp.method.covariance import ATTITUDE_PARAMETERS, ParameterCovariance
+from theodolite_comp.method.frames import AnglePair, _deck_to_station, direction_vector, level
+from theodolite_comp.method.partials import (
+    RHO2_FLOOR,
+    _angle_errors,
+    _partials,
+    _station_angles_and_partials,
+)
 from theodolite_comp.method.validation import (
     AZIMUTH_LIMIT,
     HALF_PI,
@@ -73,6 +87,101 @@ class Calibration(Protocol):
         """Id of the calibration in force."""
         ...
 
+    @property
+    def covariance(self) -> ParameterCovariance | None:
+        """Covariance of the calibration's parameters (None when unknown: taken as 0)."""
+        ...
+
+
+#: The paper's attitude-error bounds (24″, 24″, 72″) as uniform priors: σ = bound/√3 (rad).
+UNCALIBRATED_SIGMAS: tuple[float, float, float] = (
+    24.0 * ARCSEC / math.sqrt(3.0),
+    24.0 * ARCSEC / math.sqrt(3.0),
+    72.0 * ARCSEC / math.sqrt(3.0),
+)
+
+
+@dataclass(frozen=True)
+class MeasurementNoise:
+    """Random errors (1σ, rad) of one reading: theodolite A and E, attitude R, P, H.
+
+    Attributes:
+        theodolite: σ of a deck azimuth and of a deck elevation reading.
+        roll: σ of one roll sample of the attitude system.
+        pitch: σ of one pitch sample.
+        heading: σ of one heading sample.
+    """
+
+    theodolite: float = 0.0
+    roll: float = 0.0
+    pitch: float = 0.0
+    heading: float = 0.0
+
+    def __post_init__(self) -> None:
+        """Require finite values >= 0."""
+        for name in ("theodolite", "roll", "pitch", "heading"):
+            finite_scalar(f"noise.{name}", getattr(self, name), 0.0, math.inf)
+
+
+def deck_angle_derivatives(
+    A: FloatArray, E: FloatArray, R: FloatArray, P: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """dCA/dA, dCA/dE, dCE/dA, dCE/dE of Eq. 1-3 (the heading only adds to CA), no checks.
+
+    The levelling of Eq. 3 is linear, so the derivative of the levelled vector
+    ``w`` is the levelled derivative of the deck direction; then
+    ``dCA = (w_x·dw_z - w_z·dw_x)/ρ²`` and ``dCE = dw_y/ρ`` with ``ρ = cos CE``.
+    """
+    ca_, sa_, ce_, se_ = np.cos(A), np.sin(A), np.cos(E), np.sin(E)
+    d = direction_vector(A, E)
+    _, w = level(d.x, d.y, d.z, R, P)
+    _, wa = level(-ce_ * sa_, np.zeros_like(A), ce_ * ca_, R, P)
+    _, we = level(-se_ * ca_, ce_, -se_ * sa_, R, P)
+    rho2 = np.maximum(w.x * w.x + w.z * w.z, RHO2_FLOOR)
+    rho = np.sqrt(rho2)
+    return (
+        (w.x * wa.z - w.z * wa.x) / rho2,
+        (w.x * we.z - w.z * we.x) / rho2,
+        wa.y / rho,
+        we.y / rho,
+    )
+
+
+def angle_uncertainty(
+    A: FloatArray,
+    E: FloatArray,
+    R: FloatArray,
+    P: FloatArray,
+    covariance: FloatArray | None,
+    noise: MeasurementNoise,
+) -> AnglePair:
+    """Standard deviation of compensated (CA, CE) at each sample (module docstring), rad.
+
+    Args:
+        A: Deck azimuth, rad.
+        E: Deck elevation, rad.
+        R: Measured roll, rad.
+        P: Measured pitch, rad.
+        covariance: 3x3 covariance of (ErrR, ErrP, ErrH), rad²; None = the
+            uniform prior of the paper's bounds (no calibration).
+        noise: Random errors of one theodolite reading and one attitude sample.
+
+    Returns:
+        (σ of the azimuth, σ of the elevation), rad; NaN where an input is NaN.
+    """
+    p = _partials(A, E, R, P)
+    cov = np.diag(np.square(UNCALIBRATED_SIGMAS)) if covariance is None else covariance
+    ja = np.stack((p.dar, p.dap, np.ones_like(p.dar)), axis=-1)
+    je = np.stack((p.der, p.dep, np.zeros_like(p.der)), axis=-1)
+    var_a = np.einsum("...i,ij,...j->...", ja, cov, ja)
+    var_e = np.einsum("...i,ij,...j->...", je, cov, je)
+    var_a += (p.dar * noise.roll) ** 2 + (p.dap * noise.pitch) ** 2 + noise.heading**2
+    var_e += (p.der * noise.roll) ** 2 + (p.dep * noise.pitch) ** 2
+    a_a, a_e, e_a, e_e = deck_angle_derivatives(A, E, R, P)
+    var_a += noise.theodolite**2 * (a_a * a_a + a_e * a_e)
+    var_e += noise.theodolite**2 * (e_a * e_a + e_e * e_e)
+    return AnglePair(np.sqrt(np.maximum(var_a, 0.0)), np.sqrt(np.maximum(var_e, 0.0)))
+
 
 @dataclass(frozen=True)
 class CompensationResult:
@@ -88,6 +197,8 @@ class CompensationResult:
         status: uint8, COMPENSATED / UNCOMPENSATED / INVALID per sample.
         calibration_id: Id of the calibration used ("" when none).
         method: "linearized" or "exact".
+        azimuth_stddev: σ of ``azimuth`` (:func:`angle_uncertainty`), rad, NaN where INVALID.
+        elevation_stddev: σ of ``elevation``, rad, NaN where INVALID.
     """
 
     azimuth: FloatArray
@@ -99,6 +210,8 @@ class CompensationResult:
     status: NDArray[np.uint8]
     calibration_id: str
     method: str
+    azimuth_stddev: FloatArray
+    elevation_stddev: FloatArray
 
 
 def compensate(
@@ -110,6 +223,7 @@ def compensate(
     *,
     calibration: Calibration | None,
     method: str = "linearized",
+    noise: MeasurementNoise | None = None,
 ) -> CompensationResult:
     """Compensate theodolite measurements for the attitude errors of a calibration.
 
@@ -122,9 +236,12 @@ def compensate(
         calibration: The calibration in force (ErrR, ErrP, ErrH, id); None =
             pass the raw station angles through as UNCOMPENSATED.
         method: "linearized" (Eq. 6, 16; default) or "exact".
+        noise: Random errors of one theodolite reading and one attitude sample,
+            for the uncertainty (None = none: the calibration's alone).
 
     Returns:
-        Per sample: REA, REE, raw CA, CE, the correction and the status.
+        Per sample: REA, REE, raw CA, CE, the correction, the status and the
+        standard deviations of REA, REE.
 
     Raises:
         InputError: unknown method, mismatched shapes, a finite value out of its
@@ -150,7 +267,14 @@ def compensate(
 
     valid = np.isfinite(a) & np.isfinite(e) & np.isfinite(r) & np.isfinite(p) & np.isfinite(h)
     with np.errstate(invalid="ignore"):  # non-finite samples are expected: they become INVALID
-        return _compensate(a, e, r, p, h, valid, calibration, method)
+        result = _compensate(a, e, r, p, h, valid, calibration, method)
+        cov = None
+        if calibration is not None:
+            known = calibration.covariance
+            cov = known.restricted(ATTITUDE_PARAMETERS) if known is not None else np.zeros((3, 3))
+        sigma = angle_uncertainty(a, e, r, p, cov, noise or MeasurementNoise())
+        sig_a, sig_e = _invalidate(valid, sigma.azimuth, sigma.elevation)
+    return replace(result, azimuth_stddev=sig_a, elevation_stddev=sig_e)
 
 
 def _compensate(
@@ -178,6 +302,8 @@ def _compensate(
             status=status,
             calibration_id="",
             method=method,
+            azimuth_stddev=np.full(valid.shape, np.nan),
+            elevation_stddev=np.full(valid.shape, np.nan),
         )
 
     er = finite_scalar("calibration.err_roll", calibration.err_roll)
@@ -204,6 +330,8 @@ def _compensate(
         status=status,
         calibration_id=str(calibration.calibration_id),
         method=method,
+        azimuth_stddev=np.full(valid.shape, np.nan),
+        elevation_stddev=np.full(valid.shape, np.nan),
     )
 
 

@@ -5,22 +5,36 @@
   residuals ``[ErrA; ErrE]`` on ``[[dAR, dAP, 1], [dER, dEP, 0]]``. It reports
   the design's condition number, the paper's point being that the columns are
   strongly correlated.
-* :func:`joint_robust_fit`: the same model by bounded, weighted, robust least
+* :func:`joint_robust_fit`: the exact model (Eq. 1-3 with the corrected
+  attitude ``R - ErrR``, ``P - ErrP``, ``H - ErrH`` against the true
+  directions, not the first-order Eq. 6) by bounded, weighted, robust least
   squares (``scipy.optimize.least_squares``, ``soft_l1`` or ``huber`` loss),
   bounds the paper's ±24″, ±24″, ±72″ widened by a factor. The A and E rows
   are weighted by robust (MAD) estimates of their own noise unless given.
+
+Standard errors of the joint fit are those of an M-estimator (Huber's
+sandwich ``H⁻¹ S H⁻¹``, with ``H = Σ ψ'(u)·JᵀJ`` and ``S`` the outer product of
+the scores ``ψ(u)·J``), summed over **blocks** of samples before the outer
+product when blocks are given: residuals of one block (a time window longer
+than the swing period) may be correlated, those of different blocks are
+taken as independent. Without blocks every sample is its own. The periodic
+part of the attitude error (Fig. 4) and the slow settling make neighbouring
+residuals correlated, so per-sample standard errors would be too small.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.optimize import least_squares
 
-from theodolite_comp.errors import EstimationError
-from theodolite_comp.method.angles import ARCSEC
+from theodolite_comp.errors import EstimationError, InputError
+from theodolite_comp.method.angles import ARCSEC, wrap_pi
+from theodolite_comp.method.covariance import correlation_matrix
+from theodolite_comp.method.frames import AnglePair, _deck_to_station
+from theodolite_comp.method.partials import _partials
 from theodolite_comp.method.residuals import Observations
 from theodolite_comp.method.validation import FloatArray, choice, positive_scalar
 
@@ -54,6 +68,7 @@ class ReferenceFitResult:
         loss: scipy loss used ("linear" for the conventional fit).
         at_bound: Per parameter (R, P, H), whether the estimate sits on a bound.
         message: Solver message ("" for the closed-form fit).
+        n_blocks: Independent blocks behind the covariance (samples when not blocked).
     """
 
     err_roll: float
@@ -71,6 +86,12 @@ class ReferenceFitResult:
     loss: str
     at_bound: tuple[bool, bool, bool]
     message: str
+    n_blocks: int = 0
+
+    @property
+    def correlation(self) -> FloatArray:
+        """Correlation matrix of (ErrR, ErrP, ErrH)."""
+        return correlation_matrix(self.covariance)
 
 
 def design_matrix(obs: Observations) -> FloatArray:
@@ -104,8 +125,14 @@ def _result(
     loss: str,
     at_bound: tuple[bool, bool, bool],
     message: str,
+    n_blocks: int,
+    residuals: FloatArray | None = None,
 ) -> ReferenceFitResult:
-    r = np.concatenate((obs.err_a, obs.err_e)) - design_matrix(obs) @ x
+    r = (
+        np.concatenate((obs.err_a, obs.err_e)) - design_matrix(obs) @ x
+        if residuals is None
+        else residuals
+    )
     n = obs.n_samples
     sig = np.sqrt(np.maximum(np.diag(cov), 0.0))
     return ReferenceFitResult(
@@ -124,6 +151,7 @@ def _result(
         loss=loss,
         at_bound=at_bound,
         message=message,
+        n_blocks=n_blocks,
     )
 
 
@@ -172,12 +200,96 @@ def conventional_regression(obs: Observations) -> ReferenceFitResult:
         loss="linear",
         at_bound=(False, False, False),
         message="",
+        n_blocks=n,
     )
 
 
 def _robust_sigma(r: FloatArray) -> float:
     mad = float(np.median(np.abs(r - np.median(r))))
     return MAD_SCALE * mad
+
+
+def _psi(loss: str, u: FloatArray, c: float) -> tuple[FloatArray, FloatArray]:
+    """ψ(u) and ψ'(u) of scipy's loss ρ applied as ρ((u/c)²)·c² (u in σ units)."""
+    z = (u / c) ** 2
+    if loss == "soft_l1":
+        return u / np.sqrt(1.0 + z), (1.0 + z) ** -1.5
+    if loss == "huber":
+        inlier = z <= 1.0
+        return np.where(inlier, u, c * np.sign(u)), inlier.astype(np.float64)
+    return u, np.ones_like(u)
+
+
+def sandwich_covariance(
+    jac: FloatArray, u: FloatArray, *, loss: str, f_scale: float, blocks: FloatArray | None
+) -> tuple[FloatArray, int]:
+    """Huber's sandwich covariance of an M-estimate, blocked (see the module docstring).
+
+    Args:
+        jac: Jacobian of the standardized residuals at the solution, (m, p).
+        u: Standardized residuals at the solution, (m,).
+        loss: The scipy loss used.
+        f_scale: Its inlier scale (σ units).
+        blocks: Block id of each residual row (m,), or None: every row its own.
+
+    Returns:
+        The (p, p) covariance, and the number of blocks.
+
+    Raises:
+        np.linalg.LinAlgError: singular H (every row an outlier).
+    """
+    m, p = jac.shape
+    psi, dpsi = _psi(loss, u, f_scale)
+    bread = np.linalg.inv((jac * dpsi[:, None]).T @ jac)
+    scores = jac * psi[:, None]
+    if blocks is None:
+        n_blocks = m
+        summed = scores
+    else:
+        ids, index = np.unique(blocks, return_inverse=True)
+        n_blocks = int(ids.size)
+        summed = np.zeros((n_blocks, p))
+        np.add.at(summed, index, scores)
+    # Small-sample corrections of the cluster-robust estimator (CR1).
+    correction = (m - 1) / max(m - p, 1)
+    if n_blocks < m:
+        correction *= n_blocks / max(n_blocks - 1, 1)
+    meat = summed.T @ summed
+    cov: FloatArray = correction * (bread @ meat @ bread)
+    return cov, n_blocks
+
+
+def exact_residuals(obs: Observations, errors: FloatArray, truth: AnglePair) -> FloatArray:
+    """Residuals of the exact model: Eq. 1-3 with the corrected attitude minus the truth.
+
+    Args:
+        obs: Observations (deck angles and measured attitude).
+        errors: (ErrR, ErrP, ErrH), rad.
+        truth: True (CA, CE) of each observation.
+
+    Returns:
+        ``[wrap(CA(A, E, R-ErrR, P-ErrP, H-ErrH) - CA_true); CE(...) - CE_true]``, rad, (2n,).
+    """
+    ca, ce = _deck_to_station(obs.A, obs.E, obs.R - errors[0], obs.P - errors[1], obs.H - errors[2])
+    out: FloatArray = np.concatenate((wrap_pi(ca - truth.azimuth), ce - truth.elevation))
+    return out
+
+
+def exact_jacobian(obs: Observations, errors: FloatArray) -> FloatArray:
+    """Jacobian of :func:`exact_residuals` in (ErrR, ErrP, ErrH): minus Eq. 4-6 at the corrected
+    attitude, rows ``-[dAR, dAP, 1]`` then ``-[dER, dEP, 0]``, (2n, 3)."""
+    p = _partials(obs.A, obs.E, obs.R - errors[0], obs.P - errors[1])
+    n = obs.n_samples
+    top = np.column_stack((p.dar, p.dap, np.ones(n)))
+    bottom = np.column_stack((p.der, p.dep, np.zeros(n)))
+    out: FloatArray = -np.vstack((top, bottom))
+    return out
+
+
+def true_directions(obs: Observations) -> AnglePair:
+    """The true (CA, CE) behind the residuals: computed angles minus ErrA, ErrE."""
+    ca, ce = _deck_to_station(obs.A, obs.E, obs.R, obs.P, obs.H)
+    return AnglePair(ca - obs.err_a, ce - obs.err_e)
 
 
 def joint_robust_fit(
@@ -189,13 +301,14 @@ def joint_robust_fit(
     bounds: tuple[float, float, float] = PAPER_BOUNDS,
     sigma_azimuth: float | None = None,
     sigma_elevation: float | None = None,
+    blocks: ArrayLike | None = None,
 ) -> ReferenceFitResult:
-    """Bounded, weighted, robust least squares of (ErrR, ErrP, ErrH) over all residuals.
+    """Bounded, weighted, robust least squares of (ErrR, ErrP, ErrH) on the exact model.
 
-    Residual rows ``(ErrA - dAR·R - dAP·P - H) / σ_A`` and ``(ErrE - dER·R - dEP·P) / σ_E``;
-    the loss treats rows beyond ``f_scale`` (in σ) as outliers. Covariance: the
-    Gauss-Newton ``(JᵀJ)⁻¹`` of the loss-weighted Jacobian at the solution,
-    scaled by ``2·cost/(m-3)`` (the reduced robust chi-square).
+    Residual rows ``wrap(CA(A, E, R-ErrR, P-ErrP, H-ErrH) - CA_true) / σ_A`` and
+    ``(CE(...) - CE_true) / σ_E`` (:func:`exact_residuals`); the loss treats rows
+    beyond ``f_scale`` (in σ) as outliers. Started from the OLS of Eq. 6.
+    Covariance: the (blocked) sandwich of the module docstring.
 
     Args:
         obs: Observations (at least 2).
@@ -206,12 +319,14 @@ def joint_robust_fit(
         bounds: Half-widths for (ErrR, ErrP, ErrH), rad (paper: 24″, 24″, 72″).
         sigma_azimuth: σ_A, rad; None = robust (MAD) estimate from an OLS fit.
         sigma_elevation: σ_E, rad; None = likewise.
+        blocks: Block id of each observation (e.g. a time window), for the
+            covariance; None = every observation its own block.
 
     Returns:
         Estimates with standard errors, and which sit on a bound.
 
     Raises:
-        InputError: a bad loss name, scale, factor, bound or sigma.
+        InputError: a bad loss name, scale, factor, bound, sigma or block array.
         EstimationError: fewer than 2 observations, rank-deficient design, or the
             solver failed.
     """
@@ -222,6 +337,14 @@ def joint_robust_fit(
     n = obs.n_samples
     if n < 2:
         raise EstimationError(f"joint robust fit: {n} observation(s), at least 2 needed")
+    block_rows = None
+    if blocks is not None:
+        ids = np.asarray(blocks)
+        if ids.shape != (n,):
+            raise InputError(
+                f"blocks: expected one block id per observation ({n}), got {ids.shape}"
+            )
+        block_rows = np.concatenate((ids, ids))
     x = design_matrix(obs)
     y = np.concatenate((obs.err_a, obs.err_e))
     _require_rank(x, "joint robust fit")
@@ -242,19 +365,19 @@ def joint_robust_fit(
     floor = 1e-3 * ARCSEC  # noise-free synthetic data would otherwise give σ = 0
     sa, se = max(sa, floor), max(se, floor)
     w = np.concatenate((np.full(n, 1.0 / sa), np.full(n, 1.0 / se)))
-    xw, yw = x * w[:, None], y * w
-    cond = float(np.linalg.cond(xw))
+    cond = float(np.linalg.cond(x * w[:, None]))
+    truth = true_directions(obs)
 
-    # Scale parameters to arcseconds so the solver's tolerances are meaningful.
+    # Parameters in arcseconds so that the solver's tolerances are meaningful.
     scale = ARCSEC
     x0 = np.clip(beta0, -half, half) / scale
 
     def fun(p: FloatArray) -> FloatArray:
-        out: FloatArray = xw @ (p * scale) - yw
+        out: FloatArray = exact_residuals(obs, p * scale, truth) * w
         return out
 
     def jac(p: FloatArray) -> FloatArray:
-        out: FloatArray = xw * scale
+        out: FloatArray = exact_jacobian(obs, p * scale) * (w * scale)[:, None]
         return out
 
     sol = least_squares(
@@ -269,16 +392,16 @@ def joint_robust_fit(
     )
     if sol.status <= 0:
         raise EstimationError(f"joint robust fit: solver failed: {sol.message}")
-    j = np.asarray(sol.jac, dtype=np.float64) / scale
-    dof = 2 * n - 3
-    s2 = 2.0 * float(sol.cost) / dof if dof > 0 else math.inf
+    est = np.asarray(sol.x, dtype=np.float64) * scale
+    u = fun(sol.x)
     try:
-        cov = np.asarray(s2 * np.linalg.inv(j.T @ j), dtype=np.float64)
+        cov, n_blocks = sandwich_covariance(
+            jac(sol.x) / scale, u, loss=loss, f_scale=fs, blocks=block_rows
+        )
     except np.linalg.LinAlgError as exc:
         raise EstimationError(
             "joint robust fit: singular Jacobian at the solution (every row an outlier?)"
         ) from exc
-    est = np.asarray(sol.x, dtype=np.float64) * scale
     at_bound = tuple(bool(abs(abs(v) - h) <= 1e-9 * h) for v, h in zip(est, half, strict=True))
     return _result(
         est,
@@ -289,4 +412,51 @@ def joint_robust_fit(
         loss=loss,
         at_bound=(at_bound[0], at_bound[1], at_bound[2]),
         message=str(sol.message),
+        n_blocks=n_blocks,
+        residuals=u / w,
     )
+
+
+def expected_covariance(
+    A: ArrayLike,
+    E: ArrayLike,
+    R: ArrayLike,
+    P: ArrayLike,
+    sigma_azimuth: float,
+    sigma_elevation: float,
+) -> FloatArray:
+    """Covariance a joint fit of (ErrR, ErrP, ErrH) would have for observations at these angles.
+
+    The least-squares ``(XᵀWX)⁻¹`` of the Eq. 6 design for independent noise of
+    ``sigma_azimuth`` and ``sigma_elevation`` per sample: a planning figure (the
+    fit's own blocked covariance is larger when residuals are correlated).
+    Parameters the geometry does not determine get an infinite variance.
+
+    Args:
+        A: Deck azimuths of the samples, rad.
+        E: Deck elevations, rad.
+        R: Roll at each, rad.
+        P: Pitch at each, rad.
+        sigma_azimuth: σ of an azimuth residual, rad.
+        sigma_elevation: σ of an elevation residual, rad.
+
+    Returns:
+        The 3x3 covariance, rad².
+    """
+    p = _partials(*(np.atleast_1d(np.asarray(v, dtype=np.float64)) for v in (A, E, R, P)))
+    n = p.dar.size
+    top = np.column_stack((p.dar, p.dap, np.ones(n))) / positive_scalar(
+        "sigma_azimuth", sigma_azimuth
+    )
+    bottom = np.column_stack((p.der, p.dep, np.zeros(n))) / positive_scalar(
+        "sigma_elevation", sigma_elevation
+    )
+    x = np.vstack((top, bottom))
+    info = x.T @ x
+    _, s, vt = np.linalg.svd(x, full_matrices=False)
+    cov = np.asarray(np.linalg.pinv(info), dtype=np.float64)
+    if s[-1] <= 1e-10 * s[0]:
+        null = np.abs(vt[-1]) > 0.1
+        cov[null, :] = np.inf
+        cov[:, null] = np.inf
+    return cov

@@ -15,7 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from theodolite_comp.method.angles import wrap_pi
 from theodolite_comp.method.frames import _deck_to_station
@@ -25,6 +25,7 @@ from theodolite_comp.method.validation import (
     azimuth_array,
     elevation_array,
     finite_array,
+    positive_scalar,
     roll_array,
     same_length_1d,
 )
@@ -87,6 +88,9 @@ class Observations:
         H: Measured heading, rad.
         err_a: ErrA, rad, in (-π, π].
         err_e: ErrE, rad.
+        t: Epoch of each sample, s on any clock shared by the data set (None
+            when not known); the estimators use it to find samples whose
+            errors may be correlated (:func:`time_blocks`).
         partials: dAR, dAP, dER, dEP at each sample (Eq. 4-5), computed once.
     """
 
@@ -97,6 +101,7 @@ class Observations:
     H: FloatArray
     err_a: FloatArray
     err_e: FloatArray
+    t: FloatArray | None = field(repr=False, compare=False)
     partials: Partials = field(repr=False, compare=False)
 
     def __init__(
@@ -109,6 +114,7 @@ class Observations:
         H: ArrayLike,
         err_a: ArrayLike,
         err_e: ArrayLike,
+        t: ArrayLike | None = None,
     ) -> None:
         """Check the arrays and compute the partials.
 
@@ -129,6 +135,12 @@ class Observations:
         for name, arr in zip(("A", "E", "R", "P", "H", "err_a", "err_e"), arrays, strict=True):
             # Broadcast views are read-only and may share memory: keep contiguous copies.
             object.__setattr__(self, name, np.ascontiguousarray(arr))
+        epochs = None
+        if t is not None:
+            epochs = np.ascontiguousarray(
+                np.broadcast_to(finite_array("t", t, unit="s"), self.A.shape), dtype=np.float64
+            )
+        object.__setattr__(self, "t", epochs)
         object.__setattr__(self, "partials", _partials(self.A, self.E, self.R, self.P))
 
     @property
@@ -147,6 +159,7 @@ class Observations:
         *,
         ca_true: ArrayLike,
         ce_true: ArrayLike,
+        t: ArrayLike | None = None,
     ) -> Observations:
         """Observations of targets of known direction; computes the residuals.
 
@@ -158,6 +171,7 @@ class Observations:
             H: Measured heading, rad.
             ca_true: True azimuth of the observed target from T, rad.
             ce_true: True (apparent) elevation, rad.
+            t: Epoch of each observation, s (optional).
 
         Returns:
             The observations with ErrA, ErrE.
@@ -176,7 +190,33 @@ class Observations:
         )
         ca, ce = _deck_to_station(a, e, r, p, h)
         res = angle_residuals(ca, ce, ca_true, ce_true)
-        return cls(A=a, E=e, R=r, P=p, H=h, err_a=res.err_a, err_e=res.err_e)
+        return cls(A=a, E=e, R=r, P=p, H=h, err_a=res.err_a, err_e=res.err_e, t=t)
+
+
+#: Default length of a block of possibly correlated residuals, s: several swing
+#: periods (5-12 s at sea states 1-5), so that the periodic error averages out
+#: within a block and neighbouring blocks are nearly independent.
+DEFAULT_BLOCK_S: float = 30.0
+
+
+def time_blocks(obs: Observations, block_s: float = DEFAULT_BLOCK_S) -> NDArray[np.int64] | None:
+    """Block id of each observation: consecutive windows of ``block_s`` seconds.
+
+    Args:
+        obs: Observations (with epochs ``t``).
+        block_s: Window length, s.
+
+    Returns:
+        Integer block ids, or None when the observations carry no epochs.
+
+    Raises:
+        InputError: a window length that is not a finite positive number.
+    """
+    if obs.t is None:
+        return None
+    length = positive_scalar("block_s", block_s)
+    out: NDArray[np.int64] = np.floor((obs.t - float(np.min(obs.t))) / length).astype(np.int64)
+    return out
 
 
 def rms(x: ArrayLike) -> float:

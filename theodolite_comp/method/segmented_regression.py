@@ -36,6 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from theodolite_comp.errors import SegmentShortfallError
+from theodolite_comp.method.angles import ARCSEC
 from theodolite_comp.method.residuals import Observations
 from theodolite_comp.method.target_sectors import SEGMENTS, plan_target_sectors
 from theodolite_comp.method.validation import (
@@ -58,6 +59,12 @@ DEFAULT_MIN_SAMPLES: int = 5
 #: term is as large as the fitted one and the slope is not determined.
 DEFAULT_MIN_LEVERAGE: float = DEFAULT_EPS
 
+#: The paper's attitude-error bounds on |ErrR| and |ErrP| (rad): what a neglected term can hold.
+ROLL_PITCH_BOUND: float = 24.0 * ARCSEC
+
+#: The paper's tolerance for a neglected term: 24″·ε ≤ 0.5″ (Eq. 8's selection).
+NEGLECTED_TERM_TOLERANCE: float = 0.5 * ARCSEC
+
 
 @dataclass(frozen=True)
 class SegmentFit:
@@ -72,6 +79,8 @@ class SegmentFit:
         n_samples: Samples selected.
         leverage: RMS of the regressor over the selected samples.
         rms_residual: RMS of the fit's residuals, rad.
+        leak_bound: Largest error the stage-1 ErrH can leak into this fit
+            (:func:`stage_one_leak_bound`; 0 for the elevation segments), rad.
     """
 
     name: str
@@ -82,6 +91,7 @@ class SegmentFit:
     n_samples: int
     leverage: float
     rms_residual: float
+    leak_bound: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -193,6 +203,214 @@ def stage_one_heading(err_a: FloatArray, estimator: str = "mean") -> float:
     return float(np.sqrt(np.mean(err_a * err_a)))
 
 
+@dataclass(frozen=True)
+class SegmentSurvey:
+    """Stage 1 and every segment of Eq. 8 that the data can fit, with why the others cannot.
+
+    Attributes:
+        fits: Segment name → its fit, for the segments with enough samples and leverage.
+        shortfalls: (segment, samples selected, why) for the others.
+        min_samples: The fewest samples a segment needed.
+        err_heading_initial: Stage-1 ErrH (Eq. 7), rad.
+        heading_estimator: "mean" or "rms".
+        eps_roll: ε_R used.
+        eps_pitch: ε_P used.
+        n_samples: Samples in the data.
+        mean_err_a: mean(ErrA), rad.
+        mean_dap: mean(dAP).
+        mean_dar: mean(dAR).
+        cov_terms: Population covariance (3x3, row-major) of (ErrA, dAP, dAR).
+        median_roll: Median measured roll of the data, rad (for sector plans).
+        median_pitch: Median measured pitch, rad.
+    """
+
+    fits: dict[str, SegmentFit]
+    shortfalls: tuple[tuple[str, int, str], ...]
+    min_samples: int
+    err_heading_initial: float
+    heading_estimator: str
+    eps_roll: float
+    eps_pitch: float
+    n_samples: int
+    mean_err_a: float
+    mean_dap: float
+    mean_dar: float
+    cov_terms: tuple[float, ...]
+    median_roll: float
+    median_pitch: float
+
+    @property
+    def complete(self) -> bool:
+        """Every segment of Eq. 8 was fitted."""
+        return not self.shortfalls
+
+    def estimates(self, substitutes: dict[str, str] | None = None) -> SegmentEstimates:
+        """The four fits as `SegmentEstimates`.
+
+        Args:
+            substitutes: Missing segment → the fitted segment standing in for it
+                (a one-sided fusion: ErrP_A for ErrP_E, say), so that Eq. 9
+                gives the present segment's value whatever the weight.
+
+        Raises:
+            KeyError: a segment is neither fitted nor substituted.
+        """
+        subs = substitutes or {}
+
+        def get(name: str) -> SegmentFit:
+            return self.fits[name] if name in self.fits else self.fits[subs[name]]
+
+        return SegmentEstimates(
+            pitch_a=get("ErrP_A"),
+            roll_a=get("ErrR_A"),
+            pitch_e=get("ErrP_E"),
+            roll_e=get("ErrR_E"),
+            err_heading_initial=self.err_heading_initial,
+            heading_estimator=self.heading_estimator,
+            eps_roll=self.eps_roll,
+            eps_pitch=self.eps_pitch,
+            n_samples=self.n_samples,
+            mean_err_a=self.mean_err_a,
+            mean_dap=self.mean_dap,
+            mean_dar=self.mean_dar,
+            cov_terms=self.cov_terms,
+        )
+
+    def shortfall_error(self, min_leverage: float) -> SegmentShortfallError:
+        """The error naming every short segment and the (A, E) sectors that would fill it."""
+        plan = plan_target_sectors(
+            self.median_roll, self.median_pitch, eps_roll=self.eps_roll, eps_pitch=self.eps_pitch
+        )
+        vanishing_of = {s[0]: s[1] for s in SEGMENTS}
+        shortfalls = tuple(
+            (
+                name,
+                n,
+                self.min_samples,
+                why
+                + "; "
+                + plan.describe(vanishing_of[name], min_leverage=max(min_leverage, 0.05)).replace(
+                    "\n", "\n    "
+                ),
+            )
+            for name, n, why in self.shortfalls
+        )
+        return SegmentShortfallError(
+            shortfalls,
+            f"{self.n_samples} samples, eps_roll={self.eps_roll:g}, eps_pitch={self.eps_pitch:g}, "
+            f"min_samples={self.min_samples}; sectors planned for "
+            f"roll={math.degrees(self.median_roll):.2f}°, "
+            f"pitch={math.degrees(self.median_pitch):.2f}° "
+            "(deck azimuth A; true bearing ≈ A + heading).",
+        )
+
+
+def stage_one_leak_bound(
+    x: FloatArray, mean_dap: float, mean_dar: float, bound: float = ROLL_PITCH_BOUND
+) -> float:
+    """Largest error the stage-1 ErrH of Eq. 7 can put into an A-segment fit of Eq. 8.
+
+    The stage-1 mean of ErrA is ``ErrH + mean(dAP)·ErrP + mean(dAR)·ErrR``;
+    subtracted from the A-segment's residuals it leaves the offset
+    ``-(mean(dAP)·ErrP + mean(dAR)·ErrR)``, which a fit through the origin on
+    regressor ``x`` turns into ``offset·Σx/Σx²``. With |ErrR|, |ErrP| at most
+    ``bound`` (the paper's 24″) the leak is at most
+    ``|Σx|/Σx² · (|mean dAP| + |mean dAR|)·bound``: zero when the regressor takes
+    both signs in balance (the planned layout), large for targets on one side.
+
+    Args:
+        x: The segment's regressor over its selected samples.
+        mean_dap: mean(dAP) over all the data.
+        mean_dar: mean(dAR) over all the data.
+        bound: Largest |ErrR|, |ErrP|, rad.
+
+    Returns:
+        The bound, rad.
+    """
+    sxx = float(np.dot(x, x))
+    return abs(float(np.sum(x))) / sxx * (abs(mean_dap) + abs(mean_dar)) * bound
+
+
+def survey_segments(
+    obs: Observations,
+    *,
+    eps_roll: float = DEFAULT_EPS,
+    eps_pitch: float = DEFAULT_EPS,
+    heading_estimator: str = "mean",
+    min_samples: int = DEFAULT_MIN_SAMPLES,
+    min_leverage: float = DEFAULT_MIN_LEVERAGE,
+) -> SegmentSurvey:
+    """Stage 1 and each segment regression of Eq. 7-8 that the data can give.
+
+    Args:
+        obs: Target observations with residuals.
+        eps_roll: ε_R, bound on |dAR| and |dER| for selection.
+        eps_pitch: ε_P, bound on |dAP| and |dEP|.
+        heading_estimator: "mean" (default) or "rms" for the stage-1 ErrH.
+        min_samples: Fewest samples a segment needs (>= 2).
+        min_leverage: Smallest RMS of the regressor within a segment.
+
+    Returns:
+        The fitted segments and, for the others, how many samples they had and why
+        that is not enough. Never raises for short segments.
+
+    Raises:
+        InputError: bad thresholds or estimator name.
+    """
+    er = positive_scalar("eps_roll", eps_roll)
+    ep = positive_scalar("eps_pitch", eps_pitch)
+    lev_min = positive_scalar("min_leverage", min_leverage, allow_zero=True)
+    need = int(finite_scalar("min_samples", min_samples, 2, math.inf))
+    h0 = stage_one_heading(obs.err_a, heading_estimator)
+
+    p = obs.partials
+    mean_dap, mean_dar = float(np.mean(p.dap)), float(np.mean(p.dar))
+    columns = {"dAR": p.dar, "dAP": p.dap, "dER": p.der, "dEP": p.dep}
+    y_a = obs.err_a - h0
+    fits: dict[str, SegmentFit] = {}
+    short: list[tuple[str, int, str]] = []
+    for name, vanishing, kind, regressor in SEGMENTS:
+        eps = er if kind == "roll" else ep
+        mask = np.abs(columns[vanishing]) <= eps
+        x = columns[regressor][mask]
+        azimuth_segment = name.endswith("_A")
+        y = (y_a if azimuth_segment else obs.err_e)[mask]
+        n = int(x.size)
+        leverage = float(np.sqrt(np.mean(x * x))) if n else 0.0
+        selection = f"|{vanishing}| <= {eps:g}"
+        if n < need or leverage <= lev_min:
+            why = (
+                f"{n} sample(s) with {selection}"
+                if n < need
+                else f"{n} samples with {selection} but RMS |{regressor}| = {leverage:.3g} "
+                f"<= {lev_min:g} (no leverage)"
+            )
+            short.append((name, n, why))
+            continue
+        b, se, rms_res = _through_origin(x, y)
+        leak = stage_one_leak_bound(x, mean_dap, mean_dar) if azimuth_segment else 0.0
+        fits[name] = SegmentFit(name, selection, regressor, b, se, n, leverage, rms_res, leak)
+
+    terms = np.vstack((obs.err_a, p.dap, p.dar))
+    cov = np.cov(terms, bias=True) if obs.n_samples > 1 else np.zeros((3, 3))
+    return SegmentSurvey(
+        fits=fits,
+        shortfalls=tuple(short),
+        min_samples=need,
+        err_heading_initial=h0,
+        heading_estimator=heading_estimator,
+        eps_roll=er,
+        eps_pitch=ep,
+        n_samples=obs.n_samples,
+        mean_err_a=float(np.mean(obs.err_a)),
+        mean_dap=mean_dap,
+        mean_dar=mean_dar,
+        cov_terms=tuple(float(c) for c in np.asarray(cov).ravel()),
+        median_roll=float(np.median(obs.R)),
+        median_pitch=float(np.median(obs.P)),
+    )
+
+
 def fit_segments(
     obs: Observations,
     *,
@@ -202,7 +420,7 @@ def fit_segments(
     min_samples: int = DEFAULT_MIN_SAMPLES,
     min_leverage: float = DEFAULT_MIN_LEVERAGE,
 ) -> SegmentEstimates:
-    """Stage 1 and the four segment regressions (Eq. 7-8).
+    """Stage 1 and the four segment regressions (Eq. 7-8), all of them or none.
 
     Args:
         obs: Target observations with residuals.
@@ -222,78 +440,17 @@ def fit_segments(
             such segment, its count, the minimum and the (A, E) sectors that would
             fill it for the data's median roll and pitch.
     """
-    er = positive_scalar("eps_roll", eps_roll)
-    ep = positive_scalar("eps_pitch", eps_pitch)
-    lev_min = positive_scalar("min_leverage", min_leverage, allow_zero=True)
-    need = int(finite_scalar("min_samples", min_samples, 2, math.inf))
-    h0 = stage_one_heading(obs.err_a, heading_estimator)
-
-    p = obs.partials
-    columns = {"dAR": p.dar, "dAP": p.dap, "dER": p.der, "dEP": p.dep}
-    y_a = obs.err_a - h0
-    fits: dict[str, SegmentFit] = {}
-    short: list[tuple[str, int, str]] = []
-    for name, vanishing, kind, regressor in SEGMENTS:
-        eps = er if kind == "roll" else ep
-        mask = np.abs(columns[vanishing]) <= eps
-        x = columns[regressor][mask]
-        y = (y_a if name.endswith("_A") else obs.err_e)[mask]
-        n = int(x.size)
-        leverage = float(np.sqrt(np.mean(x * x))) if n else 0.0
-        selection = f"|{vanishing}| <= {eps:g}"
-        if n < need or leverage <= lev_min:
-            why = (
-                f"{n} sample(s) with {selection}"
-                if n < need
-                else f"{n} samples with {selection} but RMS |{regressor}| = {leverage:.3g} "
-                f"<= {lev_min:g} (no leverage)"
-            )
-            short.append((name, n, why))
-            continue
-        b, se, rms_res = _through_origin(x, y)
-        fits[name] = SegmentFit(name, selection, regressor, b, se, n, leverage, rms_res)
-
-    if short:
-        roll, pitch = float(np.median(obs.R)), float(np.median(obs.P))
-        plan = plan_target_sectors(roll, pitch, eps_roll=er, eps_pitch=ep)
-        vanishing_of = {s[0]: s[1] for s in SEGMENTS}
-        shortfalls = tuple(
-            (
-                name,
-                n,
-                need,
-                why
-                + "; "
-                + plan.describe(vanishing_of[name], min_leverage=max(lev_min, 0.05)).replace(
-                    "\n", "\n    "
-                ),
-            )
-            for name, n, why in short
-        )
-        raise SegmentShortfallError(
-            shortfalls,
-            f"{obs.n_samples} samples, eps_roll={er:g}, eps_pitch={ep:g}, "
-            f"min_samples={need}; sectors planned for roll={math.degrees(roll):.2f}°, "
-            f"pitch={math.degrees(pitch):.2f}° (deck azimuth A; true bearing ≈ A + heading).",
-        )
-
-    terms = np.vstack((obs.err_a, p.dap, p.dar))
-    cov = np.cov(terms, bias=True) if obs.n_samples > 1 else np.zeros((3, 3))
-    return SegmentEstimates(
-        pitch_a=fits["ErrP_A"],
-        roll_a=fits["ErrR_A"],
-        pitch_e=fits["ErrP_E"],
-        roll_e=fits["ErrR_E"],
-        err_heading_initial=h0,
+    survey = survey_segments(
+        obs,
+        eps_roll=eps_roll,
+        eps_pitch=eps_pitch,
         heading_estimator=heading_estimator,
-        eps_roll=er,
-        eps_pitch=ep,
-        n_samples=obs.n_samples,
-        mean_err_a=float(np.mean(obs.err_a)),
-        mean_dap=float(np.mean(p.dap)),
-        mean_dar=float(np.mean(p.dar)),
-        cov_terms=tuple(float(c) for c in np.asarray(cov).ravel()),
+        min_samples=min_samples,
+        min_leverage=min_leverage,
     )
+    if not survey.complete:
+        raise survey.shortfall_error(positive_scalar("min_leverage", min_leverage, allow_zero=True))
+    return survey.estimates()
 
 
 def fuse_segments(

@@ -22,7 +22,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from theodolite_comp.errors import InputError
 from theodolite_comp.method.angles import TWO_PI
+from theodolite_comp.method.frames import _station_to_deck
 from theodolite_comp.method.partials import Partials, _partials
 from theodolite_comp.method.validation import (
     HALF_PI,
@@ -233,3 +235,141 @@ def plan_target_sectors(
         azimuth_step=step,
         sectors=tuple(sectors),
     )
+
+
+@dataclass(frozen=True)
+class HeadingInterval:
+    """Ship headings, clockwise from ``start`` to ``end`` (rad, [0, 2π)).
+
+    Attributes:
+        start: First heading of the interval, rad.
+        end: Last heading, rad (smaller than ``start`` when it runs through north).
+    """
+
+    start: float
+    end: float
+
+    @property
+    def width(self) -> float:
+        """Angular width, rad."""
+        return (self.end - self.start) % TWO_PI
+
+    @property
+    def centre(self) -> float:
+        """The middle heading, rad, [0, 2π)."""
+        return (self.start + 0.5 * self.width) % TWO_PI
+
+    def describe(self) -> str:
+        """E.g. ``288.0° ± 1.1°`` (degrees, for people)."""
+        return f"{math.degrees(self.centre):.1f}° ± {math.degrees(0.5 * self.width):.1f}°"
+
+
+def _segment(segment: str) -> tuple[str, str, str]:
+    for name, vanishing, kind, regressor in SEGMENTS:
+        if name == segment:
+            return vanishing, kind, regressor
+    known = ", ".join(s[0] for s in SEGMENTS)
+    raise InputError(f"segment: expected one of {known}, got {segment!r}")
+
+
+def _in_sector(
+    p: Partials, segment: str, eps_roll: float, eps_pitch: float, min_leverage: float
+) -> BoolArray:
+    vanishing, kind, regressor = _segment(segment)
+    eps = eps_roll if kind == "roll" else eps_pitch
+    out: BoolArray = (np.abs(_select(p, vanishing)) <= eps) & (
+        np.abs(_select(p, regressor)) >= min_leverage
+    )
+    return out
+
+
+def segments_filled_at(
+    A: float,
+    E: float,
+    *,
+    roll: float = 0.0,
+    pitch: float = 0.0,
+    eps_roll: float = 0.02,
+    eps_pitch: float = 0.02,
+    min_leverage: float = 0.05,
+) -> tuple[str, ...]:
+    """The Eq. 8 segments a target seen at deck direction (A, E) fills.
+
+    A segment is filled when its partial vanishes there (``|d..| ≤ ε``) and the
+    partial it regresses on has at least ``min_leverage``.
+
+    Args:
+        A: Deck azimuth, rad.
+        E: Deck elevation, rad.
+        roll: Roll, rad.
+        pitch: Pitch, rad.
+        eps_roll: ε_R.
+        eps_pitch: ε_P.
+        min_leverage: Smallest |regressor| that makes the samples useful.
+
+    Returns:
+        The segment names ("ErrP_A", ...), in Eq. 8 order.
+    """
+    p = _partials(np.array([A]), np.array([E]), np.array([roll]), np.array([pitch]))
+    return tuple(
+        name
+        for name, *_ in SEGMENTS
+        if bool(_in_sector(p, name, eps_roll, eps_pitch, min_leverage)[0])
+    )
+
+
+def headings_filling(
+    segment: str,
+    ca: float,
+    ce: float,
+    *,
+    roll: float = 0.0,
+    pitch: float = 0.0,
+    eps_roll: float = 0.02,
+    eps_pitch: float = 0.02,
+    min_leverage: float = 0.05,
+    step: float = math.radians(0.05),
+) -> tuple[HeadingInterval, ...]:
+    """Ship headings at which a target of true direction (CA, CE) from T fills a segment of Eq. 8.
+
+    At heading H the target is seen at the deck direction of (CA, CE) for the
+    attitude (R, P, H) (the inverse of Eq. 1-3); the heading only turns it
+    about the vertical, so scanning H covers every deck azimuth the target can
+    take at its elevation.
+
+    Args:
+        segment: "ErrP_A", "ErrR_A", "ErrP_E" or "ErrR_E".
+        ca: True azimuth of the target from T, rad.
+        ce: True elevation, rad.
+        roll: Roll to plan for, rad.
+        pitch: Pitch, rad.
+        eps_roll: ε_R.
+        eps_pitch: ε_P.
+        min_leverage: Smallest |regressor| that makes the samples useful.
+        step: Heading scan step, rad.
+
+    Returns:
+        The heading intervals (empty when no heading brings the target there,
+        e.g. an azimuth segment for a target on the horizon).
+
+    Raises:
+        InputError: an unknown segment or bad angles.
+    """
+    _segment(segment)
+    c = finite_scalar("ca", ca)
+    e = finite_scalar("ce", ce, -HALF_PI, HALF_PI)
+    r = finite_scalar("roll", roll, -math.pi, math.pi)
+    pt = finite_scalar("pitch", pitch, -HALF_PI, HALF_PI)
+    h = np.arange(0.0, TWO_PI - 0.5 * step, positive_scalar("step", step))
+    n = h.size
+    a_deck, e_deck = _station_to_deck(
+        np.full(n, c), np.full(n, e), np.full(n, r), np.full(n, pt), h
+    )
+    mask = _in_sector(
+        _partials(a_deck, e_deck, np.full(n, r), np.full(n, pt)),
+        segment,
+        eps_roll,
+        eps_pitch,
+        min_leverage,
+    )
+    return tuple(HeadingInterval(float(h[i]), float(h[j])) for i, j in _runs(mask))

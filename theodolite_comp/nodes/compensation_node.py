@@ -30,7 +30,7 @@ from rclpy.qos import (
 from theodolite_comp.database import RegressionDatabase
 from theodolite_comp.errors import DatabaseError
 from theodolite_comp.method.attitude_error import AttitudeErrorModel
-from theodolite_comp.nodes.messages import result_in_force
+from theodolite_comp.nodes.messages import model_of_record, result_in_force
 from theodolite_comp.nodes.ros_support import (
     ERROR,
     OK,
@@ -45,7 +45,10 @@ from theodolite_comp.nodes.ros_support import (
     stamp_ns,
 )
 from theodolite_comp.procedure.series import AttitudeSeries, TheodoliteSeries
-from theodolite_comp.procedure.stream_compensation import compensate_measurements
+from theodolite_comp.procedure.stream_compensation import (
+    compensate_measurements,
+    measurement_noise,
+)
 from theodolite_comp_msgs.msg import (
     CalibrationResult,
     CompensatedAngles,
@@ -131,6 +134,7 @@ class CompensationNode(Node):
         super().__init__(NODE_NAME, **kwargs)
         self.params = NodeParameters(self, SPECS)
         self.settings = shared_settings(self.params)
+        self._noise = measurement_noise(self.settings) if self.settings else None
         self.calibration: AttitudeErrorModel | None = None
         self.calibration_source = "none"
         # Attitude history as parallel lists (sorted by stamp): a batch slices out
@@ -176,13 +180,7 @@ class CompensationNode(Node):
             )
             return
         if record is not None and self.calibration is None:
-            self.calibration = AttitudeErrorModel(
-                err_roll=record.err_roll,
-                err_pitch=record.err_pitch,
-                err_heading=record.err_heading,
-                calibration_id=record.calibration_id,
-                method="segmented",
-            )
+            self.calibration = model_of_record(record)
             self.calibration_source = "database"
             self.get_logger().info(f"calibration {record.calibration_id} in force (database)")
 
@@ -270,6 +268,7 @@ class CompensationNode(Node):
             method=self.params["method"],
             max_attitude_gap=self.params["max_attitude_gap"],
             deck_frame_id=self.params["deck_frame_id"],
+            noise=self._noise,
         )
         r = result.result
         frame = self.params["station_frame_id"]
@@ -286,6 +285,8 @@ class CompensationNode(Node):
             out.raw_elevation = float(r.raw_elevation[i])
             out.correction_azimuth = float(r.correction_azimuth[i])
             out.correction_elevation = float(r.correction_elevation[i])
+            out.azimuth_stddev = float(r.azimuth_stddev[i])
+            out.elevation_stddev = float(r.elevation_stddev[i])
             self._pub.publish(out)
             if m.target_id and m.target_id not in known:
                 self._unknown_targets[m.target_id] += 1

@@ -7,7 +7,9 @@ from typing import Any
 
 from builtin_interfaces.msg import Time
 
+from theodolite_comp.errors import InputError
 from theodolite_comp.method.attitude_error import AttitudeErrorModel
+from theodolite_comp.method.covariance import ParameterCovariance
 from theodolite_comp.procedure.calibration_record import (
     IN_FORCE_DECISIONS,
     RECORD_FIELD_KINDS,
@@ -43,6 +45,11 @@ def record_to_result(record: CalibrationRecord, frame_id: str = "") -> Calibrati
     msg.err_roll_stddev = _or_nan(record.err_roll_se)
     msg.err_pitch_stddev = _or_nan(record.err_pitch_se)
     msg.err_heading_stddev = _or_nan(record.err_heading_se)
+    msg.estimator = record.estimator
+    msg.condition_number = _or_nan(record.condition_number)
+    if record.covariance is not None:
+        msg.covariance_parameters = list(record.covariance.parameters)
+        msg.covariance = list(record.covariance.matrix)
     return msg
 
 
@@ -53,10 +60,37 @@ def result_in_force(msg: Any) -> AttitudeErrorModel | None:
     values = (msg.err_roll, msg.err_pitch, msg.err_heading)
     if not all(math.isfinite(v) for v in values):
         return None
+    covariance = None
+    names = list(getattr(msg, "covariance_parameters", []))
+    if names:
+        try:
+            covariance = ParameterCovariance(tuple(names), tuple(msg.covariance))
+        except InputError:
+            covariance = None  # a malformed covariance: the errors stay usable, σ from the stddevs
+    sigmas = [getattr(msg, f"err_{a}_stddev", math.nan) for a in ("roll", "pitch", "heading")]
     return AttitudeErrorModel(
         err_roll=msg.err_roll,
         err_pitch=msg.err_pitch,
         err_heading=msg.err_heading,
+        sigma_roll=sigmas[0] if math.isfinite(sigmas[0]) else None,
+        sigma_pitch=sigmas[1] if math.isfinite(sigmas[1]) else None,
+        sigma_heading=sigmas[2] if math.isfinite(sigmas[2]) else None,
         calibration_id=msg.calibration_id,
-        method="segmented",
+        method=getattr(msg, "estimator", "") or "segmented",
+        covariance=covariance,
+    )
+
+
+def model_of_record(record: CalibrationRecord) -> AttitudeErrorModel:
+    """The calibration a stored record puts in force (errors, standard errors, covariance)."""
+    return AttitudeErrorModel(
+        err_roll=record.err_roll,
+        err_pitch=record.err_pitch,
+        err_heading=record.err_heading,
+        sigma_roll=record.err_roll_se,
+        sigma_pitch=record.err_pitch_se,
+        sigma_heading=record.err_heading_se,
+        calibration_id=record.calibration_id,
+        method=record.estimator or "segmented",
+        covariance=record.covariance,
     )

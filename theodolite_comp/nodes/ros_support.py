@@ -173,6 +173,42 @@ SHARED_SPECS: tuple[ParameterSpec, ...] = (
         low=1e-3,
         high=3600.0,
     ),
+    ParameterSpec(
+        "estimator",
+        "auto",
+        "How a calibration is computed: 'auto' (what the geometry determines), "
+        "'segmented' (the paper's Eq. 7-9 only) or 'joint'.",
+        choices=("auto", "segmented", "joint"),
+    ),
+    ParameterSpec(
+        "max_estimate_sigma_arcsec",
+        3.0,
+        "Largest standard error of a determined attitude error, ″; beyond it a calibration "
+        "is refused.",
+        low=1e-3,
+        high=3600.0,
+    ),
+    ParameterSpec(
+        "error_block_s",
+        30.0,
+        "Window of possibly correlated residuals for the standard errors, s.",
+        low=1e-3,
+        high=86400.0,
+    ),
+    ParameterSpec(
+        "theodolite_noise_arcsec",
+        2.0,
+        "Random error of one theodolite azimuth/elevation reading, ″ (1σ).",
+        low=0.0,
+        high=3600.0,
+    ),
+    ParameterSpec(
+        "attitude_noise_arcsec",
+        [1.0, 1.0, 2.0],
+        "Random error of one attitude sample [roll, pitch, heading], ″ (1σ).",
+        kind=float,
+        is_list=True,
+    ),
 )
 
 

@@ -10,14 +10,16 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sized
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any, Generic, TypeVar
 
+import numpy as np
+
 from theodolite_comp.errors import InputError
+from theodolite_comp.method.covariance import ATTITUDE_PARAMETERS, ParameterCovariance
 from theodolite_comp.method.extrapolation import ExtrapolatedErrors
 from theodolite_comp.method.sea_state import SeaState
 from theodolite_comp.procedure.calibration_record import (
-    SEGMENTS,
     CalibrationRecord,
     Conditions,
     Decision,
@@ -99,6 +101,7 @@ class AttemptRecords:
         *,
         se: tuple[float | None, float | None, float | None] | None = None,
         rms_after: tuple[float, float] | None = None,
+        covariance: ParameterCovariance | None = None,
     ) -> CalibrationRecord:
         """The record of an attempt: its conditions, the decided errors (rad) and fj's details.
 
@@ -110,6 +113,8 @@ class AttemptRecords:
             fj: The attempt's regression, whose details fill the record; None if none.
             se: Standard errors of ``values`` when they are not fj's (a blend).
             rms_after: Residual RMS after ``values`` when they are not fj's.
+            covariance: Covariance of ``values`` when they are not fj's; with ``se``
+                and no covariance, the diagonal of the ``se`` (correlations unknown).
         """
         cfg = self._conditions
         sea = attempt.sea
@@ -135,14 +140,7 @@ class AttemptRecords:
                     "rms_elevation_before",
                     "rms_azimuth_after",
                     "rms_elevation_after",
-                    "heading_estimator",
-                    "err_roll_se",
-                    "err_pitch_se",
-                    "err_heading_se",
-                    "fusion_roll_se",
-                    "fusion_pitch_se",
-                    *(f"err_{s}" for s in SEGMENTS),
-                    *(f"samples_{s}" for s in SEGMENTS),
+                    *(f.name for f in fields(EstimateDetails)),
                 )
             }
             extras["samples"] = fj.samples
@@ -151,6 +149,12 @@ class AttemptRecords:
                 ("err_roll_se", "err_pitch_se", "err_heading_se"), se, strict=True
             ):
                 extras[name] = value if value is not None and math.isfinite(value) else None
+            known = [extras[n] for n in ("err_roll_se", "err_pitch_se", "err_heading_se")]
+            extras["covariance"] = covariance or (
+                ParameterCovariance.of(ATTITUDE_PARAMETERS, np.diag(np.square(known)))
+                if all(v is not None for v in known)
+                else None
+            )
         if rms_after is not None:
             extras["rms_azimuth_after"], extras["rms_elevation_after"] = rms_after
         base: dict[str, Any] = {

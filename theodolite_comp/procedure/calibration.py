@@ -1,8 +1,11 @@
-"""One calibration, end to end: observations → Eq. 7-9 (+ Eq. 10-12 weights) → a record.
+"""One calibration, end to end: observations → the estimator → a record.
 
 The offline `regress`, the calibration node (through the pre-mission state
 machine) and the demo call these functions; the equations themselves live in
-:mod:`theodolite_comp.method.segmented_regression` and :mod:`theodolite_comp.method.fusion_weights`.
+:mod:`theodolite_comp.method.segmented_regression`,
+:mod:`theodolite_comp.method.joint_regression` and
+:mod:`theodolite_comp.method.fusion_weights`, the choice between them in
+:mod:`theodolite_comp.method.estimator_choice`.
 """
 
 from __future__ import annotations
@@ -13,23 +16,26 @@ import time
 import uuid
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from theodolite_comp.config import Settings
 from theodolite_comp.errors import EstimationError, InputError
-from theodolite_comp.method.angles import wrap_pi
+from theodolite_comp.method.angles import ARCSEC, wrap_pi
 from theodolite_comp.method.attitude import Attitude
+from theodolite_comp.method.covariance import ATTITUDE_PARAMETERS, ParameterCovariance
+from theodolite_comp.method.estimator_choice import (
+    AttitudeEstimate,
+    estimate_attitude_errors,
+    sector_advice,
+)
 from theodolite_comp.method.fusion_weights import FusionWeights, estimate_fusion_weights
 from theodolite_comp.method.geodesy import Geodetic
 from theodolite_comp.method.partials import _angle_errors
-from theodolite_comp.method.residuals import Observations, rms
+from theodolite_comp.method.residuals import Observations, rms, time_blocks
 from theodolite_comp.method.sea_state import SeaState, estimate_sea_state
-from theodolite_comp.method.segmented_regression import (
-    SegmentedRegressionResult,
-    fit_segments,
-    fuse_segments,
-)
+from theodolite_comp.method.segmented_regression import SegmentEstimates
 from theodolite_comp.procedure.attempt_records import RegressionEstimate
 from theodolite_comp.procedure.calibration_record import (
     CalibrationRecord,
@@ -39,6 +45,7 @@ from theodolite_comp.procedure.calibration_record import (
 )
 from theodolite_comp.procedure.observations import ObservationSet, attitude_at, seconds
 from theodolite_comp.procedure.series import AttitudeSeries, FixSeries
+from theodolite_comp.procedure.target_planning import refusal_advice
 
 #: The paper steps the GPS epochs of Eq. 12 by 200 ms (decorrelation from Eq. 8's samples).
 GPS_EPOCH_STEP_S = 0.2
@@ -114,9 +121,10 @@ def paired_gps_epochs(
 
 @dataclass(frozen=True)
 class RegressionOutcome:
-    """The segmented dual regression of one data segment, with its diagnostics."""
+    """The calibration of one data segment (Eq. 7-9, or what the geometry determines),
+    with its diagnostics."""
 
-    result: SegmentedRegressionResult
+    result: AttitudeEstimate
     weights: FusionWeights | None
     weights_note: str
     rms_azimuth_before: float
@@ -124,11 +132,22 @@ class RegressionOutcome:
     rms_azimuth_after: float
     rms_elevation_after: float
 
+    @property
+    def message(self) -> str:
+        """How the result was obtained: the estimator's notes and the weights' note."""
+        return "; ".join((*self.result.notes, *(n for n in (self.weights_note,) if n)))
+
     def estimate(self) -> RegressionEstimate:
         """The pre-mission state machine's view of this outcome."""
         r = self.result
-        seg = r.segments
         w = self.weights
+        fits = r.survey.fits if r.survey is not None else {}
+        counts = {name: n for name, n, _ in r.survey.shortfalls} if r.survey else {}
+        counts.update({name: f.n_samples for name, f in fits.items()})
+
+        def segment(name: str) -> float | None:
+            return fits[name].value if name in fits else None
+
         return RegressionEstimate(
             err_roll=r.err_roll,
             err_pitch=r.err_pitch,
@@ -146,15 +165,23 @@ class RegressionOutcome:
             err_heading_se=r.sigma_heading,
             fusion_roll_se=_finite_or_none(w.sigma_roll) if w and not w.roll_fallback else None,
             fusion_pitch_se=_finite_or_none(w.sigma_pitch) if w and not w.pitch_fallback else None,
-            err_pitch_from_azimuth=seg.pitch_a.value,
-            err_roll_from_azimuth=seg.roll_a.value,
-            err_pitch_from_elevation=seg.pitch_e.value,
-            err_roll_from_elevation=seg.roll_e.value,
-            samples_pitch_from_azimuth=seg.pitch_a.n_samples,
-            samples_roll_from_azimuth=seg.roll_a.n_samples,
-            samples_pitch_from_elevation=seg.pitch_e.n_samples,
-            samples_roll_from_elevation=seg.roll_e.n_samples,
+            err_pitch_from_azimuth=segment("ErrP_A"),
+            err_roll_from_azimuth=segment("ErrR_A"),
+            err_pitch_from_elevation=segment("ErrP_E"),
+            err_roll_from_elevation=segment("ErrR_E"),
+            samples_pitch_from_azimuth=counts.get("ErrP_A", 0),
+            samples_roll_from_azimuth=counts.get("ErrR_A", 0),
+            samples_pitch_from_elevation=counts.get("ErrP_E", 0),
+            samples_roll_from_elevation=counts.get("ErrR_E", 0),
+            estimator=r.estimator,
+            condition_number=_finite_or_none(r.condition_number),
+            covariance=ParameterCovariance.of(ATTITUDE_PARAMETERS, r.covariance),
         )
+
+
+def _shallow_fields(estimate: RegressionEstimate) -> dict[str, Any]:
+    """The estimate's fields by name (not converted recursively, unlike dataclasses.asdict)."""
+    return {f.name: getattr(estimate, f.name) for f in dataclasses.fields(estimate)}
 
 
 def _finite_or_none(x: float) -> float | None:
@@ -175,51 +202,91 @@ def regress(
     gps: GpsEpochs | None = None,
     *,
     heading_estimator: str | None = None,
+    estimator: str | None = None,
 ) -> RegressionOutcome:
-    """Segmented dual regression (Eq. 7-9) with weights from both antennas (Eq. 10-12).
+    """The attitude errors of some target observations, by the configured estimator.
 
-    Without two antennas the weights fall back to 0.5 (METHOD.md §5) and the
-    outcome says so.
+    ``estimator`` (default the settings' ``estimator``, "auto") chooses between
+    the paper's segmented dual regression (Eq. 7-9, weights from both antennas
+    by Eq. 10-12), its one-sided form and the joint robust fit
+    (:mod:`theodolite_comp.method.estimator_choice`). Without two antennas the
+    weights fall back to 0.5 (METHOD.md §5) and the outcome says so.
 
     Raises:
-        EstimationError: No usable observation, or a segment cannot be fitted
-            (SegmentShortfallError names it and the sectors that would fill it).
+        EstimationError: No usable observation; a segment cannot be fitted with
+            ``estimator="segmented"`` (SegmentShortfallError names it and the
+            sectors that would fill it); or a parameter is not determined
+            (UndeterminedError names it and the headings that would determine it).
     """
-    obs = merge_observations(observations)
-    segments = fit_segments(
+    batches = [observations] if isinstance(observations, ObservationSet) else list(observations)
+    obs = merge_observations(batches)
+    found: list[tuple[FusionWeights | None, str]] = []
+
+    def weights_for(segments: SegmentEstimates) -> tuple[FusionWeights | None, str]:
+        found.append(fusion_weights(segments, settings, gps))
+        return found[-1]
+
+    def advice(parameters: Sequence[str]) -> str:
+        station = _median_station(batches)
+        if station is None or not settings.targets:
+            return sector_advice(None, parameters)
+        return refusal_advice(
+            settings, station, float(np.median(obs.R)), float(np.median(obs.P)), parameters
+        )
+
+    result = estimate_attitude_errors(
         obs,
+        estimator=estimator or settings.estimator,
         eps_roll=settings.epsilon_roll,
         eps_pitch=settings.epsilon_pitch,
         heading_estimator=heading_estimator or settings.heading_estimator,
         min_samples=settings.min_segment_samples,
+        max_sigma=settings.max_estimate_sigma_arcsec * ARCSEC,
+        blocks=time_blocks(obs, settings.error_block_s),
+        weights=weights_for,
+        advice=advice,
     )
-    weights: FusionWeights | None = None
-    note = "fusion weights 0.5 (fallback): fewer than two GPS antennas with simultaneous fixes"
-    if gps is not None and len(gps) >= 3:
-        try:
-            weights = estimate_fusion_weights(
-                gps.antenna1,
-                gps.antenna2,
-                gps.attitude,
-                segments,
-                lever_arm_1=settings.lever_arm_gps1,
-                lever_arm_2=settings.lever_arm_gps2,
-            )
-        except (EstimationError, InputError) as err:
-            note = f"fusion weights 0.5 (fallback): {err}"
-        else:
-            note = (
-                f"fusion weights fell back to 0.5: {weights.reason}"
-                if weights.fallback
-                else f"fusion weights from {weights.n_epochs} two-antenna epochs"
-            )
-    result = fuse_segments(
-        segments,
-        fusion_pitch=weights.fusion_pitch if weights else 0.5,
-        fusion_roll=weights.fusion_roll if weights else 0.5,
-    )
+    weights, note = found[-1] if found and result.segmented is not None else (None, "")
     after = residual_rms_after(obs, result.err_roll, result.err_pitch, result.err_heading)
     return RegressionOutcome(result, weights, note, rms(obs.err_a), rms(obs.err_e), *after)
+
+
+def fusion_weights(
+    segments: SegmentEstimates, settings: Settings, gps: GpsEpochs | None
+) -> tuple[FusionWeights | None, str]:
+    """∂P, ∂R from both antennas (Eq. 10-12) for some segment estimates, and how they were got."""
+    if gps is None or len(gps) < 3:
+        return (
+            None,
+            "fusion weights 0.5 (fallback): fewer than two GPS antennas with simultaneous fixes",
+        )
+    try:
+        weights = estimate_fusion_weights(
+            gps.antenna1,
+            gps.antenna2,
+            gps.attitude,
+            segments,
+            lever_arm_1=settings.lever_arm_gps1,
+            lever_arm_2=settings.lever_arm_gps2,
+        )
+    except (EstimationError, InputError) as err:
+        return None, f"fusion weights 0.5 (fallback): {err}"
+    return weights, (
+        f"fusion weights fell back to 0.5: {weights.reason}"
+        if weights.fallback
+        else f"fusion weights from {weights.n_epochs} two-antenna epochs"
+    )
+
+
+def _median_station(batches: Sequence[ObservationSet]) -> Geodetic | None:
+    """The median position of T over the observations (for planning advice)."""
+    parts = [b.station for b in batches if b.station is not None]
+    if not parts:
+        return None
+    lat = np.concatenate([np.atleast_1d(p.lat) for p in parts])
+    lon = np.concatenate([np.atleast_1d(p.lon) for p in parts])
+    h = np.concatenate([np.atleast_1d(p.h) for p in parts])
+    return Geodetic(float(np.median(lat)), float(np.median(lon)), float(np.median(h)))
 
 
 def merge_observations(observations: ObservationSet | Sequence[ObservationSet]) -> Observations:
@@ -240,11 +307,13 @@ def merge_observations(observations: ObservationSet | Sequence[ObservationSet]) 
         raise EstimationError(msg)
     if len(usable) == 1:
         return usable[0]
+    epochs = [o.t for o in usable if o.t is not None]
     return Observations(
         **{
             name: np.concatenate([getattr(o, name) for o in usable])
             for name in ("A", "E", "R", "P", "H", "err_a", "err_e")
-        }
+        },
+        t=np.concatenate(epochs) if len(epochs) == len(usable) else None,
     )
 
 
@@ -321,8 +390,8 @@ def record_from_outcome(
         calibration_id=calibration_id or new_calibration_id(),
         decision=decision,
         sea_state_ks=conditions.ks if conditions.ks is not None else math.nan,
-        message=message or outcome.weights_note,
+        message=message or outcome.message,
         stamp_ns=time.time_ns(),
         conditions=conditions,
-        **dataclasses.asdict(outcome.estimate()),
+        **_shallow_fields(outcome.estimate()),
     )

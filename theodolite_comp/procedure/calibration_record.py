@@ -23,6 +23,7 @@ when every field is equal, NaN counting as equal to NaN.
 
 from __future__ import annotations
 
+import json
 import math
 import numbers
 from collections.abc import Mapping
@@ -30,6 +31,7 @@ from dataclasses import dataclass, fields
 from typing import Final, Literal, cast, get_args
 
 from theodolite_comp.errors import InputError
+from theodolite_comp.method.covariance import ParameterCovariance
 
 Decision = Literal["accepted", "blended", "extrapolated", "failed"]
 """How a calibration was decided (CONTRACT.md; METHOD.md §7)."""
@@ -56,7 +58,9 @@ SEGMENTS: Final[tuple[str, ...]] = (
 _MAX_ID_LENGTH: Final = 128
 
 # Field kinds drive validation, JSON and CSV parsing alike.
-_Kind = Literal["str", "float", "opt_float", "int", "opt_int", "decision", "estimator", "source"]
+_Kind = Literal[
+    "str", "float", "opt_float", "int", "opt_int", "decision", "estimator", "source", "covariance"
+]
 
 
 def _check_float(owner: str, name: str, value: object) -> float:
@@ -188,6 +192,12 @@ class EstimateDetails:
         fusion_*_se: standard errors of ∂R, ∂P.
         err_*_from_*: the Eq. 8 segment estimates (rad), None when not estimated.
         samples_*_from_*: the samples selected for each segment.
+        estimator: which estimator gave each parameter
+            (:attr:`theodolite_comp.method.estimator_choice.AttitudeEstimate.estimator`):
+            "segmented", "joint", or e.g. "roll=segmented pitch=one-sided:E heading=segmented";
+            "" when not estimated (an extrapolation, a failure).
+        condition_number: of the Eq. 6 design of the data, None when unknown.
+        covariance: of the estimated parameters, None when unknown.
     """
 
     heading_estimator: HeadingEstimator = "mean"
@@ -204,6 +214,9 @@ class EstimateDetails:
     samples_roll_from_azimuth: int = 0
     samples_pitch_from_elevation: int = 0
     samples_roll_from_elevation: int = 0
+    estimator: str = ""
+    condition_number: float | None = None
+    covariance: ParameterCovariance | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -232,6 +245,7 @@ class CalibrationRecord(EstimateDetails):
         fusion_*_se: standard errors of ∂R, ∂P.
         err_*_from_*: the Eq. 8 segment estimates (rad).
         samples_*_from_*: the samples selected for each segment.
+        estimator, condition_number, covariance: see `EstimateDetails`.
     """
 
     calibration_id: str
@@ -331,6 +345,15 @@ class CalibrationRecord(EstimateDetails):
         for segment in SEGMENTS:
             self._set_optional_float(f"err_{segment}", nonnegative=False)
             self._set_count(f"samples_{segment}")
+        _check_str(owner, "estimator", self.estimator)
+        if len(self.estimator) > _MAX_ID_LENGTH:
+            raise InputError(f"{owner}.estimator: at most {_MAX_ID_LENGTH} characters")
+        self._set_optional_float("condition_number", nonnegative=True)
+        if self.covariance is not None and not isinstance(self.covariance, ParameterCovariance):
+            raise InputError(
+                f"{owner}.covariance: expected a ParameterCovariance or None, "
+                f"got {self.covariance!r}"
+            )
 
     def _set_float(self, name: str) -> float:
         value = _check_float("CalibrationRecord", name, getattr(self, name))
@@ -382,6 +405,8 @@ class CalibrationRecord(EstimateDetails):
             value = getattr(self, f.name)
             if f.name == "conditions":
                 out[f.name] = cast(Conditions, value).to_json_dict()
+            elif isinstance(value, ParameterCovariance):
+                out[f.name] = value.to_json_dict()
             elif isinstance(value, float) and math.isnan(value):
                 out[f.name] = None
             else:
@@ -417,6 +442,8 @@ class CalibrationRecord(EstimateDetails):
         The conditions come last, as ``conditions.<name>``.
         """
         out: dict[str, object] = {name: getattr(self, name) for name in RECORD_FIELD_KINDS}
+        if self.covariance is not None:
+            out["covariance"] = json.dumps(self.covariance.to_json_dict())
         for key, inner in self.conditions.to_json_dict().items():
             out[f"conditions.{key}"] = inner
         return out
@@ -475,8 +502,18 @@ RECORD_FIELD_KINDS: Final[dict[str, _Kind]] = {
     "fusion_pitch_se": "opt_float",
     **{f"err_{segment}": "opt_float" for segment in SEGMENTS},
     **{f"samples_{segment}": "int" for segment in SEGMENTS},
+    "estimator": "str",
+    "condition_number": "opt_float",
+    "covariance": "covariance",
 }
 """Every CalibrationRecord field except ``conditions``, with its kind."""
+
+#: Fields added after the first schema: a JSON or CSV export without them reads as unknown.
+LATER_FIELDS: Final[dict[str, object]] = {
+    "estimator": "",
+    "condition_number": None,
+    "covariance": None,
+}
 
 CONDITION_FIELD_KINDS: Final[dict[str, _Kind]] = {
     "ks": "opt_float",
@@ -498,6 +535,14 @@ FLAT_FIELDS: Final[tuple[str, ...]] = (
 
 
 def _parse_json(label: str, kind: _Kind, data: Mapping[str, object], key: str) -> object:
+    if key not in data and label in LATER_FIELDS:
+        return LATER_FIELDS[label]
+    if kind == "covariance":
+        return _parse_covariance(label, data[key])
+    return _json_value(label, kind, data, key)
+
+
+def _json_value(label: str, kind: _Kind, data: Mapping[str, object], key: str) -> object:
     if key not in data:
         raise InputError(f"field '{label}' is missing")
     value = data[key]
@@ -528,7 +573,31 @@ def _typed_number(label: str, value: object, *, integer: bool) -> object:
     return float(value)
 
 
+def _parse_covariance(label: str, value: object) -> ParameterCovariance | None:
+    if value is None or value == "":
+        return None
+    if isinstance(value, str):
+        try:
+            value = json.loads(value)
+        except json.JSONDecodeError as exc:
+            raise InputError(f"field '{label}': not JSON ({exc.msg})") from None
+    if not isinstance(value, Mapping):
+        raise InputError(f"field '{label}': expected an object, got {value!r}")
+    try:
+        return ParameterCovariance.from_json_dict(value)
+    except InputError as exc:
+        raise InputError(f"field '{label}': {exc}") from None
+
+
 def _parse_text(label: str, kind: _Kind, row: Mapping[str, str | None]) -> object:
+    if label not in row and label in LATER_FIELDS:
+        return LATER_FIELDS[label]
+    if kind == "covariance":
+        return _parse_covariance(label, row[label])
+    return _text_value(label, kind, row)
+
+
+def _text_value(label: str, kind: _Kind, row: Mapping[str, str | None]) -> object:
     if label not in row:
         raise InputError(f"field '{label}' is missing")
     text = row[label]

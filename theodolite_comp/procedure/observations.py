@@ -141,6 +141,7 @@ class ObservationSet:
         stamp_ns: Epoch of each observation.
         target_id: Target of each observation.
         excluded: Reason → number of measurements not used.
+        station: T at each observation (lat, lon rad; h m), None when nothing is usable.
     """
 
     observations: Observations | None
@@ -148,6 +149,7 @@ class ObservationSet:
     stamp_ns: NDArray[np.int64]
     target_id: NDArray[np.str_]
     excluded: dict[str, int] = field(default_factory=dict)
+    station: Geodetic | None = None
 
     def __len__(self) -> int:
         return int(self.index.size)
@@ -223,8 +225,15 @@ def observe_targets(
             att.heading[index],
             ca_true=truth.azimuth,
             ce_true=truth.elevation,
+            t=theodolite.stamp_ns[index] * NS,
         )
     except InputError as err:
         msg = f"theodolite measurements: {err}"
         raise InputError(msg) from err
-    return ObservationSet(obs, index, theodolite.stamp_ns[index], ids[index], reasons)
+    n = index.size
+    station_at = Geodetic(
+        np.broadcast_to(np.asarray(t_geo.lat, dtype=np.float64), (n,)),
+        np.broadcast_to(np.asarray(t_geo.lon, dtype=np.float64), (n,)),
+        np.broadcast_to(np.asarray(t_geo.h, dtype=np.float64), (n,)),
+    )
+    return ObservationSet(obs, index, theodolite.stamp_ns[index], ids[index], reasons, station_at)

@@ -54,6 +54,8 @@ from collections.abc import Callable, Sequence, Sized
 from dataclasses import dataclass
 from typing import Any, Final, Generic, Protocol, TypeVar
 
+import numpy as np
+
 from theodolite_comp.errors import (
     DatabaseError,
     EstimationError,
@@ -61,6 +63,7 @@ from theodolite_comp.errors import (
     TransitionError,
 )
 from theodolite_comp.method.angles import ARCSEC
+from theodolite_comp.method.covariance import ATTITUDE_PARAMETERS, ParameterCovariance
 from theodolite_comp.method.extrapolation import ExtrapolatedErrors
 from theodolite_comp.method.sea_state import SeaState
 from theodolite_comp.procedure.attempt_records import Attempt, AttemptRecords, RegressionEstimate
@@ -618,7 +621,16 @@ class PreMission(Generic[B]):
             f"blended (Eq. 15: {k:g}·attempt {attempt.number} + {1.0 - k:g}·extrapolation "
             f"at Ks {wt.ks:.3g}): {why}"
         )
-        record = self._records.record("blended", attempt, values, note, fj, se=se, rms_after=after)
+        record = self._records.record(
+            "blended",
+            attempt,
+            values,
+            note,
+            fj,
+            se=se,
+            rms_after=after,
+            covariance=_blend_covariance(k, fj, wt),
+        )
         self._keep(record, final=True)
         return State.BLENDED, note
 
@@ -648,6 +660,19 @@ def _differences(fj: RegressionEstimate, wt: ExtrapolatedErrors) -> tuple[float,
         abs(fj.err_pitch - wt.err_pitch),
         abs(fj.err_heading - wt.err_heading),
     )
+
+
+def _blend_covariance(
+    k: float, fj: RegressionEstimate, wt: ExtrapolatedErrors
+) -> ParameterCovariance | None:
+    """Covariance of ``k·fj + (1-k)·wt`` for independent fj, wt (wt's errors uncorrelated)."""
+    wt_se = (wt.err_roll_se, wt.err_pitch_se, wt.err_heading_se)
+    if fj.covariance is None or not all(math.isfinite(v) for v in wt_se):
+        return None
+    matrix = k * k * fj.covariance.restricted(ATTITUDE_PARAMETERS) + (1.0 - k) ** 2 * np.diag(
+        np.square(wt_se)
+    )
+    return ParameterCovariance.of(ATTITUDE_PARAMETERS, matrix)
 
 
 def _blend_se(k: float, fj_se: float | None, wt_se: float | None) -> float | None:

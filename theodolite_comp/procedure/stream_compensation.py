@@ -15,12 +15,15 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from theodolite_comp.config import Settings
+from theodolite_comp.method.angles import ARCSEC
 from theodolite_comp.method.compensation import (
     COMPENSATED,
     INVALID,
     UNCOMPENSATED,
     Calibration,
     CompensationResult,
+    MeasurementNoise,
     compensate,
 )
 from theodolite_comp.method.validation import AZIMUTH_LIMIT, HALF_PI
@@ -61,6 +64,7 @@ def compensate_measurements(
     method: str = "linearized",
     max_attitude_gap: float = DEFAULT_MAX_ATTITUDE_GAP,
     deck_frame_id: str = "",
+    noise: MeasurementNoise | None = None,
 ) -> CompensatedBatch:
     """Compensated station angles of every measurement (see the module docstring).
 
@@ -71,6 +75,8 @@ def compensate_measurements(
         method: "linearized" (Eq. 6, 16) or "exact".
         max_attitude_gap: Longest attitude gap interpolated across, s.
         deck_frame_id: Required frame_id of the measurements; "" accepts any.
+        noise: Random errors of one reading (theodolite, attitude) for the
+            outputs' standard deviations (:func:`measurement_noise` of the settings).
     """
     a = measurements.azimuth.astype(np.float64, copy=True)
     e = measurements.elevation.astype(np.float64, copy=True)
@@ -89,7 +95,18 @@ def compensate_measurements(
     a[bad] = np.nan  # compensate() reports non-finite samples as INVALID
     e[bad] = np.nan
     result = compensate(
-        a, e, att.roll, att.pitch, att.heading, calibration=calibration, method=method
+        a, e, att.roll, att.pitch, att.heading, calibration=calibration, method=method, noise=noise
     )
     counts = Counter(REASONS[int(k)] for k in reason[bad])
     return CompensatedBatch(result, reason, dict(counts))
+
+
+def measurement_noise(settings: Settings) -> MeasurementNoise:
+    """The random errors of one reading that the settings give (arcseconds there, rad here)."""
+    roll, pitch, heading = settings.attitude_noise_arcsec
+    return MeasurementNoise(
+        theodolite=settings.theodolite_noise_arcsec * ARCSEC,
+        roll=roll * ARCSEC,
+        pitch=pitch * ARCSEC,
+        heading=heading * ARCSEC,
+    )

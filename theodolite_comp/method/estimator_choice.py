@@ -1,0 +1,453 @@
+"""Which estimator gives each attitude error (METHOD.md §4, "when the geometry does not fill
+every segment").
+
+``estimator="segmented"`` is the paper's segmented dual regression (Eq. 7-9),
+all four segments of Eq. 8 or a refusal naming the short ones.
+``estimator="joint"`` is the joint robust fit of (ErrR, ErrP, ErrH) on every
+sample (:func:`theodolite_comp.method.joint_regression.joint_robust_fit`).
+``estimator="auto"`` (the default) uses what the data determine:
+
+1. every segment of Eq. 8 filled: the paper's segmented dual regression;
+2. one of a parameter's two segments short: Eq. 9 one-sided for it (∂ = 1
+   with only ErrX_A, ∂ = 0 with only ErrX_E), the other parameter as the paper;
+3. both segments of a parameter short: the joint robust fit of all three;
+4. then a parameter whose standard error exceeds ``max_sigma`` (default 3″)
+   moves the result to the joint fit, and if the joint fit cannot determine
+   it either (rank deficiency, or its standard error above ``max_sigma``),
+   the result is refused: :class:`UndeterminedError` names the parameter and
+   what would determine it.
+
+A segment counts as *filled* for ``auto`` when it has ``min_samples`` samples
+and leverage (as for the paper's method) and, for the two azimuth segments,
+when the stage-1 ErrH of Eq. 7 cannot leak more than the paper's tolerance
+for a neglected term (24″·ε ≤ 0.5″) into it
+(:func:`theodolite_comp.method.segmented_regression.stage_one_leak_bound`):
+a segment whose regressor has one sign only (one target, on one side) would
+carry a bias the paper's layout cancels by design.
+
+The result says which estimator gave each parameter (``roll=segmented
+pitch=one-sided:E heading=segmented``, or ``segmented`` / ``joint`` when all
+agree) and carries the 3x3 covariance of (ErrR, ErrP, ErrH).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from theodolite_comp.errors import EstimationError
+from theodolite_comp.method.angles import ARCSEC
+from theodolite_comp.method.covariance import correlation_matrix
+from theodolite_comp.method.fusion_weights import FusionWeights
+from theodolite_comp.method.joint_regression import (
+    ReferenceFitResult,
+    design_matrix,
+    joint_robust_fit,
+)
+from theodolite_comp.method.residuals import Observations
+from theodolite_comp.method.segmented_regression import (
+    DEFAULT_EPS,
+    DEFAULT_MIN_LEVERAGE,
+    DEFAULT_MIN_SAMPLES,
+    NEGLECTED_TERM_TOLERANCE,
+    SegmentedRegressionResult,
+    SegmentEstimates,
+    SegmentSurvey,
+    fuse_segments,
+    survey_segments,
+)
+from theodolite_comp.method.target_sectors import SEGMENTS, plan_target_sectors
+from theodolite_comp.method.validation import FloatArray, choice, positive_scalar
+
+#: The estimator choices (config key ``estimator``, option ``--estimator``).
+ESTIMATORS: tuple[str, ...] = ("auto", "segmented", "joint")
+
+#: The attitude errors, in covariance order.
+PARAMETERS: tuple[str, str, str] = ("roll", "pitch", "heading")
+
+#: Largest standard error of a determined parameter by default, rad (3″).
+DEFAULT_MAX_SIGMA: float = 3.0 * ARCSEC
+
+#: The two Eq. 8 segments of each of ErrP and ErrR: (azimuth segment, elevation segment).
+PARAMETER_SEGMENTS: dict[str, tuple[str, str]] = {
+    "pitch": ("ErrP_A", "ErrP_E"),
+    "roll": ("ErrR_A", "ErrR_E"),
+}
+
+WeightsProvider = Callable[[SegmentEstimates], tuple[FusionWeights | None, str]]
+"""Fusion weights ∂P, ∂R for some segment estimates (Eq. 10-12), and a note saying how."""
+
+Advice = Callable[[Sequence[str]], str]
+"""What would determine some parameters ("roll", "pitch", "heading"), for a refusal."""
+
+
+class UndeterminedError(EstimationError):
+    """The data do not determine some attitude errors; no number is given for any.
+
+    Attributes:
+        parameters: The undetermined parameters ("roll", "pitch", "heading").
+        sigmas: Their standard errors, rad (inf where the design is rank-deficient).
+    """
+
+    def __init__(self, parameters: Sequence[str], sigmas: Sequence[float], detail: str) -> None:
+        """Build the message from the parameters, their standard errors and the advice."""
+        self.parameters = tuple(parameters)
+        self.sigmas = tuple(sigmas)
+        named = ", ".join(
+            f"Err{p[0].upper()} ({'rank-deficient' if math.isinf(s) else f'σ {s / ARCSEC:.1f}″'})"
+            for p, s in zip(self.parameters, self.sigmas, strict=True)
+        )
+        super().__init__(f"the observations do not determine {named}. {detail}")
+
+
+@dataclass(frozen=True)
+class AttitudeEstimate:
+    """(ErrR, ErrP, ErrH) with their covariance and the estimator behind each.
+
+    Attributes:
+        err_roll: ErrR, rad.
+        err_pitch: ErrP, rad.
+        err_heading: ErrH, rad.
+        covariance: 3x3 covariance of (ErrR, ErrP, ErrH), rad², read-only.
+        sources: Per parameter (roll, pitch, heading): "segmented",
+            "one-sided:A", "one-sided:E" or "joint".
+        fusion_roll: ∂R of Eq. 9 used (1 or 0 one-sided; NaN for the joint fit).
+        fusion_pitch: ∂P.
+        condition_number: 2-norm condition number of the Eq. 6 design of the data.
+        n_samples: Observations used.
+        heading_estimator: Stage-1 estimator of Eq. 7 ("mean" or "rms").
+        survey: The segment regressions that could be fitted (None for "joint").
+        segmented: The Eq. 9 fusion (segmented or one-sided), None for the joint fit.
+        joint: The joint fit, when it was made.
+        weights: The GPS fusion weights (Eq. 10-12), when estimated.
+        notes: Why this estimator, in words.
+    """
+
+    err_roll: float
+    err_pitch: float
+    err_heading: float
+    covariance: FloatArray
+    sources: tuple[str, str, str]
+    fusion_roll: float
+    fusion_pitch: float
+    condition_number: float
+    n_samples: int
+    heading_estimator: str
+    survey: SegmentSurvey | None
+    segmented: SegmentedRegressionResult | None
+    joint: ReferenceFitResult | None
+    weights: FusionWeights | None
+    notes: tuple[str, ...]
+
+    @property
+    def estimator(self) -> str:
+        """``segmented`` or ``joint`` when one estimator gave all, else one entry per parameter."""
+        if len(set(self.sources)) == 1 and self.sources[0] in ("segmented", "joint"):
+            return self.sources[0]
+        return " ".join(f"{p}={s}" for p, s in zip(PARAMETERS, self.sources, strict=True))
+
+    @property
+    def method(self) -> str:
+        """ "segmented", "one-sided" or "joint"."""
+        if "joint" in self.sources:
+            return "joint"
+        return "one-sided" if any(s.startswith("one-sided") for s in self.sources) else "segmented"
+
+    @property
+    def sigmas(self) -> tuple[float, float, float]:
+        """Standard errors of (ErrR, ErrP, ErrH), rad."""
+        s = np.sqrt(np.clip(np.diag(self.covariance), 0.0, None))
+        return (float(s[0]), float(s[1]), float(s[2]))
+
+    @property
+    def sigma_roll(self) -> float:
+        """Standard error of ErrR, rad."""
+        return self.sigmas[0]
+
+    @property
+    def sigma_pitch(self) -> float:
+        """Standard error of ErrP, rad."""
+        return self.sigmas[1]
+
+    @property
+    def sigma_heading(self) -> float:
+        """Standard error of ErrH, rad."""
+        return self.sigmas[2]
+
+    @property
+    def correlation(self) -> FloatArray:
+        """Correlation matrix of (ErrR, ErrP, ErrH)."""
+        return correlation_matrix(self.covariance)
+
+
+def _readonly(a: FloatArray) -> FloatArray:
+    a.setflags(write=False)
+    return a
+
+
+def segmented_covariance(result: SegmentedRegressionResult) -> FloatArray:
+    """Covariance of Eq. 9's (ErrR, ErrP, ErrH), the four segments taken as independent.
+
+    ErrH = mean(ErrA) - mean(dAP)·ErrP - mean(dAR)·ErrR, so it covaries with
+    ErrP and ErrR through the two means; ErrR and ErrP come from disjoint fits.
+    """
+    var_r, var_p, var_h = result.sigma_roll**2, result.sigma_pitch**2, result.sigma_heading**2
+    seg = result.segments
+    c_hr, c_hp = -seg.mean_dar * var_r, -seg.mean_dap * var_p
+    return np.array([[var_r, 0.0, c_hr], [0.0, var_p, c_hp], [c_hr, c_hp, var_h]])
+
+
+def _condition_number(obs: Observations) -> float:
+    return float(np.linalg.cond(design_matrix(obs)))
+
+
+def filled_segments(survey: SegmentSurvey) -> tuple[dict[str, str], list[str]]:
+    """The segments ``auto`` may use, and why the others are left out.
+
+    Returns:
+        (segment → "" for each usable one, and a list of "segment: why" for the others).
+    """
+    usable: dict[str, str] = {}
+    why = [f"{name}: {reason}" for name, _, reason in survey.shortfalls]
+    for name, fit in survey.fits.items():
+        if fit.leak_bound > NEGLECTED_TERM_TOLERANCE:
+            why.append(
+                f"{name}: its regressor {fit.regressor} is one-sided, the stage-1 ErrH "
+                f"could leak up to {fit.leak_bound / ARCSEC:.1f}″ into it "
+                f"(tolerance {NEGLECTED_TERM_TOLERANCE / ARCSEC:.1f}″)"
+            )
+        else:
+            usable[name] = ""
+    return usable, why
+
+
+def sector_advice(survey: SegmentSurvey | None, parameters: Sequence[str]) -> str:
+    """Where targets would determine some parameters: the (A, E) sectors of their segments."""
+    roll = survey.median_roll if survey else 0.0
+    pitch = survey.median_pitch if survey else 0.0
+    eps = (survey.eps_roll, survey.eps_pitch) if survey else (DEFAULT_EPS, DEFAULT_EPS)
+    plan = plan_target_sectors(roll, pitch, eps_roll=eps[0], eps_pitch=eps[1])
+    vanishing = {name: partial for name, partial, _, _ in SEGMENTS}
+    lines = []
+    for p in parameters:
+        if p == "heading":
+            lines.append("ErrH: any target observed in azimuth determines it with ErrR and ErrP")
+            continue
+        for segment in PARAMETER_SEGMENTS[p]:
+            text = plan.describe(vanishing[segment], min_leverage=0.05).replace("\n", "; ")
+            lines.append(f"{segment}: {text}")
+    return "Targets at these deck directions (A; true bearing ≈ A + heading) would:\n  " + (
+        "\n  ".join(lines)
+    )
+
+
+def _undetermined(sigmas: Sequence[float], max_sigma: float) -> tuple[list[str], list[float]]:
+    names, values = [], []
+    for p, s in zip(PARAMETERS, sigmas, strict=True):
+        if not (math.isfinite(s) and s <= max_sigma):
+            names.append(p)
+            values.append(s if math.isfinite(s) else math.inf)
+    return names, values
+
+
+def _rank_deficient(obs: Observations) -> tuple[list[str], list[float]] | None:
+    """The parameters in the design's null space, when it is rank-deficient."""
+    x = design_matrix(obs)
+    _, s, vt = np.linalg.svd(x, full_matrices=False)
+    if s[-1] > 1e-10 * s[0]:
+        return None
+    null = vt[-1]
+    involved = [p for p, v in zip(PARAMETERS, np.abs(null), strict=True) if v > 0.1]
+    return involved, [math.inf] * len(involved)
+
+
+def _joint(
+    obs: Observations,
+    *,
+    blocks: ArrayLike | None,
+    max_sigma: float,
+    heading_estimator: str,
+    survey: SegmentSurvey | None,
+    notes: list[str],
+    advice: Advice | None,
+) -> AttitudeEstimate:
+    deficient = _rank_deficient(obs)
+    if deficient is not None:
+        names, sigmas = deficient
+        detail = (advice or (lambda ps: sector_advice(survey, ps)))(names)
+        raise UndeterminedError(names, sigmas, "The design is rank-deficient. " + detail)
+    fit = joint_robust_fit(obs, blocks=blocks)
+    sig = (fit.sigma_roll, fit.sigma_pitch, fit.sigma_heading)
+    names, values = _undetermined(sig, max_sigma)
+    if names:
+        detail = (advice or (lambda ps: sector_advice(survey, ps)))(names)
+        raise UndeterminedError(
+            names, values, f"Limit {max_sigma / ARCSEC:.1f}″ (joint robust fit). {detail}"
+        )
+    return AttitudeEstimate(
+        err_roll=fit.err_roll,
+        err_pitch=fit.err_pitch,
+        err_heading=fit.err_heading,
+        covariance=_readonly(np.array(fit.covariance)),
+        sources=("joint", "joint", "joint"),
+        fusion_roll=math.nan,
+        fusion_pitch=math.nan,
+        condition_number=_condition_number(obs),
+        n_samples=obs.n_samples,
+        heading_estimator=heading_estimator,
+        survey=survey,
+        segmented=None,
+        joint=fit,
+        weights=None,
+        notes=tuple(notes),
+    )
+
+
+def _fused(
+    obs: Observations,
+    survey: SegmentSurvey,
+    usable: dict[str, str],
+    weights: WeightsProvider | None,
+    notes: list[str],
+) -> AttitudeEstimate:
+    """Eq. 9 over the usable segments, one-sided where a parameter has only one."""
+    substitutes: dict[str, str] = {}
+    sources: dict[str, str] = {}
+    fixed: dict[str, float] = {}
+    for p, (a_name, e_name) in PARAMETER_SEGMENTS.items():
+        has_a, has_e = a_name in usable, e_name in usable
+        if has_a and has_e:
+            sources[p] = "segmented"
+        elif has_a:
+            substitutes[e_name], sources[p], fixed[p] = a_name, "one-sided:A", 1.0
+        else:
+            substitutes[a_name], sources[p], fixed[p] = e_name, "one-sided:E", 0.0
+    kept = replace(survey, fits={k: v for k, v in survey.fits.items() if k in usable})
+    segments = kept.estimates(substitutes)
+    found, note = weights(segments) if weights is not None else (None, "")
+    if note:
+        notes.append(note)
+    w_p = fixed.get("pitch", found.fusion_pitch if found else 0.5)
+    w_r = fixed.get("roll", found.fusion_roll if found else 0.5)
+    for p, w in fixed.items():
+        notes.append(f"Err{p[0].upper()} one-sided (Eq. 9 with ∂{p[0].upper()} = {w:g})")
+    result = fuse_segments(segments, fusion_pitch=w_p, fusion_roll=w_r)
+    return AttitudeEstimate(
+        err_roll=result.err_roll,
+        err_pitch=result.err_pitch,
+        err_heading=result.err_heading,
+        covariance=_readonly(segmented_covariance(result)),
+        sources=(sources["roll"], sources["pitch"], "segmented"),
+        fusion_roll=w_r,
+        fusion_pitch=w_p,
+        condition_number=_condition_number(obs),
+        n_samples=obs.n_samples,
+        heading_estimator=survey.heading_estimator,
+        survey=survey,
+        segmented=result,
+        joint=None,
+        weights=found,
+        notes=tuple(notes),
+    )
+
+
+def estimate_attitude_errors(
+    obs: Observations,
+    *,
+    estimator: str = "auto",
+    eps_roll: float = DEFAULT_EPS,
+    eps_pitch: float = DEFAULT_EPS,
+    heading_estimator: str = "mean",
+    min_samples: int = DEFAULT_MIN_SAMPLES,
+    min_leverage: float = DEFAULT_MIN_LEVERAGE,
+    max_sigma: float = DEFAULT_MAX_SIGMA,
+    blocks: ArrayLike | None = None,
+    weights: WeightsProvider | None = None,
+    advice: Advice | None = None,
+) -> AttitudeEstimate:
+    """(ErrR, ErrP, ErrH) by the estimator asked for, or by what the data determine (module doc).
+
+    Args:
+        obs: Target observations with residuals.
+        estimator: "auto" (default), "segmented" (the paper's, all four segments)
+            or "joint" (the joint robust fit).
+        eps_roll: ε_R of Eq. 8.
+        eps_pitch: ε_P of Eq. 8.
+        heading_estimator: Stage-1 ErrH of Eq. 7: "mean" or "rms".
+        min_samples: Fewest samples an Eq. 8 segment needs.
+        min_leverage: Smallest RMS regressor an Eq. 8 segment needs.
+        max_sigma: Largest standard error of a determined parameter, rad.
+        blocks: Block id of each observation for the joint fit's covariance
+            (:func:`theodolite_comp.method.residuals.time_blocks`); None = per sample.
+        weights: Fusion weights for segment estimates (Eq. 10-12); None = 0.5.
+        advice: What would determine some parameters (for a refusal); None =
+            the deck-azimuth sectors of their segments.
+
+    Returns:
+        The estimate, its covariance and where each parameter came from.
+
+    Raises:
+        InputError: an unknown estimator or bad thresholds.
+        SegmentShortfallError: ``estimator="segmented"`` and a segment is short.
+        UndeterminedError: a parameter is not determined (``auto`` or ``joint``).
+        EstimationError: too few observations for the joint fit.
+    """
+    choice("estimator", estimator, ESTIMATORS)
+    limit = positive_scalar("max_sigma", max_sigma)
+    notes: list[str] = []
+    if estimator == "joint":
+        notes.append("joint robust fit (estimator: joint)")
+        return _joint(
+            obs,
+            blocks=blocks,
+            max_sigma=limit,
+            heading_estimator=heading_estimator,
+            survey=None,
+            notes=notes,
+            advice=advice,
+        )
+    survey = survey_segments(
+        obs,
+        eps_roll=eps_roll,
+        eps_pitch=eps_pitch,
+        heading_estimator=heading_estimator,
+        min_samples=min_samples,
+        min_leverage=min_leverage,
+    )
+    if estimator == "segmented":
+        if not survey.complete:
+            raise survey.shortfall_error(min_leverage)
+        return _fused(obs, survey, dict.fromkeys(survey.fits, ""), weights, notes)
+
+    usable, left_out = filled_segments(survey)
+    notes.extend(f"not used: {w}" for w in left_out)
+    if all(any(s in usable for s in pair) for pair in PARAMETER_SEGMENTS.values()):
+        fused = _fused(obs, survey, usable, weights, notes)
+        names, _ = _undetermined(fused.sigmas, limit)
+        if not names:
+            return fused
+        notes = [
+            *fused.notes,
+            f"{', '.join(f'Err{n[0].upper()}' for n in names)} of Eq. 9 above "
+            f"{limit / ARCSEC:.1f}″: joint robust fit instead",
+        ]
+    else:
+        short = [
+            f"Err{p[0].upper()}"
+            for p, pair in PARAMETER_SEGMENTS.items()
+            if not any(s in usable for s in pair)
+        ]
+        notes.append(f"both Eq. 8 segments of {', '.join(short)} short: joint robust fit")
+    return _joint(
+        obs,
+        blocks=blocks,
+        max_sigma=limit,
+        heading_estimator=heading_estimator,
+        survey=survey,
+        notes=notes,
+        advice=advice,
+    )
