@@ -155,6 +155,7 @@ def test_bad_method_and_calibration() -> None:
         err_pitch = 0.0
         err_heading = 0.0
         calibration_id = "x"
+        covariance = None
 
     with pytest.raises(InputError, match=r"calibration\.err_roll"):
         compensate(0.0, 0.0, 0.0, 0.0, 0.0, calibration=Broken())

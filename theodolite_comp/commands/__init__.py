@@ -15,6 +15,7 @@ import importlib
 COMMAND_MODULES: tuple[str, ...] = (
     "demo",
     "simulate",
+    "plan",
     "regress",
     "compensate",
     "db",

@@ -143,10 +143,30 @@ def record_summary(record: CalibrationRecord) -> str:
                 estimate("ErrH", record.err_heading, record.err_heading_se),
             )
         ),
-        f"  fusion weights dR {record.fusion_roll:.3f}, dP {record.fusion_pitch:.3f}",
+        f"  estimator: {record.estimator or 'n/a'}; fusion weights dR {record.fusion_roll:.3f}, "
+        f"dP {record.fusion_pitch:.3f}",
         f"  RMS before: A {size(record.rms_azimuth_before)}, E {size(record.rms_elevation_before)};"
         f" after: A {size(record.rms_azimuth_after)}, E {size(record.rms_elevation_after)}",
     ]
+    if record.covariance is not None:
+        names = record.covariance.parameters
+        corr = record.covariance.correlation
+        pairs = [
+            f"{_short(names[i])}-{_short(names[j])} {corr[i, j]:+.2f}"
+            for i in range(len(names))
+            for j in range(i + 1, len(names))
+        ]
+        cond = (
+            f"; condition number {record.condition_number:.1f}"
+            if record.condition_number is not None
+            else ""
+        )
+        lines.append(f"  correlations {', '.join(pairs)}{cond}")
     if record.message:
         lines.append(f"  {record.message}")
     return "\n".join(lines)
+
+
+def _short(name: str) -> str:
+    """``err_roll`` → ``ErrR`` (the paper's symbols), other names as they are."""
+    return {"err_roll": "ErrR", "err_pitch": "ErrP", "err_heading": "ErrH"}.get(name, name)

@@ -1,4 +1,8 @@
-"""`theodolite-comp regress BAG --config CFG`: segmented dual regression on a bag's targets."""
+"""`theodolite-comp regress BAG --config CFG`: the attitude errors from a bag's targets.
+
+The paper's segmented dual regression where the targets fill its segments,
+one-sided or joint where they do not (``--estimator``, METHOD.md §4).
+"""
 
 from __future__ import annotations
 
@@ -38,9 +42,12 @@ from theodolite_comp.progress import ProgressLine
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = subparsers.add_parser(
         "regress",
-        help="segmented dual regression of a bag's target observations",
-        description="Estimate ErrR, ErrP, ErrH (Eq. 7-9, weights by Eq. 10-12) from the "
-        "cooperative-target measurements of BAG and store the result in the database.",
+        help="attitude errors from a bag's target observations",
+        description="Estimate ErrR, ErrP, ErrH from the cooperative-target measurements "
+        "of BAG (the paper's Eq. 7-9 with weights by Eq. 10-12 where the targets fill its "
+        "segments; one-sided or joint where they do not) and store the result in the "
+        "database. A parameter the data do not determine is refused with the headings or "
+        "target sectors that would determine it.",
     )
     p.add_argument("bag", metavar="BAG", help="rosbag2 directory (mcap or sqlite3)")
     add_config_argument(p)
@@ -77,6 +84,15 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         choices=("mean", "rms"),
         default=None,
         help="Eq. 7's ErrH estimator (default: the config's)",
+    )
+    p.add_argument(
+        "--estimator",
+        choices=("auto", "segmented", "joint"),
+        default=None,
+        help="how the errors are computed: 'auto' uses the paper's segmented regression "
+        "where the targets fill its segments, one-sided Eq. 9 or a joint robust fit where "
+        "they do not; 'segmented' only the paper's; 'joint' always jointly "
+        "(default: the config's estimator, 'auto')",
     )
     p.add_argument("--no-store", action="store_true", help="do not write to the database")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
@@ -116,7 +132,13 @@ def run(args: argparse.Namespace) -> int:
         )
         record: CalibrationRecord
         try:
-            outcome = regress(observations, settings, gps, heading_estimator=args.heading_estimator)
+            outcome = regress(
+                observations,
+                settings,
+                gps,
+                heading_estimator=args.heading_estimator,
+                estimator=args.estimator,
+            )
         except EstimationError as err:
             record = failed_record(str(err), conditions, samples=len(observations))
             status = 1

@@ -113,6 +113,35 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     p.add_argument(
         "--no-attitude", action="store_true", help="omit the attitude topic (use with --imu)"
     )
+    p.add_argument(
+        "--layout",
+        choices=("planned", "coastal"),
+        default="planned",
+        help="cooperative targets: 'planned' in every Eq. 8 sector (the paper's §4a), or "
+        "'coastal': shore markers 1-2° up and GPS targets about 10° up where the coast "
+        "and the sky put them (default planned)",
+    )
+    p.add_argument(
+        "--underway",
+        action="store_true",
+        help="pre_mission: observe the targets steaming (legs and turns at --speed) "
+        "instead of moored",
+    )
+    p.add_argument(
+        "--motion",
+        choices=("simulated", "recorded"),
+        default="simulated",
+        help="true motion: sea-state sinusoids, or the R/V Palmer's recorded Seapath log "
+        "(its roll, pitch, heading, heave and track; --heading, --latitude, --longitude "
+        "are then the recording's)",
+    )
+    p.add_argument(
+        "--recording-start",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="with --motion recorded: start this far into the recording, s",
+    )
     p.add_argument("--heading", type=float, default=45.0, help="initial heading, deg")
     p.add_argument("--speed", type=float, default=5.0, help="speed when underway (mission), m/s")
     p.add_argument("--latitude", type=float, default=30.0, help="start latitude of T, deg")
@@ -178,6 +207,10 @@ def build_config(args: argparse.Namespace) -> ScenarioConfig:
         origin_longitude_deg=args.longitude,
         refraction_k=args.refraction,
         database_url=args.database_url,
+        layout=args.layout,
+        underway=args.underway,
+        motion_source=args.motion,
+        recording_start_s=args.recording_start,
     )
 
 

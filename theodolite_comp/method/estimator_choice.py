@@ -417,6 +417,7 @@ def estimate_attitude_errors(
         heading_estimator=heading_estimator,
         min_samples=min_samples,
         min_leverage=min_leverage,
+        blocks=blocks,
     )
     if estimator == "segmented":
         if not survey.complete:

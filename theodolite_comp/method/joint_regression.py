@@ -221,7 +221,7 @@ def _psi(loss: str, u: FloatArray, c: float) -> tuple[FloatArray, FloatArray]:
 
 
 def sandwich_covariance(
-    jac: FloatArray, u: FloatArray, *, loss: str, f_scale: float, blocks: FloatArray | None
+    jac: FloatArray, u: FloatArray, *, loss: str, f_scale: float, blocks: ArrayLike | None
 ) -> tuple[FloatArray, int]:
     """Huber's sandwich covariance of an M-estimate, blocked (see the module docstring).
 

@@ -34,8 +34,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
-from theodolite_comp.errors import SegmentShortfallError
+from theodolite_comp.errors import InputError, SegmentShortfallError
 from theodolite_comp.method.angles import ARCSEC
 from theodolite_comp.method.residuals import Observations
 from theodolite_comp.method.target_sectors import SEGMENTS, plan_target_sectors
@@ -173,13 +174,26 @@ class SegmentedRegressionResult:
     method: str = "segmented"
 
 
-def _through_origin(x: FloatArray, y: FloatArray) -> tuple[float, float, float]:
-    """Slope of y = b·x by least squares, its standard error, and the residual RMS."""
+def _through_origin(
+    x: FloatArray, y: FloatArray, blocks: NDArray[np.int64] | None = None
+) -> tuple[float, float, float]:
+    """Slope of y = b·x by least squares, its standard error, and the residual RMS.
+
+    Without blocks the standard error is ``s/sqrt(Σx²)``; with blocks (ids of
+    samples whose residuals may be correlated) it is the cluster-robust
+    ``sqrt(C/(C-1)·Σ_c (Σ_{i∈c} x_i·r_i)²)/Σx²`` over the C blocks.
+    """
     sxx = float(np.dot(x, x))
     b = float(np.dot(x, y)) / sxx
     r = y - b * x
     rss = float(np.dot(r, r))
-    se = math.sqrt(rss / (x.size - 1) / sxx)
+    if blocks is None:
+        se = math.sqrt(rss / (x.size - 1) / sxx)
+    else:
+        _, index = np.unique(blocks, return_inverse=True)
+        scores = np.bincount(index, weights=x * r)
+        c = scores.size
+        se = math.sqrt(float(np.dot(scores, scores)) * c / max(c - 1, 1)) / sxx
     return b, se, math.sqrt(rss / x.size)
 
 
@@ -339,6 +353,7 @@ def survey_segments(
     heading_estimator: str = "mean",
     min_samples: int = DEFAULT_MIN_SAMPLES,
     min_leverage: float = DEFAULT_MIN_LEVERAGE,
+    blocks: ArrayLike | None = None,
 ) -> SegmentSurvey:
     """Stage 1 and each segment regression of Eq. 7-8 that the data can give.
 
@@ -349,6 +364,9 @@ def survey_segments(
         heading_estimator: "mean" (default) or "rms" for the stage-1 ErrH.
         min_samples: Fewest samples a segment needs (>= 2).
         min_leverage: Smallest RMS of the regressor within a segment.
+        blocks: Block id of each observation (samples whose residuals may be
+            correlated, :func:`theodolite_comp.method.residuals.time_blocks`) for
+            the standard errors; None = every sample independent (the paper's).
 
     Returns:
         The fitted segments and, for the others, how many samples they had and why
@@ -367,6 +385,9 @@ def survey_segments(
     mean_dap, mean_dar = float(np.mean(p.dap)), float(np.mean(p.dar))
     columns = {"dAR": p.dar, "dAP": p.dap, "dER": p.der, "dEP": p.dep}
     y_a = obs.err_a - h0
+    ids = None if blocks is None else np.asarray(blocks).astype(np.int64)
+    if ids is not None and ids.shape != (obs.n_samples,):
+        raise InputError(f"blocks: expected one id per observation, got shape {ids.shape}")
     fits: dict[str, SegmentFit] = {}
     short: list[tuple[str, int, str]] = []
     for name, vanishing, kind, regressor in SEGMENTS:
@@ -387,7 +408,7 @@ def survey_segments(
             )
             short.append((name, n, why))
             continue
-        b, se, rms_res = _through_origin(x, y)
+        b, se, rms_res = _through_origin(x, y, None if ids is None else ids[mask])
         leak = stage_one_leak_bound(x, mean_dap, mean_dar) if azimuth_segment else 0.0
         fits[name] = SegmentFit(name, selection, regressor, b, se, n, leverage, rms_res, leak)
 

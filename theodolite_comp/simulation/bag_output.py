@@ -98,8 +98,9 @@ def scenario_parameters(scenario: Scenario) -> dict[str, Any]:
 
     The CONTRACT keys (lever arms, targets, database_url) plus the method
     thresholds at their defaults (:class:`theodolite_comp.config.Settings`),
-    with ``refraction_coefficient`` the scenario's. Doubles are written as
-    doubles (ROS 2 typing).
+    with ``refraction_coefficient`` and the theodolite's and attitude
+    system's random errors the scenario's. Doubles are written as doubles
+    (ROS 2 typing).
     """
     cfg = scenario.config
     defaults = {f.name: f.default for f in fields(Settings)}
@@ -115,7 +116,19 @@ def scenario_parameters(scenario: Scenario) -> dict[str, Any]:
     for key in ("epsilon_roll", "epsilon_pitch", "min_segment_samples", "heading_estimator"):
         params[key] = defaults[key]
     params["refraction_coefficient"] = float(cfg.refraction_k)
-    params["agreement_tolerance_arcsec"] = defaults["agreement_tolerance_arcsec"]
+    for key in (
+        "agreement_tolerance_arcsec",
+        "estimator",
+        "max_estimate_sigma_arcsec",
+        "error_block_s",
+    ):
+        params[key] = defaults[key]
+    # The random errors the scenario draws, as an operator would configure them.
+    noise = cfg.noise
+    params["theodolite_noise_arcsec"] = float(cfg.theodolite_noise / ARCSEC) if noise else 0.0
+    params["attitude_noise_arcsec"] = [
+        float(v / ARCSEC) if noise else 0.0 for v in cfg.errors.noise
+    ]
     return {SHARED_SECTION: {"ros__parameters": params}}
 
 

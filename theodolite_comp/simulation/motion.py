@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 import pymap3d
@@ -103,6 +104,23 @@ class MotionState:
     pitch_acceleration: FloatArray
     station: Geodetic
     track_enu: FloatArray
+
+
+class Motion(Protocol):
+    """What a scenario needs of its true motion (simulated or recorded)."""
+
+    @property
+    def origin(self) -> tuple[float, float, float]:
+        """Position of T at t = 0 (lat rad, lon rad, h m)."""
+        ...
+
+    def track(self, t: FloatArray) -> FloatArray:
+        """Nominal position of T (no heave), ENU about the origin, m, shape (n, 3)."""
+        ...
+
+    def at(self, t: FloatArray) -> MotionState:
+        """The true state at epochs ``t`` (s from the scenario start)."""
+        ...
 
 
 @dataclass(frozen=True)

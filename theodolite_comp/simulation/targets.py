@@ -218,3 +218,83 @@ def plan_targets(
                 )
             )
     return tuple(targets)
+
+
+#: Target layouts a scenario can generate when none is given.
+LAYOUTS: tuple[str, ...] = ("planned", "coastal")
+
+
+def coastal_targets(
+    rng: np.random.Generator,
+    *,
+    origin: tuple[float, float, float],
+    markers: int = 3,
+    gps_targets: int = 2,
+    coast_bearing: float | None = None,
+    coast_width: float = math.radians(160.0),
+    marker_elevation: tuple[float, float] = (math.radians(1.0), math.radians(2.0)),
+    marker_range_m: tuple[float, float] = (5000.0, 15000.0),
+    gps_elevation: tuple[float, float] = (math.radians(8.0), math.radians(12.0)),
+    gps_range_m: tuple[float, float] = (2000.0, 4000.0),
+) -> tuple[SimTarget, ...]:
+    """An unplanned, realistic layout: targets where the coast puts them, not in Eq. 8's sectors.
+
+    Surveyed shore markers a degree or two above the horizon at bearings
+    within the coast's arc (``coast_width`` about ``coast_bearing``), and GPS
+    targets (a UAV or balloon) around ten degrees up at any bearing. Nothing
+    is placed for a segment: which segments they fill depends on the ship's
+    heading.
+
+    Args:
+        rng: The scenario's generator.
+        origin: Station T (lat rad, lon rad, h m).
+        markers: Number of shore markers (M1..).
+        gps_targets: Number of GPS targets (G1..).
+        coast_bearing: Centre of the coast's arc, rad; None = drawn.
+        coast_width: Width of the coast's arc, rad.
+        marker_elevation: (low, high) elevation of the markers from T, rad.
+        marker_range_m: (low, high) slant range of the markers, m.
+        gps_elevation: (low, high) elevation of the GPS targets, rad.
+        gps_range_m: (low, high) slant range of the GPS targets, m.
+
+    Returns:
+        Markers M1.. then GPS targets G1.., none with a planned segment.
+
+    Raises:
+        InputError: no target at all, or bad ranges.
+    """
+    if markers < 0 or gps_targets < 0 or markers + gps_targets == 0:
+        raise InputError(
+            f"coastal_targets: expected at least one target, got {markers} markers and "
+            f"{gps_targets} GPS targets"
+        )
+    for name, (low, high) in (("marker_range_m", marker_range_m), ("gps_range_m", gps_range_m)):
+        if not (math.isfinite(low) and math.isfinite(high) and 10.0 <= low <= high):
+            raise InputError(f"{name}: expected 10 <= low <= high m, got ({low!r}, {high!r})")
+    centre = float(rng.uniform(0.0, TWO_PI)) if coast_bearing is None else coast_bearing
+    lat0, lon0, h0 = origin
+    out: list[SimTarget] = []
+    for kind, count, elevation, rng_m in (
+        ("marker", markers, marker_elevation, marker_range_m),
+        ("gps", gps_targets, gps_elevation, gps_range_m),
+    ):
+        for k in range(count):
+            if kind == "marker":
+                bearing = centre + float(rng.uniform(-0.5, 0.5)) * coast_width
+            else:
+                bearing = float(rng.uniform(0.0, TWO_PI))
+            el = float(rng.uniform(*elevation))
+            distance = float(rng.uniform(*rng_m))
+            lat, lon, h = pymap3d.aer2geodetic(
+                bearing % TWO_PI, el, distance, lat0, lon0, h0, deg=False
+            )
+            out.append(
+                SimTarget(
+                    target_id=f"{'M' if kind == 'marker' else 'G'}{k + 1}",
+                    kind=kind,
+                    latitude_deg=math.degrees(float(lat)),
+                    longitude_deg=math.degrees(float(lon)),
+                    height_m=float(h),
+                )
+            )
+    return tuple(out)
