@@ -102,6 +102,12 @@ def test_live_calibration_matches_offline_regress(tmp_path: Path, rclpy_context:
     with RegressionDatabase(url) as db:
         stored = db.get(result.calibration_id)
     assert stored.err_roll == result.err_roll and stored.samples == result.samples
+    # Which estimator, with the covariance, as the stored record says (planned layout).
+    assert result.estimator == stored.estimator == "segmented"
+    assert stored.covariance is not None
+    assert list(result.covariance_parameters) == list(stored.covariance.parameters)
+    assert list(result.covariance) == list(stored.covariance.matrix)
+    assert math.isfinite(result.condition_number)
 
 
 def _stored_result(url: str) -> CalibrationRecord:

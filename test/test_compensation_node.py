@@ -12,24 +12,33 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from ros_replay import spin_for, spin_until
 
-from theodolite_comp.config import load_parameters
+from theodolite_comp.config import load_parameters, load_settings
 from theodolite_comp.io.bag_reading import read_bag_data
 from theodolite_comp.method.angles import ARCSEC, to_arcsec, wrap_pi
 from theodolite_comp.method.attitude_error import AttitudeErrorModel
 from theodolite_comp.method.compensation import COMPENSATED, INVALID, UNCOMPENSATED
+from theodolite_comp.method.covariance import ATTITUDE_PARAMETERS, ParameterCovariance
 from theodolite_comp.nodes.compensation_node import RESULT_QOS, CompensationNode
 from theodolite_comp.nodes.fusion_node import FusionNode
-from theodolite_comp.procedure.stream_compensation import compensate_measurements
+from theodolite_comp.procedure.stream_compensation import (
+    compensate_measurements,
+    measurement_noise,
+)
 from theodolite_comp.simulation.bag_output import write_scenario_bag
 from theodolite_comp.simulation.live import ScenarioPublisher
 from theodolite_comp.simulation.scenario import simulate
 from theodolite_comp_msgs.msg import CalibrationResult, CompensatedAngles, TheodoliteAngles
 
+COVARIANCE = ParameterCovariance.of(
+    ATTITUDE_PARAMETERS,
+    np.array([[0.04, 0.01, 0.0], [0.01, 0.09, -0.02], [0.0, -0.02, 0.25]]) * ARCSEC**2,
+)
 CAL = AttitudeErrorModel(
     err_roll=11.0 * ARCSEC,
     err_pitch=-9.0 * ARCSEC,
     err_heading=40.0 * ARCSEC,
     calibration_id="cal-test",
+    covariance=COVARIANCE,
 )
 
 
@@ -47,6 +56,9 @@ def _result_msg() -> CalibrationResult:
         err_pitch=CAL.err_pitch,
         err_heading=CAL.err_heading,
         samples=100,
+        estimator="joint",
+        covariance_parameters=list(COVARIANCE.parameters),
+        covariance=list(COVARIANCE.matrix),
     )
     return msg
 
@@ -59,7 +71,10 @@ def test_live_equals_offline(tmp_path: Path, rclpy_context: Any) -> None:
 
     # Offline: the bag tool's path.
     data = read_bag_data(bag, read_gps=False)
-    offline = compensate_measurements(data.theodolite, data.attitude, CAL, deck_frame_id="deck")
+    noise = measurement_noise(load_settings(params_file))
+    offline = compensate_measurements(
+        data.theodolite, data.attitude, CAL, deck_frame_id="deck", noise=noise
+    )
 
     # Live: fusion → compensation over DDS, the calibration from calibration/result.
     # A generous wait: under load a late ship_state must not turn an answer INVALID.
@@ -108,6 +123,8 @@ def test_live_equals_offline(tmp_path: Path, rclpy_context: Any) -> None:
         ("azimuth", offline.result.azimuth),
         ("elevation", offline.result.elevation),
         ("correction_azimuth", offline.result.correction_azimuth),
+        ("azimuth_stddev", offline.result.azimuth_stddev),
+        ("elevation_stddev", offline.result.elevation_stddev),
     ):
         theirs = np.array([getattr(live[k], field) for k in keys])
         diff = to_arcsec(wrap_pi(theirs[ok] - ours[ok]))

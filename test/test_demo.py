@@ -140,11 +140,17 @@ def test_ks_spans_at_least_three_values_in_the_database(demo: DemoResult) -> Non
         assert len(ks) >= 3, ks
         assert {r.conditions.sea_state for r in stored} == {1, 2, 3, 4, 5}
         assert all(r.conditions.power_on_s is not None for r in stored)
-        assert db.count() == len(demo.swing) + len(demo.pre_mission.machine.records)
+        # Every record: the campaign, each pre-mission attempt, the coastal calibration (last).
+        assert db.count() == len(demo.swing) + len(demo.pre_mission.machine.records) + 1
         in_force = db.latest_in_force()
+        assert in_force is not None
+        assert in_force.calibration_id == demo.coastal.record.calibration_id
         outcome = demo.pre_mission.outcome
-        assert in_force is not None and outcome is not None
-        assert in_force.calibration_id == outcome.calibration_id
+        assert outcome is not None
+        # The mission segments were compensated with the pre-mission outcome, then in force.
+        assert {m.in_force.calibration_id for m in demo.mission if m.in_force} == {
+            outcome.calibration_id
+        }
 
 
 def test_before_rms_equals_an_independent_computation(demo: DemoResult) -> None:
@@ -308,3 +314,37 @@ def test_premission_blends_when_no_attempt_agrees(demo: DemoResult, tmp_path: Pa
     for axis in ("roll", "pitch", "heading"):
         expected = 0.8 * getattr(fj, f"err_{axis}") + 0.2 * getattr(wt, f"err_{axis}")
         assert getattr(pre.outcome, f"err_{axis}") == pytest.approx(expected, abs=1e-12)
+
+
+def test_unplanned_layout_is_refused_by_the_paper_and_calibrated_by_auto(demo: DemoResult) -> None:
+    coastal = demo.coastal
+    results = coastal.results
+    assert results["segmented"].calibration is None
+    assert "segments" in results["segmented"].refusal
+    auto = results["auto"]
+    assert auto.calibration is not None and auto.estimator != "segmented"
+    cal = auto.calibration
+    # Independently of the tool: the recording's true mean error, from the simulator.
+    th = coastal.run.scenario.theodolite
+    truth = np.array([th.err_roll.mean(), th.err_pitch.mean(), th.err_heading.mean()])
+    got = np.array([cal.err_roll, cal.err_pitch, cal.err_heading])
+    assert np.all(np.abs(to_arcsec(got - truth)) <= 1.5)
+    # The mission compensated with it reaches the floor, computed here from the scenario.
+    mission = coastal.mission.scenario
+    floor = tuple(
+        _rms(x)
+        for x in _independent_residuals(
+            mission,
+            (
+                float(mission.theodolite.err_roll.mean()),
+                float(mission.theodolite.err_pitch.mean()),
+                float(mission.theodolite.err_heading.mean()),
+            ),
+        )
+    )
+    after = auto.after.rms_arcsec
+    for axis, a, f in zip("AE", after, floor, strict=True):
+        assert a <= 1.05 * f, f"{axis}: {a:.2f}″ vs floor {f:.2f}″"
+    assert "5. Unplanned target layout" in demo.text and "refused: Eq. 8 segments" in demo.text
+    stored = demo.document["coastal"]["record"]
+    assert stored["estimator"] == auto.estimator and stored["covariance"] is not None

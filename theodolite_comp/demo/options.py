@@ -42,6 +42,8 @@ class DemoOptions:
         mission_sea_state: Sea state of the mission segments.
         mission_duration_s: Length of one mission segment's scenario.
         mission_gap_s: Time between the end of one segment and the next.
+        coastal_duration_s: Length of the coastal (unplanned layout) pre-mission
+            recording of step 4.
         plots: Write the PNG figures.
         keep_bags: Keep the simulated rosbag2 directories in the output.
     """
@@ -60,6 +62,7 @@ class DemoOptions:
     mission_sea_state: int = 2
     mission_duration_s: float = 900.0
     mission_gap_s: float = 1200.0
+    coastal_duration_s: float = 600.0
     plots: bool = True
     keep_bags: bool = False
 
@@ -79,7 +82,7 @@ class DemoOptions:
         for name in ("premission_sea_state", "mission_sea_state"):
             if getattr(self, name) not in SWING_TABLE_SEA_STATES:
                 raise InputError(f"{name}: expected a sea state 1-5, got {getattr(self, name)}")
-        for name in ("swing_duration_s", "mission_duration_s"):
+        for name in ("swing_duration_s", "mission_duration_s", "coastal_duration_s"):
             value = float(getattr(self, name))
             if not (math.isfinite(value) and 60.0 <= value <= 7200.0):
                 raise InputError(f"{name}: expected a duration in [60, 7200] s, got {value:g}")
@@ -113,6 +116,7 @@ class DemoOptions:
             retry_delay_s=120.0,
             mission_duration_s=300.0,
             mission_gap_s=600.0,
+            coastal_duration_s=300.0,
         )
         return replace(base, **changes)
 

@@ -22,6 +22,7 @@ from typing import Any
 
 from theodolite_comp.database import RegressionDatabase
 from theodolite_comp.demo.campaign import SwingTableRun, run_swing_table, swing_table_plan
+from theodolite_comp.demo.coastal_stage import CoastalCalibration, run_coastal
 from theodolite_comp.demo.mission import MissionSegment, run_mission_segment
 from theodolite_comp.demo.options import MISSION_HEADINGS_DEG, DemoOptions
 from theodolite_comp.demo.output import staged_output
@@ -50,6 +51,7 @@ class DemoResult:
     swing: list[SwingTableRun]
     pre_mission: PreMissionResult
     mission: list[MissionSegment]
+    coastal: CoastalCalibration
     rows: list[TableRow]
     text: str
     document: dict[str, Any]
@@ -70,7 +72,7 @@ def run_demo(
         InputError: ``out`` may not be written (it exists; see ``output.check_target``).
     """
     plan = swing_table_plan(options)
-    progress = steps or Steps(len(plan) + 1 + MISSION_SEGMENTS + 1 + int(options.plots), False)
+    progress = steps or Steps(len(plan) + 1 + MISSION_SEGMENTS + 2 + int(options.plots), False)
     with staged_output(out, force=force) as staged:
         bag_dir = staged / BAGS_DIR if options.keep_bags else staged.parent / BAGS_DIR
         bag_dir.mkdir()
@@ -117,6 +119,16 @@ def run_demo(
                     pre.calibrations,
                 )
                 mission.append(segment)
+            progress.step(
+                "unplanned (coastal) target layout: simulate, regress by every estimator, "
+                "compensate a mission segment with each"
+            )
+            coastal = run_coastal(options, len(plan) + 1 + MISSION_SEGMENTS, bag_dir, db)
+            progress.note(
+                f"auto: {coastal.results['auto'].estimator or 'refused'}; "
+                "segmented (paper): "
+                + ("refused" if coastal.results["segmented"].refusal else "used")
+            )
             stored = db.count()
         rows = table_rows(swing, mission)
         plots: list[Path] = []
@@ -133,9 +145,11 @@ def run_demo(
         if options.keep_bags:
             outputs.append(f"{out}/{BAGS_DIR}/")
         elapsed = progress.elapsed_s
-        text = report_text(options, swing, pre, mission, rows, elapsed_s=elapsed, outputs=outputs)
+        text = report_text(
+            options, swing, pre, mission, coastal, rows, elapsed_s=elapsed, outputs=outputs
+        )
         document = report_json(
-            options, swing, pre, mission, rows, elapsed_s=elapsed, outputs=outputs
+            options, swing, pre, mission, coastal, rows, elapsed_s=elapsed, outputs=outputs
         )
         (staged / REPORT_TEXT).write_text(text, encoding="utf-8")
         (staged / REPORT_JSON).write_text(
@@ -147,6 +161,7 @@ def run_demo(
         swing=swing,
         pre_mission=pre,
         mission=mission,
+        coastal=coastal,
         rows=rows,
         text=text,
         document=document,

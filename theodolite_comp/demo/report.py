@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from theodolite_comp.demo.campaign import SwingTableRun
+from theodolite_comp.demo.coastal_stage import COASTAL_ESTIMATORS, CoastalCalibration
 from theodolite_comp.demo.evaluate import ESTIMATORS, Evaluation, pooled
 from theodolite_comp.demo.mission import MissionSegment
 from theodolite_comp.demo.options import SWING_TABLE_SEA_STATES, DemoOptions
@@ -382,6 +383,59 @@ def mission_lines(mission: Sequence[MissionSegment]) -> list[str]:
     return lines
 
 
+def coastal_lines(coastal: CoastalCalibration) -> list[str]:
+    """Step 4: the coastal layout, each estimator's result, and the mission it compensates."""
+    cfg = coastal.run.scenario.config
+    lines = [
+        f"moored at heading {cfg.heading_deg:.0f}°, sea state {cfg.sea_state}, "
+        f"{cfg.duration_s:.0f} s; targets where the coast puts them:",
+    ]
+    ca_true = coastal.run.scenario.theodolite.ca_true
+    ce_true = coastal.run.scenario.theodolite.ce_true
+    ids = coastal.run.scenario.theodolite.target_id
+    for target in coastal.run.scenario.targets:
+        k = np.flatnonzero(ids == target.target_id)
+        if k.size:
+            lines.append(
+                f"  {target.target_id} ({target.kind}): bearing "
+                f"{math.degrees(float(ca_true[k[0]])):6.1f}°, elevation "
+                f"{math.degrees(float(ce_true[k[0]])):5.2f}°"
+            )
+    before = coastal.before.rms_arcsec
+    floor = coastal.results["floor"].after.rms_arcsec
+    lines += [
+        f"{'':<20} {'calibration, ″':<23} {'σ, ″':<17} mission after, ″  after / floor",
+        f"{'':<20} {_ERR_HEAD} {'R':>5} {'P':>5} {'H':>5} {'A':>8} {'E':>6}  {'A':>6} {'E':>6}",
+        f"{'true mean error':<20} {_arcsec3(coastal.true_mean_error)}",
+    ]
+    for name, title in COASTAL_ESTIMATORS.items():
+        result = coastal.results[name]
+        if name == "floor":
+            blank = " " * 41
+            lines.append(f"{title:<20} {blank} {_f(floor[0], 2):>8}{_f(floor[1], 2):>7}")
+            continue
+        cal = result.calibration
+        if cal is None:
+            lines.append(f"{title:<20} refused: {result.refusal.splitlines()[0]}")
+            continue
+        a, e = result.after.rms_arcsec
+        sig = " ".join(
+            f"{float(to_arcsec(v)):5.2f}" if math.isfinite(v) else f"{'n/a':>5}"
+            for v in result.sigmas
+        )
+        lines.append(
+            f"{title:<20} {_arcsec3((cal.err_roll, cal.err_pitch, cal.err_heading))} {sig} "
+            f"{_f(a, 2):>8}{_f(e, 2):>7}  {_ratio(a, floor[0]):6.3f} {_ratio(e, floor[1]):6.3f}"
+        )
+        if result.estimator and name == "auto":
+            lines.append(f"{'':<20} estimator: {result.estimator}")
+    lines.append(
+        f"mission before compensation: A {before[0]:.2f}″, E {before[1]:.2f}″; "
+        "the paper's method needs a target in every Eq. 8 sector and refuses this layout"
+    )
+    return lines
+
+
 def check_lines(checks: Checks) -> list[str]:
     """Section 5: the figures of merit."""
     return [
@@ -401,6 +455,7 @@ def report_text(
     swing: Sequence[SwingTableRun],
     pre: PreMissionResult,
     mission: Sequence[MissionSegment],
+    coastal: CoastalCalibration,
     rows: Sequence[TableRow],
     *,
     elapsed_s: float,
@@ -442,7 +497,12 @@ def report_text(
                 "Right-hand columns: the paper's published Table 1, for comparison.",
             ],
         ),
-        *section("5. Checks", check_lines(checks)),
+        *section(
+            "5. Unplanned target layout (the coast's), calibrated by every estimator; a mission "
+            "segment compensated with each",
+            coastal_lines(coastal),
+        ),
+        *section("6. Checks", check_lines(checks)),
         "output:",
         *(f"{_INDENT}{o}" for o in outputs),
         f"elapsed: {elapsed_s:.1f} s",
@@ -470,6 +530,7 @@ def report_json(
     swing: Sequence[SwingTableRun],
     pre: PreMissionResult,
     mission: Sequence[MissionSegment],
+    coastal: CoastalCalibration,
     rows: Sequence[TableRow],
     *,
     elapsed_s: float,
@@ -559,4 +620,21 @@ def report_json(
             }
             for m in mission
         ],
+        "coastal": {
+            "heading_deg": coastal.run.scenario.config.heading_deg,
+            "targets": [t.target_id for t in coastal.run.scenario.targets],
+            "true_mean_error_arcsec": [float(to_arcsec(v)) for v in coastal.true_mean_error],
+            "record": _record_json(coastal.record),
+            "rms_before_arcsec": list(coastal.before.rms_arcsec),
+            "estimators": {
+                name: {
+                    "calibration": _calibration_json(r.calibration),
+                    "estimator": r.estimator,
+                    "sigma_arcsec": [float(to_arcsec(v)) for v in r.sigmas],
+                    "refusal": r.refusal,
+                    "rms_after_arcsec": list(r.after.rms_arcsec),
+                }
+                for name, r in coastal.results.items()
+            },
+        },
     }
