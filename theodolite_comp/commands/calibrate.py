@@ -158,9 +158,12 @@ def _print_result(msg: Any) -> None:
         f"Ks {msg.sea_state_ks:.3f}"
     )
     print(
-        f"  ErrR {arcsec_text(msg.err_roll)}   ErrP {arcsec_text(msg.err_pitch)}   "
-        f"ErrH {arcsec_text(msg.err_heading)}"
+        f"  ErrR {arcsec_text(msg.err_roll)} ± {arcsec_text(msg.err_roll_stddev, signed=False)}   "
+        f"ErrP {arcsec_text(msg.err_pitch)} ± {arcsec_text(msg.err_pitch_stddev, signed=False)}   "
+        f"ErrH {arcsec_text(msg.err_heading)} ± "
+        f"{arcsec_text(msg.err_heading_stddev, signed=False)}"
     )
+    print(f"  estimator: {msg.estimator or 'n/a'}")
     print(
         f"  RMS before: A {arcsec_text(msg.rms_azimuth_before, signed=False)}, "
         f"E {arcsec_text(msg.rms_elevation_before, signed=False)}; after: A "
