@@ -72,6 +72,21 @@
     # arcseconds. Take them from the instruments' specifications.
     theodolite_noise_arcsec: 2.0
     attitude_noise_arcsec: [1.0, 1.0, 2.0]
+    # Clock offset between the attitude system and the theodolite (METHOD.md
+    # §9), seconds: attitude stamp minus measurement epoch; compensation uses
+    # the attitude at t + offset. At 6°/s of roll rate 1 ms is 22″.
+    # time_offset_s: a known offset, applied before anything else (0 = none).
+    # estimate_time_offset: estimate it (the remainder after time_offset_s)
+    #   with the attitude errors, from the ship's motion; with too little
+    #   motion it is reported as not determined and not applied.
+    # max_time_offset_s: an offset beyond this is a clock fault: the
+    #   calibration is refused with that reason.
+    # max_time_offset_sigma_s: an estimate less precise than this is not
+    #   applied (0.5 ms: a few arcseconds at sea state 3).
+    time_offset_s: 0.0
+    estimate_time_offset: true
+    max_time_offset_s: 0.05
+    max_time_offset_sigma_s: 0.0005
 
 # --- fusion node: attitude + two GPS antennas → ship_state ------------------
 fusion_node:

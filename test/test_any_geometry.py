@@ -10,6 +10,7 @@ compensated with its own true mean error (the true-bias floor).
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -145,8 +146,10 @@ def test_one_percent_gross_outliers_do_not_move_the_result() -> None:
 def test_planned_layout_keeps_the_papers_numbers() -> None:
     pre = scenario_inputs(simulate(kind="pre_mission", sea_state=3, duration_s=400.0, seed=5))
     obs_set, gps = pre.observations(), pre.gps_epochs()
-    auto = regress(obs_set, pre.settings, gps).result
-    paper = regress(obs_set, pre.settings, gps, estimator="segmented").result
+    # The three errors alone (the clock offset, issue 11, is held at 0 here).
+    settings = dataclasses.replace(pre.settings, estimate_time_offset=False)
+    auto = regress(obs_set, settings, gps).result
+    paper = regress(obs_set, settings, gps, estimator="segmented").result
     # Today's computation, by the paper's functions directly (Eq. 7-9 with Eq. 10-12 weights).
     segments = fit_segments(
         merge_observations(obs_set), min_samples=pre.settings.min_segment_samples
@@ -230,7 +233,9 @@ def test_regress_and_compensate_a_coastal_bag(
     assert status == EXIT_OK, err
     result = json.loads(out)
     assert result["estimator"] == "joint"
-    assert result["covariance"]["parameters"] == ["err_roll", "err_pitch", "err_heading"]
+    names = ["err_roll", "err_pitch", "err_heading", "time_offset"]
+    assert result["covariance"]["parameters"] == names  # the clock offset too (none simulated)
+    assert abs(result["time_offset"]) < 3 * result["time_offset_stddev"] < 1e-3
     corr = np.array(result["covariance"]["correlation"], dtype=float)
     assert np.allclose(np.diag(corr), 1.0)
     assert result["condition_number"] > 1.0

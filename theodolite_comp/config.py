@@ -54,6 +54,10 @@ class Settings:
     error_block_s: float = 30.0
     theodolite_noise_arcsec: float = 2.0
     attitude_noise_arcsec: tuple[float, float, float] = (1.0, 1.0, 2.0)
+    time_offset_s: float = 0.0
+    estimate_time_offset: bool = True
+    max_time_offset_s: float = 0.05
+    max_time_offset_sigma_s: float = 0.0005
     source: str = "<parameters>"
     #: Every parameter of the merged sections, including ones not modelled above.
     parameters: Mapping[str, Any] = field(default_factory=dict, repr=False, compare=False)
@@ -162,6 +166,9 @@ _DOUBLE_RULES: tuple[tuple[str, str, Callable[[float], bool]], ...] = (
     ("max_estimate_sigma_arcsec", "> 0", lambda v: v > 0.0),
     ("error_block_s", "> 0", lambda v: v > 0.0),
     ("theodolite_noise_arcsec", ">= 0", lambda v: v >= 0.0),
+    ("time_offset_s", "within ±1 s", lambda v: abs(v) <= 1.0),
+    ("max_time_offset_s", "> 0", lambda v: v > 0.0),
+    ("max_time_offset_sigma_s", "> 0", lambda v: v > 0.0),
 )
 
 
@@ -185,6 +192,12 @@ def _optional_settings(source: str, params: Mapping[str, Any]) -> dict[str, Any]
             msg = f"{source}: min_segment_samples must be an integer >= 1, got {value!r}"
             raise ConfigError(msg)
         optional["min_segment_samples"] = value
+    if "estimate_time_offset" in params:
+        value = params["estimate_time_offset"]
+        if not isinstance(value, bool):
+            msg = f"{source}: estimate_time_offset must be true or false, got {value!r}"
+            raise ConfigError(msg)
+        optional["estimate_time_offset"] = value
     for key, allowed in (("heading_estimator", ("mean", "rms")), ("estimator", ESTIMATORS)):
         if key in params:
             optional[key] = _choice(source, key, params[key], allowed)

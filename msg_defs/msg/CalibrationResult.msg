@@ -28,3 +28,8 @@ string estimator
 string[] covariance_parameters
 float64[] covariance
 float64 condition_number  # of the Eq. 6 design of the data; NaN when unknown
+# Clock offset in force (CONTRACT), s: attitude stamp minus measurement epoch, applied as
+# attitude(t + time_offset); 0 when neither known nor estimated. Its standard error, s;
+# NaN when not estimated (or not determined: too little motion).
+float64 time_offset
+float64 time_offset_stddev

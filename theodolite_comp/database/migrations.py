@@ -194,6 +194,18 @@ def _v3_estimator_and_covariance(conn: Connection) -> None:
     )
 
 
+def _v4_time_offset(conn: Connection) -> None:
+    """The clock offset in force and its standard error (NULL: not estimated).
+
+    Rows of earlier versions had no notion of it: their offset reads as 0, not
+    estimated.
+    """
+    conn.execute(
+        text("ALTER TABLE results ADD COLUMN time_offset DOUBLE PRECISION NOT NULL DEFAULT 0")
+    )
+    conn.execute(text("ALTER TABLE results ADD COLUMN time_offset_stddev DOUBLE PRECISION"))
+
+
 MIGRATIONS: Final[tuple[Migration, ...]] = (
     Migration(1, "initial schema: campaigns, runs, conditions, results", _v1_initial),
     Migration(
@@ -205,6 +217,11 @@ MIGRATIONS: Final[tuple[Migration, ...]] = (
         3,
         "results.estimator, results.condition_number, results.covariance (JSON)",
         _v3_estimator_and_covariance,
+    ),
+    Migration(
+        4,
+        "results.time_offset, results.time_offset_stddev (clock offset, s)",
+        _v4_time_offset,
     ),
 )
 

@@ -148,6 +148,9 @@ class ResultRow(Base):
     estimator: Mapped[str] = mapped_column(String(NAME_LENGTH), server_default="")
     condition_number: Mapped[float | None] = mapped_column(Double)
     covariance: Mapped[str | None] = mapped_column(Text)
+    # The clock offset in force (s) and its standard error (NULL: not estimated).
+    time_offset: Mapped[float] = mapped_column(Double, server_default="0")
+    time_offset_stddev: Mapped[float | None] = mapped_column(Double)
 
     run: Mapped[RunRow] = relationship()
     conditions: Mapped[ConditionsRow] = relationship()

@@ -37,6 +37,7 @@ _PLAIN_FLOATS: Final[tuple[str, ...]] = (
     "rms_elevation_before",
     "rms_azimuth_after",
     "rms_elevation_after",
+    "time_offset_stddev",
 )
 _OPTIONAL_FLOATS: Final[tuple[str, ...]] = (
     "err_roll_se",
@@ -108,6 +109,7 @@ def insert_record(session: Session, record: CalibrationRecord, run_id: int) -> N
         "message": record.message,
         "heading_estimator": record.heading_estimator,
         "estimator": record.estimator,
+        "time_offset": record.time_offset,
         "covariance": (
             None if record.covariance is None else json.dumps(record.covariance.to_json_dict())
         ),
@@ -145,6 +147,7 @@ def record_of_row(
         }
         values.update({name: getattr(result, name) for name in (*_OPTIONAL_FLOATS, *_INTS)})
         values["estimator"] = result.estimator
+        values["time_offset"] = result.time_offset
         values["covariance"] = (
             None
             if result.covariance is None

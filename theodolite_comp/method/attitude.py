@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike
+from scipy.signal import savgol_filter
 
 from theodolite_comp.errors import InputError
 from theodolite_comp.method.angles import wrap_pi, wrap_two_pi
@@ -287,4 +288,91 @@ def interpolate_attitude(
         pitch=np.where(valid, np.interp(tt, ta, p), nan),
         heading=np.where(valid, heading, nan),
         valid=valid,
+    )
+
+
+#: Window of the local polynomial fit behind the attitude rates, s: short against the
+#: swing (5-12 s) so that the fit follows it, long enough to average the sample noise.
+DEFAULT_DERIVATIVE_WINDOW_S: float = 0.5
+
+
+@dataclass(frozen=True)
+class AttitudeDerivatives:
+    """Rates and accelerations of roll, pitch and heading at some epochs.
+
+    Attributes:
+        rate: (Ṙ, Ṗ, Ḣ), rad/s, each an array of the epochs' shape.
+        acceleration: (R̈, P̈, Ḧ), rad/s².
+    """
+
+    rate: tuple[FloatArray, FloatArray, FloatArray]
+    acceleration: tuple[FloatArray, FloatArray, FloatArray]
+
+
+def attitude_derivatives(
+    t: ArrayLike,
+    t_attitude: ArrayLike,
+    R: ArrayLike,
+    P: ArrayLike,
+    H: ArrayLike,
+    *,
+    window_s: float = DEFAULT_DERIVATIVE_WINDOW_S,
+) -> AttitudeDerivatives:
+    """First and second time derivatives of the attitude, at other epochs.
+
+    The attitude is resampled onto a uniform grid at its median sample step,
+    differentiated by a Savitzky-Golay filter (scipy; a local quadratic fit of
+    ``window_s``, symmetric, so it adds no lag) and interpolated to ``t``.
+    The heading is unwrapped first. Epochs outside the record get the nearest
+    end's value (they are not valid epochs for the attitude anyway).
+
+    Args:
+        t: Epochs to evaluate at, s.
+        t_attitude: Attitude epochs, s, strictly increasing, at least 3.
+        R: Roll at ``t_attitude``, rad.
+        P: Pitch, rad.
+        H: Heading, rad (any wrap).
+        window_s: Length of the local fit, s.
+
+    Returns:
+        The rates and accelerations at ``t``.
+
+    Raises:
+        InputError: bad or non-increasing epochs, mismatched lengths, bad angles.
+    """
+    tt = finite_array("t", t, unit="s")
+    ta, r, p, h = same_length_1d(
+        3,
+        t_attitude=finite_array("t_attitude", t_attitude, unit="s"),
+        R=roll_array("R", R),
+        P=elevation_array("P", P),
+        H=azimuth_array("H", H),
+    )
+    steps = np.diff(ta)
+    if np.any(steps <= 0.0):
+        i = int(np.flatnonzero(steps <= 0.0)[0])
+        raise InputError(
+            f"t_attitude: expected strictly increasing epochs, got {ta[i]!r} then {ta[i + 1]!r} "
+            f"at index {i}"
+        )
+    dt = float(np.median(steps))
+    grid = ta[0] + dt * np.arange(int(np.floor((ta[-1] - ta[0]) / dt)) + 1)
+    length = max(5, 2 * round(0.5 * positive_scalar("window_s", window_s) / dt) + 1)
+    length = min(length, grid.size - 1 + grid.size % 2)
+    rates: list[FloatArray] = []
+    accels: list[FloatArray] = []
+    for series in (np.unwrap(r), p, np.unwrap(h)):
+        on_grid = np.interp(grid, ta, series)
+        if grid.size < 5:
+            slope = np.gradient(on_grid, dt) if grid.size > 1 else np.zeros(1)
+            rates.append(np.interp(tt, grid, slope))
+            accels.append(np.zeros_like(tt))
+            continue
+        order = min(3, length - 1)
+        first = savgol_filter(on_grid, length, order, deriv=1, delta=dt, mode="interp")
+        second = savgol_filter(on_grid, length, order, deriv=2, delta=dt, mode="interp")
+        rates.append(np.interp(tt, grid, first))
+        accels.append(np.interp(tt, grid, second))
+    return AttitudeDerivatives(
+        rate=(rates[0], rates[1], rates[2]), acceleration=(accels[0], accels[1], accels[2])
     )

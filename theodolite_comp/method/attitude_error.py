@@ -93,6 +93,9 @@ class AttitudeErrorModel:
             "joint_robust", or "" when given by hand).
         covariance: Covariance of the parameters, for the compensated angles'
             uncertainty; None = unknown (the standard errors alone, if given).
+        time_offset: Clock offset, attitude stamp minus measurement epoch, s
+            (METHOD.md §9): the attitude of a measurement is the one stamped
+            ``t + time_offset`` (applied by the stream compensation).
     """
 
     err_roll: float = 0.0
@@ -104,10 +107,11 @@ class AttitudeErrorModel:
     calibration_id: str = ""
     method: str = ""
     covariance: ParameterCovariance | None = None
+    time_offset: float = 0.0
 
     def __post_init__(self) -> None:
         """Require finite errors and finite non-negative sigmas; a covariance from the sigmas."""
-        for name in ("err_roll", "err_pitch", "err_heading"):
+        for name in ("err_roll", "err_pitch", "err_heading", "time_offset"):
             object.__setattr__(self, name, finite_scalar(name, getattr(self, name)))
         for name in ("sigma_roll", "sigma_pitch", "sigma_heading"):
             value = getattr(self, name)
@@ -229,6 +233,8 @@ class AttitudeErrorModel:
             The model, with the estimate's standard errors and method.
         """
         matrix = getattr(estimate, "covariance", None)
+        names = getattr(estimate, "parameters", ATTITUDE_PARAMETERS)
+        tau = float(getattr(estimate, "time_offset", 0.0))
         return cls(
             err_roll=estimate.err_roll,
             err_pitch=estimate.err_pitch,
@@ -238,9 +244,8 @@ class AttitudeErrorModel:
             sigma_heading=estimate.sigma_heading,
             calibration_id=calibration_id,
             method=estimate.method,
-            covariance=(
-                None if matrix is None else ParameterCovariance.of(ATTITUDE_PARAMETERS, matrix)
-            ),
+            covariance=None if matrix is None else ParameterCovariance.of(names, matrix),
+            time_offset=tau if math.isfinite(tau) else 0.0,
         )
 
     @classmethod
@@ -341,6 +346,7 @@ class AttitudeErrorModel:
             "sigma_heading",
             "calibration_id",
             "method",
+            "time_offset",
         )
         values = {k: record[k] for k in fields if k in record}
         covariance = record.get("covariance")

@@ -92,6 +92,11 @@ class Calibration(Protocol):
         """Covariance of the calibration's parameters (None when unknown: taken as 0)."""
         ...
 
+    @property
+    def time_offset(self) -> float:
+        """Clock offset, attitude stamp minus measurement epoch, s (METHOD.md §9)."""
+        ...
+
 
 #: The paper's attitude-error bounds (24″, 24″, 72″) as uniform priors: σ = bound/√3 (rad).
 UNCALIBRATED_SIGMAS: tuple[float, float, float] = (
@@ -154,6 +159,7 @@ def angle_uncertainty(
     P: FloatArray,
     covariance: FloatArray | None,
     noise: MeasurementNoise,
+    rates: tuple[FloatArray, FloatArray, FloatArray] | None = None,
 ) -> AnglePair:
     """Standard deviation of compensated (CA, CE) at each sample (module docstring), rad.
 
@@ -162,9 +168,12 @@ def angle_uncertainty(
         E: Deck elevation, rad.
         R: Measured roll, rad.
         P: Measured pitch, rad.
-        covariance: 3x3 covariance of (ErrR, ErrP, ErrH), rad²; None = the
-            uniform prior of the paper's bounds (no calibration).
+        covariance: 3x3 covariance of (ErrR, ErrP, ErrH), rad², or 4x4 with the
+            clock offset τ last (s); None = the uniform prior of the paper's
+            bounds (no calibration).
         noise: Random errors of one theodolite reading and one attitude sample.
+        rates: (Ṙ, Ṗ, Ḣ) at each sample, rad/s, for τ's part (an error δτ
+            leaves ``-δτ·(dAR·Ṙ + dAP·Ṗ + Ḣ)`` in CA, ``-δτ·(dER·Ṙ + dEP·Ṗ)`` in CE).
 
     Returns:
         (σ of the azimuth, σ of the elevation), rad; NaN where an input is NaN.
@@ -173,6 +182,13 @@ def angle_uncertainty(
     cov = np.diag(np.square(UNCALIBRATED_SIGMAS)) if covariance is None else covariance
     ja = np.stack((p.dar, p.dap, np.ones_like(p.dar)), axis=-1)
     je = np.stack((p.der, p.dep, np.zeros_like(p.der)), axis=-1)
+    if cov.shape[0] == 4:
+        if rates is None:
+            cov = cov[:3, :3]  # no rates: τ's share is not known here
+        else:
+            rr, rp, rh = rates
+            ja = np.concatenate((ja, -(p.dar * rr + p.dap * rp + rh)[..., None]), axis=-1)
+            je = np.concatenate((je, -(p.der * rr + p.dep * rp)[..., None]), axis=-1)
     var_a = np.einsum("...i,ij,...j->...", ja, cov, ja)
     var_e = np.einsum("...i,ij,...j->...", je, cov, je)
     var_a += (p.dar * noise.roll) ** 2 + (p.dap * noise.pitch) ** 2 + noise.heading**2
@@ -224,6 +240,7 @@ def compensate(
     calibration: Calibration | None,
     method: str = "linearized",
     noise: MeasurementNoise | None = None,
+    rates: tuple[FloatArray, FloatArray, FloatArray] | None = None,
 ) -> CompensationResult:
     """Compensate theodolite measurements for the attitude errors of a calibration.
 
@@ -238,6 +255,8 @@ def compensate(
         method: "linearized" (Eq. 6, 16; default) or "exact".
         noise: Random errors of one theodolite reading and one attitude sample,
             for the uncertainty (None = none: the calibration's alone).
+        rates: Attitude rates at each sample, for the clock offset's share of
+            the uncertainty (None = without it).
 
     Returns:
         Per sample: REA, REE, raw CA, CE, the correction, the status and the

@@ -27,7 +27,16 @@ carry a bias the paper's layout cancels by design.
 
 The result says which estimator gave each parameter (``roll=segmented
 pitch=one-sided:E heading=segmented``, or ``segmented`` / ``joint`` when all
-agree) and carries the 3x3 covariance of (ErrR, ErrP, ErrH).
+agree) and carries the covariance of (ErrR, ErrP, ErrH[, τ]).
+
+**Clock offset** (METHOD.md §9, :class:`TimeOffsetOptions`): τ is estimated
+first, with the three constants, by the joint robust fit (it is observable
+from the motion itself, whatever the layout); when determined (its standard
+error at most ``max_sigma``) the observations are shifted by it
+(:meth:`~theodolite_comp.method.residuals.Observations.shifted`) and the
+constants estimated on them as above (a joint result is the four-parameter
+fit itself). Not determined (little motion): τ is not applied and not
+reported as a number. Beyond ``bound`` (50 ms): refused as a clock fault.
 """
 
 from __future__ import annotations
@@ -41,7 +50,8 @@ from numpy.typing import ArrayLike
 
 from theodolite_comp.errors import EstimationError
 from theodolite_comp.method.angles import ARCSEC
-from theodolite_comp.method.covariance import correlation_matrix
+from theodolite_comp.method.covariance import ATTITUDE_PARAMETERS, correlation_matrix
+from theodolite_comp.method.error_terms import TIME_OFFSET, ErrorTerms
 from theodolite_comp.method.fusion_weights import FusionWeights
 from theodolite_comp.method.joint_regression import (
     ReferenceFitResult,
@@ -85,6 +95,26 @@ Advice = Callable[[Sequence[str]], str]
 """What would determine some parameters ("roll", "pitch", "heading"), for a refusal."""
 
 
+@dataclass(frozen=True)
+class TimeOffsetOptions:
+    """Whether and how the clock offset τ is estimated (seconds).
+
+    Attributes:
+        estimate: Estimate τ (else the observations are taken as aligned).
+        max_sigma: Largest standard error of a determined τ, s; beyond it τ is
+            reported as not determined and not applied.
+        bound: Largest |τ| accepted, s; beyond it the result is refused.
+    """
+
+    estimate: bool = True
+    max_sigma: float = 0.5e-3
+    bound: float = 0.05
+
+
+class TimeOffsetError(EstimationError):
+    """The clock offset is beyond its bound: a clock fault, not a calibration."""
+
+
 class UndeterminedError(EstimationError):
     """The data do not determine some attitude errors; no number is given for any.
 
@@ -125,6 +155,13 @@ class AttitudeEstimate:
         joint: The joint fit, when it was made.
         weights: The GPS fusion weights (Eq. 10-12), when estimated.
         notes: Why this estimator, in words.
+        time_offset: τ estimated and applied (relative to the observations' own
+            alignment), s; 0 when not estimated or not determined.
+        time_offset_sigma: Its standard error, s; NaN when not estimated or not
+            determined.
+        time_offset_status: "estimated", "not determined" or "not estimated".
+        parameters: Names of the covariance's rows (the three errors, then
+            ``time_offset`` when estimated).
     """
 
     err_roll: float
@@ -142,6 +179,10 @@ class AttitudeEstimate:
     joint: ReferenceFitResult | None
     weights: FusionWeights | None
     notes: tuple[str, ...]
+    time_offset: float = 0.0
+    time_offset_sigma: float = math.nan
+    time_offset_status: str = "not estimated"
+    parameters: tuple[str, ...] = ATTITUDE_PARAMETERS
 
     @property
     def estimator(self) -> str:
@@ -180,8 +221,65 @@ class AttitudeEstimate:
 
     @property
     def correlation(self) -> FloatArray:
-        """Correlation matrix of (ErrR, ErrP, ErrH)."""
+        """Correlation matrix of the parameters."""
         return correlation_matrix(self.covariance)
+
+
+def _with_time_offset(
+    estimate: AttitudeEstimate, tau: ReferenceFitResult | None, notes: Sequence[str]
+) -> AttitudeEstimate:
+    """The estimate with τ of the four-parameter fit: value, σ and covariance rows.
+
+    The constants' covariance is the estimator's; τ's variance and its
+    correlations with the constants are the four-parameter fit's.
+    """
+    if tau is None:
+        return replace(estimate, notes=(*estimate.notes, *notes))
+    k = tau.parameters.index(TIME_OFFSET)
+    sig_tau = tau.sigma(TIME_OFFSET)
+    corr = tau.correlation
+    cov = np.zeros((4, 4))
+    cov[:3, :3] = estimate.covariance[:3, :3]
+    sig3 = np.sqrt(np.clip(np.diag(cov[:3, :3]), 0.0, None))
+    cov[:3, 3] = cov[3, :3] = corr[:3, k] * sig3 * sig_tau
+    cov[3, 3] = sig_tau**2
+    return replace(
+        estimate,
+        covariance=_readonly(cov),
+        time_offset=tau.value(TIME_OFFSET),
+        time_offset_sigma=sig_tau,
+        time_offset_status="estimated",
+        parameters=(*ATTITUDE_PARAMETERS, TIME_OFFSET),
+        notes=(*estimate.notes, *notes),
+    )
+
+
+def _estimate_time_offset(
+    obs: Observations,
+    options: TimeOffsetOptions,
+    blocks: ArrayLike | None,
+) -> tuple[ReferenceFitResult | None, list[str]]:
+    """The four-parameter joint fit when it determines τ (None when it does not), and why."""
+    if obs.rates is None or obs.accelerations is None:
+        return None, ["time offset not estimated: the observations carry no attitude rates"]
+    try:
+        fit = joint_robust_fit(obs, blocks=blocks, terms=ErrorTerms(time_offset=True))
+    except EstimationError as err:
+        return None, [f"time offset not determined ({err}); not applied"]
+    tau, sigma = fit.value(TIME_OFFSET), fit.sigma(TIME_OFFSET)
+    if not (math.isfinite(sigma) and sigma <= options.max_sigma):
+        return None, [
+            f"time offset not determined: σ {sigma * 1e3:.2f} ms > "
+            f"{options.max_sigma * 1e3:.2f} ms "
+            "(too little motion: it shows only through the attitude rates); not applied"
+        ]
+    if abs(tau) > options.bound:
+        raise TimeOffsetError(
+            f"time offset {tau * 1e3:+.1f} ms ± {sigma * 1e3:.1f} ms between the attitude and the "
+            f"theodolite clocks is beyond the {options.bound * 1e3:.0f} ms bound: a clock fault "
+            "(check the time synchronisation of the INS and the theodolite), not a calibration"
+        )
+    return fit, [f"time offset {tau * 1e3:+.3f} ms ± {sigma * 1e3:.3f} ms estimated and applied"]
 
 
 def _readonly(a: FloatArray) -> FloatArray:
@@ -368,6 +466,7 @@ def estimate_attitude_errors(
     blocks: ArrayLike | None = None,
     weights: WeightsProvider | None = None,
     advice: Advice | None = None,
+    time_offset: TimeOffsetOptions | None = None,
 ) -> AttitudeEstimate:
     """(ErrR, ErrP, ErrH) by the estimator asked for, or by what the data determine (module doc).
 
@@ -386,6 +485,8 @@ def estimate_attitude_errors(
         weights: Fusion weights for segment estimates (Eq. 10-12); None = 0.5.
         advice: What would determine some parameters (for a refusal); None =
             the deck-azimuth sectors of their segments.
+        time_offset: Estimate the clock offset τ first (module docstring); None =
+            not estimated.
 
     Returns:
         The estimate, its covariance and where each parameter came from.
@@ -394,10 +495,62 @@ def estimate_attitude_errors(
         InputError: an unknown estimator or bad thresholds.
         SegmentShortfallError: ``estimator="segmented"`` and a segment is short.
         UndeterminedError: a parameter is not determined (``auto`` or ``joint``).
+        TimeOffsetError: the clock offset is beyond its bound.
         EstimationError: too few observations for the joint fit.
     """
     choice("estimator", estimator, ESTIMATORS)
-    limit = positive_scalar("max_sigma", max_sigma)
+    positive_scalar("max_sigma", max_sigma)
+    tau_fit: ReferenceFitResult | None = None
+    tau_notes: list[str] = []
+    if time_offset is not None and time_offset.estimate:
+        tau_fit, tau_notes = _estimate_time_offset(obs, time_offset, blocks)
+    aligned = obs if tau_fit is None else obs.shifted(tau_fit.value(TIME_OFFSET))
+    result = _estimate_constants(
+        aligned,
+        estimator=estimator,
+        eps_roll=eps_roll,
+        eps_pitch=eps_pitch,
+        heading_estimator=heading_estimator,
+        min_samples=min_samples,
+        min_leverage=min_leverage,
+        max_sigma=max_sigma,
+        blocks=blocks,
+        weights=weights,
+        advice=advice,
+    )
+    if tau_fit is None and time_offset is not None and time_offset.estimate:
+        return replace(
+            result, notes=(*result.notes, *tau_notes), time_offset_status="not determined"
+        )
+    if tau_fit is not None and result.joint is not None:
+        # The joint result is the four-parameter fit itself (one fit, one covariance).
+        result = replace(
+            result,
+            err_roll=tau_fit.err_roll,
+            err_pitch=tau_fit.err_pitch,
+            err_heading=tau_fit.err_heading,
+            covariance=_readonly(np.array(tau_fit.covariance[:3, :3])),
+            joint=tau_fit,
+        )
+    return _with_time_offset(result, tau_fit, tau_notes)
+
+
+def _estimate_constants(
+    obs: Observations,
+    *,
+    estimator: str,
+    eps_roll: float,
+    eps_pitch: float,
+    heading_estimator: str,
+    min_samples: int,
+    min_leverage: float,
+    max_sigma: float,
+    blocks: ArrayLike | None,
+    weights: WeightsProvider | None,
+    advice: Advice | None,
+) -> AttitudeEstimate:
+    """The three constants by the estimator asked for (the body of the module's rules)."""
+    limit = max_sigma
     notes: list[str] = []
     if estimator == "joint":
         notes.append("joint robust fit (estimator: joint)")

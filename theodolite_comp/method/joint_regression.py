@@ -24,6 +24,7 @@ residuals correlated, so per-sample standard errors would be too small.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -32,7 +33,8 @@ from scipy.optimize import least_squares
 
 from theodolite_comp.errors import EstimationError, InputError
 from theodolite_comp.method.angles import ARCSEC, wrap_pi
-from theodolite_comp.method.covariance import correlation_matrix
+from theodolite_comp.method.covariance import ATTITUDE_PARAMETERS, correlation_matrix
+from theodolite_comp.method.error_terms import ErrorTerms
 from theodolite_comp.method.frames import AnglePair, _deck_to_station
 from theodolite_comp.method.partials import _partials
 from theodolite_comp.method.residuals import Observations
@@ -46,6 +48,10 @@ ROBUST_LOSSES: tuple[str, ...] = ("soft_l1", "huber", "linear")
 
 #: Normal-consistent scale of the median absolute deviation.
 MAD_SCALE: float = 1.4826
+
+#: Range a joint fit searches for the clock offset, s (far beyond any plausible one: an
+#: offset near it is a clock fault, refused by the procedure's bound).
+TIME_OFFSET_SEARCH_S: float = 0.5
 
 
 @dataclass(frozen=True)
@@ -69,6 +75,9 @@ class ReferenceFitResult:
         at_bound: Per parameter (R, P, H), whether the estimate sits on a bound.
         message: Solver message ("" for the closed-form fit).
         n_blocks: Independent blocks behind the covariance (samples when not blocked).
+        parameters: Names of the fitted parameters, in covariance order (the three
+            errors first; ``time_offset`` when the fit estimated it).
+        values: Their values (rad, s), in that order.
     """
 
     err_roll: float
@@ -87,11 +96,26 @@ class ReferenceFitResult:
     at_bound: tuple[bool, bool, bool]
     message: str
     n_blocks: int = 0
+    parameters: tuple[str, ...] = ATTITUDE_PARAMETERS
+    values: tuple[float, ...] = ()
 
     @property
     def correlation(self) -> FloatArray:
-        """Correlation matrix of (ErrR, ErrP, ErrH)."""
+        """Correlation matrix of the parameters."""
         return correlation_matrix(self.covariance)
+
+    def value(self, name: str) -> float:
+        """A parameter's value (NaN when it was not fitted)."""
+        if name in self.parameters:
+            return float(self.values[self.parameters.index(name)])
+        return math.nan
+
+    def sigma(self, name: str) -> float:
+        """A parameter's standard error (NaN when it was not fitted)."""
+        if name in self.parameters:
+            i = self.parameters.index(name)
+            return math.sqrt(max(float(self.covariance[i, i]), 0.0))
+        return math.nan
 
 
 def design_matrix(obs: Observations) -> FloatArray:
@@ -127,6 +151,7 @@ def _result(
     message: str,
     n_blocks: int,
     residuals: FloatArray | None = None,
+    parameters: tuple[str, ...] = ATTITUDE_PARAMETERS,
 ) -> ReferenceFitResult:
     r = (
         np.concatenate((obs.err_a, obs.err_e)) - design_matrix(obs) @ x
@@ -152,6 +177,8 @@ def _result(
         at_bound=at_bound,
         message=message,
         n_blocks=n_blocks,
+        parameters=parameters,
+        values=tuple(float(v) for v in x),
     )
 
 
@@ -259,30 +286,44 @@ def sandwich_covariance(
     return cov, n_blocks
 
 
-def exact_residuals(obs: Observations, errors: FloatArray, truth: AnglePair) -> FloatArray:
+def exact_residuals(
+    obs: Observations, theta: FloatArray, truth: AnglePair, terms: ErrorTerms | None = None
+) -> FloatArray:
     """Residuals of the exact model: Eq. 1-3 with the corrected attitude minus the truth.
 
     Args:
         obs: Observations (deck angles and measured attitude).
-        errors: (ErrR, ErrP, ErrH), rad.
+        theta: Parameter values of ``terms`` (default: (ErrR, ErrP, ErrH)), rad, s.
         truth: True (CA, CE) of each observation.
+        terms: The error model (:class:`~theodolite_comp.method.error_terms.ErrorTerms`).
 
     Returns:
-        ``[wrap(CA(A, E, R-ErrR, P-ErrP, H-ErrH) - CA_true); CE(...) - CE_true]``, rad, (2n,).
+        ``[wrap(CA(A, E, attitude - δ) - CA_true); CE(...) - CE_true]``, rad, (2n,).
     """
-    ca, ce = _deck_to_station(obs.A, obs.E, obs.R - errors[0], obs.P - errors[1], obs.H - errors[2])
+    delta, _ = (terms or ErrorTerms()).error(obs, theta)
+    ca, ce = _deck_to_station(
+        obs.A, obs.E, obs.R - delta[:, 0], obs.P - delta[:, 1], obs.H - delta[:, 2]
+    )
     out: FloatArray = np.concatenate((wrap_pi(ca - truth.azimuth), ce - truth.elevation))
     return out
 
 
-def exact_jacobian(obs: Observations, errors: FloatArray) -> FloatArray:
-    """Jacobian of :func:`exact_residuals` in (ErrR, ErrP, ErrH): minus Eq. 4-6 at the corrected
-    attitude, rows ``-[dAR, dAP, 1]`` then ``-[dER, dEP, 0]``, (2n, 3)."""
-    p = _partials(obs.A, obs.E, obs.R - errors[0], obs.P - errors[1])
+def exact_jacobian(
+    obs: Observations, theta: FloatArray, terms: ErrorTerms | None = None
+) -> FloatArray:
+    """Jacobian of :func:`exact_residuals` in the parameters, (2n, p).
+
+    Minus Eq. 4-6 at the corrected attitude, ``-[dAR, dAP, 1]`` and
+    ``-[dER, dEP, 0]``, times ``dδ/dθ`` of the error model.
+    """
+    delta, d_delta = (terms or ErrorTerms()).error(obs, theta)
+    p = _partials(obs.A, obs.E, obs.R - delta[:, 0], obs.P - delta[:, 1])
     n = obs.n_samples
-    top = np.column_stack((p.dar, p.dap, np.ones(n)))
-    bottom = np.column_stack((p.der, p.dep, np.zeros(n)))
-    out: FloatArray = -np.vstack((top, bottom))
+    top = np.stack((p.dar, p.dap, np.ones(n)), axis=-1)
+    bottom = np.stack((p.der, p.dep, np.zeros(n)), axis=-1)
+    out: FloatArray = -np.vstack(
+        (np.einsum("ni,nip->np", top, d_delta), np.einsum("ni,nip->np", bottom, d_delta))
+    )
     return out
 
 
@@ -302,13 +343,16 @@ def joint_robust_fit(
     sigma_azimuth: float | None = None,
     sigma_elevation: float | None = None,
     blocks: ArrayLike | None = None,
+    terms: ErrorTerms | None = None,
 ) -> ReferenceFitResult:
-    """Bounded, weighted, robust least squares of (ErrR, ErrP, ErrH) on the exact model.
+    """Bounded, weighted, robust least squares of the attitude errors on the exact model.
 
-    Residual rows ``wrap(CA(A, E, R-ErrR, P-ErrP, H-ErrH) - CA_true) / σ_A`` and
-    ``(CE(...) - CE_true) / σ_E`` (:func:`exact_residuals`); the loss treats rows
-    beyond ``f_scale`` (in σ) as outliers. Started from the OLS of Eq. 6.
-    Covariance: the (blocked) sandwich of the module docstring.
+    Residual rows ``wrap(CA(A, E, attitude - δ) - CA_true) / σ_A`` and
+    ``(CE(...) - CE_true) / σ_E`` (:func:`exact_residuals`, δ of ``terms``: the
+    three constants, optionally the clock offset τ); the loss treats rows
+    beyond ``f_scale`` (in σ) as outliers. Started from the OLS of Eq. 6 (with
+    τ's first-order column when estimated). Covariance: the (blocked) sandwich
+    of the module docstring.
 
     Args:
         obs: Observations (at least 2).
@@ -321,19 +365,24 @@ def joint_robust_fit(
         sigma_elevation: σ_E, rad; None = likewise.
         blocks: Block id of each observation (e.g. a time window), for the
             covariance; None = every observation its own block.
+        terms: What to estimate beyond the constants (default: nothing).
 
     Returns:
         Estimates with standard errors, and which sit on a bound.
 
     Raises:
-        InputError: a bad loss name, scale, factor, bound, sigma or block array.
+        InputError: a bad loss name, scale, factor, bound, sigma or block array;
+            a time offset asked for without attitude rates.
         EstimationError: fewer than 2 observations, rank-deficient design, or the
             solver failed.
     """
+    model = terms or ErrorTerms()
+    model.check(obs)
     choice("loss", loss, ROBUST_LOSSES)
     fs = positive_scalar("f_scale", f_scale)
     factor = positive_scalar("bound_factor", bound_factor)
-    half = np.array([positive_scalar(f"bounds[{i}]", b) for i, b in enumerate(bounds)]) * factor
+    half3 = np.array([positive_scalar(f"bounds[{i}]", b) for i, b in enumerate(bounds)]) * factor
+    half = np.concatenate((half3, [TIME_OFFSET_SEARCH_S] if model.time_offset else []))
     n = obs.n_samples
     if n < 2:
         raise EstimationError(f"joint robust fit: {n} observation(s), at least 2 needed")
@@ -342,10 +391,12 @@ def joint_robust_fit(
         ids = np.asarray(blocks)
         if ids.shape != (n,):
             raise InputError(
-                f"blocks: expected one block id per observation ({n}), got {ids.shape}"
+                f"blocks: expected one block id per observation ({n}), got shape {ids.shape}"
             )
         block_rows = np.concatenate((ids, ids))
     x = design_matrix(obs)
+    if model.time_offset:
+        x = np.column_stack((x, -exact_jacobian(obs, np.zeros(4), model)[:, 3]))
     y = np.concatenate((obs.err_a, obs.err_e))
     _require_rank(x, "joint robust fit")
 
@@ -365,19 +416,19 @@ def joint_robust_fit(
     floor = 1e-3 * ARCSEC  # noise-free synthetic data would otherwise give σ = 0
     sa, se = max(sa, floor), max(se, floor)
     w = np.concatenate((np.full(n, 1.0 / sa), np.full(n, 1.0 / se)))
-    cond = float(np.linalg.cond(x * w[:, None]))
+    cond = float(np.linalg.cond(design_matrix(obs) * w[:, None]))
     truth = true_directions(obs)
 
-    # Parameters in arcseconds so that the solver's tolerances are meaningful.
-    scale = ARCSEC
+    # Parameters in arcseconds and milliseconds so that the solver's tolerances are meaningful.
+    scale = model.scales
     x0 = np.clip(beta0, -half, half) / scale
 
-    def fun(p: FloatArray) -> FloatArray:
-        out: FloatArray = exact_residuals(obs, p * scale, truth) * w
+    def fun(q: FloatArray) -> FloatArray:
+        out: FloatArray = exact_residuals(obs, q * scale, truth, model) * w
         return out
 
-    def jac(p: FloatArray) -> FloatArray:
-        out: FloatArray = exact_jacobian(obs, p * scale) * (w * scale)[:, None]
+    def jac(q: FloatArray) -> FloatArray:
+        out: FloatArray = exact_jacobian(obs, q * scale, model) * w[:, None] * scale
         return out
 
     sol = least_squares(
@@ -414,6 +465,7 @@ def joint_robust_fit(
         message=str(sol.message),
         n_blocks=n_blocks,
         residuals=u / w,
+        parameters=model.parameters,
     )
 
 

@@ -12,11 +12,13 @@ are what the measured attitude's errors add to the station angles (Eq. 6).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from theodolite_comp.errors import InputError
 from theodolite_comp.method.angles import wrap_pi
 from theodolite_comp.method.frames import _deck_to_station
 from theodolite_comp.method.partials import Partials, _partials
@@ -25,6 +27,7 @@ from theodolite_comp.method.validation import (
     azimuth_array,
     elevation_array,
     finite_array,
+    finite_scalar,
     positive_scalar,
     roll_array,
     same_length_1d,
@@ -91,6 +94,10 @@ class Observations:
         t: Epoch of each sample, s on any clock shared by the data set (None
             when not known); the estimators use it to find samples whose
             errors may be correlated (:func:`time_blocks`).
+        rates: (Ṙ, Ṗ, Ḣ) of the measured attitude at each sample, rad/s (None
+            when not known): what a time offset between the clocks turns
+            into attitude error (METHOD.md §9).
+        accelerations: (R̈, P̈, Ḧ), rad/s², for a time shift to second order.
         partials: dAR, dAP, dER, dEP at each sample (Eq. 4-5), computed once.
     """
 
@@ -102,6 +109,10 @@ class Observations:
     err_a: FloatArray
     err_e: FloatArray
     t: FloatArray | None = field(repr=False, compare=False)
+    rates: tuple[FloatArray, FloatArray, FloatArray] | None = field(repr=False, compare=False)
+    accelerations: tuple[FloatArray, FloatArray, FloatArray] | None = field(
+        repr=False, compare=False
+    )
     partials: Partials = field(repr=False, compare=False)
 
     def __init__(
@@ -115,6 +126,8 @@ class Observations:
         err_a: ArrayLike,
         err_e: ArrayLike,
         t: ArrayLike | None = None,
+        rates: tuple[ArrayLike, ArrayLike, ArrayLike] | None = None,
+        accelerations: tuple[ArrayLike, ArrayLike, ArrayLike] | None = None,
     ) -> None:
         """Check the arrays and compute the partials.
 
@@ -141,12 +154,101 @@ class Observations:
                 np.broadcast_to(finite_array("t", t, unit="s"), self.A.shape), dtype=np.float64
             )
         object.__setattr__(self, "t", epochs)
+        for name, value in (("rates", rates), ("accelerations", accelerations)):
+            triple = None
+            if value is not None:
+                triple = tuple(
+                    np.ascontiguousarray(
+                        np.broadcast_to(
+                            finite_array(f"{name}[{k}]", v, unit="rad/s"), self.A.shape
+                        ),
+                        dtype=np.float64,
+                    )
+                    for k, v in enumerate(value)
+                )
+                if len(triple) != 3:
+                    raise InputError(f"{name}: expected (roll, pitch, heading), got {len(triple)}")
+            object.__setattr__(self, name, triple)
         object.__setattr__(self, "partials", _partials(self.A, self.E, self.R, self.P))
 
     @property
     def n_samples(self) -> int:
         """Number of observations."""
         return int(self.A.size)
+
+    @classmethod
+    def concatenate(cls, parts: Sequence[Observations]) -> Observations:
+        """One set of several; an optional field (epochs, rates) only when every part has it.
+
+        Raises:
+            InputError: no part.
+        """
+        if not parts:
+            raise InputError("observations: nothing to concatenate")
+
+        def cat(name: str) -> FloatArray:
+            return np.concatenate([getattr(o, name) for o in parts])
+
+        def cat3(name: str) -> tuple[FloatArray, FloatArray, FloatArray] | None:
+            values = [getattr(o, name) for o in parts]
+            if any(v is None for v in values):
+                return None
+            r, p, h = (np.concatenate([v[k] for v in values]) for k in range(3))
+            return (r, p, h)
+
+        return cls(
+            A=cat("A"),
+            E=cat("E"),
+            R=cat("R"),
+            P=cat("P"),
+            H=cat("H"),
+            err_a=cat("err_a"),
+            err_e=cat("err_e"),
+            t=None if any(o.t is None for o in parts) else cat("t"),
+            rates=cat3("rates"),
+            accelerations=cat3("accelerations"),
+        )
+
+    def shifted(self, time_offset: float) -> Observations:
+        """The observations with the attitude taken at ``t + time_offset`` (METHOD.md §9).
+
+        The attitude stamped ``time_offset`` late is the one valid at each
+        measurement's epoch: ``X(t + τ) = X + τ·Ẋ + τ²/2·Ẍ`` (second order; the
+        third-order term is below 0.2″ for τ ≤ 50 ms at sea state 5). The true
+        directions stay; the residuals are recomputed.
+
+        Raises:
+            InputError: the observations carry no rates, or a non-finite offset.
+        """
+        tau = finite_scalar("time_offset", time_offset)
+        if tau == 0.0:
+            return self
+        if self.rates is None or self.accelerations is None:
+            raise InputError(
+                "observations: no attitude rates, cannot apply a time offset "
+                "(build them with rates, as observe_targets does)"
+            )
+        ca, ce = _deck_to_station(self.A, self.E, self.R, self.P, self.H)
+        shifted = [
+            x + tau * v + 0.5 * tau * tau * a
+            for x, v, a in zip(
+                (self.R, self.P, self.H), self.rates, self.accelerations, strict=True
+            )
+        ]
+        r, p, h = shifted[0], shifted[1], np.mod(shifted[2], 2.0 * np.pi)
+        ca_new, ce_new = _deck_to_station(self.A, self.E, r, p, h)
+        return Observations(
+            A=self.A,
+            E=self.E,
+            R=wrap_pi(r),
+            P=p,
+            H=h,
+            err_a=wrap_pi(self.err_a + ca_new - ca),
+            err_e=self.err_e + ce_new - ce,
+            t=self.t,
+            rates=self.rates,
+            accelerations=self.accelerations,
+        )
 
     @classmethod
     def from_targets(
@@ -160,6 +262,8 @@ class Observations:
         ca_true: ArrayLike,
         ce_true: ArrayLike,
         t: ArrayLike | None = None,
+        rates: tuple[ArrayLike, ArrayLike, ArrayLike] | None = None,
+        accelerations: tuple[ArrayLike, ArrayLike, ArrayLike] | None = None,
     ) -> Observations:
         """Observations of targets of known direction; computes the residuals.
 
@@ -172,6 +276,8 @@ class Observations:
             ca_true: True azimuth of the observed target from T, rad.
             ce_true: True (apparent) elevation, rad.
             t: Epoch of each observation, s (optional).
+            rates: (Ṙ, Ṗ, Ḣ) at each observation, rad/s (optional).
+            accelerations: (R̈, P̈, Ḧ), rad/s² (optional).
 
         Returns:
             The observations with ErrA, ErrE.
@@ -190,7 +296,18 @@ class Observations:
         )
         ca, ce = _deck_to_station(a, e, r, p, h)
         res = angle_residuals(ca, ce, ca_true, ce_true)
-        return cls(A=a, E=e, R=r, P=p, H=h, err_a=res.err_a, err_e=res.err_e, t=t)
+        return cls(
+            A=a,
+            E=e,
+            R=r,
+            P=p,
+            H=h,
+            err_a=res.err_a,
+            err_e=res.err_e,
+            t=t,
+            rates=rates,
+            accelerations=accelerations,
+        )
 
 
 #: Default length of a block of possibly correlated residuals, s: several swing

@@ -29,6 +29,7 @@ from rclpy.qos import (
 
 from theodolite_comp.database import RegressionDatabase
 from theodolite_comp.errors import DatabaseError
+from theodolite_comp.method.attitude import DEFAULT_DERIVATIVE_WINDOW_S
 from theodolite_comp.method.attitude_error import AttitudeErrorModel
 from theodolite_comp.nodes.messages import model_of_record, result_in_force
 from theodolite_comp.nodes.ros_support import (
@@ -226,10 +227,17 @@ class CompensationNode(Node):
         self._flush(ready_until=latest, expire_before=time.monotonic() - self.params["max_wait_s"])
 
     # --- compensation ------------------------------------------------------------
+    def _time_offset_ns(self) -> int:
+        """The calibration's clock offset: measurements need the attitude stamped this later."""
+        return round(self.calibration.time_offset * 1e9) if self.calibration else 0
+
     def _attitude_series(self, first_ns: int, last_ns: int) -> AttitudeSeries:
-        """The buffered attitude around [first_ns, last_ns], one sample beyond each end."""
-        lo = max(bisect.bisect_left(self._att_t, first_ns) - 1, 0)
-        hi = min(bisect.bisect_right(self._att_t, last_ns) + 1, len(self._att_t))
+        """The buffered attitude around [first_ns, last_ns] (epochs + clock offset), with the
+        margin the rates' local fit needs beyond each end."""
+        margin = round(0.5 * DEFAULT_DERIVATIVE_WINDOW_S * 1e9)
+        tau = self._time_offset_ns()
+        lo = max(bisect.bisect_left(self._att_t, first_ns + tau - margin) - 1, 0)
+        hi = min(bisect.bisect_right(self._att_t, last_ns + tau + margin) + 1, len(self._att_t))
         # Stamps stay integer ns: float64 holds epoch nanoseconds only to ~0.2 µs.
         stamps = np.array(self._att_t[lo:hi], dtype=np.int64)
         angles = np.array(self._att_rph[lo:hi], dtype=np.float64).reshape(-1, 3)
@@ -238,9 +246,10 @@ class CompensationNode(Node):
     def _flush(self, ready_until: int, expire_before: float | None = None) -> None:
         """Answer the arrival-ordered prefix of measurements that are ready or waited enough."""
         batch: list[TheodoliteAngles] = []
+        tau = self._time_offset_ns()
         while self._pending:
             arrived, msg = self._pending[0]
-            stamp = stamp_ns(msg.header.stamp)
+            stamp = stamp_ns(msg.header.stamp) + tau
             # Interpolation needs a sample on each side (or two, at the last one).
             ready = stamp < ready_until or (stamp == ready_until and len(self._att_t) >= 2)
             expired = expire_before is not None and arrived <= expire_before

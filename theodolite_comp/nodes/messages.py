@@ -23,6 +23,11 @@ def time_from_ns(stamp_ns: int) -> Time:
     return Time(sec=sec, nanosec=nanosec)
 
 
+def _finite_or_zero(value: float) -> float:
+    """A clock offset from a message: 0 when it is not a finite number (not known)."""
+    return float(value) if math.isfinite(value) else 0.0
+
+
 def _or_nan(value: float | None) -> float:
     return math.nan if value is None else float(value)
 
@@ -78,6 +83,7 @@ def result_in_force(msg: Any) -> AttitudeErrorModel | None:
         calibration_id=msg.calibration_id,
         method=getattr(msg, "estimator", "") or "segmented",
         covariance=covariance,
+        time_offset=_finite_or_zero(getattr(msg, "time_offset", 0.0)),
     )
 
 
@@ -93,4 +99,5 @@ def model_of_record(record: CalibrationRecord) -> AttitudeErrorModel:
         calibration_id=record.calibration_id,
         method=record.estimator or "segmented",
         covariance=record.covariance,
+        time_offset=record.time_offset,
     )

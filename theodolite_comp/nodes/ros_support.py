@@ -209,6 +209,34 @@ SHARED_SPECS: tuple[ParameterSpec, ...] = (
         kind=float,
         is_list=True,
     ),
+    ParameterSpec(
+        "time_offset_s",
+        0.0,
+        "Known clock offset, attitude stamp minus measurement epoch, s (applied before any "
+        "estimate).",
+        low=-1.0,
+        high=1.0,
+    ),
+    ParameterSpec(
+        "estimate_time_offset",
+        True,
+        "Estimate the clock offset with the attitude errors (from the ship's motion).",
+    ),
+    ParameterSpec(
+        "max_time_offset_s",
+        0.05,
+        "Largest |clock offset| accepted, s; beyond it a calibration is refused (clock fault).",
+        low=1e-6,
+        high=10.0,
+    ),
+    ParameterSpec(
+        "max_time_offset_sigma_s",
+        0.0005,
+        "Largest standard error of a determined clock offset, s; beyond it the offset is "
+        "not applied.",
+        low=1e-9,
+        high=10.0,
+    ),
 )
 
 

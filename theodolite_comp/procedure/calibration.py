@@ -24,9 +24,10 @@ from theodolite_comp.config import Settings
 from theodolite_comp.errors import EstimationError, InputError
 from theodolite_comp.method.angles import ARCSEC, wrap_pi
 from theodolite_comp.method.attitude import Attitude
-from theodolite_comp.method.covariance import ATTITUDE_PARAMETERS, ParameterCovariance
+from theodolite_comp.method.covariance import ParameterCovariance
 from theodolite_comp.method.estimator_choice import (
     AttitudeEstimate,
+    TimeOffsetOptions,
     estimate_attitude_errors,
     sector_advice,
 )
@@ -131,6 +132,12 @@ class RegressionOutcome:
     rms_elevation_before: float
     rms_azimuth_after: float
     rms_elevation_after: float
+    known_time_offset: float = 0.0
+
+    @property
+    def time_offset(self) -> float:
+        """The clock offset in force: the known one plus what the data determined, s."""
+        return self.known_time_offset + self.result.time_offset
 
     @property
     def message(self) -> str:
@@ -175,7 +182,9 @@ class RegressionOutcome:
             samples_roll_from_elevation=counts.get("ErrR_E", 0),
             estimator=r.estimator,
             condition_number=_finite_or_none(r.condition_number),
-            covariance=ParameterCovariance.of(ATTITUDE_PARAMETERS, r.covariance),
+            covariance=ParameterCovariance.of(r.parameters, r.covariance),
+            time_offset=self.time_offset,
+            time_offset_stddev=r.time_offset_sigma,
         )
 
 
@@ -245,10 +254,24 @@ def regress(
         blocks=time_blocks(obs, settings.error_block_s),
         weights=weights_for,
         advice=advice,
+        time_offset=TimeOffsetOptions(
+            estimate=settings.estimate_time_offset,
+            max_sigma=settings.max_time_offset_sigma_s,
+            bound=settings.max_time_offset_s,
+        ),
     )
     weights, note = found[-1] if found and result.segmented is not None else (None, "")
-    after = residual_rms_after(obs, result.err_roll, result.err_pitch, result.err_heading)
-    return RegressionOutcome(result, weights, note, rms(obs.err_a), rms(obs.err_e), *after)
+    aligned = obs.shifted(result.time_offset)
+    after = residual_rms_after(aligned, result.err_roll, result.err_pitch, result.err_heading)
+    return RegressionOutcome(
+        result,
+        weights,
+        note,
+        rms(obs.err_a),
+        rms(obs.err_e),
+        *after,
+        known_time_offset=settings.time_offset_s,
+    )
 
 
 def fusion_weights(
@@ -305,16 +328,7 @@ def merge_observations(observations: ObservationSet | Sequence[ObservationSet]) 
         detail = "; ".join(f"{v} × {k}" for k, v in reasons.items()) or "no measurements"
         msg = f"no usable target observation ({detail})"
         raise EstimationError(msg)
-    if len(usable) == 1:
-        return usable[0]
-    epochs = [o.t for o in usable if o.t is not None]
-    return Observations(
-        **{
-            name: np.concatenate([getattr(o, name) for o in usable])
-            for name in ("A", "E", "R", "P", "H", "err_a", "err_e")
-        },
-        t=np.concatenate(epochs) if len(epochs) == len(usable) else None,
-    )
+    return usable[0] if len(usable) == 1 else Observations.concatenate(usable)
 
 
 def sea_state_of(attitude: AttitudeSeries) -> SeaState:

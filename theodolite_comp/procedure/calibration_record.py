@@ -198,6 +198,10 @@ class EstimateDetails:
             "" when not estimated (an extrapolation, a failure).
         condition_number: of the Eq. 6 design of the data, None when unknown.
         covariance: of the estimated parameters, None when unknown.
+        time_offset: clock offset in force, attitude stamp minus measurement
+            epoch, s (CONTRACT; applied as attitude(t + time_offset)); 0 when
+            neither known nor estimated.
+        time_offset_stddev: its standard error, s; NaN when not estimated.
     """
 
     heading_estimator: HeadingEstimator = "mean"
@@ -217,6 +221,8 @@ class EstimateDetails:
     estimator: str = ""
     condition_number: float | None = None
     covariance: ParameterCovariance | None = None
+    time_offset: float = 0.0
+    time_offset_stddev: float = math.nan
 
 
 @dataclass(frozen=True, eq=False)
@@ -349,6 +355,10 @@ class CalibrationRecord(EstimateDetails):
         if len(self.estimator) > _MAX_ID_LENGTH:
             raise InputError(f"{owner}.estimator: at most {_MAX_ID_LENGTH} characters")
         self._set_optional_float("condition_number", nonnegative=True)
+        if not math.isfinite(self._set_float("time_offset")):
+            raise InputError(f"{owner}.time_offset: must be finite (0 when unknown)")
+        if self._set_float("time_offset_stddev") < 0.0:
+            raise InputError(f"{owner}.time_offset_stddev: must be >= 0 or NaN")
         if self.covariance is not None and not isinstance(self.covariance, ParameterCovariance):
             raise InputError(
                 f"{owner}.covariance: expected a ParameterCovariance or None, "
@@ -505,6 +515,8 @@ RECORD_FIELD_KINDS: Final[dict[str, _Kind]] = {
     "estimator": "str",
     "condition_number": "opt_float",
     "covariance": "covariance",
+    "time_offset": "float",
+    "time_offset_stddev": "float",
 }
 """Every CalibrationRecord field except ``conditions``, with its kind."""
 
@@ -513,6 +525,8 @@ LATER_FIELDS: Final[dict[str, object]] = {
     "estimator": "",
     "condition_number": None,
     "covariance": None,
+    "time_offset": 0.0,
+    "time_offset_stddev": math.nan,
 }
 
 CONDITION_FIELD_KINDS: Final[dict[str, _Kind]] = {

@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 
 from theodolite_comp.config import Settings
 from theodolite_comp.errors import InputError
-from theodolite_comp.method.attitude import Attitude, interpolate_attitude
+from theodolite_comp.method.attitude import Attitude, attitude_derivatives, interpolate_attitude
 from theodolite_comp.method.geodesy import (
     Geodetic,
     ecef_to_geodetic,
@@ -170,8 +170,14 @@ def observe_targets(
     settings: Settings,
     *,
     max_attitude_gap: float = DEFAULT_MAX_ATTITUDE_GAP,
+    time_offset: float | None = None,
 ) -> ObservationSet:
     """Residuals of the cooperative-target measurements among `theodolite`.
+
+    The attitude of each measurement is the one stamped ``stamp + time_offset``
+    (METHOD.md §9: the attitude stamped τ late is the one valid at the
+    measurement), with its rates and accelerations there (for the time-offset
+    estimate).
 
     Args:
         theodolite: Measurements (any targets; "" = not a cooperative target).
@@ -179,6 +185,8 @@ def observe_targets(
         station: T from the GPS antennas, or a fixed position (rad, rad, m).
         settings: Targets, refraction coefficient.
         max_attitude_gap: Longest attitude gap interpolated across, s.
+        time_offset: τ, attitude stamp minus measurement epoch, s; None = the
+            settings' known ``time_offset_s``.
     """
     excluded: Counter[str] = Counter()
     ids = theodolite.target_id
@@ -191,7 +199,9 @@ def observe_targets(
     excluded["non-finite azimuth or elevation"] = int(np.count_nonzero(known & ~finite))
     use = known & finite
     origin = int(attitude.stamp_ns[0]) if len(attitude) else 0
-    att, att_ok = attitude_at(attitude, theodolite.stamp_ns, origin, max_attitude_gap)
+    tau = settings.time_offset_s if time_offset is None else time_offset
+    attitude_epochs = theodolite.stamp_ns + round(tau * 1e9)
+    att, att_ok = attitude_at(attitude, attitude_epochs, origin, max_attitude_gap)
     excluded["no attitude at the epoch (gap or outside the record)"] = int(
         np.count_nonzero(use & ~att_ok)
     )
@@ -216,6 +226,17 @@ def observe_targets(
         np.array([t.height for t in chosen]),
     )
     truth = target_direction(t_geo, target, refraction_k=settings.refraction_coefficient)
+    motion = (
+        attitude_derivatives(
+            seconds(attitude_epochs[index], origin),
+            seconds(attitude.stamp_ns, origin),
+            attitude.roll,
+            attitude.pitch,
+            attitude.heading,
+        )
+        if len(attitude) >= 3
+        else None
+    )
     try:
         obs = Observations.from_targets(
             theodolite.azimuth[index],
@@ -226,6 +247,8 @@ def observe_targets(
             ca_true=truth.azimuth,
             ce_true=truth.elevation,
             t=theodolite.stamp_ns[index] * NS,
+            rates=motion.rate if motion else None,
+            accelerations=motion.acceleration if motion else None,
         )
     except InputError as err:
         msg = f"theodolite measurements: {err}"

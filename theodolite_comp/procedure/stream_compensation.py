@@ -1,6 +1,7 @@
 """Compensate a stream of theodolite measurements: the one path of the node and the bag tool.
 
-Each measurement gets the attitude interpolated to its own stamp, then
+Each measurement gets the attitude interpolated to its own stamp (plus the
+calibration's clock offset: the attitude stamped ``t + time_offset``), then
 :func:`theodolite_comp.method.compensation.compensate` (Eq. 6, 16). A measurement
 that cannot be computed (no attitude at its epoch, a frame other than the
 deck frame, non-finite or impossible angles) is INVALID with its reason
@@ -17,6 +18,7 @@ from numpy.typing import NDArray
 
 from theodolite_comp.config import Settings
 from theodolite_comp.method.angles import ARCSEC
+from theodolite_comp.method.attitude import attitude_derivatives
 from theodolite_comp.method.compensation import (
     COMPENSATED,
     INVALID,
@@ -27,7 +29,11 @@ from theodolite_comp.method.compensation import (
     compensate,
 )
 from theodolite_comp.method.validation import AZIMUTH_LIMIT, HALF_PI
-from theodolite_comp.procedure.observations import DEFAULT_MAX_ATTITUDE_GAP, attitude_at
+from theodolite_comp.procedure.observations import (
+    DEFAULT_MAX_ATTITUDE_GAP,
+    attitude_at,
+    seconds,
+)
 from theodolite_comp.procedure.series import AttitudeSeries, TheodoliteSeries
 
 #: Why a measurement is INVALID (0 = it is not).
@@ -89,13 +95,33 @@ def compensate_measurements(
     if deck_frame_id:
         reason[(measurements.frame_id != deck_frame_id) & (reason == 0)] = 2
     origin = int(attitude.stamp_ns[0]) if len(attitude) else 0
-    att, ok = attitude_at(attitude, measurements.stamp_ns, origin, max_attitude_gap)
+    # The attitude valid at a measurement is the one stamped time_offset later (METHOD.md §9).
+    tau = float(getattr(calibration, "time_offset", 0.0)) if calibration is not None else 0.0
+    epochs = measurements.stamp_ns + round(tau * 1e9)
+    att, ok = attitude_at(attitude, epochs, origin, max_attitude_gap)
     reason[~ok & (reason == 0)] = 1
     bad = reason != 0
     a[bad] = np.nan  # compensate() reports non-finite samples as INVALID
     e[bad] = np.nan
+    rates = None
+    if len(attitude) >= 3 and calibration is not None and calibration.covariance is not None:
+        rates = attitude_derivatives(
+            seconds(epochs, origin),
+            seconds(attitude.stamp_ns, origin),
+            attitude.roll,
+            attitude.pitch,
+            attitude.heading,
+        ).rate
     result = compensate(
-        a, e, att.roll, att.pitch, att.heading, calibration=calibration, method=method, noise=noise
+        a,
+        e,
+        att.roll,
+        att.pitch,
+        att.heading,
+        calibration=calibration,
+        method=method,
+        noise=noise,
+        rates=rates,
     )
     counts = Counter(REASONS[int(k)] for k in reason[bad])
     return CompensatedBatch(result, reason, dict(counts))
