@@ -26,6 +26,7 @@ from theodolite_comp.errors import SegmentShortfallError
 from theodolite_comp.io.bag_files import BagReader
 from theodolite_comp.io.bag_writing import COMPENSATED_TOPIC
 from theodolite_comp.method.angles import ARCSEC
+from theodolite_comp.method.compensation import COMPENSATED
 from theodolite_comp.method.attitude_error import AttitudeErrorModel
 from theodolite_comp.method.segmented_regression import fit_segments, fuse_segments
 from theodolite_comp.procedure.calibration import fusion_weights, merge_observations, regress
@@ -284,7 +285,10 @@ def test_regress_and_compensate_a_coastal_bag(
     with BagReader(out_bag) as reader:
         msgs = [m.message for m in reader.messages([COMPENSATED_TOPIC])]
     stddev = np.array([(m.azimuth_stddev, m.elevation_stddev) for m in msgs]) / ARCSEC
-    assert np.all(np.isfinite(stddev)) and np.all((stddev > 0.5) & (stddev < 10.0))
+    compensated = np.array([m.status == COMPENSATED for m in msgs])
+    assert compensated.mean() > 0.99  # (an epoch the clock offset moves off the record: INVALID)
+    assert np.all((stddev[compensated] > 0.5) & (stddev[compensated] < 10.0))
+    assert np.all(np.isnan(stddev[~compensated]))
 
 
 def test_undetermined_geometry_is_refused_with_the_headings_that_would_help(
