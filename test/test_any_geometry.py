@@ -26,8 +26,8 @@ from theodolite_comp.errors import SegmentShortfallError
 from theodolite_comp.io.bag_files import BagReader
 from theodolite_comp.io.bag_writing import COMPENSATED_TOPIC
 from theodolite_comp.method.angles import ARCSEC
-from theodolite_comp.method.compensation import COMPENSATED
 from theodolite_comp.method.attitude_error import AttitudeErrorModel
+from theodolite_comp.method.compensation import COMPENSATED
 from theodolite_comp.method.segmented_regression import fit_segments, fuse_segments
 from theodolite_comp.procedure.calibration import fusion_weights, merge_observations, regress
 from theodolite_comp.simulation.bag_output import (
