@@ -82,11 +82,12 @@
     # max_time_offset_s: an offset beyond this is a clock fault: the
     #   calibration is refused with that reason.
     # max_time_offset_sigma_s: an estimate less precise than this is not
-    #   applied (0.5 ms: a few arcseconds at sea state 3).
+    #   applied (0.2 ms: where the motion determines the offset so weakly, the
+    #   offset itself moves the angles by less than the noise).
     time_offset_s: 0.0
     estimate_time_offset: true
     max_time_offset_s: 0.05
-    max_time_offset_sigma_s: 0.0005
+    max_time_offset_sigma_s: 0.0002
 
 # --- fusion node: attitude + two GPS antennas → ship_state ------------------
 fusion_node:

@@ -156,6 +156,7 @@ def test_bad_method_and_calibration() -> None:
         err_heading = 0.0
         calibration_id = "x"
         covariance = None
+        time_offset = 0.0
 
     with pytest.raises(InputError, match=r"calibration\.err_roll"):
         compensate(0.0, 0.0, 0.0, 0.0, 0.0, calibration=Broken())

@@ -39,6 +39,7 @@ CAL = AttitudeErrorModel(
     err_heading=40.0 * ARCSEC,
     calibration_id="cal-test",
     covariance=COVARIANCE,
+    time_offset=0.003,  # the attitude stamped 3 ms later is the measurements' (METHOD.md §9)
 )
 
 
@@ -57,6 +58,7 @@ def _result_msg() -> CalibrationResult:
         err_heading=CAL.err_heading,
         samples=100,
         estimator="joint",
+        time_offset=CAL.time_offset,
         covariance_parameters=list(COVARIANCE.parameters),
         covariance=list(COVARIANCE.matrix),
     )

@@ -37,6 +37,7 @@ from theodolite_comp.database.models import Base
 from theodolite_comp.errors import DatabaseError, EstimationError, InputError
 from theodolite_comp.method.extrapolation import SimilarityKernel
 from theodolite_comp.procedure.calibration_record import (
+    SEGMENTS,
     CalibrationRecord,
     Conditions,
     Decision,
@@ -567,3 +568,61 @@ def test_record_survives_replace_and_store(tmp_path: Path) -> None:
     with RegressionDatabase(f"sqlite:///{tmp_path / 'r.db'}") as db:
         db.store(changed)
         assert db.get("r2") == changed
+
+
+def test_rows_of_schema_2_read_as_segmented_without_a_clock_offset(db_url: str) -> None:
+    """Version 3 (estimator, covariance) and 4 (time offset) keep what a version-2 row said."""
+    from sqlalchemy import MetaData, Table
+
+    engine = create_engine(db_url)
+    try:
+        migrations.upgrade(engine, engine, "test db", target=2)
+        with engine.begin() as conn:
+            md = MetaData()
+            campaigns = Table("campaigns", md, autoload_with=conn)
+            runs = Table("runs", md, autoload_with=conn)
+            conditions = Table("conditions", md, autoload_with=conn)
+            results = Table("results", md, autoload_with=conn)
+            conn.execute(campaigns.insert().values(id=1, name="old", created_at_ns=1))
+            conn.execute(runs.insert().values(id=1, campaign_id=1, name="r", created_at_ns=1))
+            for k in (1, 2):
+                conn.execute(
+                    conditions.insert().values(
+                        id=k, ks=0.5, source="pre_mission", ship_id="", device_id=""
+                    )
+                )
+            common = {
+                "run_id": 1,
+                "stamp_ns": 5,
+                "stored_at_ns": 6,
+                "message": "m",
+                "samples": 3,
+                "heading_estimator": "mean",
+                "sea_state_ks": 0.5,
+                **{f"samples_{s}": 0 for s in SEGMENTS},
+            }
+            conn.execute(
+                results.insert().values(
+                    calibration_id="v2-accepted",
+                    conditions_id=1,
+                    decision="accepted",
+                    err_roll=1e-5,
+                    err_pitch=2e-5,
+                    err_heading=3e-5,
+                    **common,
+                )
+            )
+            conn.execute(
+                results.insert().values(
+                    calibration_id="v2-failed", conditions_id=2, decision="failed", **common
+                )
+            )
+    finally:
+        engine.dispose()
+    with RegressionDatabase(db_url) as db:
+        assert db.schema_version == SCHEMA_VERSION
+        accepted, failed = db.get("v2-accepted"), db.get("v2-failed")
+    assert accepted.estimator == "segmented" and failed.estimator == ""
+    for record in (accepted, failed):
+        assert record.time_offset == 0.0 and math.isnan(record.time_offset_stddev)
+        assert record.covariance is None and record.condition_number is None

@@ -57,7 +57,7 @@ class Settings:
     time_offset_s: float = 0.0
     estimate_time_offset: bool = True
     max_time_offset_s: float = 0.05
-    max_time_offset_sigma_s: float = 0.0005
+    max_time_offset_sigma_s: float = 0.0002
     source: str = "<parameters>"
     #: Every parameter of the merged sections, including ones not modelled above.
     parameters: Mapping[str, Any] = field(default_factory=dict, repr=False, compare=False)

@@ -5,9 +5,10 @@ heading) linear in the model's parameters but for the clock offset:
 
 * the constants of Eq. 6: ``δ = (ErrR, ErrP, ErrH)``;
 * the time offset τ (METHOD.md §9; CONTRACT ``time_offset``: attitude stamp
-  minus measurement epoch). Interpolated at the measurement's own stamp, the
-  attitude is the one valid τ earlier: ``X(t - τ) = X - τ·Ẋ + τ²/2·Ẍ`` to second
-  order, so ``δ += -τ·Ẋ + τ²/2·Ẍ`` on every axis, with the rates and
+  minus measurement epoch). The attitude valid at a measurement is the one
+  stamped τ later: with ``M`` the measured attitude interpolated at the
+  measurement's own stamp, the true one is ``M(t + τ) = M + τ·Ṁ + τ²/2·M̈`` to
+  second order, so ``δ += -(τ·Ṁ + τ²/2·M̈)`` on every axis, with the rates and
   accelerations of the measured attitude at each sample (``Observations.rates``).
   First order: ``ErrA`` gains ``-τ·(dAR·Ṙ + dAP·Ṗ + Ḣ)``, ``ErrE`` gains
   ``-τ·(dER·Ṙ + dEP·Ṗ)``: observable from the motion itself, with any layout.
@@ -89,6 +90,6 @@ class ErrorTerms:
             tau = float(theta[3])
             rate = np.column_stack(obs.rates)
             accel = np.column_stack(obs.accelerations)
-            delta += -tau * rate + 0.5 * tau * tau * accel
-            d_delta[:, :, 3] = -rate + tau * accel
+            delta -= tau * rate + 0.5 * tau * tau * accel
+            d_delta[:, :, 3] = -(rate + tau * accel)
         return delta, d_delta

@@ -107,7 +107,7 @@ class TimeOffsetOptions:
     """
 
     estimate: bool = True
-    max_sigma: float = 0.5e-3
+    max_sigma: float = 0.2e-3
     bound: float = 0.05
 
 

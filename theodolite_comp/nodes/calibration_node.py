@@ -430,6 +430,9 @@ class CalibrationNode(Node):
         values["result in force"] = self.in_force.calibration_id if self.in_force else "none"
         if self.in_force is not None:
             values["calibration age (s)"] = now - self.in_force.stamp_ns * 1e-9
+        if self.in_force is not None:
+            values["time offset (ms)"] = self.in_force.time_offset * 1e3
+            values["time offset stddev (ms)"] = self.in_force.time_offset_stddev * 1e3
         problems = list(self.params.problems)
         if self._db_problem:
             problems.append(f"database: {self._db_problem}")
@@ -437,6 +440,11 @@ class CalibrationNode(Node):
             values[f"problem {i + 1}"] = p
         if problems:
             return ERROR, "; ".join(problems), values
+        jumps = self.machine.time_offset_warnings if self.machine else []
+        for i, jump in enumerate(jumps):
+            values[f"clock offset jump {i + 1}"] = jump
+        if jumps:
+            return WARN, jumps[-1], values
         if self.in_force is None:
             return WARN, "no calibration in force", values
         return OK, f"result in force: {self.in_force.calibration_id}", values

@@ -231,7 +231,7 @@ SHARED_SPECS: tuple[ParameterSpec, ...] = (
     ),
     ParameterSpec(
         "max_time_offset_sigma_s",
-        0.0005,
+        0.0002,
         "Largest standard error of a determined clock offset, s; beyond it the offset is "
         "not applied.",
         low=1e-9,

@@ -288,6 +288,8 @@ class PreMission(Generic[B]):
         records: every record made, in order (what was given to ``store``).
         unstored: (record, reason) for each record ``store`` refused.
         failures: one line per failed attempt.
+        time_offset_warnings: one line per jump of the clock offset between
+            successful attempts (beyond `TIME_OFFSET_JUMP_SIGMAS` standard errors).
         message: the latest human-readable note.
         history: every event handled, as `Transition` entries.
     """
@@ -337,6 +339,7 @@ class PreMission(Generic[B]):
         self._wait_until = math.nan
         self.history: list[Transition] = []
         self.failures: list[str] = []
+        self.time_offset_warnings: list[str] = []
         self.records: list[CalibrationRecord] = []
         self.unstored: list[tuple[CalibrationRecord, str]] = []
         self.outcome: CalibrationRecord | None = None
@@ -468,7 +471,13 @@ class PreMission(Generic[B]):
             attempt.estimate = self._regress(attempt.batches)
         except (EstimationError, InputError) as exc:
             return self._attempt_failed(now, f"regression failed: {exc}", attempt)
+        previous = self._latest_success
         self._latest_success = attempt
+        jump = _time_offset_jump(previous, attempt)
+        if jump:
+            self.time_offset_warnings.append(jump)
+            attempt.ks_note += f"; {jump}"
+            return State.CHECK, f"attempt {attempt.number}: regression done; {jump}"
         return State.CHECK, f"attempt {attempt.number}: regression done"
 
     def _on_check_tick(self, _event: Tick, now: float) -> tuple[State, str]:
@@ -648,6 +657,30 @@ class PreMission(Generic[B]):
             self._store(record)
         except DatabaseError as exc:
             self.unstored.append((record, str(exc)))
+
+
+#: A clock offset that moves by more than this many standard errors between attempts is
+#: reported: the clocks changed (a resynchronisation, a drift), not the calibration.
+TIME_OFFSET_JUMP_SIGMAS: Final = 3.0
+
+
+def _time_offset_jump(previous: Attempt[Any] | None, attempt: Attempt[Any]) -> str:
+    """A warning when the clock offset jumped between two successful attempts, else ""."""
+    if previous is None or previous.estimate is None or attempt.estimate is None:
+        return ""
+    a, b = previous.estimate, attempt.estimate
+    if not (math.isfinite(a.time_offset_stddev) and math.isfinite(b.time_offset_stddev)):
+        return ""
+    step = b.time_offset - a.time_offset
+    sigma = math.hypot(a.time_offset_stddev, b.time_offset_stddev)
+    if abs(step) <= TIME_OFFSET_JUMP_SIGMAS * sigma:
+        return ""
+    return (
+        f"clock offset jumped from {a.time_offset * 1e3:+.3f} ms (attempt {previous.number}) to "
+        f"{b.time_offset * 1e3:+.3f} ms (attempt {attempt.number}): {step * 1e3:+.3f} ms, more "
+        f"than {TIME_OFFSET_JUMP_SIGMAS:g}σ ({sigma * 1e3:.3f} ms): check the time "
+        "synchronisation of the attitude system and the theodolite"
+    )
 
 
 def _values(fj: RegressionEstimate) -> tuple[float, float, float]:

@@ -180,6 +180,9 @@ def truth_document(scenario: Scenario, counts: dict[str, int] | None = None) -> 
             "settling_bias_end": list(truth.settling_bias_end),
             "mean_error": list(truth.mean_error),
             "mean_error_arcsec": arcsec(truth.mean_error),
+            # CONTRACT time_offset: attitude stamp minus measurement epoch (the
+            # theodolite's clock runs clock_offset_s ahead of the attitude's).
+            "time_offset_s": -scenario.config.clock_offset_s,
             "ks": truth.ks,
             "nominal_ks": truth.nominal_ks,
             "sea_state": asdict(truth.sea_state),
