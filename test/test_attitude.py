@@ -147,6 +147,20 @@ def test_interpolation_outside_and_gaps_are_flagged() -> None:
     assert math.isclose(float(att.pitch[1]), 0.02)
 
 
+def test_epochs_on_the_samples_around_a_gap_are_alike() -> None:
+    """The last sample before a gap and the first after it are both that sample itself.
+
+    searchsorted(side="left") used to put an epoch exactly on the first sample
+    after a gap into the gap: INVALID there, compensated on the last one before.
+    """
+    t_att = np.array([0.0, 0.1, 0.2, 5.0, 5.1])
+    roll = np.array([0.01, 0.02, 0.03, 0.04, 0.05])
+    epochs = np.array([0.2, 5.0, 0.2 + 1e-9, 5.0 - 1e-9, 0.0, 5.1])
+    att = interpolate_attitude(epochs, t_att, roll, 0.0, 1.0, max_gap=0.5)
+    assert att.valid.tolist() == [True, True, False, False, True, True]
+    np.testing.assert_allclose(att.roll[[0, 1, 4, 5]], [0.03, 0.04, 0.01, 0.05], atol=1e-12)
+
+
 def test_interpolation_needs_increasing_epochs() -> None:
     with pytest.raises(InputError, match="t_attitude: expected strictly increasing"):
         interpolate_attitude(0.5, [0.0, 1.0, 1.0], 0.0, 0.0, 0.0)

@@ -28,11 +28,13 @@ def _header(store, stamp_ns: int, frame: str):  # type: ignore[no-untyped-def]
 def test_stamps_order_and_duplicates(tmp_path: Path) -> None:
     store = typestore()
     path = tmp_path / "bag"
-    att_stamps = [10**9 + 1, 3 * 10**9, 2 * 10**9 + 5, 3 * 10**9, 4 * 10**9]  # one swap, one repeat
+    # One swap, one exact repeat (3 s), one stamp with two different samples (5 s).
+    att_stamps = [10**9 + 1, 3 * 10**9, 2 * 10**9 + 5, 3 * 10**9, 4 * 10**9, 5 * 10**9, 5 * 10**9]
+    rolls = [0.0, 0.1, 0.2, 0.1, 0.4, 0.5, 0.6]
     with BagWriter(path, storage="sqlite3") as w:
-        for k, s in enumerate(att_stamps):
+        for k, (s, r) in enumerate(zip(att_stamps, rolls, strict=True)):
             msg = store.types[ATT](
-                header=_header(store, s, "deck"), roll=0.1 * k, pitch=-0.01 * k, heading=6.0
+                header=_header(store, s, "deck"), roll=r, pitch=-r / 10, heading=6.0
             )
             w.write("/attitude", ATT, 100 + k, msg)  # receive times differ from stamps
         for k, s in enumerate([2 * 10**9 + 7, 10**9 + 3]):
@@ -44,9 +46,16 @@ def test_stamps_order_and_duplicates(tmp_path: Path) -> None:
             )
             w.write("/theodolite/angles", THEO, 200 + k, msg)
     data = read_bag_data(path)
-    assert data.attitude.stamp_ns.tolist() == [10**9 + 1, 2 * 10**9 + 5, 3 * 10**9, 4 * 10**9]
-    assert data.attitude.roll.tolist() == pytest.approx([0.0, 0.2, 0.1, 0.4])
-    assert (data.attitude.duplicates_dropped, data.attitude.out_of_order) == (1, 1)
+    att = data.attitude
+    assert att.stamp_ns.tolist() == [10**9 + 1, 2 * 10**9 + 5, 3 * 10**9, 4 * 10**9]
+    assert att.roll.tolist() == pytest.approx([0.0, 0.2, 0.1, 0.4])
+    assert (att.duplicates_dropped, att.out_of_order, att.conflicts) == (1, 1, 2)
+    # The conflicting pair is excluded, both samples, and counted with the exact repeat.
+    assert att.excluded.stamp_ns.tolist() == [5 * 10**9, 5 * 10**9]
+    assert att.exclusion_counts() == {
+        "/attitude: same stamp as another sample, different values (all excluded)": 2,
+        "/attitude: repeated sample (same stamp and values), dropped": 1,
+    }
     # Theodolite keeps bag order: one output per input, in input order.
     assert data.theodolite.stamp_ns.tolist() == [2 * 10**9 + 7, 10**9 + 3]
     assert data.theodolite.target_id.tolist() == ["M0", "M1"]

@@ -152,7 +152,7 @@ def test_bad_measurements_are_answered_invalid(tmp_path: Path, rclpy_context: An
     assert all(o.status == INVALID for o in outputs)  # no attitude at all yet
     assert all(math.isnan(o.azimuth) and math.isnan(o.elevation) for o in outputs)
     assert comp._invalid["frame_id is not the deck frame"] == 1
-    assert comp._invalid["azimuth or elevation not finite or out of range"] == 1
+    assert comp._invalid["azimuth not finite"] == 1
     assert comp._unknown_targets["X9"] == 1
     assert UNCOMPENSATED not in {o.status for o in outputs}
 

@@ -480,7 +480,7 @@ def test_newer_schema_is_refused_untouched(db_url: str) -> None:
     before_bytes = path.read_bytes() if path else b""
     before_rows = _snapshot(db_url)
 
-    with pytest.raises(DatabaseError, match="schema version 99, newer than the 2"):
+    with pytest.raises(DatabaseError, match=f"schema version 99, newer than the {SCHEMA_VERSION}"):
         RegressionDatabase(db_url)
 
     assert _snapshot(db_url) == before_rows

@@ -32,6 +32,17 @@ class DatabaseError(TheodoliteCompError):
     """The regression database is unreachable, of another schema, or refused a write."""
 
 
+class DatabaseConfigError(DatabaseError, ValueError):
+    """The database URL cannot be used: unparsable, malformed, or an unsupported backend.
+
+    Bad configuration, like `ConfigError` (the command line exits 2 for it).
+    """
+
+
+class DatabaseUnavailableError(DatabaseError):
+    """The database cannot be reached or is locked by another writer for now: worth retrying."""
+
+
 class BagError(TheodoliteCompError):
     """A rosbag2 is missing, truncated, corrupt or lacks the topics needed."""
 

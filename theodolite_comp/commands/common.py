@@ -6,14 +6,18 @@ import argparse
 import json
 import math
 import sys
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, TextIO
 
 from theodolite_comp.config import Settings, load_settings
-from theodolite_comp.errors import InputError
+from theodolite_comp.errors import BagError, InputError
+from theodolite_comp.io.bag_files import check_new_path
 from theodolite_comp.io.bag_reading import TopicNames
 from theodolite_comp.method.angles import to_arcsec
 from theodolite_comp.procedure.calibration_record import CalibrationRecord
+from theodolite_comp.procedure.observations import ObservationSet
+from theodolite_comp.procedure.series import AttitudeSeries
 
 
 def add_topic_arguments(parser: argparse.ArgumentParser) -> None:
@@ -80,13 +84,62 @@ def database_url_of(args: argparse.Namespace) -> str:
 
 
 def check_json_target(args: argparse.Namespace) -> None:
-    """Refuse a --json FILE whose directory does not exist, before any work is done."""
+    """Refuse a --json FILE that cannot be written, before any work is done.
+
+    Its directory must exist and be writable; a file there is replaced, but a
+    directory, or a dangling symbolic link, is refused.
+    """
     target = getattr(args, "json", None)
     if isinstance(target, str | Path) and str(target) != "-":
-        parent = Path(target).parent
+        path = Path(target)
+        parent = path.parent
         if not parent.is_dir():
             msg = f"--json {target}: directory {parent} does not exist"
             raise InputError(msg)
+        if path.is_dir():
+            msg = f"--json {target}: is a directory, expected a file name"
+            raise InputError(msg)
+        if path.exists() and path.is_file():
+            return
+        try:
+            check_new_path(path, "--json")
+        except BagError as err:
+            raise InputError(str(err)) from None
+
+
+def exclusion_summary(counts: Mapping[str, int]) -> str:
+    """ "3 × attitude: roll not finite; ..." for a message."""
+    return "; ".join(f"{count} × {key}" for key, count in counts.items())
+
+
+def report_sample_exclusions(command: str, counts: Mapping[str, int]) -> None:
+    """One stderr line per "topic: reason" count of samples not used."""
+    for key, count in counts.items():
+        topic, _, reason = key.partition(": ")
+        print(f"{command}: {count} {topic} sample(s) not used: {reason}", file=sys.stderr)
+
+
+def report_exclusions(command: str, observations: ObservationSet, attitude: AttitudeSeries) -> None:
+    """The measurements not used by reason, the samples not used by topic and reason, on stderr.
+
+    Args:
+        command: The command's name, starting each line.
+        observations: The target observations (their ``excluded``, ``samples_excluded``).
+        attitude: The attitude record (its samples out of stamp order, which were sorted).
+    """
+    for reason, count in observations.excluded.items():
+        print(f"{command}: {count} measurement(s) not used: {reason}", file=sys.stderr)
+    report_sample_exclusions(command, observations.samples_excluded)
+    report_out_of_order(command, attitude)
+
+
+def report_out_of_order(command: str, attitude: AttitudeSeries) -> None:
+    if attitude.out_of_order:
+        print(
+            f"{command}: {attitude.out_of_order} {attitude.source_topic} sample(s) stamped "
+            "before their predecessor (sorted by stamp)",
+            file=sys.stderr,
+        )
 
 
 def human_stream(args: argparse.Namespace) -> TextIO:

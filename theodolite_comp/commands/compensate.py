@@ -15,16 +15,19 @@ from theodolite_comp.commands.common import (
     database_url_of,
     human_stream,
     record_summary,
+    report_out_of_order,
+    report_sample_exclusions,
     settings_of,
     topics_of,
     write_json,
 )
 from theodolite_comp.database import RegressionDatabase, mask_url
-from theodolite_comp.errors import BagError, InputError
-from theodolite_comp.io.bag_files import BagWriter
+from theodolite_comp.errors import InputError
+from theodolite_comp.io.bag_files import BagWriter, check_new_path
 from theodolite_comp.io.bag_reading import read_bag_data
 from theodolite_comp.io.bag_writing import COMPENSATED_TOPIC, write_compensated
 from theodolite_comp.procedure.calibration_record import CalibrationRecord
+from theodolite_comp.procedure.series import require_plausible_units
 from theodolite_comp.procedure.stream_compensation import compensate_measurements
 from theodolite_comp.progress import ProgressLine
 
@@ -107,9 +110,7 @@ def calibration_in_force(args: argparse.Namespace) -> CalibrationRecord | None:
 def run(args: argparse.Namespace) -> int:
     settings = settings_of(args)
     check_json_target(args)
-    if args.out.exists():
-        msg = f"--out {args.out} exists already; choose a new output path"
-        raise BagError(msg)
+    check_new_path(args.out, "--out")  # before any work: a dangling link, a parent not writable
     calibration = calibration_in_force(args)
     data = read_bag_data(
         args.bag,
@@ -117,6 +118,7 @@ def run(args: argparse.Namespace) -> int:
         read_gps=False,
         progress=ProgressLine("compensate: reading bag", not args.quiet),
     )
+    require_plausible_units(data.theodolite, data.attitude)
     batch = compensate_measurements(
         data.theodolite,
         data.attitude,
@@ -145,6 +147,9 @@ def run(args: argparse.Namespace) -> int:
     )
     for reason, count in batch.counts.items():
         print(f"  invalid: {count} × {reason}", file=out)
+    excluded = data.attitude.exclusion_counts()
+    report_sample_exclusions("compensate", excluded)
+    report_out_of_order("compensate", data.attitude)
     if args.json:
         write_json(
             {
@@ -153,6 +158,7 @@ def run(args: argparse.Namespace) -> int:
                 "written": written,
                 "status": counts,
                 "invalid_reasons": batch.counts,
+                "excluded": excluded,
                 "calibration_id": calibration.calibration_id if calibration else "",
                 "method": args.method,
             },

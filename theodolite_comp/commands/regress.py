@@ -6,6 +6,7 @@ import argparse
 import math
 import sys
 from contextlib import ExitStack
+from pathlib import Path
 
 from theodolite_comp.commands.common import (
     add_config_argument,
@@ -13,13 +14,21 @@ from theodolite_comp.commands.common import (
     add_topic_arguments,
     check_json_target,
     database_url_of,
+    exclusion_summary,
     human_stream,
     record_summary,
+    report_exclusions,
     settings_of,
     topics_of,
     write_json,
 )
 from theodolite_comp.database import RegressionDatabase, mask_url
+from theodolite_comp.database.store_retry import (
+    DEFAULT_STORE_TIMEOUT_S,
+    busy_timeout_for,
+    keep_dir_of,
+    store_or_keep,
+)
 from theodolite_comp.errors import EstimationError
 from theodolite_comp.io.bag_reading import read_bag_data
 from theodolite_comp.procedure.calibration import (
@@ -32,6 +41,7 @@ from theodolite_comp.procedure.calibration import (
 )
 from theodolite_comp.procedure.calibration_record import CalibrationRecord
 from theodolite_comp.procedure.observations import observe_targets, station_track
+from theodolite_comp.procedure.series import require_plausible_units
 from theodolite_comp.progress import ProgressLine
 
 
@@ -79,6 +89,15 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         help="Eq. 7's ErrH estimator (default: the config's)",
     )
     p.add_argument("--no-store", action="store_true", help="do not write to the database")
+    p.add_argument(
+        "--store-timeout",
+        type=float,
+        default=DEFAULT_STORE_TIMEOUT_S,
+        metavar="S",
+        help="how long to keep trying to store the result (a SQLite write lock held by "
+        "another process, a PostgreSQL server away) before keeping it in a file "
+        f"<calibration_id>.unstored.json beside the output (default {DEFAULT_STORE_TIMEOUT_S:g})",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
     p.set_defaults(handler=run)
 
@@ -89,21 +108,30 @@ def run(args: argparse.Namespace) -> int:
     if args.power_on is not None and not (math.isfinite(args.power_on) and args.power_on >= 0):
         msg = f"--power-on: expected a duration >= 0 s, got {args.power_on}"
         raise ValueError(msg)
+    if not (math.isfinite(args.store_timeout) and args.store_timeout >= 0):
+        msg = f"--store-timeout: expected a duration >= 0 s, got {args.store_timeout}"
+        raise ValueError(msg)
     out = human_stream(args)
     url = database_url_of(args)
     with ExitStack() as stack:
         # Opened first: an unreachable database or one of a newer schema fails before the work.
-        db = None if args.no_store else stack.enter_context(RegressionDatabase(url))
+        db = (
+            None
+            if args.no_store
+            else stack.enter_context(
+                RegressionDatabase(url, busy_timeout_s=busy_timeout_for(args.store_timeout))
+            )
+        )
         data = read_bag_data(
             args.bag,
             topics_of(args),
             need_gps=True,
             progress=ProgressLine("regress: reading bag", not args.quiet),
         )
+        require_plausible_units(data.theodolite, data.attitude, data.gps1, data.gps2)
         track = station_track(data.gps1, data.gps2, data.attitude, settings)
         observations = observe_targets(data.theodolite, data.attitude, track, settings)
-        for reason, count in observations.excluded.items():
-            print(f"regress: {count} measurement(s) not used: {reason}", file=sys.stderr)
+        report_exclusions("regress", observations, data.attitude)
         sea = sea_state_of(data.attitude)
         gps = paired_gps_epochs(data.gps1, data.gps2, data.attitude)
         conditions = conditions_of(
@@ -118,18 +146,40 @@ def run(args: argparse.Namespace) -> int:
         try:
             outcome = regress(observations, settings, gps, heading_estimator=args.heading_estimator)
         except EstimationError as err:
-            record = failed_record(str(err), conditions, samples=len(observations))
+            excluded = observations.exclusions()
+            reason = str(err)
+            if excluded:
+                reason += f" [samples not used: {exclusion_summary(excluded)}]"
+            record = failed_record(reason, conditions, samples=len(observations), excluded=excluded)
             status = 1
         else:
             record = record_from_outcome(outcome, decision="accepted", conditions=conditions)
             status = 0
+        stored = None
         if db is not None:
-            db.store(record, campaign=args.campaign, run=args.run)
+            json_file = None if args.json in (None, "-") else Path(args.json)
+            stored = store_or_keep(
+                db,
+                record,
+                campaign=args.campaign,
+                run=args.run,
+                keep_dir=keep_dir_of(url, json_file),
+                timeout_s=args.store_timeout,
+            )
     print(record_summary(record), file=out)
-    if not args.no_store:
+    if stored is not None and stored.stored:
         print(f"stored in {mask_url(url)}", file=out)
     if args.json:
         write_json(record.to_json_dict(), args.json)
     if status:
         print(f"regress: {record.message}", file=sys.stderr)
+    if stored is not None and not stored.stored:
+        print(
+            f"regress: not stored in {mask_url(url)} after {stored.attempts} attempt(s): "
+            f"{stored.error}; the result is kept in {stored.kept_in} "
+            f"(store it later with: theodolite-comp db import {stored.kept_in} "
+            "--database-url URL)",
+            file=sys.stderr,
+        )
+        status = 1
     return status

@@ -31,7 +31,14 @@ from sqlalchemy.exc import DBAPIError, IntegrityError, SQLAlchemyError
 from sqlalchemy.orm import Session
 
 from theodolite_comp.database import exchange, migrations
-from theodolite_comp.database.engines import is_connect_failure, make_engines, mask_url, parse_url
+from theodolite_comp.database.engines import (
+    is_connect_failure,
+    is_lock_timeout,
+    make_engines,
+    mask_url,
+    parse_url,
+    url_secrets,
+)
 from theodolite_comp.database.exchange import PathOrFile, StoredResult, check_name
 from theodolite_comp.database.models import ResultRow
 from theodolite_comp.database.rows import (
@@ -40,7 +47,7 @@ from theodolite_comp.database.rows import (
     results_query,
     write_entries,
 )
-from theodolite_comp.errors import DatabaseError, InputError
+from theodolite_comp.errors import DatabaseError, DatabaseUnavailableError, InputError
 from theodolite_comp.method.extrapolation import Extrapolation, SimilarityKernel
 from theodolite_comp.procedure.calibration_record import (
     IN_FORCE_DECISIONS,
@@ -86,8 +93,11 @@ class RegressionDatabase:
         connect_timeout_s: how long to wait for a PostgreSQL server (>= 2 s).
 
     Raises:
-        DatabaseError: unreachable or unopenable database, unsupported
-            backend, newer or foreign schema.
+        DatabaseConfigError: a bad URL (unparsable, malformed, unsupported
+            backend, a SQLite file in a directory that does not exist).
+        DatabaseUnavailableError: unreachable database, or locked for longer
+            than the busy timeout.
+        DatabaseError: newer or foreign schema.
     """
 
     def __init__(
@@ -97,11 +107,12 @@ class RegressionDatabase:
         busy_timeout_s: float = 30.0,
         connect_timeout_s: float = 5.0,
     ) -> None:
-        self._secret = ""
         self._masked = mask_url(url)
         self._closed = False
         parsed = parse_url(url, self._masked)
-        self._secret = parsed.password if isinstance(parsed.password, str) else ""
+        self._secrets = url_secrets(url)
+        if isinstance(parsed.password, str) and parsed.password not in self._secrets:
+            self._secrets.append(parsed.password)
         self._engine, self._write_engine, self._in_memory = make_engines(
             parsed, self._masked, busy_timeout_s, connect_timeout_s
         )
@@ -388,8 +399,13 @@ class RegressionDatabase:
             ) from None
         except DBAPIError as exc:
             if exc.connection_invalidated or is_connect_failure(exc):
-                raise DatabaseError(
+                raise DatabaseUnavailableError(
                     f"cannot reach the regression database {self._masked}: {self._reason(exc)}"
+                ) from None
+            if is_lock_timeout(exc):
+                raise DatabaseUnavailableError(
+                    f"cannot {action} in {self._masked}: {self._reason(exc)} (another process "
+                    "held the write lock longer than the busy timeout)"
                 ) from None
             raise DatabaseError(f"cannot {action} in {self._masked}: {self._reason(exc)}") from None
         except SQLAlchemyError as exc:
@@ -398,6 +414,6 @@ class RegressionDatabase:
     def _reason(self, exc: BaseException) -> str:
         original = getattr(exc, "orig", None) or exc
         text = " ".join(str(original).split()) or type(original).__name__
-        if self._secret:
-            text = text.replace(self._secret, "***")
+        for secret in self._secrets:
+            text = text.replace(secret, "***")
         return text[:300]

@@ -4,41 +4,122 @@ from __future__ import annotations
 
 import math
 import re
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+from urllib.parse import unquote
 
 from sqlalchemy import Engine, create_engine, event
 from sqlalchemy.engine import URL, make_url
 from sqlalchemy.exc import ArgumentError, DBAPIError
 from sqlalchemy.pool import StaticPool
 
-from theodolite_comp.errors import DatabaseError
+from theodolite_comp.errors import DatabaseConfigError
 
-_URL_PASSWORD = re.compile(r"(?P<head>[a-zA-Z][\w+.-]*://[^:/@\s]*):(?P<secret>[^@\s]*)@")
+#: Query parameters whose value is a credential (libpq: password, sslpassword; and the like).
+_SECRET_QUERY_KEY = re.compile(r"pass|pwd|secret|token|key", re.IGNORECASE)
+
+
+@dataclass(frozen=True)
+class _UrlParts:
+    """A URL cut where credentials can hide, without trusting it to be well formed.
+
+    ``scheme`` ends with ``://`` (empty when there is none); ``userinfo`` is
+    everything before the last ``@`` of the part before ``?`` (None without an
+    ``@``, or without an authority: ``sqlite:///path``), so that an unencoded
+    ``@`` or ``/`` in a password stays inside it.
+    """
+
+    scheme: str
+    userinfo: str | None
+    rest: str
+    query: str | None
+
+    @classmethod
+    def of(cls, url: str) -> _UrlParts:
+        scheme, sep, tail = url.partition("://")
+        if not sep:
+            scheme, tail = "", url
+        else:
+            scheme += sep
+        base, qmark, query = tail.partition("?")
+        userinfo = None
+        at = base.rfind("@")
+        if at >= 0 and not base.startswith("/"):
+            userinfo, base = base[:at], base[at:]
+        return cls(scheme, userinfo, base, query if qmark else None)
+
+    @property
+    def password(self) -> str | None:
+        if self.userinfo is None or ":" not in self.userinfo:
+            return None
+        return self.userinfo.partition(":")[2]
+
+    def query_secrets(self) -> list[str]:
+        pairs = (item.partition("=") for item in (self.query or "").split("&"))
+        return [value for key, _, value in pairs if value and _SECRET_QUERY_KEY.search(key)]
+
+    def masked(self) -> str:
+        text = self.scheme
+        if self.userinfo is not None:
+            user, colon, _ = self.userinfo.partition(":")
+            text += f"{user}:***" if colon else user
+        text += self.rest
+        if self.query is not None:
+            items = []
+            for item in self.query.split("&"):
+                key, eq, value = item.partition("=")
+                secret = eq and value and _SECRET_QUERY_KEY.search(key)
+                items.append(f"{key}=***" if secret else item)
+            text += "?" + "&".join(items)
+        return text
 
 
 def mask_url(url: str | URL) -> str:
-    """The URL with its password replaced by ``***`` (also for unparsable URLs)."""
-    if isinstance(url, URL):
-        return url.render_as_string(hide_password=True)
-    try:
-        return make_url(url).render_as_string(hide_password=True)
-    except (ArgumentError, ValueError):
-        return _URL_PASSWORD.sub(r"\g<head>:***@", url)
+    """The URL with every credential replaced by ``***``, also for malformed URLs.
+
+    The password of the user information (even one holding an unencoded
+    ``@`` or ``/``) and the value of any query parameter named like a
+    credential (``?password=...``, ``sslpassword``, ``token`` ...) are masked.
+    """
+    text = url.render_as_string(hide_password=False) if isinstance(url, URL) else str(url)
+    return _UrlParts.of(text).masked()
+
+
+def url_secrets(url: str) -> list[str]:
+    """Every credential in a URL, as written and percent-decoded, longest first.
+
+    For scrubbing the drivers' messages, which may quote them.
+    """
+    parts = _UrlParts.of(str(url))
+    found = [*parts.query_secrets(), *([parts.password] if parts.password else [])]
+    secrets = {s for value in found for s in (value, unquote(value)) if s}
+    return sorted(secrets, key=len, reverse=True)
 
 
 def parse_url(url: str, masked: str) -> URL:
     """The SQLAlchemy URL of a supported backend (SQLite, PostgreSQL with psycopg 3).
 
     Raises:
-        DatabaseError: not a URL, or an unsupported backend (``masked`` names it).
+        DatabaseConfigError: not a URL, a malformed one (a non-numeric port, an
+            unencoded ``@`` in the user information), or an unsupported backend
+            (``masked`` names it).
     """
     if not isinstance(url, str) or not url.strip():
-        raise DatabaseError(f"database_url: expected a URL, got {url!r}")
+        raise DatabaseConfigError(f"database_url: expected a URL, got {url!r}")
     try:
         parsed = make_url(url)
-    except (ArgumentError, ValueError):
-        raise DatabaseError(f"database_url: cannot parse {masked!r}") from None
+    except (ArgumentError, ValueError) as err:
+        detail = "a non-numeric port? " if "int()" in str(err) else ""
+        raise DatabaseConfigError(
+            f"database_url: cannot parse {masked!r} ({detail}expected "
+            "sqlite:///FILE or postgresql+psycopg://USER:PASSWORD@HOST:PORT/DB)"
+        ) from None
+    if parsed.host and "@" in parsed.host:
+        raise DatabaseConfigError(
+            f"database_url {masked!r}: more than one '@' before the host; write an '@' "
+            "of the user name or password as %40"
+        )
     if parsed.drivername in ("postgresql", "postgres"):
         parsed = parsed.set(drivername="postgresql+psycopg")
     backend = parsed.get_backend_name()
@@ -47,7 +128,7 @@ def parse_url(url: str, masked: str) -> URL:
         return parsed
     if backend == "postgresql" and driver == "psycopg":
         return parsed
-    raise DatabaseError(
+    raise DatabaseConfigError(
         f"database_url {masked!r}: unsupported backend {parsed.drivername!r}; "
         "use sqlite:///FILE or postgresql+psycopg://USER@HOST:PORT/DB"
     )
@@ -59,7 +140,7 @@ def make_engines(
     """The read engine, the write engine (SQLite: ``BEGIN IMMEDIATE``), and whether in memory.
 
     Raises:
-        DatabaseError: the SQLite file's directory does not exist.
+        DatabaseConfigError: the SQLite file's directory does not exist.
     """
     if url.get_backend_name() == "postgresql":
         engine = create_engine(
@@ -79,7 +160,7 @@ def make_engines(
     else:
         parent = Path(database).expanduser().resolve().parent
         if not parent.is_dir():
-            raise DatabaseError(f"cannot open {masked}: directory {parent} does not exist")
+            raise DatabaseConfigError(f"cannot open {masked}: directory {parent} does not exist")
         engine = create_engine(url, connect_args={"timeout": busy_timeout_s})
     busy_ms = int(busy_timeout_s * 1000)
 
@@ -99,6 +180,12 @@ def make_engines(
         conn.exec_driver_sql("BEGIN IMMEDIATE" if immediate else "BEGIN")
 
     return engine, engine.execution_options(theodolite_write=True), in_memory
+
+
+def is_lock_timeout(exc: DBAPIError) -> bool:
+    """True when SQLite gave up waiting for another writer's lock (the busy timeout ran out)."""
+    text = str(exc.orig).lower()
+    return "database is locked" in text or "database is busy" in text
 
 
 def is_connect_failure(exc: DBAPIError) -> bool:

@@ -31,7 +31,11 @@ from typing import Final, TextIO, cast
 
 from theodolite_comp.database.models import NAME_LENGTH
 from theodolite_comp.errors import InputError
-from theodolite_comp.procedure.calibration_record import FLAT_FIELDS, CalibrationRecord
+from theodolite_comp.procedure.calibration_record import (
+    FLAT_FIELDS,
+    OPTIONAL_FIELDS,
+    CalibrationRecord,
+)
 
 EXPORT_FORMAT: Final = "theodolite_comp.regression_database"
 EXPORT_FORMAT_VERSION: Final = 1
@@ -154,7 +158,8 @@ def read_csv(source: PathOrFile, *, default_campaign: str, default_run: str) -> 
     with _open(source, "r") as handle:
         reader = csv.DictReader(handle)
         header = reader.fieldnames or []
-        missing = [name for name in FLAT_FIELDS if name not in header]
+        present = {*header, *OPTIONAL_FIELDS}
+        missing = [name for name in FLAT_FIELDS if name not in present]
         if missing:
             raise InputError(
                 f"{_name(source)}: header lacks column(s) {', '.join(repr(m) for m in missing)}"

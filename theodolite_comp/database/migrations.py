@@ -176,12 +176,22 @@ def _v2_lookup_indexes(conn: Connection) -> None:
     Index("ix_conditions_ks", conditions.c.ks).create(conn)
 
 
+def _v3_excluded_counts(conn: Connection) -> None:
+    """results.excluded: "topic: reason" → samples not used, as JSON text ('{}' for older rows)."""
+    conn.execute(text("ALTER TABLE results ADD COLUMN excluded TEXT NOT NULL DEFAULT '{}'"))
+
+
 MIGRATIONS: Final[tuple[Migration, ...]] = (
     Migration(1, "initial schema: campaigns, runs, conditions, results", _v1_initial),
     Migration(
         2,
         "lookup indexes on results.stamp_ns, results.decision, conditions.ks",
         _v2_lookup_indexes,
+    ),
+    Migration(
+        3,
+        "results.excluded: samples not used, per topic and reason (JSON)",
+        _v3_excluded_counts,
     ),
 )
 

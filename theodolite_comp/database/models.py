@@ -143,6 +143,8 @@ class ResultRow(Base):
     samples_roll_from_azimuth: Mapped[int] = mapped_column(Integer)
     samples_pitch_from_elevation: Mapped[int] = mapped_column(Integer)
     samples_roll_from_elevation: Mapped[int] = mapped_column(Integer)
+    # "topic: reason" → samples not used, JSON text (migration 3).
+    excluded: Mapped[str] = mapped_column(Text, server_default="{}")
 
     run: Mapped[RunRow] = relationship()
     conditions: Mapped[ConditionsRow] = relationship()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 import time
 from collections.abc import Iterable, Sequence
@@ -104,6 +105,7 @@ def insert_record(session: Session, record: CalibrationRecord, run_id: int) -> N
         "decision": record.decision,
         "message": record.message,
         "heading_estimator": record.heading_estimator,
+        "excluded": json.dumps(record.excluded),
     }
     for name in _PLAIN_FLOATS:
         value = getattr(record, name)
@@ -143,9 +145,10 @@ def record_of_row(
             message=result.message,
             heading_estimator=result.heading_estimator,  # type: ignore[arg-type]
             conditions=conditions,
+            excluded=json.loads(result.excluded or "{}"),
             **values,
         )
-    except InputError as exc:
+    except (InputError, json.JSONDecodeError) as exc:
         raise DatabaseError(
             f"stored result {result.calibration_id!r} is inconsistent: {exc}"
         ) from None

@@ -8,6 +8,7 @@ error never leaves a half-written bag under the requested name.
 
 from __future__ import annotations
 
+import os
 import shutil
 import sqlite3
 import struct
@@ -47,6 +48,40 @@ Storage = Literal["mcap", "sqlite3"]
 _PLUGINS: dict[str, StoragePlugin] = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
 
 
+def check_new_path(path: Path | str, what: str = "output") -> Path:
+    """A path where a new file or directory can be made: checked before any work is done.
+
+    Refused: anything there already, a dangling symbolic link included; a
+    parent that is not a directory; a directory that is not writable (the
+    nearest one that exists, since missing parents are created).
+
+    Raises:
+        BagError: saying which of these, and where.
+    """
+    p = Path(path)
+    if p.is_symlink() and not p.exists():
+        msg = f"{what} {p} is a dangling symbolic link (to {os.readlink(p)}); choose a new path"
+        raise BagError(msg)
+    if p.exists():
+        msg = f"{what} {p} exists already; choose a new output path"
+        raise BagError(msg)
+    if not p.name or p.name in {".", ".."}:
+        msg = f"{what} {p}: expected a new name"
+        raise BagError(msg)
+    parent = p.absolute().parent
+    while not parent.exists() and not parent.is_symlink() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        msg = f"{what} {p}: {parent} is not a directory"
+        raise BagError(msg)
+    try:  # a real attempt: permission bits say nothing for root or a read-only mount
+        os.rmdir(tempfile.mkdtemp(prefix=f".{p.name}.probe-", dir=parent))
+    except OSError as err:
+        msg = f"{what} {p}: cannot write in {parent} ({err.strerror or err})"
+        raise BagError(msg) from None
+    return p
+
+
 class BagWriter:
     """Write a new rosbag2; use as a context manager.
 
@@ -63,9 +98,7 @@ class BagWriter:
         if storage not in _PLUGINS:
             msg = f"unknown bag storage {storage!r}; expected 'mcap' or 'sqlite3'"
             raise BagError(msg)
-        if self.path.exists():
-            msg = f"{self.path} exists already; choose a new output path"
-            raise BagError(msg)
+        check_new_path(self.path, "bag")
         self.storage = storage
         self._store = typestore()
         self._tmpdir: Path | None = None

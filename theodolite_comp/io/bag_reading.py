@@ -1,9 +1,11 @@
 """The CONTRACT topics of a rosbag2 as arrays, for the offline tools.
 
 Stamps are the messages' header stamps (the measurement epochs), not the bag's
-receive times. Attitude is sorted by stamp and exact duplicates are dropped
-(counted), so it can be interpolated to each theodolite epoch; theodolite
-measurements keep their order, since each one must lead to one output.
+receive times. The arrays become :mod:`theodolite_comp.procedure.series`, which
+sort and check them (one rule of usable samples, the same as the nodes'):
+attitude is sorted by stamp and de-duplicated, so it can be interpolated to
+each theodolite epoch; theodolite measurements keep their order, since each
+one must lead to one output.
 """
 
 from __future__ import annotations
@@ -16,15 +18,15 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from theodolite_comp.errors import BagError, InputError
+from theodolite_comp.errors import BagError
 from theodolite_comp.io.bag_files import READ_ERRORS, BagReader
-from theodolite_comp.method.attitude import quaternion_to_attitude
 from theodolite_comp.procedure.series import (
     AttitudeSeries,
     FixSeries,
     FloatArray,
     IntArray,
     TheodoliteSeries,
+    attitude_series_from_quaternions,
     sorted_attitude_series,
     sorted_fix_series,
 )
@@ -207,7 +209,7 @@ def _texts(values: list[Any]) -> NDArray[np.str_]:
     return np.array(values, dtype=np.str_).reshape(len(values))
 
 
-def _theodolite_series(cols: _Columns) -> TheodoliteSeries:
+def _theodolite_series(cols: _Columns, topic: str) -> TheodoliteSeries:
     stamp, az, el, target, frame = cols.fields
     return TheodoliteSeries(
         stamp_ns=_ints(stamp),
@@ -215,6 +217,7 @@ def _theodolite_series(cols: _Columns) -> TheodoliteSeries:
         azimuth=_floats(az),
         elevation=_floats(el),
         frame_id=_texts(frame),
+        source_topic=topic,
     )
 
 
@@ -228,15 +231,10 @@ def _attitude_series(cols: _Columns, topic: str) -> AttitudeSeries:
 def _imu_series(cols: _Columns, topic: str) -> AttitudeSeries:
     stamp, *xyzw = cols.fields
     q = np.column_stack([_floats(c) for c in xyzw]) if len(cols) else np.empty((0, 4))
-    try:
-        att = quaternion_to_attitude(q)
-    except InputError as err:
-        msg = f"{topic}: orientation is not a usable REP-103 quaternion: {err}"
-        raise BagError(msg) from err
-    return sorted_attitude_series(_ints(stamp), att.roll, att.pitch, att.heading, topic)
+    return attitude_series_from_quaternions(_ints(stamp), q, topic)
 
 
-def _fix_series(cols: _Columns) -> FixSeries:
+def _fix_series(cols: _Columns, topic: str) -> FixSeries:
     stamp, lat, lon, alt, status, cov = cols.fields
     return sorted_fix_series(
         _ints(stamp),
@@ -245,6 +243,7 @@ def _fix_series(cols: _Columns) -> FixSeries:
         _floats(alt),
         np.array(cov, dtype=np.float64).reshape(len(cov), 9),
         np.array(status, dtype=np.int8).reshape(len(status)),
+        topic,
     )
 
 
@@ -355,10 +354,10 @@ def read_bag_data(
         )
         data = BagData(
             path=Path(path),
-            theodolite=_theodolite_series(columns[theo]),
+            theodolite=_theodolite_series(columns[theo], theo),
             attitude=attitude,
-            gps1=_fix_series(columns[gps[0]]) if gps[0] else None,
-            gps2=_fix_series(columns[gps[1]]) if gps[1] else None,
+            gps1=_fix_series(columns[gps[0]], gps[0]) if gps[0] else None,
+            gps2=_fix_series(columns[gps[1]], gps[1]) if gps[1] else None,
             topics=present,
         )
         if progress is not None:

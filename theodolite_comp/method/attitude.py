@@ -229,6 +229,20 @@ def unwrap_heading(H: ArrayLike) -> FloatArray:
     return np.unwrap(finite_array("H", H))
 
 
+def within_gap(t_samples: FloatArray, t: FloatArray, max_gap: float) -> BoolArray:
+    """Where epochs ``t`` are not inside a gap of the sorted ``t_samples`` longer than ``max_gap``.
+
+    An epoch exactly on a sample is that sample (no interval around it is
+    used), so it is never inside a gap: the first sample after a gap counts
+    like the last one before it. Epochs outside the samples are not judged here.
+    """
+    right = np.searchsorted(t_samples, t, side="left")
+    inside = np.clip(right, 1, t_samples.size - 1)
+    on_sample = t_samples[np.clip(right, 0, t_samples.size - 1)] == t
+    ok: BoolArray = on_sample | ((t_samples[inside] - t_samples[inside - 1]) <= max_gap)
+    return ok
+
+
 def interpolate_attitude(
     t: ArrayLike,
     t_attitude: ArrayLike,
@@ -276,9 +290,7 @@ def interpolate_attitude(
         )
     valid = (tt >= ta[0]) & (tt <= ta[-1])
     if max_gap is not None:
-        gap = positive_scalar("max_gap", max_gap)
-        right = np.clip(np.searchsorted(ta, tt, side="left"), 1, ta.size - 1)
-        valid &= (ta[right] - ta[right - 1]) <= gap
+        valid &= within_gap(ta, tt, positive_scalar("max_gap", max_gap))
     nan = np.full(tt.shape, np.nan)
     heading = wrap_two_pi(np.interp(tt, ta, np.unwrap(h)))
     return InterpolatedAttitude(

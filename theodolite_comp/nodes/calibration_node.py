@@ -63,6 +63,7 @@ from theodolite_comp.procedure.pre_mission_batches import (
     observation_batch,
     pre_mission_config,
 )
+from theodolite_comp.procedure.sample_validation import Verdicts, quaternion_fault
 from theodolite_comp.procedure.series import (
     AttitudeSeries,
     FixSeries,
@@ -150,7 +151,9 @@ class CalibrationNode(Node):
         self._db_problem = ""
         self._window_start: float | None = None
         self._theodolite: list[tuple[int, str, float, float, str]] = []
-        self._attitude: list[tuple[int, float, float, float]] = []
+        # (stamp, roll, pitch, heading, reason an Imu orientation is unusable or "")
+        self._attitude: list[tuple[int, float, float, float, str]] = []
+        self._exclusions: dict[str, int] = {}
         self._fixes: dict[int, list[tuple[int, float, float, float, int]]] = {1: [], 2: []}
         self._meters = {k: RateMeter() for k in ("theodolite", "attitude", "gps1", "gps2")}
         self._result_pub = self.create_publisher(
@@ -235,17 +238,21 @@ class CalibrationNode(Node):
                 )
             )
 
-    def _on_attitude(self, msg: ShipAttitude) -> None:
+    def _on_attitude(self, msg: ShipAttitude, fault: str = "") -> None:
         self._meters["attitude"].tick(self._now())
         if self._collecting():
-            self._attitude.append((stamp_ns(msg.header.stamp), msg.roll, msg.pitch, msg.heading))
+            t = stamp_ns(msg.header.stamp)
+            self._attitude.append((t, msg.roll, msg.pitch, msg.heading, fault))
 
     def _on_imu(self, msg: Imu) -> None:
         o = msg.orientation
-        try:
-            att = quaternion_to_attitude(np.array([o.x, o.y, o.z, o.w]))
-        except InputError:
-            return  # not a usable orientation: no attitude sample
+        fault = quaternion_fault(o.x, o.y, o.z, o.w)
+        if fault:  # kept as an excluded sample: the epochs around it are not used
+            nan = math.nan
+            unusable = ShipAttitude(header=msg.header, roll=nan, pitch=nan, heading=nan)
+            self._on_attitude(unusable, fault)
+            return
+        att = quaternion_to_attitude(np.array([o.x, o.y, o.z, o.w]))
         self._on_attitude(
             ShipAttitude(
                 header=msg.header,
@@ -385,11 +392,16 @@ class CalibrationNode(Node):
             elevation=np.array([m[3] for m in self._theodolite], dtype=np.float64),
             frame_id=np.array([m[4] for m in self._theodolite], dtype=np.str_),
         )
-        att = _attitude_series(self._attitude)
-        gps = [_fix_series(self._fixes[a]) for a in (1, 2)]
+        att = _attitude_series(self._attitude, self.params["attitude_source"])
+        gps = [_fix_series(self._fixes[a], f"gps{a}/fix") for a in (1, 2)]
         batch = observation_batch(theo, att, gps[0], gps[1], self.settings)
         for reason, count in batch.observations.excluded.items():
             self.get_logger().warning(f"{count} measurement(s) not used: {reason}")
+        for key, count in batch.observations.samples_excluded.items():
+            self.get_logger().warning(f"{count} sample(s) not used: {key}")
+        for problem in att.wrong_unit:
+            self.get_logger().error(problem)
+        self._exclusions = batch.observations.exclusions()
         self._theodolite.clear()
         return batch
 
@@ -430,6 +442,7 @@ class CalibrationNode(Node):
         values["result in force"] = self.in_force.calibration_id if self.in_force else "none"
         if self.in_force is not None:
             values["calibration age (s)"] = now - self.in_force.stamp_ns * 1e-9
+        values.update({f"not used (last window): {k}": v for k, v in self._exclusions.items()})
         problems = list(self.params.problems)
         if self._db_problem:
             problems.append(f"database: {self._db_problem}")
@@ -448,23 +461,24 @@ class CalibrationNode(Node):
         super().destroy_node()
 
 
-def _attitude_series(samples: list[tuple[int, float, float, float]]) -> AttitudeSeries:
+def _attitude_series(
+    samples: list[tuple[int, float, float, float, str]], topic: str
+) -> AttitudeSeries:
+    """The buffered samples as a series: the sample rule applied as offline."""
     stamps = np.array([s[0] for s in samples], dtype=np.int64)
-    angles = np.array([s[1:] for s in samples], dtype=np.float64).reshape(-1, 3)
-    series = sorted_attitude_series(
-        stamps, angles[:, 0], angles[:, 1], np.mod(angles[:, 2], 2 * math.pi), "attitude"
-    )
-    good = np.isfinite(series.roll) & np.isfinite(series.pitch) & np.isfinite(series.heading)
-    return AttitudeSeries(
-        series.stamp_ns[good],
-        series.roll[good],
-        series.pitch[good],
-        series.heading[good],
-        "attitude",
+    angles = np.array([s[1:4] for s in samples], dtype=np.float64).reshape(-1, 3)
+    faults = [s[4] for s in samples]
+    reasons = tuple(dict.fromkeys(f for f in faults if f))
+    found = None
+    if reasons:
+        codes = np.array([reasons.index(f) + 1 if f else 0 for f in faults], dtype=np.uint16)
+        found = Verdicts(codes, reasons)
+    return sorted_attitude_series(
+        stamps, angles[:, 0], angles[:, 1], angles[:, 2], topic, found=found
     )
 
 
-def _fix_series(fixes: list[tuple[int, float, float, float, int]]) -> FixSeries | None:
+def _fix_series(fixes: list[tuple[int, float, float, float, int]], topic: str) -> FixSeries | None:
     if not fixes:
         return None
     a = np.array([f[1:] for f in fixes], dtype=np.float64)
@@ -475,6 +489,7 @@ def _fix_series(fixes: list[tuple[int, float, float, float, int]]) -> FixSeries 
         a[:, 2],
         np.zeros((len(fixes), 9)),
         a[:, 3].astype(np.int8),
+        topic,
     )
 
 

@@ -12,10 +12,10 @@ not covered). Measurements are answered in the order they arrived.
 from __future__ import annotations
 
 import bisect
-import math
 import time
 from collections import Counter, deque
 from collections.abc import Sequence
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -44,7 +44,15 @@ from theodolite_comp.nodes.ros_support import (
     shared_settings,
     stamp_ns,
 )
-from theodolite_comp.procedure.series import AttitudeSeries, TheodoliteSeries
+from theodolite_comp.procedure import sample_validation as sample_rule
+from theodolite_comp.procedure.sample_validation import Verdicts
+from theodolite_comp.procedure.series import (
+    CONFLICTING_STAMP,
+    REPEATED_SAMPLE,
+    AttitudeSeries,
+    ExcludedSamples,
+    TheodoliteSeries,
+)
 from theodolite_comp.procedure.stream_compensation import compensate_measurements
 from theodolite_comp_msgs.msg import (
     CalibrationResult,
@@ -137,6 +145,9 @@ class CompensationNode(Node):
         # only the samples around its epochs, so kHz input stays cheap.
         self._att_t: list[int] = []
         self._att_rph: list[tuple[float, float, float]] = []
+        # Ship states whose attitude fails the sample rule: the epochs around them are INVALID.
+        self._bad_t: deque[tuple[int, str]] = deque()
+        self._excluded = Counter[str]()
         self._pending: deque[tuple[float, TheodoliteAngles]] = deque()
         self._meters = {"theodolite": RateMeter(), "ship_state": RateMeter()}
         self._status = Counter[str]()
@@ -203,11 +214,27 @@ class CompensationNode(Node):
     def _on_state(self, msg: ShipState) -> None:
         self._meters["ship_state"].tick(time.monotonic())
         a = msg.attitude
-        if not all(math.isfinite(v) for v in (a.roll, a.pitch, a.heading)):
-            return  # an invalid state carries no attitude; measurements at it become INVALID
         t = stamp_ns(a.header.stamp)
-        if self._att_t and t <= self._att_t[-1]:
-            return  # late or repeated: the buffer must stay increasing
+        values = (a.roll, a.pitch, a.heading)
+        reason = sample_rule.fault(sample_rule.ATTITUDE, values)
+        if not reason and self._att_t and t == self._att_t[-1]:
+            if values == self._att_rph[-1]:
+                self._excluded[f"ship_state: {REPEATED_SAMPLE}"] += 1
+                return
+            # A conflict, as offline: both excluded (from now on: earlier answers stand).
+            self._att_t.pop()
+            self._att_rph.pop()
+            self._exclude(t, CONFLICTING_STAMP)
+            reason = CONFLICTING_STAMP
+        elif not reason and self._bad_t and self._bad_t[-1] == (t, CONFLICTING_STAMP):
+            reason = CONFLICTING_STAMP  # a third sample of a conflicting stamp
+        if reason:  # no attitude (an invalid state), or a glitch: the epochs around it INVALID
+            self._exclude(t, reason)
+            return
+        if self._att_t and t < self._att_t[-1]:
+            # Late: the buffer must stay increasing (counted, dropped).
+            self._excluded["ship_state: stamped before its predecessor (dropped)"] += 1
+            return
         self._att_t.append(t)
         self._att_rph.append((a.roll, a.pitch, a.heading))
         old = bisect.bisect_left(self._att_t, t - int(self.params["attitude_buffer_s"] * 1e9))
@@ -215,6 +242,17 @@ class CompensationNode(Node):
             del self._att_t[:old]
             del self._att_rph[:old]
         self._flush(ready_until=t)
+
+    def _exclude(self, t: int, reason: str) -> None:
+        """Keep an excluded attitude sample (bounded), counted by reason."""
+        self._excluded[f"ship_state: {reason}"] += 1
+        self._bad_t.append((t, reason))
+        while len(self._bad_t) > 1000 or (self._bad_t and self._bad_t[0][0] < self._oldest()):
+            self._bad_t.popleft()
+
+    def _oldest(self) -> int:
+        """Stamp of the oldest attitude kept (ns)."""
+        return self._att_t[0] if self._att_t else -(2**62)
 
     def _on_measurement(self, msg: TheodoliteAngles) -> None:
         now = time.monotonic()
@@ -235,7 +273,18 @@ class CompensationNode(Node):
         # Stamps stay integer ns: float64 holds epoch nanoseconds only to ~0.2 µs.
         stamps = np.array(self._att_t[lo:hi], dtype=np.int64)
         angles = np.array(self._att_rph[lo:hi], dtype=np.float64).reshape(-1, 3)
-        return AttitudeSeries(stamps, angles[:, 0], angles[:, 1], angles[:, 2], "ship_state")
+        series = AttitudeSeries(stamps, angles[:, 0], angles[:, 1], angles[:, 2], "ship_state")
+        if not self._bad_t or not stamps.size:
+            return series
+        bad = sorted((t, r) for t, r in self._bad_t if stamps[0] <= t <= stamps[-1])
+        if not bad:
+            return series
+        reasons = tuple(dict.fromkeys(r for _, r in bad))
+        excluded = ExcludedSamples(
+            np.array([t for t, _ in bad], dtype=np.int64),
+            Verdicts(np.array([reasons.index(r) + 1 for _, r in bad], np.uint16), reasons),
+        )
+        return replace(series, excluded=excluded)
 
     def _flush(self, ready_until: int, expire_before: float | None = None) -> None:
         """Answer the arrival-ordered prefix of measurements that are ready or waited enough."""
@@ -305,6 +354,7 @@ class CompensationNode(Node):
             values[f"{name} age (s)"] = meter.age(now)
         values.update({f"outputs {k}": v for k, v in self._status.items()})
         values.update({f"invalid: {k}": v for k, v in self._invalid.items()})
+        values.update({f"not used: {k}": v for k, v in self._excluded.items()})
         values.update({f"unknown target {k!r}": v for k, v in self._unknown_targets.items()})
         problems = list(self.params.problems)
         if self._db_problem:

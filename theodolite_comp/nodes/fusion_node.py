@@ -12,7 +12,7 @@ attitude waits for it. Attitude stale → an invalid state is published each
 from __future__ import annotations
 
 import math
-from collections import deque
+from collections import Counter, deque
 from collections.abc import Sequence
 from typing import Any
 
@@ -21,7 +21,6 @@ from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Imu, NavSatFix, NavSatStatus
 
-from theodolite_comp.errors import InputError
 from theodolite_comp.method.attitude import Attitude, interpolate_attitude, quaternion_to_attitude
 from theodolite_comp.nodes.ros_support import (
     ERROR,
@@ -36,6 +35,8 @@ from theodolite_comp.nodes.ros_support import (
     shared_settings,
     stamp_seconds,
 )
+from theodolite_comp.procedure import sample_validation as sample_rule
+from theodolite_comp.procedure.sample_validation import quaternion_fault
 from theodolite_comp.procedure.station_filter import StationFilter
 from theodolite_comp_msgs.msg import ShipAttitude, ShipState
 
@@ -107,6 +108,7 @@ class FusionNode(Node):
             "fix_no_attitude": 0,
             "fix_rejected": 0,
         }
+        self._excluded = Counter[str]()
         self._last_state_valid = False
         self._last_message = "waiting for attitude"
         self._last_disagreement = math.nan
@@ -164,12 +166,13 @@ class FusionNode(Node):
     def _on_imu(self, msg: Imu) -> None:
         o = msg.orientation
         out = ShipAttitude(header=msg.header)
-        try:
-            att = quaternion_to_attitude(np.array([o.x, o.y, o.z, o.w]))
-        except InputError as err:
+        fault = quaternion_fault(o.x, o.y, o.z, o.w)
+        if fault:
             self._counts["invalid_attitude"] += 1
-            self._publish_invalid(msg.header, f"imu orientation unusable: {err}")
+            self._excluded[f"imu: {fault}"] += 1
+            self._publish_invalid(msg.header, f"imu orientation unusable: {fault}")
             return
+        att = quaternion_to_attitude(np.array([o.x, o.y, o.z, o.w]))
         out.roll, out.pitch, out.heading = float(att.roll), float(att.pitch), float(att.heading)
         self._on_attitude(out)
 
@@ -178,14 +181,12 @@ class FusionNode(Node):
         self._meters["attitude"].tick(now)
         t = stamp_seconds(msg.header.stamp)
         values = (msg.roll, msg.pitch, msg.heading)
-        if (
-            not all(math.isfinite(v) for v in values)
-            or abs(msg.roll) > math.pi
-            or abs(msg.pitch) > math.pi / 2
-        ):
+        fault = sample_rule.fault(sample_rule.ATTITUDE, values)
+        if fault:
             self._counts["invalid_attitude"] += 1
+            self._excluded[f"attitude: {fault}"] += 1
             self._publish_invalid(
-                msg.header, f"attitude not usable: roll, pitch, heading = {values}"
+                msg.header, f"attitude not usable ({fault}): roll, pitch, heading = {values}"
             )
             return
         if self._attitude and t <= self._attitude[-1][0]:
@@ -204,9 +205,10 @@ class FusionNode(Node):
 
     def _on_fix(self, antenna: int, msg: NavSatFix) -> None:
         self._meters[f"gps{antenna}"].tick(self._now())
-        if msg.status.status < NavSatStatus.STATUS_FIX or not all(
-            math.isfinite(v) for v in (msg.latitude, msg.longitude, msg.altitude)
-        ):
+        fault = sample_rule.fault(sample_rule.FIX, (msg.latitude, msg.longitude, msg.altitude))
+        if fault:
+            self._excluded[f"gps{antenna}/fix: {fault}"] += 1
+        if msg.status.status < NavSatStatus.STATUS_FIX or fault:
             self._counts["fix_rejected"] += 1
             return
         self._pending.append((antenna, stamp_seconds(msg.header.stamp), msg))
@@ -322,6 +324,7 @@ class FusionNode(Node):
             values[f"{name} age (s)"] = meter.age(now)
         values["antenna disagreement (m)"] = self._last_disagreement
         values.update(self._counts)
+        values.update({f"not used: {k}": v for k, v in self._excluded.items()})
         for i, problem in enumerate(self.params.problems):
             values[f"problem {i + 1}"] = problem
         if self.params.problems or self._filter is None:

@@ -143,6 +143,7 @@ class AttemptRecords:
                     "fusion_pitch_se",
                     *(f"err_{s}" for s in SEGMENTS),
                     *(f"samples_{s}" for s in SEGMENTS),
+                    "excluded",
                 )
             }
             extras["samples"] = fj.samples

@@ -37,7 +37,12 @@ from theodolite_comp.procedure.calibration_record import (
     Decision,
     Source,
 )
-from theodolite_comp.procedure.observations import ObservationSet, attitude_at, seconds
+from theodolite_comp.procedure.observations import (
+    ObservationSet,
+    attitude_at,
+    merged_exclusions,
+    seconds,
+)
 from theodolite_comp.procedure.series import AttitudeSeries, FixSeries
 
 #: The paper steps the GPS epochs of Eq. 12 by 200 ms (decorrelation from Eq. 8's samples).
@@ -123,6 +128,8 @@ class RegressionOutcome:
     rms_elevation_before: float
     rms_azimuth_after: float
     rms_elevation_after: float
+    #: "topic: reason" → samples not used (sample_validation, observations).
+    excluded: dict[str, int] = dataclasses.field(default_factory=dict)
 
     def estimate(self) -> RegressionEstimate:
         """The pre-mission state machine's view of this outcome."""
@@ -154,6 +161,7 @@ class RegressionOutcome:
             samples_roll_from_azimuth=seg.roll_a.n_samples,
             samples_pitch_from_elevation=seg.pitch_e.n_samples,
             samples_roll_from_elevation=seg.roll_e.n_samples,
+            excluded=dict(self.excluded),
         )
 
 
@@ -219,7 +227,10 @@ def regress(
         fusion_roll=weights.fusion_roll if weights else 0.5,
     )
     after = residual_rms_after(obs, result.err_roll, result.err_pitch, result.err_heading)
-    return RegressionOutcome(result, weights, note, rms(obs.err_a), rms(obs.err_e), *after)
+    batches = [observations] if isinstance(observations, ObservationSet) else observations
+    return RegressionOutcome(
+        result, weights, note, rms(obs.err_a), rms(obs.err_e), *after, merged_exclusions(batches)
+    )
 
 
 def merge_observations(observations: ObservationSet | Sequence[ObservationSet]) -> Observations:
@@ -283,7 +294,12 @@ def conditions_of(
 
 
 def failed_record(
-    reason: str, conditions: Conditions, *, samples: int = 0, calibration_id: str | None = None
+    reason: str,
+    conditions: Conditions,
+    *,
+    samples: int = 0,
+    calibration_id: str | None = None,
+    excluded: dict[str, int] | None = None,
 ) -> CalibrationRecord:
     """A "failed" record: the regression could not be made (every attempt is kept)."""
     nan = math.nan
@@ -304,6 +320,7 @@ def failed_record(
         message=reason,
         stamp_ns=time.time_ns(),
         conditions=conditions,
+        excluded=dict(excluded or {}),
     )
 
 

@@ -23,10 +23,11 @@ when every field is equal, NaN counting as equal to NaN.
 
 from __future__ import annotations
 
+import json
 import math
 import numbers
 from collections.abc import Mapping
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from typing import Final, Literal, cast, get_args
 
 from theodolite_comp.errors import InputError
@@ -56,7 +57,9 @@ SEGMENTS: Final[tuple[str, ...]] = (
 _MAX_ID_LENGTH: Final = 128
 
 # Field kinds drive validation, JSON and CSV parsing alike.
-_Kind = Literal["str", "float", "opt_float", "int", "opt_int", "decision", "estimator", "source"]
+_Kind = Literal[
+    "str", "float", "opt_float", "int", "opt_int", "decision", "estimator", "source", "counts"
+]
 
 
 def _check_float(owner: str, name: str, value: object) -> float:
@@ -82,10 +85,27 @@ def _check_str(owner: str, name: str, value: object) -> str:
 
 
 def _nan_key(value: object) -> object:
-    """Value for equality and hashing: NaN equals NaN."""
+    """Value for equality and hashing: NaN equals NaN; a dict by its items."""
     if isinstance(value, float) and math.isnan(value):
         return ("<nan>",)
+    if isinstance(value, Mapping):
+        return tuple(sorted(value.items()))
     return value
+
+
+def _check_counts(owner: str, name: str, value: object) -> dict[str, int]:
+    """A mapping of reasons (str) to counts (int >= 0), as a plain dict."""
+    if not isinstance(value, Mapping):
+        raise InputError(f"{owner}.{name}: expected an object of reason: count, got {value!r}")
+    out: dict[str, int] = {}
+    for key, count in value.items():
+        if not isinstance(key, str):
+            raise InputError(f"{owner}.{name}: expected text keys, got {key!r}")
+        number = _check_int(owner, f"{name}[{key!r}]", count)
+        if number < 0:
+            raise InputError(f"{owner}.{name}[{key!r}]: must be >= 0, got {number}")
+        out[key] = number
+    return out
 
 
 @dataclass(frozen=True, eq=False)
@@ -188,6 +208,8 @@ class EstimateDetails:
         fusion_*_se: standard errors of ∂R, ∂P.
         err_*_from_*: the Eq. 8 segment estimates (rad), None when not estimated.
         samples_*_from_*: the samples selected for each segment.
+        excluded: "topic: reason" → samples not used (the sample rule of
+            `sample_validation`, unknown targets, no attitude ...).
     """
 
     heading_estimator: HeadingEstimator = "mean"
@@ -204,6 +226,7 @@ class EstimateDetails:
     samples_roll_from_azimuth: int = 0
     samples_pitch_from_elevation: int = 0
     samples_roll_from_elevation: int = 0
+    excluded: dict[str, int] = field(default_factory=dict)
 
 
 @dataclass(frozen=True, eq=False)
@@ -331,6 +354,7 @@ class CalibrationRecord(EstimateDetails):
         for segment in SEGMENTS:
             self._set_optional_float(f"err_{segment}", nonnegative=False)
             self._set_count(f"samples_{segment}")
+        object.__setattr__(self, "excluded", _check_counts(owner, "excluded", self.excluded))
 
     def _set_float(self, name: str) -> float:
         value = _check_float("CalibrationRecord", name, getattr(self, name))
@@ -382,6 +406,8 @@ class CalibrationRecord(EstimateDetails):
             value = getattr(self, f.name)
             if f.name == "conditions":
                 out[f.name] = cast(Conditions, value).to_json_dict()
+            elif isinstance(value, dict):
+                out[f.name] = dict(value)
             elif isinstance(value, float) and math.isnan(value):
                 out[f.name] = None
             else:
@@ -414,9 +440,10 @@ class CalibrationRecord(EstimateDetails):
     def to_flat_dict(self) -> dict[str, object]:
         """The record as one flat row, keys in `FLAT_FIELDS` order; NaN stays NaN.
 
-        The conditions come last, as ``conditions.<name>``.
+        The conditions come last, as ``conditions.<name>``; `excluded` is JSON text.
         """
         out: dict[str, object] = {name: getattr(self, name) for name in RECORD_FIELD_KINDS}
+        out["excluded"] = json.dumps(self.excluded)
         for key, inner in self.conditions.to_json_dict().items():
             out[f"conditions.{key}"] = inner
         return out
@@ -475,8 +502,12 @@ RECORD_FIELD_KINDS: Final[dict[str, _Kind]] = {
     "fusion_pitch_se": "opt_float",
     **{f"err_{segment}": "opt_float" for segment in SEGMENTS},
     **{f"samples_{segment}": "int" for segment in SEGMENTS},
+    "excluded": "counts",
 }
 """Every CalibrationRecord field except ``conditions``, with its kind."""
+
+OPTIONAL_FIELDS: Final[tuple[str, ...]] = ("excluded",)
+"""Fields that results written before them lack: absent on reading means empty."""
 
 CONDITION_FIELD_KINDS: Final[dict[str, _Kind]] = {
     "ks": "opt_float",
@@ -497,7 +528,9 @@ FLAT_FIELDS: Final[tuple[str, ...]] = (
 """The columns of `CalibrationRecord.to_flat_dict`, in order (CSV header)."""
 
 
-def _parse_json(label: str, kind: _Kind, data: Mapping[str, object], key: str) -> object:
+def _parse_json(label: str, kind: _Kind, data: Mapping[str, object], key: str) -> object:  # noqa: PLR0911
+    if kind == "counts":
+        return _parse_counts(label, data.get(key, {}))
     if key not in data:
         raise InputError(f"field '{label}' is missing")
     value = data[key]
@@ -528,7 +561,22 @@ def _typed_number(label: str, value: object, *, integer: bool) -> object:
     return float(value)
 
 
+def _parse_counts(label: str, value: object) -> dict[str, int]:
+    if value is None:
+        return {}
+    try:
+        return _check_counts("CalibrationRecord", label, value)
+    except InputError as exc:
+        raise InputError(f"field '{label}': {exc}") from None
+
+
 def _parse_text(label: str, kind: _Kind, row: Mapping[str, str | None]) -> object:
+    if kind == "counts":
+        cell = (row.get(label) or "").strip()
+        try:
+            return _parse_counts(label, json.loads(cell) if cell else {})
+        except json.JSONDecodeError:
+            raise InputError(f"field '{label}': expected a JSON object, got {cell!r}") from None
     if label not in row:
         raise InputError(f"field '{label}' is missing")
     text = row[label]

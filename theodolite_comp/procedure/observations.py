@@ -7,12 +7,15 @@ latest message, METHOD.md §9), the station T comes from the GPS antennas
 through their lever arms (Eq. 10-11) interpolated to the same epoch, and the
 target's true direction from T is computed in ECEF (pymap3d), with the
 optional refraction correction. Measurements that cannot be used are counted
-by reason (unknown target ids named), never silently dropped.
+by reason (unknown target ids named), never silently dropped: among them the
+ones the sample rule excludes (:mod:`theodolite_comp.procedure.sample_validation`)
+and the ones interpolated from an excluded attitude sample.
 """
 
 from __future__ import annotations
 
 from collections import Counter
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -20,7 +23,7 @@ from numpy.typing import NDArray
 
 from theodolite_comp.config import Settings
 from theodolite_comp.errors import InputError
-from theodolite_comp.method.attitude import Attitude, interpolate_attitude
+from theodolite_comp.method.attitude import Attitude, interpolate_attitude, within_gap
 from theodolite_comp.method.geodesy import (
     Geodetic,
     ecef_to_geodetic,
@@ -29,6 +32,7 @@ from theodolite_comp.method.geodesy import (
 )
 from theodolite_comp.method.residuals import Observations
 from theodolite_comp.method.validation import FloatArray
+from theodolite_comp.procedure.sample_validation import Tally
 from theodolite_comp.procedure.series import AttitudeSeries, FixSeries, TheodoliteSeries
 
 NS = 1e-9
@@ -52,7 +56,8 @@ def attitude_at(
 ) -> tuple[Attitude, NDArray[np.bool_]]:
     """Attitude interpolated to epochs, with a mask of where it exists.
 
-    Epochs outside the attitude record or inside a gap longer than `max_gap`
+    Epochs outside the attitude record, inside a gap longer than `max_gap`,
+    or interpolated from an excluded sample (`AttitudeSeries.excluded_near`)
     are not valid (their angles NaN); so is everything when the record holds
     fewer than two samples.
     """
@@ -68,7 +73,16 @@ def attitude_at(
         attitude.heading,
         max_gap=max_gap,
     )
-    return Attitude(interp.roll, interp.pitch, interp.heading), interp.valid
+    valid = interp.valid & attitude.excluded_near(stamp_ns).usable
+    if valid.all():
+        return Attitude(interp.roll, interp.pitch, interp.heading), valid
+    nan = np.where(valid, 0.0, np.nan)
+    return Attitude(interp.roll + nan, interp.pitch + nan, interp.heading + nan), valid
+
+
+def excluded_attitude_reason(attitude: AttitudeSeries, reason: str) -> str:
+    """How an epoch interpolated from an excluded attitude sample is counted."""
+    return f"interpolated from an excluded attitude sample ({attitude.source_topic}: {reason})"
 
 
 @dataclass(frozen=True)
@@ -78,6 +92,8 @@ class StationTrack:
     origin_ns: int
     t: tuple[FloatArray, FloatArray]  # s from origin_ns, per antenna
     ecef: tuple[FloatArray, FloatArray]  # (n_j, 3) m, per antenna
+    #: "topic: reason" → fixes the sample rule left out, both antennas.
+    excluded: dict[str, int] = field(default_factory=dict)
 
     def at(
         self, stamp_ns: NDArray[np.int64], max_gap: float = DEFAULT_MAX_GPS_GAP
@@ -89,8 +105,7 @@ class StationTrack:
         for tj, xj in zip(self.t, self.ecef, strict=True):
             if tj.size < 2:
                 continue
-            right = np.clip(np.searchsorted(tj, t), 1, tj.size - 1)
-            ok = (t >= tj[0]) & (t <= tj[-1]) & ((tj[right] - tj[right - 1]) <= max_gap)
+            ok = (t >= tj[0]) & (t <= tj[-1]) & within_gap(tj, t, max_gap)
             for k in range(3):
                 total[:, k] += np.where(ok, np.interp(t, tj, xj[:, k]), 0.0)
             count += ok
@@ -109,7 +124,10 @@ def station_track(
     origin = int(attitude.stamp_ns[0]) if len(attitude) else 0
     times: list[FloatArray] = []
     points: list[FloatArray] = []
+    excluded: dict[str, int] = {}
     for fixes, arm in ((gps1, settings.lever_arm_gps1), (gps2, settings.lever_arm_gps2)):
+        if fixes is not None:
+            excluded.update(fixes.exclusion_counts())
         if fixes is None or len(fixes) == 0:
             times.append(np.empty(0))
             points.append(np.empty((0, 3)))
@@ -128,7 +146,7 @@ def station_track(
         ecef = station_position(antenna, att_ok, arm) if np.any(ok) else np.empty((0, 3))
         times.append(seconds(fixes.stamp_ns[ok], origin))
         points.append(np.asarray(ecef, dtype=np.float64).reshape(-1, 3))
-    return StationTrack(origin, (times[0], times[1]), (points[0], points[1]))
+    return StationTrack(origin, (times[0], times[1]), (points[0], points[1]), excluded)
 
 
 @dataclass(frozen=True)
@@ -141,6 +159,8 @@ class ObservationSet:
         stamp_ns: Epoch of each observation.
         target_id: Target of each observation.
         excluded: Reason → number of measurements not used.
+        topic: The measurements' topic.
+        samples_excluded: "topic: reason" → attitude and GPS samples the rule left out.
     """
 
     observations: Observations | None
@@ -148,9 +168,17 @@ class ObservationSet:
     stamp_ns: NDArray[np.int64]
     target_id: NDArray[np.str_]
     excluded: dict[str, int] = field(default_factory=dict)
+    topic: str = "theodolite/angles"
+    samples_excluded: dict[str, int] = field(default_factory=dict)
 
     def __len__(self) -> int:
         return int(self.index.size)
+
+    def exclusions(self) -> dict[str, int]:
+        """ "topic: reason" → samples not used: the measurements', then the attitude's and GPS'."""
+        counts = {f"{self.topic}: {k}": v for k, v in self.excluded.items()}
+        counts.update(self.samples_excluded)
+        return counts
 
     @property
     def unknown_targets(self) -> dict[str, int]:
@@ -159,6 +187,24 @@ class ObservationSet:
         return {
             k[len(prefix) :].strip("'"): v for k, v in self.excluded.items() if k.startswith(prefix)
         }
+
+
+def merged_exclusions(batches: Sequence[ObservationSet]) -> dict[str, int]:
+    """ "topic: reason" → samples not used, over several batches.
+
+    Measurements are summed (each batch has its own). Attitude and GPS samples
+    are taken at the largest count of a batch: the records of batches may
+    overlap (the calibration node's grows over the attempt), and a sample
+    must not count twice.
+    """
+    merged: dict[str, int] = {}
+    for batch in batches:
+        for key, count in batch.exclusions().items():
+            if key in batch.samples_excluded:
+                merged[key] = max(merged.get(key, 0), count)
+            else:
+                merged[key] = merged.get(key, 0) + count
+    return merged
 
 
 def observe_targets(
@@ -185,15 +231,20 @@ def observe_targets(
     excluded["not a cooperative target (target_id '')"] = int(np.count_nonzero(~cooperative))
     for name, count in Counter(ids[cooperative & ~known].tolist()).items():
         excluded[f"unknown target id {name!r}"] = count
-    finite = np.isfinite(theodolite.azimuth) & np.isfinite(theodolite.elevation)
-    excluded["non-finite azimuth or elevation"] = int(np.count_nonzero(known & ~finite))
-    use = known & finite
+    # The sample rule, then the attitude at each epoch: the first reason found counts.
+    tally = Tally(len(theodolite))
+    tally.add_verdicts(theodolite.verdicts())
+    tally.add_verdicts(
+        attitude.excluded_near(theodolite.stamp_ns),
+        lambda reason: excluded_attitude_reason(attitude, reason),
+    )
     origin = int(attitude.stamp_ns[0]) if len(attitude) else 0
     att, att_ok = attitude_at(attitude, theodolite.stamp_ns, origin, max_attitude_gap)
-    excluded["no attitude at the epoch (gap or outside the record)"] = int(
-        np.count_nonzero(use & ~att_ok)
-    )
-    use &= att_ok
+    tally.add("no attitude at the epoch (gap or outside the record)", ~att_ok)
+    verdicts = tally.verdicts()
+    for k, reason in enumerate(verdicts.reasons, 1):
+        excluded[reason] = int(np.count_nonzero(known & (verdicts.code == k)))
+    use = known & verdicts.usable
     if isinstance(station, StationTrack):
         t_ecef, t_ok = station.at(theodolite.stamp_ns)
         excluded["no station position at the epoch (no GPS fix near it)"] = int(
@@ -202,8 +253,18 @@ def observe_targets(
         use &= t_ok
     index = np.flatnonzero(use).astype(np.int64)
     reasons = {k: v for k, v in excluded.items() if v}
+    samples = attitude.exclusion_counts()
+    if isinstance(station, StationTrack):
+        samples.update(station.excluded)
+    topic = theodolite.source_topic
+
+    def result(obs: Observations | None) -> ObservationSet:
+        return ObservationSet(
+            obs, index, theodolite.stamp_ns[index], ids[index], reasons, topic, samples
+        )
+
     if index.size == 0:
-        return ObservationSet(None, index, theodolite.stamp_ns[index], ids[index], reasons)
+        return result(None)
 
     t_geo = ecef_to_geodetic(t_ecef[index]) if isinstance(station, StationTrack) else station
     lookup = {t.target_id: t for t in settings.targets}
@@ -227,4 +288,4 @@ def observe_targets(
     except InputError as err:
         msg = f"theodolite measurements: {err}"
         raise InputError(msg) from err
-    return ObservationSet(obs, index, theodolite.stamp_ns[index], ids[index], reasons)
+    return result(obs)

@@ -4,17 +4,30 @@ Integer nanosecond stamps (the messages' header stamps: measurement epochs),
 one array per field. The offline tools read them from bags
 (:mod:`theodolite_comp.io.bag_reading`), the nodes build them from their
 buffers, the simulator writes them; the procedure consumes them.
-Attitude is sorted by stamp and exact duplicates are dropped (counted), so it
-can be interpolated to each theodolite epoch; theodolite measurements keep
-their order, since each one must lead to one output.
+
+Attitude and GPS fixes are sorted by stamp and checked against the rule of
+:mod:`theodolite_comp.procedure.sample_validation` when the series is made:
+what fails it is excluded and counted by reason. Attitude samples repeated
+exactly (same stamp, same values) are dropped and counted; samples sharing a
+stamp with different values are a conflict: all of them are excluded. The
+excluded attitude samples are kept aside (`AttitudeSeries.excluded`), since
+the epochs interpolated from them are excluded too. Theodolite measurements
+keep their order and every sample, since each one must lead to one output;
+their verdicts are `TheodoliteSeries.verdicts`.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import NDArray
+
+from theodolite_comp.errors import InputError
+from theodolite_comp.method.attitude import quaternion_to_attitude
+from theodolite_comp.procedure import sample_validation as rule
+from theodolite_comp.procedure.sample_validation import Tally, Verdicts, no_verdicts
 
 IntArray = NDArray[np.int64]
 FloatArray = NDArray[np.float64]
@@ -29,14 +42,54 @@ class TheodoliteSeries:
     azimuth: FloatArray
     elevation: FloatArray
     frame_id: NDArray[np.str_]
+    source_topic: str = "theodolite/angles"
+
+    def __len__(self) -> int:
+        return int(self.stamp_ns.size)
+
+    def verdicts(self) -> Verdicts:
+        """Which measurements the rule excludes, and why (sample_validation.THEODOLITE)."""
+        return rule.verdicts(rule.THEODOLITE, (self.azimuth, self.elevation))
+
+    @property
+    def wrong_unit(self) -> tuple[str, ...]:
+        """Messages for values out of range in most measurements (a wrong unit)."""
+        columns = (self.azimuth, self.elevation)
+        return tuple(rule.wrong_units(self.source_topic, rule.THEODOLITE, columns, self.verdicts()))
+
+
+#: Why samples sharing a stamp with different values are excluded.
+CONFLICTING_STAMP = "same stamp as another sample, different values (all excluded)"
+#: The count of exact repeats dropped.
+REPEATED_SAMPLE = "repeated sample (same stamp and values), dropped"
+
+
+@dataclass(frozen=True)
+class ExcludedSamples:
+    """Samples of a topic left out of its series, sorted by stamp, with their reasons."""
+
+    stamp_ns: IntArray
+    verdicts: Verdicts
 
     def __len__(self) -> int:
         return int(self.stamp_ns.size)
 
 
+def _no_samples() -> ExcludedSamples:
+    return ExcludedSamples(np.empty(0, dtype=np.int64), no_verdicts(0))
+
+
 @dataclass(frozen=True)
 class AttitudeSeries:
-    """Attitude samples sorted by stamp, duplicates removed."""
+    """Usable attitude samples sorted by stamp, one per stamp (see the module docstring).
+
+    Attributes:
+        excluded: Samples left out (rule failed, or a conflicting stamp).
+        duplicates_dropped: Exact repeats dropped.
+        out_of_order: Samples stamped before their predecessor (sorted).
+        conflicts: Samples excluded for sharing a stamp with different values.
+        wrong_unit: Messages for values out of range in most samples.
+    """
 
     stamp_ns: IntArray
     roll: FloatArray
@@ -45,9 +98,49 @@ class AttitudeSeries:
     source_topic: str
     duplicates_dropped: int = 0
     out_of_order: int = 0
+    excluded: ExcludedSamples = field(default_factory=_no_samples)
+    conflicts: int = 0
+    wrong_unit: tuple[str, ...] = ()
 
     def __len__(self) -> int:
         return int(self.stamp_ns.size)
+
+    def exclusion_counts(self) -> dict[str, int]:
+        """ "topic: reason" → samples left out (excluded, or repeats dropped)."""
+        counts = self.excluded.verdicts.counts(f"{self.source_topic}: ")
+        if self.duplicates_dropped:
+            counts[f"{self.source_topic}: {REPEATED_SAMPLE}"] = self.duplicates_dropped
+        return counts
+
+    @cached_property
+    def _all_samples(self) -> tuple[IntArray, NDArray[np.uint16]]:
+        """Usable and excluded stamps merged in order, with the excluded ones' codes."""
+        stamps = np.concatenate([self.stamp_ns, self.excluded.stamp_ns])
+        codes = np.concatenate([np.zeros(len(self), dtype=np.uint16), self.excluded.verdicts.code])
+        order = np.argsort(stamps, kind="stable")
+        return stamps[order], codes[order]
+
+    def excluded_near(self, stamp_ns: IntArray) -> Verdicts:
+        """Per epoch, the excluded sample its interpolation would use (reasons of `excluded`).
+
+        An epoch inside the record is interpolated from the samples on either
+        side of it, or is the one sample stamped at it: when one of these is an
+        excluded sample, the epoch gets that sample's reason (the later one's
+        if both are). Epochs outside the record get none.
+        """
+        reasons = self.excluded.verdicts.reasons
+        if len(self.excluded) == 0 or stamp_ns.size == 0:
+            return Verdicts(np.zeros(stamp_ns.size, dtype=np.uint16), reasons)
+        stamps, codes = self._all_samples
+        last = stamps.size - 1
+        right = np.searchsorted(stamps, stamp_ns, side="left")
+        at = np.clip(right, 0, last)
+        right_code = codes[at]
+        left_code = codes[np.clip(right - 1, 0, last)]
+        on_sample = stamps[at] == stamp_ns
+        code = np.where(on_sample | (right_code != 0), right_code, left_code)
+        inside = (stamp_ns >= stamps[0]) & (stamp_ns <= stamps[-1])
+        return Verdicts(np.where(inside, code, 0).astype(np.uint16), reasons)
 
 
 @dataclass(frozen=True)
@@ -60,27 +153,105 @@ class FixSeries:
     altitude: FloatArray  # m, ellipsoidal (NavSatFix convention)
     covariance: FloatArray  # (n, 9) m^2, ENU
     status: NDArray[np.int8]
+    source_topic: str = ""
+    #: Reason → fixes left out (sample_validation.FIX).
+    excluded: dict[str, int] = field(default_factory=dict)
+    wrong_unit: tuple[str, ...] = ()
 
     def __len__(self) -> int:
         return int(self.stamp_ns.size)
 
+    def exclusion_counts(self) -> dict[str, int]:
+        """ "topic: reason" → fixes left out."""
+        return {f"{self.source_topic}: {k}": v for k, v in self.excluded.items()}
+
+
+def _equal_to_previous(values: FloatArray) -> NDArray[np.bool_]:
+    """values[k] == values[k - 1] for k >= 1, NaN equal to NaN."""
+    a, b = values[1:], values[:-1]
+    same: NDArray[np.bool_] = (a == b) | (np.isnan(a) & np.isnan(b))
+    return same
+
 
 def sorted_attitude_series(
-    stamps: IntArray, r: FloatArray, p: FloatArray, h: FloatArray, topic: str
+    stamps: IntArray,
+    r: FloatArray,
+    p: FloatArray,
+    h: FloatArray,
+    topic: str,
+    *,
+    found: Verdicts | None = None,
 ) -> AttitudeSeries:
-    """Attitude samples sorted by stamp, repeated stamps dropped (both counted)."""
+    """Attitude samples sorted by stamp, repeats dropped, the rule applied (all counted).
+
+    Args:
+        stamps: Header stamps, ns, any order.
+        r: Roll, rad.
+        p: Pitch, rad.
+        h: Heading, rad.
+        topic: The topic they came from (named in the counts).
+        found: Verdicts made before, one per sample (an Imu orientation that is
+            no rotation); such samples are excluded with that reason whatever
+            their angles.
+    """
+    pre = found.code if found is not None else np.zeros(stamps.size, dtype=np.uint16)
     out_of_order = int(np.count_nonzero(np.diff(stamps) < 0)) if stamps.size > 1 else 0
     if out_of_order:
         order = np.argsort(stamps, kind="stable")
-        stamps, r, p, h = stamps[order], r[order], p[order], h[order]
-    keep = np.ones(stamps.size, dtype=bool)
-    keep[1:] = np.diff(stamps) != 0
-    dropped = int(np.count_nonzero(~keep))
-    if dropped:
-        stamps, r, p, h = stamps[keep], r[keep], p[keep], h[keep]
+        stamps, r, p, h, pre = stamps[order], r[order], p[order], h[order], pre[order]
+    dropped = 0
+    conflict = np.zeros(stamps.size, dtype=bool)
+    if stamps.size > 1 and np.any(stamps[1:] == stamps[:-1]):
+        # Equal samples adjacent within a stamp (the stamp stays the first key).
+        order = np.lexsort((pre, h, p, r, stamps))
+        stamps, r, p, h, pre = stamps[order], r[order], p[order], h[order], pre[order]
+        repeat = (
+            (stamps[1:] == stamps[:-1])
+            & _equal_to_previous(r)
+            & _equal_to_previous(p)
+            & _equal_to_previous(h)
+            & (pre[1:] == pre[:-1])
+        )
+        keep = np.concatenate([[True], ~repeat])
+        dropped = int(np.count_nonzero(repeat))
+        stamps, r, p, h, pre = stamps[keep], r[keep], p[keep], h[keep], pre[keep]
+        shared = stamps[1:] == stamps[:-1]
+        conflict = np.concatenate([shared, [False]]) | np.concatenate([[False], shared])
+    tally = Tally(stamps.size)
+    tally.add(CONFLICTING_STAMP, conflict)
+    if found is not None:
+        tally.add_verdicts(Verdicts(pre, found.reasons))
+    values = rule.verdicts(rule.ATTITUDE, (r, p, h))
+    tally.add_verdicts(values)
+    verdict = tally.verdicts()
+    good = verdict.usable
+    excluded = ExcludedSamples(stamps[~good], Verdicts(verdict.code[~good], verdict.reasons))
     return AttitudeSeries(
-        stamps, r, p, h, topic, duplicates_dropped=dropped, out_of_order=out_of_order
+        stamps[good],
+        r[good],
+        p[good],
+        h[good],
+        topic,
+        duplicates_dropped=dropped,
+        out_of_order=out_of_order,
+        excluded=excluded,
+        conflicts=int(np.count_nonzero(conflict)),
+        wrong_unit=tuple(rule.wrong_units(topic, rule.ATTITUDE, (r, p, h), values)),
     )
+
+
+def attitude_series_from_quaternions(stamps: IntArray, q: FloatArray, topic: str) -> AttitudeSeries:
+    """Attitude of REP-103 orientations ``(n, 4)`` (sensor_msgs/Imu), as `sorted_attitude_series`.
+
+    An orientation that is not finite or not of unit norm is excluded with that reason.
+    """
+    found = rule.quaternion_verdicts(q)
+    good = found.usable
+    r, p, h = (np.full(stamps.size, np.nan) for _ in range(3))
+    if np.any(good):
+        att = quaternion_to_attitude(q[good])
+        r[good], p[good], h[good] = att.roll, att.pitch, att.heading
+    return sorted_attitude_series(stamps, r, p, h, topic, found=found)
 
 
 def sorted_fix_series(
@@ -90,9 +261,12 @@ def sorted_fix_series(
     altitude: FloatArray,
     covariance: FloatArray,
     status: NDArray[np.int8],
+    topic: str = "",
 ) -> FixSeries:
-    """GPS fixes sorted by stamp."""
-    order = np.argsort(stamps, kind="stable")
+    """GPS fixes sorted by stamp; fixes failing sample_validation.FIX dropped and counted."""
+    found = rule.verdicts(rule.FIX, (latitude, longitude, altitude))
+    good = found.usable
+    order = np.flatnonzero(good)[np.argsort(stamps[good], kind="stable")]
     return FixSeries(
         stamp_ns=stamps[order],
         latitude=latitude[order],
@@ -100,4 +274,21 @@ def sorted_fix_series(
         altitude=altitude[order],
         covariance=covariance[order],
         status=status[order],
+        source_topic=topic,
+        excluded=found.counts(),
+        wrong_unit=tuple(rule.wrong_units(topic, rule.FIX, (latitude, longitude, altitude), found)),
     )
+
+
+def require_plausible_units(
+    theodolite: TheodoliteSeries, attitude: AttitudeSeries, *fixes: FixSeries | None
+) -> None:
+    """Refuse data in which a value is out of range in most samples of a topic.
+
+    Raises:
+        InputError: naming each such topic and value (degrees passed as radians?).
+    """
+    found = [*theodolite.wrong_unit, *attitude.wrong_unit]
+    found += [m for f in fixes if f is not None for m in f.wrong_unit]
+    if found:
+        raise InputError("; ".join(found))

@@ -2,18 +2,22 @@
 
 Each measurement gets the attitude interpolated to its own stamp, then
 :func:`theodolite_comp.method.compensation.compensate` (Eq. 6, 16). A measurement
-that cannot be computed (no attitude at its epoch, a frame other than the
-deck frame, non-finite or impossible angles) is INVALID with its reason
-counted; every input leads to exactly one output.
+that cannot be computed is INVALID with its reason counted; every input leads
+to exactly one output. The reasons, the first that applies:
+
+* its azimuth or elevation fails the sample rule
+  (:mod:`theodolite_comp.procedure.sample_validation`: not finite, out of range);
+* its frame is not the deck frame;
+* it is interpolated from an excluded attitude sample (one the rule refused,
+  or a stamp with conflicting values), named with that sample's topic and reason;
+* there is no attitude at its epoch (a gap, stale, or outside the record).
 """
 
 from __future__ import annotations
 
-from collections import Counter
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
 
 from theodolite_comp.method.compensation import (
     COMPENSATED,
@@ -23,25 +27,37 @@ from theodolite_comp.method.compensation import (
     CompensationResult,
     compensate,
 )
-from theodolite_comp.method.validation import AZIMUTH_LIMIT, HALF_PI
-from theodolite_comp.procedure.observations import DEFAULT_MAX_ATTITUDE_GAP, attitude_at
+from theodolite_comp.procedure.observations import (
+    DEFAULT_MAX_ATTITUDE_GAP,
+    attitude_at,
+    excluded_attitude_reason,
+)
+from theodolite_comp.procedure.sample_validation import Codes, Tally
 from theodolite_comp.procedure.series import AttitudeSeries, TheodoliteSeries
 
-#: Why a measurement is INVALID (0 = it is not).
-REASONS = {
-    1: "no attitude at the epoch (gap, stale, or outside the record)",
-    2: "frame_id is not the deck frame",
-    3: "azimuth or elevation not finite or out of range",
-}
+NO_ATTITUDE = "no attitude at the epoch (gap, stale, or outside the record)"
+WRONG_FRAME = "frame_id is not the deck frame"
 
 
 @dataclass(frozen=True)
 class CompensatedBatch:
-    """One output per input measurement."""
+    """One output per input measurement.
+
+    Attributes:
+        result: The compensated angles and statuses.
+        invalid_reason: Per measurement, 0 or 1 + the index of its reason in `reasons`.
+        reasons: The reasons of the INVALID measurements.
+    """
 
     result: CompensationResult
-    invalid_reason: NDArray[np.uint8]  # per sample, a key of REASONS or 0
-    counts: dict[str, int] = field(default_factory=dict)
+    invalid_reason: Codes
+    reasons: tuple[str, ...] = ()
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """Reason → INVALID measurements."""
+        tally = np.bincount(self.invalid_reason, minlength=len(self.reasons) + 1)
+        return {r: int(tally[k]) for k, r in enumerate(self.reasons, 1) if tally[k]}
 
     @property
     def status_counts(self) -> dict[str, int]:
@@ -74,22 +90,22 @@ def compensate_measurements(
     """
     a = measurements.azimuth.astype(np.float64, copy=True)
     e = measurements.elevation.astype(np.float64, copy=True)
-    reason = np.zeros(a.size, dtype=np.uint8)
-    with np.errstate(invalid="ignore"):
-        bad_angle = ~(
-            np.isfinite(a) & np.isfinite(e) & (np.abs(a) <= AZIMUTH_LIMIT) & (np.abs(e) <= HALF_PI)
-        )
-    reason[bad_angle] = 3
+    tally = Tally(a.size)
+    tally.add_verdicts(measurements.verdicts())
     if deck_frame_id:
-        reason[(measurements.frame_id != deck_frame_id) & (reason == 0)] = 2
+        tally.add(WRONG_FRAME, measurements.frame_id != deck_frame_id)
+    tally.add_verdicts(
+        attitude.excluded_near(measurements.stamp_ns),
+        lambda reason: excluded_attitude_reason(attitude, reason),
+    )
     origin = int(attitude.stamp_ns[0]) if len(attitude) else 0
     att, ok = attitude_at(attitude, measurements.stamp_ns, origin, max_attitude_gap)
-    reason[~ok & (reason == 0)] = 1
-    bad = reason != 0
+    tally.add(NO_ATTITUDE, ~ok)
+    found = tally.verdicts()
+    bad = ~found.usable
     a[bad] = np.nan  # compensate() reports non-finite samples as INVALID
     e[bad] = np.nan
     result = compensate(
         a, e, att.roll, att.pitch, att.heading, calibration=calibration, method=method
     )
-    counts = Counter(REASONS[int(k)] for k in reason[bad])
-    return CompensatedBatch(result, reason, dict(counts))
+    return CompensatedBatch(result, found.code, found.reasons)
