@@ -28,6 +28,7 @@ from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Imu, NavSatFix
 
 from theodolite_comp.database import RegressionDatabase
+from theodolite_comp.database.store_retry import keep_dir_of, keep_unstored
 from theodolite_comp.errors import DatabaseError, EstimationError, InputError
 from theodolite_comp.method.attitude import quaternion_to_attitude
 from theodolite_comp.method.extrapolation import ExtrapolatedErrors
@@ -415,7 +416,26 @@ class CalibrationNode(Node):
             self._result_pub.publish(record_to_result(outcome))
         for record, reason in machine.unstored:
             self.get_logger().error(f"record {record.calibration_id} not stored: {reason}")
+            self._keep(record)
         self._clear_buffers()
+
+    def _keep(self, record: CalibrationRecord) -> None:
+        """An unstored record goes to a file beside the database (`db import` stores it later)."""
+        url = self.params["database_url"]
+        try:
+            path = keep_unstored(
+                record,
+                campaign=self.params["campaign"],
+                run=self.params["run"] or self.session_id,
+                directory=keep_dir_of(url),
+            )
+        except OSError as err:
+            self.get_logger().error(f"record {record.calibration_id} lost: cannot keep it: {err}")
+            return
+        self.get_logger().warning(
+            f"record {record.calibration_id} kept in {path}: "
+            f"theodolite-comp db import {path} --database-url URL stores it"
+        )
 
     def _publish_state(self) -> None:
         msg = CalibrationState()
