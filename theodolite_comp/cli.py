@@ -1,7 +1,8 @@
 """The `theodolite-comp` command line (CONTRACT.md, "Command line").
 
-Exit status: 0 success, 2 bad usage or bad input (one-line reason on stderr),
-1 anything else.
+Exit status: 0 success, 2 bad usage, bad input or bad configuration (one-line
+reason on stderr; every ValueError, among them ConfigError, InputError and
+DatabaseConfigError, and BagError), 1 anything else (docs/offline_tools.md).
 """
 
 from __future__ import annotations
