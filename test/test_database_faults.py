@@ -211,7 +211,12 @@ def test_a_lock_released_in_time_stores_on_a_later_attempt(tmp_path: Path) -> No
     with RegressionDatabase(f"sqlite:///{database}", busy_timeout_s=0.3) as db:
         holder = sqlite3.connect(database, isolation_level=None, check_same_thread=False)
         holder.execute("BEGIN IMMEDIATE")
-        release = threading.Timer(0.6, lambda: (holder.rollback(), holder.close()))
+
+        def unlock() -> None:
+            holder.rollback()
+            holder.close()
+
+        release = threading.Timer(0.6, unlock)
         release.start()
         outcome = store_or_keep(db, make_record("late"), campaign="c", run="r",
                                 keep_dir=tmp_path, timeout_s=10.0)  # fmt: skip

@@ -223,12 +223,17 @@ def test_random_bad_samples_never_change_the_outputs_nor_abort(
         k = int(np.searchsorted(stamps, t))
         if (r, p, h) != (columns["roll"][k], columns["pitch"][k], columns["heading"][k]):
             bad_stamps.add(t)
+    merged = {
+        n: np.concatenate([columns[n], [e[i] for e in extra]])
+        for i, n in enumerate(("roll", "pitch", "heading"), 1)
+    }
     sprinkled = sorted_attitude_series(
         np.concatenate([stamps, [e[0] for e in extra]]).astype(np.int64),
-        *(np.concatenate([columns[n], [e[i] for e in extra]]) for i, n in
-          enumerate(("roll", "pitch", "heading"), 1)),
+        merged["roll"],
+        merged["pitch"],
+        merged["heading"],
         "attitude",
-    )  # fmt: skip
+    )
     measurements = replace(theo, azimuth=columns["azimuth"], elevation=columns["elevation"])
     require_plausible_units(measurements, sprinkled)  # a few are glitches, not a unit
 
