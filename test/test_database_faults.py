@@ -11,12 +11,11 @@ import io
 import json
 import sqlite3
 import threading
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 from sqlalchemy import create_engine, text
-from test_database import make_record
+from test_database import db_url, make_record
 
 from theodolite_comp.database import RegressionDatabase, mask_url, migrations
 from theodolite_comp.database.engines import url_secrets
@@ -24,7 +23,7 @@ from theodolite_comp.database.store_retry import keep_dir_of, keep_unstored, sto
 from theodolite_comp.errors import DatabaseConfigError, DatabaseUnavailableError, InputError
 from theodolite_comp.procedure.calibration_record import CalibrationRecord
 
-from conftest import new_pg_schema
+__all__ = ["db_url"]  # the fixture, of both backends, shared with test_database.py
 
 EXCLUDED = {
     "attitude: roll not finite": 3,
@@ -32,14 +31,6 @@ EXCLUDED = {
     "(attitude: roll not finite)": 2,
     "gps1/fix: latitude outside [-90, 90] deg": 1,
 }
-
-
-@pytest.fixture(params=["sqlite", "postgresql"])
-def db_url(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[str]:
-    if request.param == "sqlite":
-        yield f"sqlite:///{tmp_path / 'regression.db'}"
-        return
-    yield new_pg_schema(request.getfixturevalue("pg_database"))
 
 
 def counted(calibration_id: str) -> CalibrationRecord:

@@ -96,8 +96,7 @@ class World:
 
     def stamps(self, bag: Path, key: str) -> list[int]:
         """Header stamps of a topic of a good bag, from the simulation's truth (bag order)."""
-        _, z = read_truth(bag)
-        return [int(s) for s in z[f"{key}.stamp_ns"]]
+        return truth_stamps(bag, key)
 
 
 @pytest.fixture(scope="module")
@@ -121,13 +120,11 @@ def world(tmp_path_factory: pytest.TempPathFactory) -> World:
     assert status == EXIT_OK
     good = json.loads(calibration.read_text())
     # Every measurement of the good bag is used: what a fault removes is exactly what is lost.
-    assert (
-        good["samples"] == len(_truth_stamps(paths["pre"], "theodolite")) and not good["excluded"]
-    )
+    assert good["samples"] == len(truth_stamps(paths["pre"], "theodolite")) and not good["excluded"]
     return World(root, calibration=calibration, good=good, **paths)
 
 
-def _truth_stamps(bag: Path, key: str) -> list[int]:
+def truth_stamps(bag: Path, key: str) -> list[int]:
     _, z = read_truth(bag)
     return [int(s) for s in z[f"{key}.stamp_ns"]]
 
