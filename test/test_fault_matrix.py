@@ -327,6 +327,9 @@ def test_too_little_valid_data_fails_and_says_what_was_excluded(
     with RegressionDatabase(url) as db:  # the failed attempt is stored, with the counts
         (record,) = db.list()
     assert record.decision == "failed" and record.excluded == excluded
+    status, out, _ = run(capsys, "db", "show", record.calibration_id, "--database-url", url)
+    assert status == EXIT_OK
+    assert f"  not used: {n - len(keep)} × {THEO}: azimuth not finite" in out.splitlines()
 
 
 # -- attitude and Imu samples ------------------------------------------------------------

@@ -279,6 +279,7 @@ def _details(entry: StoredResult) -> str:
             else f"{segment.replace('_', ' ')} n/a ({samples} samples)"
         )
     lines.append("  Eq. 8 segments: " + "; ".join(segments))
+    lines.extend(f"  not used: {count} × {key}" for key, count in r.excluded.items())
     return "\n".join(lines)
 
 

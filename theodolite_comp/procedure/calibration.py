@@ -229,7 +229,13 @@ def regress(
     after = residual_rms_after(obs, result.err_roll, result.err_pitch, result.err_heading)
     batches = [observations] if isinstance(observations, ObservationSet) else observations
     return RegressionOutcome(
-        result, weights, note, rms(obs.err_a), rms(obs.err_e), *after, merged_exclusions(batches)
+        result,
+        weights,
+        note,
+        rms(obs.err_a),
+        rms(obs.err_e),
+        *after,
+        excluded=merged_exclusions(batches),
     )
 
 
