@@ -19,6 +19,7 @@ from theodolite_comp.method.attitude_error import AttitudeErrorModel
 from theodolite_comp.method.compensation import COMPENSATED, INVALID, UNCOMPENSATED
 from theodolite_comp.nodes.compensation_node import RESULT_QOS, CompensationNode
 from theodolite_comp.nodes.fusion_node import FusionNode
+from theodolite_comp.procedure.series import AttitudeSeries
 from theodolite_comp.procedure.stream_compensation import compensate_measurements
 from theodolite_comp.simulation.bag_output import write_scenario_bag
 from theodolite_comp.simulation.live import ScenarioPublisher
@@ -57,13 +58,14 @@ def test_live_equals_offline(tmp_path: Path, rclpy_context: Any) -> None:
     write_scenario_bag(scenario, bag)
     params_file = bag / "simulation" / "theodolite_comp.yaml"
 
-    # Offline: the bag tool's path.
     data = read_bag_data(bag, read_gps=False)
-    offline = compensate_measurements(data.theodolite, data.attitude, CAL, deck_frame_id="deck")
 
     # Live: fusion → compensation over DDS, the calibration from calibration/result.
     # A generous wait: under load a late ship_state must not turn an answer INVALID.
-    overrides = _overrides(params_file, load_calibration_from_database=False, max_wait_s=2.0)
+    # The whole attitude kept, to compute offline with what the node received.
+    overrides = _overrides(
+        params_file, load_calibration_from_database=False, max_wait_s=2.0, attitude_buffer_s=600.0
+    )
     fusion = FusionNode(context=rclpy_context, parameter_overrides=_overrides(params_file))
     comp = CompensationNode(context=rclpy_context, parameter_overrides=overrides)
     helper = rclpy.create_node("test_helper", context=rclpy_context)
@@ -88,6 +90,19 @@ def test_live_equals_offline(tmp_path: Path, rclpy_context: Any) -> None:
     executor.shutdown()
     for n in (fusion, comp, helper):
         n.destroy_node()
+
+    # Offline: the bag tool's path, on the ship states the node received. (Best-effort
+    # sensor QoS may lose a few under load; the node then interpolates across them, as
+    # compensate would across a missing sample.)
+    rph = np.array(comp._att_rph, dtype=np.float64).reshape(-1, 3)
+    received = AttitudeSeries(
+        np.array(comp._att_t, dtype=np.int64), rph[:, 0], rph[:, 1], rph[:, 2], "ship_state"
+    )
+    assert len(received) >= 0.5 * len(data.attitude), f"ship states lost: {comp._excluded}"
+    at = np.searchsorted(data.attitude.stamp_ns, received.stamp_ns)
+    assert np.array_equal(data.attitude.stamp_ns[at], received.stamp_ns)
+    assert np.array_equal(data.attitude.roll[at], received.roll)  # the bag's values, unchanged
+    offline = compensate_measurements(data.theodolite, received, CAL, deck_frame_id="deck")
 
     assert len(outputs) == expected == len(data.theodolite), "one output per input"
     live = {(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec, m.target_id): m for m in outputs}
