@@ -166,9 +166,15 @@ def test_a_lock_held_past_the_busy_timeout_is_unavailable_then_kept(tmp_path: Pa
                 db.store(make_record("a"))
             ticks = iter(range(100))
             outcome = store_or_keep(
-                db, make_record("a"), campaign="c", run="r", keep_dir=tmp_path / "kept",
-                timeout_s=3.0, clock=lambda: float(next(ticks)), sleep=lambda s: None,
-            )  # fmt: skip
+                db,
+                make_record("a"),
+                campaign="c",
+                run="r",
+                keep_dir=tmp_path / "kept",
+                timeout_s=3.0,
+                clock=lambda: float(next(ticks)),
+                sleep=lambda s: None,
+            )
         finally:
             holder.rollback()
             holder.close()
@@ -209,8 +215,9 @@ def test_a_lock_released_in_time_stores_on_a_later_attempt(tmp_path: Path) -> No
 
         release = threading.Timer(0.6, unlock)
         release.start()
-        outcome = store_or_keep(db, make_record("late"), campaign="c", run="r",
-                                keep_dir=tmp_path, timeout_s=10.0)  # fmt: skip
+        outcome = store_or_keep(
+            db, make_record("late"), campaign="c", run="r", keep_dir=tmp_path, timeout_s=10.0
+        )
         release.join()
         assert outcome.stored and outcome.attempts >= 2
         assert db.get("late") == make_record("late")

@@ -115,8 +115,18 @@ def world(tmp_path_factory: pytest.TempPathFactory) -> World:
         write_scenario_bag(scenario, paths[name], attitude=not imu, imu=imu)
     calibration = root / "good.json"
     config = paths["pre"] / TRUTH_DIR / PARAMETERS_FILE
-    status = main(["regress", str(paths["pre"]), "--config", str(config), "--no-store",
-                   "--quiet", "--json", str(calibration)])  # fmt: skip
+    status = main(
+        [
+            "regress",
+            str(paths["pre"]),
+            "--config",
+            str(config),
+            "--no-store",
+            "--quiet",
+            "--json",
+            str(calibration),
+        ]
+    )
     assert status == EXIT_OK
     good = json.loads(calibration.read_text())
     # Every measurement of the good bag is used: what a fault removes is exactly what is lost.
@@ -214,9 +224,17 @@ def regress_json(
     capsys: pytest.CaptureFixture[str], bag: Path, world: World, *extra: str | Path
 ) -> tuple[int, dict[str, Any], str]:
     status, out, err = run(
-        capsys, "regress", bag, "--config", world.config, "--no-store", "--quiet",
-        "--json", "-", *extra,
-    )  # fmt: skip
+        capsys,
+        "regress",
+        bag,
+        "--config",
+        world.config,
+        "--no-store",
+        "--quiet",
+        "--json",
+        "-",
+        *extra,
+    )
     return status, (json.loads(out) if out.strip() else {}), err
 
 
@@ -224,9 +242,19 @@ def compensate_json(
     capsys: pytest.CaptureFixture[str], bag: Path, world: World, out_bag: Path
 ) -> tuple[int, dict[str, Any], str]:
     status, out, err = run(
-        capsys, "compensate", bag, "--config", world.config, "--calibration",
-        world.calibration, "--out", out_bag, "--quiet", "--json", "-",
-    )  # fmt: skip
+        capsys,
+        "compensate",
+        bag,
+        "--config",
+        world.config,
+        "--calibration",
+        world.calibration,
+        "--out",
+        out_bag,
+        "--quiet",
+        "--json",
+        "-",
+    )
     return status, (json.loads(out) if out.strip() else {}), err
 
 
@@ -296,9 +324,17 @@ def test_azimuths_in_degrees_are_refused_as_a_wrong_unit(
     assert len(err.strip().splitlines()) == 1
     assert stored(url) == 0
     status, _, err = run(
-        capsys, "compensate", bag, "--config", world.config, "--calibration", world.calibration,
-        "--out", tmp_path / "out", "--quiet",
-    )  # fmt: skip
+        capsys,
+        "compensate",
+        bag,
+        "--config",
+        world.config,
+        "--calibration",
+        world.calibration,
+        "--out",
+        tmp_path / "out",
+        "--quiet",
+    )
     assert status == EXIT_BAD_INPUT and "degrees passed as radians?" in err
     assert not (tmp_path / "out").exists()
 
@@ -309,14 +345,24 @@ def test_too_little_valid_data_fails_and_says_what_was_excluded(
     n = len(world.stamps(world.pre, "theodolite"))
     keep = set(range(0, n, 200))  # 9 good measurements: no Eq. 8 segment can be fitted
     bag = with_faults(
-        world.pre, tmp_path / "bag", THEO,
+        world.pre,
+        tmp_path / "bag",
+        THEO,
         {k: replace(azimuth=math.nan) for k in range(n) if k not in keep},
-    )  # fmt: skip
+    )
     url = f"sqlite:///{tmp_path / 'r.db'}"
     status, out, err = run(
-        capsys, "regress", bag, "--config", world.config, "--database-url", url, "--quiet",
-        "--json", "-",
-    )  # fmt: skip
+        capsys,
+        "regress",
+        bag,
+        "--config",
+        world.config,
+        "--database-url",
+        url,
+        "--quiet",
+        "--json",
+        "-",
+    )
     assert status == EXIT_FAILURE
     result = json.loads(out)
     assert result["decision"] == "failed" and result["samples"] == len(keep)
@@ -400,9 +446,15 @@ def test_bad_attitude_samples_cost_only_the_measurements_interpolated_from_them(
     reason: str,
 ) -> None:
     _attitude_case(
-        world, tmp_path, capsys, topic=ATT, pre=world.pre, mission=world.mission,
-        edit=replace(**values), reason=reason,
-    )  # fmt: skip
+        world,
+        tmp_path,
+        capsys,
+        topic=ATT,
+        pre=world.pre,
+        mission=world.mission,
+        edit=replace(**values),
+        reason=reason,
+    )
 
 
 def _orientation(scale: float) -> Edit:
@@ -425,9 +477,15 @@ def test_bad_imu_orientations_are_excluded_like_attitude_samples(
     world: World, tmp_path: Path, capsys: pytest.CaptureFixture[str], scale: float, reason: str
 ) -> None:
     _attitude_case(
-        world, tmp_path, capsys, topic=IMU, pre=world.pre_imu, mission=world.mission_imu,
-        edit=_orientation(scale), reason=reason,
-    )  # fmt: skip
+        world,
+        tmp_path,
+        capsys,
+        topic=IMU,
+        pre=world.pre_imu,
+        mission=world.mission_imu,
+        edit=_orientation(scale),
+        reason=reason,
+    )
 
 
 def test_conflicting_attitude_repeats_are_both_excluded(
@@ -437,9 +495,16 @@ def test_conflicting_attitude_repeats_are_both_excluded(
         return [m, dataclasses.replace(m, roll=m.roll + 1e-4)]
 
     _attitude_case(
-        world, tmp_path, capsys, topic=ATT, pre=world.pre, mission=world.mission,
-        edit=conflict, reason=CONFLICT, copies=2,
-    )  # fmt: skip
+        world,
+        tmp_path,
+        capsys,
+        topic=ATT,
+        pre=world.pre,
+        mission=world.mission,
+        edit=conflict,
+        reason=CONFLICT,
+        copies=2,
+    )
 
 
 def test_exact_attitude_repeats_are_dropped_and_counted(
@@ -477,9 +542,17 @@ def test_headings_in_degrees_are_refused_naming_the_attitude_topic(
     bag = with_faults(world.mission, tmp_path / "bag", ATT, to_degrees)
     for argv in (
         ("regress", bag, "--config", world.config, "--no-store"),
-        ("compensate", bag, "--config", world.config, "--calibration", world.calibration,
-         "--out", tmp_path / "out"),
-    ):  # fmt: skip
+        (
+            "compensate",
+            bag,
+            "--config",
+            world.config,
+            "--calibration",
+            world.calibration,
+            "--out",
+            tmp_path / "out",
+        ),
+    ):
         status, _, err = run(capsys, *argv, "--quiet")
         assert status == EXIT_BAD_INPUT, err
         assert f"{ATT}: " in err and "heading outside [-2π, 2π] rad" in err
@@ -626,9 +699,16 @@ def test_out_is_checked_before_any_work(
     ):
         # The bag does not exist either: the --out check must come first.
         status, _, err = run(
-            capsys, "compensate", missing_bag, "--config", world.config, "--calibration",
-            world.calibration, "--out", out,
-        )  # fmt: skip
+            capsys,
+            "compensate",
+            missing_bag,
+            "--config",
+            world.config,
+            "--calibration",
+            world.calibration,
+            "--out",
+            out,
+        )
         assert status == EXIT_BAD_INPUT, err
         assert f"--out {out}" in err and said in err, err
     assert link.is_symlink() and not link.exists()
@@ -662,9 +742,19 @@ def test_a_result_blocked_by_a_held_write_lock_is_kept_in_a_file(
     result_file.parent.mkdir()
     with write_lock(database):
         status, _, err = run(
-            capsys, "regress", world.pre, "--config", world.config, "--database-url", url,
-            "--store-timeout", "1.5", "--json", result_file, "--quiet",
-        )  # fmt: skip
+            capsys,
+            "regress",
+            world.pre,
+            "--config",
+            world.config,
+            "--database-url",
+            url,
+            "--store-timeout",
+            "1.5",
+            "--json",
+            result_file,
+            "--quiet",
+        )
         assert stored(url) == 0
     assert status == EXIT_FAILURE
     result = json.loads(result_file.read_text())
@@ -729,8 +819,18 @@ def test_truncated_bags_are_refused_and_nothing_is_written(
     assert f"bag {bag}" in err and ("corrupt or truncated" in err or "cannot read bag" in err)
     assert len(err.strip().splitlines()) == 1 and stored(url) == 0
     out = tmp_path / "out"
-    status, _, err = run(capsys, "compensate", bag, "--config", world.config, "--calibration",
-                         world.calibration, "--out", out, "--quiet")  # fmt: skip
+    status, _, err = run(
+        capsys,
+        "compensate",
+        bag,
+        "--config",
+        world.config,
+        "--calibration",
+        world.calibration,
+        "--out",
+        out,
+        "--quiet",
+    )
     assert status == EXIT_BAD_INPUT and not out.exists()
     assert [p.name for p in tmp_path.iterdir() if not p.name.startswith("r.db")] == ["bag"]
 
@@ -752,9 +852,11 @@ def test_an_unknown_target_is_counted_by_name(
     ids = z["theodolite.target_id"].tolist()
     renamed = [k for k, i in enumerate(ids) if i == "G2"]
     bag = with_faults(
-        world.pre, tmp_path / "bag", THEO, dict.fromkeys(renamed, lambda m: [
-            dataclasses.replace(m, target_id="BUOY-7")])
-    )  # fmt: skip
+        world.pre,
+        tmp_path / "bag",
+        THEO,
+        dict.fromkeys(renamed, lambda m: [dataclasses.replace(m, target_id="BUOY-7")]),
+    )
     status, result, err = regress_json(capsys, bag, world)
     assert status == EXIT_OK, err
     assert result["samples"] == len(ids) - len(renamed)
@@ -764,8 +866,16 @@ def test_an_unknown_target_is_counted_by_name(
 def test_two_processes_storing_at_once_both_land(world: World, tmp_path: Path) -> None:
     url = f"sqlite:///{tmp_path / 'r.db'}"
     RegressionDatabase(url).close()
-    argv = [str(SCRIPT), "regress", str(world.pre), "--config", str(world.config),
-            "--database-url", url, "--quiet"]  # fmt: skip
+    argv = [
+        str(SCRIPT),
+        "regress",
+        str(world.pre),
+        "--config",
+        str(world.config),
+        "--database-url",
+        url,
+        "--quiet",
+    ]
     workers = [
         subprocess.Popen([*argv, "--run", name], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
         for name in ("a", "b")
@@ -778,8 +888,18 @@ def test_two_processes_storing_at_once_both_land(world: World, tmp_path: Path) -
 
 def test_kill_9_mid_write_leaves_nothing_under_out(world: World, tmp_path: Path) -> None:
     out = tmp_path / "out"
-    argv = [str(SCRIPT), "compensate", str(world.pre), "--config", str(world.config),
-            "--calibration", str(world.calibration), "--out", str(out), "--quiet"]  # fmt: skip
+    argv = [
+        str(SCRIPT),
+        "compensate",
+        str(world.pre),
+        "--config",
+        str(world.config),
+        "--calibration",
+        str(world.calibration),
+        "--out",
+        str(out),
+        "--quiet",
+    ]
     for _ in range(5):  # the writing lasts about a second; retried if the kill came too late
         proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         staging: list[Path] = []

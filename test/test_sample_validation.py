@@ -28,7 +28,12 @@ from theodolite_comp.method.attitude_error import AttitudeErrorModel
 from theodolite_comp.method.compensation import COMPENSATED, INVALID
 from theodolite_comp.procedure import sample_validation as rule
 from theodolite_comp.procedure.calibration import regress
-from theodolite_comp.procedure.observations import observe_targets, station_track
+from theodolite_comp.procedure.observations import (
+    ObservationSet,
+    merged_exclusions,
+    observe_targets,
+    station_track,
+)
 from theodolite_comp.procedure.series import (
     CONFLICTING_STAMP,
     attitude_series_from_quaternions,
@@ -93,8 +98,9 @@ def test_wrong_units_are_told_from_glitches() -> None:
     (message,) = att.wrong_unit
     assert message.startswith("ins/attitude: ") and "heading outside [-2π, 2π] rad" in message
     assert message.endswith("degrees passed as radians?")
-    fixes = sorted_fix_series(stamps, np.full(n, 3000.0), zeros, zeros, np.zeros((n, 9)),
-                              np.zeros(n, np.int8), "gps1/fix")  # fmt: skip
+    fixes = sorted_fix_series(
+        stamps, np.full(n, 3000.0), zeros, zeros, np.zeros((n, 9)), np.zeros(n, np.int8), "gps1/fix"
+    )
     assert len(fixes) == 0 and fixes.exclusion_counts() == {
         "gps1/fix: latitude outside [-90, 90] deg": n
     }
@@ -181,8 +187,14 @@ sprinkle = st.lists(st.tuples(st.sampled_from(FIELDS), st.integers(0, 10**6), BA
 
 def _bad_value(name: str, kind: str) -> float:
     limit = LIMITS.get(name, 1.0)
-    return {"nan": math.nan, "inf": math.inf, "-inf": -math.inf, "over": limit + 1e-6,
-            "under": -limit - 1e-6, "far": 57.3 * limit}[kind]  # fmt: skip
+    return {
+        "nan": math.nan,
+        "inf": math.inf,
+        "-inf": -math.inf,
+        "over": limit + 1e-6,
+        "under": -limit - 1e-6,
+        "far": 57.3 * limit,
+    }[kind]
 
 
 @settings(
@@ -269,3 +281,24 @@ def _within(stamps: Sequence[int], t: int, max_gap: int) -> bool:
     if i < len(stamps) and stamps[i] == t:
         return True
     return 0 < i < len(stamps) and stamps[i] - stamps[i - 1] <= max_gap
+
+
+def test_counts_over_batches_sum_measurements_and_count_shared_samples_once() -> None:
+    empty = np.empty(0, dtype=np.int64)
+
+    def batch(measurements: int, samples: int) -> ObservationSet:
+        return ObservationSet(
+            None,
+            empty,
+            empty,
+            np.empty(0, dtype=np.str_),
+            {"azimuth not finite": measurements},
+            "theo",
+            {"attitude: roll not finite": samples},
+        )
+
+    # The calibration node's windows share one growing attitude record.
+    assert merged_exclusions([batch(2, 1), batch(3, 4)]) == {
+        "theo: azimuth not finite": 5,
+        "attitude: roll not finite": 4,
+    }

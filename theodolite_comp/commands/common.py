@@ -108,7 +108,7 @@ def check_json_target(args: argparse.Namespace) -> None:
 
 
 def exclusion_summary(counts: Mapping[str, int]) -> str:
-    """ "3 × attitude: roll not finite; ..." for a message."""
+    """Counts for a message: 3 × attitude: roll not finite; ..."""
     return "; ".join(f"{count} × {key}" for key, count in counts.items())
 
 

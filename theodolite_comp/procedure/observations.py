@@ -175,7 +175,7 @@ class ObservationSet:
         return int(self.index.size)
 
     def exclusions(self) -> dict[str, int]:
-        """ "topic: reason" → samples not used: the measurements', then the attitude's and GPS'."""
+        """Samples not used, "topic: reason" → count: the measurements', the attitude's, GPS'."""
         counts = {f"{self.topic}: {k}": v for k, v in self.excluded.items()}
         counts.update(self.samples_excluded)
         return counts
@@ -190,7 +190,7 @@ class ObservationSet:
 
 
 def merged_exclusions(batches: Sequence[ObservationSet]) -> dict[str, int]:
-    """ "topic: reason" → samples not used, over several batches.
+    """Samples not used over several batches, "topic: reason" → count.
 
     Measurements are summed (each batch has its own). Attitude and GPS samples
     are taken at the largest count of a batch: the records of batches may

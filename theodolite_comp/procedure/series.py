@@ -106,7 +106,7 @@ class AttitudeSeries:
         return int(self.stamp_ns.size)
 
     def exclusion_counts(self) -> dict[str, int]:
-        """ "topic: reason" → samples left out (excluded, or repeats dropped)."""
+        """Samples left out (excluded, or repeats dropped), "topic: reason" → count."""
         counts = self.excluded.verdicts.counts(f"{self.source_topic}: ")
         if self.duplicates_dropped:
             counts[f"{self.source_topic}: {REPEATED_SAMPLE}"] = self.duplicates_dropped
@@ -162,7 +162,7 @@ class FixSeries:
         return int(self.stamp_ns.size)
 
     def exclusion_counts(self) -> dict[str, int]:
-        """ "topic: reason" → fixes left out."""
+        """Fixes left out, "topic: reason" → count."""
         return {f"{self.source_topic}: {k}": v for k, v in self.excluded.items()}
 
 
