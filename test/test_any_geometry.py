@@ -236,7 +236,8 @@ def test_regress_and_compensate_a_coastal_bag(
     assert result["estimator"] == "joint"
     names = ["err_roll", "err_pitch", "err_heading", "time_offset"]
     assert result["covariance"]["parameters"] == names  # the clock offset too (none simulated)
-    assert abs(result["time_offset"]) < 3 * result["time_offset_stddev"] < 1e-3
+    assert result["time_offset"] == 0.0  # estimated within 3σ of none: not applied
+    assert 0.0 < result["time_offset_stddev"] < 1e-3 and "within 3σ of none" in result["message"]
     corr = np.array(result["covariance"]["correlation"], dtype=float)
     assert np.allclose(np.diag(corr), 1.0)
     assert result["condition_number"] > 1.0

@@ -199,8 +199,9 @@ def test_no_offset_changes_nothing_and_is_found_within_its_sigma() -> None:
             pre.gps_epochs(),
         )
         r = with_tau.result
-        within.append(abs(with_tau.time_offset) <= r.time_offset_sigma)
-        assert abs(with_tau.time_offset) <= 3 * r.time_offset_sigma
+        within.append(abs(r.time_offset_estimate) <= r.time_offset_sigma)
+        assert abs(r.time_offset_estimate) <= 3 * r.time_offset_sigma
+        assert with_tau.time_offset == 0.0 and r.time_offset_status == "not significant"
         a = np.array([r.err_roll, r.err_pitch, r.err_heading])
         b = np.array(
             [without.result.err_roll, without.result.err_pitch, without.result.err_heading]

@@ -206,6 +206,11 @@ def _v4_time_offset(conn: Connection) -> None:
     conn.execute(text("ALTER TABLE results ADD COLUMN time_offset_stddev DOUBLE PRECISION"))
 
 
+def _v5_excluded_counts(conn: Connection) -> None:
+    """results.excluded: "topic: reason" → samples not used, as JSON text ('{}' for older rows)."""
+    conn.execute(text("ALTER TABLE results ADD COLUMN excluded TEXT NOT NULL DEFAULT '{}'"))
+
+
 MIGRATIONS: Final[tuple[Migration, ...]] = (
     Migration(1, "initial schema: campaigns, runs, conditions, results", _v1_initial),
     Migration(
@@ -222,6 +227,11 @@ MIGRATIONS: Final[tuple[Migration, ...]] = (
         4,
         "results.time_offset, results.time_offset_stddev (clock offset, s)",
         _v4_time_offset,
+    ),
+    Migration(
+        5,
+        "results.excluded: samples not used, per topic and reason (JSON)",
+        _v5_excluded_counts,
     ),
 )
 

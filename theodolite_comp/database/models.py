@@ -151,6 +151,8 @@ class ResultRow(Base):
     # The clock offset in force (s) and its standard error (NULL: not estimated).
     time_offset: Mapped[float] = mapped_column(Double, server_default="0")
     time_offset_stddev: Mapped[float | None] = mapped_column(Double)
+    # "topic: reason" → samples not used, JSON text (migration 5).
+    excluded: Mapped[str] = mapped_column(Text, server_default="{}")
 
     run: Mapped[RunRow] = relationship()
     conditions: Mapped[ConditionsRow] = relationship()

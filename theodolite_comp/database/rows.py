@@ -113,6 +113,7 @@ def insert_record(session: Session, record: CalibrationRecord, run_id: int) -> N
         "covariance": (
             None if record.covariance is None else json.dumps(record.covariance.to_json_dict())
         ),
+        "excluded": json.dumps(record.excluded),
     }
     for name in _PLAIN_FLOATS:
         value = getattr(record, name)
@@ -159,6 +160,7 @@ def record_of_row(
             message=result.message,
             heading_estimator=result.heading_estimator,  # type: ignore[arg-type]
             conditions=conditions,
+            excluded=json.loads(result.excluded or "{}"),
             **values,
         )
     except (InputError, json.JSONDecodeError) as exc:

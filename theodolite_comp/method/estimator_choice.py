@@ -35,8 +35,10 @@ from the motion itself, whatever the layout); when determined (its standard
 error at most ``max_sigma``) the observations are shifted by it
 (:meth:`~theodolite_comp.method.residuals.Observations.shifted`) and the
 constants estimated on them as above (a joint result is the four-parameter
-fit itself). Not determined (little motion): τ is not applied and not
-reported as a number. Beyond ``bound`` (50 ms): refused as a clock fault.
+fit itself). Within three standard errors of 0 it is not applied (the data
+show no offset; its σ stays in the covariance). Not determined (little
+motion): τ is not applied and not reported as a number. Beyond ``bound``
+(50 ms): refused as a clock fault.
 """
 
 from __future__ import annotations
@@ -111,6 +113,11 @@ class TimeOffsetOptions:
     bound: float = 0.05
 
 
+#: A clock offset within this many standard errors of 0 is not applied: the data show none,
+#: and applying noise would only move epochs (and the samples at a record's ends).
+TIME_OFFSET_SIGNIFICANCE: float = 3.0
+
+
 class TimeOffsetError(EstimationError):
     """The clock offset is beyond its bound: a clock fault, not a calibration."""
 
@@ -159,7 +166,11 @@ class AttitudeEstimate:
             alignment), s; 0 when not estimated or not determined.
         time_offset_sigma: Its standard error, s; NaN when not estimated or not
             determined.
-        time_offset_status: "estimated", "not determined" or "not estimated".
+        time_offset_status: "estimated" (and applied), "not significant" (estimated
+            within `TIME_OFFSET_SIGNIFICANCE` σ of 0: not applied, its σ kept),
+            "not determined" or "not estimated".
+        time_offset_estimate: The fitted offset whether applied or not, s (NaN
+            when not estimated).
         parameters: Names of the covariance's rows (the three errors, then
             ``time_offset`` when estimated).
     """
@@ -182,6 +193,7 @@ class AttitudeEstimate:
     time_offset: float = 0.0
     time_offset_sigma: float = math.nan
     time_offset_status: str = "not estimated"
+    time_offset_estimate: float = math.nan
     parameters: tuple[str, ...] = ATTITUDE_PARAMETERS
 
     @property
@@ -235,6 +247,8 @@ def _with_time_offset(
     """
     if tau is None:
         return replace(estimate, notes=(*estimate.notes, *notes))
+    value = tau.value(TIME_OFFSET)
+    applied = abs(value) > TIME_OFFSET_SIGNIFICANCE * tau.sigma(TIME_OFFSET)
     k = tau.parameters.index(TIME_OFFSET)
     sig_tau = tau.sigma(TIME_OFFSET)
     corr = tau.correlation
@@ -246,9 +260,10 @@ def _with_time_offset(
     return replace(
         estimate,
         covariance=_readonly(cov),
-        time_offset=tau.value(TIME_OFFSET),
+        time_offset=value if applied else 0.0,
         time_offset_sigma=sig_tau,
-        time_offset_status="estimated",
+        time_offset_status="estimated" if applied else "not significant",
+        time_offset_estimate=value,
         parameters=(*ATTITUDE_PARAMETERS, TIME_OFFSET),
         notes=(*estimate.notes, *notes),
     )
@@ -279,6 +294,11 @@ def _estimate_time_offset(
             f"theodolite clocks is beyond the {options.bound * 1e3:.0f} ms bound: a clock fault "
             "(check the time synchronisation of the INS and the theodolite), not a calibration"
         )
+    if abs(tau) <= TIME_OFFSET_SIGNIFICANCE * sigma:
+        return fit, [
+            f"time offset {tau * 1e3:+.3f} ms ± {sigma * 1e3:.3f} ms: within "
+            f"{TIME_OFFSET_SIGNIFICANCE:g}σ of none, not applied (its σ is kept in the covariance)"
+        ]
     return fit, [f"time offset {tau * 1e3:+.3f} ms ± {sigma * 1e3:.3f} ms estimated and applied"]
 
 
@@ -504,7 +524,10 @@ def estimate_attitude_errors(
     tau_notes: list[str] = []
     if time_offset is not None and time_offset.estimate:
         tau_fit, tau_notes = _estimate_time_offset(obs, time_offset, blocks)
-    aligned = obs if tau_fit is None else obs.shifted(tau_fit.value(TIME_OFFSET))
+    applied = tau_fit is not None and abs(tau_fit.value(TIME_OFFSET)) > (
+        TIME_OFFSET_SIGNIFICANCE * tau_fit.sigma(TIME_OFFSET)
+    )
+    aligned = obs.shifted(tau_fit.value(TIME_OFFSET)) if tau_fit is not None and applied else obs
     result = _estimate_constants(
         aligned,
         estimator=estimator,
@@ -522,7 +545,7 @@ def estimate_attitude_errors(
         return replace(
             result, notes=(*result.notes, *tau_notes), time_offset_status="not determined"
         )
-    if tau_fit is not None and result.joint is not None:
+    if tau_fit is not None and applied and result.joint is not None:
         # The joint result is the four-parameter fit itself (one fit, one covariance).
         result = replace(
             result,

@@ -44,7 +44,12 @@ from theodolite_comp.procedure.calibration_record import (
     Decision,
     Source,
 )
-from theodolite_comp.procedure.observations import ObservationSet, attitude_at, seconds
+from theodolite_comp.procedure.observations import (
+    ObservationSet,
+    attitude_at,
+    merged_exclusions,
+    seconds,
+)
 from theodolite_comp.procedure.series import AttitudeSeries, FixSeries
 from theodolite_comp.procedure.target_planning import refusal_advice
 
@@ -144,6 +149,9 @@ class RegressionOutcome:
         """How the result was obtained: the estimator's notes and the weights' note."""
         return "; ".join((*self.result.notes, *(n for n in (self.weights_note,) if n)))
 
+    #: "topic: reason" → samples not used (sample_validation, observations).
+    excluded: dict[str, int] = dataclasses.field(default_factory=dict)
+
     def estimate(self) -> RegressionEstimate:
         """The pre-mission state machine's view of this outcome."""
         r = self.result
@@ -185,6 +193,7 @@ class RegressionOutcome:
             covariance=ParameterCovariance.of(r.parameters, r.covariance),
             time_offset=self.time_offset,
             time_offset_stddev=r.time_offset_sigma,
+            excluded=dict(self.excluded),
         )
 
 
@@ -271,6 +280,7 @@ def regress(
         rms(obs.err_e),
         *after,
         known_time_offset=settings.time_offset_s,
+        excluded=merged_exclusions(batches),
     )
 
 
@@ -366,7 +376,12 @@ def conditions_of(
 
 
 def failed_record(
-    reason: str, conditions: Conditions, *, samples: int = 0, calibration_id: str | None = None
+    reason: str,
+    conditions: Conditions,
+    *,
+    samples: int = 0,
+    calibration_id: str | None = None,
+    excluded: dict[str, int] | None = None,
 ) -> CalibrationRecord:
     """A "failed" record: the regression could not be made (every attempt is kept)."""
     nan = math.nan
@@ -387,6 +402,7 @@ def failed_record(
         message=reason,
         stamp_ns=time.time_ns(),
         conditions=conditions,
+        excluded=dict(excluded or {}),
     )
 
 

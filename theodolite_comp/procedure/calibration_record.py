@@ -27,7 +27,7 @@ import json
 import math
 import numbers
 from collections.abc import Mapping
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from typing import Final, Literal, cast, get_args
 
 from theodolite_comp.errors import InputError
@@ -59,7 +59,16 @@ _MAX_ID_LENGTH: Final = 128
 
 # Field kinds drive validation, JSON and CSV parsing alike.
 _Kind = Literal[
-    "str", "float", "opt_float", "int", "opt_int", "decision", "estimator", "source", "covariance"
+    "str",
+    "float",
+    "opt_float",
+    "int",
+    "opt_int",
+    "decision",
+    "estimator",
+    "source",
+    "covariance",
+    "counts",
 ]
 
 
@@ -86,10 +95,27 @@ def _check_str(owner: str, name: str, value: object) -> str:
 
 
 def _nan_key(value: object) -> object:
-    """Value for equality and hashing: NaN equals NaN."""
+    """Value for equality and hashing: NaN equals NaN; a dict by its items."""
     if isinstance(value, float) and math.isnan(value):
         return ("<nan>",)
+    if isinstance(value, Mapping):
+        return tuple(sorted(value.items()))
     return value
+
+
+def _check_counts(owner: str, name: str, value: object) -> dict[str, int]:
+    """A mapping of reasons (str) to counts (int >= 0), as a plain dict."""
+    if not isinstance(value, Mapping):
+        raise InputError(f"{owner}.{name}: expected an object of reason: count, got {value!r}")
+    out: dict[str, int] = {}
+    for key, count in value.items():
+        if not isinstance(key, str):
+            raise InputError(f"{owner}.{name}: expected text keys, got {key!r}")
+        number = _check_int(owner, f"{name}[{key!r}]", count)
+        if number < 0:
+            raise InputError(f"{owner}.{name}[{key!r}]: must be >= 0, got {number}")
+        out[key] = number
+    return out
 
 
 @dataclass(frozen=True, eq=False)
@@ -202,6 +228,8 @@ class EstimateDetails:
             epoch, s (CONTRACT; applied as attitude(t + time_offset)); 0 when
             neither known nor estimated.
         time_offset_stddev: its standard error, s; NaN when not estimated.
+        excluded: "topic: reason" → samples not used (the sample rule of
+            `sample_validation`, unknown targets, no attitude ...).
     """
 
     heading_estimator: HeadingEstimator = "mean"
@@ -223,6 +251,7 @@ class EstimateDetails:
     covariance: ParameterCovariance | None = None
     time_offset: float = 0.0
     time_offset_stddev: float = math.nan
+    excluded: dict[str, int] = field(default_factory=dict)
 
 
 @dataclass(frozen=True, eq=False)
@@ -364,6 +393,7 @@ class CalibrationRecord(EstimateDetails):
                 f"{owner}.covariance: expected a ParameterCovariance or None, "
                 f"got {self.covariance!r}"
             )
+        object.__setattr__(self, "excluded", _check_counts(owner, "excluded", self.excluded))
 
     def _set_float(self, name: str) -> float:
         value = _check_float("CalibrationRecord", name, getattr(self, name))
@@ -417,6 +447,8 @@ class CalibrationRecord(EstimateDetails):
                 out[f.name] = cast(Conditions, value).to_json_dict()
             elif isinstance(value, ParameterCovariance):
                 out[f.name] = value.to_json_dict()
+            elif isinstance(value, dict):
+                out[f.name] = dict(value)
             elif isinstance(value, float) and math.isnan(value):
                 out[f.name] = None
             else:
@@ -449,11 +481,12 @@ class CalibrationRecord(EstimateDetails):
     def to_flat_dict(self) -> dict[str, object]:
         """The record as one flat row, keys in `FLAT_FIELDS` order; NaN stays NaN.
 
-        The conditions come last, as ``conditions.<name>``.
+        The conditions come last, as ``conditions.<name>``; `excluded` is JSON text.
         """
         out: dict[str, object] = {name: getattr(self, name) for name in RECORD_FIELD_KINDS}
         if self.covariance is not None:
             out["covariance"] = json.dumps(self.covariance.to_json_dict())
+        out["excluded"] = json.dumps(self.excluded)
         for key, inner in self.conditions.to_json_dict().items():
             out[f"conditions.{key}"] = inner
         return out
@@ -517,10 +550,12 @@ RECORD_FIELD_KINDS: Final[dict[str, _Kind]] = {
     "covariance": "covariance",
     "time_offset": "float",
     "time_offset_stddev": "float",
+    "excluded": "counts",
 }
 """Every CalibrationRecord field except ``conditions``, with its kind."""
 
-#: Fields added after the first schema: a JSON or CSV export without them reads as unknown.
+#: Fields added after the first schema: a JSON or CSV export without them reads as unknown
+#: (``excluded``, of kind "counts", reads as empty).
 LATER_FIELDS: Final[dict[str, object]] = {
     "estimator": "",
     "condition_number": None,
@@ -528,6 +563,9 @@ LATER_FIELDS: Final[dict[str, object]] = {
     "time_offset": 0.0,
     "time_offset_stddev": math.nan,
 }
+
+OPTIONAL_FIELDS: Final[tuple[str, ...]] = ("excluded", *LATER_FIELDS)
+"""Fields that results written before them lack: absent on reading means unknown or empty."""
 
 CONDITION_FIELD_KINDS: Final[dict[str, _Kind]] = {
     "ks": "opt_float",
@@ -549,6 +587,8 @@ FLAT_FIELDS: Final[tuple[str, ...]] = (
 
 
 def _parse_json(label: str, kind: _Kind, data: Mapping[str, object], key: str) -> object:
+    if kind == "counts":
+        return _parse_counts(label, data.get(key, {}))
     if key not in data and label in LATER_FIELDS:
         return LATER_FIELDS[label]
     if kind == "covariance":
@@ -603,7 +643,22 @@ def _parse_covariance(label: str, value: object) -> ParameterCovariance | None:
         raise InputError(f"field '{label}': {exc}") from None
 
 
+def _parse_counts(label: str, value: object) -> dict[str, int]:
+    if value is None:
+        return {}
+    try:
+        return _check_counts("CalibrationRecord", label, value)
+    except InputError as exc:
+        raise InputError(f"field '{label}': {exc}") from None
+
+
 def _parse_text(label: str, kind: _Kind, row: Mapping[str, str | None]) -> object:
+    if kind == "counts":
+        cell = (row.get(label) or "").strip()
+        try:
+            return _parse_counts(label, json.loads(cell) if cell else {})
+        except json.JSONDecodeError:
+            raise InputError(f"field '{label}': expected a JSON object, got {cell!r}") from None
     if label not in row and label in LATER_FIELDS:
         return LATER_FIELDS[label]
     if kind == "covariance":
