@@ -63,10 +63,17 @@ def _rms(x: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.square(to_arcsec(x)))))
 
 
-def _measured_attitude_at_measurements(s: Scenario) -> tuple[np.ndarray, ...]:
-    """The published attitude linearly interpolated to each theodolite stamp (numpy only)."""
+def _measured_attitude_at_measurements(
+    s: Scenario, *, true_epochs: bool = False
+) -> tuple[np.ndarray, ...]:
+    """The published attitude linearly interpolated to each theodolite stamp (numpy only).
+
+    With ``true_epochs`` it is taken at each measurement's true epoch instead
+    (the simulator's attitude stamps are true epochs).
+    """
+    at_ns = s.theodolite.true_time_ns if true_epochs else s.theodolite.stamp_ns
     t = (s.attitude.stamp_ns - s.attitude.stamp_ns[0]).astype(float)
-    tq = (s.theodolite.stamp_ns - s.attitude.stamp_ns[0]).astype(float)
+    tq = (at_ns - s.attitude.stamp_ns[0]).astype(float)
     roll = np.interp(tq, t, s.attitude.roll)
     pitch = np.interp(tq, t, s.attitude.pitch)
     heading = wrap_two_pi(np.interp(tq, t, np.unwrap(s.attitude.heading)))
@@ -74,10 +81,13 @@ def _measured_attitude_at_measurements(s: Scenario) -> tuple[np.ndarray, ...]:
 
 
 def _independent_residuals(
-    s: Scenario, offsets: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    s: Scenario,
+    offsets: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    *,
+    true_epochs: bool = False,
 ) -> tuple[np.ndarray, np.ndarray]:
     """(station angles with the measured attitude minus offsets) - true direction, exact."""
-    roll, pitch, heading = _measured_attitude_at_measurements(s)
+    roll, pitch, heading = _measured_attitude_at_measurements(s, true_epochs=true_epochs)
     th = s.theodolite
     station = deck_to_station(
         th.azimuth, th.elevation, roll - offsets[0], pitch - offsets[1], heading - offsets[2]
@@ -348,3 +358,36 @@ def test_unplanned_layout_is_refused_by_the_paper_and_calibrated_by_auto(demo: D
     assert "5. Unplanned target layout" in demo.text and "refused: Eq. 8 segments" in demo.text
     stored = demo.document["coastal"]["record"]
     assert stored["estimator"] == auto.estimator and stored["covariance"] is not None
+
+
+def test_late_attitude_stamps_are_estimated_and_reach_the_synchronised_floor(
+    demo: DemoResult,
+) -> None:
+    clock = demo.clock_offset
+    # The simulator's truth: the theodolite's clock ahead by -clock_offset_s.
+    true_offset = -clock.run.scenario.config.clock_offset_s
+    assert true_offset == pytest.approx(0.005)
+    estimated = clock.estimated.outcome
+    assert estimated is not None, clock.estimated.refusal
+    assert estimated.result.time_offset_status == "estimated"
+    assert abs(estimated.time_offset - true_offset) <= 0.2e-3
+    assert estimated.result.time_offset_sigma < 0.1e-3
+    ignored = clock.ignored.outcome
+    assert ignored is not None and ignored.result.time_offset_status == "not estimated"
+    # The floor, computed here: the true mean error taken off at the true epochs.
+    mission = clock.mission.scenario
+    th = mission.theodolite
+    mean_error = (
+        float(th.err_roll.mean()),
+        float(th.err_pitch.mean()),
+        float(th.err_heading.mean()),
+    )
+    floor = [_rms(x) for x in _independent_residuals(mission, mean_error, true_epochs=True)]
+    after = clock.estimated.after.rms_arcsec
+    for axis, a, f in zip("AE", after, floor, strict=True):
+        assert a <= 1.05 * f, f"{axis}: {a:.2f}″ vs synchronised floor {f:.2f}″"
+    # Ignoring a 5 ms offset on a moving ship costs at least half as much again.
+    assert max(r / f for r, f in zip(clock.ignored.after.rms_arcsec, floor, strict=True)) >= 1.5
+    assert "6. Clock offset" in demo.text and "offset estimated" in demo.text
+    document = demo.document["clock_offset"]
+    assert document["true_s"] == pytest.approx(true_offset)

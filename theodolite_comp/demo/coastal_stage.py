@@ -1,6 +1,6 @@
-"""Step 4: a calibration where the coast puts the targets, and a mission it compensates.
+"""Step 5: a calibration where the coast puts the targets, and a mission it compensates.
 
-The planned layout of step 2 has a target in every sector of Eq. 8; a ship
+The planned layout of steps 1-2 has a target in every sector of Eq. 8; a ship
 in an unfamiliar port has what the coast offers: a few surveyed shore
 markers a degree or two above the horizon and a couple of GPS targets about
 ten degrees up, at whatever bearings (``layout="coastal"``). The paper's

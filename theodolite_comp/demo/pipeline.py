@@ -22,6 +22,11 @@ from typing import Any
 
 from theodolite_comp.database import RegressionDatabase
 from theodolite_comp.demo.campaign import SwingTableRun, run_swing_table, swing_table_plan
+from theodolite_comp.demo.clock_offset_stage import (
+    CLOCK_OFFSET_S,
+    ClockOffsetResult,
+    run_clock_offset,
+)
 from theodolite_comp.demo.coastal_stage import CoastalCalibration, run_coastal
 from theodolite_comp.demo.mission import MissionSegment, run_mission_segment
 from theodolite_comp.demo.options import MISSION_HEADINGS_DEG, DemoOptions
@@ -52,6 +57,7 @@ class DemoResult:
     pre_mission: PreMissionResult
     mission: list[MissionSegment]
     coastal: CoastalCalibration
+    clock_offset: ClockOffsetResult
     rows: list[TableRow]
     text: str
     document: dict[str, Any]
@@ -72,7 +78,7 @@ def run_demo(
         InputError: ``out`` may not be written (it exists; see ``output.check_target``).
     """
     plan = swing_table_plan(options)
-    progress = steps or Steps(len(plan) + 1 + MISSION_SEGMENTS + 2 + int(options.plots), False)
+    progress = steps or Steps(len(plan) + 1 + MISSION_SEGMENTS + 3 + int(options.plots), False)
     with staged_output(out, force=force) as staged:
         bag_dir = staged / BAGS_DIR if options.keep_bags else staged.parent / BAGS_DIR
         bag_dir.mkdir()
@@ -129,6 +135,16 @@ def run_demo(
                 "segmented (paper): "
                 + ("refused" if coastal.results["segmented"].refusal else "used")
             )
+            progress.step(
+                f"clock offset: attitude stamped {CLOCK_OFFSET_S * 1e3:g} ms late; calibrate "
+                "with and without its estimate, compensate a mission segment with each"
+            )
+            clock = run_clock_offset(options, len(plan) + 3 + MISSION_SEGMENTS, bag_dir)
+            if clock.estimated.outcome is not None:
+                progress.note(
+                    f"estimated {clock.estimated.outcome.time_offset * 1e3:+.3f} ms "
+                    f"(true {clock.time_offset * 1e3:+.3f} ms)"
+                )
             stored = db.count()
         rows = table_rows(swing, mission)
         plots: list[Path] = []
@@ -146,10 +162,10 @@ def run_demo(
             outputs.append(f"{out}/{BAGS_DIR}/")
         elapsed = progress.elapsed_s
         text = report_text(
-            options, swing, pre, mission, coastal, rows, elapsed_s=elapsed, outputs=outputs
+            options, swing, pre, mission, coastal, clock, rows, elapsed_s=elapsed, outputs=outputs
         )
         document = report_json(
-            options, swing, pre, mission, coastal, rows, elapsed_s=elapsed, outputs=outputs
+            options, swing, pre, mission, coastal, clock, rows, elapsed_s=elapsed, outputs=outputs
         )
         (staged / REPORT_TEXT).write_text(text, encoding="utf-8")
         (staged / REPORT_JSON).write_text(
@@ -162,6 +178,7 @@ def run_demo(
         pre_mission=pre,
         mission=mission,
         coastal=coastal,
+        clock_offset=clock,
         rows=rows,
         text=text,
         document=document,

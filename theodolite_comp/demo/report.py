@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from theodolite_comp.demo.campaign import SwingTableRun
+from theodolite_comp.demo.clock_offset_stage import ClockOffsetResult
 from theodolite_comp.demo.coastal_stage import COASTAL_ESTIMATORS, CoastalCalibration
 from theodolite_comp.demo.evaluate import ESTIMATORS, Evaluation, pooled
 from theodolite_comp.demo.mission import MissionSegment
@@ -436,6 +437,39 @@ def coastal_lines(coastal: CoastalCalibration) -> list[str]:
     return lines
 
 
+def clock_offset_lines(clock: ClockOffsetResult) -> list[str]:
+    """Step 6: the late attitude stamps, with and without the estimate of the offset."""
+    cfg = clock.run.scenario.config
+    floor = clock.floor.rms_arcsec
+    before = clock.before.rms_arcsec
+    lines = [
+        f"attitude stamped {clock.time_offset * 1e3:+.3f} ms late (true), sea state "
+        f"{cfg.sea_state}; mission before compensation: A {before[0]:.2f}″, E {before[1]:.2f}″",
+        f"{'':<22} {'time offset, ms':<20} mission after, ″  after / synchronised floor",
+        f"{'':<22} {'':<20} {'A':>7} {'E':>6}   {'A':>6} {'E':>6}",
+    ]
+    for title, case in (("offset estimated", clock.estimated), ("offset ignored", clock.ignored)):
+        if case.outcome is None:
+            lines.append(f"{title:<22} refused: {case.refusal.splitlines()[0]}")
+            continue
+        r = case.outcome.result
+        tau = (
+            f"{case.outcome.time_offset * 1e3:+.3f} ± {r.time_offset_sigma * 1e3:.3f}"
+            if r.time_offset_status == "estimated"
+            else "not estimated"
+        )
+        a, e = case.after.rms_arcsec
+        lines.append(
+            f"{title:<22} {tau:<20} {_f(a, 2):>7}{_f(e, 2):>7}   "
+            f"{_ratio(a, floor[0]):6.3f} {_ratio(e, floor[1]):6.3f}"
+        )
+    lines.append(
+        f"{'synchronised floor':<22} {clock.time_offset * 1e3:+.3f} (true){'':<7} "
+        f"{_f(floor[0], 2):>7}{_f(floor[1], 2):>7}"
+    )
+    return lines
+
+
 def check_lines(checks: Checks) -> list[str]:
     """Section 5: the figures of merit."""
     return [
@@ -456,6 +490,7 @@ def report_text(
     pre: PreMissionResult,
     mission: Sequence[MissionSegment],
     coastal: CoastalCalibration,
+    clock: ClockOffsetResult,
     rows: Sequence[TableRow],
     *,
     elapsed_s: float,
@@ -502,7 +537,11 @@ def report_text(
             "segment compensated with each",
             coastal_lines(coastal),
         ),
-        *section("6. Checks", check_lines(checks)),
+        *section(
+            "6. Clock offset: the attitude stamped late, calibrated with and without its estimate",
+            clock_offset_lines(clock),
+        ),
+        *section("7. Checks", check_lines(checks)),
         "output:",
         *(f"{_INDENT}{o}" for o in outputs),
         f"elapsed: {elapsed_s:.1f} s",
@@ -531,6 +570,7 @@ def report_json(
     pre: PreMissionResult,
     mission: Sequence[MissionSegment],
     coastal: CoastalCalibration,
+    clock: ClockOffsetResult,
     rows: Sequence[TableRow],
     *,
     elapsed_s: float,
@@ -635,6 +675,22 @@ def report_json(
                     "rms_after_arcsec": list(r.after.rms_arcsec),
                 }
                 for name, r in coastal.results.items()
+            },
+        },
+        "clock_offset": {
+            "true_s": clock.time_offset,
+            "rms_before_arcsec": list(clock.before.rms_arcsec),
+            "synchronised_floor_arcsec": list(clock.floor.rms_arcsec),
+            "cases": {
+                name: {
+                    "time_offset_s": case.outcome.time_offset if case.outcome else None,
+                    "time_offset_stddev_s": (
+                        case.outcome.result.time_offset_sigma if case.outcome else None
+                    ),
+                    "refusal": case.refusal,
+                    "rms_after_arcsec": list(case.after.rms_arcsec),
+                }
+                for name, case in (("estimated", clock.estimated), ("ignored", clock.ignored))
             },
         },
     }
