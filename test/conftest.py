@@ -26,14 +26,14 @@ from theodolite_comp.dds_isolation import isolate_dds
 DOMAIN_ID = isolate_dds()
 
 REPO = Path(__file__).resolve().parents[1]
-SHARED = REPO.parent / "shared"
+DATA = REPO / "test" / "data"
 
 
-def shared_data(name: str) -> Path:
-    """A recording in ../shared/data (see its PROVENANCE.md)."""
-    path = SHARED / "data" / name
+def data_path(name: str) -> Path:
+    """A recording in test/data (see its PROVENANCE.md and test/data/README.md)."""
+    path = DATA / name
     if not path.exists():
-        pytest.fail(f"shared recording {path} is missing: the tests need ../shared beside the repo")
+        pytest.fail(f"test data {path} is missing from the checkout (test/data/README.md)")
     return path
 
 

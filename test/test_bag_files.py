@@ -11,7 +11,7 @@ from theodolite_comp.errors import BagError
 from theodolite_comp.io.bag_files import BagReader, BagWriter
 from theodolite_comp.io.interfaces import MESSAGE_TYPES, typestore
 
-from conftest import shared_data
+from conftest import data_path
 from message_values import as_values, rclpy_class, rosbags_message, values_for
 
 
@@ -55,7 +55,7 @@ def test_written_bag_reads_back_intact(tmp_path: Path, storage: str) -> None:
 
 def test_real_recording_reads_with_expected_counts() -> None:
     """robot_localization test1: counts and first fix as its PROVENANCE.md states."""
-    path = shared_data("robot_localization_test1")
+    path = data_path("robot_localization_test1")
     with BagReader(path) as reader:
         topics = reader.topics()
         assert topics == {
@@ -113,6 +113,6 @@ def test_truncated_bag_is_a_clear_error(tmp_path: Path) -> None:
 def test_missing_topics_are_named(tmp_path: Path) -> None:
     with (
         pytest.raises(BagError, match=r"lacks topic\(s\) theodolite/angles, attitude"),
-        BagReader(shared_data("robot_localization_test1")) as reader,
+        BagReader(data_path("robot_localization_test1")) as reader,
     ):
         reader.require_topics(["/fix", "theodolite/angles", "attitude"])

@@ -13,7 +13,7 @@ from theodolite_comp.io.bag_files import BagReader, BagWriter
 from theodolite_comp.io.bag_reading import TopicNames, read_attitude, read_bag_data
 from theodolite_comp.io.interfaces import typestore
 
-from conftest import shared_data
+from conftest import data_path
 
 ATT = "theodolite_comp_msgs/msg/ShipAttitude"
 THEO = "theodolite_comp_msgs/msg/TheodoliteAngles"
@@ -58,12 +58,12 @@ def test_missing_topics_are_named(tmp_path: Path) -> None:
     with pytest.raises(
         BagError, match=r"lacks topic\(s\) theodolite/angles; it has: /fix, /imu/data"
     ):
-        read_bag_data(shared_data("robot_localization_test1"), TopicNames(imu="/imu/data"))
+        read_bag_data(data_path("robot_localization_test1"), TopicNames(imu="/imu/data"))
 
 
 def test_real_imu_route() -> None:
     """The real Husky recording: REP-103 orientations become ship attitude."""
-    with BagReader(shared_data("robot_localization_test1")) as reader:
+    with BagReader(data_path("robot_localization_test1")) as reader:
         att = read_attitude(reader, TopicNames(imu="/imu/data"))
         first = next(reader.messages(["/imu/data"])).message
     assert len(att) + att.duplicates_dropped == 11865

@@ -19,7 +19,7 @@ from theodolite_comp.io.bag_files import BagReader
 from theodolite_comp.nodes.fusion_node import FusionNode
 from theodolite_comp_msgs.msg import ShipState
 
-from conftest import REPO, shared_data
+from conftest import REPO, data_path
 
 SECONDS = 40.0
 
@@ -32,7 +32,7 @@ def _overrides(**extra: Any) -> list[Parameter]:
 
 def _recorded(seconds: float) -> list[tuple[float, str, Any]]:
     out: list[tuple[float, str, Any]] = []
-    with BagReader(shared_data("robot_localization_test1")) as reader:
+    with BagReader(data_path("robot_localization_test1")) as reader:
         t0 = None
         for topic, _, stamp, raw in reader.raw_messages(["/imu/data", "/fix"]):
             t0 = stamp if t0 is None else t0

@@ -162,7 +162,7 @@ def roll_array(name: str, value: ArrayLike | None) -> FloatArray:
 
     Ships never roll past 90°, but the roll of a Z-Y-X Euler attitude is
     defined on (-π, π], and an INS mounted rolled (e.g. on its side, as in the
-    shared robot_localization recording) reports rolls near ±π/2 and beyond.
+    robot_localization recording in test/data) reports rolls near ±π/2 and beyond.
     The rotation formulas hold for any roll; only pitch must stay within ±π/2.
     """
     return finite_array(name, value, -math.pi, math.pi)
