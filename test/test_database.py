@@ -1,10 +1,11 @@
 """The regression database, the same suite against SQLite and a real PostgreSQL.
 
 PostgreSQL: the server of ``THEODOLITE_TEST_POSTGRES_URL`` (default
-``postgresql+psycopg://postgres@127.0.0.1:5432/test``) gets a database of
-this session's own, dropped at the end, and every test a schema of its own in
-it; parallel runs do not meet. An unreachable server fails these tests;
-``THEODOLITE_TEST_POSTGRES_URL=skip`` skips them, said so in the summary.
+``postgresql+psycopg://postgres@127.0.0.1:5432/test``), or a throwaway server
+the session starts when none answers there (conftest.py, postgres_server.py),
+gets a database of this session's own, dropped at the end, and every test a
+schema of its own in it; parallel runs do not meet.
+``THEODOLITE_TEST_POSTGRES_URL=skip`` skips them, said so loudly in the summary.
 """
 
 from __future__ import annotations

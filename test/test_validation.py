@@ -80,7 +80,7 @@ def test_lever_arm_and_scalars() -> None:
 
 
 def test_roll_accepts_the_whole_euler_range() -> None:
-    """A rolled INS mount (robot_localization recording in test/data: roll ≈ 90°) is a valid attitude; 4 rad is not."""
+    """A rolled INS mount (the robot_localization recording: roll ≈ 90°) is valid; 4 rad is not."""
     from theodolite_comp.method.validation import roll_array
 
     assert roll_array("R", [1.5716, -3.0, 3.14159]).tolist() == [1.5716, -3.0, 3.14159]
