@@ -107,4 +107,40 @@ else
   [ -x "$venv/bin/theodolite-comp" ] || die "theodolite_comp installed without its console scripts in $venv/bin"
   echo "$pkg_hash" >"$venv/.stamp-pkg"
 fi
+
+# --- the venv as an ament prefix, laid out as `colcon build --symlink-install` ---
+# would: the ament index marker, share/theodolite_comp/{package.xml,config/} and
+# lib/theodolite_comp/<executable>, so `ros2 run theodolite_comp <executable>`
+# and `ros2 pkg prefix theodolite_comp` find the package. The links point into
+# the checkout and at the editable install's scripts: edits take effect at once.
+scripts=$(cd / && "$py" -c 'from importlib.metadata import distribution
+print(*sorted(e.name for e in distribution("theodolite_comp").entry_points
+              if e.group == "console_scripts"))') ||
+  die "cannot list theodolite_comp's console scripts"
+index="$venv/share/ament_index/resource_index/packages"
+share="$venv/share/theodolite_comp"
+libexec="$venv/lib/theodolite_comp"
+rm -rf "$share" "$libexec"
+mkdir -p "$index" "$share/config" "$libexec"
+cp "$here/resource/theodolite_comp" "$index/theodolite_comp"
+ln -s "$here/package.xml" "$share/package.xml"
+for config in "$here"/config/*.yaml; do ln -s "$config" "$share/config/"; done
+for script in $scripts; do
+  [ -x "$venv/bin/$script" ] || die "console script $venv/bin/$script is missing"
+  ln -s "../../bin/$script" "$libexec/$script"
+done
+# Activating the venv puts it on AMENT_PREFIX_PATH, as sourcing a colcon
+# install's setup.bash does (once; deactivate leaves AMENT_PREFIX_PATH alone).
+marker="# theodolite_comp setup.sh: the venv is an ament prefix"
+if ! grep -qF "$marker" "$venv/bin/activate"; then
+  cat >>"$venv/bin/activate" <<EOF
+
+$marker
+case ":\${AMENT_PREFIX_PATH:-}:" in
+  *":\$VIRTUAL_ENV:"*) ;;
+  *) export AMENT_PREFIX_PATH="\$VIRTUAL_ENV\${AMENT_PREFIX_PATH:+:\$AMENT_PREFIX_PATH}" ;;
+esac
+EOF
+fi
+say "ament prefix: $venv (ros2 run theodolite_comp: $scripts)"
 say "ready: $venv (activate with: . $venv/bin/activate)"

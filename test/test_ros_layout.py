@@ -1,17 +1,22 @@
 """What `ros2 run` and the ament index need, checked on installed files.
 
-The `ros2` CLI is not available here, so the test installs the package the way
-colcon does in a ROS workspace and checks the files `ros2 run` relies on:
-the ament index marker and `<prefix>/lib/<package>/<executable>`.
+The `ros2` CLI is not available here, so the tests check the files `ros2 run`
+and `ros2 pkg prefix` rely on (the ament index marker, `share/<package>/` and
+`<prefix>/lib/<package>/<executable>`) and resolve them through
+ament_index_python as the CLI does: once in a colcon install as in a ROS
+workspace, and once in the venv ./setup.sh builds, which is an ament prefix too.
 """
 
 from __future__ import annotations
 
 import ast
 import os
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
+from typing import Any
 
 from conftest import REPO
 
@@ -140,3 +145,102 @@ def test_interface_package_is_indexed() -> None:
     } <= set(listed)
     for msg in (REPO / "msg_defs" / "msg").glob("*.msg"):
         assert (share / "theodolite_comp_msgs" / "msg" / msg.name).read_text() == msg.read_text()
+
+
+def _ros2_run_executables(prefix: Path, package: str) -> set[str]:
+    """What `ros2 run PACKAGE <TAB>` offers: ros2pkg's get_executable_paths, restated."""
+    libexec = prefix / "lib" / package
+    return {p.name for p in libexec.iterdir() if p.is_file() and os.access(p, os.X_OK)}
+
+
+def test_venv_is_an_ament_prefix(tmp_path: Path, rclpy_context: Any) -> None:
+    """./setup.sh lays the venv out as an ament prefix that points into the checkout."""
+    prefix = Path(sys.prefix)
+    assert (prefix / "share/ament_index/resource_index/packages/theodolite_comp").is_file()
+    # package.xml and the config are the checkout's own files (editable: no copies).
+    share = prefix / "share" / "theodolite_comp"
+    assert (share / "package.xml").resolve() == (REPO / "package.xml").resolve()
+    configs = sorted(p.name for p in (REPO / "config").glob("*.yaml"))
+    assert configs and sorted(p.name for p in (share / "config").iterdir()) == configs
+    for name in configs:
+        assert (share / "config" / name).resolve() == (REPO / "config" / name).resolve()
+    scripts = set(_console_scripts())
+    assert _ros2_run_executables(prefix, "theodolite_comp") == scripts
+    libexec = prefix / "lib" / "theodolite_comp"
+
+    # Activating the venv (twice) puts it on AMENT_PREFIX_PATH once, in front.
+    activated = subprocess.run(
+        [
+            "bash",
+            "-c",
+            f". {prefix}/bin/activate && . {prefix}/bin/activate && echo $AMENT_PREFIX_PATH",
+        ],
+        env=dict(os.environ, AMENT_PREFIX_PATH="/opt/ros/jazzy"),
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    assert activated.stdout.strip() == f"{prefix}:/opt/ros/jazzy"
+
+    # The ament index (what `ros2 pkg prefix` and `ros2 run` ask) resolves the venv,
+    # and the code that runs from there is the checkout's (editable install).
+    env = dict(os.environ, AMENT_PREFIX_PATH=str(prefix))
+    probe = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            "from ament_index_python.packages import get_package_prefix as g, "
+            "get_package_share_directory as s; import theodolite_comp as t;"
+            "print(g('theodolite_comp')); print(s('theodolite_comp')); print(t.__file__)",
+        ],
+        env=env,
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    found_prefix, found_share, module = probe.stdout.split()
+    assert Path(found_prefix) == prefix and Path(found_share) == share
+    assert Path(module).resolve().is_relative_to(REPO / "theodolite_comp")
+    version = subprocess.run(
+        [str(libexec / "theodolite-comp"), "--version"],
+        env=env,
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert version.returncode == 0 and version.stdout.startswith("theodolite-comp "), version
+
+    # Each node executable, started as `ros2 run` starts it, comes up on DDS and
+    # stops cleanly on Ctrl-C, with the parameter file installed in share/.
+    params = str(share / "config" / "theodolite_comp.yaml")
+    nodes = ("fusion_node", "calibration_node", "compensation_node")
+    procs = {
+        name: subprocess.Popen(
+            [str(libexec / name), "--ros-args", "--params-file", params],
+            env=env,
+            cwd=tmp_path,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
+        for name in nodes
+    }
+    try:
+        import rclpy
+
+        probe_node = rclpy.create_node("layout_probe", context=rclpy_context)
+        deadline = time.monotonic() + 30.0
+        seen: set[str] = set()
+        while time.monotonic() < deadline and not set(nodes) <= seen:
+            seen = {n for n, _ in probe_node.get_node_names_and_namespaces()}
+            time.sleep(0.2)
+        probe_node.destroy_node()
+        assert set(nodes) <= seen, f"nodes on the graph: {sorted(seen)}"
+    finally:
+        for proc in procs.values():
+            proc.send_signal(signal.SIGINT)
+        outputs = {name: proc.communicate(timeout=20)[0] for name, proc in procs.items()}
+    for name, proc in procs.items():
+        assert proc.returncode == 0 and "Traceback" not in outputs[name], outputs[name]
