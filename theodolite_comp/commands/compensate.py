@@ -111,12 +111,8 @@ def run(args: argparse.Namespace) -> int:
         msg = f"--out {args.out} exists already; choose a new output path"
         raise BagError(msg)
     calibration = calibration_in_force(args)
-    data = read_bag_data(
-        args.bag,
-        topics_of(args),
-        read_gps=False,
-        progress=ProgressLine("compensate: reading bag", not args.quiet),
-    )
+    with ProgressLine("compensate: reading bag", not args.quiet) as reading:
+        data = read_bag_data(args.bag, topics_of(args), read_gps=False, progress=reading)
     batch = compensate_measurements(
         data.theodolite,
         data.attitude,
@@ -125,13 +121,16 @@ def run(args: argparse.Namespace) -> int:
         max_attitude_gap=args.max_attitude_gap,
         deck_frame_id=str(settings.parameters.get("deck_frame_id", "")),
     )
-    with BagWriter(args.out, storage=args.storage) as writer:
+    with (
+        ProgressLine("compensate: writing bag", not args.quiet) as writing,
+        BagWriter(args.out, storage=args.storage) as writer,
+    ):
         written = write_compensated(
             writer,
             data.theodolite,
             batch,
             station_frame_id=str(settings.parameters.get("station_frame_id", "station")),
-            progress=ProgressLine("compensate: writing bag", not args.quiet),
+            progress=writing,
         )
     counts = batch.status_counts
     out = human_stream(args)

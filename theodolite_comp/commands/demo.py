@@ -11,8 +11,8 @@ from theodolite_comp.demo import DemoOptions, run_demo
 from theodolite_comp.demo.campaign import swing_table_plan
 from theodolite_comp.demo.output import check_target
 from theodolite_comp.demo.pipeline import MISSION_SEGMENTS
-from theodolite_comp.demo.steps import Steps
 from theodolite_comp.errors import InputError
+from theodolite_comp.progress import Steps
 
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -120,7 +120,9 @@ def run(args: argparse.Namespace) -> int:
         )
         raise InputError(msg)
     total = len(swing_table_plan(options)) + 1 + MISSION_SEGMENTS + 1 + int(options.plots)
-    result = run_demo(options, args.out, force=args.force, steps=Steps(total, not args.quiet))
+    with Steps(total, not args.quiet) as steps:
+        result = run_demo(options, args.out, force=args.force, steps=steps)
+        steps.finish()
     if args.json != "-":  # with --json -, stdout is the JSON alone (the text is in DIR)
         sys.stdout.write(result.text)
     if args.json:

@@ -98,7 +98,7 @@ def run(args: argparse.Namespace) -> int:
             args.bag,
             topics_of(args),
             need_gps=True,
-            progress=ProgressLine("regress: reading bag", not args.quiet),
+            progress=stack.enter_context(ProgressLine("regress: reading bag", not args.quiet)),
         )
         track = station_track(data.gps1, data.gps2, data.attitude, settings)
         observations = observe_targets(data.theodolite, data.attitude, track, settings)

@@ -190,14 +190,15 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--no-attitude needs --imu: the bag must carry an attitude topic")
     config = build_config(args)
     scenario = simulate(config)
-    summary = write_scenario_bag(
-        scenario,
-        out,
-        storage=args.storage,
-        attitude=not args.no_attitude,
-        imu=args.imu,
-        progress=ProgressLine("simulate: writing bag", enabled=not args.quiet),
-    )
+    with ProgressLine("simulate: writing bag", enabled=not args.quiet) as progress:
+        summary = write_scenario_bag(
+            scenario,
+            out,
+            storage=args.storage,
+            attitude=not args.no_attitude,
+            imu=args.imu,
+            progress=progress,
+        )
     truth = scenario.truth
     bias = ", ".join(f"{v / ARCSEC:+.2f}" for v in truth.constant_bias)
     print(f"wrote {summary.path} ({summary.storage})")

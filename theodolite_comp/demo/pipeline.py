@@ -28,8 +28,8 @@ from theodolite_comp.demo.output import staged_output
 from theodolite_comp.demo.plots import write_plots
 from theodolite_comp.demo.pre_mission_stage import PreMissionResult, run_pre_mission
 from theodolite_comp.demo.report import TableRow, report_json, report_text, table_rows
-from theodolite_comp.demo.steps import Steps
 from theodolite_comp.method.angles import to_arcsec
+from theodolite_comp.progress import Steps
 
 DATABASE_FILE = "regression.db"
 REPORT_TEXT = "report.txt"
