@@ -11,7 +11,7 @@ same process:
   CAL.json --out OUT --quiet`` (in-process `cli.main`, after the imports and
   the parser set-up are done once, untimed);
 * floor: rosbags alone reading and deserializing every message of the topics
-  compensate reads (``theodolite/angles``, ``attitude``), then serializing and
+  compensate reads (``/theodolite/angles``, ``/attitude``), then serializing and
   writing one ``CompensatedAngles`` per theodolite message with dummy values,
   to the same storage (MCAP).
 
@@ -50,7 +50,7 @@ from theodolite_comp.simulation.bag_output import read_truth, write_scenario_bag
 from theodolite_comp.simulation.scenario import Rates, ScenarioConfig, simulate
 
 TARGET_RATIO = 1.5
-READ_TOPICS = ("theodolite/angles", "attitude")
+READ_TOPICS = ("/theodolite/angles", "/attitude")  # as the simulator records them
 RATES = Rates(attitude=100.0, gps=10.0, theodolite=50.0)
 
 

@@ -104,7 +104,7 @@ def test_truncated_bag_is_a_clear_error(tmp_path: Path) -> None:
                 k + 1,
                 rosbags_message(store, typename, values_for(store, typename, k)),
             )
-    data = path / "bag.mcap"
+    data = path / "bag_0.mcap"  # ros2 bag names the first file <bag>_0
     data.write_bytes(data.read_bytes()[: data.stat().st_size // 2])
     with pytest.raises(BagError, match="bag"), BagReader(path) as reader:
         list(reader.messages())

@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 import pytest
 import yaml
+from mcap.reader import make_reader
 from numpy.typing import NDArray
 from sqlalchemy import create_engine, text
 
@@ -54,8 +55,9 @@ MISSION_S = 240.0
 RECOVERY_TOLERANCE_ARCSEC = 1.0
 #: The compensated RMS may exceed the true-bias floor by this fraction at most.
 FLOOR_MARGIN = 0.20
-THEODOLITE = "theodolite/angles"
-ATTITUDE = "attitude"
+# As the bags name them: fully qualified, as ros2 bag records them.
+THEODOLITE = "/theodolite/angles"
+ATTITUDE = "/attitude"
 SCRIPT = Path(sys.executable).with_name("theodolite-comp")
 
 
@@ -375,19 +377,19 @@ def test_bag_without_the_needed_topics_is_named(
     bags: Bags, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     gps_only = tmp_path / "gps_only"
-    rewrite_bag(bags.pre, gps_only, keep=lambda topic, _: topic.startswith("gps"))
+    rewrite_bag(bags.pre, gps_only, keep=lambda topic, _: topic.startswith("/gps"))
     url = f"sqlite:///{tmp_path / 'r.db'}"
     status, _, err = run(
         capsys, "regress", gps_only, "--config", bags.pre_config, "--database-url", url
     )
     assert status == EXIT_BAD_INPUT
     assert "lacks topic(s) theodolite/angles, attitude (or imu)" in err
-    assert "it has: gps1/fix, gps2/fix" in err
+    assert "it has: /gps1/fix, /gps2/fix" in err
     assert len(err.strip().splitlines()) == 1
     assert stored_count(url) == 0
 
     no_gps = tmp_path / "no_gps"
-    rewrite_bag(bags.pre, no_gps, keep=lambda topic, _: not topic.startswith("gps"))
+    rewrite_bag(bags.pre, no_gps, keep=lambda topic, _: not topic.startswith("/gps"))
     status, _, err = run(capsys, "regress", no_gps, "--config", bags.pre_config, "--no-store")
     assert status == EXIT_BAD_INPUT
     assert "lacks topic(s) gps1/fix or gps2/fix" in err
@@ -428,7 +430,7 @@ def test_bag_without_the_needed_topics_is_named(
     )
     assert status == EXIT_BAD_INPUT
     assert "lacks topic(s) theodolite/angles, attitude (or imu)" in err
-    assert "(and, without messages: attitude, theodolite/angles)" in err
+    assert "(and, without messages: /attitude, /theodolite/angles)" in err
     assert not out_bag.exists()
 
 
@@ -530,8 +532,12 @@ def _damage(bag: Path, how: str) -> None:
     raw = bytearray(data.read_bytes())
     if how == "truncated":
         data.write_bytes(bytes(raw[: int(len(raw) * 0.6)]))
-    else:  # bytes overwritten inside the first chunk: record lengths garbled
-        start = int(len(raw) * 0.3)
+    else:  # bytes overwritten in the middle of the first chunk: record lengths garbled
+        with data.open("rb") as handle:
+            summary = make_reader(handle).get_summary()
+        assert summary is not None
+        first = min(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+        start = first.chunk_start_offset + first.chunk_length // 2
         raw[start : start + 256] = b"\xab" * 256
         data.write_bytes(bytes(raw))
 

@@ -55,26 +55,26 @@ def test_bag_round_trip_is_exact(tmp_path: Path, scenario: Scenario, storage: st
         {k: len(v) for k, v in got.items()}
         == summary.counts
         == {
-            "attitude": len(a),
-            "imu": len(a),
-            "gps1/fix": len(scenario.gps1),
-            "gps2/fix": len(scenario.gps2),
-            "theodolite/angles": len(th),
+            "/attitude": len(a),
+            "/imu": len(a),
+            "/gps1/fix": len(scenario.gps1),
+            "/gps2/fix": len(scenario.gps2),
+            "/theodolite/angles": len(th),
         }
     )
-    att = got["attitude"]
+    att = got["/attitude"]
     np.testing.assert_array_equal([s for s, _ in att], a.stamp_ns)
     for name in ("roll", "pitch", "heading"):
         np.testing.assert_array_equal([getattr(m, name) for _, m in att], getattr(a, name))
     assert {m.header.frame_id for _, m in att} == {"deck"}
-    imu = got["imu"]
+    imu = got["/imu"]
     np.testing.assert_array_equal([s for s, _ in imu], a.stamp_ns)
     q = np.array(
         [[m.orientation.x, m.orientation.y, m.orientation.z, m.orientation.w] for _, m in imu]
     )
     np.testing.assert_array_equal(q, attitude_to_quaternion(a.roll, a.pitch, a.heading))
     assert imu[0][1].angular_velocity_covariance[0] == -1.0
-    for topic, fix in (("gps1/fix", scenario.gps1), ("gps2/fix", scenario.gps2)):
+    for topic, fix in (("/gps1/fix", scenario.gps1), ("/gps2/fix", scenario.gps2)):
         msgs = got[topic]
         np.testing.assert_array_equal([s for s, _ in msgs], fix.stamp_ns)
         np.testing.assert_array_equal([m.latitude for _, m in msgs], fix.latitude_deg)
@@ -84,7 +84,7 @@ def test_bag_round_trip_is_exact(tmp_path: Path, scenario: Scenario, storage: st
         assert {
             (m.status.status, m.status.service, m.position_covariance_type) for _, m in msgs
         } == {(2, 1, 2)}
-    angles = got["theodolite/angles"]
+    angles = got["/theodolite/angles"]
     np.testing.assert_array_equal([s for s, _ in angles], th.stamp_ns)
     assert np.all(th.stamp_ns - th.true_time_ns == -3_100_000)
     assert [m.target_id for _, m in angles] == th.target_id.tolist()
@@ -170,7 +170,7 @@ def test_cli_simulate_writes_a_bag(tmp_path: Path, capsys: pytest.CaptureFixture
     assert "+10.00, -5.00, +30.00 arcsec" in printed
     with BagReader(out) as reader:
         topics = reader.topics()
-    assert topics["attitude"][1] == 241 and topics["theodolite/angles"][1] > 0
+    assert topics["/attitude"][1] == 241 and topics["/theodolite/angles"][1] > 0
     assert next(out.glob("*.db3"))
     doc, _ = read_truth(out)
     assert doc["config"]["kind"] == "swing_table" and doc["config"]["rates"]["attitude"] == 20.0

@@ -17,6 +17,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "simulate",
     "regress",
     "compensate",
+    "provenance",
     "db",
     "node",
     "calibrate",

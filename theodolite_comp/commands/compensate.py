@@ -24,6 +24,7 @@ from theodolite_comp.errors import BagError, InputError
 from theodolite_comp.io.bag_files import BagWriter
 from theodolite_comp.io.bag_reading import read_bag_data
 from theodolite_comp.io.bag_writing import COMPENSATED_TOPIC, write_compensated
+from theodolite_comp.io.provenance import Provenance, attach_provenance
 from theodolite_comp.procedure.calibration_record import CalibrationRecord
 from theodolite_comp.procedure.stream_compensation import compensate_measurements
 from theodolite_comp.progress import ProgressLine
@@ -104,6 +105,32 @@ def calibration_in_force(args: argparse.Namespace) -> CalibrationRecord | None:
     return in_force
 
 
+def compensation_provenance(
+    args: argparse.Namespace, calibration: CalibrationRecord | None
+) -> Provenance:
+    """What the output bag records of its making: input, configuration, calibration, options."""
+    if args.calibration is not None:
+        source = f"--calibration {args.calibration.absolute()}"
+    else:
+        url = mask_url(database_url_of(args))
+        source = f"the database {url}" if calibration else f"none in force in {url}: uncompensated"
+    topics = topics_of(args)
+    options = {
+        "method": args.method,
+        "max_attitude_gap_s": args.max_attitude_gap,
+        "storage": args.storage,
+        "theodolite_topic": topics.theodolite,
+        "attitude_topic": topics.attitude,
+        "imu_topic": topics.imu,
+    }
+    return (
+        Provenance(command="compensate", options=options)
+        .with_input_bag(args.bag)
+        .with_configuration(args.config)
+        .with_calibration(calibration.to_json_dict() if calibration else None, source)
+    )
+
+
 def run(args: argparse.Namespace) -> int:
     settings = settings_of(args)
     check_json_target(args)
@@ -132,6 +159,7 @@ def run(args: argparse.Namespace) -> int:
             station_frame_id=str(settings.parameters.get("station_frame_id", "station")),
             progress=writing,
         )
+        attach_provenance(writer, compensation_provenance(args, calibration))
     counts = batch.status_counts
     out = human_stream(args)
     if calibration is not None:

@@ -3,7 +3,10 @@
 Messages are typed by :func:`theodolite_comp.io.interfaces.typestore`, the same
 .msg text rclpy was built from. Writing goes to a temporary directory beside
 the target and is renamed into place only when the bag closes cleanly, so an
-error never leaves a half-written bag under the requested name.
+error never leaves a half-written bag under the requested name. Bags are
+written as ``ros2 bag record`` writes them (:mod:`.rosbag2_conventions`: fully
+qualified topic names, offered QoS, type hashes, ``ros_distro``, MCAP by the
+mcap library); topic names are matched with or without the leading slash.
 """
 
 from __future__ import annotations
@@ -21,13 +24,16 @@ from typing import Any, Literal
 from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.interfaces import Connection
 from rosbags.rosbag2 import Reader as Rosbag2Reader
-from rosbags.rosbag2 import ReaderError, StoragePlugin, Writer, WriterError
+from rosbags.rosbag2 import ReaderError, StoragePlugin, WriterError
 from rosbags.serde import SerdeError
 from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
 
 from theodolite_comp.errors import BagError
 from theodolite_comp.io.interfaces import typestore
+from theodolite_comp.io.mcap_storage import Attachment, McapStorage
+from theodolite_comp.io.rosbag2_conventions import RECORDED_QOS, fully_qualified
+from theodolite_comp.io.rosbag2_writer import Rosbag2Writer
 
 #: What rosbags raises on a damaged bag, opening or reading (turned into BagError).
 READ_ERRORS: tuple[type[BaseException], ...] = (
@@ -69,29 +75,46 @@ class BagWriter:
         self.storage = storage
         self._store = typestore()
         self._tmpdir: Path | None = None
-        self._writer: Writer | None = None
+        self._writer: Rosbag2Writer | None = None
+        # By the name given and by its fully qualified form (one connection for both).
         self._connections: dict[str, Connection] = {}
-        self.counts: dict[str, int] = {}
 
     def __enter__(self) -> BagWriter:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._tmpdir = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.", dir=self.path.parent))
-        self._writer = Writer(
+        self._writer = Rosbag2Writer(
             self._tmpdir / self.path.name, version=9, storage_plugin=_PLUGINS[self.storage]
         )
         self._writer.open()
         return self
 
-    def add_topic(self, topic: str, msgtype: str) -> None:
-        """Declare a topic (done implicitly by :meth:`write`; explicit for empty topics)."""
+    @property
+    def counts(self) -> dict[str, int]:
+        """Messages written per topic (fully qualified names)."""
         if self._writer is None:
+            return {}
+        return {c.topic: self._writer.counts[c.id] for c in self._writer.connections}
+
+    def _open_writer(self) -> Rosbag2Writer:
+        if self._writer is None or self._tmpdir is None:
             msg = "BagWriter used outside its `with` block"
             raise BagError(msg)
+        return self._writer
+
+    def add_topic(self, topic: str, msgtype: str) -> None:
+        """Declare a topic (done implicitly by :meth:`write`; explicit for empty topics).
+
+        The bag records it fully qualified (``theodolite/compensated`` is
+        ``/theodolite/compensated``), offered with :data:`RECORDED_QOS`.
+        """
+        writer = self._open_writer()
         if topic not in self._connections:
-            self._connections[topic] = self._writer.add_connection(
-                topic, msgtype, typestore=self._store
-            )
-            self.counts[topic] = 0
+            name = fully_qualified(topic)
+            if name not in self._connections:
+                self._connections[name] = writer.add_connection(
+                    name, msgtype, typestore=self._store, offered_qos_profiles=[RECORDED_QOS]
+                )
+            self._connections[topic] = self._connections[name]
 
     def write(self, topic: str, msgtype: str, timestamp_ns: int, message: object) -> None:
         """Serialize `message` (a rosbags message of `msgtype`) and append it to `topic`."""
@@ -100,14 +123,31 @@ class BagWriter:
         self._writer.write(
             self._connections[topic], int(timestamp_ns), self._store.serialize_cdr(message, msgtype)
         )
-        self.counts[topic] += 1
 
     def write_raw(self, topic: str, msgtype: str, timestamp_ns: int, data: bytes) -> None:
         """Append already serialized CDR bytes."""
         self.add_topic(topic, msgtype)
         assert self._writer is not None
         self._writer.write(self._connections[topic], int(timestamp_ns), data)
-        self.counts[topic] += 1
+
+    def set_custom_data(self, key: str, value: str) -> None:
+        """A ``custom_data`` entry of the bag's metadata (metadata.yaml and inside the file)."""
+        self._open_writer().set_custom_data(key, value)
+
+    def attach(self, attachment: Attachment) -> None:
+        """Carry a file inside the bag (MCAP only: an Attachment record)."""
+        self._mcap_storage("attachments").attach(attachment)
+
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        """An MCAP metadata record of string pairs (MCAP only)."""
+        self._mcap_storage("metadata records").add_metadata(name, data)
+
+    def _mcap_storage(self, what: str) -> McapStorage:
+        storage: object = self._open_writer().storage
+        if not isinstance(storage, McapStorage):
+            msg = f"{self.path}: {what} need the MCAP storage, not {self.storage}"
+            raise BagError(msg)
+        return storage
 
     def __exit__(
         self,
@@ -210,8 +250,8 @@ class BagReader:
 
     def require_topics(self, topics: Iterable[str]) -> None:
         """Raise BagError naming every wanted topic the bag lacks."""
-        present = self.topics()
-        missing = [t for t in topics if t not in present]
+        present = {fully_qualified(t) for t in self.topics()}
+        missing = [t for t in topics if fully_qualified(t) not in present]
         if missing:
             msg = (
                 f"bag {self.path} lacks topic(s) {', '.join(missing)}; it has: "
@@ -234,8 +274,13 @@ class BagReader:
         return self._raw(topics)
 
     def _connections(self, topics: Iterable[str] | None) -> list[Connection]:
-        wanted = None if topics is None else set(topics)
-        return [c for c in self.reader.connections if wanted is None or c.topic in wanted]
+        """The connections of `topics` (names with or without the leading slash), or all."""
+        wanted = None if topics is None else {fully_qualified(t) for t in topics}
+        return [
+            c
+            for c in self.reader.connections
+            if wanted is None or fully_qualified(c.topic) in wanted
+        ]
 
     def messages(self, topics: Iterable[str] | None = None) -> Iterator[BagMessage]:
         """Deserialized messages in time order, of the given topics (all by default)."""

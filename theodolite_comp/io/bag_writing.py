@@ -9,7 +9,7 @@ from theodolite_comp.io.interfaces import typestore
 from theodolite_comp.procedure.series import TheodoliteSeries
 from theodolite_comp.procedure.stream_compensation import CompensatedBatch
 
-COMPENSATED_TOPIC = "theodolite/compensated"
+COMPENSATED_TOPIC = "/theodolite/compensated"
 COMPENSATED_TYPE = "theodolite_comp_msgs/msg/CompensatedAngles"
 
 

@@ -3,7 +3,8 @@
 Layout of ``OUT_BAG/`` (one directory to move around)::
 
     OUT_BAG/
-      metadata.yaml, OUT_BAG_0.mcap (or .db3)   the rosbag2 (rosbags Writer)
+      metadata.yaml, OUT_BAG_0.mcap (or .db3)   the rosbag2, as ros2 bag record writes it,
+                                              with its provenance (io/provenance.py)
       simulation/
         truth.json            config, targets, injected errors, Ks, counts (radians;
                               arcseconds repeated under "_arcsec" keys for people)
@@ -40,6 +41,7 @@ from theodolite_comp.errors import BagError, InputError
 from theodolite_comp.io.bag_files import BagWriter, Storage
 from theodolite_comp.io.bag_reading import TopicNames
 from theodolite_comp.io.interfaces import typestore
+from theodolite_comp.io.provenance import Provenance, attach_provenance
 from theodolite_comp.method.angles import ARCSEC
 from theodolite_comp.simulation import wire
 from theodolite_comp.simulation.scenario import Scenario
@@ -120,7 +122,12 @@ def scenario_parameters(scenario: Scenario) -> dict[str, Any]:
 
 
 def write_parameters(scenario: Scenario, path: Path) -> None:
-    """Write :func:`scenario_parameters` as a commented YAML file."""
+    """Write :func:`parameters_text` to `path`."""
+    path.write_text(parameters_text(scenario), encoding="utf-8")
+
+
+def parameters_text(scenario: Scenario) -> str:
+    """:func:`scenario_parameters` as a commented YAML file's text."""
     cfg = scenario.config
     header = (
         "# ROS 2 parameter file written by theodolite-comp simulate for a simulated\n"
@@ -133,7 +140,7 @@ def write_parameters(scenario: Scenario, path: Path) -> None:
     body = yaml.safe_dump(
         scenario_parameters(scenario), sort_keys=False, default_flow_style=None, width=100000
     )
-    path.write_text(header + body, encoding="utf-8")
+    return header + body
 
 
 def _jsonable(value: Any) -> Any:
@@ -287,6 +294,13 @@ class _RosbagsMessages:
         )
 
 
+def simulation_provenance(scenario: Scenario) -> Provenance:
+    """What a simulated bag records of its making: the scenario and its parameter file."""
+    where = f"{TRUTH_DIR}/{PARAMETERS_FILE} (in the bag)"
+    provenance = Provenance(command="simulate", options=_jsonable(asdict(scenario.config)))
+    return provenance.with_configuration_text(where, parameters_text(scenario))
+
+
 def write_scenario_bag(
     scenario: Scenario,
     path: Path | str,
@@ -341,6 +355,7 @@ def write_scenario_bag(
                 writer.write(topics[k], msgtypes[k], stamp, builder.build(keys[k], i))
                 if progress is not None and n % step == 0:
                     progress(n, total)
+            attach_provenance(writer, simulation_provenance(scenario))
             counts = dict(writer.counts)
         write_truth(scenario, staged / TRUTH_DIR, counts)
         try:
