@@ -6,6 +6,7 @@ import io
 import os
 import pty
 import re
+import select
 
 import pytest
 
@@ -64,6 +65,14 @@ def test_steps_number_each_step_and_indent_notes() -> None:
     assert steps.elapsed_s >= 0.0
 
 
+def _drain(fd: int) -> str:
+    """Everything written to a pty so far (read until it stays quiet)."""
+    chunks = []
+    while select.select([fd], [], [], 0.5)[0]:
+        chunks.append(os.read(fd, 65536))
+    return b"".join(chunks).decode()
+
+
 def test_on_a_terminal_the_bar_is_live_and_gives_the_cursor_back() -> None:
     leader, follower = pty.openpty()
     try:
@@ -73,7 +82,7 @@ def test_on_a_terminal_the_bar_is_live_and_gives_the_cursor_back() -> None:
                 p(1, 4)
                 raise KeyboardInterrupt
             tty.flush()
-        output = os.read(leader, 65536).decode()
+        output = _drain(leader)
     finally:
         os.close(leader)
         os.close(follower)
