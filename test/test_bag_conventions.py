@@ -20,12 +20,12 @@ import yaml
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.rosbag2 import StoragePlugin, Writer
+from test_calibration_record import make_record
 
 from theodolite_comp.cli import main
 from theodolite_comp.io.bag_files import BagReader, BagWriter
 from theodolite_comp.io.bag_writing import COMPENSATED_TOPIC, COMPENSATED_TYPE
 from theodolite_comp.io.interfaces import typestore
-from theodolite_comp.procedure.calibration_record import CalibrationRecord, Conditions
 from theodolite_comp.simulation.bag_output import read_truth, write_scenario_bag
 from theodolite_comp.simulation.scenario import Rates, ScenarioConfig, simulate
 
@@ -47,23 +47,8 @@ def calibration_json(bag: Path, target: Path) -> Path:
     """A result JSON holding the scenario's true mean error."""
     doc, _ = read_truth(bag)
     err = doc["truth"]["mean_error"]
-    record = CalibrationRecord(
-        calibration_id="truth",
-        decision="accepted",
-        err_roll=err[0],
-        err_pitch=err[1],
-        err_heading=err[2],
-        fusion_roll=0.5,
-        fusion_pitch=0.5,
-        sea_state_ks=math.nan,
-        rms_azimuth_before=math.nan,
-        rms_elevation_before=math.nan,
-        rms_azimuth_after=math.nan,
-        rms_elevation_after=math.nan,
-        samples=0,
-        message="the injected mean error",
-        stamp_ns=1,
-        conditions=Conditions(source="mission"),
+    record = make_record(
+        calibration_id="truth", err_roll=err[0], err_pitch=err[1], err_heading=err[2]
     )
     target.write_text(json.dumps(record.to_json_dict()), encoding="utf-8")
     return target
