@@ -107,6 +107,9 @@ class BagWriter:
         The bag records it fully qualified (``theodolite/compensated`` is
         ``/theodolite/compensated``), offered with :data:`RECORDED_QOS`.
         """
+        self._connection(topic, msgtype)
+
+    def _connection(self, topic: str, msgtype: str) -> Connection:
         writer = self._open_writer()
         if topic not in self._connections:
             name = fully_qualified(topic)
@@ -115,20 +118,19 @@ class BagWriter:
                     name, msgtype, typestore=self._store, offered_qos_profiles=[RECORDED_QOS]
                 )
             self._connections[topic] = self._connections[name]
+        return self._connections[topic]
 
     def write(self, topic: str, msgtype: str, timestamp_ns: int, message: object) -> None:
         """Serialize `message` (a rosbags message of `msgtype`) and append it to `topic`."""
-        self.add_topic(topic, msgtype)
+        conn = self._connections.get(topic) or self._connection(topic, msgtype)
         assert self._writer is not None
-        self._writer.write(
-            self._connections[topic], int(timestamp_ns), self._store.serialize_cdr(message, msgtype)
-        )
+        self._writer.write(conn, int(timestamp_ns), self._store.serialize_cdr(message, msgtype))
 
     def write_raw(self, topic: str, msgtype: str, timestamp_ns: int, data: bytes) -> None:
         """Append already serialized CDR bytes."""
-        self.add_topic(topic, msgtype)
+        conn = self._connections.get(topic) or self._connection(topic, msgtype)
         assert self._writer is not None
-        self._writer.write(self._connections[topic], int(timestamp_ns), data)
+        self._writer.write(conn, int(timestamp_ns), data)
 
     def set_custom_data(self, key: str, value: str) -> None:
         """A ``custom_data`` entry of the bag's metadata (metadata.yaml and inside the file)."""
