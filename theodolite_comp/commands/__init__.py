@@ -18,6 +18,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "plan",
     "regress",
     "compensate",
+    "provenance",
     "db",
     "node",
     "calibrate",
