@@ -50,6 +50,44 @@
     # Pre-mission check (METHOD.md §7b): regression and extrapolation agree
     # when every axis differs by at most this much, arcseconds.
     agreement_tolerance_arcsec: 6.0
+    # How a calibration is computed (METHOD.md §4): "auto" (default) uses the
+    # paper's segmented regression when the targets fill all four Eq. 8
+    # segments, one-sided Eq. 9 when a parameter has one segment, and a joint
+    # robust fit of ErrR, ErrP, ErrH when it has none; "segmented" insists on
+    # the paper's method (refused unless every segment is filled); "joint"
+    # always fits jointly. Set "segmented" only to reproduce the paper.
+    estimator: "auto"
+    # A calibration is refused when an attitude error's standard error exceeds
+    # this, arcseconds (the refusal names the parameter and the headings or
+    # target sectors that would determine it). Raise it to accept weaker
+    # geometry; the compensated angles' stddev then says what that costs.
+    max_estimate_sigma_arcsec: 3.0
+    # Residuals closer in time than this may be correlated (the periodic error
+    # of a swing, the settling), seconds: the standard errors treat windows of
+    # this length as the independent units. Keep it at a few swing periods.
+    error_block_s: 30.0
+    # Random errors (1σ) for the compensated angles' uncertainty
+    # (CompensatedAngles.azimuth_stddev, elevation_stddev): one theodolite
+    # reading, arcseconds, and one attitude sample [roll, pitch, heading],
+    # arcseconds. Take them from the instruments' specifications.
+    theodolite_noise_arcsec: 2.0
+    attitude_noise_arcsec: [1.0, 1.0, 2.0]
+    # Clock offset between the attitude system and the theodolite (METHOD.md
+    # §9), seconds: attitude stamp minus measurement epoch; compensation uses
+    # the attitude at t + offset. At 6°/s of roll rate 1 ms is 22″.
+    # time_offset_s: a known offset, applied before anything else (0 = none).
+    # estimate_time_offset: estimate it (the remainder after time_offset_s)
+    #   with the attitude errors, from the ship's motion; with too little
+    #   motion it is reported as not determined and not applied.
+    # max_time_offset_s: an offset beyond this is a clock fault: the
+    #   calibration is refused with that reason.
+    # max_time_offset_sigma_s: an estimate less precise than this is not
+    #   applied (0.2 ms: where the motion determines the offset so weakly, the
+    #   offset itself moves the angles by less than the noise).
+    time_offset_s: 0.0
+    estimate_time_offset: true
+    max_time_offset_s: 0.05
+    max_time_offset_sigma_s: 0.0002
 
 # --- fusion node: attitude + two GPS antennas → ship_state ------------------
 fusion_node:

@@ -10,12 +10,16 @@ import pytest
 
 from theodolite_comp.method.angles import ARCSEC, angle_difference
 from theodolite_comp.method.attitude_error import AttitudeErrorModel
-from theodolite_comp.method.compensation import COMPENSATED, INVALID
+from theodolite_comp.method.compensation import COMPENSATED, INVALID, MeasurementNoise
+from theodolite_comp.method.covariance import ATTITUDE_PARAMETERS, ParameterCovariance
 from theodolite_comp.method.frames import deck_to_station
 from theodolite_comp.method.partials import angle_error_stddev, attitude_partials
 from theodolite_comp.procedure.attitude_extrapolation import ERROR_WINDOW_S, extrapolate_attitude
 from theodolite_comp.procedure.series import AttitudeSeries, TheodoliteSeries
-from theodolite_comp.procedure.stream_compensation import compensate_measurements
+from theodolite_comp.procedure.stream_compensation import (
+    CompensatedBatch,
+    compensate_measurements,
+)
 
 MS = 1_000_000  # ns
 T0 = 1_800_000_000_000_000_000  # an epoch stamp, ns
@@ -49,6 +53,19 @@ def series(t_end: float, noise: float = 0.0, seed: int = 0) -> AttitudeSeries:
         np.mod(heading_at(t) + rng.normal(0.0, noise, t.size), 2 * math.pi),
         "attitude",
     )
+
+
+def at_true_attitude(
+    meas: TheodoliteSeries,
+    epochs: np.ndarray,
+    cal: AttitudeErrorModel,
+    noise: MeasurementNoise | None = None,
+) -> CompensatedBatch:
+    """The measurements compensated with the true attitude at their epochs (no extrapolation:
+    the series holds exactly those epochs, which interpolation returns as they are)."""
+    t = (epochs - T0) * 1e-9
+    truth = AttitudeSeries(epochs, roll_at(t), pitch_at(t), heading_at(t), "truth")
+    return compensate_measurements(meas, truth, cal, deck_frame_id="deck", noise=noise)
 
 
 def test_extrapolation_is_linear_from_the_last_two_samples() -> None:
@@ -212,14 +229,7 @@ def test_compensation_answers_at_once_when_extrapolating(max_extrapolation_s: fl
     assert np.all(ext.attitude_stddev.roll[past] > 0.0)
     # The same measurements with the true attitude at their epochs: the difference is the
     # extrapolation's, and σ states its size (here, well within 4σ + 0.05″).
-    t = (stamps - T0) * 1e-9
-    truth = compensate_measurements(
-        meas,
-        AttitudeSeries(stamps, roll_at(t), pitch_at(t), heading_at(t), "truth"),
-        cal,
-        deck_frame_id="deck",
-        max_extrapolation_s=0.0,
-    )
+    truth = at_true_attitude(meas, stamps, cal)
     # (The truth series holds exactly the epochs: interpolation returns them as they are;
     # its last epoch is the newest stamp, so nothing is past it.)
     diff_a = np.abs(angle_difference(batch.result.azimuth, truth.result.azimuth))[past]
@@ -227,3 +237,58 @@ def test_compensation_answers_at_once_when_extrapolating(max_extrapolation_s: fl
     assert np.all(diff_a <= 4 * ext.azimuth_stddev[past] + 0.05 * ARCSEC)
     assert np.all(diff_e <= 4 * ext.elevation_stddev[past] + 0.05 * ARCSEC)
     assert np.max(diff_a) > 0.01 * ARCSEC  # it is an extrapolation, not the truth
+
+
+def test_extrapolated_outputs_at_the_offset_epochs_carry_both_stddevs() -> None:
+    """With a clock offset τ, the attitude is extrapolated to stamp + τ; an extrapolated
+    output's σ is the root-sum-square of the calibration-and-noise σ and the extrapolation's;
+    the sample rule still applies to it."""
+    att = series(2.0)
+    last = int(att.stamp_ns[-1])
+    tau = 3 * MS
+    # Epochs (stamp + τ): inside the record, then 1..8 ms past it (two of them before it
+    # by their stamps alone).
+    stamps = np.concatenate([att.stamp_ns[-200:-1:20] + 2 * MS, last - tau + np.arange(1, 9) * MS])
+    n = stamps.size
+    rng = np.random.default_rng(6)
+    azimuth = rng.uniform(0, 2 * math.pi, n)
+    azimuth[-1] = math.nan  # the sample rule: INVALID, extrapolated or not
+    meas = TheodoliteSeries(
+        stamps, np.full(n, "M1"), azimuth, np.radians(rng.uniform(0, 40, n)), np.full(n, "deck")
+    )
+    cal = AttitudeErrorModel(
+        10 * ARCSEC,
+        -6 * ARCSEC,
+        30 * ARCSEC,
+        calibration_id="c",
+        covariance=ParameterCovariance.of(
+            ATTITUDE_PARAMETERS, np.diag([4.0, 9.0, 25.0]) * ARCSEC**2
+        ),
+        time_offset=tau * 1e-9,
+    )
+    noise = MeasurementNoise(
+        theodolite=2 * ARCSEC, roll=1 * ARCSEC, pitch=1 * ARCSEC, heading=3 * ARCSEC
+    )
+    batch = compensate_measurements(
+        meas, att, cal, deck_frame_id="deck", noise=noise, max_extrapolation_s=0.01
+    )
+    epochs = stamps + tau
+    past = epochs > last
+    ext = batch.extrapolation
+    assert ext is not None
+    status = batch.result.status
+    assert np.all(status[:-1] == COMPENSATED) and status[-1] == INVALID
+    assert batch.counts == {"azimuth not finite": 1}
+    assert np.array_equal(ext.extrapolated[:-1], past[:-1])
+    np.testing.assert_allclose(ext.horizon_s[:-1][past[:-1]], np.arange(1, 8) * 1e-3, atol=1e-12)
+    # The calibration-and-noise σ alone: the same measurements with the true attitude at
+    # their epochs (it differs from the extrapolated one by far less than the σ's scale).
+    truth = at_true_attitude(meas, epochs, cal, noise=noise)
+    ok = status == COMPENSATED
+    for got, alone, added in (
+        (batch.result.azimuth_stddev, truth.result.azimuth_stddev, ext.azimuth_stddev),
+        (batch.result.elevation_stddev, truth.result.elevation_stddev, ext.elevation_stddev),
+    ):
+        np.testing.assert_allclose(got[ok], np.hypot(alone[ok], added[ok]), rtol=1e-4)
+        assert np.all(got[ok & past] > alone[ok & past])  # the extrapolation adds
+        assert np.isnan(got[-1])

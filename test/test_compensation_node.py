@@ -12,25 +12,42 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from ros_replay import spin_for, spin_until
 
-from theodolite_comp.config import load_parameters
+from theodolite_comp.config import load_parameters, load_settings
 from theodolite_comp.io.bag_reading import read_bag_data
 from theodolite_comp.method.angles import ARCSEC, to_arcsec, wrap_pi
 from theodolite_comp.method.attitude_error import AttitudeErrorModel
 from theodolite_comp.method.compensation import COMPENSATED, INVALID, UNCOMPENSATED
+from theodolite_comp.method.covariance import ATTITUDE_PARAMETERS, ParameterCovariance
 from theodolite_comp.nodes.compensation_node import CompensationNode
 from theodolite_comp.nodes.fusion_node import FusionNode
 from theodolite_comp.nodes.qos import RESULT_QOS
-from theodolite_comp.procedure.stream_compensation import compensate_measurements
+from theodolite_comp.procedure.series import AttitudeSeries
+from theodolite_comp.procedure.stream_compensation import (
+    compensate_measurements,
+    measurement_noise,
+)
 from theodolite_comp.simulation.bag_output import write_scenario_bag
 from theodolite_comp.simulation.live import ScenarioPublisher
 from theodolite_comp.simulation.scenario import simulate
-from theodolite_comp_msgs.msg import CalibrationResult, CompensatedAngles, TheodoliteAngles
+from theodolite_comp_msgs.msg import (
+    CalibrationResult,
+    CompensatedAngles,
+    ShipAttitude,
+    ShipState,
+    TheodoliteAngles,
+)
 
+COVARIANCE = ParameterCovariance.of(
+    ATTITUDE_PARAMETERS,
+    np.array([[0.04, 0.01, 0.0], [0.01, 0.09, -0.02], [0.0, -0.02, 0.25]]) * ARCSEC**2,
+)
 CAL = AttitudeErrorModel(
     err_roll=11.0 * ARCSEC,
     err_pitch=-9.0 * ARCSEC,
     err_heading=40.0 * ARCSEC,
     calibration_id="cal-test",
+    covariance=COVARIANCE,
+    time_offset=0.003,  # the attitude stamped 3 ms later is the measurements' (METHOD.md §9)
 )
 
 
@@ -48,6 +65,10 @@ def _result_msg() -> CalibrationResult:
         err_pitch=CAL.err_pitch,
         err_heading=CAL.err_heading,
         samples=100,
+        estimator="joint",
+        time_offset=CAL.time_offset,
+        covariance_parameters=list(COVARIANCE.parameters),
+        covariance=list(COVARIANCE.matrix),
     )
     return msg
 
@@ -58,13 +79,15 @@ def test_live_equals_offline(tmp_path: Path, rclpy_context: Any) -> None:
     write_scenario_bag(scenario, bag)
     params_file = bag / "simulation" / "theodolite_comp.yaml"
 
-    # Offline: the bag tool's path.
     data = read_bag_data(bag, read_gps=False)
-    offline = compensate_measurements(data.theodolite, data.attitude, CAL, deck_frame_id="deck")
+    noise = measurement_noise(load_settings(params_file))
 
     # Live: fusion → compensation over DDS, the calibration from calibration/result.
     # A generous wait: under load a late ship_state must not turn an answer INVALID.
-    overrides = _overrides(params_file, load_calibration_from_database=False, max_wait_s=2.0)
+    # The whole attitude kept, to compute offline with what the node received.
+    overrides = _overrides(
+        params_file, load_calibration_from_database=False, max_wait_s=2.0, attitude_buffer_s=600.0
+    )
     fusion = FusionNode(context=rclpy_context, parameter_overrides=_overrides(params_file))
     comp = CompensationNode(context=rclpy_context, parameter_overrides=overrides)
     helper = rclpy.create_node("test_helper", context=rclpy_context)
@@ -90,6 +113,21 @@ def test_live_equals_offline(tmp_path: Path, rclpy_context: Any) -> None:
     for n in (fusion, comp, helper):
         n.destroy_node()
 
+    # Offline: the bag tool's path, on the ship states the node received. (Best-effort
+    # sensor QoS may lose a few under load; the node then interpolates across them, as
+    # compensate would across a missing sample.)
+    rph = np.array(comp._att_rph, dtype=np.float64).reshape(-1, 3)
+    received = AttitudeSeries(
+        np.array(comp._att_t, dtype=np.int64), rph[:, 0], rph[:, 1], rph[:, 2], "ship_state"
+    )
+    assert len(received) >= 0.5 * len(data.attitude), f"ship states lost: {comp._excluded}"
+    at = np.searchsorted(data.attitude.stamp_ns, received.stamp_ns)
+    assert np.array_equal(data.attitude.stamp_ns[at], received.stamp_ns)
+    assert np.array_equal(data.attitude.roll[at], received.roll)  # the bag's values, unchanged
+    offline = compensate_measurements(
+        data.theodolite, received, CAL, deck_frame_id="deck", noise=noise
+    )
+
     assert len(outputs) == expected == len(data.theodolite), "one output per input"
     live = {(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec, m.target_id): m for m in outputs}
     assert len(live) == expected
@@ -109,6 +147,8 @@ def test_live_equals_offline(tmp_path: Path, rclpy_context: Any) -> None:
         ("azimuth", offline.result.azimuth),
         ("elevation", offline.result.elevation),
         ("correction_azimuth", offline.result.correction_azimuth),
+        ("azimuth_stddev", offline.result.azimuth_stddev),
+        ("elevation_stddev", offline.result.elevation_stddev),
     ):
         theirs = np.array([getattr(live[k], field) for k in keys])
         diff = to_arcsec(wrap_pi(theirs[ok] - ours[ok]))
@@ -153,7 +193,7 @@ def test_bad_measurements_are_answered_invalid(tmp_path: Path, rclpy_context: An
     assert all(o.status == INVALID for o in outputs)  # no attitude at all yet
     assert all(math.isnan(o.azimuth) and math.isnan(o.elevation) for o in outputs)
     assert comp._invalid["frame_id is not the deck frame"] == 1
-    assert comp._invalid["azimuth or elevation not finite or out of range"] == 1
+    assert comp._invalid["azimuth not finite"] == 1
     assert comp._unknown_targets["X9"] == 1
     assert UNCOMPENSATED not in {o.status for o in outputs}
 
@@ -171,3 +211,68 @@ def test_unreachable_database_at_start_up(rclpy_context: Any) -> None:
     assert node.calibration is None
     assert level == b"\x02" and "database" in message
     assert "hunter2" not in message and all("hunter2" not in str(v) for v in values.values())
+
+
+def _ship_state(t_ns: int, roll: float) -> ShipState:
+    att = ShipAttitude(roll=roll, pitch=0.01, heading=1.0)
+    att.header.stamp.sec, att.header.stamp.nanosec = divmod(t_ns, 10**9)
+    state = ShipState(attitude=att, valid=True)
+    state.header.stamp = att.header.stamp
+    return state
+
+
+def _measurement(t_ns: int) -> TheodoliteAngles:
+    m = TheodoliteAngles(target_id="", azimuth=1.0, elevation=0.2)
+    m.header.stamp.sec, m.header.stamp.nanosec = divmod(t_ns, 10**9)
+    return m
+
+
+def test_extrapolation_is_to_the_clock_offset_epoch_and_keeps_the_sample_rule(
+    rclpy_context: Any,
+) -> None:
+    """Extrapolating with a clock offset τ: a measurement is ready when stamp + τ is at most
+    max_extrapolation_s past the latest attitude; an epoch past an excluded ship state is
+    INVALID with its reason; the fusion node's stale state (no attitude epoch) is no sample.
+    The callbacks are called directly (the code DDS calls)."""
+    params_file = Path(__file__).resolve().parents[1] / "config" / "theodolite_comp.yaml"
+    node = CompensationNode(
+        context=rclpy_context,
+        parameter_overrides=_overrides(
+            params_file,
+            load_calibration_from_database=False,
+            deck_frame_id="",
+            max_extrapolation_s=0.005,
+            max_wait_s=10.0,
+        ),
+    )
+    ms = 1_000_000
+    t0 = 1_700_000_000 * 10**9
+    try:
+        node._on_result(_result_msg())  # τ = 3 ms
+        assert node.calibration is not None and node._time_offset_ns() == 3 * ms
+        node._on_states([_ship_state(t0 + k * 5 * ms, 0.001 * k) for k in range(20)])
+        latest = t0 + 95 * ms
+        # Epochs (stamp + 3 ms): L-7, L (interpolated), L+2, L+4 (extrapolated), L+6 (waits).
+        node._on_measurements([_measurement(latest + d * ms) for d in (-10, -3, -1, 1, 3)])
+        assert len(node._pending) == 1
+        assert node._status["compensated"] == 4 and node._extrapolation.count == 2
+        # A stale state (no attitude epoch) changes nothing; the next sample answers L+6.
+        stale = ShipState(attitude=ShipAttitude(roll=math.nan, pitch=math.nan, heading=math.nan))
+        stale.header.stamp.sec = latest // 10**9 + 1
+        node._on_states([stale, _ship_state(latest + 5 * ms, 0.02)])
+        assert not node._pending
+        assert node._status["compensated"] == 5 and node._extrapolation.count == 3
+        # A NaN ship state after the latest sample: the epochs extrapolated past the latest
+        # usable sample are INVALID with its reason, as the ones interpolated from it would be.
+        # Epochs L+5.5 (before it), L+7 and L+9 (past it), all within 5 ms of L+5.
+        node._on_states([_ship_state(latest + 6 * ms, math.nan)])
+        node._on_measurements([_measurement(latest + d) for d in (2_500_000, 4 * ms, 6 * ms)])
+        assert not node._pending
+        _, _, values = node._report()
+    finally:
+        node.destroy_node()
+    reason = "interpolated from an excluded attitude sample (ship_state: roll not finite)"
+    assert node._invalid == {reason: 3}, node._invalid
+    assert values["outputs compensated"] == 5 and values["outputs invalid"] == 3
+    assert values["not used: ship_state: roll not finite"] == 1
+    assert values["not used: ship_state: no attitude epoch (a stale state, not a sample)"] == 1

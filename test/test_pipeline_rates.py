@@ -63,7 +63,8 @@ def test_nodes_keep_up_at_ship_rates(
     assert len(out) == sent.size and out.duplicates() == 0
     assert np.array_equal(np.sort(np.array(out.stamp_ns)), sent)
     counts = out.status_counts(STATUSES)
-    assert counts == {"compensated": sent.size, "uncompensated": 0, "invalid": 0}, counts
+    why = {k: v for k, v in status.items() if k.startswith(("invalid: ", "not used: "))}
+    assert counts == {"compensated": sent.size, "uncompensated": 0, "invalid": 0}, (counts, why)
     assert int(status["outputs compensated"]) == sent.size  # the node's own count agrees
     extrapolated = int(status["outputs extrapolated"])
     if extrapolation_s:

@@ -16,8 +16,10 @@ from collections.abc import Sequence
 COMMAND_MODULES: tuple[str, ...] = (
     "demo",
     "simulate",
+    "plan",
     "regress",
     "compensate",
+    "provenance",
     "db",
     "node",
     "calibrate",

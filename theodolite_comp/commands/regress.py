@@ -1,4 +1,8 @@
-"""`theodolite-comp regress BAG --config CFG`: segmented dual regression on a bag's targets."""
+"""`theodolite-comp regress BAG --config CFG`: the attitude errors from a bag's targets.
+
+The paper's segmented dual regression where the targets fill its segments,
+one-sided or joint where they do not (``--estimator``, METHOD.md §4).
+"""
 
 from __future__ import annotations
 
@@ -6,6 +10,7 @@ import argparse
 import math
 import sys
 from contextlib import ExitStack
+from pathlib import Path
 
 from theodolite_comp.commands.common import (
     add_config_argument,
@@ -13,13 +18,21 @@ from theodolite_comp.commands.common import (
     add_topic_arguments,
     check_json_target,
     database_url_of,
+    exclusion_summary,
     human_stream,
     record_summary,
+    report_exclusions,
     settings_of,
     topics_of,
     write_json,
 )
 from theodolite_comp.database import RegressionDatabase, mask_url
+from theodolite_comp.database.store_retry import (
+    DEFAULT_STORE_TIMEOUT_S,
+    busy_timeout_for,
+    keep_dir_of,
+    store_or_keep,
+)
 from theodolite_comp.errors import EstimationError
 from theodolite_comp.io.bag_reading import read_bag_data
 from theodolite_comp.procedure.calibration import (
@@ -32,15 +45,19 @@ from theodolite_comp.procedure.calibration import (
 )
 from theodolite_comp.procedure.calibration_record import CalibrationRecord
 from theodolite_comp.procedure.observations import observe_targets, station_track
+from theodolite_comp.procedure.series import require_plausible_units
 from theodolite_comp.progress import ProgressLine
 
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = subparsers.add_parser(
         "regress",
-        help="segmented dual regression of a bag's target observations",
-        description="Estimate ErrR, ErrP, ErrH (Eq. 7-9, weights by Eq. 10-12) from the "
-        "cooperative-target measurements of BAG and store the result in the database.",
+        help="attitude errors from a bag's target observations",
+        description="Estimate ErrR, ErrP, ErrH from the cooperative-target measurements "
+        "of BAG (the paper's Eq. 7-9 with weights by Eq. 10-12 where the targets fill its "
+        "segments; one-sided or joint where they do not) and store the result in the "
+        "database. A parameter the data do not determine is refused with the headings or "
+        "target sectors that would determine it.",
     )
     p.add_argument("bag", metavar="BAG", help="rosbag2 directory (mcap or sqlite3)")
     add_config_argument(p)
@@ -78,7 +95,25 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         default=None,
         help="Eq. 7's ErrH estimator (default: the config's)",
     )
+    p.add_argument(
+        "--estimator",
+        choices=("auto", "segmented", "joint"),
+        default=None,
+        help="how the errors are computed: 'auto' uses the paper's segmented regression "
+        "where the targets fill its segments, one-sided Eq. 9 or a joint robust fit where "
+        "they do not; 'segmented' only the paper's; 'joint' always jointly "
+        "(default: the config's estimator, 'auto')",
+    )
     p.add_argument("--no-store", action="store_true", help="do not write to the database")
+    p.add_argument(
+        "--store-timeout",
+        type=float,
+        default=DEFAULT_STORE_TIMEOUT_S,
+        metavar="S",
+        help="how long to keep trying to store the result (a SQLite write lock held by "
+        "another process, a PostgreSQL server away) before keeping it in a file "
+        f"<calibration_id>.unstored.json beside the output (default {DEFAULT_STORE_TIMEOUT_S:g})",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
     p.set_defaults(handler=run)
 
@@ -89,21 +124,30 @@ def run(args: argparse.Namespace) -> int:
     if args.power_on is not None and not (math.isfinite(args.power_on) and args.power_on >= 0):
         msg = f"--power-on: expected a duration >= 0 s, got {args.power_on}"
         raise ValueError(msg)
+    if not (math.isfinite(args.store_timeout) and args.store_timeout >= 0):
+        msg = f"--store-timeout: expected a duration >= 0 s, got {args.store_timeout}"
+        raise ValueError(msg)
     out = human_stream(args)
     url = database_url_of(args)
     with ExitStack() as stack:
         # Opened first: an unreachable database or one of a newer schema fails before the work.
-        db = None if args.no_store else stack.enter_context(RegressionDatabase(url))
+        db = (
+            None
+            if args.no_store
+            else stack.enter_context(
+                RegressionDatabase(url, busy_timeout_s=busy_timeout_for(args.store_timeout))
+            )
+        )
         data = read_bag_data(
             args.bag,
             topics_of(args),
             need_gps=True,
-            progress=ProgressLine("regress: reading bag", not args.quiet),
+            progress=stack.enter_context(ProgressLine("regress: reading bag", not args.quiet)),
         )
+        require_plausible_units(data.theodolite, data.attitude, data.gps1, data.gps2)
         track = station_track(data.gps1, data.gps2, data.attitude, settings)
         observations = observe_targets(data.theodolite, data.attitude, track, settings)
-        for reason, count in observations.excluded.items():
-            print(f"regress: {count} measurement(s) not used: {reason}", file=sys.stderr)
+        report_exclusions("regress", observations, data.attitude)
         sea = sea_state_of(data.attitude)
         gps = paired_gps_epochs(data.gps1, data.gps2, data.attitude)
         conditions = conditions_of(
@@ -116,20 +160,48 @@ def run(args: argparse.Namespace) -> int:
         )
         record: CalibrationRecord
         try:
-            outcome = regress(observations, settings, gps, heading_estimator=args.heading_estimator)
+            outcome = regress(
+                observations,
+                settings,
+                gps,
+                heading_estimator=args.heading_estimator,
+                estimator=args.estimator,
+            )
         except EstimationError as err:
-            record = failed_record(str(err), conditions, samples=len(observations))
+            excluded = observations.exclusions()
+            reason = str(err)
+            if excluded:
+                reason += f" [samples not used: {exclusion_summary(excluded)}]"
+            record = failed_record(reason, conditions, samples=len(observations), excluded=excluded)
             status = 1
         else:
             record = record_from_outcome(outcome, decision="accepted", conditions=conditions)
             status = 0
+        stored = None
         if db is not None:
-            db.store(record, campaign=args.campaign, run=args.run)
+            json_file = None if args.json in (None, "-") else Path(args.json)
+            stored = store_or_keep(
+                db,
+                record,
+                campaign=args.campaign,
+                run=args.run,
+                keep_dir=keep_dir_of(url, json_file),
+                timeout_s=args.store_timeout,
+            )
     print(record_summary(record), file=out)
-    if not args.no_store:
+    if stored is not None and stored.stored:
         print(f"stored in {mask_url(url)}", file=out)
     if args.json:
         write_json(record.to_json_dict(), args.json)
     if status:
         print(f"regress: {record.message}", file=sys.stderr)
+    if stored is not None and not stored.stored:
+        print(
+            f"regress: not stored in {mask_url(url)} after {stored.attempts} attempt(s): "
+            f"{stored.error}; the result is kept in {stored.kept_in} "
+            f"(store it later with: theodolite-comp db import {stored.kept_in} "
+            "--database-url URL)",
+            file=sys.stderr,
+        )
+        status = 1
     return status

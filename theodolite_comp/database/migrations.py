@@ -176,12 +176,62 @@ def _v2_lookup_indexes(conn: Connection) -> None:
     Index("ix_conditions_ks", conditions.c.ks).create(conn)
 
 
+def _v3_estimator_and_covariance(conn: Connection) -> None:
+    """Which estimator gave each parameter, the design's condition number, the covariance.
+
+    Rows of earlier versions were all made by the segmented regression when
+    they have numbers from a regression (accepted, blended, or failed after a
+    regression); the others (extrapolated, failed without numbers) get "".
+    """
+    conn.execute(text("ALTER TABLE results ADD COLUMN estimator VARCHAR(128) NOT NULL DEFAULT ''"))
+    conn.execute(text("ALTER TABLE results ADD COLUMN condition_number DOUBLE PRECISION"))
+    conn.execute(text("ALTER TABLE results ADD COLUMN covariance TEXT"))
+    conn.execute(
+        text(
+            "UPDATE results SET estimator = 'segmented' WHERE err_roll IS NOT NULL "
+            "AND decision IN ('accepted', 'blended', 'failed')"
+        )
+    )
+
+
+def _v4_time_offset(conn: Connection) -> None:
+    """The clock offset in force and its standard error (NULL: not estimated).
+
+    Rows of earlier versions had no notion of it: their offset reads as 0, not
+    estimated.
+    """
+    conn.execute(
+        text("ALTER TABLE results ADD COLUMN time_offset DOUBLE PRECISION NOT NULL DEFAULT 0")
+    )
+    conn.execute(text("ALTER TABLE results ADD COLUMN time_offset_stddev DOUBLE PRECISION"))
+
+
+def _v5_excluded_counts(conn: Connection) -> None:
+    """results.excluded: "topic: reason" → samples not used, as JSON text ('{}' for older rows)."""
+    conn.execute(text("ALTER TABLE results ADD COLUMN excluded TEXT NOT NULL DEFAULT '{}'"))
+
+
 MIGRATIONS: Final[tuple[Migration, ...]] = (
     Migration(1, "initial schema: campaigns, runs, conditions, results", _v1_initial),
     Migration(
         2,
         "lookup indexes on results.stamp_ns, results.decision, conditions.ks",
         _v2_lookup_indexes,
+    ),
+    Migration(
+        3,
+        "results.estimator, results.condition_number, results.covariance (JSON)",
+        _v3_estimator_and_covariance,
+    ),
+    Migration(
+        4,
+        "results.time_offset, results.time_offset_stddev (clock offset, s)",
+        _v4_time_offset,
+    ),
+    Migration(
+        5,
+        "results.excluded: samples not used, per topic and reason (JSON)",
+        _v5_excluded_counts,
     ),
 )
 

@@ -143,6 +143,16 @@ class ResultRow(Base):
     samples_roll_from_azimuth: Mapped[int] = mapped_column(Integer)
     samples_pitch_from_elevation: Mapped[int] = mapped_column(Integer)
     samples_roll_from_elevation: Mapped[int] = mapped_column(Integer)
+    # Which estimator gave each parameter, the design's condition number, and the
+    # covariance of the parameters as JSON (``ParameterCovariance.to_json_dict``).
+    estimator: Mapped[str] = mapped_column(String(NAME_LENGTH), server_default="")
+    condition_number: Mapped[float | None] = mapped_column(Double)
+    covariance: Mapped[str | None] = mapped_column(Text)
+    # The clock offset in force (s) and its standard error (NULL: not estimated).
+    time_offset: Mapped[float] = mapped_column(Double, server_default="0")
+    time_offset_stddev: Mapped[float | None] = mapped_column(Double)
+    # "topic: reason" → samples not used, JSON text (migration 5).
+    excluded: Mapped[str] = mapped_column(Text, server_default="{}")
 
     run: Mapped[RunRow] = relationship()
     conditions: Mapped[ConditionsRow] = relationship()

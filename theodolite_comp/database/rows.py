@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 import time
 from collections.abc import Iterable, Sequence
@@ -16,6 +17,7 @@ from sqlalchemy.sql import Select
 from theodolite_comp.database.exchange import StoredResult
 from theodolite_comp.database.models import CampaignRow, ConditionsRow, ResultRow, RunRow
 from theodolite_comp.errors import DatabaseError, InputError
+from theodolite_comp.method.covariance import ParameterCovariance
 from theodolite_comp.procedure.calibration_record import (
     SEGMENTS,
     CalibrationRecord,
@@ -35,6 +37,7 @@ _PLAIN_FLOATS: Final[tuple[str, ...]] = (
     "rms_elevation_before",
     "rms_azimuth_after",
     "rms_elevation_after",
+    "time_offset_stddev",
 )
 _OPTIONAL_FLOATS: Final[tuple[str, ...]] = (
     "err_roll_se",
@@ -43,6 +46,7 @@ _OPTIONAL_FLOATS: Final[tuple[str, ...]] = (
     "fusion_roll_se",
     "fusion_pitch_se",
     *(f"err_{segment}" for segment in SEGMENTS),
+    "condition_number",
 )
 _INTS: Final[tuple[str, ...]] = (
     "samples",
@@ -104,6 +108,12 @@ def insert_record(session: Session, record: CalibrationRecord, run_id: int) -> N
         "decision": record.decision,
         "message": record.message,
         "heading_estimator": record.heading_estimator,
+        "estimator": record.estimator,
+        "time_offset": record.time_offset,
+        "covariance": (
+            None if record.covariance is None else json.dumps(record.covariance.to_json_dict())
+        ),
+        "excluded": json.dumps(record.excluded),
     }
     for name in _PLAIN_FLOATS:
         value = getattr(record, name)
@@ -137,15 +147,23 @@ def record_of_row(
             name: _nan_if_null(getattr(result, name)) for name in _PLAIN_FLOATS
         }
         values.update({name: getattr(result, name) for name in (*_OPTIONAL_FLOATS, *_INTS)})
+        values["estimator"] = result.estimator
+        values["time_offset"] = result.time_offset
+        values["covariance"] = (
+            None
+            if result.covariance is None
+            else ParameterCovariance.from_json_dict(json.loads(result.covariance))
+        )
         record = CalibrationRecord(
             calibration_id=result.calibration_id,
             decision=result.decision,  # type: ignore[arg-type]  # CHECK constraint
             message=result.message,
             heading_estimator=result.heading_estimator,  # type: ignore[arg-type]
             conditions=conditions,
+            excluded=json.loads(result.excluded or "{}"),
             **values,
         )
-    except InputError as exc:
+    except (InputError, json.JSONDecodeError) as exc:
         raise DatabaseError(
             f"stored result {result.calibration_id!r} is inconsistent: {exc}"
         ) from None

@@ -5,10 +5,21 @@
   residuals ``[ErrA; ErrE]`` on ``[[dAR, dAP, 1], [dER, dEP, 0]]``. It reports
   the design's condition number, the paper's point being that the columns are
   strongly correlated.
-* :func:`joint_robust_fit`: the same model by bounded, weighted, robust least
+* :func:`joint_robust_fit`: the exact model (Eq. 1-3 with the corrected
+  attitude ``R - ErrR``, ``P - ErrP``, ``H - ErrH`` against the true
+  directions, not the first-order Eq. 6) by bounded, weighted, robust least
   squares (``scipy.optimize.least_squares``, ``soft_l1`` or ``huber`` loss),
   bounds the paper's ±24″, ±24″, ±72″ widened by a factor. The A and E rows
   are weighted by robust (MAD) estimates of their own noise unless given.
+
+Standard errors of the joint fit are those of an M-estimator (Huber's
+sandwich ``H⁻¹ S H⁻¹``, with ``H = Σ ψ'(u)·JᵀJ`` and ``S`` the outer product of
+the scores ``ψ(u)·J``), summed over **blocks** of samples before the outer
+product when blocks are given: residuals of one block (a time window longer
+than the swing period) may be correlated, those of different blocks are
+taken as independent. Without blocks every sample is its own. The periodic
+part of the attitude error (Fig. 4) and the slow settling make neighbouring
+residuals correlated, so per-sample standard errors would be too small.
 """
 
 from __future__ import annotations
@@ -17,9 +28,14 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
-from theodolite_comp.errors import EstimationError
-from theodolite_comp.method.angles import ARCSEC
+from theodolite_comp.errors import EstimationError, InputError
+from theodolite_comp.method.angles import ARCSEC, wrap_pi
+from theodolite_comp.method.covariance import ATTITUDE_PARAMETERS, correlation_matrix
+from theodolite_comp.method.error_terms import ErrorTerms
+from theodolite_comp.method.frames import AnglePair, _deck_to_station
+from theodolite_comp.method.partials import _partials
 from theodolite_comp.method.residuals import Observations
 from theodolite_comp.method.validation import FloatArray, choice, positive_scalar
 
@@ -31,6 +47,10 @@ ROBUST_LOSSES: tuple[str, ...] = ("soft_l1", "huber", "linear")
 
 #: Normal-consistent scale of the median absolute deviation.
 MAD_SCALE: float = 1.4826
+
+#: Range a joint fit searches for the clock offset, s (far beyond any plausible one: an
+#: offset near it is a clock fault, refused by the procedure's bound).
+TIME_OFFSET_SEARCH_S: float = 0.5
 
 
 @dataclass(frozen=True)
@@ -53,6 +73,10 @@ class ReferenceFitResult:
         loss: scipy loss used ("linear" for the conventional fit).
         at_bound: Per parameter (R, P, H), whether the estimate sits on a bound.
         message: Solver message ("" for the closed-form fit).
+        n_blocks: Independent blocks behind the covariance (samples when not blocked).
+        parameters: Names of the fitted parameters, in covariance order (the three
+            errors first; ``time_offset`` when the fit estimated it).
+        values: Their values (rad, s), in that order.
     """
 
     err_roll: float
@@ -70,6 +94,27 @@ class ReferenceFitResult:
     loss: str
     at_bound: tuple[bool, bool, bool]
     message: str
+    n_blocks: int = 0
+    parameters: tuple[str, ...] = ATTITUDE_PARAMETERS
+    values: tuple[float, ...] = ()
+
+    @property
+    def correlation(self) -> FloatArray:
+        """Correlation matrix of the parameters."""
+        return correlation_matrix(self.covariance)
+
+    def value(self, name: str) -> float:
+        """A parameter's value (NaN when it was not fitted)."""
+        if name in self.parameters:
+            return float(self.values[self.parameters.index(name)])
+        return math.nan
+
+    def sigma(self, name: str) -> float:
+        """A parameter's standard error (NaN when it was not fitted)."""
+        if name in self.parameters:
+            i = self.parameters.index(name)
+            return math.sqrt(max(float(self.covariance[i, i]), 0.0))
+        return math.nan
 
 
 def design_matrix(obs: Observations) -> FloatArray:
@@ -103,8 +148,15 @@ def _result(
     loss: str,
     at_bound: tuple[bool, bool, bool],
     message: str,
+    n_blocks: int,
+    residuals: FloatArray | None = None,
+    parameters: tuple[str, ...] = ATTITUDE_PARAMETERS,
 ) -> ReferenceFitResult:
-    r = np.concatenate((obs.err_a, obs.err_e)) - design_matrix(obs) @ x
+    r = (
+        np.concatenate((obs.err_a, obs.err_e)) - design_matrix(obs) @ x
+        if residuals is None
+        else residuals
+    )
     n = obs.n_samples
     sig = np.sqrt(np.maximum(np.diag(cov), 0.0))
     return ReferenceFitResult(
@@ -123,6 +175,9 @@ def _result(
         loss=loss,
         at_bound=at_bound,
         message=message,
+        n_blocks=n_blocks,
+        parameters=parameters,
+        values=tuple(float(v) for v in x),
     )
 
 
@@ -171,12 +226,110 @@ def conventional_regression(obs: Observations) -> ReferenceFitResult:
         loss="linear",
         at_bound=(False, False, False),
         message="",
+        n_blocks=n,
     )
 
 
 def _robust_sigma(r: FloatArray) -> float:
     mad = float(np.median(np.abs(r - np.median(r))))
     return MAD_SCALE * mad
+
+
+def _psi(loss: str, u: FloatArray, c: float) -> tuple[FloatArray, FloatArray]:
+    """ψ(u) and ψ'(u) of scipy's loss ρ applied as ρ((u/c)²)·c² (u in σ units)."""
+    z = (u / c) ** 2
+    if loss == "soft_l1":
+        return u / np.sqrt(1.0 + z), (1.0 + z) ** -1.5
+    if loss == "huber":
+        inlier = z <= 1.0
+        return np.where(inlier, u, c * np.sign(u)), inlier.astype(np.float64)
+    return u, np.ones_like(u)
+
+
+def sandwich_covariance(
+    jac: FloatArray, u: FloatArray, *, loss: str, f_scale: float, blocks: ArrayLike | None
+) -> tuple[FloatArray, int]:
+    """Huber's sandwich covariance of an M-estimate, blocked (see the module docstring).
+
+    Args:
+        jac: Jacobian of the standardized residuals at the solution, (m, p).
+        u: Standardized residuals at the solution, (m,).
+        loss: The scipy loss used.
+        f_scale: Its inlier scale (σ units).
+        blocks: Block id of each residual row (m,), or None: every row its own.
+
+    Returns:
+        The (p, p) covariance, and the number of blocks.
+
+    Raises:
+        np.linalg.LinAlgError: singular H (every row an outlier).
+    """
+    m, p = jac.shape
+    psi, dpsi = _psi(loss, u, f_scale)
+    bread = np.linalg.inv((jac * dpsi[:, None]).T @ jac)
+    scores = jac * psi[:, None]
+    if blocks is None:
+        n_blocks = m
+        summed = scores
+    else:
+        ids, index = np.unique(blocks, return_inverse=True)
+        n_blocks = int(ids.size)
+        summed = np.zeros((n_blocks, p))
+        np.add.at(summed, index, scores)
+    # Small-sample corrections of the cluster-robust estimator (CR1).
+    correction = (m - 1) / max(m - p, 1)
+    if n_blocks < m:
+        correction *= n_blocks / max(n_blocks - 1, 1)
+    meat = summed.T @ summed
+    cov: FloatArray = correction * (bread @ meat @ bread)
+    return cov, n_blocks
+
+
+def exact_residuals(
+    obs: Observations, theta: FloatArray, truth: AnglePair, terms: ErrorTerms | None = None
+) -> FloatArray:
+    """Residuals of the exact model: Eq. 1-3 with the corrected attitude minus the truth.
+
+    Args:
+        obs: Observations (deck angles and measured attitude).
+        theta: Parameter values of ``terms`` (default: (ErrR, ErrP, ErrH)), rad, s.
+        truth: True (CA, CE) of each observation.
+        terms: The error model (:class:`~theodolite_comp.method.error_terms.ErrorTerms`).
+
+    Returns:
+        ``[wrap(CA(A, E, attitude - δ) - CA_true); CE(...) - CE_true]``, rad, (2n,).
+    """
+    delta, _ = (terms or ErrorTerms()).error(obs, theta)
+    ca, ce = _deck_to_station(
+        obs.A, obs.E, obs.R - delta[:, 0], obs.P - delta[:, 1], obs.H - delta[:, 2]
+    )
+    out: FloatArray = np.concatenate((wrap_pi(ca - truth.azimuth), ce - truth.elevation))
+    return out
+
+
+def exact_jacobian(
+    obs: Observations, theta: FloatArray, terms: ErrorTerms | None = None
+) -> FloatArray:
+    """Jacobian of :func:`exact_residuals` in the parameters, (2n, p).
+
+    Minus Eq. 4-6 at the corrected attitude, ``-[dAR, dAP, 1]`` and
+    ``-[dER, dEP, 0]``, times ``dδ/dθ`` of the error model.
+    """
+    delta, d_delta = (terms or ErrorTerms()).error(obs, theta)
+    p = _partials(obs.A, obs.E, obs.R - delta[:, 0], obs.P - delta[:, 1])
+    n = obs.n_samples
+    top = np.stack((p.dar, p.dap, np.ones(n)), axis=-1)
+    bottom = np.stack((p.der, p.dep, np.zeros(n)), axis=-1)
+    out: FloatArray = -np.vstack(
+        (np.einsum("ni,nip->np", top, d_delta), np.einsum("ni,nip->np", bottom, d_delta))
+    )
+    return out
+
+
+def true_directions(obs: Observations) -> AnglePair:
+    """The true (CA, CE) behind the residuals: computed angles minus ErrA, ErrE."""
+    ca, ce = _deck_to_station(obs.A, obs.E, obs.R, obs.P, obs.H)
+    return AnglePair(ca - obs.err_a, ce - obs.err_e)
 
 
 def joint_robust_fit(
@@ -188,13 +341,17 @@ def joint_robust_fit(
     bounds: tuple[float, float, float] = PAPER_BOUNDS,
     sigma_azimuth: float | None = None,
     sigma_elevation: float | None = None,
+    blocks: ArrayLike | None = None,
+    terms: ErrorTerms | None = None,
 ) -> ReferenceFitResult:
-    """Bounded, weighted, robust least squares of (ErrR, ErrP, ErrH) over all residuals.
+    """Bounded, weighted, robust least squares of the attitude errors on the exact model.
 
-    Residual rows ``(ErrA - dAR·R - dAP·P - H) / σ_A`` and ``(ErrE - dER·R - dEP·P) / σ_E``;
-    the loss treats rows beyond ``f_scale`` (in σ) as outliers. Covariance: the
-    Gauss-Newton ``(JᵀJ)⁻¹`` of the loss-weighted Jacobian at the solution,
-    scaled by ``2·cost/(m-3)`` (the reduced robust chi-square).
+    Residual rows ``wrap(CA(A, E, attitude - δ) - CA_true) / σ_A`` and
+    ``(CE(...) - CE_true) / σ_E`` (:func:`exact_residuals`, δ of ``terms``: the
+    three constants, optionally the clock offset τ); the loss treats rows
+    beyond ``f_scale`` (in σ) as outliers. Started from the OLS of Eq. 6 (with
+    τ's first-order column when estimated). Covariance: the (blocked) sandwich
+    of the module docstring.
 
     Args:
         obs: Observations (at least 2).
@@ -205,23 +362,40 @@ def joint_robust_fit(
         bounds: Half-widths for (ErrR, ErrP, ErrH), rad (paper: 24″, 24″, 72″).
         sigma_azimuth: σ_A, rad; None = robust (MAD) estimate from an OLS fit.
         sigma_elevation: σ_E, rad; None = likewise.
+        blocks: Block id of each observation (e.g. a time window), for the
+            covariance; None = every observation its own block.
+        terms: What to estimate beyond the constants (default: nothing).
 
     Returns:
         Estimates with standard errors, and which sit on a bound.
 
     Raises:
-        InputError: a bad loss name, scale, factor, bound or sigma.
+        InputError: a bad loss name, scale, factor, bound, sigma or block array;
+            a time offset asked for without attitude rates.
         EstimationError: fewer than 2 observations, rank-deficient design, or the
             solver failed.
     """
+    model = terms or ErrorTerms()
+    model.check(obs)
     choice("loss", loss, ROBUST_LOSSES)
     fs = positive_scalar("f_scale", f_scale)
     factor = positive_scalar("bound_factor", bound_factor)
-    half = np.array([positive_scalar(f"bounds[{i}]", b) for i, b in enumerate(bounds)]) * factor
+    half3 = np.array([positive_scalar(f"bounds[{i}]", b) for i, b in enumerate(bounds)]) * factor
+    half = np.concatenate((half3, [TIME_OFFSET_SEARCH_S] if model.time_offset else []))
     n = obs.n_samples
     if n < 2:
         raise EstimationError(f"joint robust fit: {n} observation(s), at least 2 needed")
+    block_rows = None
+    if blocks is not None:
+        ids = np.asarray(blocks)
+        if ids.shape != (n,):
+            raise InputError(
+                f"blocks: expected one block id per observation ({n}), got shape {ids.shape}"
+            )
+        block_rows = np.concatenate((ids, ids))
     x = design_matrix(obs)
+    if model.time_offset:
+        x = np.column_stack((x, -exact_jacobian(obs, np.zeros(4), model)[:, 3]))
     y = np.concatenate((obs.err_a, obs.err_e))
     _require_rank(x, "joint robust fit")
 
@@ -241,19 +415,19 @@ def joint_robust_fit(
     floor = 1e-3 * ARCSEC  # noise-free synthetic data would otherwise give σ = 0
     sa, se = max(sa, floor), max(se, floor)
     w = np.concatenate((np.full(n, 1.0 / sa), np.full(n, 1.0 / se)))
-    xw, yw = x * w[:, None], y * w
-    cond = float(np.linalg.cond(xw))
+    cond = float(np.linalg.cond(design_matrix(obs) * w[:, None]))
+    truth = true_directions(obs)
 
-    # Scale parameters to arcseconds so the solver's tolerances are meaningful.
-    scale = ARCSEC
+    # Parameters in arcseconds and milliseconds so that the solver's tolerances are meaningful.
+    scale = model.scales
     x0 = np.clip(beta0, -half, half) / scale
 
-    def fun(p: FloatArray) -> FloatArray:
-        out: FloatArray = xw @ (p * scale) - yw
+    def fun(q: FloatArray) -> FloatArray:
+        out: FloatArray = exact_residuals(obs, q * scale, truth, model) * w
         return out
 
-    def jac(p: FloatArray) -> FloatArray:
-        out: FloatArray = xw * scale
+    def jac(q: FloatArray) -> FloatArray:
+        out: FloatArray = exact_jacobian(obs, q * scale, model) * w[:, None] * scale
         return out
 
     # Imported here: scipy.optimize costs 0.3-1 s of start-up to every node importing this module.
@@ -271,16 +445,16 @@ def joint_robust_fit(
     )
     if sol.status <= 0:
         raise EstimationError(f"joint robust fit: solver failed: {sol.message}")
-    j = np.asarray(sol.jac, dtype=np.float64) / scale
-    dof = 2 * n - 3
-    s2 = 2.0 * float(sol.cost) / dof if dof > 0 else math.inf
+    est = np.asarray(sol.x, dtype=np.float64) * scale
+    u = fun(sol.x)
     try:
-        cov = np.asarray(s2 * np.linalg.inv(j.T @ j), dtype=np.float64)
+        cov, n_blocks = sandwich_covariance(
+            jac(sol.x) / scale, u, loss=loss, f_scale=fs, blocks=block_rows
+        )
     except np.linalg.LinAlgError as exc:
         raise EstimationError(
             "joint robust fit: singular Jacobian at the solution (every row an outlier?)"
         ) from exc
-    est = np.asarray(sol.x, dtype=np.float64) * scale
     at_bound = tuple(bool(abs(abs(v) - h) <= 1e-9 * h) for v, h in zip(est, half, strict=True))
     return _result(
         est,
@@ -291,4 +465,52 @@ def joint_robust_fit(
         loss=loss,
         at_bound=(at_bound[0], at_bound[1], at_bound[2]),
         message=str(sol.message),
+        n_blocks=n_blocks,
+        residuals=u / w,
+        parameters=model.parameters,
     )
+
+
+def expected_covariance(
+    A: ArrayLike,
+    E: ArrayLike,
+    R: ArrayLike,
+    P: ArrayLike,
+    sigma_azimuth: float,
+    sigma_elevation: float,
+) -> FloatArray:
+    """Covariance a joint fit of (ErrR, ErrP, ErrH) would have for observations at these angles.
+
+    The least-squares ``(XᵀWX)⁻¹`` of the Eq. 6 design for independent noise of
+    ``sigma_azimuth`` and ``sigma_elevation`` per sample: a planning figure (the
+    fit's own blocked covariance is larger when residuals are correlated).
+    Parameters the geometry does not determine get an infinite variance.
+
+    Args:
+        A: Deck azimuths of the samples, rad.
+        E: Deck elevations, rad.
+        R: Roll at each, rad.
+        P: Pitch at each, rad.
+        sigma_azimuth: σ of an azimuth residual, rad.
+        sigma_elevation: σ of an elevation residual, rad.
+
+    Returns:
+        The 3x3 covariance, rad².
+    """
+    p = _partials(*(np.atleast_1d(np.asarray(v, dtype=np.float64)) for v in (A, E, R, P)))
+    n = p.dar.size
+    top = np.column_stack((p.dar, p.dap, np.ones(n))) / positive_scalar(
+        "sigma_azimuth", sigma_azimuth
+    )
+    bottom = np.column_stack((p.der, p.dep, np.zeros(n))) / positive_scalar(
+        "sigma_elevation", sigma_elevation
+    )
+    x = np.vstack((top, bottom))
+    info = x.T @ x
+    _, s, vt = np.linalg.svd(x, full_matrices=False)
+    cov = np.asarray(np.linalg.pinv(info), dtype=np.float64)
+    if s[-1] <= 1e-10 * s[0]:
+        null = np.abs(vt[-1]) > 0.1
+        cov[null, :] = np.inf
+        cov[:, null] = np.inf
+    return cov

@@ -35,6 +35,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import Imu, NavSatFix
 
 from theodolite_comp.database import RegressionDatabase
+from theodolite_comp.database.store_retry import keep_dir_of, keep_unstored
 from theodolite_comp.errors import DatabaseError, EstimationError, InputError
 from theodolite_comp.method.attitude import quaternion_to_attitude
 from theodolite_comp.method.extrapolation import ExtrapolatedErrors
@@ -78,6 +79,7 @@ from theodolite_comp.procedure.pre_mission_batches import (
     observation_batch,
     pre_mission_config,
 )
+from theodolite_comp.procedure.sample_validation import Verdicts, quaternion_fault
 from theodolite_comp.procedure.series import (
     AttitudeSeries,
     FixSeries,
@@ -166,7 +168,9 @@ class CalibrationNode(Node):
         self._db_problem = ""
         self._window_start: float | None = None
         self._theodolite: list[tuple[int, str, float, float, str]] = []
-        self._attitude: list[tuple[int, float, float, float]] = []
+        # (stamp, roll, pitch, heading, reason an Imu orientation is unusable or "")
+        self._attitude: list[tuple[int, float, float, float, str]] = []
+        self._exclusions: dict[str, int] = {}
         self._fixes: dict[int, list[tuple[int, float, float, float, int]]] = {1: [], 2: []}
         self._meters = {k: RateMeter() for k in ("theodolite", "attitude", "gps1", "gps2")}
         # One step of the procedure at a time, off the executor's thread.
@@ -273,17 +277,21 @@ class CalibrationNode(Node):
         for msg in batch:
             self._on_attitude(msg)
 
-    def _on_attitude(self, msg: ShipAttitude) -> None:
+    def _on_attitude(self, msg: ShipAttitude, fault: str = "") -> None:
         self._meters["attitude"].tick(self._now())
         if self._collecting():
-            self._attitude.append((stamp_ns(msg.header.stamp), msg.roll, msg.pitch, msg.heading))
+            t = stamp_ns(msg.header.stamp)
+            self._attitude.append((t, msg.roll, msg.pitch, msg.heading, fault))
 
     def _on_imu(self, msg: Imu) -> None:
         o = msg.orientation
-        try:
-            att = quaternion_to_attitude(np.array([o.x, o.y, o.z, o.w]))
-        except InputError:
-            return  # not a usable orientation: no attitude sample
+        fault = quaternion_fault(o.x, o.y, o.z, o.w)
+        if fault:  # kept as an excluded sample: the epochs around it are not used
+            nan = math.nan
+            unusable = ShipAttitude(header=msg.header, roll=nan, pitch=nan, heading=nan)
+            self._on_attitude(unusable, fault)
+            return
+        att = quaternion_to_attitude(np.array([o.x, o.y, o.z, o.w]))
         self._on_attitude(
             ShipAttitude(
                 header=msg.header,
@@ -464,18 +472,20 @@ class CalibrationNode(Node):
         self._publish_state()
         return True
 
-    def _take_window(self) -> tuple[list[Any], list[Any], dict[int, list[Any]]]:
+    def _take_window(self) -> tuple[list[Any], list[Any], dict[int, list[Any]], str]:
         """This window's measurements and the attitude and GPS so far; collecting goes on."""
         theodolite, self._theodolite = self._theodolite, []
-        return theodolite, list(self._attitude), {a: list(f) for a, f in self._fixes.items()}
+        fixes = {a: list(f) for a, f in self._fixes.items()}
+        return theodolite, list(self._attitude), fixes, self.params["attitude_source"]
 
     def _batch(
         self,
         theodolite: list[tuple[int, str, float, float, str]],
-        attitude: list[tuple[int, float, float, float]],
+        attitude: list[tuple[int, float, float, float, str]],
         fixes: dict[int, list[tuple[int, float, float, float, int]]],
+        topic: str,
     ) -> ObservationBatch:
-        """A window's measurements, with the attitude and GPS around them."""
+        """A window's measurements, with the attitude (from ``topic``) and GPS around them."""
         assert self.settings is not None
         theo = TheodoliteSeries(
             stamp_ns=np.array([m[0] for m in theodolite], dtype=np.int64),
@@ -484,11 +494,16 @@ class CalibrationNode(Node):
             elevation=np.array([m[3] for m in theodolite], dtype=np.float64),
             frame_id=np.array([m[4] for m in theodolite], dtype=np.str_),
         )
-        att = _attitude_series(attitude)
-        gps = [_fix_series(fixes[a]) for a in (1, 2)]
+        att = _attitude_series(attitude, topic)
+        gps = [_fix_series(fixes[a], f"gps{a}/fix") for a in (1, 2)]
         batch = observation_batch(theo, att, gps[0], gps[1], self.settings)
         for reason, count in batch.observations.excluded.items():
             self.get_logger().warning(f"{count} measurement(s) not used: {reason}")
+        for key, count in batch.observations.samples_excluded.items():
+            self.get_logger().warning(f"{count} sample(s) not used: {key}")
+        for problem in att.wrong_unit:
+            self.get_logger().error(problem)
+        self._exclusions = batch.observations.exclusions()  # (one assignment: the report reads it)
         return batch
 
     def _finish(self, machine: BatchPreMission) -> None:
@@ -501,7 +516,26 @@ class CalibrationNode(Node):
             self._result_pub.publish(record_to_result(outcome))
         for record, reason in machine.unstored:
             self.get_logger().error(f"record {record.calibration_id} not stored: {reason}")
+            self._keep(record)
         self._clear_buffers()
+
+    def _keep(self, record: CalibrationRecord) -> None:
+        """An unstored record goes to a file beside the database (`db import` stores it later)."""
+        url = self.params["database_url"]
+        try:
+            path = keep_unstored(
+                record,
+                campaign=self.params["campaign"],
+                run=self.params["run"] or self.session_id,
+                directory=keep_dir_of(url),
+            )
+        except OSError as err:
+            self.get_logger().error(f"record {record.calibration_id} lost: cannot keep it: {err}")
+            return
+        self.get_logger().warning(
+            f"record {record.calibration_id} kept in {path}: "
+            f"theodolite-comp db import {path} --database-url URL stores it"
+        )
 
     def _publish_state(self) -> None:
         msg = CalibrationState()
@@ -528,6 +562,10 @@ class CalibrationNode(Node):
         values["result in force"] = self.in_force.calibration_id if self.in_force else "none"
         if self.in_force is not None:
             values["calibration age (s)"] = now - self.in_force.stamp_ns * 1e-9
+        if self.in_force is not None:
+            values["time offset (ms)"] = self.in_force.time_offset * 1e3
+            values["time offset stddev (ms)"] = self.in_force.time_offset_stddev * 1e3
+        values.update({f"not used (last window): {k}": v for k, v in self._exclusions.items()})
         problems = list(self.params.problems)
         if self._db_problem:
             problems.append(f"database: {self._db_problem}")
@@ -535,6 +573,11 @@ class CalibrationNode(Node):
             values[f"problem {i + 1}"] = p
         if problems:
             return ERROR, "; ".join(problems), values
+        jumps = self.machine.time_offset_warnings if self.machine else []
+        for i, jump in enumerate(jumps):
+            values[f"clock offset jump {i + 1}"] = jump
+        if jumps:
+            return WARN, jumps[-1], values
         if self.in_force is None:
             return WARN, "no calibration in force", values
         return OK, f"result in force: {self.in_force.calibration_id}", values
@@ -547,23 +590,24 @@ class CalibrationNode(Node):
         super().destroy_node()
 
 
-def _attitude_series(samples: list[tuple[int, float, float, float]]) -> AttitudeSeries:
+def _attitude_series(
+    samples: list[tuple[int, float, float, float, str]], topic: str
+) -> AttitudeSeries:
+    """The buffered samples as a series: the sample rule applied as offline."""
     stamps = np.array([s[0] for s in samples], dtype=np.int64)
-    angles = np.array([s[1:] for s in samples], dtype=np.float64).reshape(-1, 3)
-    series = sorted_attitude_series(
-        stamps, angles[:, 0], angles[:, 1], np.mod(angles[:, 2], 2 * math.pi), "attitude"
-    )
-    good = np.isfinite(series.roll) & np.isfinite(series.pitch) & np.isfinite(series.heading)
-    return AttitudeSeries(
-        series.stamp_ns[good],
-        series.roll[good],
-        series.pitch[good],
-        series.heading[good],
-        "attitude",
+    angles = np.array([s[1:4] for s in samples], dtype=np.float64).reshape(-1, 3)
+    faults = [s[4] for s in samples]
+    reasons = tuple(dict.fromkeys(f for f in faults if f))
+    found = None
+    if reasons:
+        codes = np.array([reasons.index(f) + 1 if f else 0 for f in faults], dtype=np.uint16)
+        found = Verdicts(codes, reasons)
+    return sorted_attitude_series(
+        stamps, angles[:, 0], angles[:, 1], angles[:, 2], topic, found=found
     )
 
 
-def _fix_series(fixes: list[tuple[int, float, float, float, int]]) -> FixSeries | None:
+def _fix_series(fixes: list[tuple[int, float, float, float, int]], topic: str) -> FixSeries | None:
     if not fixes:
         return None
     a = np.array([f[1:] for f in fixes], dtype=np.float64)
@@ -574,6 +618,7 @@ def _fix_series(fixes: list[tuple[int, float, float, float, int]]) -> FixSeries 
         a[:, 2],
         np.zeros((len(fixes), 9)),
         a[:, 3].astype(np.int8),
+        topic,
     )
 
 

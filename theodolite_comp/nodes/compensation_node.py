@@ -3,15 +3,17 @@
 Every measurement leads to exactly one CompensatedAngles, computed by
 :func:`theodolite_comp.procedure.stream_compensation.compensate_measurements` — the
 same function the offline `compensate` uses. The attitude of the fused ship
-state is buffered and interpolated to each measurement's own stamp. A
-measurement newer than the latest attitude waits for it at most ``max_wait_s``
-(wall clock); then it is computed with what there is (INVALID if its epoch is
-not covered). Measurements are answered in the order they arrived.
+state is buffered and interpolated to each measurement's epoch (its stamp plus
+the calibration's clock offset). A measurement whose epoch is newer than the
+latest attitude waits for it at most ``max_wait_s`` (wall clock); then it is
+computed with what there is (INVALID if its epoch is not covered).
+Measurements are answered in the order they arrived.
 
-With ``max_extrapolation_s`` > 0 a measurement at most that much newer than
-the latest attitude is answered at once, with the attitude extrapolated to its
-stamp (:mod:`theodolite_comp.procedure.attitude_extrapolation`); the error
-that adds is estimated per measurement and reported on /diagnostics.
+With ``max_extrapolation_s`` > 0 a measurement whose epoch is at most that much
+newer than the latest attitude is answered at once, with the attitude
+extrapolated to its epoch (:mod:`theodolite_comp.procedure.attitude_extrapolation`);
+the error that adds is estimated per measurement, included in its
+``azimuth_stddev``/``elevation_stddev`` and reported on /diagnostics.
 
 Each callback takes the whole backlog of its input queue
 (:func:`batch_subscription`) and answers what is ready in one batch: at 1 kHz
@@ -21,11 +23,11 @@ rclpy's one-message-per-wait executor would otherwise fall behind.
 from __future__ import annotations
 
 import bisect
-import math
 import sys
 import time
 from collections import Counter, deque
 from collections.abc import Sequence
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -34,8 +36,9 @@ from rclpy.node import Node
 from theodolite_comp.database import RegressionDatabase
 from theodolite_comp.errors import DatabaseError
 from theodolite_comp.method.angles import ARCSEC
+from theodolite_comp.method.attitude import DEFAULT_DERIVATIVE_WINDOW_S
 from theodolite_comp.method.attitude_error import AttitudeErrorModel
-from theodolite_comp.nodes.messages import result_in_force
+from theodolite_comp.nodes.messages import model_of_record, result_in_force
 from theodolite_comp.nodes.qos import (
     ATTITUDE_DEPTH,
     RESULT_QOS,
@@ -53,16 +56,26 @@ from theodolite_comp.nodes.ros_support import (
     ParameterSpec,
     RateMeter,
     batch_subscription,
+    import_in_background,
     input_values,
     run_node,
     shared_settings,
     stamp_ns,
 )
+from theodolite_comp.procedure import sample_validation as sample_rule
 from theodolite_comp.procedure.attitude_extrapolation import ERROR_WINDOW_S
-from theodolite_comp.procedure.series import AttitudeSeries, TheodoliteSeries
+from theodolite_comp.procedure.sample_validation import Verdicts
+from theodolite_comp.procedure.series import (
+    CONFLICTING_STAMP,
+    REPEATED_SAMPLE,
+    AttitudeSeries,
+    ExcludedSamples,
+    TheodoliteSeries,
+)
 from theodolite_comp.procedure.stream_compensation import (
     ExtrapolationError,
     compensate_measurements,
+    measurement_noise,
 )
 from theodolite_comp_msgs.msg import (
     CalibrationResult,
@@ -72,6 +85,12 @@ from theodolite_comp_msgs.msg import (
 )
 
 NODE_NAME = "compensation_node"
+
+#: What `attitude_derivatives` imports to compute the rates (`stream_compensation`).
+RATES_MODULE = "scipy.signal"
+
+#: A ship state without an attitude epoch (the fusion node's stale or no-attitude-yet state).
+STALE_STATE = "no attitude epoch (a stale state, not a sample)"
 
 SPECS: tuple[ParameterSpec, ...] = (
     *SHARED_SPECS,
@@ -130,12 +149,20 @@ class CompensationNode(Node):
         super().__init__(NODE_NAME, **kwargs)
         self.params = NodeParameters(self, SPECS)
         self.settings = shared_settings(self.params)
+        self._noise = measurement_noise(self.settings) if self.settings else None
+        # The outputs' stddev under a calibration with a covariance needs the attitude
+        # rates (a Savitzky-Golay fit): scipy.signal, imported now rather than in the
+        # first callback under such a calibration, which would hold the outputs ~1 s.
+        self._rates_import = import_in_background(RATES_MODULE)
         self.calibration: AttitudeErrorModel | None = None
         self.calibration_source = "none"
         # Attitude history as parallel lists (sorted by stamp): a batch slices out
         # only the samples around its epochs, so kHz input stays cheap.
         self._att_t: list[int] = []
         self._att_rph: list[tuple[float, float, float]] = []
+        # Ship states whose attitude fails the sample rule: the epochs around them are INVALID.
+        self._bad_t: deque[tuple[int, str]] = deque()
+        self._excluded = Counter[str]()
         self._pending: deque[tuple[float, TheodoliteAngles]] = deque()
         self._meters = {"theodolite": RateMeter(), "ship_state": RateMeter()}
         self._status = Counter[str]()
@@ -184,13 +211,7 @@ class CompensationNode(Node):
             )
             return
         if record is not None and self.calibration is None:
-            self.calibration = AttitudeErrorModel(
-                err_roll=record.err_roll,
-                err_pitch=record.err_pitch,
-                err_heading=record.err_heading,
-                calibration_id=record.calibration_id,
-                method="segmented",
-            )
+            self.calibration = model_of_record(record)
             self.calibration_source = "database"
             self.get_logger().info(f"calibration {record.calibration_id} in force (database)")
 
@@ -211,21 +232,7 @@ class CompensationNode(Node):
     def _on_states(self, states: list[ShipState]) -> None:
         self._meters["ship_state"].took(time.monotonic(), len(states))
         for msg in states:
-            a = msg.attitude
-            if not all(math.isfinite(v) for v in (a.roll, a.pitch, a.heading)):
-                continue  # an invalid state carries no attitude; measurements at it: INVALID
-            t = stamp_ns(a.header.stamp)
-            if self._att_t and t <= self._att_t[-1]:
-                continue  # late or repeated: the buffer must stay increasing
-            if self._att_t and t - self._att_t[-1] > self.params["max_attitude_gap"] * 1e9:
-                self._attitude_gaps += 1
-                self.get_logger().warning(
-                    f"ship_state: attitude gap of {(t - self._att_t[-1]) * 1e-9:.3f} s "
-                    f"before stamp {t * 1e-9:.3f}; measurements in it are INVALID"
-                )
-            self._att_t.append(t)
-            self._att_rph.append((a.roll, a.pitch, a.heading))
-            self._attitude_samples += 1
+            self._take_state(msg)
         if self._att_t:
             keep = self._att_t[-1] - int(self.params["attitude_buffer_s"] * 1e9)
             old = bisect.bisect_left(self._att_t, keep)
@@ -233,6 +240,56 @@ class CompensationNode(Node):
                 del self._att_t[:old]
                 del self._att_rph[:old]
         self._flush()
+
+    def _take_state(self, msg: ShipState) -> None:
+        """One ship state into the attitude buffer, or its attitude excluded (the sample rule)."""
+        a = msg.attitude
+        t = stamp_ns(a.header.stamp)
+        if t == 0 and not msg.valid:
+            # The fusion node's "attitude stale" state: stamped by its own clock, with no
+            # attitude epoch. Not a sample; the gap it reports is in the attitude record.
+            self._excluded[f"ship_state: {STALE_STATE}"] += 1
+            return
+        values = (a.roll, a.pitch, a.heading)
+        reason = sample_rule.fault(sample_rule.ATTITUDE, values)
+        if not reason and self._att_t and t == self._att_t[-1]:
+            if values == self._att_rph[-1]:
+                self._excluded[f"ship_state: {REPEATED_SAMPLE}"] += 1
+                return
+            # A conflict, as offline: both excluded (from now on: earlier answers stand).
+            self._att_t.pop()
+            self._att_rph.pop()
+            self._exclude(t, CONFLICTING_STAMP)
+            reason = CONFLICTING_STAMP
+        elif not reason and self._bad_t and self._bad_t[-1] == (t, CONFLICTING_STAMP):
+            reason = CONFLICTING_STAMP  # a third sample of a conflicting stamp
+        if reason:  # no attitude (an invalid state), or a glitch: the epochs around it INVALID
+            self._exclude(t, reason)
+            return
+        if self._att_t and t < self._att_t[-1]:
+            # Late: the buffer must stay increasing (counted, dropped).
+            self._excluded["ship_state: stamped before its predecessor (dropped)"] += 1
+            return
+        if self._att_t and t - self._att_t[-1] > self.params["max_attitude_gap"] * 1e9:
+            self._attitude_gaps += 1
+            self.get_logger().warning(
+                f"ship_state: attitude gap of {(t - self._att_t[-1]) * 1e-9:.3f} s "
+                f"before stamp {t * 1e-9:.3f}; measurements in it are INVALID"
+            )
+        self._att_t.append(t)
+        self._att_rph.append(values)
+        self._attitude_samples += 1
+
+    def _exclude(self, t: int, reason: str) -> None:
+        """Keep an excluded attitude sample (bounded), counted by reason."""
+        self._excluded[f"ship_state: {reason}"] += 1
+        self._bad_t.append((t, reason))
+        while len(self._bad_t) > 1000 or (self._bad_t and self._bad_t[0][0] < self._oldest()):
+            self._bad_t.popleft()
+
+    def _oldest(self) -> int:
+        """Stamp of the oldest attitude kept (ns)."""
+        return self._att_t[0] if self._att_t else -(2**62)
 
     def _on_measurements(self, measurements: list[TheodoliteAngles]) -> None:
         now = time.monotonic()
@@ -246,21 +303,42 @@ class CompensationNode(Node):
         self._flush(expire_before=time.monotonic() - self.params["max_wait_s"])
 
     # --- compensation ------------------------------------------------------------
-    def _attitude_series(self, first_ns: int, last_ns: int) -> AttitudeSeries:
-        """The buffered attitude around [first_ns, last_ns], one sample beyond each end.
+    def _time_offset_ns(self) -> int:
+        """The calibration's clock offset: measurements need the attitude stamped this later."""
+        return round(self.calibration.time_offset * 1e9) if self.calibration else 0
 
-        When extrapolating, also the recent samples whose motion sets the error estimate.
+    def _attitude_series(self, first_ns: int, last_ns: int) -> AttitudeSeries:
+        """The buffered attitude around [first_ns, last_ns] (epochs + clock offset), with the
+        margin the rates' local fit needs beyond each end.
+
+        When extrapolating, also the recent samples whose motion sets the error
+        estimate, and the excluded samples newer than the latest usable one.
         """
-        if self.params["max_extrapolation_s"] > 0.0:
-            first_ns = min(first_ns, self._att_t[-1] if self._att_t else first_ns) - int(
-                ERROR_WINDOW_S * 1e9
-            )
+        margin = round(0.5 * DEFAULT_DERIVATIVE_WINDOW_S * 1e9)
+        tau = self._time_offset_ns()
+        first_ns, last_ns = first_ns + tau - margin, last_ns + tau + margin
+        extrapolating = self.params["max_extrapolation_s"] > 0.0
+        if extrapolating and self._att_t:
+            first_ns = min(first_ns, self._att_t[-1] - int(ERROR_WINDOW_S * 1e9))
         lo = max(bisect.bisect_left(self._att_t, first_ns) - 1, 0)
         hi = min(bisect.bisect_right(self._att_t, last_ns) + 1, len(self._att_t))
         # Stamps stay integer ns: float64 holds epoch nanoseconds only to ~0.2 µs.
         stamps = np.array(self._att_t[lo:hi], dtype=np.int64)
         angles = np.array(self._att_rph[lo:hi], dtype=np.float64).reshape(-1, 3)
-        return AttitudeSeries(stamps, angles[:, 0], angles[:, 1], angles[:, 2], "ship_state")
+        series = AttitudeSeries(stamps, angles[:, 0], angles[:, 1], angles[:, 2], "ship_state")
+        if not self._bad_t or not stamps.size:
+            return series
+        # Beyond the newest usable sample only when extrapolating past it (stream_compensation).
+        end = last_ns if extrapolating and hi == len(self._att_t) else int(stamps[-1])
+        bad = sorted((t, r) for t, r in self._bad_t if stamps[0] <= t <= end)
+        if not bad:
+            return series
+        reasons = tuple(dict.fromkeys(r for _, r in bad))
+        excluded = ExcludedSamples(
+            np.array([t for t, _ in bad], dtype=np.int64),
+            Verdicts(np.array([reasons.index(r) + 1 for _, r in bad], np.uint16), reasons),
+        )
+        return replace(series, excluded=excluded)
 
     def _flush(self, expire_before: float | None = None) -> None:
         """Answer the arrival-ordered prefix of measurements that are ready or waited enough."""
@@ -270,9 +348,10 @@ class CompensationNode(Node):
         # Extrapolation needs three samples (two for the slope, one more for its error).
         horizon = int(self.params["max_extrapolation_s"] * 1e9) if len(self._att_t) >= 3 else 0
         batch: list[TheodoliteAngles] = []
+        tau = self._time_offset_ns()
         while self._pending:
             arrived, msg = self._pending[0]
-            stamp = stamp_ns(msg.header.stamp)
+            stamp = stamp_ns(msg.header.stamp) + tau
             # Interpolation needs a sample on each side (or two, at the last one);
             # extrapolation answers up to the horizon past the latest sample.
             ready = (
@@ -305,6 +384,7 @@ class CompensationNode(Node):
             method=self.params["method"],
             max_attitude_gap=self.params["max_attitude_gap"],
             deck_frame_id=self.params["deck_frame_id"],
+            noise=self._noise,
             max_extrapolation_s=self.params["max_extrapolation_s"],
         )
         r = result.result
@@ -322,6 +402,8 @@ class CompensationNode(Node):
             out.raw_elevation = float(r.raw_elevation[i])
             out.correction_azimuth = float(r.correction_azimuth[i])
             out.correction_elevation = float(r.correction_elevation[i])
+            out.azimuth_stddev = float(r.azimuth_stddev[i])
+            out.elevation_stddev = float(r.elevation_stddev[i])
             self._pub.publish(out)
             if m.target_id and m.target_id not in known:
                 self._unknown_targets[m.target_id] += 1
@@ -343,6 +425,7 @@ class CompensationNode(Node):
         values["ship_state attitude gaps"] = self._attitude_gaps
         values.update({f"outputs {k}": v for k, v in self._status.items()})
         values.update({f"invalid: {k}": v for k, v in self._invalid.items()})
+        values.update({f"not used: {k}": v for k, v in self._excluded.items()})
         values.update(self._extrapolation.report())
         values.update({f"unknown target {k!r}": v for k, v in self._unknown_targets.items()})
         problems = list(self.params.problems)

@@ -11,20 +11,16 @@ attitude waits for it. Attitude stale → an invalid state is published each
 
 from __future__ import annotations
 
-import importlib
 import math
 import sys
-from collections import deque
+from collections import Counter, deque
 from collections.abc import Sequence
-from concurrent.futures import Future, ThreadPoolExecutor
-from types import ModuleType
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import Imu, NavSatFix, NavSatStatus
 
-from theodolite_comp.errors import InputError
 from theodolite_comp.method.attitude import Attitude, interpolate_attitude, quaternion_to_attitude
 from theodolite_comp.nodes.qos import ATTITUDE_DEPTH, GPS_DEPTH, output_qos, sensor_qos
 from theodolite_comp.nodes.ros_support import (
@@ -37,11 +33,14 @@ from theodolite_comp.nodes.ros_support import (
     ParameterSpec,
     RateMeter,
     batch_subscription,
+    import_in_background,
     input_values,
     run_node,
     shared_settings,
     stamp_seconds,
 )
+from theodolite_comp.procedure import sample_validation as sample_rule
+from theodolite_comp.procedure.sample_validation import quaternion_fault
 
 if TYPE_CHECKING:
     from theodolite_comp.procedure.station_filter import StationFilter
@@ -109,11 +108,7 @@ class FusionNode(Node):
         self.params = NodeParameters(self, SPECS, on_change=self._parameters_changed)
         self.settings = shared_settings(self.params)
         self._filter: StationFilter | None = None
-        loader = ThreadPoolExecutor(max_workers=1, thread_name_prefix="fusion-import")
-        self._filter_module: Future[ModuleType] = loader.submit(
-            importlib.import_module, STATION_FILTER_MODULE
-        )
-        loader.shutdown(wait=False)
+        self._filter_module = import_in_background(STATION_FILTER_MODULE)
         self._attitude: deque[tuple[float, float, float, float]] = deque()
         self._pending: list[tuple[int, float, NavSatFix]] = []
         self._meters = {"attitude": RateMeter(), "gps1": RateMeter(), "gps2": RateMeter()}
@@ -123,6 +118,7 @@ class FusionNode(Node):
             "fix_no_attitude": 0,
             "fix_rejected": 0,
         }
+        self._excluded = Counter[str]()
         self._last_state_valid = False
         self._last_message = "waiting for attitude"
         self._last_disagreement = math.nan
@@ -190,12 +186,13 @@ class FusionNode(Node):
     def _on_imu(self, msg: Imu) -> None:
         o = msg.orientation
         out = ShipAttitude(header=msg.header)
-        try:
-            att = quaternion_to_attitude(np.array([o.x, o.y, o.z, o.w]))
-        except InputError as err:
+        fault = quaternion_fault(o.x, o.y, o.z, o.w)
+        if fault:
             self._counts["invalid_attitude"] += 1
-            self._publish_invalid(msg.header, f"imu orientation unusable: {err}")
+            self._excluded[f"imu: {fault}"] += 1
+            self._publish_invalid(msg.header, f"imu orientation unusable: {fault}")
             return
+        att = quaternion_to_attitude(np.array([o.x, o.y, o.z, o.w]))
         out.roll, out.pitch, out.heading = float(att.roll), float(att.pitch), float(att.heading)
         self._on_attitude(out)
 
@@ -209,14 +206,12 @@ class FusionNode(Node):
         self._meters["attitude"].tick(now)
         t = stamp_seconds(msg.header.stamp)
         values = (msg.roll, msg.pitch, msg.heading)
-        if (
-            not all(math.isfinite(v) for v in values)
-            or abs(msg.roll) > math.pi
-            or abs(msg.pitch) > math.pi / 2
-        ):
+        fault = sample_rule.fault(sample_rule.ATTITUDE, values)
+        if fault:
             self._counts["invalid_attitude"] += 1
+            self._excluded[f"attitude: {fault}"] += 1
             self._publish_invalid(
-                msg.header, f"attitude not usable: roll, pitch, heading = {values}"
+                msg.header, f"attitude not usable ({fault}): roll, pitch, heading = {values}"
             )
             return
         if self._attitude and t <= self._attitude[-1][0]:
@@ -235,9 +230,10 @@ class FusionNode(Node):
 
     def _on_fix(self, antenna: int, msg: NavSatFix) -> None:
         self._meters[f"gps{antenna}"].tick(self._now())
-        if msg.status.status < NavSatStatus.STATUS_FIX or not all(
-            math.isfinite(v) for v in (msg.latitude, msg.longitude, msg.altitude)
-        ):
+        fault = sample_rule.fault(sample_rule.FIX, (msg.latitude, msg.longitude, msg.altitude))
+        if fault:
+            self._excluded[f"gps{antenna}/fix: {fault}"] += 1
+        if msg.status.status < NavSatStatus.STATUS_FIX or fault:
             self._counts["fix_rejected"] += 1
             return
         self._pending.append((antenna, stamp_seconds(msg.header.stamp), msg))
@@ -345,7 +341,13 @@ class FusionNode(Node):
             what = (
                 "no attitude received yet" if math.isinf(age) else f"attitude stale ({age:.2f} s)"
             )
-            self._publish_invalid(header, what)
+            # Stamped now, but with no attitude there is no attitude epoch: its attitude
+            # carries none (zero stamp), so the attitude record's users (the compensation
+            # node) tell this state from an unusable attitude sample.
+            nan = math.nan
+            self._publish_invalid(
+                header, what, attitude=ShipAttitude(roll=nan, pitch=nan, heading=nan)
+            )
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -355,6 +357,7 @@ class FusionNode(Node):
         values: dict[str, Any] = input_values(self._meters, now)
         values["antenna disagreement (m)"] = self._last_disagreement
         values.update(self._counts)
+        values.update({f"not used: {k}": v for k, v in self._excluded.items()})
         for i, problem in enumerate(self.params.problems):
             values[f"problem {i + 1}"] = problem
         if self.params.problems or self.settings is None:

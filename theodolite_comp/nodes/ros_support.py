@@ -9,10 +9,13 @@ node: the default stays in force, and the log and /diagnostics say so.
 
 from __future__ import annotations
 
+import importlib
 import math
 from collections import deque
 from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
+from types import ModuleType
 from typing import Any
 
 import rclpy
@@ -101,6 +104,19 @@ def batch_subscription(
 
     subscription = node.create_subscription(msg_type, topic, on_message, qos)
     return subscription
+
+
+def import_in_background(module: str) -> Future[ModuleType]:
+    """Import a module on a thread of its own, so that a node comes up meanwhile.
+
+    For what a node needs only later (scipy costs 0.3-1 s to import): the
+    module is ready, or nearly, by the first callback that uses it; an import
+    there then waits for this one (Python's import lock) instead of starting over.
+    """
+    loader = ThreadPoolExecutor(max_workers=1, thread_name_prefix=f"import-{module}")
+    future = loader.submit(importlib.import_module, module)
+    loader.shutdown(wait=False)
+    return future
 
 
 def stamp_seconds(stamp: Any) -> float:
@@ -216,6 +232,70 @@ SHARED_SPECS: tuple[ParameterSpec, ...] = (
         "Pre-mission agreement tolerance, ″.",
         low=1e-3,
         high=3600.0,
+    ),
+    ParameterSpec(
+        "estimator",
+        "auto",
+        "How a calibration is computed: 'auto' (what the geometry determines), "
+        "'segmented' (the paper's Eq. 7-9 only) or 'joint'.",
+        choices=("auto", "segmented", "joint"),
+    ),
+    ParameterSpec(
+        "max_estimate_sigma_arcsec",
+        3.0,
+        "Largest standard error of a determined attitude error, ″; beyond it a calibration "
+        "is refused.",
+        low=1e-3,
+        high=3600.0,
+    ),
+    ParameterSpec(
+        "error_block_s",
+        30.0,
+        "Window of possibly correlated residuals for the standard errors, s.",
+        low=1e-3,
+        high=86400.0,
+    ),
+    ParameterSpec(
+        "theodolite_noise_arcsec",
+        2.0,
+        "Random error of one theodolite azimuth/elevation reading, ″ (1σ).",
+        low=0.0,
+        high=3600.0,
+    ),
+    ParameterSpec(
+        "attitude_noise_arcsec",
+        [1.0, 1.0, 2.0],
+        "Random error of one attitude sample [roll, pitch, heading], ″ (1σ).",
+        kind=float,
+        is_list=True,
+    ),
+    ParameterSpec(
+        "time_offset_s",
+        0.0,
+        "Known clock offset, attitude stamp minus measurement epoch, s (applied before any "
+        "estimate).",
+        low=-1.0,
+        high=1.0,
+    ),
+    ParameterSpec(
+        "estimate_time_offset",
+        True,
+        "Estimate the clock offset with the attitude errors (from the ship's motion).",
+    ),
+    ParameterSpec(
+        "max_time_offset_s",
+        0.05,
+        "Largest |clock offset| accepted, s; beyond it a calibration is refused (clock fault).",
+        low=1e-6,
+        high=10.0,
+    ),
+    ParameterSpec(
+        "max_time_offset_sigma_s",
+        0.0002,
+        "Largest standard error of a determined clock offset, s; beyond it the offset is "
+        "not applied.",
+        low=1e-9,
+        high=10.0,
     ),
 )
 

@@ -54,6 +54,8 @@ from collections.abc import Callable, Sequence, Sized
 from dataclasses import dataclass
 from typing import Any, Final, Generic, Protocol, TypeVar
 
+import numpy as np
+
 from theodolite_comp.errors import (
     DatabaseError,
     EstimationError,
@@ -61,6 +63,7 @@ from theodolite_comp.errors import (
     TransitionError,
 )
 from theodolite_comp.method.angles import ARCSEC
+from theodolite_comp.method.covariance import ATTITUDE_PARAMETERS, ParameterCovariance
 from theodolite_comp.method.extrapolation import ExtrapolatedErrors
 from theodolite_comp.method.sea_state import SeaState
 from theodolite_comp.procedure.attempt_records import Attempt, AttemptRecords, RegressionEstimate
@@ -285,6 +288,8 @@ class PreMission(Generic[B]):
         records: every record made, in order (what was given to ``store``).
         unstored: (record, reason) for each record ``store`` refused.
         failures: one line per failed attempt.
+        time_offset_warnings: one line per jump of the clock offset between
+            successful attempts (beyond `TIME_OFFSET_JUMP_SIGMAS` standard errors).
         message: the latest human-readable note.
         history: every event handled, as `Transition` entries.
     """
@@ -334,6 +339,7 @@ class PreMission(Generic[B]):
         self._wait_until = math.nan
         self.history: list[Transition] = []
         self.failures: list[str] = []
+        self.time_offset_warnings: list[str] = []
         self.records: list[CalibrationRecord] = []
         self.unstored: list[tuple[CalibrationRecord, str]] = []
         self.outcome: CalibrationRecord | None = None
@@ -465,7 +471,13 @@ class PreMission(Generic[B]):
             attempt.estimate = self._regress(attempt.batches)
         except (EstimationError, InputError) as exc:
             return self._attempt_failed(now, f"regression failed: {exc}", attempt)
+        previous = self._latest_success
         self._latest_success = attempt
+        jump = _time_offset_jump(previous, attempt)
+        if jump:
+            self.time_offset_warnings.append(jump)
+            attempt.ks_note += f"; {jump}"
+            return State.CHECK, f"attempt {attempt.number}: regression done; {jump}"
         return State.CHECK, f"attempt {attempt.number}: regression done"
 
     def _on_check_tick(self, _event: Tick, now: float) -> tuple[State, str]:
@@ -618,7 +630,16 @@ class PreMission(Generic[B]):
             f"blended (Eq. 15: {k:g}·attempt {attempt.number} + {1.0 - k:g}·extrapolation "
             f"at Ks {wt.ks:.3g}): {why}"
         )
-        record = self._records.record("blended", attempt, values, note, fj, se=se, rms_after=after)
+        record = self._records.record(
+            "blended",
+            attempt,
+            values,
+            note,
+            fj,
+            se=se,
+            rms_after=after,
+            covariance=_blend_covariance(k, fj, wt),
+        )
         self._keep(record, final=True)
         return State.BLENDED, note
 
@@ -638,6 +659,30 @@ class PreMission(Generic[B]):
             self.unstored.append((record, str(exc)))
 
 
+#: A clock offset that moves by more than this many standard errors between attempts is
+#: reported: the clocks changed (a resynchronisation, a drift), not the calibration.
+TIME_OFFSET_JUMP_SIGMAS: Final = 3.0
+
+
+def _time_offset_jump(previous: Attempt[Any] | None, attempt: Attempt[Any]) -> str:
+    """A warning when the clock offset jumped between two successful attempts, else ""."""
+    if previous is None or previous.estimate is None or attempt.estimate is None:
+        return ""
+    a, b = previous.estimate, attempt.estimate
+    if not (math.isfinite(a.time_offset_stddev) and math.isfinite(b.time_offset_stddev)):
+        return ""
+    step = b.time_offset - a.time_offset
+    sigma = math.hypot(a.time_offset_stddev, b.time_offset_stddev)
+    if abs(step) <= TIME_OFFSET_JUMP_SIGMAS * sigma:
+        return ""
+    return (
+        f"clock offset jumped from {a.time_offset * 1e3:+.3f} ms (attempt {previous.number}) to "
+        f"{b.time_offset * 1e3:+.3f} ms (attempt {attempt.number}): {step * 1e3:+.3f} ms, more "
+        f"than {TIME_OFFSET_JUMP_SIGMAS:g}σ ({sigma * 1e3:.3f} ms): check the time "
+        "synchronisation of the attitude system and the theodolite"
+    )
+
+
 def _values(fj: RegressionEstimate) -> tuple[float, float, float]:
     return (fj.err_roll, fj.err_pitch, fj.err_heading)
 
@@ -648,6 +693,19 @@ def _differences(fj: RegressionEstimate, wt: ExtrapolatedErrors) -> tuple[float,
         abs(fj.err_pitch - wt.err_pitch),
         abs(fj.err_heading - wt.err_heading),
     )
+
+
+def _blend_covariance(
+    k: float, fj: RegressionEstimate, wt: ExtrapolatedErrors
+) -> ParameterCovariance | None:
+    """Covariance of ``k·fj + (1-k)·wt`` for independent fj, wt (wt's errors uncorrelated)."""
+    wt_se = (wt.err_roll_se, wt.err_pitch_se, wt.err_heading_se)
+    if fj.covariance is None or not all(math.isfinite(v) for v in wt_se):
+        return None
+    matrix = k * k * fj.covariance.restricted(ATTITUDE_PARAMETERS) + (1.0 - k) ** 2 * np.diag(
+        np.square(wt_se)
+    )
+    return ParameterCovariance.of(ATTITUDE_PARAMETERS, matrix)
 
 
 def _blend_se(k: float, fj_se: float | None, wt_se: float | None) -> float | None:

@@ -1,48 +1,63 @@
 """Compensate a stream of theodolite measurements: the one path of the node and the bag tool.
 
-Each measurement gets the attitude interpolated to its own stamp, then
+Each measurement gets the attitude interpolated to its own stamp (plus the
+calibration's clock offset: the attitude stamped ``t + time_offset``), then
 :func:`theodolite_comp.method.compensation.compensate` (Eq. 6, 16). A measurement
-that cannot be computed (no attitude at its epoch, a frame other than the
-deck frame, non-finite or impossible angles) is INVALID with its reason
-counted; every input leads to exactly one output.
+that cannot be computed is INVALID with its reason counted; every input leads
+to exactly one output. The reasons, the first that applies:
 
-With ``max_extrapolation_s`` > 0, a measurement newer than the latest attitude
-sample by at most that much gets the attitude extrapolated to its stamp
+* its azimuth or elevation fails the sample rule
+  (:mod:`theodolite_comp.procedure.sample_validation`: not finite, out of range);
+* its frame is not the deck frame;
+* it is interpolated from an excluded attitude sample (one the rule refused,
+  or a stamp with conflicting values), named with that sample's topic and reason;
+* there is no attitude at its epoch (a gap, stale, or outside the record).
+
+With ``max_extrapolation_s`` > 0, a measurement whose epoch (its stamp plus the
+clock offset) is newer than the latest attitude sample by at most that much
+gets the attitude extrapolated to that epoch
 (:mod:`theodolite_comp.procedure.attitude_extrapolation`) instead of being
-INVALID, and the batch carries, per measurement, the horizon and the standard
-deviation the extrapolation adds to the azimuth and elevation
-(:class:`ExtrapolationError`).
+INVALID. The rules above still apply to it; an extrapolated epoch past an
+excluded attitude sample newer than the latest usable one gets that sample's
+reason, as the epoch interpolated from it would. The batch carries, per
+measurement, the horizon and the standard deviation the extrapolation adds to
+the azimuth and elevation (:class:`ExtrapolationError`); the outputs' standard
+deviations include it, root-sum-square with those of the calibration and the
+measurement noise.
 """
 
 from __future__ import annotations
 
-from collections import Counter
-from dataclasses import dataclass, field
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
 
-from theodolite_comp.method.attitude import Attitude
+from theodolite_comp.config import Settings
+from theodolite_comp.method.angles import ARCSEC
+from theodolite_comp.method.attitude import Attitude, attitude_derivatives
 from theodolite_comp.method.compensation import (
     COMPENSATED,
     INVALID,
     UNCOMPENSATED,
     Calibration,
     CompensationResult,
+    MeasurementNoise,
     compensate,
 )
 from theodolite_comp.method.partials import _partials, angle_error_stddev
-from theodolite_comp.method.validation import AZIMUTH_LIMIT, HALF_PI
 from theodolite_comp.procedure.attitude_extrapolation import extrapolate_attitude
-from theodolite_comp.procedure.observations import DEFAULT_MAX_ATTITUDE_GAP, attitude_at
+from theodolite_comp.procedure.observations import (
+    DEFAULT_MAX_ATTITUDE_GAP,
+    attitude_at,
+    excluded_attitude_reason,
+    seconds,
+)
+from theodolite_comp.procedure.sample_validation import Codes, Tally, Verdicts
 from theodolite_comp.procedure.series import AttitudeSeries, TheodoliteSeries
 
-#: Why a measurement is INVALID (0 = it is not).
-REASONS = {
-    1: "no attitude at the epoch (gap, stale, or outside the record)",
-    2: "frame_id is not the deck frame",
-    3: "azimuth or elevation not finite or out of range",
-}
+NO_ATTITUDE = "no attitude at the epoch (gap, stale, or outside the record)"
+WRONG_FRAME = "frame_id is not the deck frame"
 
 
 @dataclass(frozen=True)
@@ -52,7 +67,8 @@ class ExtrapolationError:
     0 where the attitude was interpolated, NaN where the output is INVALID.
 
     Attributes:
-        horizon_s: Measurement stamp minus the latest attitude sample, s.
+        horizon_s: Measurement epoch (stamp + clock offset) minus the latest attitude
+            sample, s.
         azimuth_stddev, elevation_stddev: σA, σE of the extrapolated attitude's
             σ(d) (attitude_extrapolation (X2)) through Eq. 6, rad.
         attitude_stddev: That σ(d) itself per axis, rad, for adding to other
@@ -72,12 +88,24 @@ class ExtrapolationError:
 
 @dataclass(frozen=True)
 class CompensatedBatch:
-    """One output per input measurement."""
+    """One output per input measurement.
+
+    Attributes:
+        result: The compensated angles and statuses.
+        invalid_reason: Per measurement, 0 or 1 + the index of its reason in `reasons`.
+        reasons: The reasons of the INVALID measurements.
+    """
 
     result: CompensationResult
-    invalid_reason: NDArray[np.uint8]  # per sample, a key of REASONS or 0
-    counts: dict[str, int] = field(default_factory=dict)
+    invalid_reason: Codes
+    reasons: tuple[str, ...] = ()
     extrapolation: ExtrapolationError | None = None  # None: no attitude was extrapolated
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """Reason → INVALID measurements."""
+        tally = np.bincount(self.invalid_reason, minlength=len(self.reasons) + 1)
+        return {r: int(tally[k]) for k, r in enumerate(self.reasons, 1) if tally[k]}
 
     @property
     def status_counts(self) -> dict[str, int]:
@@ -97,6 +125,7 @@ def compensate_measurements(
     method: str = "linearized",
     max_attitude_gap: float = DEFAULT_MAX_ATTITUDE_GAP,
     deck_frame_id: str = "",
+    noise: MeasurementNoise | None = None,
     max_extrapolation_s: float = 0.0,
 ) -> CompensatedBatch:
     """Compensated station angles of every measurement (see the module docstring).
@@ -108,63 +137,117 @@ def compensate_measurements(
         method: "linearized" (Eq. 6, 16) or "exact".
         max_attitude_gap: Longest attitude gap interpolated across, s.
         deck_frame_id: Required frame_id of the measurements; "" accepts any.
-        max_extrapolation_s: Longest extrapolation past the latest attitude sample, s
-            (0: none, such measurements are INVALID).
+        noise: Random errors of one reading (theodolite, attitude) for the
+            outputs' standard deviations (:func:`measurement_noise` of the settings).
+        max_extrapolation_s: Longest extrapolation of the attitude past its latest
+            sample, s (0: none, such measurements are INVALID).
     """
     a = measurements.azimuth.astype(np.float64, copy=True)
     e = measurements.elevation.astype(np.float64, copy=True)
-    reason = np.zeros(a.size, dtype=np.uint8)
-    with np.errstate(invalid="ignore"):
-        bad_angle = ~(
-            np.isfinite(a) & np.isfinite(e) & (np.abs(a) <= AZIMUTH_LIMIT) & (np.abs(e) <= HALF_PI)
-        )
-    reason[bad_angle] = 3
+    tally = Tally(a.size)
+    tally.add_verdicts(measurements.verdicts())
     if deck_frame_id:
-        reason[(measurements.frame_id != deck_frame_id) & (reason == 0)] = 2
-    att, ok, horizon, sigma = _attitude_at_measurements(
-        attitude, measurements.stamp_ns, max_attitude_gap, max_extrapolation_s
+        tally.add(WRONG_FRAME, measurements.frame_id != deck_frame_id)
+    # The attitude valid at a measurement is the one stamped time_offset later (METHOD.md §9).
+    tau = float(getattr(calibration, "time_offset", 0.0)) if calibration is not None else 0.0
+    epochs = measurements.stamp_ns + round(tau * 1e9)
+    tally.add_verdicts(
+        _excluded_near(attitude, epochs, max_extrapolation_s),
+        lambda reason: excluded_attitude_reason(attitude, reason),
     )
-    reason[~ok & (reason == 0)] = 1
-    bad = reason != 0
+    origin = int(attitude.stamp_ns[0]) if len(attitude) else 0
+    att, ok, horizon, sigma = _attitude_at_epochs(
+        attitude, epochs, origin, max_attitude_gap, max_extrapolation_s
+    )
+    tally.add(NO_ATTITUDE, ~ok)
+    found = tally.verdicts()
+    bad = ~found.usable
     a[bad] = np.nan  # compensate() reports non-finite samples as INVALID
     e[bad] = np.nan
+    rates = None
+    if len(attitude) >= 3 and calibration is not None and calibration.covariance is not None:
+        rates = attitude_derivatives(
+            seconds(epochs, origin),
+            seconds(attitude.stamp_ns, origin),
+            attitude.roll,
+            attitude.pitch,
+            attitude.heading,
+        ).rate
     result = compensate(
-        a, e, att.roll, att.pitch, att.heading, calibration=calibration, method=method
+        a,
+        e,
+        att.roll,
+        att.pitch,
+        att.heading,
+        calibration=calibration,
+        method=method,
+        noise=noise,
+        rates=rates,
     )
-    counts = Counter(REASONS[int(k)] for k in reason[bad])
     extrapolation = None
     if sigma is not None:
         extrapolation = _extrapolation_error(a, e, att, horizon, sigma, bad)
-    return CompensatedBatch(result, reason, dict(counts), extrapolation)
+        # Independent errors: the extrapolation's adds to the others' in quadrature.
+        result = replace(
+            result,
+            azimuth_stddev=np.hypot(result.azimuth_stddev, extrapolation.azimuth_stddev),
+            elevation_stddev=np.hypot(result.elevation_stddev, extrapolation.elevation_stddev),
+        )
+    return CompensatedBatch(result, found.code, found.reasons, extrapolation)
 
 
-def _attitude_at_measurements(
+def measurement_noise(settings: Settings) -> MeasurementNoise:
+    """The random errors of one reading that the settings give (arcseconds there, rad here)."""
+    roll, pitch, heading = settings.attitude_noise_arcsec
+    return MeasurementNoise(
+        theodolite=settings.theodolite_noise_arcsec * ARCSEC,
+        roll=roll * ARCSEC,
+        pitch=pitch * ARCSEC,
+        heading=heading * ARCSEC,
+    )
+
+
+def _excluded_near(
+    attitude: AttitudeSeries, epochs: NDArray[np.int64], max_extrapolation_s: float
+) -> Verdicts:
+    """`AttitudeSeries.excluded_near`, with an epoch to be extrapolated past excluded samples
+    newer than the latest usable one given the newest one's reason (the sample its
+    interpolation would use once the attitude after it came)."""
+    if max_extrapolation_s > 0.0 and len(attitude) and len(attitude.excluded):
+        last = int(attitude.stamp_ns[-1])
+        end = max(last, int(attitude.excluded.stamp_ns.max()))
+        ahead = (epochs > end) & (epochs - last <= round(max_extrapolation_s * 1e9))
+        epochs = np.where(ahead, end, epochs)
+    return attitude.excluded_near(epochs)
+
+
+def _attitude_at_epochs(
     attitude: AttitudeSeries,
-    stamp_ns: NDArray[np.int64],
+    epochs: NDArray[np.int64],
+    origin: int,
     max_attitude_gap: float,
     max_extrapolation_s: float,
 ) -> tuple[Attitude, NDArray[np.bool_], NDArray[np.float64], Attitude | None]:
-    """Attitude at each stamp: interpolated, or extrapolated past the latest sample.
+    """Attitude at each epoch: interpolated, or extrapolated past the latest sample.
 
     Returns:
         The attitude, where it exists, the horizon (s, 0 when interpolated) and,
         if any was extrapolated, the σ of each axis (0 when interpolated).
     """
-    n = stamp_ns.size
+    n = epochs.size
     beyond = np.zeros(n, dtype=bool)
     if max_extrapolation_s > 0.0 and len(attitude):
-        beyond = stamp_ns > attitude.stamp_ns[-1]
+        beyond = epochs > attitude.stamp_ns[-1]
     horizon = np.zeros(n)
     if bool(beyond.all()) and n:  # the live case: skip the interpolation
         nan = np.full(n, np.nan)
         att, ok = Attitude(nan, nan.copy(), nan.copy()), np.zeros(n, dtype=bool)
     else:
-        origin = int(attitude.stamp_ns[0]) if len(attitude) else 0
-        att, ok = attitude_at(attitude, stamp_ns, origin, max_attitude_gap)
+        att, ok = attitude_at(attitude, epochs, origin, max_attitude_gap)
     if not bool(beyond.any()):
         return att, ok, horizon, None
     ext = extrapolate_attitude(
-        attitude, stamp_ns[beyond], max_horizon_s=max_extrapolation_s, max_gap_s=max_attitude_gap
+        attitude, epochs[beyond], max_horizon_s=max_extrapolation_s, max_gap_s=max_attitude_gap
     )
     att.roll[beyond], att.pitch[beyond], att.heading[beyond] = ext.roll, ext.pitch, ext.heading
     ok[beyond] = ext.valid

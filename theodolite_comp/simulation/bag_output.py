@@ -3,7 +3,8 @@
 Layout of ``OUT_BAG/`` (one directory to move around)::
 
     OUT_BAG/
-      metadata.yaml, OUT_BAG_0.mcap (or .db3)   the rosbag2 (rosbags Writer)
+      metadata.yaml, OUT_BAG_0.mcap (or .db3)   the rosbag2, as ros2 bag record writes it,
+                                              with its provenance (io/provenance.py)
       simulation/
         truth.json            config, targets, injected errors, Ks, counts (radians;
                               arcseconds repeated under "_arcsec" keys for people)
@@ -40,6 +41,7 @@ from theodolite_comp.errors import BagError, InputError
 from theodolite_comp.io.bag_files import BagWriter, Storage
 from theodolite_comp.io.bag_reading import TopicNames
 from theodolite_comp.io.interfaces import typestore
+from theodolite_comp.io.provenance import Provenance, attach_provenance
 from theodolite_comp.method.angles import ARCSEC
 from theodolite_comp.simulation import wire
 from theodolite_comp.simulation.scenario import Scenario
@@ -98,8 +100,9 @@ def scenario_parameters(scenario: Scenario) -> dict[str, Any]:
 
     The CONTRACT keys (lever arms, targets, database_url) plus the method
     thresholds at their defaults (:class:`theodolite_comp.config.Settings`),
-    with ``refraction_coefficient`` the scenario's. Doubles are written as
-    doubles (ROS 2 typing).
+    with ``refraction_coefficient`` and the theodolite's and attitude
+    system's random errors the scenario's. Doubles are written as doubles
+    (ROS 2 typing).
     """
     cfg = scenario.config
     defaults = {f.name: f.default for f in fields(Settings)}
@@ -115,12 +118,29 @@ def scenario_parameters(scenario: Scenario) -> dict[str, Any]:
     for key in ("epsilon_roll", "epsilon_pitch", "min_segment_samples", "heading_estimator"):
         params[key] = defaults[key]
     params["refraction_coefficient"] = float(cfg.refraction_k)
-    params["agreement_tolerance_arcsec"] = defaults["agreement_tolerance_arcsec"]
+    for key in (
+        "agreement_tolerance_arcsec",
+        "estimator",
+        "max_estimate_sigma_arcsec",
+        "error_block_s",
+    ):
+        params[key] = defaults[key]
+    # The random errors the scenario draws, as an operator would configure them.
+    noise = cfg.noise
+    params["theodolite_noise_arcsec"] = float(cfg.theodolite_noise / ARCSEC) if noise else 0.0
+    params["attitude_noise_arcsec"] = [
+        float(v / ARCSEC) if noise else 0.0 for v in cfg.errors.noise
+    ]
     return {SHARED_SECTION: {"ros__parameters": params}}
 
 
 def write_parameters(scenario: Scenario, path: Path) -> None:
-    """Write :func:`scenario_parameters` as a commented YAML file."""
+    """Write :func:`parameters_text` to `path`."""
+    path.write_text(parameters_text(scenario), encoding="utf-8")
+
+
+def parameters_text(scenario: Scenario) -> str:
+    """:func:`scenario_parameters` as a commented YAML file's text."""
     cfg = scenario.config
     header = (
         "# ROS 2 parameter file written by theodolite-comp simulate for a simulated\n"
@@ -133,7 +153,7 @@ def write_parameters(scenario: Scenario, path: Path) -> None:
     body = yaml.safe_dump(
         scenario_parameters(scenario), sort_keys=False, default_flow_style=None, width=100000
     )
-    path.write_text(header + body, encoding="utf-8")
+    return header + body
 
 
 def _jsonable(value: Any) -> Any:
@@ -167,6 +187,9 @@ def truth_document(scenario: Scenario, counts: dict[str, int] | None = None) -> 
             "settling_bias_end": list(truth.settling_bias_end),
             "mean_error": list(truth.mean_error),
             "mean_error_arcsec": arcsec(truth.mean_error),
+            # CONTRACT time_offset: attitude stamp minus measurement epoch (the
+            # theodolite's clock runs clock_offset_s ahead of the attitude's).
+            "time_offset_s": -scenario.config.clock_offset_s,
             "ks": truth.ks,
             "nominal_ks": truth.nominal_ks,
             "sea_state": asdict(truth.sea_state),
@@ -287,6 +310,13 @@ class _RosbagsMessages:
         )
 
 
+def simulation_provenance(scenario: Scenario) -> Provenance:
+    """What a simulated bag records of its making: the scenario and its parameter file."""
+    where = f"{TRUTH_DIR}/{PARAMETERS_FILE} (in the bag)"
+    provenance = Provenance(command="simulate", options=_jsonable(asdict(scenario.config)))
+    return provenance.with_configuration_text(where, parameters_text(scenario))
+
+
 def write_scenario_bag(
     scenario: Scenario,
     path: Path | str,
@@ -341,6 +371,7 @@ def write_scenario_bag(
                 writer.write(topics[k], msgtypes[k], stamp, builder.build(keys[k], i))
                 if progress is not None and n % step == 0:
                     progress(n, total)
+            attach_provenance(writer, simulation_provenance(scenario))
             counts = dict(writer.counts)
         write_truth(scenario, staged / TRUTH_DIR, counts)
         try:
