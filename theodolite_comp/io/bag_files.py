@@ -27,6 +27,7 @@ from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
 
 from theodolite_comp.errors import BagError
+from theodolite_comp.io.cdr_layout import CdrLayout, cdr_layout
 from theodolite_comp.io.interfaces import typestore
 
 #: What rosbags raises on a damaged bag, opening or reading (turned into BagError).
@@ -108,6 +109,19 @@ class BagWriter:
         assert self._writer is not None
         self._writer.write(self._connections[topic], int(timestamp_ns), data)
         self.counts[topic] += 1
+
+    def write_raw_many(
+        self, topic: str, msgtype: str, timestamps_ns: Iterable[int], records: Iterable[bytes]
+    ) -> None:
+        """Append already serialized CDR records, one per timestamp, in order."""
+        self.add_topic(topic, msgtype)
+        assert self._writer is not None
+        write, connection = self._writer.write, self._connections[topic]
+        written = 0
+        for timestamp, data in zip(timestamps_ns, records, strict=True):
+            write(connection, timestamp, data)
+            written += 1
+        self.counts[topic] += written
 
     def __exit__(
         self,
@@ -226,6 +240,19 @@ class BagReader:
         """
         reader = self.reader
         return reader.typestore.deserialize_cdr if reader.is2 else reader.deserialize
+
+    def cdr_layout(self, msgtype: str) -> CdrLayout | None:
+        """The CDR layout of `msgtype` as the bag defines it (None: not CDR, or no layout).
+
+        The bag's own definitions, not this package's: they are what its bytes were written in.
+        """
+        reader = self.reader
+        if not reader.is2:  # ROS 1 messages are not CDR
+            return None
+        try:
+            return cdr_layout(reader.typestore, msgtype)
+        except KeyError:
+            return None
 
     def connection_messages(
         self, topics: Iterable[str] | None = None

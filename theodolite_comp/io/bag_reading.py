@@ -11,19 +11,17 @@ from __future__ import annotations
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
 from theodolite_comp.errors import BagError, InputError
 from theodolite_comp.io.bag_files import READ_ERRORS, BagReader
+from theodolite_comp.io.cdr_decoding import Column, Fallback, Record, decode_records
 from theodolite_comp.method.attitude import quaternion_to_attitude
 from theodolite_comp.procedure.series import (
     AttitudeSeries,
     FixSeries,
     FloatArray,
-    IntArray,
     TheodoliteSeries,
     sorted_attitude_series,
     sorted_fix_series,
@@ -58,48 +56,113 @@ Progress = Callable[[int, int], None]
 #: How often (messages) the progress callback is called while reading.
 _PROGRESS_EVERY = 20000
 
+#: Records of one topic decoded at once: bounds the raw bytes held while reading.
+CHUNK_RECORDS = 65536
 
-class _Counter:
-    """Counts messages read across topics and reports them to a progress callback."""
+_STAMP = ("header.stamp.sec", "header.stamp.nanosec")
+#: The fields read from each kind of message (leaf paths of its definition).
+THEODOLITE_FIELDS = (*_STAMP, "header.frame_id", "target_id", "azimuth", "elevation")
+ATTITUDE_FIELDS = (*_STAMP, "roll", "pitch", "heading")
+IMU_FIELDS = (*_STAMP, "orientation.x", "orientation.y", "orientation.z", "orientation.w")
+FIX_FIELDS = (
+    *_STAMP,
+    "latitude",
+    "longitude",
+    "altitude",
+    "status.status",
+    "position_covariance",
+)
 
-    def __init__(self, total: int, progress: Progress | None) -> None:
-        self.total = total
-        self.done = 0
-        self.progress = progress
 
-    def feed(self, reader: BagReader, adders: dict[str, Callable[[Any], None]]) -> None:
-        """Deserialize every message of the adders' topics, in one pass, into its adder.
+class _TopicColumns:
+    """One topic's raw records, decoded CHUNK_RECORDS at a time into its field columns.
 
-        Raises:
-            BagError: The bag is damaged, including when it yields fewer
-                messages of a topic than its index declares (damage that the
-                storage did not flag).
-        """
-        deserialize = reader.deserializer()
-        progress, every = self.progress, _PROGRESS_EVERY
-        read = dict.fromkeys(adders, 0)
-        done = self.done
+    The header stamp becomes one int64 ``stamp_ns`` column per chunk, so only
+    the columns, never a message object, outlive a chunk.
+    """
+
+    def __init__(self, reader: BagReader, topic: str, paths: tuple[str, ...]) -> None:
+        self.path = reader.path
+        self.topic = topic
+        self.msgtype = reader.topics()[topic][0]
+        self.paths = paths
+        self.layout = reader.cdr_layout(self.msgtype)
+        if self.layout is not None:
+            try:
+                for p in paths:
+                    self.layout.field(p)
+            except KeyError as err:
+                msg = f"bag {self.path}: topic {topic} cannot be read: {err.args[0]}"
+                raise BagError(msg) from None
+        deserialize, msgtype = reader.deserializer(), self.msgtype
+        self.fallback: Fallback = lambda raw: deserialize(bytes(raw), msgtype)
+        self.pending: list[Record] = []
+        self.parts: list[dict[str, Column]] = []
+        self.read = 0
+        self.fallback_count = 0
+
+    def flush(self) -> None:
+        """Decode the pending records (READ_ERRORS: a record not even rosbags can decode)."""
         try:
-            for conn, _, raw in reader.connection_messages(list(adders)):
-                adders[conn.topic](deserialize(raw, conn.msgtype))
-                read[conn.topic] += 1
-                done += 1
-                if progress is not None and done % every == 0:
-                    progress(done, self.total)
-        except READ_ERRORS as err:
-            msg = f"bag {reader.path} is corrupt or truncated: {err}"
+            decoded = decode_records(self.pending, self.layout, self.paths, self.fallback)
+        except AttributeError as err:  # a type without a layout, lacking a field
+            msg = f"bag {self.path}: topic {self.topic} ({self.msgtype}) cannot be read: {err}"
             raise BagError(msg) from err
-        finally:
-            self.done = done
-        declared = reader.topics()
-        short = [
-            f"{t} ({n} of {declared[t][1]} messages)"
-            for t, n in read.items()
-            if t in declared and n < declared[t][1]
-        ]
-        if short:
-            msg = f"bag {reader.path} is corrupt or truncated: read only {', '.join(short)}"
-            raise BagError(msg)
+        columns = decoded.columns
+        sec, nanosec = (columns.pop(p) for p in _STAMP)
+        columns["stamp_ns"] = sec.astype(np.int64) * 1_000_000_000 + nanosec.astype(np.int64)
+        self.parts.append(columns)
+        self.read += decoded.count
+        self.fallback_count += decoded.fallback_count
+        self.pending = []
+
+    def columns(self) -> dict[str, Column]:
+        """Every column, in bag order."""
+        if self.pending or not self.parts:
+            self.flush()
+        parts, self.parts = self.parts, []
+        if len(parts) == 1:
+            return parts[0]
+        return {name: np.concatenate([p.pop(name) for p in parts]) for name in list(parts[0])}
+
+
+def _read_topics(
+    reader: BagReader,
+    topics: dict[str, tuple[str, ...]],
+    progress: Progress | None = None,
+    total: int = 0,
+) -> dict[str, dict[str, Column]]:
+    """The columns of every topic (name -> its fields), in one pass over the bag.
+
+    Raises:
+        BagError: The bag is damaged, including when it yields fewer messages
+            of a topic than its index declares (damage the storage did not flag).
+    """
+    readers = {t: _TopicColumns(reader, t, paths) for t, paths in topics.items()}
+    every, done = _PROGRESS_EVERY, 0
+    try:
+        for conn, _, raw in reader.connection_messages(list(topics)):
+            columns = readers[conn.topic]
+            columns.pending.append(raw)
+            if len(columns.pending) >= CHUNK_RECORDS:
+                columns.flush()
+            done += 1
+            if progress is not None and done % every == 0:
+                progress(done, total)
+        out = {t: c.columns() for t, c in readers.items()}
+    except READ_ERRORS as err:
+        msg = f"bag {reader.path} is corrupt or truncated: {err}"
+        raise BagError(msg) from err
+    declared = reader.topics()
+    short = [
+        f"{t} ({c.read} of {declared[t][1]} messages)"
+        for t, c in readers.items()
+        if c.read < declared[t][1]
+    ]
+    if short:
+        msg = f"bag {reader.path} is corrupt or truncated: read only {', '.join(short)}"
+        raise BagError(msg)
+    return out
 
 
 def _resolve(present: Iterable[str], name: str) -> str | None:
@@ -110,177 +173,61 @@ def _resolve(present: Iterable[str], name: str) -> str | None:
     return None
 
 
-class _Columns:
-    """Per-topic field columns, fed one deserialized message at a time (one bag pass).
-
-    One plain list per field: appending floats, ints and strings allocates no
-    object the garbage collector tracks, whatever the bag's length.
-    """
-
-    def __init__(self, width: int) -> None:
-        self.fields: list[list[Any]] = [[] for _ in range(width)]
-
-    def __len__(self) -> int:
-        return len(self.fields[0])
+def _floats(column: Column) -> FloatArray:
+    return column.astype(np.float64, copy=False)
 
 
-def _collect_theodolite(cols: _Columns) -> Callable[[Any], None]:
-    stamp, az, el, target, frame = (f.append for f in cols.fields)
-
-    def add(m: Any) -> None:
-        h = m.header
-        t = h.stamp
-        stamp(t.sec * 1_000_000_000 + t.nanosec)
-        az(m.azimuth)
-        el(m.elevation)
-        target(m.target_id)
-        frame(h.frame_id)
-
-    return add
-
-
-def _collect_attitude(cols: _Columns) -> Callable[[Any], None]:
-    stamp, roll, pitch, heading = (f.append for f in cols.fields)
-
-    def add(m: Any) -> None:
-        t = m.header.stamp
-        stamp(t.sec * 1_000_000_000 + t.nanosec)
-        roll(m.roll)
-        pitch(m.pitch)
-        heading(m.heading)
-
-    return add
-
-
-def _collect_imu(cols: _Columns) -> Callable[[Any], None]:
-    stamp, x, y, z, w = (f.append for f in cols.fields)
-
-    def add(m: Any) -> None:
-        t = m.header.stamp
-        o = m.orientation
-        stamp(t.sec * 1_000_000_000 + t.nanosec)
-        x(o.x)
-        y(o.y)
-        z(o.z)
-        w(o.w)
-
-    return add
-
-
-def _collect_fix(cols: _Columns) -> Callable[[Any], None]:
-    stamp, lat, lon, alt, status, cov = (f.append for f in cols.fields)
-
-    def add(m: Any) -> None:
-        t = m.header.stamp
-        stamp(t.sec * 1_000_000_000 + t.nanosec)
-        lat(m.latitude)
-        lon(m.longitude)
-        alt(m.altitude)
-        status(m.status.status)
-        cov(m.position_covariance)
-
-    return add
-
-
-#: Fields each collector fills.
-_WIDTH: dict[Callable[[_Columns], Callable[[Any], None]], int] = {
-    _collect_theodolite: 5,
-    _collect_attitude: 4,
-    _collect_imu: 5,
-    _collect_fix: 6,
-}
-
-
-def _new_columns(collect: Callable[[_Columns], Callable[[Any], None]]) -> _Columns:
-    return _Columns(_WIDTH[collect])
-
-
-def _ints(values: list[Any]) -> IntArray:
-    return np.array(values, dtype=np.int64).reshape(len(values))
-
-
-def _floats(values: list[Any]) -> FloatArray:
-    return np.array(values, dtype=np.float64).reshape(len(values))
-
-
-def _texts(values: list[Any]) -> NDArray[np.str_]:
-    return np.array(values, dtype=np.str_).reshape(len(values))
-
-
-def _theodolite_series(cols: _Columns) -> TheodoliteSeries:
-    stamp, az, el, target, frame = cols.fields
+def _theodolite_series(cols: dict[str, Column]) -> TheodoliteSeries:
     return TheodoliteSeries(
-        stamp_ns=_ints(stamp),
-        target_id=_texts(target),
-        azimuth=_floats(az),
-        elevation=_floats(el),
-        frame_id=_texts(frame),
+        stamp_ns=cols["stamp_ns"],
+        target_id=cols["target_id"].astype(np.str_, copy=False),
+        azimuth=_floats(cols["azimuth"]),
+        elevation=_floats(cols["elevation"]),
+        frame_id=cols["header.frame_id"].astype(np.str_, copy=False),
     )
 
 
-def _attitude_series(cols: _Columns, topic: str) -> AttitudeSeries:
-    stamp, roll, pitch, heading = cols.fields
+def _attitude_series(cols: dict[str, Column], topic: str) -> AttitudeSeries:
     return sorted_attitude_series(
-        _ints(stamp), _floats(roll), _floats(pitch), _floats(heading), topic
+        cols["stamp_ns"],
+        _floats(cols["roll"]),
+        _floats(cols["pitch"]),
+        _floats(cols["heading"]),
+        topic,
     )
 
 
-def _imu_series(cols: _Columns, topic: str) -> AttitudeSeries:
-    stamp, *xyzw = cols.fields
-    q = np.column_stack([_floats(c) for c in xyzw]) if len(cols) else np.empty((0, 4))
+def _imu_series(cols: dict[str, Column], topic: str) -> AttitudeSeries:
+    q = np.column_stack([_floats(cols[p]) for p in IMU_FIELDS[2:]]).reshape(-1, 4)
     try:
         att = quaternion_to_attitude(q)
     except InputError as err:
         msg = f"{topic}: orientation is not a usable REP-103 quaternion: {err}"
         raise BagError(msg) from err
-    return sorted_attitude_series(_ints(stamp), att.roll, att.pitch, att.heading, topic)
+    return sorted_attitude_series(cols["stamp_ns"], att.roll, att.pitch, att.heading, topic)
 
 
-def _fix_series(cols: _Columns) -> FixSeries:
-    stamp, lat, lon, alt, status, cov = cols.fields
+def _fix_series(cols: dict[str, Column]) -> FixSeries:
     return sorted_fix_series(
-        _ints(stamp),
-        _floats(lat),
-        _floats(lon),
-        _floats(alt),
-        np.array(cov, dtype=np.float64).reshape(len(cov), 9),
-        np.array(status, dtype=np.int8).reshape(len(status)),
+        cols["stamp_ns"],
+        _floats(cols["latitude"]),
+        _floats(cols["longitude"]),
+        _floats(cols["altitude"]),
+        _floats(cols["position_covariance"]).reshape(-1, 9),
+        cols["status.status"].astype(np.int8, copy=False),
     )
 
 
-def _read_topic(
-    reader: BagReader,
-    topic: str,
-    collect: Callable[[_Columns], Callable[[Any], None]],
-    counter: _Counter | None,
-) -> _Columns:
-    cols = _new_columns(collect)
-    (counter or _Counter(0, None)).feed(reader, {topic: collect(cols)})
-    return cols
-
-
-def _read_attitude(
-    reader: BagReader, topic: str, counter: _Counter | None = None
-) -> AttitudeSeries:
-    return _attitude_series(_read_topic(reader, topic, _collect_attitude, counter), topic)
-
-
-def _read_imu(reader: BagReader, topic: str, counter: _Counter | None = None) -> AttitudeSeries:
-    return _imu_series(_read_topic(reader, topic, _collect_imu, counter), topic)
-
-
-def read_attitude(
-    reader: BagReader, names: TopicNames | None = None, counter: _Counter | None = None
-) -> AttitudeSeries:
+def read_attitude(reader: BagReader, names: TopicNames | None = None) -> AttitudeSeries:
     """Attitude from the ShipAttitude topic, or else from the Imu topic (REP-103)."""
     names = names or TopicNames()
     present = reader.topics()
     att = _resolve(present, names.attitude)
     if att is not None:
-        return _read_attitude(reader, att, counter)
+        return _attitude_series(_read_topics(reader, {att: ATTITUDE_FIELDS})[att], att)
     imu = _resolve(present, names.imu)
     if imu is not None:
-        return _read_imu(reader, imu, counter)
+        return _imu_series(_read_topics(reader, {imu: IMU_FIELDS})[imu], imu)
     msg = (
         f"bag {reader.path} lacks topic(s) {names.attitude} (or {names.imu}); it has: "
         f"{', '.join(sorted(present)) or 'none'}"
@@ -339,15 +286,14 @@ def read_bag_data(
             gps = [None, None]
         att_topic = att if att is not None else imu
         assert att_topic is not None
-        wanted = [theo, att_topic, *(g for g in gps if g is not None)]
-        counter = _Counter(sum(present[t][1] for t in wanted), progress)
+        fields: dict[str, tuple[str, ...]] = {
+            theo: THEODOLITE_FIELDS,
+            att_topic: ATTITUDE_FIELDS if att else IMU_FIELDS,
+        }
+        fields.update({g: FIX_FIELDS for g in gps if g is not None})
+        total = sum(present[t][1] for t in fields)
         # One pass over the bag for every topic (the storage decodes each chunk once).
-        collect_att = _collect_attitude if att is not None else _collect_imu
-        collectors = {theo: _collect_theodolite, att_topic: collect_att}
-        collectors.update({g: _collect_fix for g in gps if g is not None})
-        columns = {t: _new_columns(c) for t, c in collectors.items()}
-        adders = {t: c(columns[t]) for t, c in collectors.items()}
-        counter.feed(reader, adders)
+        columns = _read_topics(reader, fields, progress, total)
         attitude = (
             _attitude_series(columns[att_topic], att_topic)
             if att is not None
@@ -362,5 +308,5 @@ def read_bag_data(
             topics=present,
         )
         if progress is not None:
-            progress(counter.total, counter.total)
+            progress(total, total)
         return data

@@ -1,0 +1,297 @@
+"""Decode many CDR records of one message type at once with numpy; rosbags for the rest.
+
+Records are grouped by length; a group's bytes form a ``(k, L)`` array and each
+field is a column of it, once the lengths of the strings before the field are
+known (rows are split by them, so every part has fixed offsets).
+
+A record is decoded here only when rosbags' deserializer would accept it as
+it is: classic CDR in either byte order (header bytes 0-1 ``00 01`` or
+``00 00``), every string length at least 1 and within the record, every string
+NUL-terminated and valid UTF-8, at most 3 bytes after the last field (rosbags'
+allowance for padding). Every other record (another encapsulation, truncated,
+over-long, a type without a :func:`cdr_layout`) goes to the fallback, rosbags'
+deserializer, one record at a time, which decodes it or raises: the two paths
+never give different values.
+
+Strings come out as numpy ``str_`` arrays, which, like every str_ array,
+cannot hold trailing NUL characters (either path).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from operator import attrgetter
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from theodolite_comp.io.cdr_layout import HEADER_SIZE, ByteOrder, CdrField, CdrLayout, aligned
+
+Column = NDArray[Any]
+Record = bytes | memoryview
+#: rosbags' deserializer of the records' type: raw CDR bytes -> message.
+Fallback = Callable[[Record], Any]
+Rows = NDArray[np.intp]
+
+#: Bytes rosbags accepts after the last field (CDR padding to a multiple of 4).
+MAX_TRAILING = 3
+_LENGTH = CdrField("(string length)", "uint32")
+#: Byte 1 of the header (the representation id, CDR_LE 1 or CDR_BE 0) -> byte order.
+_BYTE_ORDERS: tuple[tuple[int, ByteOrder], ...] = ((1, "<"), (0, ">"))
+
+
+@dataclass(frozen=True)
+class DecodedColumns:
+    """The wanted fields of every record, in record order."""
+
+    columns: dict[str, Column]  # path -> (n,) or, for a fixed array, (n, count)
+    count: int
+    fallback_count: int  # records decoded one by one by the fallback
+
+
+@dataclass
+class _Part:
+    """Rows of one length group that share every field offset."""
+
+    rows: Rows  # rows of the group's (k, L) grid
+    pos: int  # offset of the next field, counted after the header
+    start: dict[str, int] = field(default_factory=dict)  # grid column of each wanted field
+    text_bytes: dict[str, int] = field(default_factory=dict)  # wanted strings, NUL excluded
+
+
+def _block(grid: NDArray[np.uint8], rows: Rows, start: int, size: int) -> NDArray[np.uint8]:
+    """Bytes `start` to `start + size` of `rows` (a view when `rows` is the whole grid)."""
+    if rows.size == grid.shape[0]:  # rows are all rows, in order (flatnonzero of a mask)
+        return grid[:, start : start + size]
+    return grid[rows, start : start + size]
+
+
+def _read(grid: NDArray[np.uint8], rows: Rows, start: int, f: CdrField, order: ByteOrder) -> Column:
+    """Field `f` of `rows`, its first byte at grid column `start`, in native byte order."""
+    block = _block(grid, rows, start, f.size)
+    if f.basetype == "bool":  # rosbags: struct '?', any non-zero byte is True
+        values: Column = block != 0
+    else:
+        values = block.view(f.dtype.newbyteorder(order)).astype(f.dtype, copy=False)
+    return values.reshape(rows.size, f.count) if f.count else values.reshape(rows.size)
+
+
+def _texts(grid: NDArray[np.uint8], rows: Rows, start: int, size: int) -> tuple[Column, Rows]:
+    """The UTF-8 strings of `size` bytes at column `start`, and the rows that are not UTF-8."""
+    if size == 0:
+        return np.full(rows.size, "", dtype="<U1"), rows[:0]
+    block = _block(grid, rows, start, size)
+    if (block == block[0]).all():  # one value for all rows: the usual frame_id
+        uniques: list[bytes] = [block[0].tobytes()]
+        inverse = np.zeros(rows.size, dtype=np.intp)
+    else:
+        keys, inverse = np.unique(
+            np.ascontiguousarray(block).view(f"V{size}").ravel(), return_inverse=True
+        )
+        uniques = [k.tobytes() for k in keys]
+    texts: list[str] = []
+    undecodable: list[int] = []
+    for j, raw in enumerate(uniques):
+        try:
+            texts.append(raw.decode())
+        except UnicodeDecodeError:
+            texts.append("")
+            undecodable.append(j)
+    bad = rows[np.isin(inverse, undecodable)] if undecodable else rows[:0]
+    return np.array(texts, dtype=np.str_)[inverse], bad
+
+
+def _parts(
+    grid: NDArray[np.uint8], rows: Rows, layout: CdrLayout, wanted: set[str], order: ByteOrder
+) -> tuple[list[_Part], list[Rows]]:
+    """Walk the layout over `rows`: parts with every offset fixed, and the rows rejected."""
+    body = grid.shape[1] - HEADER_SIZE
+    parts = [_Part(rows, 0)]
+    rejected: list[Rows] = []
+    for f in layout.fields:
+        walked: list[_Part] = []
+        for part in parts:
+            pos = aligned(part.pos, f.alignment)
+            if not f.is_string:
+                if pos + f.size > body:
+                    rejected.append(part.rows)
+                    continue
+                if f.path in wanted:
+                    part.start[f.path] = HEADER_SIZE + pos
+                part.pos = pos + f.size
+                walked.append(part)
+                continue
+            if pos + 4 > body:
+                rejected.append(part.rows)
+                continue
+            length = _read(grid, part.rows, HEADER_SIZE + pos, _LENGTH, order).astype(np.int64)
+            ok = (length >= 1) & (length <= body - pos - 4)
+            terminator = HEADER_SIZE + pos + 4 + length[ok] - 1
+            ok[ok] = grid[part.rows[ok], terminator] == 0
+            rejected.append(part.rows[~ok])
+            rows_ok, length_ok = part.rows[ok], length[ok]
+            for size in np.unique(length_ok).tolist():
+                rows_n = rows_ok[length_ok == size]
+                child = _Part(rows_n, pos + 4 + size, dict(part.start), dict(part.text_bytes))
+                if f.path in wanted:
+                    child.start[f.path] = HEADER_SIZE + pos + 4
+                    child.text_bytes[f.path] = size - 1
+                walked.append(child)
+        parts = walked
+    done: list[_Part] = []
+    for part in parts:
+        if body - part.pos <= MAX_TRAILING:
+            done.append(part)
+        else:
+            rejected.append(part.rows)
+    return done, rejected
+
+
+class _Columns:
+    """Output columns filled part by part (numeric in place, strings collected)."""
+
+    def __init__(self, fields: list[CdrField], n: int) -> None:
+        self.n = n
+        self.fields = fields
+        self.numeric: dict[str, Column] = {
+            f.path: np.empty((n, f.count) if f.count else n, dtype=f.dtype)
+            for f in fields
+            if not f.is_string
+        }
+        self.text: dict[str, list[tuple[Rows, Column]]] = {
+            f.path: [] for f in fields if f.is_string
+        }
+
+    def put(self, path: str, rows: Rows, values: Column) -> None:
+        if path in self.numeric:
+            if rows.size == self.n:  # all records in one part: rows is 0..n-1
+                self.numeric[path] = values
+            else:
+                self.numeric[path][rows] = values
+        else:
+            self.text[path].append((rows, values))
+
+    def finish(self) -> dict[str, Column]:
+        out = dict(self.numeric)
+        for path, pieces in self.text.items():
+            width = max((v.dtype.itemsize // 4 for _, v in pieces), default=1)
+            column = np.empty(self.n, dtype=f"<U{max(width, 1)}")
+            for rows, values in pieces:
+                column[rows] = values
+            out[path] = column
+        return {f.path: out[f.path] for f in self.fields}
+
+
+def _decode_part(
+    grid: NDArray[np.uint8], part: _Part, fields: list[CdrField], order: ByteOrder
+) -> tuple[dict[str, Column], Rows]:
+    """The wanted columns of one part, and its rows whose strings are not UTF-8."""
+    values: dict[str, Column] = {}
+    bad: list[Rows] = []
+    for f in fields:
+        if f.is_string:
+            values[f.path], undecodable = _texts(
+                grid, part.rows, part.start[f.path], part.text_bytes[f.path]
+            )
+            bad.append(undecodable)
+        else:
+            values[f.path] = _read(grid, part.rows, part.start[f.path], f, order)
+    return values, np.concatenate(bad) if bad else part.rows[:0]
+
+
+def _length_groups(lengths: NDArray[np.int64]) -> list[tuple[int, Rows]]:
+    """(record length, indices of the records of that length)."""
+    if lengths.size == 0:
+        return []
+    if lengths.min() == lengths.max():
+        return [(int(lengths[0]), np.arange(lengths.size))]
+    order = np.argsort(lengths, kind="stable")
+    ordered = lengths[order]
+    cuts = np.flatnonzero(np.diff(ordered)) + 1
+    return [(int(ordered[rows[0]]), order[rows]) for rows in np.split(np.arange(order.size), cuts)]
+
+
+def _fallback_columns(
+    records: Sequence[Record], rows: Rows, paths: Sequence[str], fallback: Fallback
+) -> list[list[Any]]:
+    """Field values of `rows` from the fallback's messages, one list per path."""
+    getters = [attrgetter(p) for p in paths]
+    values: list[list[Any]] = [[] for _ in paths]
+    for i in rows.tolist():
+        message = fallback(records[i])
+        for column, get in zip(values, getters, strict=True):
+            column.append(get(message))
+    return values
+
+
+def decode_records(
+    records: Sequence[Record],
+    layout: CdrLayout | None,
+    paths: Sequence[str],
+    fallback: Fallback,
+) -> DecodedColumns:
+    """The fields `paths` (e.g. ``header.stamp.sec``) of every record.
+
+    Args:
+        records: Raw CDR records of one message type, with its 4-byte header.
+        layout: The type's layout (:func:`cdr_layout` of the typestore the
+            records were written with); None: every record by `fallback`.
+        paths: Leaf fields wanted.
+        fallback: rosbags' deserializer for the records' type.
+
+    Returns:
+        The columns, in record order: numeric ones in the field's dtype
+        (native byte order; a fixed array as ``(n, count)``), strings as str_.
+
+    Raises:
+        KeyError: `layout` has no such field (named, with the ones it has).
+        Whatever `fallback` raises on a record it cannot decode either
+        (rosbags: SerdeError), or AttributeError for a field its message lacks.
+    """
+    n = len(records)
+    if layout is None:
+        everything = _fallback_columns(records, np.arange(n), paths, fallback)
+        return DecodedColumns(
+            {p: np.array(v) if v else np.empty(0) for p, v in zip(paths, everything, strict=True)},
+            n,
+            n,
+        )
+    fields = [layout.field(p) for p in paths]
+    wanted = set(paths)
+    out = _Columns(fields, n)
+    rejected: list[Rows] = []
+    lengths = np.fromiter(map(len, records), dtype=np.int64, count=n)
+    for length, rows in _length_groups(lengths):
+        if length < HEADER_SIZE:
+            rejected.append(rows)
+            continue
+        group = records if rows.size == n else [records[i] for i in rows.tolist()]
+        grid = np.frombuffer(b"".join(group), dtype=np.uint8).reshape(rows.size, length)
+        representation = grid[:, 1].astype(np.int64) | (grid[:, 0].astype(np.int64) << 8)
+        rejected.append(rows[(representation != 0) & (representation != 1)])
+        for rep, order in _BYTE_ORDERS:
+            local = np.flatnonzero(representation == rep)
+            if not local.size:
+                continue
+            parts, refused = _parts(grid, local, layout, wanted, order)
+            rejected.extend(rows[r] for r in refused)
+            for part in parts:
+                values, undecodable = _decode_part(grid, part, fields, order)
+                keep = ~np.isin(part.rows, undecodable) if undecodable.size else None
+                rejected.append(rows[undecodable])
+                for path, column in values.items():
+                    target = rows[part.rows]
+                    if keep is None:
+                        out.put(path, target, column)
+                    else:
+                        out.put(path, target[keep], column[keep])
+    fallback_rows = np.sort(np.concatenate(rejected)) if rejected else np.empty(0, np.intp)
+    if fallback_rows.size:
+        by_rosbags = _fallback_columns(records, fallback_rows, paths, fallback)
+        for f, items in zip(fields, by_rosbags, strict=True):
+            dtype = np.str_ if f.is_string else f.dtype
+            column = np.array(items, dtype=dtype)
+            out.put(f.path, fallback_rows, column.reshape(fallback_rows.size, *column.shape[1:]))
+    return DecodedColumns(out.finish(), n, int(fallback_rows.size))
