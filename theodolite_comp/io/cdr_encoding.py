@@ -203,6 +203,8 @@ def encode_records(
     """
     order: ByteOrder = "<" if little_endian else ">"
     values = _columns(layout, columns, count, order)
+    if not count:
+        return []
     texts = {p: v for p, v in values.items() if isinstance(v, _Text)}
     groups, sizes = _string_groups(texts, count)
     out: list[bytes] = [b""] * count
