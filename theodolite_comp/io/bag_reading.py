@@ -74,17 +74,29 @@ FIX_FIELDS = (
 )
 
 
+def _with_room(column: Column, needed: int, like: Column) -> Column:
+    """`column`, grown to hold `needed` rows and promoted to hold `like`'s values."""
+    dtype = np.promote_types(column.dtype, like.dtype)  # e.g. a longer string than so far
+    if dtype != column.dtype:
+        column = column.astype(dtype)
+    if needed > len(column):
+        more = np.empty((max(needed, 2 * len(column)) - len(column), *column.shape[1:]), dtype)
+        column = np.concatenate([column, more])
+    return column
+
+
 class _TopicColumns:
     """One topic's raw records, decoded CHUNK_RECORDS at a time into its field columns.
 
-    The header stamp becomes one int64 ``stamp_ns`` column per chunk, so only
-    the columns, never a message object, outlive a chunk.
+    The columns are allocated once for the message count the bag declares and
+    filled chunk by chunk; the header stamp becomes one int64 ``stamp_ns``
+    column. No message object and no raw record outlives its chunk.
     """
 
     def __init__(self, reader: BagReader, topic: str, paths: tuple[str, ...]) -> None:
         self.path = reader.path
         self.topic = topic
-        self.msgtype = reader.topics()[topic][0]
+        self.msgtype, self.declared = reader.topics()[topic]
         self.paths = paths
         self.layout = reader.cdr_layout(self.msgtype)
         if self.layout is not None:
@@ -97,7 +109,7 @@ class _TopicColumns:
         deserialize, msgtype = reader.deserializer(), self.msgtype
         self.fallback: Fallback = lambda raw: deserialize(bytes(raw), msgtype)
         self.pending: list[Record] = []
-        self.parts: list[dict[str, Column]] = []
+        self.filled: dict[str, Column] = {}
         self.read = 0
         self.fallback_count = 0
 
@@ -108,22 +120,26 @@ class _TopicColumns:
         except AttributeError as err:  # a type without a layout, lacking a field
             msg = f"bag {self.path}: topic {self.topic} ({self.msgtype}) cannot be read: {err}"
             raise BagError(msg) from err
+        self.pending = []
         columns = decoded.columns
         sec, nanosec = (columns.pop(p) for p in _STAMP)
         columns["stamp_ns"] = sec.astype(np.int64) * 1_000_000_000 + nanosec.astype(np.int64)
-        self.parts.append(columns)
-        self.read += decoded.count
+        start, stop = self.read, self.read + decoded.count
+        for name, part in columns.items():
+            column = self.filled.get(name)
+            if column is None:
+                column = np.empty((max(self.declared, stop), *part.shape[1:]), part.dtype)
+            column = _with_room(column, stop, part)
+            column[start:stop] = part
+            self.filled[name] = column
+        self.read = stop
         self.fallback_count += decoded.fallback_count
-        self.pending = []
 
     def columns(self) -> dict[str, Column]:
         """Every column, in bag order."""
-        if self.pending or not self.parts:
+        if self.pending or not self.filled:
             self.flush()
-        parts, self.parts = self.parts, []
-        if len(parts) == 1:
-            return parts[0]
-        return {name: np.concatenate([p.pop(name) for p in parts]) for name in list(parts[0])}
+        return {name: column[: self.read] for name, column in self.filled.items()}
 
 
 def _read_topics(
