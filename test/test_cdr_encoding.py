@@ -26,18 +26,15 @@ from theodolite_comp.io.bag_files import BagReader, BagWriter
 from theodolite_comp.io.bag_writing import (
     COMPENSATED_TOPIC,
     COMPENSATED_TYPE,
-    compensate_into_bag,
     compensated_columns,
     write_compensated,
 )
 from theodolite_comp.io.cdr_encoding import encode_records
 from theodolite_comp.io.cdr_layout import CdrLayout, cdr_layout
 from theodolite_comp.io.interfaces import message_definition, typestore
-from theodolite_comp.method.angles import ARCSEC
-from theodolite_comp.method.attitude_error import AttitudeErrorModel
 from theodolite_comp.method.compensation import CompensationResult
-from theodolite_comp.procedure.series import TheodoliteSeries, sorted_attitude_series
-from theodolite_comp.procedure.stream_compensation import CompensatedBatch, compensate_measurements
+from theodolite_comp.procedure.series import TheodoliteSeries
+from theodolite_comp.procedure.stream_compensation import CompensatedBatch
 
 #: The stddev fields the lead may add (float64, rad).
 NEW_FIELDS = "float64 azimuth_stddev\nfloat64 elevation_stddev\n"
@@ -275,50 +272,3 @@ def test_written_bag_holds_what_rosbags_would_have_serialized(
         )
         assert (topic, msgtype, stamp) == (COMPENSATED_TOPIC, COMPENSATED_TYPE, stamp_k)
         assert raw == bytes(store.serialize_cdr(expected, COMPENSATED_TYPE))
-
-
-def test_compensating_in_chunks_writes_what_one_batch_would(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    """Chunks of 4 (invalid samples, an attitude gap, other frames among them): same bytes."""
-    n = 23
-    stamps = 1_700_000_000_000_000_000 + 20_000_000 * np.arange(n, dtype=np.int64)
-    azimuth = np.linspace(0.1, 6.0, n)
-    azimuth[[3, 9]] = [np.nan, 7.0]  # not finite, out of range
-    measurements = TheodoliteSeries(
-        stamp_ns=stamps,
-        target_id=np.array([f"T{k % 4}" * (k % 3) for k in range(n)], dtype=np.str_),
-        azimuth=azimuth,
-        elevation=np.linspace(-0.1, 0.5, n),
-        frame_id=np.array(["deck"] * 10 + ["mast"] + ["deck"] * (n - 11), dtype=np.str_),
-    )
-    att_stamps = stamps[0] - 10**8 + 10**7 * np.arange(60, dtype=np.int64)
-    att_stamps = att_stamps[(att_stamps < stamps[14]) | (att_stamps > stamps[17])]  # a gap
-    attitude = sorted_attitude_series(
-        att_stamps,
-        0.01 * np.sin(np.arange(att_stamps.size)),
-        0.02 * np.cos(np.arange(att_stamps.size)),
-        np.full(att_stamps.size, 1.0),
-        "attitude",
-    )
-    calibration = AttitudeErrorModel(
-        err_roll=11.0 * ARCSEC, err_pitch=-9.0 * ARCSEC, err_heading=40.0 * ARCSEC
-    )
-
-    def compensate(part: TheodoliteSeries) -> CompensatedBatch:
-        return compensate_measurements(
-            part, attitude, calibration, max_attitude_gap=0.05, deck_frame_id="deck"
-        )
-
-    whole = compensate(measurements)
-    assert whole.status_counts["invalid"] >= 4 and len(whole.counts) == 3
-    with BagWriter(tmp_path / "one") as writer:
-        write_compensated(writer, measurements, whole)
-    monkeypatch.setattr(bag_writing, "CHUNK_MESSAGES", 4)
-    with BagWriter(tmp_path / "chunks") as writer:
-        output = compensate_into_bag(writer, measurements, compensate)
-    assert output.written == n
-    assert output.status_counts == whole.status_counts
-    assert output.invalid_counts == whole.counts
-    with BagReader(tmp_path / "one") as one, BagReader(tmp_path / "chunks") as chunks:
-        assert list(chunks.raw_messages()) == list(one.raw_messages())

@@ -23,10 +23,9 @@ from theodolite_comp.database import RegressionDatabase, mask_url
 from theodolite_comp.errors import BagError, InputError
 from theodolite_comp.io.bag_files import BagWriter
 from theodolite_comp.io.bag_reading import read_bag_data
-from theodolite_comp.io.bag_writing import COMPENSATED_TOPIC, compensate_into_bag
+from theodolite_comp.io.bag_writing import COMPENSATED_TOPIC, write_compensated
 from theodolite_comp.procedure.calibration_record import CalibrationRecord
-from theodolite_comp.procedure.series import TheodoliteSeries
-from theodolite_comp.procedure.stream_compensation import CompensatedBatch, compensate_measurements
+from theodolite_comp.procedure.stream_compensation import compensate_measurements
 from theodolite_comp.progress import ProgressLine
 
 
@@ -118,27 +117,23 @@ def run(args: argparse.Namespace) -> int:
         read_gps=False,
         progress=ProgressLine("compensate: reading bag", not args.quiet),
     )
-    deck_frame_id = str(settings.parameters.get("deck_frame_id", ""))
-
-    def compensate_part(measurements: TheodoliteSeries) -> CompensatedBatch:
-        return compensate_measurements(
-            measurements,
-            data.attitude,
-            calibration,
-            method=args.method,
-            max_attitude_gap=args.max_attitude_gap,
-            deck_frame_id=deck_frame_id,
-        )
-
+    batch = compensate_measurements(
+        data.theodolite,
+        data.attitude,
+        calibration,
+        method=args.method,
+        max_attitude_gap=args.max_attitude_gap,
+        deck_frame_id=str(settings.parameters.get("deck_frame_id", "")),
+    )
     with BagWriter(args.out, storage=args.storage) as writer:
-        output = compensate_into_bag(
+        written = write_compensated(
             writer,
             data.theodolite,
-            compensate_part,
+            batch,
             station_frame_id=str(settings.parameters.get("station_frame_id", "station")),
             progress=ProgressLine("compensate: writing bag", not args.quiet),
         )
-    written, counts = output.written, output.status_counts
+    counts = batch.status_counts
     out = human_stream(args)
     if calibration is not None:
         print(record_summary(calibration), file=out)
@@ -148,7 +143,7 @@ def run(args: argparse.Namespace) -> int:
         f"uncompensated, {counts['invalid']} invalid)",
         file=out,
     )
-    for reason, count in output.invalid_counts.items():
+    for reason, count in batch.counts.items():
         print(f"  invalid: {count} × {reason}", file=out)
     if args.json:
         write_json(
@@ -157,7 +152,7 @@ def run(args: argparse.Namespace) -> int:
                 "measurements": len(data.theodolite),
                 "written": written,
                 "status": counts,
-                "invalid_reasons": output.invalid_counts,
+                "invalid_reasons": batch.counts,
                 "calibration_id": calibration.calibration_id if calibration else "",
                 "method": args.method,
             },

@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-from collections import Counter
 from collections.abc import Callable
-from dataclasses import dataclass, fields, replace
 from typing import Any
 
 import numpy as np
@@ -101,61 +99,3 @@ def write_compensated(
     if progress is not None:
         progress(total, total)
     return total
-
-
-def measurements_slice(measurements: TheodoliteSeries, start: int, stop: int) -> TheodoliteSeries:
-    """Measurements `start` to `stop` (every per-measurement array cut alike)."""
-    n = len(measurements)
-    cut = {
-        f.name: value[start:stop]
-        for f in fields(measurements)
-        if isinstance(value := getattr(measurements, f.name), np.ndarray) and len(value) == n
-    }
-    return replace(measurements, **cut)
-
-
-@dataclass(frozen=True)
-class CompensatedOutput:
-    """What :func:`compensate_into_bag` wrote."""
-
-    written: int
-    status_counts: dict[str, int]  # compensated / uncompensated / invalid
-    invalid_counts: dict[str, int]  # reason -> measurements
-
-
-def compensate_into_bag(
-    writer: BagWriter,
-    measurements: TheodoliteSeries,
-    compensate: Callable[[TheodoliteSeries], CompensatedBatch],
-    *,
-    station_frame_id: str = "station",
-    topic: str = COMPENSATED_TOPIC,
-    progress: Callable[[int, int], None] | None = None,
-) -> CompensatedOutput:
-    """Compensate and write CHUNK_MESSAGES measurements at a time, in their order.
-
-    Each measurement's output depends on it and the attitude alone, so the
-    chunks give what one batch would; the work memory is a chunk's, whatever
-    the bag's length.
-
-    Args:
-        compensate: Measurements -> their batch (e.g. ``compensate_measurements``
-            with the attitude and calibration bound).
-    """
-    total = len(measurements)
-    status: Counter[str] = Counter()
-    invalid: Counter[str] = Counter()
-    writer.add_topic(topic, COMPENSATED_TYPE)
-    for start in range(0, total, CHUNK_MESSAGES):
-        stop = min(start + CHUNK_MESSAGES, total)
-        part = measurements_slice(measurements, start, stop)
-        batch = compensate(part)
-        write_compensated(writer, part, batch, station_frame_id=station_frame_id, topic=topic)
-        status.update(batch.status_counts)
-        invalid.update(batch.counts)
-        if progress is not None:
-            progress(stop, total)
-    if progress is not None:
-        progress(total, total)
-    counts = {k: status[k] for k in ("compensated", "uncompensated", "invalid")}
-    return CompensatedOutput(total, counts, dict(invalid))
