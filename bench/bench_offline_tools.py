@@ -118,23 +118,29 @@ def raw_read(bag: Path, topics: tuple[str, ...]) -> list[tuple[int, int]]:
     return kept
 
 
-def compensated_message(target_id: str) -> object:
-    """A CompensatedAngles as compensate writes it for the bench's calibration (dummy angles)."""
+def compensated_messages() -> Callable[[int, str], object]:
+    """Builder of CompensatedAngles as compensate writes them (dummy angles), classes found once."""
     store = typestore()
     header_cls = store.types["std_msgs/msg/Header"]
     time_cls = store.types["builtin_interfaces/msg/Time"]
-    return store.types[COMPENSATED_TYPE](
-        header=header_cls(stamp=time_cls(sec=0, nanosec=0), frame_id="station"),
-        target_id=target_id,
-        azimuth=1.0,
-        elevation=0.5,
-        raw_azimuth=1.0,
-        raw_elevation=0.5,
-        correction_azimuth=0.0,
-        correction_elevation=0.0,
-        calibration_id="bench-truth",
-        status=0,
-    )
+    msg_cls = store.types[COMPENSATED_TYPE]
+
+    def build(stamp_ns: int, target_id: str) -> object:
+        sec, nanosec = divmod(stamp_ns, 1_000_000_000)
+        return msg_cls(
+            header=header_cls(stamp=time_cls(sec=sec, nanosec=nanosec), frame_id="station"),
+            target_id=target_id,
+            azimuth=1.0,
+            elevation=0.5,
+            raw_azimuth=1.0,
+            raw_elevation=0.5,
+            correction_azimuth=0.0,
+            correction_elevation=0.0,
+            calibration_id="bench-truth",
+            status=0,
+        )
+
+    return build
 
 
 def raw_io(bag: Path, out: Path) -> None:
@@ -144,7 +150,7 @@ def raw_io(bag: Path, out: Path) -> None:
     has the size of this one; the same bytes object is written each time.
     """
     store = typestore()
-    record = bytes(store.serialize_cdr(compensated_message(""), COMPENSATED_TYPE))
+    record = bytes(store.serialize_cdr(compensated_messages()(0, ""), COMPENSATED_TYPE))
     kept = raw_read(bag, COMPENSATE_TOPICS)
     with Writer(out, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
         conn = writer.add_connection(COMPENSATED_TOPIC, COMPENSATED_TYPE, typestore=store)
@@ -165,25 +171,11 @@ def floor_compensate(bag: Path, out: Path) -> None:
                 stamp = msg.header.stamp  # type: ignore[attr-defined]
                 stamp_ns = stamp.sec * 1_000_000_000 + stamp.nanosec
                 stamps.append((stamp_ns, msg.target_id))  # type: ignore[attr-defined]
-    header_cls = store.types["std_msgs/msg/Header"]
-    time_cls = store.types["builtin_interfaces/msg/Time"]
-    msg_cls = store.types[COMPENSATED_TYPE]
+    build = compensated_messages()
     with Writer(out, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
         conn = writer.add_connection(COMPENSATED_TOPIC, COMPENSATED_TYPE, typestore=store)
         for stamp_ns, target in stamps:
-            sec, nanosec = divmod(stamp_ns, 1_000_000_000)
-            msg = msg_cls(
-                header=header_cls(stamp=time_cls(sec=sec, nanosec=nanosec), frame_id="station"),
-                target_id=target,
-                azimuth=1.0,
-                elevation=0.5,
-                raw_azimuth=1.0,
-                raw_elevation=0.5,
-                correction_azimuth=0.0,
-                correction_elevation=0.0,
-                calibration_id="bench-truth",
-                status=0,
-            )
+            msg = build(stamp_ns, target)
             writer.write(conn, stamp_ns, store.serialize_cdr(msg, COMPENSATED_TYPE))
 
 

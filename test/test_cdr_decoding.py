@@ -60,10 +60,20 @@ def _assert_equal(
         assert same_values(columns[f.path], expected, f.basetype), f"{what}: {f.path}"
 
 
-def _messages(
-    store: Typestore, msgtype: str
-) -> st.SearchStrategy[list[tuple[dict[str, Any], bool]]]:
-    return st.lists(st.tuples(leaves(store, msgtype), st.booleans()), min_size=1, max_size=24)
+Drawn = list[tuple[dict[str, Any], bool]]  # (leaf values, little-endian) per message
+
+
+def _draw(data: st.DataObject, msgtype: str) -> tuple[Typestore, CdrLayout, Drawn, list[bytes]]:
+    """The package's typestore, the type's layout, messages drawn, and rosbags' bytes of them."""
+    store = typestore()
+    drawn = data.draw(
+        st.lists(st.tuples(leaves(store, msgtype), st.booleans()), min_size=1, max_size=24)
+    )
+    records = [
+        bytes(store.serialize_cdr(build(store, msgtype, values), msgtype, little_endian=le))
+        for values, le in drawn
+    ]
+    return store, _layout(store, msgtype), drawn, records
 
 
 @pytest.mark.parametrize("msgtype", BULK_TYPES)
@@ -72,13 +82,7 @@ def _messages(
 def test_every_field_equals_rosbags_and_the_values_written(
     msgtype: str, data: st.DataObject
 ) -> None:
-    store = typestore()
-    layout = _layout(store, msgtype)
-    drawn = data.draw(_messages(store, msgtype))
-    records = [
-        bytes(store.serialize_cdr(build(store, msgtype, values), msgtype, little_endian=le))
-        for values, le in drawn
-    ]
+    store, layout, drawn, records = _draw(data, msgtype)
     # Either byte order, mixed in one batch; every record by the vectorized path.
     decoded = decode_records(records, layout, layout.paths, _never)
     assert decoded.fallback_count == 0 and decoded.count == len(records)
@@ -106,9 +110,7 @@ def test_rclpy_serialized_messages_decode_to_their_values(
     msgtype: str, data: st.DataObject
 ) -> None:
     """Fast CDR (what a ROS 2 recorder stores) leaves garbage in padding: it must not matter."""
-    store = typestore()
-    layout = _layout(store, msgtype)
-    drawn = data.draw(_messages(store, msgtype))
+    store, layout, drawn, _ = _draw(data, msgtype)
     records = [
         serialize_message(rclpy_message(store, msgtype, _nested(values))) for values, _ in drawn
     ]
@@ -145,17 +147,8 @@ def _damaged(draw: st.DrawFn, record: bytes) -> bytes:
 def test_damaged_records_decode_as_rosbags_does_or_fail_as_it_does(
     msgtype: str, data: st.DataObject
 ) -> None:
-    store = typestore()
-    layout = _layout(store, msgtype)
-    drawn = data.draw(_messages(store, msgtype))
-    records = [
-        data.draw(
-            _damaged(
-                bytes(store.serialize_cdr(build(store, msgtype, v), msgtype, little_endian=le))
-            )
-        )
-        for v, le in drawn
-    ]
+    store, layout, _, written = _draw(data, msgtype)
+    records = [data.draw(_damaged(r)) for r in written]
     fallback = _rosbags(store, msgtype)
     accepted: list[bytes] = []
     for record in records:
