@@ -4,6 +4,11 @@ Stamps are the messages' header stamps (the measurement epochs), not the bag's
 receive times. Attitude is sorted by stamp and exact duplicates are dropped
 (counted), so it can be interpolated to each theodolite epoch; theodolite
 measurements keep their order, since each one must lead to one output.
+
+The raw records are read in one pass and decoded CHUNK_RECORDS per topic at a
+time by :func:`theodolite_comp.io.cdr_decoding.decode_records` with the
+bag's own message definitions (rosbags for any record it does not take), into
+columns allocated once for the count the bag declares.
 """
 
 from __future__ import annotations

@@ -74,7 +74,8 @@ def _read(grid: NDArray[np.uint8], rows: Rows, start: int, f: CdrField, order: B
     if f.basetype == "bool":  # rosbags: struct '?', any non-zero byte is True
         values: Column = block != 0
     else:
-        values = block.view(f.dtype.newbyteorder(order)).astype(f.dtype, copy=False)
+        # A contiguous copy: a view would keep the chunk's bytes alive with the column.
+        values = np.ascontiguousarray(block.view(f.dtype.newbyteorder(order)), dtype=f.dtype)
     return values.reshape(rows.size, f.count) if f.count else values.reshape(rows.size)
 
 
