@@ -15,17 +15,18 @@ from hypothesis import strategies as st
 from rosbags.interfaces import Nodetype
 from rosbags.typesys.store import Typestore
 
-#: Text without NUL (numpy str_ cannot hold trailing NULs) or surrogates (not UTF-8).
-TEXT = st.text(
-    alphabet=st.characters(exclude_categories=["Cs"], exclude_characters="\x00"),
-    max_size=16,
+#: Any text CDR can carry: UTF-8, so no surrogates; NUL characters included.
+TEXT = st.text(alphabet=st.characters(exclude_categories=["Cs"]), max_size=16)
+#: Text without NUL: what rclpy carries (it cuts a string at its first NUL, C-style).
+C_TEXT = st.text(
+    alphabet=st.characters(exclude_categories=["Cs"], exclude_characters="\x00"), max_size=16
 )
 
 
-def base_values(basetype: str) -> st.SearchStrategy[Any]:
+def base_values(basetype: str, text: st.SearchStrategy[str] = TEXT) -> st.SearchStrategy[Any]:
     """Every value a field of `basetype` can take (floats: NaN, infinities, -0.0 included)."""
     if basetype == "string":
-        return TEXT
+        return text
     if basetype == "bool":
         return st.booleans()
     if basetype == "float64":
@@ -37,25 +38,35 @@ def base_values(basetype: str) -> st.SearchStrategy[Any]:
     return st.integers(int(info.min), int(info.max))
 
 
-def leaf_values(store: Typestore, msgtype: str, prefix: str = "") -> dict[str, Any]:
+def leaf_values(
+    store: Typestore, msgtype: str, text: st.SearchStrategy[str] = TEXT, prefix: str = ""
+) -> dict[str, Any]:
     """path -> strategy of every leaf field (fixed arrays: lists of their length)."""
     out: dict[str, Any] = {}
     for name, desc in store.get_msgdef(msgtype).fields:
         path = f"{prefix}{name}"
         if desc[0] == Nodetype.NAME:
-            out.update(leaf_values(store, str(desc[1]), f"{path}."))
+            out.update(leaf_values(store, str(desc[1]), text, f"{path}."))
         elif desc[0] == Nodetype.BASE:
-            out[path] = base_values(desc[1][0])
+            out[path] = base_values(desc[1][0], text)
         else:
             array: Any = desc[1]
             (_, (basetype, _)), length = array
-            out[path] = st.lists(base_values(basetype), min_size=length, max_size=length)
+            out[path] = st.lists(base_values(basetype, text), min_size=length, max_size=length)
     return out
 
 
-def leaves(store: Typestore, msgtype: str) -> st.SearchStrategy[dict[str, Any]]:
+def leaves(
+    store: Typestore, msgtype: str, text: st.SearchStrategy[str] = TEXT
+) -> st.SearchStrategy[dict[str, Any]]:
     """One message as its leaf values."""
-    return st.fixed_dictionaries(leaf_values(store, msgtype))
+    return st.fixed_dictionaries(leaf_values(store, msgtype, text))
+
+
+def text_array(values: list[str]) -> np.ndarray:
+    """Strings as the tools hold them: str_, or object when one ends in NUL (str_ drops it)."""
+    exact = any(v.endswith("\x00") for v in values)
+    return np.array(values, dtype=object if exact else np.str_).reshape(len(values))
 
 
 def build(store: Typestore, msgtype: str, values: dict[str, Any], prefix: str = "") -> Any:

@@ -188,3 +188,27 @@ def test_a_definition_without_a_needed_field_is_named(tmp_path: Path) -> None:
         BagError, match=r"topic /attitude cannot be read: .*ShipAttitude has no field 'heading'"
     ):
         read_bag_data(path)
+
+
+def test_text_ending_in_nul_is_refused_by_name(tmp_path: Path) -> None:
+    """A series of str_ cannot hold "M1\\x00" apart from "M1": the bag is refused, said where."""
+    store = typestore()
+    path = tmp_path / "bag"
+    with BagWriter(path) as w:
+        for k, target in enumerate(["M1", "M1", "M1\x00"]):
+            theo = store.types[THEO](
+                header=_header(store, 10**9 * (k + 1), "deck"),
+                target_id=target,
+                azimuth=1.0,
+                elevation=0.0,
+            )
+            w.write("/theodolite/angles", THEO, k, theo)
+            att = store.types[ATT](
+                header=_header(store, 10**9 * (k + 1), "deck"), roll=0.0, pitch=0.0, heading=0.0
+            )
+            w.write("/attitude", ATT, k, att)
+    with pytest.raises(
+        BagError,
+        match=r"topic /theodolite/angles, message 2: target_id 'M1\\x00' ends in NUL characters",
+    ):
+        read_bag_data(path)

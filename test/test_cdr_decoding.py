@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from cdr_messages import build, field_of, leaves, same_values
+from cdr_messages import C_TEXT, TEXT, build, field_of, leaves, same_values
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from rclpy.serialization import serialize_message
@@ -63,11 +63,13 @@ def _assert_equal(
 Drawn = list[tuple[dict[str, Any], bool]]  # (leaf values, little-endian) per message
 
 
-def _draw(data: st.DataObject, msgtype: str) -> tuple[Typestore, CdrLayout, Drawn, list[bytes]]:
+def _draw(
+    data: st.DataObject, msgtype: str, text: st.SearchStrategy[str] = TEXT
+) -> tuple[Typestore, CdrLayout, Drawn, list[bytes]]:
     """The package's typestore, the type's layout, messages drawn, and rosbags' bytes of them."""
     store = typestore()
     drawn = data.draw(
-        st.lists(st.tuples(leaves(store, msgtype), st.booleans()), min_size=1, max_size=24)
+        st.lists(st.tuples(leaves(store, msgtype, text), st.booleans()), min_size=1, max_size=24)
     )
     records = [
         bytes(store.serialize_cdr(build(store, msgtype, values), msgtype, little_endian=le))
@@ -110,7 +112,7 @@ def test_rclpy_serialized_messages_decode_to_their_values(
     msgtype: str, data: st.DataObject
 ) -> None:
     """Fast CDR (what a ROS 2 recorder stores) leaves garbage in padding: it must not matter."""
-    store, layout, drawn, _ = _draw(data, msgtype)
+    store, layout, drawn, _ = _draw(data, msgtype, C_TEXT)
     records = [
         serialize_message(rclpy_message(store, msgtype, _nested(values))) for values, _ in drawn
     ]
@@ -317,3 +319,35 @@ def test_real_recording_decodes_as_rosbags_on_every_field(topic: str) -> None:
     decoded = decode_records(records, layout, layout.paths, _never)
     assert decoded.count == len(records) > 900
     _assert_equal(layout, decoded.columns, by_rosbags, topic)
+
+
+def test_text_ending_in_nul_is_kept_exactly() -> None:
+    """A str_ array would drop a final NUL: such a column holds the exact strings instead."""
+    store = typestore()
+    msgtype = BULK_TYPES[1]
+    layout = _layout(store, msgtype)
+    ids = ["M1\x00", "a\x00b", "M1"]
+    records = [
+        bytes(
+            store.serialize_cdr(
+                build(
+                    store,
+                    msgtype,
+                    {
+                        "header.stamp.sec": 1,
+                        "header.stamp.nanosec": 2,
+                        "header.frame_id": "deck",
+                        "target_id": target,
+                        "azimuth": 0.0,
+                        "elevation": 0.0,
+                    },
+                ),
+                msgtype,
+            )
+        )
+        for target in ids
+    ]
+    decoded = decode_records(records, layout, ["target_id", "header.frame_id"], _never)
+    assert decoded.columns["target_id"].dtype == object
+    assert decoded.columns["target_id"].tolist() == ids
+    assert decoded.columns["header.frame_id"].dtype.kind == "U"

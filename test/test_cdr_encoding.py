@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from cdr_messages import TEXT, build, leaf_values
+from cdr_messages import TEXT, build, leaf_values, text_array
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
@@ -59,14 +59,12 @@ def _grown_store(where: str) -> Typestore:
 
 
 def _columns_of(store: Typestore, drawn: list[dict[str, Any]]) -> dict[str, Any]:
-    """Column per leaf path; strings as a numpy str_ array (how the tools hold them)."""
+    """Column per leaf path; strings as the tools hold them (str_, or object with a final NUL)."""
     layout = _layout(store, COMPENSATED_TYPE)
     columns: dict[str, Any] = {}
     for f in layout.fields:
         values = [d[f.path] for d in drawn]
-        columns[f.path] = (
-            np.array(values, dtype=np.str_) if f.is_string else np.array(values, dtype=f.dtype)
-        )
+        columns[f.path] = text_array(values) if f.is_string else np.array(values, dtype=f.dtype)
     return columns
 
 

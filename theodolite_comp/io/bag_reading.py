@@ -127,6 +127,14 @@ class _TopicColumns:
             raise BagError(msg) from err
         self.pending = []
         columns = decoded.columns
+        for name, texts in columns.items():
+            if texts.dtype == object:  # text ending in NUL, which a str_ series cannot hold
+                k = next(i for i, t in enumerate(texts.tolist()) if str(t).endswith("\x00"))
+                msg = (
+                    f"bag {self.path}: topic {self.topic}, message {self.read + k}: {name} "
+                    f"{texts[k]!r} ends in NUL characters; expected text without them"
+                )
+                raise BagError(msg)
         sec, nanosec = (columns.pop(p) for p in _STAMP)
         columns["stamp_ns"] = sec.astype(np.int64) * 1_000_000_000 + nanosec.astype(np.int64)
         start, stop = self.read, self.read + decoded.count

@@ -13,8 +13,9 @@ over-long, a type without a :func:`cdr_layout`) goes to the fallback, rosbags'
 deserializer, one record at a time, which decodes it or raises: the two paths
 never give different values.
 
-Strings come out as numpy ``str_`` arrays, which, like every str_ array,
-cannot hold trailing NUL characters (either path).
+Strings come out as numpy ``str_`` arrays, or, when a value ends in a NUL
+character (which a str_ array would drop), as an object array of the exact
+Python strings.
 """
 
 from __future__ import annotations
@@ -101,7 +102,13 @@ def _texts(grid: NDArray[np.uint8], rows: Rows, start: int, size: int) -> tuple[
             texts.append("")
             undecodable.append(j)
     bad = rows[np.isin(inverse, undecodable)] if undecodable else rows[:0]
-    return np.array(texts, dtype=np.str_)[inverse], bad
+    return text_column(texts)[inverse], bad
+
+
+def text_column(texts: list[str]) -> Column:
+    """`texts` as a str_ array, or as an object array if one ends in NUL (str_ would drop it)."""
+    exact = any(t.endswith("\x00") for t in texts)
+    return np.array(texts, dtype=object if exact else np.str_).reshape(len(texts))
 
 
 def _parts(
@@ -177,8 +184,10 @@ class _Columns:
     def finish(self) -> dict[str, Column]:
         out = dict(self.numeric)
         for path, pieces in self.text.items():
-            width = max((v.dtype.itemsize // 4 for _, v in pieces), default=1)
-            column = np.empty(self.n, dtype=f"<U{max(width, 1)}")
+            dtype = np.dtype("<U1")
+            for _, values in pieces:
+                dtype = np.promote_types(dtype, values.dtype)  # the widest str_, or object
+            column = np.empty(self.n, dtype=dtype)
             for rows, values in pieces:
                 column[rows] = values
             out[path] = column
@@ -254,11 +263,11 @@ def decode_records(
     n = len(records)
     if layout is None:
         everything = _fallback_columns(records, np.arange(n), paths, fallback)
-        return DecodedColumns(
-            {p: np.array(v) if v else np.empty(0) for p, v in zip(paths, everything, strict=True)},
-            n,
-            n,
-        )
+        columns = {
+            p: text_column(v) if v and isinstance(v[0], str) else np.array(v)
+            for p, v in zip(paths, everything, strict=True)
+        }
+        return DecodedColumns(columns, n, n)
     fields = [layout.field(p) for p in paths]
     wanted = set(paths)
     out = _Columns(fields, n)
@@ -292,7 +301,6 @@ def decode_records(
     if fallback_rows.size:
         by_rosbags = _fallback_columns(records, fallback_rows, paths, fallback)
         for f, items in zip(fields, by_rosbags, strict=True):
-            dtype = np.str_ if f.is_string else f.dtype
-            column = np.array(items, dtype=dtype)
+            column = text_column(items) if f.is_string else np.array(items, dtype=f.dtype)
             out.put(f.path, fallback_rows, column.reshape(fallback_rows.size, *column.shape[1:]))
     return DecodedColumns(out.finish(), n, int(fallback_rows.size))
