@@ -61,7 +61,8 @@ Progress = Callable[[int, int], None]
 #: How often (messages) the progress callback is called while reading.
 _PROGRESS_EVERY = 20000
 
-#: Records of one topic decoded at once: bounds the raw bytes held while reading.
+#: Records of one topic decoded at once (at least; fewer than 20000 more): bounds the
+#: raw bytes held while reading.
 CHUNK_RECORDS = 65536
 
 _STAMP = ("header.stamp.sec", "header.stamp.nanosec")
@@ -125,7 +126,7 @@ class _TopicColumns:
         except AttributeError as err:  # a type without a layout, lacking a field
             msg = f"bag {self.path}: topic {self.topic} ({self.msgtype}) cannot be read: {err}"
             raise BagError(msg) from err
-        self.pending = []
+        self.pending.clear()  # the same list: the reading loop holds its append
         columns = decoded.columns
         for name, texts in columns.items():
             if texts.dtype == object:  # text ending in NUL, which a str_ series cannot hold
@@ -168,16 +169,22 @@ def _read_topics(
             of a topic than its index declares (damage the storage did not flag).
     """
     readers = {t: _TopicColumns(reader, t, paths) for t, paths in topics.items()}
-    every, done = _PROGRESS_EVERY, 0
+    appends = {t: c.pending.append for t, c in readers.items()}
+    # The loop runs once per message: it only files the record; every `step`
+    # messages, full chunks are decoded and progress is reported.
+    step = min(CHUNK_RECORDS, _PROGRESS_EVERY)
+    done, check = 0, step
     try:
         for conn, _, raw in reader.connection_messages(list(topics)):
-            columns = readers[conn.topic]
-            columns.pending.append(raw)
-            if len(columns.pending) >= CHUNK_RECORDS:
-                columns.flush()
+            appends[conn.topic](raw)
             done += 1
-            if progress is not None and done % every == 0:
-                progress(done, total)
+            if done == check:
+                check += step
+                for columns in readers.values():
+                    if len(columns.pending) >= CHUNK_RECORDS:
+                        columns.flush()
+                if progress is not None:
+                    progress(done, total)
         out = {t: c.columns() for t, c in readers.items()}
     except READ_ERRORS as err:
         msg = f"bag {reader.path} is corrupt or truncated: {err}"
