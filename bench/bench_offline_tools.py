@@ -47,6 +47,7 @@ import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 
@@ -119,25 +120,32 @@ def raw_read(bag: Path, topics: tuple[str, ...]) -> list[tuple[int, int]]:
 
 
 def compensated_messages() -> Callable[[int, str], object]:
-    """Builder of CompensatedAngles as compensate writes them (dummy angles), classes found once."""
+    """Builder of CompensatedAngles as compensate writes them (dummy angles), classes found once.
+
+    float64 fields of the definition not named here (e.g. standard deviations) are 0.0.
+    """
     store = typestore()
     header_cls = store.types["std_msgs/msg/Header"]
     time_cls = store.types["builtin_interfaces/msg/Time"]
     msg_cls = store.types[COMPENSATED_TYPE]
+    fixed: dict[str, Any] = {
+        "azimuth": 1.0,
+        "elevation": 0.5,
+        "raw_azimuth": 1.0,
+        "raw_elevation": 0.5,
+        "calibration_id": "bench-truth",
+        "status": 0,
+    }
+    for name, desc in store.get_msgdef(COMPENSATED_TYPE).fields:
+        if desc[1] == ("float64", 0):
+            fixed.setdefault(name, 0.0)
 
     def build(stamp_ns: int, target_id: str) -> object:
         sec, nanosec = divmod(stamp_ns, 1_000_000_000)
         return msg_cls(
             header=header_cls(stamp=time_cls(sec=sec, nanosec=nanosec), frame_id="station"),
             target_id=target_id,
-            azimuth=1.0,
-            elevation=0.5,
-            raw_azimuth=1.0,
-            raw_elevation=0.5,
-            correction_azimuth=0.0,
-            correction_elevation=0.0,
-            calibration_id="bench-truth",
-            status=0,
+            **fixed,
         )
 
     return build

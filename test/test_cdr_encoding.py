@@ -8,7 +8,7 @@ definition alone: the encoder knows no field list of its own.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
@@ -36,8 +36,8 @@ from theodolite_comp.method.compensation import CompensationResult
 from theodolite_comp.procedure.series import TheodoliteSeries
 from theodolite_comp.procedure.stream_compensation import CompensatedBatch
 
-#: The stddev fields the lead may add (float64, rad).
-NEW_FIELDS = "float64 azimuth_stddev\nfloat64 elevation_stddev\n"
+#: Two float64 fields a later CompensatedAngles may gain (as it gained its stddev ones).
+NEW_FIELDS = "float64 extra_azimuth\nfloat64 extra_elevation\n"
 
 
 def _layout(store: Typestore, msgtype: str) -> CdrLayout:
@@ -47,7 +47,7 @@ def _layout(store: Typestore, msgtype: str) -> CdrLayout:
 
 
 def _grown_store(where: str) -> Typestore:
-    """A typestore whose CompensatedAngles has the two stddev fields `where` ("middle", "end")."""
+    """A typestore whose CompensatedAngles has NEW_FIELDS `where` ("middle", "end")."""
     text = message_definition(COMPENSATED_TYPE)
     if where == "middle":
         text = text.replace("string calibration_id", NEW_FIELDS + "string calibration_id")
@@ -70,8 +70,8 @@ def _columns_of(store: Typestore, drawn: list[dict[str, Any]]) -> dict[str, Any]
 
 STORES: dict[str, Callable[[], Typestore]] = {
     "package": typestore,
-    "stddev in the middle": lambda: _grown_store("middle"),
-    "stddev after status": lambda: _grown_store("end"),
+    "fields added in the middle": lambda: _grown_store("middle"),
+    "fields added after the end": lambda: _grown_store("end"),
 }
 
 
@@ -82,7 +82,7 @@ def test_bytes_equal_rosbags_serializer(which: str, data: st.DataObject) -> None
     store = STORES[which]()
     layout = _layout(store, COMPENSATED_TYPE)
     if which != "package":
-        assert {"azimuth_stddev", "elevation_stddev"} <= set(layout.paths)
+        assert {"extra_azimuth", "extra_elevation"} <= set(layout.paths)
     drawn = data.draw(
         st.lists(st.fixed_dictionaries(leaf_values(store, COMPENSATED_TYPE)), max_size=24)
     )
@@ -150,7 +150,7 @@ def _valid_columns(n: int = 3) -> dict[str, Any]:
     ("change", "message"),
     [
         ({"azimuth": None}, r"no value for azimuth \(its fields: header.stamp.sec, "),
-        ({"azimuth_stddev": np.zeros(3)}, r"no such field azimuth_stddev"),
+        ({"azimuth_sigma": np.zeros(3)}, r"no such field azimuth_sigma"),
         (
             {"status": np.array([0, 1, 256])},
             r"field status: values 0..256 outside uint8 \[0, 255\]",
@@ -179,32 +179,31 @@ def test_values_rosbags_would_refuse_are_refused_by_name(
 
 
 @dataclass(frozen=True)
-class _ResultWithStddev(CompensationResult):
-    """What the result may become: the stddev attributes beside the others."""
+class _ResultWithExtra(CompensationResult):
+    """What the result may become: two more per-measurement attributes."""
 
-    azimuth_stddev: np.ndarray
-    elevation_stddev: np.ndarray
+    extra_azimuth: np.ndarray
+    extra_elevation: np.ndarray
 
 
 def _batch(n: int, result_type: type[CompensationResult] = CompensationResult) -> CompensatedBatch:
+    """A batch of `n` distinct values per field; any per-sample field not named here: k * 1e-7."""
     k = np.arange(n, dtype=np.float64)
-    extra = (
-        {"azimuth_stddev": 1e-6 * k, "elevation_stddev": 2e-6 * k}
-        if result_type is _ResultWithStddev
-        else {}
-    )
-    result = result_type(
-        azimuth=0.1 * k,
-        elevation=0.01 * k,
-        raw_azimuth=0.1 * k + 1e-5,
-        raw_elevation=0.01 * k - 1e-5,
-        correction_azimuth=np.full(n, 1e-5),
-        correction_elevation=np.full(n, -1e-5),
-        status=(np.arange(n) % 3).astype(np.uint8),
-        calibration_id="cal-7",
-        method="linearized",
-        **extra,
-    )
+    values: dict[str, Any] = {
+        "azimuth": 0.1 * k,
+        "elevation": 0.01 * k,
+        "raw_azimuth": 0.1 * k + 1e-5,
+        "raw_elevation": 0.01 * k - 1e-5,
+        "correction_azimuth": np.full(n, 1e-5),
+        "correction_elevation": np.full(n, -1e-5),
+        "status": (np.arange(n) % 3).astype(np.uint8),
+        "calibration_id": "cal-7",
+        "method": "linearized",
+        "extra_azimuth": 1e-6 * k,
+        "extra_elevation": 2e-6 * k,
+    }
+    names = [f.name for f in fields(result_type)]
+    result = result_type(**{name: values.get(name, 1e-7 * k) for name in names})
     return CompensatedBatch(result=result, invalid_reason=np.zeros(n, dtype=np.uint8))
 
 
@@ -223,14 +222,14 @@ def test_new_result_fields_reach_the_message_without_code() -> None:
     store = _grown_store("middle")
     layout = _layout(store, COMPENSATED_TYPE)
     n = 5
-    columns = compensated_columns(layout, _measurements(n), _batch(n, _ResultWithStddev), "st")
+    columns = compensated_columns(layout, _measurements(n), _batch(n, _ResultWithExtra), "st")
     records = encode_records(layout, columns, n)
     decoded: list[Any] = [store.deserialize_cdr(r, COMPENSATED_TYPE) for r in records]
-    assert [m.azimuth_stddev for m in decoded] == pytest.approx(1e-6 * np.arange(n), abs=0)
-    assert [m.elevation_stddev for m in decoded] == pytest.approx(2e-6 * np.arange(n), abs=0)
+    assert [m.extra_azimuth for m in decoded] == pytest.approx(1e-6 * np.arange(n), abs=0)
+    assert [m.extra_elevation for m in decoded] == pytest.approx(2e-6 * np.arange(n), abs=0)
     assert [m.header.frame_id for m in decoded] == ["st"] * n
     plain = compensated_columns(layout, _measurements(n), _batch(n), "st")
-    with pytest.raises(InputError, match="no value for azimuth_stddev, elevation_stddev"):
+    with pytest.raises(InputError, match="no value for extra_azimuth, extra_elevation"):
         encode_records(layout, plain, n)
 
 
@@ -244,29 +243,25 @@ def test_written_bag_holds_what_rosbags_would_have_serialized(
     with BagWriter(tmp_path / "out") as writer:
         assert write_compensated(writer, measurements, batch, station_frame_id="station") == n
     store = typestore()
-    header_cls, time_cls = (
-        store.types["std_msgs/msg/Header"],
-        store.types["builtin_interfaces/msg/Time"],
-    )
+    layout = _layout(store, COMPENSATED_TYPE)
     r = batch.result
     with BagReader(tmp_path / "out") as reader:
         written = list(reader.raw_messages([COMPENSATED_TOPIC]))
     assert len(written) == n
     for k, (topic, msgtype, stamp, raw) in enumerate(written):
         stamp_k = int(measurements.stamp_ns[k])
-        expected = store.types[COMPENSATED_TYPE](
-            header=header_cls(
-                stamp=time_cls(sec=stamp_k // 10**9, nanosec=stamp_k % 10**9), frame_id="station"
-            ),
-            target_id=str(measurements.target_id[k]),
-            azimuth=float(r.azimuth[k]),
-            elevation=float(r.elevation[k]),
-            raw_azimuth=float(r.raw_azimuth[k]),
-            raw_elevation=float(r.raw_elevation[k]),
-            correction_azimuth=float(r.correction_azimuth[k]),
-            correction_elevation=float(r.correction_elevation[k]),
-            calibration_id="cal-7",
-            status=int(r.status[k]),
-        )
+        # Every field of the definition: the header and target_id from the measurement,
+        # the others from the result's attribute of the same name, serialized by rosbags.
+        values: dict[str, Any] = {
+            "header.stamp.sec": stamp_k // 10**9,
+            "header.stamp.nanosec": stamp_k % 10**9,
+            "header.frame_id": "station",
+            "target_id": str(measurements.target_id[k]),
+            "calibration_id": "cal-7",
+        }
+        for path in layout.paths:
+            if path not in values:
+                values[path] = getattr(r, path)[k].item()
+        expected = build(store, COMPENSATED_TYPE, values)
         assert (topic, msgtype, stamp) == (COMPENSATED_TOPIC, COMPENSATED_TYPE, stamp_k)
         assert raw == bytes(store.serialize_cdr(expected, COMPENSATED_TYPE))
