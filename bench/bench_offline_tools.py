@@ -12,8 +12,8 @@ from other processes hits all alike, best of --repeat:
 
 * raw read: rosbags' Reader yielding the raw records of the topics the tool
   reads, nothing decoded: the I/O limit of reading;
-* raw I/O (compensate only): the raw read plus rosbags' Writer writing one
-  record of the output's size per theodolite message: the I/O limit of the tool;
+* raw I/O (compensate only): the raw read plus the package's BagWriter writing
+  one record of the output's size per theodolite message: the tool's I/O limit;
 * floor: the naive rosbags loop: read + deserialize every message of those
   topics; for compensate also serialize + write one CompensatedAngles per
   theodolite message;
@@ -52,6 +52,7 @@ from typing import Any
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 
 from theodolite_comp import cli
+from theodolite_comp.io.bag_files import BagWriter
 from theodolite_comp.io.bag_writing import COMPENSATED_TOPIC, COMPENSATED_TYPE
 from theodolite_comp.io.interfaces import typestore
 from theodolite_comp.procedure.calibration_record import CalibrationRecord, Conditions
@@ -152,18 +153,18 @@ def compensated_messages() -> Callable[[int, str], object]:
 
 
 def raw_io(bag: Path, out: Path) -> None:
-    """The raw read, plus one raw record per theodolite record written as compensate does.
+    """The raw read, plus one raw record per theodolite record, written by the tool's writer.
 
     The mission target id is "" throughout, so every record compensate writes
-    has the size of this one; the same bytes object is written each time.
+    has the size of this one; the same bytes object is written each time, by
+    :class:`BagWriter` (whatever storage it uses: the tool's I/O limit).
     """
-    store = typestore()
-    record = bytes(store.serialize_cdr(compensated_messages()(0, ""), COMPENSATED_TYPE))
+    record = bytes(typestore().serialize_cdr(compensated_messages()(0, ""), COMPENSATED_TYPE))
     kept = raw_read(bag, COMPENSATE_TOPICS)
-    with Writer(out, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
-        conn = writer.add_connection(COMPENSATED_TOPIC, COMPENSATED_TYPE, typestore=store)
-        for timestamp, _ in kept:
-            writer.write(conn, timestamp, record)
+    with BagWriter(out) as writer:
+        writer.write_raw_many(
+            COMPENSATED_TOPIC, COMPENSATED_TYPE, [t for t, _ in kept], [record] * len(kept)
+        )
 
 
 def floor_compensate(bag: Path, out: Path) -> None:
