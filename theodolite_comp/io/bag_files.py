@@ -31,6 +31,7 @@ from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
 
 from theodolite_comp.errors import BagError
+from theodolite_comp.io.cdr_layout import CdrLayout, cdr_layout
 from theodolite_comp.io.interfaces import typestore
 from theodolite_comp.io.mcap_storage import Attachment, McapStorage
 from theodolite_comp.io.rosbag2_conventions import RECORDED_QOS, fully_qualified
@@ -184,6 +185,16 @@ class BagWriter:
             raise BagError(msg)
         return storage
 
+    def write_raw_many(
+        self, topic: str, msgtype: str, timestamps_ns: Iterable[int], records: Iterable[bytes]
+    ) -> None:
+        """Append already serialized CDR records, one per timestamp, in order."""
+        conn = self._connections.get(topic) or self._connection(topic, msgtype)
+        assert self._writer is not None
+        write = self._writer.write
+        for timestamp, data in zip(timestamps_ns, records, strict=True):
+            write(conn, timestamp, data)
+
     def __exit__(
         self,
         exc_type: type[BaseException] | None,
@@ -301,6 +312,19 @@ class BagReader:
         """
         reader = self.reader
         return reader.typestore.deserialize_cdr if reader.is2 else reader.deserialize
+
+    def cdr_layout(self, msgtype: str) -> CdrLayout | None:
+        """The CDR layout of `msgtype` as the bag defines it (None: not CDR, or no layout).
+
+        The bag's own definitions, not this package's: they are what its bytes were written in.
+        """
+        reader = self.reader
+        if not reader.is2:  # ROS 1 messages are not CDR
+            return None
+        try:
+            return cdr_layout(reader.typestore, msgtype)
+        except KeyError:
+            return None
 
     def connection_messages(
         self, topics: Iterable[str] | None = None
