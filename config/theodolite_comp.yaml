@@ -88,6 +88,18 @@
     estimate_time_offset: true
     max_time_offset_s: 0.05
     max_time_offset_sigma_s: 0.0002
+    # Attitude errors that follow the motion (docs/method.md, "Attitude errors
+    # that follow the motion"): besides the constants, a calibration keeps
+    # terms in the instantaneous roll, pitch, their rates and accelerations,
+    # only where they predict held-out data better (cross-validated by time
+    # blocks), are determined and significant; else the constant model.
+    # motion_terms: "auto" (18 candidates), "none", or the candidates, e.g.
+    #   "roll:roll_accel, pitch:pitch_accel, heading:roll".
+    # motion_min_gain: least fall of the held-out RMS for a term (0.01 = 1 %).
+    # motion_max_terms: most terms kept.
+    motion_terms: "auto"
+    motion_min_gain: 0.01
+    motion_max_terms: 6
 
 # --- fusion node: attitude + two GPS antennas → ship_state ------------------
 fusion_node:

@@ -147,8 +147,9 @@ def test_one_percent_gross_outliers_do_not_move_the_result() -> None:
 def test_planned_layout_keeps_the_papers_numbers() -> None:
     pre = scenario_inputs(simulate(kind="pre_mission", sea_state=3, duration_s=400.0, seed=5))
     obs_set, gps = pre.observations(), pre.gps_epochs()
-    # The three errors alone (the clock offset, issue 11, is held at 0 here).
-    settings = dataclasses.replace(pre.settings, estimate_time_offset=False)
+    # The three errors alone: the paper's model (the clock offset, issue 11, held at 0 and
+    # no motion terms, issue 15: this scenario's error has a part that follows the swing).
+    settings = dataclasses.replace(pre.settings, estimate_time_offset=False, motion_terms="none")
     auto = regress(obs_set, settings, gps).result
     paper = regress(obs_set, settings, gps, estimator="segmented").result
     # Today's computation, by the paper's functions directly (Eq. 7-9 with Eq. 10-12 weights).

@@ -157,6 +157,7 @@ def test_bad_method_and_calibration() -> None:
         calibration_id = "x"
         covariance = None
         time_offset = 0.0
+        motion = None
 
     with pytest.raises(InputError, match=r"calibration\.err_roll"):
         compensate(0.0, 0.0, 0.0, 0.0, 0.0, calibration=Broken())

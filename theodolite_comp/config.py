@@ -58,6 +58,9 @@ class Settings:
     estimate_time_offset: bool = True
     max_time_offset_s: float = 0.05
     max_time_offset_sigma_s: float = 0.0002
+    motion_terms: str = "auto"
+    motion_min_gain: float = 0.01
+    motion_max_terms: int = 6
     source: str = "<parameters>"
     #: Every parameter of the merged sections, including ones not modelled above.
     parameters: Mapping[str, Any] = field(default_factory=dict, repr=False, compare=False)
@@ -169,7 +172,52 @@ _DOUBLE_RULES: tuple[tuple[str, str, Callable[[float], bool]], ...] = (
     ("time_offset_s", "within ±1 s", lambda v: abs(v) <= 1.0),
     ("max_time_offset_s", "> 0", lambda v: v > 0.0),
     ("max_time_offset_sigma_s", "> 0", lambda v: v > 0.0),
+    ("motion_min_gain", "a fraction in [0, 1)", lambda v: 0.0 <= v < 1.0),
 )
+
+#: Optional integers of the shared section: (key, least value).
+_INTEGER_RULES: tuple[tuple[str, int], ...] = (
+    ("min_segment_samples", 1),
+    ("motion_max_terms", 0),
+)
+
+#: Names a motion term may have: "<axis>:<regressor>" (theodolite_comp.method.motion_terms).
+MOTION_AXES: tuple[str, ...] = ("roll", "pitch", "heading")
+MOTION_REGRESSORS: tuple[str, ...] = (
+    "roll",
+    "pitch",
+    "abs_roll",
+    "abs_pitch",
+    "roll_pitch",
+    "roll_rate",
+    "pitch_rate",
+    "heading_rate",
+    "roll_accel",
+    "pitch_accel",
+)
+
+
+def motion_term_names(value: str) -> tuple[str, ...]:
+    """The candidates a ``motion_terms`` value lists (separated by commas or spaces)."""
+    return tuple(t for t in value.replace(",", " ").split() if t)
+
+
+def _motion_terms(source: str, value: Any) -> str:
+    if not isinstance(value, str) or not value.strip():
+        msg = f"{source}: motion_terms must be 'auto', 'none' or a list of terms, got {value!r}"
+        raise ConfigError(msg)
+    if value.strip() in ("auto", "none"):
+        return value.strip()
+    for name in motion_term_names(value):
+        axis, _, regressor = name.partition(":")
+        if axis not in MOTION_AXES or regressor not in MOTION_REGRESSORS:
+            msg = (
+                f"{source}: motion_terms: {name!r} is not a term; expected 'auto', 'none' or "
+                f"terms '<axis>:<regressor>' (axis {', '.join(MOTION_AXES)}; regressor "
+                f"{', '.join(MOTION_REGRESSORS)})"
+            )
+            raise ConfigError(msg)
+    return value.strip()
 
 
 def _optional_settings(source: str, params: Mapping[str, Any]) -> dict[str, Any]:
@@ -186,12 +234,15 @@ def _optional_settings(source: str, params: Mapping[str, Any]) -> dict[str, Any]
         noise = _doubles(source, "attitude_noise_arcsec", params["attitude_noise_arcsec"], 3)
         _in_range(source, "attitude_noise_arcsec", noise, 0.0, 3600.0)
         optional["attitude_noise_arcsec"] = tuple(noise)
-    if "min_segment_samples" in params:
-        value = params["min_segment_samples"]
-        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-            msg = f"{source}: min_segment_samples must be an integer >= 1, got {value!r}"
-            raise ConfigError(msg)
-        optional["min_segment_samples"] = value
+    for key, least in _INTEGER_RULES:
+        if key in params:
+            value = params[key]
+            if isinstance(value, bool) or not isinstance(value, int) or value < least:
+                msg = f"{source}: {key} must be an integer >= {least}, got {value!r}"
+                raise ConfigError(msg)
+            optional[key] = value
+    if "motion_terms" in params:
+        optional["motion_terms"] = _motion_terms(source, params["motion_terms"])
     if "estimate_time_offset" in params:
         value = params["estimate_time_offset"]
         if not isinstance(value, bool):

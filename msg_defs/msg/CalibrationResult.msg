@@ -33,3 +33,13 @@ float64 condition_number  # of the Eq. 6 design of the data; NaN when unknown
 # NaN when not estimated (or not determined: too little motion).
 float64 time_offset
 float64 time_offset_stddev
+# Attitude-error terms that follow the motion (docs/method.md, "Attitude errors that follow
+# the motion"): δ_axis = err_axis + Σ_k motion_coefficients[k]·(x_k − motion_centres[k]),
+# x_k the regressor of motion_terms[k] ("<axis>:<regressor>", e.g. "roll:roll_accel") of the
+# measured attitude; coefficients in rad per the regressor's SI unit (rad, rad/s, rad/s²,
+# rad² for roll_pitch), swings taken about motion_reference = [roll, pitch], rad. Empty
+# lists: the constants only.
+string[] motion_terms
+float64[] motion_coefficients
+float64[] motion_centres
+float64[] motion_reference

@@ -12,7 +12,8 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.utilities import try_shutdown
 
-from theodolite_comp.commands.common import arcsec_text
+from theodolite_comp.commands.common import arcsec_text, motion_lines
+from theodolite_comp.nodes.messages import result_in_force
 from theodolite_comp.nodes.qos import RESULT_QOS
 from theodolite_comp_msgs.msg import CalibrationResult, CalibrationState
 from theodolite_comp_msgs.srv import StartCalibration
@@ -170,6 +171,9 @@ def _print_result(msg: Any) -> None:
         f"{arcsec_text(msg.err_heading_stddev, signed=False)}"
     )
     print(f"  estimator: {msg.estimator or 'n/a'}")
+    model = result_in_force(msg)
+    for line in motion_lines(model.motion if model else None, model.covariance if model else None):
+        print(line)
     print(
         f"  RMS before: A {arcsec_text(msg.rms_azimuth_before, signed=False)}, "
         f"E {arcsec_text(msg.rms_elevation_before, signed=False)}; after: A "

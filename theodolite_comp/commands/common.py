@@ -6,6 +6,7 @@ import argparse
 import json
 import math
 import sys
+from collections import Counter
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, TextIO
@@ -15,6 +16,8 @@ from theodolite_comp.errors import BagError, InputError
 from theodolite_comp.io.bag_files import check_new_path
 from theodolite_comp.io.bag_reading import TopicNames
 from theodolite_comp.method.angles import to_arcsec
+from theodolite_comp.method.covariance import ParameterCovariance
+from theodolite_comp.method.motion_terms import MotionModel
 from theodolite_comp.procedure.calibration_record import CalibrationRecord
 from theodolite_comp.procedure.observations import ObservationSet
 from theodolite_comp.procedure.series import AttitudeSeries
@@ -215,9 +218,33 @@ def record_summary(record: CalibrationRecord) -> str:
             else ""
         )
         lines.append(f"  correlations {', '.join(pairs)}{cond}")
+    lines.extend(motion_lines(record.motion, record.covariance, record.motion_selection))
     if record.message:
         lines.append(f"  {record.message}")
     return "\n".join(lines)
+
+
+def motion_lines(
+    motion: MotionModel | None, covariance: ParameterCovariance | None, selection: str = ""
+) -> list[str]:
+    """The motion terms of a calibration for people, and how the selection judged the others."""
+    lines = []
+    if motion is not None:
+        sigmas = None
+        if covariance is not None and all(t in covariance.parameters for t in motion.terms):
+            sigmas = [covariance.sigma(t) for t in motion.terms]
+        lines.append(f"  motion terms: {motion.describe(sigmas)}")
+    if selection:
+        verdicts = [line.split(": ", 2) for line in selection.splitlines() if ": " in line]
+        dropped = Counter(
+            parts[2].split(":")[0]
+            for parts in verdicts
+            if len(parts) == 3 and parts[1] == "dropped"
+        )
+        summary = ", ".join(f"{n} {why}" for why, n in dropped.most_common())
+        kept = "none kept" if motion is None else f"{len(motion.terms)} kept"
+        lines.append(f"  motion term selection: {kept}; dropped: {summary or 'none'}")
+    return lines
 
 
 def _short(name: str) -> str:

@@ -211,6 +211,13 @@ def _v5_excluded_counts(conn: Connection) -> None:
     conn.execute(text("ALTER TABLE results ADD COLUMN excluded TEXT NOT NULL DEFAULT '{}'"))
 
 
+def _v6_motion_terms(conn: Connection) -> None:
+    """results.motion: the motion terms of the error model (JSON, NULL: constants only) and
+    results.motion_selection: the verdict on every candidate ('' for older rows)."""
+    conn.execute(text("ALTER TABLE results ADD COLUMN motion TEXT"))
+    conn.execute(text("ALTER TABLE results ADD COLUMN motion_selection TEXT NOT NULL DEFAULT ''"))
+
+
 MIGRATIONS: Final[tuple[Migration, ...]] = (
     Migration(1, "initial schema: campaigns, runs, conditions, results", _v1_initial),
     Migration(
@@ -232,6 +239,11 @@ MIGRATIONS: Final[tuple[Migration, ...]] = (
         5,
         "results.excluded: samples not used, per topic and reason (JSON)",
         _v5_excluded_counts,
+    ),
+    Migration(
+        6,
+        "results.motion, results.motion_selection: motion-correlated error terms (JSON, text)",
+        _v6_motion_terms,
     ),
 )
 

@@ -153,6 +153,9 @@ class ResultRow(Base):
     time_offset_stddev: Mapped[float | None] = mapped_column(Double)
     # "topic: reason" → samples not used, JSON text (migration 5).
     excluded: Mapped[str] = mapped_column(Text, server_default="{}")
+    # The motion terms (JSON, NULL: constants only) and the selection's verdicts (migration 6).
+    motion: Mapped[str | None] = mapped_column(Text)
+    motion_selection: Mapped[str] = mapped_column(Text, server_default="")
 
     run: Mapped[RunRow] = relationship()
     conditions: Mapped[ConditionsRow] = relationship()

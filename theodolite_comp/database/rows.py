@@ -18,6 +18,7 @@ from theodolite_comp.database.exchange import StoredResult
 from theodolite_comp.database.models import CampaignRow, ConditionsRow, ResultRow, RunRow
 from theodolite_comp.errors import DatabaseError, InputError
 from theodolite_comp.method.covariance import ParameterCovariance
+from theodolite_comp.method.motion_terms import MotionModel
 from theodolite_comp.procedure.calibration_record import (
     SEGMENTS,
     CalibrationRecord,
@@ -114,6 +115,8 @@ def insert_record(session: Session, record: CalibrationRecord, run_id: int) -> N
             None if record.covariance is None else json.dumps(record.covariance.to_json_dict())
         ),
         "excluded": json.dumps(record.excluded),
+        "motion": None if record.motion is None else json.dumps(record.motion.to_json_dict()),
+        "motion_selection": record.motion_selection,
     }
     for name in _PLAIN_FLOATS:
         value = getattr(record, name)
@@ -154,6 +157,10 @@ def record_of_row(
             if result.covariance is None
             else ParameterCovariance.from_json_dict(json.loads(result.covariance))
         )
+        values["motion"] = (
+            None if not result.motion else MotionModel.from_json_dict(json.loads(result.motion))
+        )
+        values["motion_selection"] = result.motion_selection or ""
         record = CalibrationRecord(
             calibration_id=result.calibration_id,
             decision=result.decision,  # type: ignore[arg-type]  # CHECK constraint

@@ -367,7 +367,8 @@ def attitude_derivatives(
             f"at index {i}"
         )
     dt = float(np.median(steps))
-    grid = ta[0] + dt * np.arange(int(np.floor((ta[-1] - ta[0]) / dt)) + 1)
+    # The tolerance keeps the last sample on the grid when rounding puts the span a hair short.
+    grid = ta[0] + dt * np.arange(int(np.floor((ta[-1] - ta[0]) / dt + 1e-6)) + 1)
     length = max(5, 2 * round(0.5 * positive_scalar("window_s", window_s) / dt) + 1)
     length = min(length, grid.size - 1 + grid.size % 2)
     # Imported here: scipy.signal costs 0.3-1 s of start-up to every node importing this module.

@@ -39,6 +39,7 @@ from theodolite_comp.method.compensation import CompensationResult, compensate
 from theodolite_comp.method.covariance import ATTITUDE_PARAMETERS, ParameterCovariance
 from theodolite_comp.method.frames import AnglePair, _station_to_deck
 from theodolite_comp.method.joint_regression import conventional_regression, joint_robust_fit
+from theodolite_comp.method.motion_terms import MotionModel
 from theodolite_comp.method.partials import angle_errors
 from theodolite_comp.method.residuals import Observations
 from theodolite_comp.method.segmented_regression import segmented_regression
@@ -96,6 +97,9 @@ class AttitudeErrorModel:
         time_offset: Clock offset, attitude stamp minus measurement epoch, s
             (METHOD.md §9): the attitude of a measurement is the one stamped
             ``t + time_offset`` (applied by the stream compensation).
+        motion: Motion terms of the error (M1,
+            :mod:`theodolite_comp.method.motion_terms`): δ per sample is the
+            constants plus these; None = the constants only.
     """
 
     err_roll: float = 0.0
@@ -108,6 +112,7 @@ class AttitudeErrorModel:
     method: str = ""
     covariance: ParameterCovariance | None = None
     time_offset: float = 0.0
+    motion: MotionModel | None = None
 
     def __post_init__(self) -> None:
         """Require finite errors and finite non-negative sigmas; a covariance from the sigmas."""
@@ -121,6 +126,10 @@ class AttitudeErrorModel:
             raise InputError(f"calibration_id: expected a string, got {self.calibration_id!r}")
         if self.covariance is not None and not isinstance(self.covariance, ParameterCovariance):
             raise InputError(f"covariance: expected a ParameterCovariance, got {self.covariance!r}")
+        if self.motion is not None and not isinstance(self.motion, MotionModel):
+            raise InputError(f"motion: expected a MotionModel, got {self.motion!r}")
+        if self.motion is not None and not self.motion.terms:
+            object.__setattr__(self, "motion", None)
         sigmas = (self.sigma_roll, self.sigma_pitch, self.sigma_heading)
         if self.covariance is None and all(v is not None for v in sigmas):
             diagonal = np.diag(np.square(np.array(sigmas, dtype=np.float64)))
@@ -235,6 +244,7 @@ class AttitudeErrorModel:
         matrix = getattr(estimate, "covariance", None)
         names = getattr(estimate, "parameters", ATTITUDE_PARAMETERS)
         tau = float(getattr(estimate, "time_offset", 0.0))
+        motion = getattr(estimate, "motion", None)
         return cls(
             err_roll=estimate.err_roll,
             err_pitch=estimate.err_pitch,
@@ -246,6 +256,7 @@ class AttitudeErrorModel:
             method=estimate.method,
             covariance=None if matrix is None else ParameterCovariance.of(names, matrix),
             time_offset=tau if math.isfinite(tau) else 0.0,
+            motion=motion,
         )
 
     @classmethod
@@ -314,6 +325,7 @@ class AttitudeErrorModel:
         out = {f.name: getattr(self, f.name) for f in dataclass_fields(self)}
         if self.covariance is not None:
             out["covariance"] = self.covariance.to_json_dict()
+        out["motion"] = None if self.motion is None else self.motion.to_json_dict()
         return out
 
     @classmethod
@@ -349,6 +361,11 @@ class AttitudeErrorModel:
             "time_offset",
         )
         values = {k: record[k] for k in fields if k in record}
+        motion = record.get("motion")
+        if isinstance(motion, Mapping):
+            values["motion"] = MotionModel.from_json_dict(motion)
+        elif isinstance(motion, MotionModel):
+            values["motion"] = motion
         covariance = record.get("covariance")
         if isinstance(covariance, Mapping):
             values["covariance"] = ParameterCovariance.from_json_dict(covariance)
@@ -370,6 +387,8 @@ class AttitudeErrorModel:
                 one("ErrH", self.err_heading, self.sigma_heading),
             )
         )
+        if self.motion is not None:
+            body += f", motion terms {self.motion.describe()}"
         ident = f"id {self.calibration_id}" if self.calibration_id else ""
         tags = ", ".join(t for t in (self.method, ident) if t)
         return body + (f" [{tags}]" if tags else "")

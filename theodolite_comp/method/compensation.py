@@ -7,13 +7,20 @@ arrays in, arrays out, one status per sample (CONTRACT ``CompensatedAngles``).
   partials at the measured attitude;
 * exact: ``(REA, REE) = deck_to_station(A, E, R - ErrR, P - ErrP, H - ErrH)``.
 
+With motion terms (M1) the attitude error δ differs per sample: the
+constants plus the terms evaluated at each sample's attitude (and its rates,
+which the caller supplies when a term needs them); Eq. 6 and 16 then take
+that δ sample by sample.
+
 The two agree to well under 0.1″ for errors within the paper's bounds
 (24″, 24″, 72″) below 70° of elevation (METHOD.md §7d); the exact form has
 no elevation limit but the station zenith, where the azimuth is undefined.
 
 Uncertainty (:func:`angle_uncertainty`): the standard deviation of each
 compensated angle propagates, to first order, the calibration's covariance
-through Eq. 6, the attitude system's random error of one sample through the
+through Eq. 6 (every parameter's: the constants, the clock offset through
+the attitude rates, the motion terms through their regressors, via
+``dδ/dθ`` at the sample), the attitude system's random error of one sample through the
 partials (Eq. 4-5), and the theodolite's random error of one reading through
 the derivatives of Eq. 1-3 in A and E. Without a calibration (UNCOMPENSATED)
 the attitude errors are taken as uniform within the paper's bounds (24″,
@@ -35,9 +42,12 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from theodolite_comp.errors import InputError
 from theodolite_comp.method.angles import ARCSEC, angle_difference, wrap_two_pi
 from theodolite_comp.method.covariance import ATTITUDE_PARAMETERS, ParameterCovariance
+from theodolite_comp.method.error_terms import TIME_OFFSET, ErrorTerms
 from theodolite_comp.method.frames import AnglePair, _deck_to_station, direction_vector, level
+from theodolite_comp.method.motion_terms import MotionAt, MotionModel
 from theodolite_comp.method.partials import (
     RHO2_FLOOR,
     _angle_errors,
@@ -95,6 +105,11 @@ class Calibration(Protocol):
     @property
     def time_offset(self) -> float:
         """Clock offset, attitude stamp minus measurement epoch, s (METHOD.md §9)."""
+        ...
+
+    @property
+    def motion(self) -> MotionModel | None:
+        """Motion terms of the attitude error (M1); None = the constants only."""
         ...
 
 
@@ -159,7 +174,7 @@ def angle_uncertainty(
     P: FloatArray,
     covariance: FloatArray | None,
     noise: MeasurementNoise,
-    rates: tuple[FloatArray, FloatArray, FloatArray] | None = None,
+    error_jacobian: FloatArray | None = None,
 ) -> AnglePair:
     """Standard deviation of compensated (CA, CE) at each sample (module docstring), rad.
 
@@ -168,12 +183,11 @@ def angle_uncertainty(
         E: Deck elevation, rad.
         R: Measured roll, rad.
         P: Measured pitch, rad.
-        covariance: 3x3 covariance of (ErrR, ErrP, ErrH), rad², or 4x4 with the
-            clock offset τ last (s); None = the uniform prior of the paper's
-            bounds (no calibration).
+        covariance: p x p covariance of the calibration's parameters; None = the
+            uniform prior of the paper's bounds on (ErrR, ErrP, ErrH) (no calibration).
         noise: Random errors of one theodolite reading and one attitude sample.
-        rates: (Ṙ, Ṗ, Ḣ) at each sample, rad/s, for τ's part (an error δτ
-            leaves ``-δτ·(dAR·Ṙ + dAP·Ṗ + Ḣ)`` in CA, ``-δτ·(dER·Ṙ + dEP·Ṗ)`` in CE).
+        error_jacobian: ``dδ/dθ`` at each sample, shape (n, 3, p) (:func:`attitude_error_at`);
+            None = the constants alone (p = 3, ``dδ/dθ`` the identity).
 
     Returns:
         (σ of the azimuth, σ of the elevation), rad; NaN where an input is NaN.
@@ -182,13 +196,10 @@ def angle_uncertainty(
     cov = np.diag(np.square(UNCALIBRATED_SIGMAS)) if covariance is None else covariance
     ja = np.stack((p.dar, p.dap, np.ones_like(p.dar)), axis=-1)
     je = np.stack((p.der, p.dep, np.zeros_like(p.der)), axis=-1)
-    if cov.shape[0] == 4:
-        if rates is None:
-            cov = cov[:3, :3]  # no rates: τ's share is not known here
-        else:
-            rr, rp, rh = rates
-            ja = np.concatenate((ja, -(p.dar * rr + p.dap * rp + rh)[..., None]), axis=-1)
-            je = np.concatenate((je, -(p.der * rr + p.dep * rp)[..., None]), axis=-1)
+    if error_jacobian is not None and covariance is not None:
+        # Eq. 6 per parameter: ErrA = (dAR, dAP, 1)·δ, ErrE = (dER, dEP, 0)·δ.
+        ja = np.einsum("...i,...ip->...p", ja, error_jacobian)
+        je = np.einsum("...i,...ip->...p", je, error_jacobian)
     var_a = np.einsum("...i,ij,...j->...", ja, cov, ja)
     var_e = np.einsum("...i,ij,...j->...", je, cov, je)
     var_a += (p.dar * noise.roll) ** 2 + (p.dap * noise.pitch) ** 2 + noise.heading**2
@@ -197,6 +208,84 @@ def angle_uncertainty(
     var_a += noise.theodolite**2 * (a_a * a_a + a_e * a_e)
     var_e += noise.theodolite**2 * (e_a * e_a + e_e * e_e)
     return AnglePair(np.sqrt(np.maximum(var_a, 0.0)), np.sqrt(np.maximum(var_e, 0.0)))
+
+
+@dataclass(frozen=True)
+class AttitudeErrorAt:
+    """A calibration's attitude error at some samples.
+
+    Attributes:
+        delta: δ (roll, pitch, heading) per sample, shape (n, 3), rad: the constants
+            plus the motion terms (the clock offset is applied to the epochs instead).
+        jacobian: ``dδ/dθ`` per sample, shape (n, 3, p), over `parameters`.
+        covariance: The p x p covariance over `parameters` (zeros when unknown).
+        parameters: The parameters (the calibration's covariance's, less those the
+            samples cannot evaluate: τ without attitude rates).
+    """
+
+    delta: FloatArray
+    jacobian: FloatArray
+    covariance: FloatArray
+    parameters: tuple[str, ...]
+
+
+def attitude_error_at(
+    calibration: Calibration,
+    R: FloatArray,
+    P: FloatArray,
+    rates: tuple[FloatArray, FloatArray, FloatArray] | None = None,
+    accelerations: tuple[FloatArray, FloatArray, FloatArray] | None = None,
+) -> AttitudeErrorAt:
+    """δ of a calibration at samples of the measured attitude, with its Jacobian (M1, Eq. 6).
+
+    Raises:
+        InputError: motion terms in rates or accelerations and none given; a
+            covariance over parameters the calibration's model does not have.
+    """
+    motion = getattr(calibration, "motion", None)
+    if motion is not None and not motion.terms:
+        motion = None
+    if motion is not None and motion.needs_derivatives and rates is None:
+        raise InputError(
+            f"compensation: the calibration's motion terms {', '.join(motion.terms)} need the "
+            "attitude rates at the measurements"
+        )
+    known = calibration.covariance
+    names = known.parameters if known is not None else ATTITUDE_PARAMETERS
+    if rates is None:
+        names = tuple(n for n in names if n != TIME_OFFSET)  # τ's share needs the rates
+    names = tuple(dict.fromkeys((*ATTITUDE_PARAMETERS, *names)))
+    terms = ErrorTerms.of_parameters(names, motion)
+    if terms.motion is None and motion is not None:
+        terms = ErrorTerms(time_offset=terms.time_offset, motion=motion)
+    shape = np.shape(R)
+    flat = lambda v: np.ravel(np.broadcast_to(np.asarray(v, dtype=np.float64), shape))  # noqa: E731
+    rates3 = None if rates is None else (flat(rates[0]), flat(rates[1]), flat(rates[2]))
+    accel3 = (
+        None
+        if accelerations is None
+        else (flat(accelerations[0]), flat(accelerations[1]), flat(accelerations[2]))
+    )
+    if rates3 is not None and accel3 is None:
+        zero = np.zeros(int(np.prod(shape)))
+        accel3 = (zero, zero, zero)
+    samples = MotionAt(flat(R), flat(P), rates3, accel3)
+    constants = [
+        finite_scalar(f"calibration.{n}", float(getattr(calibration, n)))
+        for n in ATTITUDE_PARAMETERS
+    ]
+    coefficients = list(motion.coefficients) if motion is not None else []
+    theta = np.array([*constants, *([0.0] if terms.time_offset else []), *coefficients])
+    delta, jacobian = terms.error(samples, theta)
+    cov = (
+        known.restricted(terms.parameters)
+        if known is not None
+        else np.zeros((len(terms.parameters),) * 2)
+    )
+    p = len(terms.parameters)
+    return AttitudeErrorAt(
+        delta.reshape(*shape, 3), jacobian.reshape(*shape, 3, p), cov, terms.parameters
+    )
 
 
 @dataclass(frozen=True)
@@ -240,7 +329,8 @@ def compensate(
     calibration: Calibration | None,
     method: str = "linearized",
     noise: MeasurementNoise | None = None,
-    rates: tuple[FloatArray, FloatArray, FloatArray] | None = None,
+    rates: tuple[ArrayLike, ArrayLike, ArrayLike] | None = None,
+    accelerations: tuple[ArrayLike, ArrayLike, ArrayLike] | None = None,
 ) -> CompensationResult:
     """Compensate theodolite measurements for the attitude errors of a calibration.
 
@@ -255,8 +345,10 @@ def compensate(
         method: "linearized" (Eq. 6, 16; default) or "exact".
         noise: Random errors of one theodolite reading and one attitude sample,
             for the uncertainty (None = none: the calibration's alone).
-        rates: Attitude rates at each sample, for the clock offset's share of
-            the uncertainty (None = without it).
+        rates: Attitude rates (Ṙ, Ṗ, Ḣ) at each sample, rad/s: for motion terms in
+            rates and the clock offset's share of the uncertainty (None = without;
+            required by terms in rates).
+        accelerations: (R̈, P̈, Ḧ) at each sample, rad/s², for terms in them.
 
     Returns:
         Per sample: REA, REE, raw CA, CE, the correction, the status and the
@@ -286,14 +378,34 @@ def compensate(
 
     valid = np.isfinite(a) & np.isfinite(e) & np.isfinite(r) & np.isfinite(p) & np.isfinite(h)
     with np.errstate(invalid="ignore"):  # non-finite samples are expected: they become INVALID
-        result = _compensate(a, e, r, p, h, valid, calibration, method)
-        cov = None
+        error = None
         if calibration is not None:
-            known = calibration.covariance
-            cov = known.restricted(ATTITUDE_PARAMETERS) if known is not None else np.zeros((3, 3))
-        sigma = angle_uncertainty(a, e, r, p, cov, noise or MeasurementNoise())
+            error = attitude_error_at(
+                calibration,
+                r,
+                p,
+                None if rates is None else _broadcast3(rates, r),
+                None if accelerations is None else _broadcast3(accelerations, r),
+            )
+        result = _compensate(a, e, r, p, h, valid, calibration, method, error)
+        sigma = angle_uncertainty(
+            a,
+            e,
+            r,
+            p,
+            None if error is None else error.covariance,
+            noise or MeasurementNoise(),
+            None if error is None else error.jacobian,
+        )
         sig_a, sig_e = _invalidate(valid, sigma.azimuth, sigma.elevation)
     return replace(result, azimuth_stddev=sig_a, elevation_stddev=sig_e)
+
+
+def _broadcast3(
+    triple: tuple[ArrayLike, ArrayLike, ArrayLike], like: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    x, y, z = (np.broadcast_to(np.asarray(v, dtype=np.float64), like.shape) for v in triple)
+    return (x, y, z)
 
 
 def _compensate(
@@ -305,6 +417,7 @@ def _compensate(
     valid: BoolArray,
     calibration: Calibration | None,
     method: str,
+    error: AttitudeErrorAt | None,
 ) -> CompensationResult:
     """The body of :func:`compensate` after the checks."""
     status = np.where(valid, UNCOMPENSATED, INVALID).astype(np.uint8)
@@ -325,9 +438,8 @@ def _compensate(
             elevation_stddev=np.full(valid.shape, np.nan),
         )
 
-    er = finite_scalar("calibration.err_roll", calibration.err_roll)
-    ep = finite_scalar("calibration.err_pitch", calibration.err_pitch)
-    eh = finite_scalar("calibration.err_heading", calibration.err_heading)
+    assert error is not None  # made with the calibration
+    er, ep, eh = error.delta[..., 0], error.delta[..., 1], error.delta[..., 2]
     if method == "linearized":
         (ca, ce), partials = _station_angles_and_partials(a, e, r, p, h)
         err_a, err_e = _angle_errors(partials, er, ep, eh)

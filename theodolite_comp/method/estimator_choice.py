@@ -39,6 +39,15 @@ fit itself). Within three standard errors of 0 it is not applied (the data
 show no offset; its σ stays in the covariance). Not determined (little
 motion): τ is not applied and not reported as a number. Beyond ``bound``
 (50 ms): refused as a clock fault.
+
+**Motion terms** (METHOD.md §3, :mod:`theodolite_comp.method.motion_selection`):
+with ``motion`` options and an estimator other than ``segmented`` (the
+paper's method has constants only), the terms of (M1) that earn their place
+are selected first, with τ in the base model when it is estimated. None kept:
+the rules above, unchanged. Some kept: the result is the joint robust fit of
+the constants with them (and with τ, judged as above: determined, within its
+bound, significant; else fitted without it), the covariance over every
+parameter; the verdict on every candidate stays in the result.
 """
 
 from __future__ import annotations
@@ -60,6 +69,12 @@ from theodolite_comp.method.joint_regression import (
     design_matrix,
     joint_robust_fit,
 )
+from theodolite_comp.method.motion_selection import (
+    MotionSelection,
+    SelectionOptions,
+    select_motion_terms,
+)
+from theodolite_comp.method.motion_terms import MotionModel
 from theodolite_comp.method.residuals import Observations
 from theodolite_comp.method.segmented_regression import (
     DEFAULT_EPS,
@@ -172,7 +187,10 @@ class AttitudeEstimate:
         time_offset_estimate: The fitted offset whether applied or not, s (NaN
             when not estimated).
         parameters: Names of the covariance's rows (the three errors, then
-            ``time_offset`` when estimated).
+            ``time_offset`` when estimated, then the motion terms).
+        motion: The motion terms kept, with their coefficients (None: constants only).
+        motion_selection: The selection's verdict on every candidate (None when
+            no selection was made).
     """
 
     err_roll: float
@@ -195,6 +213,21 @@ class AttitudeEstimate:
     time_offset_status: str = "not estimated"
     time_offset_estimate: float = math.nan
     parameters: tuple[str, ...] = ATTITUDE_PARAMETERS
+    motion: MotionModel | None = None
+    motion_selection: MotionSelection | None = None
+
+    @property
+    def motion_terms(self) -> tuple[str, ...]:
+        """Names of the motion terms kept (empty: the constant model)."""
+        return self.motion.terms if self.motion is not None else ()
+
+    @property
+    def motion_sigmas(self) -> tuple[float, ...]:
+        """Standard errors of the motion terms' coefficients, in term order."""
+        diag = np.diag(self.covariance)
+        return tuple(
+            math.sqrt(max(float(diag[self.parameters.index(t)]), 0.0)) for t in self.motion_terms
+        )
 
     @property
     def estimator(self) -> str:
@@ -240,23 +273,29 @@ class AttitudeEstimate:
 def _with_time_offset(
     estimate: AttitudeEstimate, tau: ReferenceFitResult | None, notes: Sequence[str]
 ) -> AttitudeEstimate:
-    """The estimate with τ of the four-parameter fit: value, σ and covariance rows.
+    """The estimate with τ of a fit that estimated it (τ not applied to the estimate's own).
 
-    The constants' covariance is the estimator's; τ's variance and its
-    correlations with the constants are the four-parameter fit's.
+    The estimate's covariance stays; τ's variance and its correlations with the
+    estimate's parameters are the τ fit's (τ is inserted after the constants).
     """
     if tau is None:
         return replace(estimate, notes=(*estimate.notes, *notes))
     value = tau.value(TIME_OFFSET)
     applied = abs(value) > TIME_OFFSET_SIGNIFICANCE * tau.sigma(TIME_OFFSET)
+    names = (*estimate.parameters[:3], TIME_OFFSET, *estimate.parameters[3:])
+    own = [names.index(p) for p in estimate.parameters]
     k = tau.parameters.index(TIME_OFFSET)
     sig_tau = tau.sigma(TIME_OFFSET)
     corr = tau.correlation
-    cov = np.zeros((4, 4))
-    cov[:3, :3] = estimate.covariance[:3, :3]
-    sig3 = np.sqrt(np.clip(np.diag(cov[:3, :3]), 0.0, None))
-    cov[:3, 3] = cov[3, :3] = corr[:3, k] * sig3 * sig_tau
-    cov[3, 3] = sig_tau**2
+    cov = np.zeros((len(names), len(names)))
+    cov[np.ix_(own, own)] = estimate.covariance
+    sig = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    i = names.index(TIME_OFFSET)
+    for j, p in enumerate(names):
+        if p != TIME_OFFSET and p in tau.parameters:
+            c = corr[tau.parameters.index(p), k]
+            cov[i, j] = cov[j, i] = (c if math.isfinite(c) else 0.0) * sig[j] * sig_tau
+    cov[i, i] = sig_tau**2
     return replace(
         estimate,
         covariance=_readonly(cov),
@@ -264,7 +303,7 @@ def _with_time_offset(
         time_offset_sigma=sig_tau,
         time_offset_status="estimated" if applied else "not significant",
         time_offset_estimate=value,
-        parameters=(*ATTITUDE_PARAMETERS, TIME_OFFSET),
+        parameters=names,
         notes=(*estimate.notes, *notes),
     )
 
@@ -487,6 +526,7 @@ def estimate_attitude_errors(
     weights: WeightsProvider | None = None,
     advice: Advice | None = None,
     time_offset: TimeOffsetOptions | None = None,
+    motion: SelectionOptions | None = None,
 ) -> AttitudeEstimate:
     """(ErrR, ErrP, ErrH) by the estimator asked for, or by what the data determine (module doc).
 
@@ -507,6 +547,8 @@ def estimate_attitude_errors(
             the deck-azimuth sectors of their segments.
         time_offset: Estimate the clock offset τ first (module docstring); None =
             not estimated.
+        motion: Select motion terms of (M1) by these options (module docstring);
+            None = the constant model (so is ``estimator="segmented"``).
 
     Returns:
         The estimate, its covariance and where each parameter came from.
@@ -520,6 +562,59 @@ def estimate_attitude_errors(
     """
     choice("estimator", estimator, ESTIMATORS)
     positive_scalar("max_sigma", max_sigma)
+    selection = None
+    if motion is not None and estimator != "segmented":
+        estimate_tau = time_offset is not None and time_offset.estimate
+        selection = select_motion_terms(obs, motion, time_offset=estimate_tau, blocks=blocks)
+        if selection.terms:
+            return _with_motion_terms(
+                obs,
+                selection,
+                time_offset=time_offset,
+                blocks=blocks,
+                max_sigma=max_sigma,
+                heading_estimator=heading_estimator,
+                advice=advice,
+            )
+    result = _constant_model(
+        obs,
+        estimator=estimator,
+        eps_roll=eps_roll,
+        eps_pitch=eps_pitch,
+        heading_estimator=heading_estimator,
+        min_samples=min_samples,
+        min_leverage=min_leverage,
+        max_sigma=max_sigma,
+        blocks=blocks,
+        weights=weights,
+        advice=advice,
+        time_offset=time_offset,
+    )
+    if selection is None:
+        return result
+    return replace(
+        result,
+        motion_selection=selection,
+        notes=(*result.notes, "no motion term kept: the constant model"),
+    )
+
+
+def _constant_model(
+    obs: Observations,
+    *,
+    estimator: str,
+    eps_roll: float,
+    eps_pitch: float,
+    heading_estimator: str,
+    min_samples: int,
+    min_leverage: float,
+    max_sigma: float,
+    blocks: ArrayLike | None,
+    weights: WeightsProvider | None,
+    advice: Advice | None,
+    time_offset: TimeOffsetOptions | None,
+) -> AttitudeEstimate:
+    """The constants (and τ) by the estimator's rules, without motion terms."""
     tau_fit: ReferenceFitResult | None = None
     tau_notes: list[str] = []
     if time_offset is not None and time_offset.estimate:
@@ -556,6 +651,94 @@ def estimate_attitude_errors(
             joint=tau_fit,
         )
     return _with_time_offset(result, tau_fit, tau_notes)
+
+
+def _with_motion_terms(
+    obs: Observations,
+    selection: MotionSelection,
+    *,
+    time_offset: TimeOffsetOptions | None,
+    blocks: ArrayLike | None,
+    max_sigma: float,
+    heading_estimator: str,
+    advice: Advice | None,
+) -> AttitudeEstimate:
+    """The joint fit of the constants with the kept motion terms (and τ when it holds)."""
+    kept = ", ".join(selection.terms)
+    notes = [f"motion terms kept: {kept}; joint robust fit of the constants with them"]
+    estimate_tau = time_offset is not None and time_offset.estimate and obs.rates is not None
+    fit = joint_robust_fit(
+        obs, blocks=blocks, terms=ErrorTerms(time_offset=estimate_tau, motion=selection.model)
+    )
+    tau_fit: ReferenceFitResult | None = None
+    tau_status = "not estimated"
+    if estimate_tau:
+        assert time_offset is not None
+        tau, sigma = fit.value(TIME_OFFSET), fit.sigma(TIME_OFFSET)
+        if not (math.isfinite(sigma) and sigma <= time_offset.max_sigma):
+            notes.append(
+                f"time offset not determined: σ {sigma * 1e3:.2f} ms > "
+                f"{time_offset.max_sigma * 1e3:.2f} ms; not applied"
+            )
+            tau_status = "not determined"
+        elif abs(tau) > time_offset.bound:
+            raise TimeOffsetError(
+                f"time offset {tau * 1e3:+.1f} ms ± {sigma * 1e3:.1f} ms between the attitude "
+                f"and the theodolite clocks is beyond the {time_offset.bound * 1e3:.0f} ms "
+                "bound: a clock fault (check the time synchronisation of the INS and the "
+                "theodolite), not a calibration"
+            )
+        else:
+            tau_fit = fit
+            applied = abs(tau) > TIME_OFFSET_SIGNIFICANCE * sigma
+            notes.append(
+                f"time offset {tau * 1e3:+.3f} ms ± {sigma * 1e3:.3f} ms "
+                + ("estimated and applied" if applied else "within 3σ of none, not applied")
+            )
+            tau_status = "estimated" if applied else "not significant"
+        if tau_status != "estimated":
+            fit = joint_robust_fit(obs, blocks=blocks, terms=ErrorTerms(motion=selection.model))
+    names, values = _undetermined((fit.sigma_roll, fit.sigma_pitch, fit.sigma_heading), max_sigma)
+    if names:
+        detail = (advice or (lambda ps: sector_advice(None, ps)))(names)
+        raise UndeterminedError(
+            names,
+            values,
+            f"Limit {max_sigma / ARCSEC:.1f}″ (joint fit with motion terms {kept}). {detail}",
+        )
+    start = 4 if TIME_OFFSET in fit.parameters else 3
+    model = replace(selection.model, coefficients=tuple(fit.values[start:]))
+    estimate = AttitudeEstimate(
+        err_roll=fit.err_roll,
+        err_pitch=fit.err_pitch,
+        err_heading=fit.err_heading,
+        covariance=_readonly(np.array(fit.covariance)),
+        sources=("joint", "joint", "joint"),
+        fusion_roll=math.nan,
+        fusion_pitch=math.nan,
+        condition_number=_condition_number(obs),
+        n_samples=obs.n_samples,
+        heading_estimator=heading_estimator,
+        survey=None,
+        segmented=None,
+        joint=fit,
+        weights=None,
+        notes=tuple(notes),
+        parameters=fit.parameters,
+        motion=model,
+        motion_selection=selection,
+    )
+    if tau_status == "estimated":
+        return replace(
+            estimate,
+            time_offset=fit.value(TIME_OFFSET),
+            time_offset_sigma=fit.sigma(TIME_OFFSET),
+            time_offset_status="estimated",
+            time_offset_estimate=fit.value(TIME_OFFSET),
+        )
+    if tau_fit is not None:  # not significant: the fit without τ, τ's σ kept
+        return replace(_with_time_offset(estimate, tau_fit, ()), time_offset_status=tau_status)
+    return replace(estimate, time_offset_status=tau_status)
 
 
 def _estimate_constants(

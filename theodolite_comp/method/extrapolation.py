@@ -13,6 +13,12 @@ Which stored results enter the fit is the procedure's business
 (:mod:`theodolite_comp.procedure.regression_history`); this module fits
 arrays of (Ks, error, weight).
 
+Motion terms (M1) are carried the same way: each coefficient and each centre
+of the terms against Ks (:func:`fit_trend`: Eq. 14 where three distinct Ks
+carry weight, else the weighted mean), so that a mission at another sea
+state uses extrapolated coefficients, as it does the constants
+(:class:`MotionTrend`).
+
 Uncertainty: a weight is read as an inverse relative variance (a result
 measured under other conditions predicts today's errors less well). The
 residual variance σ² of an observation of weight 1 (identical conditions,
@@ -28,6 +34,7 @@ is NaN: the curve passes through the points and says nothing of its error.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Final
 
@@ -35,6 +42,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from theodolite_comp.errors import EstimationError, InputError
+from theodolite_comp.method.motion_terms import MotionModel
 
 MIN_DISTINCT_KS: Final = 3
 """Eq. 14 has three coefficients: it needs results at three distinct Ks at least."""
@@ -224,6 +232,104 @@ def fit_quadratic(
     )
 
 
+def fit_trend(ks: ArrayLike, values: ArrayLike, weights: ArrayLike | None = None) -> QuadraticFit:
+    """Eq. 14 where it can be fitted (three distinct Ks), else the weighted mean as a constant.
+
+    For quantities that may have been measured at fewer sea states than the
+    constants (a motion term's coefficient: only calibrations that kept it).
+
+    Raises:
+        InputError: as :func:`fit_quadratic`; no point with weight.
+    """
+    try:
+        return fit_quadratic(ks, values, weights)
+    except EstimationError:
+        x = np.asarray(ks, dtype=np.float64)
+        y = np.asarray(values, dtype=np.float64)
+        w = np.ones_like(x) if weights is None else np.asarray(weights, dtype=np.float64)
+        keep = w > 0.0
+        if not np.any(keep) or x.shape != y.shape or x.shape != w.shape:
+            raise InputError("values: expected at least one point with weight > 0") from None
+        mean = float(np.average(y[keep], weights=w[keep]))
+        return QuadraticFit(
+            a=0.0,
+            b=0.0,
+            c=mean,
+            covariance=np.full((3, 3), math.nan),
+            residual_std=math.nan,
+            points=int(np.count_nonzero(keep)),
+            distinct_ks=int(_distinct_ks(x[keep]).size),
+            dof=0,
+            ks_min=float(x[keep].min()),
+            ks_max=float(x[keep].max()),
+        )
+
+
+@dataclass(frozen=True)
+class MotionTrend:
+    """The motion terms of stored results against Ks: each coefficient and centre by
+    :func:`fit_trend`.
+
+    Attributes:
+        terms: The term set (of the most similar stored result that has terms).
+        coefficients: One trend per term's coefficient.
+        centres: One trend per term's centre.
+        reference: The weighted mean reference (R₀, P₀), rad.
+        calibration_ids: The results fitted (those with exactly this term set).
+    """
+
+    terms: tuple[str, ...]
+    coefficients: tuple[QuadraticFit, ...]
+    centres: tuple[QuadraticFit, ...]
+    reference: tuple[float, float]
+    calibration_ids: tuple[str, ...]
+
+    def at(self, ks: float) -> MotionModel:
+        """The terms with their coefficients and centres at Ks."""
+        return MotionModel(
+            terms=self.terms,
+            coefficients=tuple(f.value(ks) for f in self.coefficients),
+            centres=tuple(f.value(ks) for f in self.centres),
+            reference=self.reference,
+        )
+
+
+def fit_motion_trend(
+    models: Sequence[MotionModel | None],
+    ks: ArrayLike,
+    weights: ArrayLike,
+    calibration_ids: Sequence[str],
+) -> MotionTrend | None:
+    """The terms of the most similar result that has any, against Ks over the results with the
+    same term set (None when the most similar result has none: the constants only)."""
+    w = np.asarray(weights, dtype=np.float64)
+    x = np.asarray(ks, dtype=np.float64)
+    if not len(models):
+        return None
+    first = int(np.argmax(w))
+    chosen = models[first]
+    if chosen is None:
+        return None
+    same = [i for i, m in enumerate(models) if m is not None and m.terms == chosen.terms]
+    pick = np.array(same)
+    by_term = [
+        (
+            fit_trend(x[pick], [models[i].coefficients[k] for i in same], w[pick]),  # type: ignore[union-attr]
+            fit_trend(x[pick], [models[i].centres[k] for i in same], w[pick]),  # type: ignore[union-attr]
+        )
+        for k in range(len(chosen.terms))
+    ]
+    refs = np.array([models[i].reference for i in same])  # type: ignore[union-attr]
+    ref = np.average(refs, axis=0, weights=w[pick]) if float(w[pick].sum()) > 0 else refs[0]
+    return MotionTrend(
+        terms=chosen.terms,
+        coefficients=tuple(c for c, _ in by_term),
+        centres=tuple(c for _, c in by_term),
+        reference=(float(ref[0]), float(ref[1])),
+        calibration_ids=tuple(calibration_ids[i] for i in same),
+    )
+
+
 def _distinct_ks(ks: NDArray[np.float64]) -> NDArray[np.float64]:
     ordered = np.sort(ks)
     if ordered.size == 0:
@@ -244,6 +350,7 @@ class ExtrapolatedErrors:
             fit has no degree of freedom).
         outside_range: True when ks lies outside the Ks range of the data.
         points: the number of stored results fitted.
+        motion: the motion terms at ks (:class:`MotionTrend`), None: constants only.
     """
 
     ks: float
@@ -255,6 +362,7 @@ class ExtrapolatedErrors:
     err_heading_se: float
     outside_range: bool
     points: int
+    motion: MotionModel | None = None
 
 
 @dataclass(frozen=True)
@@ -268,6 +376,7 @@ class Extrapolation:
         kernel: the similarity kernel used.
         calibration_ids: the stored results fitted, in input order.
         weights: their relative weights.
+        motion: the motion terms' trends (None: the most similar result has none).
     """
 
     roll: QuadraticFit
@@ -278,6 +387,7 @@ class Extrapolation:
     kernel: SimilarityKernel
     calibration_ids: tuple[str, ...]
     weights: tuple[float, ...]
+    motion: MotionTrend | None = None
 
     def at(self, ks: float) -> ExtrapolatedErrors:
         """The fitted errors at Ks (the weights stay those of the reference conditions)."""
@@ -292,6 +402,7 @@ class Extrapolation:
             err_heading_se=self.heading.prediction_standard_error(ks),
             outside_range=not self.roll.ks_min <= ks <= self.roll.ks_max,
             points=min(f.points for f in fits),
+            motion=self.motion.at(ks) if self.motion is not None else None,
         )
 
     @property

@@ -52,6 +52,10 @@ MAD_SCALE: float = 1.4826
 #: offset near it is a clock fault, refused by the procedure's bound).
 TIME_OFFSET_SEARCH_S: float = 0.5
 
+#: Range a joint fit searches for a motion term's coefficient: the one that moves δ by this
+#: much RMS over the samples, rad (far beyond the paper's attitude-error bounds).
+MOTION_EFFECT_SEARCH: float = 100.0 * ARCSEC
+
 
 @dataclass(frozen=True)
 class ReferenceFitResult:
@@ -75,7 +79,8 @@ class ReferenceFitResult:
         message: Solver message ("" for the closed-form fit).
         n_blocks: Independent blocks behind the covariance (samples when not blocked).
         parameters: Names of the fitted parameters, in covariance order (the three
-            errors first; ``time_offset`` when the fit estimated it).
+            errors first; ``time_offset`` when the fit estimated it; then the motion
+            terms, ``"<axis>:<regressor>"``).
         values: Their values (rad, s), in that order.
     """
 
@@ -348,9 +353,9 @@ def joint_robust_fit(
 
     Residual rows ``wrap(CA(A, E, attitude - δ) - CA_true) / σ_A`` and
     ``(CE(...) - CE_true) / σ_E`` (:func:`exact_residuals`, δ of ``terms``: the
-    three constants, optionally the clock offset τ); the loss treats rows
+    three constants, optionally the clock offset τ and motion terms (M1)); the loss treats rows
     beyond ``f_scale`` (in σ) as outliers. Started from the OLS of Eq. 6 (with
-    τ's first-order column when estimated). Covariance: the (blocked) sandwich
+    the first-order columns of τ and the terms). Covariance: the (blocked) sandwich
     of the module docstring.
 
     Args:
@@ -381,7 +386,6 @@ def joint_robust_fit(
     fs = positive_scalar("f_scale", f_scale)
     factor = positive_scalar("bound_factor", bound_factor)
     half3 = np.array([positive_scalar(f"bounds[{i}]", b) for i, b in enumerate(bounds)]) * factor
-    half = np.concatenate((half3, [TIME_OFFSET_SEARCH_S] if model.time_offset else []))
     n = obs.n_samples
     if n < 2:
         raise EstimationError(f"joint robust fit: {n} observation(s), at least 2 needed")
@@ -393,9 +397,9 @@ def joint_robust_fit(
                 f"blocks: expected one block id per observation ({n}), got shape {ids.shape}"
             )
         block_rows = np.concatenate((ids, ids))
-    x = design_matrix(obs)
-    if model.time_offset:
-        x = np.column_stack((x, -exact_jacobian(obs, np.zeros(4), model)[:, 3]))
+    p = len(model.parameters)
+    # The first-order design: Eq. 6, with the columns of τ and of the motion terms (M1).
+    x = design_matrix(obs) if p == 3 else -exact_jacobian(obs, np.zeros(p), model)
     y = np.concatenate((obs.err_a, obs.err_e))
     _require_rank(x, "joint robust fit")
 
@@ -418,8 +422,16 @@ def joint_robust_fit(
     cond = float(np.linalg.cond(design_matrix(obs) * w[:, None]))
     truth = true_directions(obs)
 
-    # Parameters in arcseconds and milliseconds so that the solver's tolerances are meaningful.
-    scale = model.scales
+    # Parameters in arcseconds, milliseconds and arcseconds of motion effect, so that the
+    # solver's tolerances are meaningful.
+    scale = model.scales(obs)
+    half = np.concatenate(
+        (
+            half3,
+            [TIME_OFFSET_SEARCH_S] if model.time_offset else [],
+            MOTION_EFFECT_SEARCH / ARCSEC * scale[3 + int(model.time_offset) :],
+        )
+    )
     x0 = np.clip(beta0, -half, half) / scale
 
     def fun(q: FloatArray) -> FloatArray:

@@ -122,9 +122,12 @@ def attitude_partials(A: ArrayLike, E: ArrayLike, R: ArrayLike, P: ArrayLike) ->
 
 
 def _angle_errors(
-    partials: Partials, err_roll: float, err_pitch: float, err_heading: float
+    partials: Partials,
+    err_roll: float | FloatArray,
+    err_pitch: float | FloatArray,
+    err_heading: float | FloatArray,
 ) -> AnglePair:
-    """Eq. 6 from precomputed partials (no checks)."""
+    """Eq. 6 from precomputed partials (no checks); the errors may differ per sample."""
     return AnglePair(
         partials.dar * err_roll + partials.dap * err_pitch + err_heading,
         partials.der * err_roll + partials.dep * err_pitch,

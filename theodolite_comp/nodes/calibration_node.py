@@ -565,6 +565,8 @@ class CalibrationNode(Node):
         if self.in_force is not None:
             values["time offset (ms)"] = self.in_force.time_offset * 1e3
             values["time offset stddev (ms)"] = self.in_force.time_offset_stddev * 1e3
+            motion = self.in_force.motion
+            values["motion terms"] = motion.describe() if motion is not None else "none"
         values.update({f"not used (last window): {k}": v for k, v in self._exclusions.items()})
         problems = list(self.params.problems)
         if self._db_problem:

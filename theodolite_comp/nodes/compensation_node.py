@@ -75,6 +75,7 @@ from theodolite_comp.procedure.series import (
 from theodolite_comp.procedure.stream_compensation import (
     ExtrapolationError,
     compensate_measurements,
+    derivative_lead_s,
     measurement_noise,
 )
 from theodolite_comp_msgs.msg import (
@@ -314,7 +315,8 @@ class CompensationNode(Node):
         When extrapolating, also the recent samples whose motion sets the error
         estimate, and the excluded samples newer than the latest usable one.
         """
-        margin = round(0.5 * DEFAULT_DERIVATIVE_WINDOW_S * 1e9)
+        # A whole window each side: the local fit then has the length it has on a recording.
+        margin = round(DEFAULT_DERIVATIVE_WINDOW_S * 1e9)
         tau = self._time_offset_ns()
         first_ns, last_ns = first_ns + tau - margin, last_ns + tau + margin
         extrapolating = self.params["max_extrapolation_s"] > 0.0
@@ -349,9 +351,12 @@ class CompensationNode(Node):
         horizon = int(self.params["max_extrapolation_s"] * 1e9) if len(self._att_t) >= 3 else 0
         batch: list[TheodoliteAngles] = []
         tau = self._time_offset_ns()
+        # Motion terms in rates wait for the attitude the rates' fit needs after the epoch
+        # (not when extrapolating: then the answer comes at once, from the fit's edge).
+        lead = 0 if horizon > 0 else round(derivative_lead_s(self.calibration) * 1e9)
         while self._pending:
             arrived, msg = self._pending[0]
-            stamp = stamp_ns(msg.header.stamp) + tau
+            stamp = stamp_ns(msg.header.stamp) + tau + lead
             # Interpolation needs a sample on each side (or two, at the last one);
             # extrapolation answers up to the horizon past the latest sample.
             ready = (

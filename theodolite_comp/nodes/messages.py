@@ -10,6 +10,7 @@ from builtin_interfaces.msg import Time
 from theodolite_comp.errors import InputError
 from theodolite_comp.method.attitude_error import AttitudeErrorModel
 from theodolite_comp.method.covariance import ParameterCovariance
+from theodolite_comp.method.motion_terms import MotionModel
 from theodolite_comp.procedure.calibration_record import (
     IN_FORCE_DECISIONS,
     RECORD_FIELD_KINDS,
@@ -55,7 +56,25 @@ def record_to_result(record: CalibrationRecord, frame_id: str = "") -> Calibrati
     if record.covariance is not None:
         msg.covariance_parameters = list(record.covariance.parameters)
         msg.covariance = list(record.covariance.matrix)
+    if record.motion is not None:
+        msg.motion_terms = list(record.motion.terms)
+        msg.motion_coefficients = list(record.motion.coefficients)
+        msg.motion_centres = list(record.motion.centres)
+        msg.motion_reference = list(record.motion.reference)
     return msg
+
+
+def _motion_of(msg: Any) -> MotionModel | None:
+    """The motion terms a CalibrationResult carries (None without; InputError if malformed)."""
+    terms = list(getattr(msg, "motion_terms", []))
+    if not terms:
+        return None
+    return MotionModel(
+        terms=tuple(terms),
+        coefficients=tuple(msg.motion_coefficients),
+        centres=tuple(msg.motion_centres),
+        reference=tuple(msg.motion_reference),
+    )
 
 
 def result_in_force(msg: Any) -> AttitudeErrorModel | None:
@@ -73,6 +92,10 @@ def result_in_force(msg: Any) -> AttitudeErrorModel | None:
         except InputError:
             covariance = None  # a malformed covariance: the errors stay usable, σ from the stddevs
     sigmas = [getattr(msg, f"err_{a}_stddev", math.nan) for a in ("roll", "pitch", "heading")]
+    try:
+        motion = _motion_of(msg)
+    except InputError:
+        return None  # terms that cannot be evaluated: not a calibration to compensate with
     return AttitudeErrorModel(
         err_roll=msg.err_roll,
         err_pitch=msg.err_pitch,
@@ -84,6 +107,7 @@ def result_in_force(msg: Any) -> AttitudeErrorModel | None:
         method=getattr(msg, "estimator", "") or "segmented",
         covariance=covariance,
         time_offset=_finite_or_zero(getattr(msg, "time_offset", 0.0)),
+        motion=motion,
     )
 
 
@@ -100,4 +124,5 @@ def model_of_record(record: CalibrationRecord) -> AttitudeErrorModel:
         method=record.estimator or "segmented",
         covariance=record.covariance,
         time_offset=record.time_offset,
+        motion=record.motion,
     )

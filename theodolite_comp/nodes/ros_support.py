@@ -297,6 +297,27 @@ SHARED_SPECS: tuple[ParameterSpec, ...] = (
         low=1e-9,
         high=10.0,
     ),
+    ParameterSpec(
+        "motion_terms",
+        "auto",
+        "Motion-correlated attitude-error terms a calibration may keep: 'auto' (the "
+        "default candidates), 'none' (constants only) or the candidates, "
+        "'<axis>:<regressor>' separated by commas.",
+    ),
+    ParameterSpec(
+        "motion_min_gain",
+        0.01,
+        "Least fall of the held-out residual RMS for a motion term to be kept (fraction).",
+        low=0.0,
+        high=0.99,
+    ),
+    ParameterSpec(
+        "motion_max_terms",
+        6,
+        "Most motion terms a calibration keeps.",
+        low=0,
+        high=18,
+    ),
 )
 
 

@@ -18,6 +18,7 @@ import numpy as np
 from theodolite_comp.errors import InputError
 from theodolite_comp.method.covariance import ATTITUDE_PARAMETERS, ParameterCovariance
 from theodolite_comp.method.extrapolation import ExtrapolatedErrors
+from theodolite_comp.method.motion_terms import MotionModel
 from theodolite_comp.method.sea_state import SeaState
 from theodolite_comp.procedure.calibration_record import (
     CalibrationRecord,
@@ -102,6 +103,7 @@ class AttemptRecords:
         se: tuple[float | None, float | None, float | None] | None = None,
         rms_after: tuple[float, float] | None = None,
         covariance: ParameterCovariance | None = None,
+        motion: MotionModel | None = None,
     ) -> CalibrationRecord:
         """The record of an attempt: its conditions, the decided errors (rad) and fj's details.
 
@@ -115,6 +117,7 @@ class AttemptRecords:
             rms_after: Residual RMS after ``values`` when they are not fj's.
             covariance: Covariance of ``values`` when they are not fj's; with ``se``
                 and no covariance, the diagonal of the ``se`` (correlations unknown).
+            motion: Motion terms when they are not fj's (an extrapolation, a blend).
         """
         cfg = self._conditions
         sea = attempt.sea
@@ -157,6 +160,8 @@ class AttemptRecords:
             )
         if rms_after is not None:
             extras["rms_azimuth_after"], extras["rms_elevation_after"] = rms_after
+        if motion is not None:
+            extras["motion"] = motion
         base: dict[str, Any] = {
             "fusion_roll": math.nan,
             "fusion_pitch": math.nan,

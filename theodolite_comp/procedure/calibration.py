@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from theodolite_comp.config import Settings
+from theodolite_comp.config import Settings, motion_term_names
 from theodolite_comp.errors import EstimationError, InputError
 from theodolite_comp.method.angles import ARCSEC, wrap_pi
 from theodolite_comp.method.attitude import Attitude
@@ -33,6 +33,8 @@ from theodolite_comp.method.estimator_choice import (
 )
 from theodolite_comp.method.fusion_weights import FusionWeights, estimate_fusion_weights
 from theodolite_comp.method.geodesy import Geodetic
+from theodolite_comp.method.motion_selection import SelectionOptions
+from theodolite_comp.method.motion_terms import CANDIDATES, MotionModel
 from theodolite_comp.method.partials import _angle_errors
 from theodolite_comp.method.residuals import Observations, rms, time_blocks
 from theodolite_comp.method.sea_state import SeaState, estimate_sea_state
@@ -194,6 +196,8 @@ class RegressionOutcome:
             time_offset=self.time_offset,
             time_offset_stddev=r.time_offset_sigma,
             excluded=dict(self.excluded),
+            motion=r.motion,
+            motion_selection=r.motion_selection.describe() if r.motion_selection else "",
         )
 
 
@@ -206,11 +210,34 @@ def _finite_or_none(x: float) -> float | None:
     return x if math.isfinite(x) else None
 
 
+def motion_options(settings: Settings) -> SelectionOptions | None:
+    """The motion-term selection the settings ask for (None: ``motion_terms: none``)."""
+    if settings.motion_terms == "none":
+        return None
+    candidates = (
+        CANDIDATES if settings.motion_terms == "auto" else motion_term_names(settings.motion_terms)
+    )
+    return SelectionOptions(
+        candidates=candidates,
+        min_gain=settings.motion_min_gain,
+        max_terms=settings.motion_max_terms,
+        max_effect_sigma=settings.max_estimate_sigma_arcsec * ARCSEC,
+    )
+
+
 def residual_rms_after(
-    obs: Observations, err_roll: float, err_pitch: float, err_heading: float
+    obs: Observations,
+    err_roll: float,
+    err_pitch: float,
+    err_heading: float,
+    motion: MotionModel | None = None,
 ) -> tuple[float, float]:
-    """RMS of ErrA, ErrE left after removing Eq. 6's error for the given attitude errors."""
-    model = _angle_errors(obs.partials, err_roll, err_pitch, err_heading)
+    """RMS of ErrA, ErrE left after removing Eq. 6's error for the given attitude errors
+    (the constants, plus the motion terms (M1) at each sample when given)."""
+    delta = np.tile(np.array([err_roll, err_pitch, err_heading]), (obs.n_samples, 1))
+    if motion is not None:
+        delta = delta + motion.error(obs)
+    model = _angle_errors(obs.partials, delta[:, 0], delta[:, 1], delta[:, 2])
     return rms(wrap_pi(obs.err_a - model[0])), rms(obs.err_e - model[1])
 
 
@@ -268,10 +295,13 @@ def regress(
             max_sigma=settings.max_time_offset_sigma_s,
             bound=settings.max_time_offset_s,
         ),
+        motion=motion_options(settings),
     )
     weights, note = found[-1] if found and result.segmented is not None else (None, "")
     aligned = obs.shifted(result.time_offset)
-    after = residual_rms_after(aligned, result.err_roll, result.err_pitch, result.err_heading)
+    after = residual_rms_after(
+        aligned, result.err_roll, result.err_pitch, result.err_heading, result.motion
+    )
     return RegressionOutcome(
         result,
         weights,

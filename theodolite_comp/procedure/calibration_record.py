@@ -32,6 +32,7 @@ from typing import Final, Literal, cast, get_args
 
 from theodolite_comp.errors import InputError
 from theodolite_comp.method.covariance import ParameterCovariance
+from theodolite_comp.method.motion_terms import MotionModel
 
 Decision = Literal["accepted", "blended", "extrapolated", "failed"]
 """How a calibration was decided (CONTRACT.md; METHOD.md §7)."""
@@ -68,6 +69,7 @@ _Kind = Literal[
     "estimator",
     "source",
     "covariance",
+    "motion",
     "counts",
 ]
 
@@ -230,6 +232,10 @@ class EstimateDetails:
         time_offset_stddev: its standard error, s; NaN when not estimated.
         excluded: "topic: reason" → samples not used (the sample rule of
             `sample_validation`, unknown targets, no attitude ...).
+        motion: the motion terms of the attitude error (M1) with their
+            coefficients, centres and reference; None: the constants only.
+        motion_selection: the selection's verdict on every candidate term, one
+            line each ("" when no selection was made).
     """
 
     heading_estimator: HeadingEstimator = "mean"
@@ -252,6 +258,8 @@ class EstimateDetails:
     time_offset: float = 0.0
     time_offset_stddev: float = math.nan
     excluded: dict[str, int] = field(default_factory=dict)
+    motion: MotionModel | None = None
+    motion_selection: str = ""
 
 
 @dataclass(frozen=True, eq=False)
@@ -394,6 +402,11 @@ class CalibrationRecord(EstimateDetails):
                 f"got {self.covariance!r}"
             )
         object.__setattr__(self, "excluded", _check_counts(owner, "excluded", self.excluded))
+        if self.motion is not None and not isinstance(self.motion, MotionModel):
+            raise InputError(f"{owner}.motion: expected a MotionModel or None, got {self.motion!r}")
+        if self.motion is not None and not self.motion.terms:
+            object.__setattr__(self, "motion", None)
+        _check_str(owner, "motion_selection", self.motion_selection)
 
     def _set_float(self, name: str) -> float:
         value = _check_float("CalibrationRecord", name, getattr(self, name))
@@ -445,7 +458,7 @@ class CalibrationRecord(EstimateDetails):
             value = getattr(self, f.name)
             if f.name == "conditions":
                 out[f.name] = cast(Conditions, value).to_json_dict()
-            elif isinstance(value, ParameterCovariance):
+            elif isinstance(value, ParameterCovariance | MotionModel):
                 out[f.name] = value.to_json_dict()
             elif isinstance(value, dict):
                 out[f.name] = dict(value)
@@ -486,6 +499,7 @@ class CalibrationRecord(EstimateDetails):
         out: dict[str, object] = {name: getattr(self, name) for name in RECORD_FIELD_KINDS}
         if self.covariance is not None:
             out["covariance"] = json.dumps(self.covariance.to_json_dict())
+        out["motion"] = "" if self.motion is None else json.dumps(self.motion.to_json_dict())
         out["excluded"] = json.dumps(self.excluded)
         for key, inner in self.conditions.to_json_dict().items():
             out[f"conditions.{key}"] = inner
@@ -551,6 +565,8 @@ RECORD_FIELD_KINDS: Final[dict[str, _Kind]] = {
     "time_offset": "float",
     "time_offset_stddev": "float",
     "excluded": "counts",
+    "motion": "motion",
+    "motion_selection": "str",
 }
 """Every CalibrationRecord field except ``conditions``, with its kind."""
 
@@ -562,6 +578,8 @@ LATER_FIELDS: Final[dict[str, object]] = {
     "covariance": None,
     "time_offset": 0.0,
     "time_offset_stddev": math.nan,
+    "motion": None,
+    "motion_selection": "",
 }
 
 OPTIONAL_FIELDS: Final[tuple[str, ...]] = ("excluded", *LATER_FIELDS)
@@ -593,6 +611,8 @@ def _parse_json(label: str, kind: _Kind, data: Mapping[str, object], key: str) -
         return LATER_FIELDS[label]
     if kind == "covariance":
         return _parse_covariance(label, data[key])
+    if kind == "motion":
+        return _parse_motion(label, data[key])
     return _json_value(label, kind, data, key)
 
 
@@ -643,6 +663,22 @@ def _parse_covariance(label: str, value: object) -> ParameterCovariance | None:
         raise InputError(f"field '{label}': {exc}") from None
 
 
+def _parse_motion(label: str, value: object) -> MotionModel | None:
+    if value is None or value == "":
+        return None
+    if isinstance(value, str):
+        try:
+            value = json.loads(value)
+        except json.JSONDecodeError as exc:
+            raise InputError(f"field '{label}': not JSON ({exc.msg})") from None
+    if not isinstance(value, Mapping):
+        raise InputError(f"field '{label}': expected an object, got {value!r}")
+    try:
+        return MotionModel.from_json_dict(value)
+    except InputError as exc:
+        raise InputError(f"field '{label}': {exc}") from None
+
+
 def _parse_counts(label: str, value: object) -> dict[str, int]:
     if value is None:
         return {}
@@ -663,6 +699,8 @@ def _parse_text(label: str, kind: _Kind, row: Mapping[str, str | None]) -> objec
         return LATER_FIELDS[label]
     if kind == "covariance":
         return _parse_covariance(label, row[label])
+    if kind == "motion":
+        return _parse_motion(label, row[label])
     return _text_value(label, kind, row)
 
 

@@ -65,6 +65,7 @@ from theodolite_comp.errors import (
 from theodolite_comp.method.angles import ARCSEC
 from theodolite_comp.method.covariance import ATTITUDE_PARAMETERS, ParameterCovariance
 from theodolite_comp.method.extrapolation import ExtrapolatedErrors
+from theodolite_comp.method.motion_terms import MotionModel
 from theodolite_comp.method.sea_state import SeaState
 from theodolite_comp.procedure.attempt_records import Attempt, AttemptRecords, RegressionEstimate
 from theodolite_comp.procedure.calibration_record import (
@@ -604,6 +605,7 @@ class PreMission(Generic[B]):
             note,
             None,
             se=(wt.err_roll_se, wt.err_pitch_se, wt.err_heading_se),
+            motion=wt.motion,
         )
         self._keep(record, final=True)
         return State.EXTRAPOLATED, note
@@ -623,6 +625,7 @@ class PreMission(Generic[B]):
             _blend_se(k, fj.err_pitch_se, wt.err_pitch_se),
             _blend_se(k, fj.err_heading_se, wt.err_heading_se),
         )
+        motion = _blend_motion(k, fj.motion, wt.motion)
         after = (math.nan, math.nan)
         if self._rescore is not None:
             after = self._rescore(attempt.batches, *values)
@@ -630,6 +633,8 @@ class PreMission(Generic[B]):
             f"blended (Eq. 15: {k:g}·attempt {attempt.number} + {1.0 - k:g}·extrapolation "
             f"at Ks {wt.ks:.3g}): {why}"
         )
+        if fj.motion is not None and motion is fj.motion:
+            note += "; the attempt's motion terms as they are (the extrapolation has other terms)"
         record = self._records.record(
             "blended",
             attempt,
@@ -639,6 +644,7 @@ class PreMission(Generic[B]):
             se=se,
             rms_after=after,
             covariance=_blend_covariance(k, fj, wt),
+            motion=motion,
         )
         self._keep(record, final=True)
         return State.BLENDED, note
@@ -695,17 +701,37 @@ def _differences(fj: RegressionEstimate, wt: ExtrapolatedErrors) -> tuple[float,
     )
 
 
+def _blend_motion(k: float, fj: MotionModel | None, wt: MotionModel | None) -> MotionModel | None:
+    """Eq. 15 for the motion terms: coefficients and centres blended like the constants when
+    the attempt and the extrapolation have the same terms, else the attempt's as they are."""
+    if fj is None or wt is None or fj.terms != wt.terms:
+        return fj
+    return MotionModel(
+        terms=fj.terms,
+        coefficients=tuple(
+            k * a + (1.0 - k) * b for a, b in zip(fj.coefficients, wt.coefficients, strict=True)
+        ),
+        centres=tuple(k * a + (1.0 - k) * b for a, b in zip(fj.centres, wt.centres, strict=True)),
+        reference=fj.reference,
+    )
+
+
 def _blend_covariance(
     k: float, fj: RegressionEstimate, wt: ExtrapolatedErrors
 ) -> ParameterCovariance | None:
-    """Covariance of ``k·fj + (1-k)·wt`` for independent fj, wt (wt's errors uncorrelated)."""
+    """Covariance of ``k·fj + (1-k)·wt`` for independent fj, wt (wt's errors uncorrelated).
+
+    Over the constants and fj's motion terms (whose blended part, like τ's, keeps fj's
+    covariance scaled by k²: the extrapolation gives them no standard error).
+    """
     wt_se = (wt.err_roll_se, wt.err_pitch_se, wt.err_heading_se)
     if fj.covariance is None or not all(math.isfinite(v) for v in wt_se):
         return None
-    matrix = k * k * fj.covariance.restricted(ATTITUDE_PARAMETERS) + (1.0 - k) ** 2 * np.diag(
-        np.square(wt_se)
-    )
-    return ParameterCovariance.of(ATTITUDE_PARAMETERS, matrix)
+    names = (*ATTITUDE_PARAMETERS, *(fj.motion.terms if fj.motion is not None else ()))
+    extra = np.zeros(len(names))
+    extra[:3] = np.square(wt_se)
+    matrix = k * k * fj.covariance.restricted(names) + (1.0 - k) ** 2 * np.diag(extra)
+    return ParameterCovariance.of(names, matrix)
 
 
 def _blend_se(k: float, fj_se: float | None, wt_se: float | None) -> float | None:

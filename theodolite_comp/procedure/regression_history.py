@@ -22,6 +22,7 @@ from theodolite_comp.method.extrapolation import (
     Extrapolation,
     QuadraticFit,
     SimilarityKernel,
+    fit_motion_trend,
     fit_quadratic,
 )
 from theodolite_comp.procedure.calibration_record import CalibrationRecord, Decision
@@ -79,6 +80,9 @@ def fit_extrapolation(
             ) from None
 
     return Extrapolation(
+        motion=fit_motion_trend(
+            [r.motion for r in usable], ks_values, weights, [r.calibration_id for r in usable]
+        ),
         roll=fit([r.err_roll for r in usable], "ErrR"),
         pitch=fit([r.err_pitch for r in usable], "ErrP"),
         heading=fit([r.err_heading for r in usable], "ErrH"),

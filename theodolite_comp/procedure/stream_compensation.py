@@ -35,7 +35,12 @@ from numpy.typing import NDArray
 
 from theodolite_comp.config import Settings
 from theodolite_comp.method.angles import ARCSEC
-from theodolite_comp.method.attitude import Attitude, attitude_derivatives
+from theodolite_comp.method.attitude import (
+    DEFAULT_DERIVATIVE_WINDOW_S,
+    Attitude,
+    AttitudeDerivatives,
+    attitude_derivatives,
+)
 from theodolite_comp.method.compensation import (
     COMPENSATED,
     INVALID,
@@ -164,15 +169,23 @@ def compensate_measurements(
     bad = ~found.usable
     a[bad] = np.nan  # compensate() reports non-finite samples as INVALID
     e[bad] = np.nan
-    rates = None
-    if len(attitude) >= 3 and calibration is not None and calibration.covariance is not None:
-        rates = attitude_derivatives(
+    derivatives = None
+    motion = getattr(calibration, "motion", None) if calibration is not None else None
+    wanted = calibration is not None and (
+        calibration.covariance is not None or (motion is not None and motion.needs_derivatives)
+    )
+    if wanted and len(attitude) >= 3:
+        derivatives = attitude_derivatives(
             seconds(epochs, origin),
             seconds(attitude.stamp_ns, origin),
             attitude.roll,
             attitude.pitch,
             attitude.heading,
-        ).rate
+        )
+    elif wanted and motion is not None and motion.needs_derivatives:
+        # Too little attitude for a rate: such measurements have no attitude either.
+        zero = np.zeros(a.size)
+        derivatives = AttitudeDerivatives((zero, zero, zero), (zero, zero, zero))
     result = compensate(
         a,
         e,
@@ -182,7 +195,8 @@ def compensate_measurements(
         calibration=calibration,
         method=method,
         noise=noise,
-        rates=rates,
+        rates=None if derivatives is None else derivatives.rate,
+        accelerations=None if derivatives is None else derivatives.acceleration,
     )
     extrapolation = None
     if sigma is not None:
@@ -194,6 +208,17 @@ def compensate_measurements(
             elevation_stddev=np.hypot(result.elevation_stddev, extrapolation.elevation_stddev),
         )
     return CompensatedBatch(result, found.code, found.reasons, extrapolation)
+
+
+def derivative_lead_s(calibration: Calibration | None) -> float:
+    """How much attitude after a measurement its compensation needs, s (beyond the bracket).
+
+    Motion terms in rates or accelerations (M1) take them from a symmetric local
+    fit of the attitude (``attitude_derivatives``): half its window after the
+    epoch, for the value a whole recording gives; 0 otherwise.
+    """
+    motion = getattr(calibration, "motion", None) if calibration is not None else None
+    return 0.5 * DEFAULT_DERIVATIVE_WINDOW_S if motion and motion.needs_derivatives else 0.0
 
 
 def measurement_noise(settings: Settings) -> MeasurementNoise:
