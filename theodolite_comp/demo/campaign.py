@@ -3,18 +3,23 @@
 Sea states 1-5, several runs each (each its own seed, so its own Ks, and its
 own power-on duration). Every run goes through the offline ``regress`` path:
 target observations (attitude interpolated per epoch, T from both antennas),
-the segmented dual regression (Eq. 7-9) with weights from both antennas
-(Eq. 10-12), Ks (Eq. 13), and a stored record with its conditions. The two
+the configured estimator (the segmented dual regression, Eq. 7-9, with
+weights from both antennas, Eq. 10-12, and the motion terms that earn their
+place: the "motion model" column), Ks (Eq. 13), and a stored record with its
+conditions. The paper's own fit (segmented, constants only), the two
 reference estimators and the true-bias floor are computed on the same
 observations, for Table 1 only; they are not stored.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from theodolite_comp.config import Settings
 from theodolite_comp.database import RegressionDatabase
 from theodolite_comp.demo.evaluate import Evaluation, evaluate, floor_model
 from theodolite_comp.demo.options import SWING_TABLE_SEA_STATES, DemoOptions
@@ -25,6 +30,7 @@ from theodolite_comp.method.compensation import Calibration
 from theodolite_comp.method.joint_regression import conventional_regression
 from theodolite_comp.method.residuals import Observations
 from theodolite_comp.procedure.calibration import (
+    GpsEpochs,
     RegressionOutcome,
     conditions_of,
     failed_record,
@@ -82,12 +88,34 @@ class ReferenceFits:
     condition_number: float
 
 
-def reference_fits(obs: Observations | None, label: str) -> ReferenceFits:
-    """The conventional (Eq. 6 OLS) and joint robust fits of some observations."""
-    out: dict[str, Calibration | None] = {"conventional": None, "joint_robust": None}
+def paper_fit(
+    batches: Sequence[ObservationSet], settings: Settings, gps: GpsEpochs | None, label: str
+) -> Calibration | None:
+    """The paper's calibration of some observations: segmented (Eq. 7-9), constants only."""
+    try:
+        outcome = regress(
+            list(batches),
+            dataclasses.replace(settings, motion_terms="none"),
+            gps,
+            estimator="segmented",
+        )
+    except EstimationError:
+        return None
+    return AttitudeErrorModel.from_estimate(outcome.result, f"segmented-{label}")
+
+
+def reference_fits(
+    obs: Observations | None, label: str, paper: Calibration | None = None
+) -> ReferenceFits:
+    """The paper's fit (given), the conventional (Eq. 6 OLS) and joint robust fits."""
+    out: dict[str, Calibration | None] = {
+        "segmented": paper,
+        "conventional": None,
+        "joint_robust": None,
+    }
     if obs is None:
         return ReferenceFits(out, {k: "no usable observation" for k in out}, math.nan)
-    failures: dict[str, str] = {}
+    failures: dict[str, str] = {} if paper is not None else {"segmented": "segments not filled"}
     condition = math.nan
     try:
         ols = conventional_regression(obs)
@@ -144,9 +172,12 @@ def run_swing_table(
     else:
         record = record_from_outcome(outcome, decision="accepted", conditions=conditions)
     db.store(record, campaign=CAMPAIGN, run=name)
-    references = reference_fits(observations.observations, name)
+    gps = paired_gps_epochs(data.gps1, data.gps2, data.attitude)
+    references = reference_fits(
+        observations.observations, name, paper_fit([observations], settings, gps, name)
+    )
     calibrations = dict(references.calibrations)
-    calibrations["segmented"] = record if outcome is not None else None
+    calibrations["motion_model"] = record if outcome is not None else None
     calibrations["floor"] = floor_model(run)
     return SwingTableRun(
         run=run,

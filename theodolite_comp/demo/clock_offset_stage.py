@@ -3,10 +3,13 @@
 A shipboard theodolite and the INS rarely share a perfect clock (METHOD.md §9).
 The pre-mission recording and a mission segment here have their attitude
 stamped ``CLOCK_OFFSET_S`` late (the simulator's ``clock_offset_s`` is its
-negative: the theodolite's clock ahead). The calibration is made twice, with
-the clock offset estimated (the default) and with it ignored; the mission is
-compensated with each and held against its synchronised floor: the true mean
-attitude error at the true epochs.
+negative: the theodolite's clock ahead). The paper's constant model is
+calibrated twice, with the clock offset estimated (the default) and with it
+ignored, and once more as configured (the offset with the motion terms that
+earn their place: a term in a rate could stand in for an offset, so the
+constants-only pair shows the offset's own effect); the mission is compensated
+with each and held against its synchronised floor: the true mean attitude
+error at the true epochs.
 """
 
 from __future__ import annotations
@@ -50,8 +53,9 @@ class ClockOffsetResult:
         run: The pre-mission recording with the late attitude stamps.
         mission: The mission segment with them too.
         time_offset: The true clock offset, s.
-        estimated: Calibrated with the offset estimated.
-        ignored: Calibrated with it ignored (``estimate_time_offset: false``).
+        estimated: The constants calibrated with the offset estimated.
+        ignored: The constants calibrated with it ignored (``estimate_time_offset: false``).
+        configured: As configured: the offset estimated, with the motion terms.
         floor: The mission compensated with its true mean error at the true epochs.
         before: The mission without compensation.
     """
@@ -61,13 +65,18 @@ class ClockOffsetResult:
     time_offset: float
     estimated: ClockOffsetCase
     ignored: ClockOffsetCase
+    configured: ClockOffsetCase
     floor: Residuals
     before: Residuals
 
 
-def _case(run: SimulatedRun, mission: SimulatedRun, *, estimate: bool) -> ClockOffsetCase:
+def _case(
+    run: SimulatedRun, mission: SimulatedRun, *, estimate: bool, motion: bool = False
+) -> ClockOffsetCase:
     data = run.data
     settings = dataclasses.replace(run.settings, estimate_time_offset=estimate)
+    if not motion:
+        settings = dataclasses.replace(settings, motion_terms="none")
     observations = observe_targets(
         data.theodolite,
         data.attitude,
@@ -121,6 +130,7 @@ def run_clock_offset(options: DemoOptions, index: int, bag_dir: Path) -> ClockOf
         time_offset=CLOCK_OFFSET_S,
         estimated=_case(run, mission, estimate=True),
         ignored=_case(run, mission, estimate=False),
+        configured=_case(run, mission, estimate=True, motion=True),
         floor=truth_residuals(mission, compensate_run(mission, synchronised), raw=False),
         before=truth_residuals(mission, compensate_run(mission, None), raw=True),
     )

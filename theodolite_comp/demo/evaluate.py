@@ -36,13 +36,14 @@ from theodolite_comp.procedure.stream_compensation import (
 )
 
 #: The estimators compared, in table order.
-ESTIMATORS: tuple[str, ...] = ("segmented", "conventional", "joint_robust", "floor")
+ESTIMATORS: tuple[str, ...] = ("segmented", "conventional", "joint_robust", "motion_model", "floor")
 
 #: Column titles of the estimators.
 ESTIMATOR_TITLES: Mapping[str, str] = {
     "segmented": "segmented (paper)",
     "conventional": "conventional OLS",
     "joint_robust": "joint robust",
+    "motion_model": "motion model (stored calibration)",
     "floor": "true-bias floor",
 }
 

@@ -2,11 +2,12 @@
 
 Three mission scenarios (underway, tracking an aircraft; each its own seed,
 course and power-on duration, later than the pre-mission calibration). The
-segmented column uses the database's calibration in force
-(``latest_in_force``: the pre-mission outcome), exactly what
-``theodolite-comp compensate`` would use; the two reference estimators use
-their own fits of the same pre-mission observations; the floor the
-segment's own true mean attitude error.
+motion-model column uses the database's calibration in force
+(``latest_in_force``: the pre-mission outcome, with the motion terms it
+kept), exactly what ``theodolite-comp compensate`` would use; the paper's
+segmented fit and the two reference estimators use their own fits of the
+same pre-mission observations; the floor the segment's own true mean
+attitude error.
 """
 
 from __future__ import annotations
@@ -55,9 +56,10 @@ def run_mission_segment(
         mission_segments=1,
     )
     calibrations: dict[str, Calibration | None] = {
-        "segmented": in_force,
+        "segmented": references.get("segmented"),
         "conventional": references.get("conventional"),
         "joint_robust": references.get("joint_robust"),
+        "motion_model": in_force,
         "floor": floor_model(run),
     }
     return MissionSegment(

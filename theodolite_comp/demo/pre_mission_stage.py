@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from theodolite_comp.database import RegressionDatabase
-from theodolite_comp.demo.campaign import ReferenceFits, reference_fits
+from theodolite_comp.demo.campaign import ReferenceFits, paper_fit, reference_fits
 from theodolite_comp.demo.options import DemoOptions
 from theodolite_comp.demo.runs import (
     NS,
@@ -39,6 +39,7 @@ from theodolite_comp.procedure.pre_mission_batches import (
     BatchPreMission,
     ObservationBatch,
     batch_pre_mission,
+    concat_gps,
     observation_batch,
     pre_mission_config,
 )
@@ -245,11 +246,18 @@ def calibrate(options: DemoOptions, run: SimulatedRun, db: RegressionDatabase) -
     attempt_batches, last_success = drive(machine, run, clock, start, duration, cycle_s)
     decisive = attempt_batches.get(last_success, [])
     obs = merge_observations([b.observations for b in decisive]) if decisive else None
-    references = reference_fits(obs, "pre-mission")
+    paper = (
+        paper_fit(
+            [b.observations for b in decisive], run.settings, concat_gps(decisive), "pre-mission"
+        )
+        if decisive
+        else None
+    )
+    references = reference_fits(obs, "pre-mission", paper)
     calibrations = dict(references.calibrations)
     outcome = machine.outcome
     in_force = outcome is not None and outcome.in_force
-    calibrations["segmented"] = outcome if in_force else None
+    calibrations["motion_model"] = outcome if in_force else None
     return PreMissionResult(
         run=run,
         machine=machine,

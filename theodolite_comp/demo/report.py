@@ -8,6 +8,7 @@ labelled as the paper's wherever it is shown.
 from __future__ import annotations
 
 import math
+from collections import Counter
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
@@ -191,6 +192,7 @@ def format_table(rows: Sequence[TableRow]) -> list[str]:
         "segmented": ("segmented", "(paper)"),
         "conventional": ("conventional", "OLS Eq. 6"),
         "joint_robust": ("joint", "robust"),
+        "motion_model": ("motion", "model"),
         "floor": ("true-bias", "floor"),
     }
     cell = 12
@@ -233,6 +235,8 @@ class Checks:
     swing_floor_ratio_max_group: float
     mission_reduction_all: float
     mission_floor_ratio_all: float
+    motion_swing_floor_ratio_all: tuple[float, float] = (math.nan, math.nan)
+    motion_mission_floor_ratio_all: tuple[float, float] = (math.nan, math.nan)
 
 
 def _ratio(x: float, y: float) -> float:
@@ -250,6 +254,12 @@ def checks_of(rows: Sequence[TableRow]) -> Checks:
     def floor_ratio(r: TableRow) -> float:
         return _ratio(r.after["segmented"][0], r.after["floor"][0])
 
+    def motion_ratios(r: TableRow | None) -> tuple[float, float]:
+        if r is None:
+            return (math.nan, math.nan)
+        model, floor = r.after["motion_model"], r.after["floor"]
+        return (_ratio(model[0], floor[0]), _ratio(model[1], floor[1]))
+
     nan = math.nan
     swing_all = by_key.get("swing_table_all")
     mission_all = by_key.get("mission_all")
@@ -260,6 +270,8 @@ def checks_of(rows: Sequence[TableRow]) -> Checks:
         swing_floor_ratio_max_group=max((floor_ratio(r) for r in groups), default=nan),
         mission_reduction_all=reduction(mission_all) if mission_all else nan,
         mission_floor_ratio_all=floor_ratio(mission_all) if mission_all else nan,
+        motion_swing_floor_ratio_all=motion_ratios(swing_all),
+        motion_mission_floor_ratio_all=motion_ratios(mission_all),
     )
 
 
@@ -276,7 +288,7 @@ _INDENT = "   "
 def swing_lines(swing: Sequence[SwingTableRun]) -> list[str]:
     """Section 1: the campaign, per sea state (errors in ″, mean of the runs)."""
     lines = [
-        f"{'sea':>3} {'runs':>4} {'Ks (Eq. 13)':>13}  segmented (stored), ″  | true mean error, ″",
+        f"{'sea':>3} {'runs':>4} {'Ks (Eq. 13)':>13}  stored calibration, ″  | true mean error, ″",
         f"{'':>3} {'':>4} {'':>13}  {_ERR_HEAD}  | {_ERR_HEAD}",
     ]
     for state in SWING_TABLE_SEA_STATES:
@@ -299,6 +311,9 @@ def swing_lines(swing: Sequence[SwingTableRun]) -> list[str]:
             f"{state:>3} {len(group):>4} {min(ks):6.3f}-{max(ks):6.3f}  "
             f"{_arcsec3(est.tolist())}  | {_arcsec3(true.tolist())}"
         )
+        kept = Counter(t for r in group for t in (r.record.motion.terms if r.record.motion else ()))
+        terms = ", ".join(f"{t} ({n}/{len(group)})" for t, n in kept.most_common()) or "none"
+        lines.append(f"{'':>9}motion terms kept (runs): {terms}")
     failed = [r.run.name for r in swing if r.outcome is None]
     if failed:
         lines.append(f"regression failed (stored as failed): {', '.join(failed)}")
@@ -448,7 +463,12 @@ def clock_offset_lines(clock: ClockOffsetResult) -> list[str]:
         f"{'':<22} {'time offset, ms':<20} mission after, ″  after / synchronised floor",
         f"{'':<22} {'':<20} {'A':>7} {'E':>6}   {'A':>6} {'E':>6}",
     ]
-    for title, case in (("offset estimated", clock.estimated), ("offset ignored", clock.ignored)):
+    cases = (
+        ("offset estimated", clock.estimated),
+        ("offset ignored", clock.ignored),
+        ("configured (+ motion)", clock.configured),
+    )
+    for title, case in cases:
         if case.outcome is None:
             lines.append(f"{title:<22} refused: {case.refusal.splitlines()[0]}")
             continue
@@ -481,6 +501,11 @@ def check_lines(checks: Checks) -> list[str]:
         f"{checks.swing_floor_ratio_max_group:.3f} per group",
         f"mission, azimuth RMS before / after (segmented): {checks.mission_reduction_all:.1f}×; "
         f"after / floor: {checks.mission_floor_ratio_all:.3f}",
+        "motion model (stored calibration) / true-bias floor, A and E: swing table "
+        f"{checks.motion_swing_floor_ratio_all[0]:.3f} {checks.motion_swing_floor_ratio_all[1]:.3f}"
+        f", mission {checks.motion_mission_floor_ratio_all[0]:.3f} "
+        f"{checks.motion_mission_floor_ratio_all[1]:.3f} (below 1: the terms remove what a "
+        "constant cannot)",
     ]
 
 
@@ -690,7 +715,11 @@ def report_json(
                     "refusal": case.refusal,
                     "rms_after_arcsec": list(case.after.rms_arcsec),
                 }
-                for name, case in (("estimated", clock.estimated), ("ignored", clock.ignored))
+                for name, case in (
+                    ("estimated", clock.estimated),
+                    ("ignored", clock.ignored),
+                    ("configured", clock.configured),
+                )
             },
         },
     }

@@ -69,7 +69,8 @@ def observation_batch(
     return ObservationBatch(observations, attitude, paired_gps_epochs(gps1, gps2, attitude))
 
 
-def _concat_gps(batches: Sequence[ObservationBatch]) -> GpsEpochs | None:
+def concat_gps(batches: Sequence[ObservationBatch]) -> GpsEpochs | None:
+    """The two-antenna epochs of some batches together (None when none has any)."""
     parts = [b.gps for b in batches if b.gps is not None and len(b.gps) > 0]
     if not parts:
         return None
@@ -91,7 +92,7 @@ class BatchRegressor:
     settings: Settings
 
     def __call__(self, batches: Sequence[ObservationBatch], /) -> RegressionEstimate:
-        outcome = regress([b.observations for b in batches], self.settings, _concat_gps(batches))
+        outcome = regress([b.observations for b in batches], self.settings, concat_gps(batches))
         return outcome.estimate()
 
 
