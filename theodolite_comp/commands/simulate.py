@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+from dataclasses import replace
 
 import numpy as np
 
@@ -20,7 +21,12 @@ from theodolite_comp.errors import InputError
 from theodolite_comp.method.angles import ARCSEC
 from theodolite_comp.progress import ProgressLine
 from theodolite_comp.simulation.bag_output import check_output_path, write_scenario_bag
-from theodolite_comp.simulation.error_model import ErrorModel
+from theodolite_comp.simulation.error_model import (
+    MOTION_ERROR_GAIN_UNITS,
+    MOTION_ERROR_SYNTAX,
+    ErrorModel,
+    MotionError,
+)
 from theodolite_comp.simulation.live import publish_scenario
 from theodolite_comp.simulation.scenario import Rates, Scenario, ScenarioConfig, simulate
 
@@ -108,6 +114,19 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         "or none",
     )
     p.add_argument("--bias", type=str, default=None, help="constant bias only: R,P,H in arcseconds")
+    units = ", ".join(f"{k} {v}" for k, v in MOTION_ERROR_GAIN_UNITS.items() if k != "none")
+    p.add_argument(
+        "--motion-error",
+        type=str,
+        default="none",
+        metavar=MOTION_ERROR_SYNTAX,
+        help="add an attitude error that follows the motion: gain·x per axis (roll, pitch, "
+        "heading), on top of --errors/--bias. x by FORM: swing ΔR,ΔP,ΔR (swing about the "
+        "static list/trim); rate dR/dt,dP/dt,dR/dt; acceleration d²R/dt²,d²P/dt²,d²R/dt²; "
+        "rectified |ΔR|,|ΔP|,|ΔR|; squared ΔR²,ΔP²,ΔR²; product ΔR·ΔP on all three; delayed "
+        "ΔR,ΔP,ΔR at t - DELAY_S (default 0.1 s). Gains G_R,G_P,G_H in SI units: "
+        f"{units}; e.g. swing:2e-4,2e-4,1e-4 (default none)",
+    )
     p.add_argument("--no-noise", action="store_true", help="turn off every noise")
     p.add_argument("--imu", action="store_true", help="also write the imu topic (sensor_msgs/Imu)")
     p.add_argument(
@@ -191,6 +210,9 @@ def build_config(args: argparse.Namespace) -> ScenarioConfig:
         errors = ErrorModel.random(np.random.default_rng([args.seed, 1]))
     else:
         errors = ErrorModel()
+    motion_error = MotionError.parse(args.motion_error, name="--motion-error")
+    if motion_error.form != "none":
+        errors = replace(errors, motion=motion_error)
     return ScenarioConfig(
         kind=args.kind,
         sea_state=args.sea_state,
@@ -241,6 +263,8 @@ def run(args: argparse.Namespace) -> int:
         f"kind {config.kind}, sea state {config.sea_state}, Ks {truth.ks:.3f}, seed {config.seed}"
     )
     print(f"injected constant bias (ErrR, ErrP, ErrH): {bias} arcsec")
+    if config.errors.motion.form != "none":
+        print(f"injected motion-correlated error: {config.errors.motion.text()}")
     print(f"truth: {summary.truth_dir}")
     print(f"parameters: {summary.parameters_file}")
     if args.live:

@@ -14,7 +14,13 @@ Per axis (roll, pitch, heading) the error is the sum of:
    sinusoid of angular frequency ω the two terms add: ``(k_s + k_a·ω²)·ΔX``;
    its mean over whole swings is zero, so it is the floor left after a
    constant compensation (METHOD.md §9);
-4. white **noise** on every published attitude sample.
+4. a configurable **motion-correlated** part (:class:`MotionError`, default
+   none): ``gain[axis]·x[axis](t)`` with x one of several forms of the
+   ship's motion (swing, rate, acceleration, |swing|, swing², roll·pitch,
+   delayed swing; roll and pitch axes follow roll and pitch, the heading
+   axis follows roll), for holding estimators of motion-following errors
+   against forms they do not assume;
+5. white **noise** on every published attitude sample.
 
 Defaults are one "reference attitude system" (fixed numbers, so that scenarios
 of different sea states share the same Ks law, as a real system's database
@@ -25,7 +31,9 @@ none. Every value is in radians (1″ = ``theodolite_comp.method.angles.ARCSEC``
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields, replace
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields, replace
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
@@ -33,6 +41,7 @@ import numpy as np
 from theodolite_comp.errors import InputError
 from theodolite_comp.method.angles import ARCSEC
 from theodolite_comp.method.validation import FloatArray
+from theodolite_comp.simulation.motion import MotionState
 
 #: The paper's bounds on |ErrR|, |ErrP|, |ErrH|, rad.
 BOUNDS: tuple[float, float, float] = (24.0 * ARCSEC, 24.0 * ARCSEC, 72.0 * ARCSEC)
@@ -52,6 +61,288 @@ DEFAULT_SETTLING: Triple = _arcsec(5.0, -5.0, 12.0)
 DEFAULT_NOISE: Triple = _arcsec(1.0, 1.0, 2.0)
 
 
+#: Forms of the motion-correlated error (:class:`MotionError`).
+MOTION_ERROR_FORMS: tuple[str, ...] = (
+    "none",
+    "swing",
+    "rate",
+    "acceleration",
+    "rectified",
+    "squared",
+    "product",
+    "delayed",
+)
+
+#: SI unit of each form's gains: error (rad) per unit of its regressor.
+MOTION_ERROR_GAIN_UNITS: Mapping[str, str] = MappingProxyType(
+    {
+        "none": "-",
+        "swing": "rad/rad",
+        "rate": "s",
+        "acceleration": "s²",
+        "rectified": "rad/rad",
+        "squared": "1/rad",
+        "product": "1/rad",
+        "delayed": "rad/rad",
+    }
+)
+
+#: Default delay of the "delayed" form, s.
+DEFAULT_MOTION_DELAY_S: float = 0.1
+
+#: Syntax of :meth:`MotionError.parse` (the simulate command's ``--motion-error``).
+MOTION_ERROR_SYNTAX: str = "FORM:G_R,G_P,G_H[:DELAY_S]"
+
+
+def _needed(form: str, name: str, value: FloatArray | None) -> FloatArray:
+    """The array a form needs, or a ValueError naming it."""
+    if value is None:
+        raise ValueError(f"MotionError form {form!r} needs {name}")
+    return value
+
+
+@dataclass(frozen=True)
+class MotionError:
+    """An attitude error that follows the ship's motion: ``gain[axis]·x[axis](t)``, rad.
+
+    The regressor x of each axis (roll, pitch, heading) is made of the roll
+    motion for the roll and heading axes (a roll-coupled heading error, as a
+    gyrocompass has) and of the pitch motion for the pitch axis; ΔR, ΔP are
+    the swing (roll and pitch minus the static list and trim), Ṙ, Ṗ their
+    rates, R̈, P̈ their accelerations, d = ``delay_s``:
+
+    ============  ====================  =========
+    form          x (roll, pitch, hdg)  gain unit
+    ============  ====================  =========
+    none          0, 0, 0               -
+    swing         ΔR, ΔP, ΔR            rad/rad
+    rate          Ṙ, Ṗ, Ṙ               s
+    acceleration  R̈, P̈, R̈               s²
+    rectified     |ΔR|, |ΔP|, |ΔR|      rad/rad
+    squared       ΔR², ΔP², ΔR²         1/rad
+    product       ΔR·ΔP on all three    1/rad
+    delayed       ΔR, ΔP, ΔR at t - d   rad/rad
+    ============  ====================  =========
+
+    "rectified", "squared" and "product" are not centred: they have a mean,
+    which a constant calibration absorbs. For "delayed" the scenario
+    evaluates the motion at t - d; where that falls before what the motion
+    can give (:attr:`~theodolite_comp.simulation.motion.Motion.earliest_s`:
+    the start of a recording) it is clamped there.
+
+    Attributes:
+        form: One of :data:`MOTION_ERROR_FORMS` (default "none": no error).
+        gain: (roll, pitch, heading) gains in the form's unit
+            (:data:`MOTION_ERROR_GAIN_UNITS`); must be 0 for "none".
+        delay_s: d of "delayed", s (> 0); the other forms take none (leave the default).
+    """
+
+    form: str = "none"
+    gain: Triple = (0.0, 0.0, 0.0)
+    delay_s: float = DEFAULT_MOTION_DELAY_S
+
+    def __post_init__(self) -> None:
+        """Check the form, the gains (three finite numbers) and the delay; gains as floats."""
+        if not isinstance(self.form, str) or self.form not in MOTION_ERROR_FORMS:
+            raise InputError(
+                f"MotionError.form: expected one of {', '.join(MOTION_ERROR_FORMS)}, "
+                f"got {self.form!r}"
+            )
+        gain = self.gain
+        if not isinstance(gain, tuple | list) or len(gain) != 3:
+            raise InputError(
+                f"MotionError.gain: expected three gains (roll, pitch, heading), got {gain!r}"
+            )
+        if not all(
+            not isinstance(g, bool) and isinstance(g, int | float) and math.isfinite(g)
+            for g in gain
+        ):
+            raise InputError(f"MotionError.gain: expected finite numbers, got {gain!r}")
+        object.__setattr__(self, "gain", (float(gain[0]), float(gain[1]), float(gain[2])))
+        if self.form == "none" and any(self.gain):
+            raise InputError(
+                f"MotionError.gain: form 'none' takes no gain, got {gain!r}; choose a form"
+            )
+        d = self.delay_s
+        if isinstance(d, bool) or not isinstance(d, int | float) or not math.isfinite(d):
+            raise InputError(f"MotionError.delay_s: expected a finite number of s, got {d!r}")
+        if self.form == "delayed" and d <= 0.0:
+            raise InputError(f"MotionError.delay_s: expected > 0 s for form 'delayed', got {d!r}")
+        if self.form != "delayed" and d != DEFAULT_MOTION_DELAY_S:
+            raise InputError(
+                f"MotionError.delay_s: only for form 'delayed' (leave it at "
+                f"{DEFAULT_MOTION_DELAY_S:g} s for {self.form!r}), got {d!r}"
+            )
+        object.__setattr__(self, "delay_s", float(d))
+
+    @property
+    def delayed(self) -> bool:
+        """True when the error needs the motion ``delay_s`` earlier (form "delayed")."""
+        return self.form == "delayed"
+
+    def regressors(
+        self,
+        *,
+        roll_deviation: FloatArray,
+        pitch_deviation: FloatArray,
+        roll_rate: FloatArray | None = None,
+        pitch_rate: FloatArray | None = None,
+        roll_acceleration: FloatArray | None = None,
+        pitch_acceleration: FloatArray | None = None,
+        delayed_roll_deviation: FloatArray | None = None,
+        delayed_pitch_deviation: FloatArray | None = None,
+    ) -> FloatArray:
+        """The regressor x of each axis (class table), shape (n, 3).
+
+        Args:
+            roll_deviation: ΔR, rad.
+            pitch_deviation: ΔP, rad.
+            roll_rate: Ṙ, rad/s ("rate" only).
+            pitch_rate: Ṗ, rad/s ("rate" only).
+            roll_acceleration: R̈, rad/s² ("acceleration" only).
+            pitch_acceleration: P̈, rad/s² ("acceleration" only).
+            delayed_roll_deviation: ΔR at t - delay_s, rad ("delayed" only).
+            delayed_pitch_deviation: ΔP at t - delay_s, rad ("delayed" only).
+
+        Raises:
+            ValueError: the form needs an array that was not given.
+        """
+        form = self.form
+        dev_r, dev_p = roll_deviation, pitch_deviation
+        if form == "none":
+            return np.zeros((np.asarray(dev_r).size, 3))
+        if form == "swing":
+            r, p = dev_r, dev_p
+        elif form == "rate":
+            r = _needed(form, "roll_rate", roll_rate)
+            p = _needed(form, "pitch_rate", pitch_rate)
+        elif form == "acceleration":
+            r = _needed(form, "roll_acceleration", roll_acceleration)
+            p = _needed(form, "pitch_acceleration", pitch_acceleration)
+        elif form == "rectified":
+            r, p = np.abs(dev_r), np.abs(dev_p)
+        elif form == "squared":
+            r, p = dev_r * dev_r, dev_p * dev_p
+        elif form == "product":
+            r = p = dev_r * dev_p
+        else:  # "delayed"
+            r = _needed(form, "delayed_roll_deviation", delayed_roll_deviation)
+            p = _needed(form, "delayed_pitch_deviation", delayed_pitch_deviation)
+        return np.stack([r, p, r], axis=-1)
+
+    def error(
+        self,
+        *,
+        roll_deviation: FloatArray,
+        pitch_deviation: FloatArray,
+        roll_rate: FloatArray | None = None,
+        pitch_rate: FloatArray | None = None,
+        roll_acceleration: FloatArray | None = None,
+        pitch_acceleration: FloatArray | None = None,
+        delayed_roll_deviation: FloatArray | None = None,
+        delayed_pitch_deviation: FloatArray | None = None,
+    ) -> FloatArray:
+        """``gain[axis]·x[axis]``, shape (n, 3), rad; arguments as :meth:`regressors`."""
+        x = self.regressors(
+            roll_deviation=roll_deviation,
+            pitch_deviation=pitch_deviation,
+            roll_rate=roll_rate,
+            pitch_rate=pitch_rate,
+            roll_acceleration=roll_acceleration,
+            pitch_acceleration=pitch_acceleration,
+            delayed_roll_deviation=delayed_roll_deviation,
+            delayed_pitch_deviation=delayed_pitch_deviation,
+        )
+        out: FloatArray = x * np.array(self.gain)
+        return out
+
+    def at(self, state: MotionState, delayed: MotionState | None = None) -> FloatArray:
+        """The error at the epochs of a true motion state, shape (n, 3), rad.
+
+        Args:
+            state: The motion at the epochs.
+            delayed: The motion ``delay_s`` earlier (form "delayed" only).
+        """
+        return self.error(
+            roll_deviation=state.roll_deviation,
+            pitch_deviation=state.pitch_deviation,
+            roll_rate=state.roll_rate,
+            pitch_rate=state.pitch_rate,
+            roll_acceleration=state.roll_acceleration,
+            pitch_acceleration=state.pitch_acceleration,
+            delayed_roll_deviation=None if delayed is None else delayed.roll_deviation,
+            delayed_pitch_deviation=None if delayed is None else delayed.pitch_deviation,
+        )
+
+    @classmethod
+    def parse(cls, text: str, *, name: str = "motion error") -> MotionError:
+        """``FORM:G_R,G_P,G_H[:DELAY_S]`` (gains in the form's SI unit), or ``none``.
+
+        Args:
+            text: e.g. ``swing:2e-4,2e-4,1e-4`` or ``delayed:1e-4,1e-4,0:0.5``.
+            name: What the messages call the text (the CLI passes its option).
+
+        Raises:
+            InputError: the text does not follow the syntax, or a value is invalid.
+        """
+        parts = [p.strip() for p in text.strip().split(":")]
+        form = parts[0]
+        if form not in MOTION_ERROR_FORMS:
+            raise InputError(
+                f"{name}: expected {MOTION_ERROR_SYNTAX} with FORM one of "
+                f"{', '.join(MOTION_ERROR_FORMS)}, got {text!r}"
+            )
+        if form == "none" and len(parts) == 1:
+            return cls()
+        if len(parts) not in (2, 3) or (len(parts) == 3 and form != "delayed"):
+            extra = "; DELAY_S only for form 'delayed'" if len(parts) == 3 else ""
+            raise InputError(f"{name}: expected {MOTION_ERROR_SYNTAX}{extra}, got {text!r}")
+        try:
+            gain = tuple(float(g) for g in parts[1].split(","))
+            delay = float(parts[2]) if len(parts) == 3 else DEFAULT_MOTION_DELAY_S
+        except ValueError:
+            raise InputError(
+                f"{name}: expected numbers in {MOTION_ERROR_SYNTAX}, got {text!r}"
+            ) from None
+        if len(gain) != 3:
+            raise InputError(
+                f"{name}: expected three gains G_R,G_P,G_H in {MOTION_ERROR_GAIN_UNITS[form]}, "
+                f"got {parts[1]!r}"
+            )
+        try:
+            return cls(form, gain, delay)
+        except InputError as err:
+            raise InputError(f"{name}: {err}") from None
+
+    def text(self) -> str:
+        """This error in the syntax of :meth:`parse` (``parse(e.text()) == e``)."""
+        if self.form == "none":
+            return "none"
+        out = f"{self.form}:{','.join(repr(g) for g in self.gain)}"
+        return f"{out}:{self.delay_s!r}" if self.delayed else out
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain values: form, gain (list), delay_s."""
+        return {"form": self.form, "gain": list(self.gain), "delay_s": self.delay_s}
+
+    @classmethod
+    def from_dict(cls, record: Mapping[str, Any]) -> MotionError:
+        """The error of :meth:`to_dict` (missing keys take the defaults).
+
+        Raises:
+            InputError: unknown keys, or invalid values (named).
+        """
+        if not isinstance(record, Mapping):
+            raise InputError(f"MotionError: expected a mapping, got {record!r}")
+        unknown = sorted(set(record) - {f.name for f in fields(cls)})
+        if unknown:
+            raise InputError(f"MotionError: unknown keys {unknown}")
+        values = dict(record)
+        if isinstance(values.get("gain"), list):
+            values["gain"] = tuple(values["gain"])
+        return cls(**values)
+
+
 @dataclass(frozen=True)
 class ErrorModel:
     """Attitude-system error model; all triples are (roll, pitch, heading), rad.
@@ -65,6 +356,7 @@ class ErrorModel:
         periodic_scale: k_s: periodic roll/pitch error per rad of swing (dimensionless).
         periodic_accel_s2: k_a: periodic roll/pitch error per rad/s² of swing acceleration, s².
         noise: Standard deviation of the white noise on each published sample.
+        motion: Motion-correlated part (default none).
     """
 
     bias: Triple = DEFAULT_BIAS
@@ -75,10 +367,15 @@ class ErrorModel:
     periodic_scale: float = 2.0e-4
     periodic_accel_s2: float = 5.0e-4
     noise: Triple = DEFAULT_NOISE
+    motion: MotionError = field(default_factory=MotionError)
 
     def __post_init__(self) -> None:
         """Check every value (finite; non-negative where a size)."""
+        if not isinstance(self.motion, MotionError):
+            raise InputError(f"ErrorModel.motion: expected a MotionError, got {self.motion!r}")
         for f in fields(self):
+            if f.name == "motion":
+                continue
             value = getattr(self, f.name)
             values = value if isinstance(value, tuple) else (value,)
             if isinstance(value, tuple) and len(value) != 3:
@@ -102,7 +399,7 @@ class ErrorModel:
     def zero(cls) -> ErrorModel:
         """No error at all: measured attitude = true attitude."""
         z = (0.0, 0.0, 0.0)
-        return cls(z, z, z, z, 600.0, 0.0, 0.0, z)
+        return cls(z, z, z, z, 600.0, 0.0, 0.0, z, MotionError())
 
     @classmethod
     def constant(cls, bias: Triple) -> ErrorModel:
@@ -171,13 +468,47 @@ class ErrorModel:
         pitch_deviation: FloatArray,
         roll_acceleration: FloatArray,
         pitch_acceleration: FloatArray,
+        roll_rate: FloatArray | None = None,
+        pitch_rate: FloatArray | None = None,
+        delayed_roll_deviation: FloatArray | None = None,
+        delayed_pitch_deviation: FloatArray | None = None,
     ) -> FloatArray:
-        """Bias + settling + periodic error at epochs ``t``, shape (n, 3), rad (no noise)."""
-        return (
+        """Bias + settling + periodic + motion-correlated error at epochs ``t``, rad (no noise).
+
+        Args:
+            t: Epochs, s from the start.
+            ks: Sea state Ks (Eq. 13).
+            power_on_s: Time the system has been on at t = 0, s.
+            roll_deviation: ΔR at ``t``, rad.
+            pitch_deviation: ΔP, rad.
+            roll_acceleration: R̈, rad/s².
+            pitch_acceleration: P̈, rad/s².
+            roll_rate: Ṙ, rad/s (needed by motion form "rate").
+            pitch_rate: Ṗ, rad/s (needed by motion form "rate").
+            delayed_roll_deviation: ΔR at ``t - motion.delay_s`` (needed by "delayed").
+            delayed_pitch_deviation: ΔP at ``t - motion.delay_s`` (needed by "delayed").
+
+        Returns:
+            Shape (n, 3): roll, pitch, heading error. With motion form "none" the
+            motion part is not added at all (the numbers are those without it).
+        """
+        out: FloatArray = (
             self.constant_bias(ks)
             + self.settling_bias(t, power_on_s)
             + self.periodic(roll_deviation, pitch_deviation, roll_acceleration, pitch_acceleration)
         )
+        if self.motion.form != "none":
+            out = out + self.motion.error(
+                roll_deviation=roll_deviation,
+                pitch_deviation=pitch_deviation,
+                roll_rate=roll_rate,
+                pitch_rate=pitch_rate,
+                roll_acceleration=roll_acceleration,
+                pitch_acceleration=pitch_acceleration,
+                delayed_roll_deviation=delayed_roll_deviation,
+                delayed_pitch_deviation=delayed_pitch_deviation,
+            )
+        return out
 
     def draw_noise(self, n: int, rng: np.random.Generator) -> FloatArray:
         """White noise for ``n`` published samples, shape (n, 3), rad."""
@@ -185,5 +516,30 @@ class ErrorModel:
         return out
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain values (radians), for the truth file."""
-        return {f.name: getattr(self, f.name) for f in fields(self)}
+        """Plain values (radians; ``motion`` as :meth:`MotionError.to_dict`), for the truth file."""
+        out = {f.name: getattr(self, f.name) for f in fields(self)}
+        out["motion"] = self.motion.to_dict()
+        return out
+
+    @classmethod
+    def from_dict(cls, record: Mapping[str, Any]) -> ErrorModel:
+        """The model of :meth:`to_dict`, or of a truth file's ``config.errors``.
+
+        Lists read as tuples; a record without ``motion`` (written before it
+        existed) has none. Every other field is required.
+
+        Raises:
+            InputError: a missing or unknown key, or an invalid value (named).
+        """
+        if not isinstance(record, Mapping):
+            raise InputError(f"ErrorModel: expected a mapping, got {record!r}")
+        names = {f.name for f in fields(cls)}
+        unknown = sorted(set(record) - names)
+        missing = sorted(names - set(record) - {"motion"})
+        if unknown or missing:
+            raise InputError(f"ErrorModel: unknown keys {unknown}, missing keys {missing}")
+        values: dict[str, Any] = {
+            k: tuple(v) if isinstance(v, list) else v for k, v in record.items()
+        }
+        values["motion"] = MotionError.from_dict(record.get("motion", {}))
+        return cls(**values)

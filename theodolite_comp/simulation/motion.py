@@ -76,6 +76,12 @@ class Sinusoids:
         out: FloatArray = np.sin(arg) @ self.amplitude
         return out
 
+    def derivative(self, t: FloatArray) -> FloatArray:
+        """d/dt of the sum at epochs ``t`` (unit/s)."""
+        arg = np.multiply.outer(t, self.omega) + self.phase
+        out: FloatArray = np.cos(arg) @ (self.amplitude * self.omega)
+        return out
+
     def second_derivative(self, t: FloatArray) -> FloatArray:
         """d²/dt² of the sum at epochs ``t`` (unit/s²)."""
         arg = np.multiply.outer(t, self.omega) + self.phase
@@ -91,6 +97,8 @@ class MotionState:
         attitude: True roll, pitch, heading (heading in [0, 2π)), rad.
         roll_deviation: Roll minus its static mean, rad (the swing).
         pitch_deviation: Pitch minus its static mean, rad.
+        roll_rate: dR/dt, rad/s.
+        pitch_rate: dP/dt, rad/s.
         roll_acceleration: d²R/dt², rad/s².
         pitch_acceleration: d²P/dt², rad/s².
         station: Geodetic position of T (rad, rad, m), arrays.
@@ -100,6 +108,8 @@ class MotionState:
     attitude: Attitude
     roll_deviation: FloatArray
     pitch_deviation: FloatArray
+    roll_rate: FloatArray
+    pitch_rate: FloatArray
     roll_acceleration: FloatArray
     pitch_acceleration: FloatArray
     station: Geodetic
@@ -112,6 +122,11 @@ class Motion(Protocol):
     @property
     def origin(self) -> tuple[float, float, float]:
         """Position of T at t = 0 (lat rad, lon rad, h m)."""
+        ...
+
+    @property
+    def earliest_s(self) -> float:
+        """The earliest epoch :meth:`at` can evaluate, s from the start (-inf: any)."""
         ...
 
     def track(self, t: FloatArray) -> FloatArray:
@@ -163,6 +178,11 @@ class ShipMotion:
     track_east: FloatArray
     track_north: FloatArray
 
+    @property
+    def earliest_s(self) -> float:
+        """-inf: the sinusoids hold before the start too (heading and track clamp there)."""
+        return -math.inf
+
     def nominal_heading(self, t: FloatArray) -> FloatArray:
         """Heading without the yaw oscillation (unwrapped), rad."""
         out: FloatArray = np.interp(t, self.heading_knots_t, self.heading_knots)
@@ -187,6 +207,8 @@ class ShipMotion:
             attitude=Attitude(self.mean_roll + dev_r, self.mean_pitch + dev_p, heading),
             roll_deviation=dev_r,
             pitch_deviation=dev_p,
+            roll_rate=self.roll.derivative(t),
+            pitch_rate=self.pitch.derivative(t),
             roll_acceleration=self.roll.second_derivative(t),
             pitch_acceleration=self.pitch.second_derivative(t),
             station=Geodetic(

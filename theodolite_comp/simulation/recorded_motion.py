@@ -3,11 +3,12 @@
 The log (``data/nbp1406_seapath.nmea``, see ``data/PROVENANCE.md``) gives the
 R/V Nathaniel B. Palmer's roll, pitch, heading and heave at 1 Hz
 (``$PSXN,23``) and its position (``$GPGGA``). :class:`RecordedMotion` offers
-the same ``at(t)`` / ``track(t)`` / ``origin`` as the simulator's sinusoidal
-:class:`~theodolite_comp.simulation.motion.ShipMotion`: the angles and heave
-through cubic splines (scipy) of the 1 Hz samples, so that the theodolite's
-and the attitude system's epochs fall between samples smoothly and the
-accelerations the error model needs exist; the track through the fixes,
+the same ``at(t)`` / ``track(t)`` / ``origin`` / ``earliest_s`` as the
+simulator's sinusoidal :class:`~theodolite_comp.simulation.motion.ShipMotion`:
+the angles and heave through cubic splines (scipy) of the 1 Hz samples, so
+that the theodolite's and the attitude system's epochs fall between samples
+smoothly and the rates and accelerations the error model needs exist (the
+splines' first and second derivatives); the track through the fixes,
 relative to the first one. Seapath's conventions match METHOD.md §1 (roll
 positive starboard down, pitch bow up, heading true).
 """
@@ -172,6 +173,11 @@ class RecordedMotion:
     _east: FloatArray
     _north: FloatArray
 
+    @property
+    def earliest_s(self) -> float:
+        """The recording's first sample, s from the scenario start (``-start_s``)."""
+        return -self.start_s
+
     def track(self, t: FloatArray) -> FloatArray:
         """Position of T without heave, ENU about the origin, m, shape (n, 3)."""
         s = np.asarray(t, dtype=np.float64) + self.start_s
@@ -192,6 +198,8 @@ class RecordedMotion:
             attitude=Attitude(roll, pitch, wrap_two_pi(self._heading(s))),
             roll_deviation=roll - self.mean_roll,
             pitch_deviation=pitch - self.mean_pitch,
+            roll_rate=self._roll(s, 1),
+            pitch_rate=self._pitch(s, 1),
             roll_acceleration=self._roll(s, 2),
             pitch_acceleration=self._pitch(s, 2),
             station=Geodetic(

@@ -29,7 +29,13 @@ from theodolite_comp.method.geodesy import Geodetic, target_direction
 from theodolite_comp.method.sea_state import SeaState, estimate_sea_state
 from theodolite_comp.method.validation import FloatArray, lever_arm
 from theodolite_comp.simulation.error_model import ErrorModel
-from theodolite_comp.simulation.motion import KINDS, Motion, ShipMotion, build_motion
+from theodolite_comp.simulation.motion import (
+    KINDS,
+    Motion,
+    MotionState,
+    ShipMotion,
+    build_motion,
+)
 from theodolite_comp.simulation.recorded_motion import recorded_motion
 from theodolite_comp.simulation.sea_states import (
     MotionSpec,
@@ -148,7 +154,7 @@ class ScenarioConfig:
         rates: Sampling rates.
         power_on_s: Time the attitude system has been on at the start, s (>= 0).
         clock_offset_s: Theodolite clock minus attitude clock, s.
-        errors: Attitude-system error model.
+        errors: Attitude-system error model (its ``motion``: the motion-correlated part).
         noise: False turns off every noise (attitude, GPS, theodolite).
         theodolite_noise: Encoder noise of A and E, rad.
         gps_noise_m: Differential-GPS noise (east, north, up), m.
@@ -309,7 +315,8 @@ class AttitudeData:
         true_roll: True roll.
         true_pitch: True pitch.
         true_heading: True heading, [0, 2π).
-        err_roll: Total roll error of each sample (bias + settling + periodic + noise).
+        err_roll: Total roll error of each sample (bias + settling + periodic +
+            motion-correlated + noise).
         err_pitch: Total pitch error.
         err_heading: Total heading error.
     """
@@ -377,8 +384,9 @@ class TheodoliteData:
         true_roll: True roll at the epoch, rad.
         true_pitch: True pitch, rad.
         true_heading: True heading, rad.
-        err_roll: Attitude-system roll error at the epoch, without the
-            white noise (which exists only on published samples), rad.
+        err_roll: Attitude-system roll error at the epoch (bias + settling +
+            periodic + motion-correlated), without the white noise (which
+            exists only on published samples), rad.
         err_pitch: Pitch error, rad.
         err_heading: Heading error, rad.
     """
@@ -573,6 +581,33 @@ def _simulated_motion(
     )
 
 
+def _deterministic_error(
+    cfg: ScenarioConfig, motion: Motion, ks: float, t: FloatArray, state: MotionState
+) -> FloatArray:
+    """The attitude system's error without noise at epochs ``t`` (of ``state``), shape (n, 3).
+
+    For the motion form "delayed" the motion is evaluated ``delay_s`` earlier,
+    clamped to the earliest epoch the motion can give (:attr:`.Motion.earliest_s`).
+    """
+    model = cfg.errors
+    delayed: MotionState | None = None
+    if model.motion.delayed:
+        delayed = motion.at(np.maximum(t - model.motion.delay_s, motion.earliest_s))
+    return model.deterministic(
+        t,
+        ks=ks,
+        power_on_s=cfg.power_on_s,
+        roll_deviation=state.roll_deviation,
+        pitch_deviation=state.pitch_deviation,
+        roll_acceleration=state.roll_acceleration,
+        pitch_acceleration=state.pitch_acceleration,
+        roll_rate=state.roll_rate,
+        pitch_rate=state.pitch_rate,
+        delayed_roll_deviation=None if delayed is None else delayed.roll_deviation,
+        delayed_pitch_deviation=None if delayed is None else delayed.pitch_deviation,
+    )
+
+
 def simulate(config: ScenarioConfig | None = None, **overrides: Any) -> Scenario:
     """Simulate a scenario.
 
@@ -631,18 +666,7 @@ def simulate(config: ScenarioConfig | None = None, **overrides: Any) -> Scenario
     t_att = _seconds(att_ns)
     state = motion.at(t_att)
 
-    def deterministic(t: FloatArray, s: Any) -> FloatArray:
-        return model.deterministic(
-            t,
-            ks=sea.ks,
-            power_on_s=cfg.power_on_s,
-            roll_deviation=s.roll_deviation,
-            pitch_deviation=s.pitch_deviation,
-            roll_acceleration=s.roll_acceleration,
-            pitch_acceleration=s.pitch_acceleration,
-        )
-
-    err = deterministic(t_att, state)
+    err = _deterministic_error(cfg, motion, sea.ks, t_att, state)
     if cfg.noise:
         err = err + model.draw_noise(att_ns.size, rng)
     true_att = state.attitude
@@ -670,7 +694,7 @@ def simulate(config: ScenarioConfig | None = None, **overrides: Any) -> Scenario
     true_deck = deck_angles(direction.azimuth, direction.elevation, obs_state.attitude)
     sigma = cfg.theodolite_noise if cfg.noise else 0.0
     measured = add_angle_noise(true_deck, sigma, rng)
-    obs_err = deterministic(t_obs, obs_state)
+    obs_err = _deterministic_error(cfg, motion, sea.ks, t_obs, obs_state)
     offset_ns = round(cfg.clock_offset_s * 1e9)
     theodolite = TheodoliteData(
         stamp_ns=_frozen(obs_ns + cfg.start_time_ns + offset_ns),
