@@ -36,6 +36,7 @@ from theodolite_comp.simulation.bag_output import (
     read_truth,
     write_scenario_bag,
 )
+from theodolite_comp.simulation.error_model import ErrorModel
 from theodolite_comp.simulation.scenario import simulate
 from theodolite_comp.simulation.sea_states import ShipResponse
 from theodolite_comp.simulation.targets import SimTarget
@@ -354,8 +355,14 @@ def test_one_sided_calibration_says_so_everywhere(
     planned = simulate(kind="pre_mission", sea_state=3, duration_s=1.0, seed=71).targets
     keep = tuple(t for t in planned if t.segment != "ErrP_A")  # no target for ErrP_A
     bag = tmp_path / "one_sided"
+    # No motion-correlated error: the constant model, so the paper's one-sided form (with
+    # one, the motion terms kept would make it a joint fit, issue 15).
+    still = dataclasses.replace(ErrorModel(), periodic_scale=0.0, periodic_accel_s2=0.0)
     write_scenario_bag(
-        simulate(kind="pre_mission", sea_state=3, duration_s=PRE_S, seed=71, targets=keep), bag
+        simulate(
+            kind="pre_mission", sea_state=3, duration_s=PRE_S, seed=71, targets=keep, errors=still
+        ),
+        bag,
     )
     db = f"sqlite:///{tmp_path / 'r.db'}"
     status, out, err = run(

@@ -80,9 +80,49 @@ def _measured_attitude_at_measurements(
     return roll, pitch, heading
 
 
+def _independent_motion_error(s: Scenario, motion: Any) -> tuple[np.ndarray, ...]:
+    """The motion terms' δ (roll, pitch, heading) at each measurement, by hand (M1).
+
+    Regressors of the published attitude interpolated to the stamps; rates and
+    accelerations by a 0.5 s quadratic Savitzky-Golay fit (docs/method.md).
+    """
+    from scipy.signal import savgol_filter
+
+    roll, pitch, _ = _measured_attitude_at_measurements(s)
+    a = s.attitude
+    t = (a.stamp_ns - a.stamp_ns[0]) * 1e-9
+    tq = (s.theodolite.stamp_ns - a.stamp_ns[0]) * 1e-9
+    dt = float(np.median(np.diff(t)))
+    n = 2 * round(0.25 / dt) + 1
+
+    def deriv(x: np.ndarray, k: int) -> np.ndarray:
+        return np.asarray(
+            np.interp(tq, t, savgol_filter(x, n, 3, deriv=k, delta=dt, mode="interp"))
+        )
+
+    r0, p0 = motion.reference
+    values = {
+        "roll": roll - r0,
+        "pitch": pitch - p0,
+        "abs_roll": np.abs(roll - r0),
+        "abs_pitch": np.abs(pitch - p0),
+        "roll_pitch": (roll - r0) * (pitch - p0),
+        "roll_rate": deriv(a.roll, 1),
+        "pitch_rate": deriv(a.pitch, 1),
+        "heading_rate": deriv(np.unwrap(a.heading), 1),
+        "roll_accel": deriv(a.roll, 2),
+        "pitch_accel": deriv(a.pitch, 2),
+    }
+    delta = [np.zeros(tq.size) for _ in range(3)]
+    for name, c, centre in zip(motion.terms, motion.coefficients, motion.centres, strict=True):
+        axis, _, regressor = name.partition(":")
+        delta[("roll", "pitch", "heading").index(axis)] += c * (values[regressor] - centre)
+    return tuple(delta)
+
+
 def _independent_residuals(
     s: Scenario,
-    offsets: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    offsets: tuple[Any, Any, Any] = (0.0, 0.0, 0.0),
     *,
     true_epochs: bool = False,
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -120,10 +160,16 @@ def _pooled_rms(parts: Sequence[tuple[np.ndarray, np.ndarray]]) -> tuple[float, 
 def test_table_has_the_papers_rows_and_columns(demo: DemoResult) -> None:
     assert [r.key for r in demo.rows] == list(PAPER_TABLE_1)
     text = demo.text
-    for word in ("segmented", "conventional", "joint", "true-bias", "paper's Table 1"):
+    for word in ("segmented", "conventional", "joint", "motion", "true-bias", "paper's Table 1"):
         assert word in text
     for row in demo.rows:
-        assert set(row.after) == {"segmented", "conventional", "joint_robust", "floor"}
+        assert set(row.after) == {
+            "segmented",
+            "conventional",
+            "joint_robust",
+            "motion_model",
+            "floor",
+        }
         assert all(math.isfinite(v) for v in (*row.before, *np.ravel(list(row.after.values()))))
     # The paper's numbers are shown, and labelled as the paper's.
     assert "≤42 ≤29  ≤11  ≤6" in text and "Right-hand columns: the paper's published" in text
@@ -186,25 +232,58 @@ def test_floor_equals_an_independent_computation(demo: DemoResult) -> None:
         np.testing.assert_allclose(row.after["floor"], _pooled_rms(parts), atol=0.05, err_msg=key)
 
 
-def test_segmented_after_uses_the_stored_calibration(demo: DemoResult) -> None:
-    # Swing table: the stored record of each run; mission: the database's calibration in force.
-    run = demo.swing[2]
-    rec = run.record
-    a, e = _independent_residuals(run.run.scenario, (rec.err_roll, rec.err_pitch, rec.err_heading))
-    np.testing.assert_allclose(
-        run.evaluation.after["segmented"].rms_arcsec, (_rms(a), _rms(e)), atol=0.05
-    )
+def _with_motion(s: Scenario, cal: Any) -> tuple[Any, Any, Any]:
+    """A calibration's δ at each measurement: its constants, plus its motion terms by hand."""
+    constants = (cal.err_roll, cal.err_pitch, cal.err_heading)
+    if cal.motion is None:
+        return constants
+    motion = _independent_motion_error(s, cal.motion)
+    return (constants[0] + motion[0], constants[1] + motion[1], constants[2] + motion[2])
+
+
+def test_columns_use_the_papers_fit_and_the_stored_calibration(demo: DemoResult) -> None:
+    # Swing table: "segmented" the paper's constants fit of each run, "motion model" its
+    # stored record; mission: the paper's fit of the pre-mission observations, and the
+    # database's calibration in force.
+    for run in demo.swing:
+        rec = run.record
+        paper = run.calibrations["segmented"]
+        assert paper is not None and getattr(paper, "motion", None) is None
+        a, e = _independent_residuals(
+            run.run.scenario, (paper.err_roll, paper.err_pitch, paper.err_heading)
+        )
+        np.testing.assert_allclose(
+            run.evaluation.after["segmented"].rms_arcsec, (_rms(a), _rms(e)), atol=0.05
+        )
+        a, e = _independent_residuals(run.run.scenario, _with_motion(run.run.scenario, rec))
+        np.testing.assert_allclose(
+            run.evaluation.after["motion_model"].rms_arcsec, (_rms(a), _rms(e)), atol=0.05
+        )
     cal = demo.pre_mission.outcome
     assert cal is not None and cal.in_force
     segment = demo.mission[0]
     assert segment.in_force is not None
     assert segment.in_force.calibration_id == cal.calibration_id
-    a, e = _independent_residuals(
-        segment.run.scenario, (cal.err_roll, cal.err_pitch, cal.err_heading)
-    )
+    a, e = _independent_residuals(segment.run.scenario, _with_motion(segment.run.scenario, cal))
     np.testing.assert_allclose(
-        _rows(demo)["mission_1"].after["segmented"], (_rms(a), _rms(e)), atol=0.05
+        _rows(demo)["mission_1"].after["motion_model"], (_rms(a), _rms(e)), atol=0.05
     )
+
+
+def test_the_motion_model_removes_what_a_constant_cannot(demo: DemoResult) -> None:
+    # The reference attitude system's error has a part that follows the swing (Fig. 4):
+    # where the motion is large the stored calibrations keep terms and go below the
+    # constant-bias floor; nowhere above it.
+    rows = _rows(demo)
+    for key, row in rows.items():
+        for axis in (0, 1):
+            assert row.after["motion_model"][axis] <= 1.02 * row.after["floor"][axis], key
+    kept = [r for r in demo.swing if r.sea_state >= 4 and r.record.motion is not None]
+    assert kept, "no stored calibration at sea states 4-5 kept a motion term"
+    for axis in (0, 1):
+        assert rows["swing_table_5"].after["motion_model"][axis] < (
+            0.97 * rows["swing_table_5"].after["floor"][axis]
+        )
 
 
 def test_another_seed_changes_every_number(

@@ -141,7 +141,13 @@ def pair(
         simulate(kind="pre_mission", duration_s=600.0, layout=layout, heading_deg=heading, **kw)
     )
     mission = scenario_inputs(simulate(kind="mission", duration_s=300.0, **kw))
-    return pre, mission
+    # The constant model of issue 11: motion terms in the rates (issue 15) could stand in for
+    # the offset, and they are held to their own floors in test_motion_model.
+    return dataclasses.replace(pre, settings=replace_settings(pre)), mission
+
+
+def replace_settings(pre: ScenarioInputs) -> Any:
+    return dataclasses.replace(pre.settings, motion_terms="none")
 
 
 def synchronised_floor(mission: ScenarioInputs, tau: float) -> tuple[float, float]:

@@ -667,6 +667,10 @@ def _with_motion_terms(
     kept = ", ".join(selection.terms)
     notes = [f"motion terms kept: {kept}; joint robust fit of the constants with them"]
     estimate_tau = time_offset is not None and time_offset.estimate and obs.rates is not None
+    if estimate_tau:
+        assert time_offset is not None
+        # A clock fault is judged on the offset of the constant model, whatever terms follow.
+        _estimate_time_offset(obs, time_offset, blocks)
     fit = joint_robust_fit(
         obs, blocks=blocks, terms=ErrorTerms(time_offset=estimate_tau, motion=selection.model)
     )

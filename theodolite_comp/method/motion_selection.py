@@ -11,7 +11,7 @@ tested out of sample):
 
 1. **determined**: its coefficient's standard error (blocked over time
    windows, like the constants') times a working motion
-   (:data:`REFERENCE_MOTION`: 5° of swing, 3°/s of rate, ...) is at most
+   (:data:`REFERENCE_MOTION`: 5° of roll, 2° of pitch, 3°/s of roll rate, ...) is at most
    ``max_effect_sigma`` (3″, the constants' limit): a coefficient that could
    not predict the error at sea is not kept; a flat sea determines none;
 2. **significant**: ``|c| ≥ significance·σ`` (3σ);
@@ -57,18 +57,19 @@ from theodolite_comp.method.residuals import Observations
 from theodolite_comp.method.validation import FloatArray, positive_scalar
 
 #: A working motion per regressor, for the "determined" test: what a coefficient must
-#: predict at sea (5° of swing, 3°/s of roll or pitch rate, 1°/s of turn, 3°/s²).
+#: predict at sea (a ship rolls more than it pitches: 5° of roll, 2° of pitch swing; 3°/s
+#: and 1.5°/s of their rates; 3°/s² and 1.5°/s²; 1°/s of turn).
 REFERENCE_MOTION: dict[str, float] = {
     "roll": math.radians(5.0),
-    "pitch": math.radians(5.0),
+    "pitch": math.radians(2.0),
     "abs_roll": math.radians(5.0),
-    "abs_pitch": math.radians(5.0),
-    "roll_pitch": math.radians(5.0) ** 2,
+    "abs_pitch": math.radians(2.0),
+    "roll_pitch": math.radians(5.0) * math.radians(2.0),
     "roll_rate": math.radians(3.0),
-    "pitch_rate": math.radians(3.0),
+    "pitch_rate": math.radians(1.5),
     "heading_rate": math.radians(1.0),
     "roll_accel": math.radians(3.0),
-    "pitch_accel": math.radians(3.0),
+    "pitch_accel": math.radians(1.5),
 }
 
 #: Huber's cut of the selection's row weights, in σ.
@@ -367,12 +368,17 @@ def _failure(
     """Why a term cannot join the kept ones (tests 1 and 2), None when it can."""
     cols = base + [column[k] for k in kept if k != name] + [column[name]]
     fitted = _fit(d, cols)
+    regressor = MotionTerm.parse(name).regressor
+    reference = REFERENCE_MOTION[regressor]
     if fitted is None:
+        if d.spreads[name] < 0.5 * reference:
+            return (
+                f"not determined: the {REGRESSORS[regressor].meaning} is "
+                f"{_motion_text(regressor, d.spreads[name])} RMS here: too little motion"
+            )
         return "not determined: collinear with the constants and the kept terms"
     beta, cov = fitted
     c, sigma = float(beta[-1]), math.sqrt(max(float(cov[-1, -1]), 0.0))
-    regressor = MotionTerm.parse(name).regressor
-    reference = REFERENCE_MOTION[regressor]
     if sigma * reference > opts.max_effect_sigma:
         spread = d.spreads[name]
         why = (
@@ -395,7 +401,7 @@ def _motion_text(regressor: str, value: float) -> str:
     """A regressor's value in degrees (``5°``, ``3°/s``, ``(5°)²``)."""
     unit = REGRESSORS[regressor].unit
     if unit == "rad²":
-        return f"({math.degrees(math.sqrt(max(value, 0.0))):.3g}°)²"
+        return f"{math.degrees(math.degrees(value)):.3g} deg²"
     return f"{math.degrees(value):.3g}°{unit[3:]}"
 
 
