@@ -37,6 +37,7 @@ from theodolite_comp.database import (
 from theodolite_comp.database.models import Base
 from theodolite_comp.errors import DatabaseError, EstimationError, InputError
 from theodolite_comp.method.extrapolation import SimilarityKernel
+from theodolite_comp.method.motion_terms import MotionModel
 from theodolite_comp.procedure.calibration_record import (
     SEGMENTS,
     CalibrationRecord,
@@ -627,3 +628,47 @@ def test_rows_of_schema_2_read_as_segmented_without_a_clock_offset(db_url: str) 
     for record in (accepted, failed):
         assert record.time_offset == 0.0 and math.isnan(record.time_offset_stddev)
         assert record.covariance is None and record.condition_number is None
+        # Version 6: no motion terms, no selection (the constant model it was).
+        assert record.motion is None and record.motion_selection == ""
+
+
+MOTION = MotionModel(
+    ("roll:roll_accel", "heading:roll"), (-9.5e-4, 2.5e-4), (1e-4, 0.003), (0.0175, -0.002)
+)
+
+
+def test_motion_terms_round_trip_through_store_export_and_import(
+    db_url: str, tmp_path: Path
+) -> None:
+    record = dataclasses.replace(
+        make_record("m-1"),
+        motion=MOTION,
+        motion_selection="roll:roll_accel: kept: round 1\npitch:pitch: dropped: not significant",
+    )
+    with RegressionDatabase(db_url) as db:
+        db.store(record)
+        got = db.get("m-1")
+        for fmt in ("json", "csv"):
+            path = tmp_path / f"m.{fmt}"
+            db.export_json(path) if fmt == "json" else db.export_csv(path)
+            with RegressionDatabase(f"sqlite:///{tmp_path / f'{fmt}.db'}") as other:
+                other.import_json(path) if fmt == "json" else other.import_csv(path)
+                assert other.get("m-1") == record
+    assert got == record
+    assert got.motion is not None and got.motion.terms == MOTION.terms
+    assert got.motion.coefficients == MOTION.coefficients
+    assert got.motion_selection.splitlines()[1].endswith("not significant")
+
+
+def test_migration_6_adds_the_motion_columns(db_url: str) -> None:
+    engine = create_engine(db_url)
+    try:
+        migrations.upgrade(engine, engine, "test db", target=5)
+        with engine.begin() as conn:
+            before = {c["name"] for c in inspect(conn).get_columns("results")}
+        migrations.upgrade(engine, engine, "test db")
+        with engine.begin() as conn:
+            after = {c["name"] for c in inspect(conn).get_columns("results")}
+    finally:
+        engine.dispose()
+    assert "motion" not in before and after - before == {"motion", "motion_selection"}
