@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
@@ -18,6 +19,7 @@ from theodolite_comp.method.angles import ARCSEC, to_arcsec, wrap_pi
 from theodolite_comp.method.attitude_error import AttitudeErrorModel
 from theodolite_comp.method.compensation import COMPENSATED, INVALID, UNCOMPENSATED
 from theodolite_comp.method.covariance import ATTITUDE_PARAMETERS, ParameterCovariance
+from theodolite_comp.method.motion_terms import MotionModel
 from theodolite_comp.nodes.compensation_node import CompensationNode
 from theodolite_comp.nodes.fusion_node import FusionNode
 from theodolite_comp.nodes.qos import RESULT_QOS
@@ -57,23 +59,54 @@ def _overrides(params_file: Path, **extra: Any) -> list[Parameter]:
     return [Parameter(k, value=v) for k, v in params.items()]
 
 
-def _result_msg() -> CalibrationResult:
+#: A calibration with motion terms (issue 15) in the swing, a rate and an acceleration: the
+#: node evaluates them from its own attitude buffer, the rates by the same local fit.
+MOTION = MotionModel(
+    ("roll:roll_accel", "heading:roll_rate", "pitch:pitch"),
+    (-9e-4, 3e-4, 2e-4),
+    (0.0, 0.0, 1e-4),
+    (0.0, 0.0),
+)
+MOTION_NAMES = (*ATTITUDE_PARAMETERS, "time_offset", *MOTION.terms)
+MOTION_COVARIANCE = ParameterCovariance.of(
+    MOTION_NAMES,
+    np.diag([0.04 * ARCSEC**2, 0.09 * ARCSEC**2, 0.25 * ARCSEC**2, 1e-10, 1e-10, 1e-11, 1e-11]),
+)
+CAL_MOTION = AttitudeErrorModel(
+    err_roll=CAL.err_roll,
+    err_pitch=CAL.err_pitch,
+    err_heading=CAL.err_heading,
+    calibration_id="cal-test",
+    covariance=MOTION_COVARIANCE,
+    time_offset=CAL.time_offset,
+    motion=MOTION,
+)
+
+
+def _result_msg(cal: AttitudeErrorModel = CAL) -> CalibrationResult:
+    assert cal.covariance is not None
     msg = CalibrationResult(
-        calibration_id=CAL.calibration_id,
+        calibration_id=cal.calibration_id,
         decision="accepted",
-        err_roll=CAL.err_roll,
-        err_pitch=CAL.err_pitch,
-        err_heading=CAL.err_heading,
+        err_roll=cal.err_roll,
+        err_pitch=cal.err_pitch,
+        err_heading=cal.err_heading,
         samples=100,
         estimator="joint",
-        time_offset=CAL.time_offset,
-        covariance_parameters=list(COVARIANCE.parameters),
-        covariance=list(COVARIANCE.matrix),
+        time_offset=cal.time_offset,
+        covariance_parameters=list(cal.covariance.parameters),
+        covariance=list(cal.covariance.matrix),
     )
+    if cal.motion is not None:
+        msg.motion_terms = list(cal.motion.terms)
+        msg.motion_coefficients = list(cal.motion.coefficients)
+        msg.motion_centres = list(cal.motion.centres)
+        msg.motion_reference = list(cal.motion.reference)
     return msg
 
 
-def test_live_equals_offline(tmp_path: Path, rclpy_context: Any) -> None:
+@pytest.mark.parametrize("cal", [CAL, CAL_MOTION], ids=["constants", "motion-terms"])
+def test_live_equals_offline(tmp_path: Path, rclpy_context: Any, cal: AttitudeErrorModel) -> None:
     scenario = simulate(kind="mission", sea_state=3, duration_s=30.0, seed=21)
     bag = tmp_path / "mission"
     write_scenario_bag(scenario, bag)
@@ -97,8 +130,9 @@ def test_live_equals_offline(tmp_path: Path, rclpy_context: Any) -> None:
     executor = SingleThreadedExecutor(context=rclpy_context)
     for n in (fusion, comp, helper):
         executor.add_node(n)
-    result_pub.publish(_result_msg())
+    result_pub.publish(_result_msg(cal))
     assert spin_until(executor, lambda: comp.calibration is not None, 10.0)
+    assert comp.calibration is not None and comp.calibration.motion == cal.motion
 
     publisher = ScenarioPublisher(scenario, context=rclpy_context, rate_factor=6.0, depth=1000)
     executor.add_node(publisher.node)
@@ -125,7 +159,7 @@ def test_live_equals_offline(tmp_path: Path, rclpy_context: Any) -> None:
     assert np.array_equal(data.attitude.stamp_ns[at], received.stamp_ns)
     assert np.array_equal(data.attitude.roll[at], received.roll)  # the bag's values, unchanged
     offline = compensate_measurements(
-        data.theodolite, received, CAL, deck_frame_id="deck", noise=noise
+        data.theodolite, received, cal, deck_frame_id="deck", noise=noise
     )
 
     assert len(outputs) == expected == len(data.theodolite), "one output per input"

@@ -364,6 +364,9 @@ class CompensationNode(Node):
                 or (stamp == latest and len(self._att_t) >= 2)
                 or (horizon > 0 and stamp <= latest + horizon)
             )
+            if lead and ready:
+                # At the record's start, the rates' fit also needs its whole window in the buffer.
+                ready = latest - self._att_t[0] >= 2 * lead
             expired = expire_before is not None and arrived <= expire_before
             if not (ready or expired):
                 break
