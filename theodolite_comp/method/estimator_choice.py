@@ -438,12 +438,36 @@ def _joint(
         detail = (advice or (lambda ps: sector_advice(survey, ps)))(names)
         raise UndeterminedError(names, sigmas, "The design is rank-deficient. " + detail)
     fit = joint_robust_fit(obs, blocks=blocks)
+    return _joint_estimate(
+        obs,
+        fit,
+        max_sigma=max_sigma,
+        heading_estimator=heading_estimator,
+        survey=survey,
+        notes=notes,
+        advice=advice,
+        what="joint robust fit",
+    )
+
+
+def _joint_estimate(
+    obs: Observations,
+    fit: ReferenceFitResult,
+    *,
+    max_sigma: float,
+    heading_estimator: str,
+    survey: SegmentSurvey | None,
+    notes: Sequence[str],
+    advice: Advice | None,
+    what: str,
+) -> AttitudeEstimate:
+    """A joint fit as the estimate, refused when it does not determine a constant."""
     sig = (fit.sigma_roll, fit.sigma_pitch, fit.sigma_heading)
     names, values = _undetermined(sig, max_sigma)
     if names:
         detail = (advice or (lambda ps: sector_advice(survey, ps)))(names)
         raise UndeterminedError(
-            names, values, f"Limit {max_sigma / ARCSEC:.1f}″ (joint robust fit). {detail}"
+            names, values, f"Limit {max_sigma / ARCSEC:.1f}″ ({what}). {detail}"
         )
     return AttitudeEstimate(
         err_roll=fit.err_roll,
@@ -461,6 +485,7 @@ def _joint(
         joint=fit,
         weights=None,
         notes=tuple(notes),
+        parameters=fit.parameters,
     )
 
 
@@ -702,34 +727,19 @@ def _with_motion_terms(
             tau_status = "estimated" if applied else "not significant"
         if tau_status != "estimated":
             fit = joint_robust_fit(obs, blocks=blocks, terms=ErrorTerms(motion=selection.model))
-    names, values = _undetermined((fit.sigma_roll, fit.sigma_pitch, fit.sigma_heading), max_sigma)
-    if names:
-        detail = (advice or (lambda ps: sector_advice(None, ps)))(names)
-        raise UndeterminedError(
-            names,
-            values,
-            f"Limit {max_sigma / ARCSEC:.1f}″ (joint fit with motion terms {kept}). {detail}",
-        )
     start = 4 if TIME_OFFSET in fit.parameters else 3
-    model = replace(selection.model, coefficients=tuple(fit.values[start:]))
-    estimate = AttitudeEstimate(
-        err_roll=fit.err_roll,
-        err_pitch=fit.err_pitch,
-        err_heading=fit.err_heading,
-        covariance=_readonly(np.array(fit.covariance)),
-        sources=("joint", "joint", "joint"),
-        fusion_roll=math.nan,
-        fusion_pitch=math.nan,
-        condition_number=_condition_number(obs),
-        n_samples=obs.n_samples,
-        heading_estimator=heading_estimator,
-        survey=None,
-        segmented=None,
-        joint=fit,
-        weights=None,
-        notes=tuple(notes),
-        parameters=fit.parameters,
-        motion=model,
+    estimate = replace(
+        _joint_estimate(
+            obs,
+            fit,
+            max_sigma=max_sigma,
+            heading_estimator=heading_estimator,
+            survey=None,
+            notes=notes,
+            advice=advice,
+            what=f"joint fit with motion terms {kept}",
+        ),
+        motion=replace(selection.model, coefficients=tuple(fit.values[start:])),
         motion_selection=selection,
     )
     if tau_status == "estimated":

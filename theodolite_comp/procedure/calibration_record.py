@@ -26,13 +26,15 @@ from __future__ import annotations
 import json
 import math
 import numbers
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, fields
-from typing import Final, Literal, cast, get_args
+from typing import Final, Literal, TypeVar, cast, get_args
 
 from theodolite_comp.errors import InputError
 from theodolite_comp.method.covariance import ParameterCovariance
 from theodolite_comp.method.motion_terms import MotionModel
+
+T = TypeVar("T")
 
 Decision = Literal["accepted", "blended", "extrapolated", "failed"]
 """How a calibration was decided (CONTRACT.md; METHOD.md §7)."""
@@ -647,7 +649,10 @@ def _typed_number(label: str, value: object, *, integer: bool) -> object:
     return float(value)
 
 
-def _parse_covariance(label: str, value: object) -> ParameterCovariance | None:
+def _parse_json_object(
+    label: str, value: object, of: Callable[[Mapping[str, object]], T]
+) -> T | None:
+    """A field holding a JSON object (or its text): None when empty, else ``of`` it."""
     if value is None or value == "":
         return None
     if isinstance(value, str):
@@ -658,25 +663,17 @@ def _parse_covariance(label: str, value: object) -> ParameterCovariance | None:
     if not isinstance(value, Mapping):
         raise InputError(f"field '{label}': expected an object, got {value!r}")
     try:
-        return ParameterCovariance.from_json_dict(value)
+        return of(value)
     except InputError as exc:
         raise InputError(f"field '{label}': {exc}") from None
+
+
+def _parse_covariance(label: str, value: object) -> ParameterCovariance | None:
+    return _parse_json_object(label, value, ParameterCovariance.from_json_dict)
 
 
 def _parse_motion(label: str, value: object) -> MotionModel | None:
-    if value is None or value == "":
-        return None
-    if isinstance(value, str):
-        try:
-            value = json.loads(value)
-        except json.JSONDecodeError as exc:
-            raise InputError(f"field '{label}': not JSON ({exc.msg})") from None
-    if not isinstance(value, Mapping):
-        raise InputError(f"field '{label}': expected an object, got {value!r}")
-    try:
-        return MotionModel.from_json_dict(value)
-    except InputError as exc:
-        raise InputError(f"field '{label}': {exc}") from None
+    return _parse_json_object(label, value, MotionModel.from_json_dict)
 
 
 def _parse_counts(label: str, value: object) -> dict[str, int]:
