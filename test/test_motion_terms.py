@@ -290,3 +290,21 @@ def test_extrapolated_coefficients_follow_eq14_over_the_results_with_the_same_te
     assert math.isclose(
         two.at(6.0).coefficients[0], float(np.average(coef[:2], weights=weights[:2]))
     )
+
+
+def test_stated_coefficient_errors_are_honest() -> None:
+    """Over many seeds about 68 % of the coefficients fall within one stated σ of the truth."""
+    truth = {"roll:roll_accel": -8e-4, "heading:roll": 3e-4}
+    within = []
+    for seed in range(40):
+        obs, _ = observations(truth, seed=200 + seed, n=4000)
+        result = estimate_attitude_errors(
+            obs,
+            blocks=time_blocks(obs),
+            motion=SelectionOptions(candidates=tuple(truth)),
+        )
+        assert set(result.motion_terms) == set(truth)
+        for name, c in truth.items():
+            k = result.motion_terms.index(name)
+            within.append(abs(result.motion.coefficients[k] - c) <= result.motion_sigmas[k])  # type: ignore[union-attr]
+    assert 0.55 <= float(np.mean(within)) <= 0.85, np.mean(within)
