@@ -28,6 +28,7 @@ from motion_scenarios import DELAY_S, GAINS, NO_MOTION, MotionCase, error_model,
 
 from theodolite_comp.cli import EXIT_OK, main
 from theodolite_comp.database import RegressionDatabase
+from theodolite_comp.method.extrapolation import SimilarityKernel
 from theodolite_comp.method.motion_terms import CANDIDATES
 from theodolite_comp.procedure.regression_history import fit_extrapolation
 from theodolite_comp.simulation.bag_output import PARAMETERS_FILE, TRUTH_DIR, write_scenario_bag
@@ -151,7 +152,9 @@ def test_flat_sea_terms_are_dropped_with_the_reason(
     assert stored.motion is None and stored.motion_selection == record["motion_selection"]
 
 
-def test_a_campaign_carries_the_terms_to_another_sea_state() -> None:
+def test_a_campaign_carries_the_terms_to_another_sea_state(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     """Eq. 14 for the terms: a mission at sea state 5 compensated with the coefficients
     extrapolated from calibrations at sea states 2-4 (none made at 5)."""
     from motion_scenarios import floor_rms_arcsec
@@ -199,3 +202,28 @@ def test_a_campaign_carries_the_terms_to_another_sea_state() -> None:
     assert after[1] < 0.8 * floor[1], (after, floor)
     assert after[0] < without[0] and after[1] < without[1]
     assert np.all(np.isfinite(after))
+
+    # db fit shows the same, each coefficient by Eq. 14 over the results with those terms.
+    url = f"sqlite:///{tmp_path / 'campaign.db'}"
+    with RegressionDatabase(url) as db:
+        for r in records:
+            db.store(r)
+    capsys.readouterr()
+    status = main(
+        ["db", "fit", "--database-url", url, "--ks", f"{ks}", "--power-on", "1800.0", "--json"]
+    )
+    out, err = capsys.readouterr()
+    assert status == EXIT_OK, err
+    motion = json.loads(out)["motion"]
+    kernel = SimilarityKernel()
+    same = [r for r in records if r.motion is not None and r.motion.terms == wt.motion.terms]
+    assert motion["terms"] == list(wt.motion.terms)
+    w = np.array([kernel.weight(r.sea_state_ks, 1800.0, ks, 1800.0) for r in same])
+    x = np.array([r.sea_state_ks for r in same])
+    for k in range(len(motion["terms"])):
+        y = np.array([r.motion.coefficients[k] for r in same])  # type: ignore[union-attr]
+        if len(set(np.round(x, 9))) >= 3:
+            expected = np.polyval(np.polyfit(x, y, 2, w=np.sqrt(w)), ks)
+        else:
+            expected = np.average(y, weights=w)
+        assert np.isclose(motion["coefficients"][k], expected, rtol=1e-6), (k, motion)

@@ -374,6 +374,13 @@ def _fit_document(ext: Extrapolation, where: str, origin: str) -> dict[str, Any]
         },
         "calibration_ids": list(ext.calibration_ids),
         "weights": list(ext.weights),
+        "motion": None
+        if ext.motion is None
+        else {
+            **at.motion.to_json_dict(),  # type: ignore[union-attr]
+            "coefficient_fits": [_fit_json(f, ext.reference_ks) for f in ext.motion.coefficients],
+            "calibration_ids": list(ext.motion.calibration_ids),
+        },
     }
 
 
@@ -404,6 +411,13 @@ def _fit_lines(ext: Extrapolation, where: str, origin: str) -> list[str]:
         lines.append("  no band: exactly three points leave no degree of freedom")
     if ext.estimate.outside_range:
         lines.append(f"  Ks {ks:.3f} is outside the fitted range: this extrapolates the fit")
+    if ext.motion is not None:
+        model = ext.motion.at(ks)
+        lines.append(
+            f"motion terms of the most similar result, over the {len(ext.motion.calibration_ids)} "
+            f"result(s) with the same terms (Eq. 14 where 3 Ks, else their weighted mean):"
+        )
+        lines.append(f"  at Ks {ks:.3f}: {model.describe()}")
     return lines
 
 
