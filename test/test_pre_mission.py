@@ -139,7 +139,7 @@ class Fakes:
         self.stored.append(record)
 
     def rescore(
-        self, batches: Sequence[Batch], r: float, p: float, h: float
+        self, batches: Sequence[Batch], r: float, p: float, h: float, /, motion: object = None
     ) -> tuple[float, float]:
         self.rescored.append((r, p, h))
         return (7 * ARCSEC, 3 * ARCSEC)

@@ -175,7 +175,13 @@ class Rescorer(Protocol[B_contra]):
     """Residual RMS (azimuth, elevation; rad) of the batches after correcting by errors."""
 
     def __call__(
-        self, batches: Sequence[B_contra], err_roll: float, err_pitch: float, err_heading: float, /
+        self,
+        batches: Sequence[B_contra],
+        err_roll: float,
+        err_pitch: float,
+        err_heading: float,
+        /,
+        motion: MotionModel | None = None,
     ) -> tuple[float, float]: ...
 
 
@@ -628,7 +634,7 @@ class PreMission(Generic[B]):
         motion = _blend_motion(k, fj.motion, wt.motion)
         after = (math.nan, math.nan)
         if self._rescore is not None:
-            after = self._rescore(attempt.batches, *values)
+            after = self._rescore(attempt.batches, *values, motion=motion)
         note = (
             f"blended (Eq. 15: {k:g}·attempt {attempt.number} + {1.0 - k:g}·extrapolation "
             f"at Ks {wt.ks:.3g}): {why}"

@@ -18,6 +18,7 @@ from theodolite_comp.config import Settings
 from theodolite_comp.method.angles import ARCSEC
 from theodolite_comp.method.attitude import Attitude
 from theodolite_comp.method.geodesy import Geodetic
+from theodolite_comp.method.motion_terms import MotionModel
 from theodolite_comp.method.sea_state import SeaState
 from theodolite_comp.procedure.attempt_records import RegressionEstimate
 from theodolite_comp.procedure.calibration import (
@@ -109,11 +110,21 @@ def sea_state_of_batches(batches: Sequence[ObservationBatch], /) -> SeaState:
 
 
 def rescore_batches(
-    batches: Sequence[ObservationBatch], err_roll: float, err_pitch: float, err_heading: float, /
+    batches: Sequence[ObservationBatch],
+    err_roll: float,
+    err_pitch: float,
+    err_heading: float,
+    /,
+    motion: MotionModel | None = None,
 ) -> tuple[float, float]:
-    """Residual RMS (azimuth, elevation) after correcting by the given errors (rad)."""
+    """Residual RMS (azimuth, elevation) after correcting by the given errors (rad) and
+    motion terms."""
     return residual_rms_after(
-        merge_observations([b.observations for b in batches]), err_roll, err_pitch, err_heading
+        merge_observations([b.observations for b in batches]),
+        err_roll,
+        err_pitch,
+        err_heading,
+        motion,
     )
 
 
