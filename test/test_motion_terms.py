@@ -10,6 +10,8 @@ Every figure is held against those chosen numbers, never the code's output.
 from __future__ import annotations
 
 import math
+import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -308,3 +310,81 @@ def test_stated_coefficient_errors_are_honest() -> None:
             k = result.motion_terms.index(name)
             within.append(abs(result.motion.coefficients[k] - c) <= result.motion_sigmas[k])  # type: ignore[union-attr]
     assert 0.55 <= float(np.mean(within)) <= 0.85, np.mean(within)
+
+
+def test_bad_motion_terms_are_refused_with_what_was_wrong(tmp_path: Path) -> None:
+    from theodolite_comp.config import settings_from_parameters
+    from theodolite_comp.errors import ConfigError
+    from theodolite_comp.nodes.messages import result_in_force
+    from theodolite_comp.procedure.calibration_record import (
+        CalibrationRecord,
+    )
+    from theodolite_comp_msgs.msg import CalibrationResult
+
+    base = {
+        "lever_arm_gps1": [1.0, 0.0, 0.0],
+        "lever_arm_gps2": [-1.0, 0.0, 0.0],
+        "target_ids": ["M1"],
+        "target_latitudes": [30.0],
+        "target_longitudes": [122.0],
+        "target_heights": [0.0],
+        "database_url": "sqlite:///x.db",
+    }
+    for key, value, words in (
+        ("motion_terms", "roll:yaw_rate", "motion_terms: 'roll:yaw_rate' is not a term"),
+        ("motion_terms", 3, "motion_terms must be 'auto', 'none' or a list of terms"),
+        ("motion_min_gain", 1.5, "motion_min_gain must be a fraction in [0, 1)"),
+        ("motion_max_terms", -1, "motion_max_terms must be an integer >= 0"),
+    ):
+        with pytest.raises(ConfigError, match=re.escape(words)):
+            settings_from_parameters({**base, key: value}, "cfg.yaml")
+    chosen = settings_from_parameters({**base, "motion_terms": "roll:roll_accel, heading:roll"})
+    assert chosen.motion_terms == "roll:roll_accel, heading:roll"
+
+    # A result whose terms cannot be evaluated is not put in force (the node keeps its own).
+    msg = CalibrationResult(
+        calibration_id="x", decision="accepted", err_roll=0.0, err_pitch=0.0, err_heading=0.0
+    )
+    msg.motion_terms = ["roll:roll_accel"]
+    msg.motion_coefficients = [1e-4, 2e-4]
+    msg.motion_centres = [0.0]
+    msg.motion_reference = [0.0, 0.0]
+    assert result_in_force(msg) is None
+    msg.motion_coefficients = [1e-4]
+    model = result_in_force(msg)
+    assert model is not None and model.motion is not None
+    assert model.motion.terms == ("roll:roll_accel",)
+
+    # A stored result with a malformed model is refused naming the field.
+    record = {"motion": {"terms": ["roll:roll"], "coefficients": ["x"], "centres": [0.0]}}
+    with pytest.raises(InputError, match="field 'motion'"):
+        CalibrationRecord.from_json_dict({**_minimal_record(), **record})
+
+
+def _minimal_record() -> dict[str, object]:
+    from theodolite_comp.procedure.calibration_record import (
+        RECORD_FIELD_KINDS,
+        CalibrationRecord,
+        Conditions,
+    )
+
+    rec = CalibrationRecord(
+        calibration_id="r",
+        decision="accepted",
+        err_roll=0.0,
+        err_pitch=0.0,
+        err_heading=0.0,
+        fusion_roll=0.5,
+        fusion_pitch=0.5,
+        sea_state_ks=math.nan,
+        rms_azimuth_before=math.nan,
+        rms_elevation_before=math.nan,
+        rms_azimuth_after=math.nan,
+        rms_elevation_after=math.nan,
+        samples=1,
+        message="",
+        stamp_ns=1,
+        conditions=Conditions(),
+    )
+    assert "motion" in RECORD_FIELD_KINDS
+    return rec.to_json_dict()
