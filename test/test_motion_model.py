@@ -227,3 +227,26 @@ def test_a_campaign_carries_the_terms_to_another_sea_state(
         else:
             expected = np.average(y, weights=w)
         assert np.isclose(motion["coefficients"][k], expected, rtol=1e-6), (k, motion)
+
+
+def test_regress_motion_terms_option(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    bag = tmp_path / "swing"
+    errors = dataclasses.replace(NO_MOTION, motion=strong("acceleration"))
+    write_scenario_bag(
+        simulate(kind="pre_mission", sea_state=4, duration_s=400.0, seed=97, errors=errors), bag
+    )
+    config = str(bag / TRUTH_DIR / PARAMETERS_FILE)
+    base = ["regress", str(bag), "--config", config, "--no-store", "--json", "-", "--quiet"]
+    records = {}
+    for terms in ("auto", "none", "roll:roll_accel,pitch:pitch_accel"):
+        capsys.readouterr()
+        assert main([*base, "--motion-terms", terms]) == EXIT_OK
+        records[terms] = json.loads(capsys.readouterr().out)
+    assert records["auto"]["motion"] is not None
+    assert records["none"]["motion"] is None and records["none"]["motion_selection"] == ""
+    chosen = records["roll:roll_accel,pitch:pitch_accel"]
+    assert set(chosen["motion"]["terms"]) <= {"roll:roll_accel", "pitch:pitch_accel"}
+    assert len(chosen["motion_selection"].splitlines()) == 3  # two candidates and the summary
+    capsys.readouterr()
+    assert main([*base, "--motion-terms", "roll:yaw"]) == 2
+    assert "--motion-terms: motion_terms: 'roll:yaw' is not a term" in capsys.readouterr().err

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -200,6 +200,15 @@ MOTION_REGRESSORS: tuple[str, ...] = (
 def motion_term_names(value: str) -> tuple[str, ...]:
     """The candidates a ``motion_terms`` value lists (separated by commas or spaces)."""
     return tuple(t for t in value.replace(",", " ").split() if t)
+
+
+def with_motion_terms(settings: Settings, value: str, source: str = "--motion-terms") -> Settings:
+    """The settings with another ``motion_terms`` value, checked as the file's would be.
+
+    Raises:
+        ConfigError: not 'auto', 'none' or a list of terms.
+    """
+    return replace(settings, motion_terms=_motion_terms(source, value))
 
 
 def _motion_terms(source: str, value: Any) -> str:

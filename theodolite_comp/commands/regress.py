@@ -26,6 +26,7 @@ from theodolite_comp.commands.common import (
     topics_of,
     write_json,
 )
+from theodolite_comp.config import with_motion_terms
 from theodolite_comp.database import RegressionDatabase, mask_url
 from theodolite_comp.database.store_retry import (
     DEFAULT_STORE_TIMEOUT_S,
@@ -104,6 +105,15 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         "they do not; 'segmented' only the paper's; 'joint' always jointly "
         "(default: the config's estimator, 'auto')",
     )
+    p.add_argument(
+        "--motion-terms",
+        default=None,
+        metavar="TERMS",
+        help="attitude-error terms that follow the motion the calibration may keep: 'auto' "
+        "(the 18 default candidates), 'none' (constants only) or candidates "
+        "'<axis>:<regressor>' separated by commas (default: the config's motion_terms, "
+        "'auto'; docs/method.md)",
+    )
     p.add_argument("--no-store", action="store_true", help="do not write to the database")
     p.add_argument(
         "--store-timeout",
@@ -120,6 +130,8 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
 
 def run(args: argparse.Namespace) -> int:
     settings = settings_of(args)
+    if args.motion_terms is not None:
+        settings = with_motion_terms(settings, args.motion_terms)
     check_json_target(args)
     if args.power_on is not None and not (math.isfinite(args.power_on) and args.power_on >= 0):
         msg = f"--power-on: expected a duration >= 0 s, got {args.power_on}"
