@@ -105,7 +105,11 @@ def test_nodes_keep_up_at_ship_rates(
     tolerance = 1.0 * ARCSEC if extrapolation_s else 0.01 * ARCSEC
     for calibration in (calibration_in_force(run.in_force_id), new):
         mine = live_ids == calibration.calibration_id
-        offline = compensate_measurements(theo, attitude, calibration, deck_frame_id="deck")
+        # Extrapolating, the node may answer past the last attitude sample (the epoch is the
+        # stamp plus the calibration's clock offset): offline extrapolates there too.
+        offline = compensate_measurements(
+            theo, attitude, calibration, deck_frame_id="deck", max_extrapolation_s=extrapolation_s
+        )
         diff_a = np.abs(angle_difference(azimuth, offline.result.azimuth))[mine]
         diff_e = np.abs(elevation - offline.result.elevation)[mine]
         assert max(diff_a.max(), diff_e.max()) < tolerance, (diff_a.max(), diff_e.max())
