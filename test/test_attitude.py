@@ -169,3 +169,16 @@ def test_interpolation_needs_increasing_epochs() -> None:
 def test_unwrap_heading() -> None:
     h = unwrap_heading([D(359.0), D(1.0), D(3.0)])
     assert np.allclose(np.degrees(h), [359.0, 361.0, 363.0])
+
+
+@pytest.mark.parametrize(("n", "length"), [(240, 25), (60, 51), (1000, 51), (5, 5)])
+def test_savgol_derivative_equals_scipys_filter(n: int, length: int) -> None:
+    from scipy.signal import savgol_filter
+
+    from theodolite_comp.method.attitude import savgol_derivative
+
+    x = np.cumsum(np.random.default_rng(n).normal(size=n)) * 1e-3
+    for deriv in (1, 2):
+        expected = savgol_filter(x, length, 3, deriv=deriv, delta=0.005, mode="interp")
+        got = savgol_derivative(x, length, 3, deriv, 0.005)
+        np.testing.assert_allclose(got, expected, rtol=0, atol=1e-9 * np.max(np.abs(expected)))

@@ -13,6 +13,7 @@ are ``(x, y, z, w)``, the field order of ``geometry_msgs/Quaternion``.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -320,6 +321,37 @@ class AttitudeDerivatives:
     acceleration: tuple[FloatArray, FloatArray, FloatArray]
 
 
+@functools.lru_cache(maxsize=32)
+def _savgol_rows(length: int, order: int, deriv: int) -> FloatArray:
+    """Row j: the weights of a window's samples giving the ``deriv``-th derivative, at the
+    window's j-th sample, of their least-squares polynomial of ``order`` (unit spacing)."""
+    # Imported here: scipy.signal costs 0.3-1 s of start-up to every node importing this module.
+    from scipy.signal import savgol_coeffs  # noqa: PLC0415
+
+    rows = [savgol_coeffs(length, order, deriv=deriv, pos=j, use="dot") for j in range(length)]
+    out = np.array(rows, dtype=np.float64)
+    out.setflags(write=False)
+    return out
+
+
+def savgol_derivative(x: FloatArray, length: int, order: int, deriv: int, dt: float) -> FloatArray:
+    """A Savitzky-Golay derivative of uniformly sampled ``x`` (scipy's ``mode="interp"``).
+
+    The same values as ``scipy.signal.savgol_filter(x, length, order, deriv, delta=dt,
+    mode="interp")`` (within rounding), from weights computed once per window shape: the
+    filter's own set-up (a least-squares solve per call and per edge) cost a node about
+    0.4 ms per series for a batch of a few measurements.
+    """
+    rows = _savgol_rows(length, order, deriv)
+    half = length // 2
+    out = np.empty(x.size)
+    out[half : x.size - half] = np.correlate(x, rows[half], mode="valid")
+    out[:half] = rows[:half] @ x[:length]  # the first window's fit at its first samples
+    out[x.size - half :] = rows[half + 1 :] @ x[-length:]
+    out /= dt**deriv
+    return out
+
+
 def attitude_derivatives(
     t: ArrayLike,
     t_attitude: ArrayLike,
@@ -371,9 +403,6 @@ def attitude_derivatives(
     grid = ta[0] + dt * np.arange(int(np.floor((ta[-1] - ta[0]) / dt + 1e-6)) + 1)
     length = max(5, 2 * round(0.5 * positive_scalar("window_s", window_s) / dt) + 1)
     length = min(length, grid.size - 1 + grid.size % 2)
-    # Imported here: scipy.signal costs 0.3-1 s of start-up to every node importing this module.
-    from scipy.signal import savgol_filter  # noqa: PLC0415
-
     rates: list[FloatArray] = []
     accels: list[FloatArray] = []
     for series in (np.unwrap(r), p, np.unwrap(h)):
@@ -384,8 +413,8 @@ def attitude_derivatives(
             accels.append(np.zeros_like(tt))
             continue
         order = min(3, length - 1)
-        first = savgol_filter(on_grid, length, order, deriv=1, delta=dt, mode="interp")
-        second = savgol_filter(on_grid, length, order, deriv=2, delta=dt, mode="interp")
+        first = savgol_derivative(on_grid, length, order, 1, dt)
+        second = savgol_derivative(on_grid, length, order, 2, dt)
         rates.append(np.interp(tt, grid, first))
         accels.append(np.interp(tt, grid, second))
     return AttitudeDerivatives(
