@@ -338,7 +338,7 @@ def speed(directory: Path, scratch: Path, duration: float, repeat: int, profile:
     print(
         f"mission bag: {n_mission[THEODOLITE]} theodolite, {n_mission['/attitude']} attitude; "
         f"pre-mission bag: {n_pre[THEODOLITE]} theodolite, {n_pre['/attitude']} attitude, "
-        f"{n_pre['gps1/fix']} + {n_pre['gps2/fix']} GPS"
+        f"{n_pre['/gps1/fix']} + {n_pre['/gps2/fix']} GPS"
     )
     compensate_works: dict[str, Work] = {
         "raw read": lambda _: raw_read(mission, COMPENSATE_TOPICS),
