@@ -33,7 +33,9 @@ from rosbags.typesys.store import Typestore
 from theodolite_comp.errors import BagError
 from theodolite_comp.io.cdr_layout import CdrLayout, cdr_layout
 from theodolite_comp.io.interfaces import typestore
+from theodolite_comp.io.mcap_chunks import mcap_batches
 from theodolite_comp.io.mcap_storage import Attachment, McapStorage
+from theodolite_comp.io.packed_records import PackedRecords
 from theodolite_comp.io.rosbag2_conventions import RECORDED_QOS, fully_qualified
 from theodolite_comp.io.rosbag2_writer import Rosbag2Writer
 
@@ -50,6 +52,9 @@ READ_ERRORS: tuple[type[BaseException], ...] = (
     sqlite3.Error,
     SerdeError,
 )
+
+#: Whether :meth:`BagReader.record_batches` reads indexed MCAP itself (False: always rosbags).
+FAST_READING = True
 
 Storage = Literal["mcap", "sqlite3"]
 _PLUGINS: dict[str, StoragePlugin] = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
@@ -331,6 +336,23 @@ class BagReader:
     ) -> Iterator[tuple[Connection, int, bytes]]:
         """(connection, timestamp_ns, CDR bytes) in time order; storage errors are BagError."""
         return self._raw(topics)
+
+    def record_batches(
+        self, topics: Iterable[str], min_records: int
+    ) -> Iterator[dict[str, PackedRecords]] | None:
+        """The raw records of `topics` in batches (topic -> records), read chunk by chunk.
+
+        The same records in the same order as :meth:`connection_messages`, at
+        least `min_records` per batch, for an indexed MCAP bag
+        (:mod:`.mcap_chunks`); None for any other bag, to be read with
+        :meth:`connection_messages`. Iterating raises one of `READ_ERRORS` on
+        a damaged chunk.
+        """
+        conns = self._connections(topics)
+        readers = self.reader.readers
+        if not FAST_READING or not conns or len(readers) != 1 or not self.reader.is2:
+            return None
+        return mcap_batches(readers[0], conns, min_records)
 
     def _connections(self, topics: Iterable[str] | None) -> list[Connection]:
         """The connections of `topics` (names with or without the leading slash), or all."""

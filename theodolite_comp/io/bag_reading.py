@@ -8,7 +8,9 @@ measurements keep their order, since each one must lead to one output.
 The raw records are read in one pass and decoded CHUNK_RECORDS per topic at a
 time by :func:`theodolite_comp.io.cdr_decoding.decode_records` with the
 bag's own message definitions (rosbags for any record it does not take), into
-columns allocated once for the count the bag declares.
+columns allocated once for the count the bag declares. An indexed MCAP bag is
+read a chunk at a time (:mod:`theodolite_comp.io.mcap_chunks`), any other
+with rosbags' reader, record by record: the same records in the same order.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ import numpy as np
 
 from theodolite_comp.errors import BagError
 from theodolite_comp.io.bag_files import READ_ERRORS, BagReader
-from theodolite_comp.io.cdr_decoding import Column, Fallback, Record, decode_records
+from theodolite_comp.io.cdr_decoding import Column, Fallback, Record, Records, decode_records
 from theodolite_comp.procedure.series import (
     AttitudeSeries,
     FixSeries,
@@ -121,12 +123,16 @@ class _TopicColumns:
 
     def flush(self) -> None:
         """Decode the pending records (READ_ERRORS: a record not even rosbags can decode)."""
+        self.add(self.pending)
+        self.pending.clear()  # the same list: the reading loop holds its append
+
+    def add(self, records: Records) -> None:
+        """Decode `records`, the next ones of the topic, into the columns."""
         try:
-            decoded = decode_records(self.pending, self.layout, self.paths, self.fallback)
+            decoded = decode_records(records, self.layout, self.paths, self.fallback)
         except AttributeError as err:  # a type without a layout, lacking a field
             msg = f"bag {self.path}: topic {self.topic} ({self.msgtype}) cannot be read: {err}"
             raise BagError(msg) from err
-        self.pending.clear()  # the same list: the reading loop holds its append
         columns = decoded.columns
         for name, texts in columns.items():
             if texts.dtype == object:  # text ending in NUL, which a str_ series cannot hold
@@ -169,22 +175,18 @@ def _read_topics(
             of a topic than its index declares (damage the storage did not flag).
     """
     readers = {t: _TopicColumns(reader, t, paths) for t, paths in topics.items()}
-    appends = {t: c.pending.append for t, c in readers.items()}
-    # The loop runs once per message: it only files the record; every `step`
-    # messages, full chunks are decoded and progress is reported.
-    step = min(CHUNK_RECORDS, _PROGRESS_EVERY)
-    done, check = 0, step
     try:
-        for conn, _, raw in reader.connection_messages(list(topics)):
-            appends[conn.topic](raw)
-            done += 1
-            if done == check:
-                check += step
-                for columns in readers.values():
-                    if len(columns.pending) >= CHUNK_RECORDS:
-                        columns.flush()
+        batches = reader.record_batches(list(topics), CHUNK_RECORDS)
+        if batches is not None:
+            done = 0
+            for batch in batches:
+                for topic, records in batch.items():
+                    readers[topic].add(records)
+                    done += len(records)
                 if progress is not None:
                     progress(done, total)
+        else:
+            _read_one_by_one(reader, readers, progress, total)
         out = {t: c.columns() for t, c in readers.items()}
     except READ_ERRORS as err:
         msg = f"bag {reader.path} is corrupt or truncated: {err}"
@@ -199,6 +201,29 @@ def _read_topics(
         msg = f"bag {reader.path} is corrupt or truncated: read only {', '.join(short)}"
         raise BagError(msg)
     return out
+
+
+def _read_one_by_one(
+    reader: BagReader,
+    readers: dict[str, _TopicColumns],
+    progress: Progress | None,
+    total: int,
+) -> None:
+    """Read the topics' records with rosbags, one by one, decoded CHUNK_RECORDS at a time."""
+    appends = {t: c.pending.append for t, c in readers.items()}
+    # The loop runs once per message: it only files the record; every `step`
+    # messages, full chunks are decoded and progress is reported.
+    step = min(CHUNK_RECORDS, _PROGRESS_EVERY)
+    check = step
+    for done, (conn, _, raw) in enumerate(reader.connection_messages(list(readers)), start=1):
+        appends[conn.topic](raw)
+        if done == check:
+            check += step
+            for columns in readers.values():
+                if len(columns.pending) >= CHUNK_RECORDS:
+                    columns.flush()
+            if progress is not None:
+                progress(done, total)
 
 
 def _resolve(present: Iterable[str], name: str) -> str | None:

@@ -29,9 +29,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from theodolite_comp.io.cdr_layout import HEADER_SIZE, ByteOrder, CdrField, CdrLayout, aligned
+from theodolite_comp.io.packed_records import PackedRecords
 
 Column = NDArray[Any]
 Record = bytes | memoryview
+#: Records one by one, or packed in one buffer (as the fast bag readers give them).
+Records = Sequence[Record] | PackedRecords
 #: rosbags' deserializer of the records' type: raw CDR bytes -> message.
 Fallback = Callable[[Record], Any]
 Rows = NDArray[np.intp]
@@ -223,8 +226,22 @@ def _length_groups(lengths: NDArray[np.int64]) -> list[tuple[int, Rows]]:
     return [(int(ordered[rows[0]]), order[rows]) for rows in np.split(np.arange(order.size), cuts)]
 
 
+def _lengths(records: Records) -> NDArray[np.int64]:
+    if isinstance(records, PackedRecords):
+        return records.lengths
+    return np.fromiter(map(len, records), dtype=np.int64, count=len(records))
+
+
+def _grid(records: Records, rows: Rows, length: int) -> NDArray[np.uint8]:
+    """The records `rows`, all of `length` bytes, as a ``(rows.size, length)`` array."""
+    if isinstance(records, PackedRecords):
+        return records.grid(rows, length)
+    group = records if rows.size == len(records) else [records[i] for i in rows.tolist()]
+    return np.frombuffer(b"".join(group), dtype=np.uint8).reshape(rows.size, length)
+
+
 def _fallback_columns(
-    records: Sequence[Record], rows: Rows, paths: Sequence[str], fallback: Fallback
+    records: Records, rows: Rows, paths: Sequence[str], fallback: Fallback
 ) -> list[list[Any]]:
     """Field values of `rows` from the fallback's messages, one list per path."""
     getters = [attrgetter(p) for p in paths]
@@ -237,7 +254,7 @@ def _fallback_columns(
 
 
 def decode_records(
-    records: Sequence[Record],
+    records: Records,
     layout: CdrLayout | None,
     paths: Sequence[str],
     fallback: Fallback,
@@ -245,7 +262,8 @@ def decode_records(
     """The fields `paths` (e.g. ``header.stamp.sec``) of every record.
 
     Args:
-        records: Raw CDR records of one message type, with its 4-byte header.
+        records: Raw CDR records of one message type, with its 4-byte header
+            (a sequence of bytes, or :class:`PackedRecords`).
         layout: The type's layout (:func:`cdr_layout` of the typestore the
             records were written with); None: every record by `fallback`.
         paths: Leaf fields wanted.
@@ -272,13 +290,11 @@ def decode_records(
     wanted = set(paths)
     out = _Columns(fields, n)
     rejected: list[Rows] = []
-    lengths = np.fromiter(map(len, records), dtype=np.int64, count=n)
-    for length, rows in _length_groups(lengths):
+    for length, rows in _length_groups(_lengths(records)):
         if length < HEADER_SIZE:
             rejected.append(rows)
             continue
-        group = records if rows.size == n else [records[i] for i in rows.tolist()]
-        grid = np.frombuffer(b"".join(group), dtype=np.uint8).reshape(rows.size, length)
+        grid = _grid(records, rows, length)
         representation = grid[:, 1].astype(np.int64) | (grid[:, 0].astype(np.int64) << 8)
         rejected.append(rows[(representation != 0) & (representation != 1)])
         for rep, order in _BYTE_ORDERS:
