@@ -193,12 +193,10 @@ class BagWriter:
     def write_raw_many(
         self, topic: str, msgtype: str, timestamps_ns: Iterable[int], records: Iterable[bytes]
     ) -> None:
-        """Append already serialized CDR records, one per timestamp, in order."""
+        """Append already serialized CDR records, one per timestamp, in order (in one call)."""
         conn = self._connections.get(topic) or self._connection(topic, msgtype)
         assert self._writer is not None
-        write = self._writer.write
-        for timestamp, data in zip(timestamps_ns, records, strict=True):
-            write(conn, timestamp, data)
+        self._writer.write_many(conn, [int(t) for t in timestamps_ns], list(records))
 
     def __exit__(
         self,

@@ -1,9 +1,11 @@
-"""rosbag2's MCAP storage written with the mcap library, for rosbags' Writer.
+"""rosbag2's MCAP storage written as the mcap library writes it, for rosbags' Writer.
 
 It implements the storage protocol of rosbags' Writer (``add_msgtype``,
-``add_connection``, ``write``, ``close``, ``abort``) on ``mcap.writer.Writer``
-and lays the file out as rosbag2_storage_mcap (Jazzy) does: profile "ros2",
-schemas ``ros2msg`` (or ``ros2idl``) named after the type, channels with the
+``add_connection``, ``write``, ``close``, ``abort``; and ``write_many``) on
+:class:`~theodolite_comp.io.mcap_writer.McapWriter` (``mcap.writer.Writer``'s
+bytes, with messages appended in bulk) and lays the file out as
+rosbag2_storage_mcap (Jazzy) does: profile "ros2", schemas ``ros2msg`` (or
+``ros2idl``) named after the type, channels with the
 metadata ``offered_qos_profiles`` and ``topic_type_hash``, and a metadata
 record ``rosbag2`` holding ``serialized_metadata`` (the bag's metadata YAML).
 Beside these, a bag can carry attachments and further metadata records
@@ -13,17 +15,18 @@ close, before the summary indexes them.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from importlib.metadata import version as package_version
 from pathlib import Path
 from typing import Any
 
 from mcap.writer import CompressionType
-from mcap.writer import Writer as McapFileWriter
 from rosbags.interfaces import MessageDefinitionFormat
 from rosbags.rosbag2.enums import CompressionMode
 
 from theodolite_comp import __version__
+from theodolite_comp.io.mcap_writer import McapWriter
 from theodolite_comp.io.rosbag2_conventions import as_recorded, first_file_name
 
 #: The metadata record rosbag2_storage_mcap reads the bag's metadata from.
@@ -55,7 +58,7 @@ class McapStorage:
     def __init__(self, path: Path, compression: CompressionMode) -> None:
         self.path = first_file_name(path, "mcap")
         self._file = self.path.open("xb")
-        self._mcap = McapFileWriter(
+        self._mcap = McapWriter(
             self._file,
             chunk_size=CHUNK_SIZE,
             compression=(
@@ -94,6 +97,10 @@ class McapStorage:
     def write(self, connection: Any, timestamp: int, data: bytes) -> None:
         """Append one serialized message (log and publish time: `timestamp`)."""
         self._mcap.add_message(self._channels[connection.id], timestamp, data, timestamp)
+
+    def write_many(self, connection: Any, timestamps: Sequence[int], records: list[bytes]) -> None:
+        """Append serialized messages of one connection (log and publish time: each timestamp)."""
+        self._mcap.add_messages(self._channels[connection.id], timestamps, records, timestamps)
 
     def attach(self, attachment: Attachment) -> None:
         """Carry a file in the MCAP (written at close)."""

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import sqlite3
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
+from itertools import repeat
 from pathlib import Path
 from types import MappingProxyType
 
+from rosbags.interfaces import Connection
 from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
 from rosbags.rosbag2.enums import CompressionMode
 from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
@@ -28,6 +30,15 @@ class Sqlite3Storage(Sqlite3Writer):
         self.conn.execute("UPDATE schema SET ros_distro = ?", (ros_distro(),))
         self.cursor = self.conn.cursor()
 
+    def write_many(
+        self, connection: Connection, timestamps: Sequence[int], records: list[bytes]
+    ) -> None:
+        """The rows :meth:`write` would insert one by one, in one statement."""
+        self.cursor.executemany(
+            "INSERT INTO messages (topic_id, timestamp, data) VALUES(?, ?, ?)",
+            zip(repeat(connection.id), timestamps, records, strict=False),
+        )
+
     def close(self, version: int, metadata: str) -> None:
         super().close(version, as_recorded(metadata))
 
@@ -38,6 +49,36 @@ class Rosbag2Writer(Writer):
     STORAGE_PLUGINS: Mapping[StoragePlugin, type] = MappingProxyType(
         {StoragePlugin.SQLITE3: Sqlite3Storage, StoragePlugin.MCAP: McapStorage}
     )
+
+    def write_many(
+        self, connection: Connection, timestamps: Sequence[int], records: list[bytes]
+    ) -> None:
+        """What as many :meth:`write` calls would do, with one call of the storage.
+
+        Raises:
+            WriterError: Bag not open or topic not registered (as :meth:`write`).
+            ValueError: Not one timestamp per record.
+        """
+        if len(timestamps) != len(records):
+            msg = f"{len(records)} records with {len(timestamps)} timestamps"
+            raise ValueError(msg)
+        storage: object = self.storage
+        write_many = getattr(storage, "write_many", None)
+        if (
+            not records
+            or storage is None
+            or connection not in self.connections
+            or self.compression_mode == CompressionMode.MESSAGE
+            or write_many is None
+        ):
+            for timestamp, data in zip(timestamps, records, strict=True):
+                self.write(connection, timestamp, data)
+            return
+        write_many(connection, timestamps, records)
+        self.counts[connection.id] += len(records)
+        first, last = min(timestamps), max(timestamps)
+        self.min_timestamp = min(first, self.min_timestamp)
+        self.max_timestamp = max(last, self.max_timestamp)
 
     def close(self) -> None:
         super().close()
