@@ -160,3 +160,110 @@ def test_shape_and_time_errors() -> None:
         estimate_sea_state(t, np.vstack([x, x]), x)
     with pytest.raises(InputError, match="min_period_s"):
         estimate_sea_state(t, x, x, min_period_s=10.0, max_period_s=5.0)
+
+
+# -- the band-limited periodogram against scipy.signal.periodogram --------------------------
+
+#: How far the periods (and so Ks) may differ from those of the full zero-padded periodogram:
+#: the same bins, evaluated by a chirp z-transform instead of one FFT (about 1e-13 of the
+#: peak); a looser bound than what is seen (1e-12 or less), a far tighter one than matters.
+REFERENCE_REL_TOL = 1e-9
+
+
+def _reference_periods(
+    t: np.ndarray, roll: np.ndarray, pitch: np.ndarray
+) -> tuple[float, float, float]:
+    """The periods as estimate_sea_state found them before: scipy's periodogram of every bin."""
+    from scipy import signal
+
+    from theodolite_comp.method.sea_state import PAD_FACTOR, _peak_period
+
+    roll_d, pitch_d = roll - np.mean(roll), pitch - np.mean(pitch)
+    steps = np.diff(t)
+    step = float(np.median(steps))
+    longest = min(120.0, float(t[-1] - t[0]) / 2.0)
+    shortest = max(2.0, 2.0 * step)
+    nfft = 1 << math.ceil(math.log2(PAD_FACTOR * roll.size))
+    kwargs = {"fs": 1.0 / step, "window": "hann", "nfft": nfft, "detrend": False}
+    freqs, p_roll = signal.periodogram(roll_d, **kwargs)
+    _, p_pitch = signal.periodogram(pitch_d, **kwargs)
+    band = (freqs >= 1.0 / longest) & (freqs <= 1.0 / shortest)
+    return (
+        _peak_period(freqs, p_roll + p_pitch, band),
+        _peak_period(freqs, p_roll, band),
+        _peak_period(freqs, p_pitch, band),
+    )
+
+
+def _recordings() -> list[tuple[str, np.ndarray, np.ndarray, np.ndarray]]:
+    """Roll and pitch of simulated sea states 1-5, the recorded Seapath motion, and odd cases."""
+    from theodolite_comp.simulation.motion import build_motion
+    from theodolite_comp.simulation.recorded_motion import read_seapath_log
+    from theodolite_comp.simulation.sea_states import motion_spec
+
+    out = []
+    rng = np.random.default_rng(RNG_SEED + 7)
+    for sea_state, (duration, rate) in zip(
+        range(1, 6), [(600, 100), (1800, 50), (240, 10), (3600, 20), (900, 200)], strict=True
+    ):
+        motion = build_motion(
+            kind="pre_mission",
+            spec=motion_spec(sea_state),
+            duration_s=duration,
+            rng=rng,
+            origin=(0.5, 2.1, 15.0),
+            heading0=0.3,
+            speed_mps=0.0,
+        )
+        t = np.arange(0.0, duration, 1.0 / rate)
+        state = motion.at(t)
+        noise = rng.normal(0.0, 5e-6, (2, t.size))  # an INS's arcsecond noise
+        out.append(
+            (
+                f"sea state {sea_state}",
+                t,
+                state.attitude.roll + noise[0],
+                state.attitude.pitch + noise[1],
+            )
+        )
+    log = read_seapath_log()
+    t = np.arange(log.t[0], log.t[-1], 0.1)  # the recording, resampled evenly at 10 Hz
+    out.append(
+        (
+            "Seapath recording",
+            t,
+            np.radians(np.interp(t, log.t, log.roll)),
+            np.radians(np.interp(t, log.t, log.pitch)),
+        )
+    )
+    t = np.arange(0.0, 40.0, 1.0)  # 40 samples at 1 Hz: a band near Nyquist
+    out.append(("short, coarse", t, swing(t, 3.0, 2.5, 0.2), swing(t, 1.0, 5.0, 1.0)))
+    t = np.arange(0.0, 600.0, 0.05)
+    out.append(("pitch flat", t, swing(t, 2.0, 9.0, 0.1), np.full(t.size, 0.01)))
+    out.append(("peak at the band's edge", t, swing(t, 2.0, 130.0, 0.1), swing(t, 1.0, 1.5, 0)))
+    return out
+
+
+def test_periods_are_those_of_the_full_zero_padded_periodogram() -> None:
+    for name, t, roll, pitch in _recordings():
+        sea = estimate_sea_state(t, roll, pitch)
+        expected = _reference_periods(t, roll, pitch)
+        got = (sea.period_s, sea.roll_period_s, sea.pitch_period_s)
+        for what, e, g in zip(("T_per", "roll", "pitch"), expected, got, strict=True):
+            if math.isnan(e):
+                assert math.isnan(g), f"{name}: {what} period {g}, expected none"
+            else:
+                assert g == pytest.approx(e, rel=REFERENCE_REL_TOL), f"{name}: {what} period"
+        assert sea.method == "periodogram", name
+
+
+def test_long_record_in_blocks_matches_the_full_periodogram() -> None:
+    """A record longer than one chirp FFT block (2²¹ points), several blocks summed."""
+    rng = np.random.default_rng(RNG_SEED + 8)
+    t = np.arange(0.0, 36000.0, 0.01)[:2_500_000]  # 7 h at 100 Hz, cut to 2.5 M samples
+    roll = swing(t, 2.0, 9.3, 0.4) + swing(t, 0.5, 13.0, 1.0) + rng.normal(0.0, 1e-3, t.size)
+    pitch = swing(t, 0.7, 7.1, 0.2) + rng.normal(0.0, 1e-3, t.size)
+    sea = estimate_sea_state(t, roll, pitch)
+    expected = _reference_periods(t, roll, pitch)
+    got = (sea.period_s, sea.roll_period_s, sea.pitch_period_s)
+    assert got == pytest.approx(expected, rel=REFERENCE_REL_TOL)

@@ -17,12 +17,22 @@ Definitions used here (METHOD.md §6 leaves them to us):
   *sum* of the roll and the pitch power spectra (mean removed, in radians),
   i.e. the dominant swing of the ship whichever axis carries it; the larger
   swing weighs more, as it does in S_R + S_P. The spectra are
-  `scipy.signal.periodogram` (Hann window, zero-padded 8x) for even sampling,
-  `scipy.signal.lombscargle` for uneven sampling (time steps differing by
-  more than 1 % of the median step). The peak is refined by a parabola
-  through the three highest bins. Only periods from `min_period_s` up to
-  `max_period_s` and to half the segment length (two full swings at least)
-  are searched. The per-axis periods are reported too.
+  periodograms (Hann window, zero-padded 8x: `scipy.signal.periodogram`'s)
+  for even sampling, `scipy.signal.lombscargle` for uneven sampling (time
+  steps differing by more than 1 % of the median step). The peak is refined
+  by a parabola through the three highest bins. Only periods from
+  `min_period_s` up to `max_period_s` and to half the segment length (two
+  full swings at least) are searched. The per-axis periods are reported too.
+
+  The periodogram is evaluated only on the bins of that band (about 1 % of
+  them at 100 Hz), with Bluestein's chirp z-transform in blocks of at most
+  2²¹ points, rather than by an FFT of the whole 8x zero-padded record: the
+  same frequency grid and values (to about 1e-13 of the peak), in a
+  fraction of the time and with memory bounded (an FFT of 8x a 24 h record
+  at 100 Hz held 4.6 GB). The periods agree with those of
+  `scipy.signal.periodogram` to 1e-9 relative (test/test_sea_state.py
+  compares them on simulated and recorded motion; they differ by 1e-12 or
+  less in practice).
 
 Input angles are radians (REP-103), times seconds; S_R, S_P and Ks are in
 degrees, as in the paper (which reports Ks = 0.76 at sea state 1).
@@ -172,7 +182,7 @@ def estimate_sea_state(
 
     even = bool(np.all(np.abs(steps - median_step) <= EVEN_SAMPLING_TOLERANCE * median_step))
     freqs, p_roll, p_pitch = (
-        _even_spectra(roll_d, pitch_d, median_step)
+        _even_spectra(roll_d, pitch_d, median_step, 1.0 / longest, 1.0 / shortest)
         if even
         else _uneven_spectra(t, roll_d, pitch_d, 1.0 / longest, 1.0 / shortest)
     )
@@ -220,19 +230,83 @@ def _amplitude_deg(x: NDArray[np.float64]) -> float:
 
 
 def _even_spectra(
-    roll: NDArray[np.float64], pitch: NDArray[np.float64], step: float
+    roll: NDArray[np.float64],
+    pitch: NDArray[np.float64],
+    step: float,
+    f_low: float,
+    f_high: float,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Hann periodograms of roll and pitch, zero-padded 8x, on the bins of [f_low, f_high].
+
+    The bins and values of ``scipy.signal.periodogram(x, fs=1/step,
+    window="hann", nfft=nfft, detrend=False)`` (nfft: 8x the samples, to a
+    power of two), from one bin below `f_low` to one above `f_high` (the
+    peak's parabola needs its neighbours).
+    """
     # Imported here: scipy.signal costs 0.3-1 s of start-up to every node importing this module.
     from scipy import signal  # noqa: PLC0415
 
     nfft = 1 << math.ceil(math.log2(PAD_FACTOR * roll.size))
-    freqs, p_roll = signal.periodogram(roll, fs=1.0 / step, window="hann", nfft=nfft, detrend=False)
-    _, p_pitch = signal.periodogram(pitch, fs=1.0 / step, window="hann", nfft=nfft, detrend=False)
+    fs = 1.0 / step
+    val = 1.0 / (nfft * (1 / fs))  # numpy's rfftfreq spacing, as periodogram computes it
+    last_bin = nfft // 2
+    first = max(math.floor(f_low / val) - 2, 0)
+    last = min(math.ceil(f_high / val) + 2, last_bin)
+    freqs = np.asarray(np.arange(first, last + 1) * val, dtype=np.float64)  # as rfftfreq does
+    window = np.asarray(signal.get_window("hann", roll.size), dtype=np.float64)
+    roll_x, pitch_x = _dft_bins((roll * window, pitch * window), nfft, first, last + 1 - first)
+    scale = 1.0 / (fs * float(np.sum(window * window)))
+    bins = np.arange(first, last + 1)
+    double = np.where((bins > 0) & (bins < last_bin), 2.0, 1.0)  # one-sided, as periodogram
     return (
-        np.asarray(freqs, dtype=np.float64),
-        np.asarray(p_roll, dtype=np.float64),
-        np.asarray(p_pitch, dtype=np.float64),
+        freqs,
+        (roll_x.real**2 + roll_x.imag**2) * (scale * double),
+        (pitch_x.real**2 + pitch_x.imag**2) * (scale * double),
     )
+
+
+#: Largest FFT of the chirp z-transform (longer records are taken in blocks), unless the band
+#: itself needs more.
+_MAX_CHIRP_FFT: Final = 1 << 21
+
+
+def _chirp(exponent: NDArray[np.int64], nfft: int, sign: float) -> NDArray[np.complex128]:
+    """``exp(sign·iπ·e/nfft)`` for integer exponents already reduced modulo 2·nfft."""
+    angle = exponent.astype(np.float64) * (math.pi / nfft)
+    out: NDArray[np.complex128] = np.cos(angle) + (sign * 1j) * np.sin(angle)
+    return out
+
+
+def _dft_bins(
+    signals: tuple[NDArray[np.float64], ...], nfft: int, first: int, count: int
+) -> list[NDArray[np.complex128]]:
+    """``X(k) = Σ_n x[n]·exp(-2πi·k·n/nfft)`` for ``k = first .. first + count - 1``, per signal.
+
+    Bluestein's chirp z-transform (``k·n = (k² + n² - (k - n)²) / 2``), its
+    phases reduced modulo 2·nfft in integers so that they stay exact for any
+    record length, the convolution done by FFTs of at most `_MAX_CHIRP_FFT`
+    points over blocks of the record (overlap-save): memory and time grow with
+    the record, not with its 8x zero-padded length.
+    """
+    from scipy import fft  # noqa: PLC0415 (see _even_spectra)
+
+    n_total = signals[0].size
+    two = 2 * nfft
+    size = 1 << math.ceil(math.log2(count + min(n_total, max(count, _MAX_CHIRP_FFT // 2)) - 1))
+    block = size - count + 1
+    sums = [np.zeros(count, dtype=np.complex128) for _ in signals]
+    m = np.arange(count, dtype=np.int64)
+    for n0 in range(0, n_total, block):
+        nb = min(block, n_total - n0)
+        n = np.arange(n0, n0 + nb, dtype=np.int64)
+        modulation = _chirp((2 * first * n + n * n) % two, nfft, -1.0)
+        j = np.arange(-(n0 + nb - 1), count - n0, dtype=np.int64)  # k - n over the block
+        kernel = fft.fft(_chirp((j * j) % two, nfft, 1.0), size)
+        for k, x in enumerate(signals):
+            part = fft.ifft(fft.fft(x[n0 : n0 + nb] * modulation, size) * kernel)
+            sums[k] += part[nb - 1 : nb - 1 + count]
+    out = _chirp((m * m) % two, nfft, -1.0)
+    return [out * total for total in sums]
 
 
 def _uneven_spectra(
