@@ -178,3 +178,18 @@ def test_missing_lever_arm_and_bad_input() -> None:
         )
     with pytest.raises(InputError, match="fallback"):
         estimate_fusion_weights(g1, g2, att, seg, lever_arm_1=C1, lever_arm_2=C2, fallback=2.0)
+
+
+@pytest.mark.parametrize("noise_m", [0.001, 0.05])  # weights estimated; weights falling back
+def test_kept_results_change_no_bit(monkeypatch: pytest.MonkeyPatch, noise_m: float) -> None:
+    """The matrices and Jacobians kept between the solver's calls give the uncached result."""
+    from theodolite_comp.method import fusion_weights
+
+    g1, g2, att = scenario(1500, TRUE, noise_m, seed=5, roll_amp=8.0)
+    seg = segments(P_A, R_A, P_E, R_E, mean_err_a=TRUE[2])
+    kept = estimate_fusion_weights(g1, g2, att, seg, lever_arm_1=C1, lever_arm_2=C2)
+    monkeypatch.setattr(fusion_weights, "_KEPT", 0)  # nothing kept: every call computes
+    computed = estimate_fusion_weights(g1, g2, att, seg, lever_arm_1=C1, lever_arm_2=C2)
+    assert repr(kept) == repr(computed)
+    for field in ("fusion_pitch", "fusion_roll", "sigma_pitch", "sigma_roll", "err_heading"):
+        assert getattr(kept, field).hex() == getattr(computed, field).hex(), field

@@ -109,3 +109,74 @@ def test_too_few_and_bad_options() -> None:
         joint_robust_fit(obs, loss="cauchyish")
     with pytest.raises(InputError, match="bound_factor"):
         joint_robust_fit(obs, bound_factor=0.0)
+
+
+def test_the_fits_shared_levelling_gives_every_bit_of_eq_1_to_6() -> None:
+    """exact_residuals and exact_jacobian share the levelling of a point; the bits are Eq. 1-6's.
+
+    The reference is the plain composition: Eq. 1-3 (`_deck_to_station`) and Eq. 4-5
+    (`_partials`) at the corrected attitude, as the fit computed them before.
+    """
+    from theodolite_comp.method.angles import wrap_pi
+    from theodolite_comp.method.error_terms import ErrorTerms
+    from theodolite_comp.method.frames import _deck_to_station
+    from theodolite_comp.method.joint_regression import (
+        _ExactModel,
+        exact_jacobian,
+        exact_residuals,
+        true_directions,
+    )
+    from theodolite_comp.method.partials import _partials
+
+    rng = np.random.default_rng(11)
+    obs = exact_observations(2000, TRUE, seed=8)
+    n = obs.n_samples
+    obs = Observations.from_targets(
+        obs.A,
+        obs.E,
+        obs.R,
+        obs.P,
+        obs.H,
+        ca_true=true_directions(obs).azimuth,
+        ce_true=true_directions(obs).elevation,
+        t=np.arange(n) * 0.1,
+        rates=tuple(rng.normal(0, 0.05, n) for _ in range(3)),  # type: ignore[arg-type]
+        accelerations=tuple(rng.normal(0, 0.02, n) for _ in range(3)),  # type: ignore[arg-type]
+    )
+    truth = true_directions(obs)
+    terms = ErrorTerms(time_offset=True)
+    shared = _ExactModel(obs, terms)
+    for theta in (np.zeros(4), np.array([*TRUE, 0.004]), np.array([-1e-4, 2e-5, 3e-4, -0.01])):
+        delta, d_delta = terms.error(obs, theta)
+        ca, ce = _deck_to_station(
+            obs.A, obs.E, obs.R - delta[:, 0], obs.P - delta[:, 1], obs.H - delta[:, 2]
+        )
+        residuals = np.concatenate((wrap_pi(ca - truth.azimuth), ce - truth.elevation))
+        p = _partials(obs.A, obs.E, obs.R - delta[:, 0], obs.P - delta[:, 1])
+        top = np.stack((p.dar, p.dap, np.ones(n)), axis=-1)
+        bottom = np.stack((p.der, p.dep, np.zeros(n)), axis=-1)
+        jacobian = -np.vstack(
+            (np.einsum("ni,nip->np", top, d_delta), np.einsum("ni,nip->np", bottom, d_delta))
+        )
+        for got in (shared.residuals(theta, truth), exact_residuals(obs, theta, truth, terms)):
+            np.testing.assert_array_equal(got, residuals)
+        for got in (shared.jacobian(theta), exact_jacobian(obs, theta, terms)):
+            np.testing.assert_array_equal(got, jacobian)
+
+
+def test_kept_solver_results_change_no_bit(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The residuals and Jacobians kept between the solver's calls give the uncached result."""
+    from theodolite_comp.method import joint_regression
+
+    obs = exact_observations(3000, TRUE, seed=9)
+    kept = joint_robust_fit(obs)
+    real_init = joint_regression._Memo.__init__
+
+    def keep_nothing(self: joint_regression._Memo, kept: dict[str, int]) -> None:
+        real_init(self, dict.fromkeys(kept, 0))
+
+    monkeypatch.setattr(joint_regression._Memo, "__init__", keep_nothing)
+    computed = joint_robust_fit(obs)
+    assert repr(kept) == repr(computed)
+    np.testing.assert_array_equal(kept.covariance, computed.covariance)
+    assert [v.hex() for v in kept.values] == [v.hex() for v in computed.values]

@@ -286,8 +286,8 @@ def _attitude_matrices(
     """M of Eq. 3 and its derivatives dM/dR, dM/dP, dM/dH (no input checks)."""
     rx, rz, ry = _t(_rx(R)), _t(_rz(P)), _t(_ry(H))
     drx, drz, dry = _t(_rx(R, True)), _t(_rz(P, True)), _t(_ry(H, True))
-    m = ry @ rz @ rx
-    return m, ry @ rz @ drx, ry @ drz @ rx, dry @ rz @ rx
+    ry_rz = ry @ rz  # shared by M and dM/dR (the products are evaluated left to right)
+    return ry_rz @ rx, ry_rz @ drx, ry @ drz @ rx, dry @ rz @ rx
 
 
 def attitude_matrix_derivatives(

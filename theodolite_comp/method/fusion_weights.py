@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -140,6 +141,10 @@ class _Problem:
             if err_heading is None
             else (0.0, 0.0)
         )
+        # The solver asks for the residuals and the Jacobian at the same weights, and the
+        # weights' loop refits from the same points: the last few results are kept.
+        self._matrices_at: dict[tuple[float, float, float], tuple[FloatArray, ...]] = {}
+        self._jacobian_at: dict[tuple[float, float], FloatArray] = {}
 
     def errors(self, wp: float, wr: float) -> tuple[float, float, float]:
         err_roll, err_pitch, err_h = self.seg.fused(wp, wr)
@@ -151,8 +156,17 @@ class _Problem:
         out: FloatArray = np.einsum("nij,nj->ni", rot, enu)
         return out
 
+    def _matrices(self, err: tuple[float, float, float]) -> tuple[FloatArray, ...]:
+        """M and dM/dR, dM/dP, dM/dH at the corrected attitude (kept for the last few errors)."""
+        key = (float(err[0]), float(err[1]), float(err[2]))
+        found: tuple[FloatArray, ...] | None = _recall(self._matrices_at, key)
+        if found is None:
+            found = _attitude_matrices(self.R - err[0], self.P - err[1], self.H - err[2])
+            _keep(self._matrices_at, key, found)
+        return found
+
     def disagreement(self, err: tuple[float, float, float]) -> FloatArray:
-        m = _attitude_matrices(self.R - err[0], self.P - err[1], self.H - err[2])[0]
+        m = self._matrices(err)[0]
         out: FloatArray = (
             self.diff + self._lever(m, self.c1, self.rot1) - self._lever(m, self.c2, self.rot2)
         )
@@ -162,15 +176,41 @@ class _Problem:
         return self.disagreement(self.errors(*w)).ravel()
 
     def jacobian(self, w: tuple[float, float]) -> FloatArray:
+        key = (float(w[0]), float(w[1]))
+        found: FloatArray | None = _recall(self._jacobian_at, key)
+        if found is not None:
+            return found.copy()
         e = self.errors(*w)
-        _, d_r, d_p, d_h = _attitude_matrices(self.R - e[0], self.P - e[1], self.H - e[2])
+        _, d_r, d_p, d_h = self._matrices(e)
         cols = []
         for k in range(2):
             # Corrected angle = measured - error, hence the minus signs.
             dm = -(d_r * self.d_err_r[k] + d_p * self.d_err_p[k] + d_h * self.d_err_h[k])
             col = self._lever(dm, self.c1, self.rot1) - self._lever(dm, self.c2, self.rot2)
             cols.append(col.ravel())
-        return np.column_stack(cols)
+        out: FloatArray = np.column_stack(cols)
+        _keep(self._jacobian_at, key, out.copy())
+        return out
+
+
+#: Results kept per cache of :class:`_Problem`, the least recently used dropped: the
+#: solver's point, its trial, and the weights every fit starts from (0.5, 0.5).
+_KEPT = 3
+
+
+def _recall(cache: dict[Any, Any], key: Any) -> Any:
+    """The value stored for `key` (now the most recently used), or None."""
+    value = cache.pop(key, None)
+    if value is not None:
+        cache[key] = value
+    return value
+
+
+def _keep(cache: dict[Any, Any], key: Any, value: Any) -> None:
+    """Store `value`, dropping the least recently used entries beyond `_KEPT`."""
+    cache[key] = value
+    while len(cache) > _KEPT:
+        del cache[next(iter(cache))]
 
 
 def _fit(

@@ -25,7 +25,9 @@ residuals correlated, so per-sample standard errors would be too small.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any, TypeVar, cast
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -34,13 +36,22 @@ from theodolite_comp.errors import EstimationError, InputError
 from theodolite_comp.method.angles import ARCSEC, wrap_pi
 from theodolite_comp.method.covariance import ATTITUDE_PARAMETERS, correlation_matrix
 from theodolite_comp.method.error_terms import ErrorTerms
-from theodolite_comp.method.frames import AnglePair, _deck_to_station
-from theodolite_comp.method.partials import _partials
+from theodolite_comp.method.frames import (
+    AnglePair,
+    Vector3,
+    _deck_to_station,
+    direction_vector,
+    level,
+    levelled_to_station,
+)
+from theodolite_comp.method.partials import _from_levelled, _partials
 from theodolite_comp.method.residuals import Observations
 from theodolite_comp.method.validation import FloatArray, choice, positive_scalar
 
 #: The paper's attitude-error bounds |ErrR|, |ErrP|, |ErrH| (rad).
 PAPER_BOUNDS: tuple[float, float, float] = (24.0 * ARCSEC, 24.0 * ARCSEC, 72.0 * ARCSEC)
+
+T = TypeVar("T")
 
 #: Robust losses offered (scipy names).
 ROBUST_LOSSES: tuple[str, ...] = ("soft_l1", "huber", "linear")
@@ -299,12 +310,7 @@ def exact_residuals(
     Returns:
         ``[wrap(CA(A, E, attitude - δ) - CA_true); CE(...) - CE_true]``, rad, (2n,).
     """
-    delta, _ = (terms or ErrorTerms()).error(obs, theta)
-    ca, ce = _deck_to_station(
-        obs.A, obs.E, obs.R - delta[:, 0], obs.P - delta[:, 1], obs.H - delta[:, 2]
-    )
-    out: FloatArray = np.concatenate((wrap_pi(ca - truth.azimuth), ce - truth.elevation))
-    return out
+    return _ExactModel(obs, terms).residuals(theta, truth)
 
 
 def exact_jacobian(
@@ -315,15 +321,112 @@ def exact_jacobian(
     Minus Eq. 4-6 at the corrected attitude, ``-[dAR, dAP, 1]`` and
     ``-[dER, dEP, 0]``, times ``dδ/dθ`` of the error model.
     """
-    delta, d_delta = (terms or ErrorTerms()).error(obs, theta)
-    p = _partials(obs.A, obs.E, obs.R - delta[:, 0], obs.P - delta[:, 1])
-    n = obs.n_samples
-    top = np.stack((p.dar, p.dap, np.ones(n)), axis=-1)
-    bottom = np.stack((p.der, p.dep, np.zeros(n)), axis=-1)
-    out: FloatArray = -np.vstack(
-        (np.einsum("ni,nip->np", top, d_delta), np.einsum("ni,nip->np", bottom, d_delta))
-    )
-    return out
+    return _ExactModel(obs, terms).jacobian(theta)
+
+
+class _ExactModel:
+    """:func:`exact_residuals` and :func:`exact_jacobian` of one set of observations.
+
+    Both level the deck vectors with the corrected attitude (Eq. 3 without the
+    heading) and differ only in what they take from the levelled vectors
+    (Eq. 2, or Eq. 4-5): a fit asks for both at each point it accepts, so the
+    deck vectors (the same at every point) are kept, and δ and the levelled
+    vectors of the last point. The operations are those of
+    :func:`~theodolite_comp.method.frames._deck_to_station` and
+    :func:`~theodolite_comp.method.partials._partials`, in the same order.
+    """
+
+    def __init__(self, obs: Observations, terms: ErrorTerms | None) -> None:
+        self.obs = obs
+        self.terms = terms or ErrorTerms()
+        self._deck: Vector3 | None = None
+        self._last: tuple[bytes, FloatArray, FloatArray, Vector3, Vector3, FloatArray] | None = None
+
+    def _levelled(
+        self, theta: FloatArray
+    ) -> tuple[bytes, FloatArray, FloatArray, Vector3, Vector3, FloatArray]:
+        key = np.asarray(theta, dtype=np.float64).tobytes()
+        if self._last is None or self._last[0] != key:
+            obs = self.obs
+            delta, d_delta = self.terms.error(obs, theta)
+            if self._deck is None:
+                self._deck = direction_vector(obs.A, obs.E)
+            d = self._deck
+            pitch = obs.P - delta[:, 1]
+            u, w = level(d.x, d.y, d.z, obs.R - delta[:, 0], pitch)
+            self._last = (key, delta, d_delta, u, w, pitch)
+        return self._last
+
+    def residuals(self, theta: FloatArray, truth: AnglePair) -> FloatArray:
+        _, delta, _, _, w, _ = self._levelled(theta)
+        ca, ce = levelled_to_station(w, self.obs.H - delta[:, 2])
+        out: FloatArray = np.concatenate((wrap_pi(ca - truth.azimuth), ce - truth.elevation))
+        return out
+
+    def jacobian(self, theta: FloatArray) -> FloatArray:
+        _, _, d_delta, u, w, pitch = self._levelled(theta)
+        p = _from_levelled(u, w, pitch)
+        n = self.obs.n_samples
+        top = np.stack((p.dar, p.dap, np.ones(n)), axis=-1)
+        bottom = np.stack((p.der, p.dep, np.zeros(n)), axis=-1)
+        out: FloatArray = -np.vstack(
+            (np.einsum("ni,nip->np", top, d_delta), np.einsum("ni,nip->np", bottom, d_delta))
+        )
+        return out
+
+
+def _solver_functions(
+    exact: _ExactModel, truth: AnglePair, w: FloatArray, scale: FloatArray
+) -> tuple[Callable[[FloatArray], FloatArray], Callable[[FloatArray], FloatArray]]:
+    """The weighted residuals and Jacobian in the solver's units (arcseconds, milliseconds).
+
+    The solver evaluates the residuals and then the Jacobian at each point it
+    accepts, and both are wanted again at the solution: they share the
+    levelling of each point (:class:`_ExactModel`), the Jacobian is kept for
+    the last (accepted) point, the residuals for the last three (rejected
+    trials may follow).
+    """
+    memo = _Memo({"jac": 1, "fun": 3})
+
+    def fun(q: FloatArray) -> FloatArray:
+        def compute() -> FloatArray:
+            out: FloatArray = exact.residuals(q * scale, truth) * w
+            return out
+
+        return memo.get("fun", q, compute)
+
+    def jac(q: FloatArray) -> FloatArray:
+        def compute() -> FloatArray:
+            out: FloatArray = exact.jacobian(q * scale) * w[:, None] * scale
+            return out
+
+        return memo.get("jac", q, compute)
+
+    return fun, jac
+
+
+class _Memo:
+    """The last results of each function of the solver's parameter vector, by its bytes.
+
+    The functions are pure, so a result kept is the one a new call would give, bit for bit;
+    arrays are handed out as copies (the solver may scale them in place). Few are kept:
+    a Jacobian of a 24 h record is some 200 MB.
+    """
+
+    def __init__(self, kept: dict[str, int]) -> None:
+        self._limit = kept
+        self._kept: dict[str, dict[bytes, Any]] = {name: {} for name in kept}
+
+    def get(self, name: str, q: FloatArray, compute: Callable[[], T]) -> T:
+        kept = self._kept[name]
+        key = np.asarray(q, dtype=np.float64).tobytes()
+        if key in kept:
+            value = kept[key]
+        else:
+            value = kept[key] = compute()
+            while len(kept) > self._limit[name]:
+                del kept[next(iter(kept))]
+        return cast(T, value.copy() if isinstance(value, np.ndarray) else value)
 
 
 def true_directions(obs: Observations) -> AnglePair:
@@ -393,9 +496,10 @@ def joint_robust_fit(
                 f"blocks: expected one block id per observation ({n}), got shape {ids.shape}"
             )
         block_rows = np.concatenate((ids, ids))
+    exact = _ExactModel(obs, model)
     x = design_matrix(obs)
     if model.time_offset:
-        x = np.column_stack((x, -exact_jacobian(obs, np.zeros(4), model)[:, 3]))
+        x = np.column_stack((x, -exact.jacobian(np.zeros(4))[:, 3]))
     y = np.concatenate((obs.err_a, obs.err_e))
     _require_rank(x, "joint robust fit")
 
@@ -422,13 +526,7 @@ def joint_robust_fit(
     scale = model.scales
     x0 = np.clip(beta0, -half, half) / scale
 
-    def fun(q: FloatArray) -> FloatArray:
-        out: FloatArray = exact_residuals(obs, q * scale, truth, model) * w
-        return out
-
-    def jac(q: FloatArray) -> FloatArray:
-        out: FloatArray = exact_jacobian(obs, q * scale, model) * w[:, None] * scale
-        return out
+    fun, jac = _solver_functions(exact, truth, w, scale)
 
     # Imported here: scipy.optimize costs 0.3-1 s of start-up to every node importing this module.
     from scipy.optimize import least_squares  # noqa: PLC0415
