@@ -164,19 +164,42 @@ def test_the_fits_shared_levelling_gives_every_bit_of_eq_1_to_6() -> None:
             np.testing.assert_array_equal(got, jacobian)
 
 
-def test_kept_solver_results_change_no_bit(monkeypatch: pytest.MonkeyPatch) -> None:
-    """The residuals and Jacobians kept between the solver's calls give the uncached result."""
+def test_shared_levelling_changes_no_bit_of_the_fit(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The fit with its residuals and Jacobian sharing a point's levelling, and without."""
     from theodolite_comp.method import joint_regression
 
     obs = exact_observations(3000, TRUE, seed=9)
-    kept = joint_robust_fit(obs)
-    real_init = joint_regression._Memo.__init__
+    shared = joint_robust_fit(obs)
+    real = joint_regression._ExactModel._levelled
 
-    def keep_nothing(self: joint_regression._Memo, kept: dict[str, int]) -> None:
-        real_init(self, dict.fromkeys(kept, 0))
+    def fresh(self: joint_regression._ExactModel, theta: np.ndarray) -> object:
+        self._last = None  # nothing kept: every call levels anew
+        return real(self, theta)
 
-    monkeypatch.setattr(joint_regression._Memo, "__init__", keep_nothing)
-    computed = joint_robust_fit(obs)
-    assert repr(kept) == repr(computed)
-    np.testing.assert_array_equal(kept.covariance, computed.covariance)
-    assert [v.hex() for v in kept.values] == [v.hex() for v in computed.values]
+    monkeypatch.setattr(joint_regression._ExactModel, "_levelled", fresh)
+    alone = joint_robust_fit(obs)
+    assert repr(shared) == repr(alone)
+    np.testing.assert_array_equal(shared.covariance, alone.covariance)
+    assert [v.hex() for v in shared.values] == [v.hex() for v in alone.values]
+
+
+@pytest.mark.parametrize("loss", ["soft_l1", "huber", "linear"])
+def test_trf_returns_the_residuals_of_its_solution_bit_for_bit(loss: str) -> None:
+    """joint_robust_fit takes the residuals at the solution from the solver (``sol.fun``)."""
+    from scipy.optimize import least_squares
+
+    rng = np.random.default_rng(3)
+    t = np.linspace(0.0, 10.0, 5000)
+    y = 2.0 * np.exp(-0.3 * t) + rng.normal(0.0, 0.05, t.size)
+    y[::50] += 3.0  # outliers, so that the robust scaling has work to do
+
+    def fun(q: np.ndarray) -> np.ndarray:
+        out: np.ndarray = q[0] * np.exp(-q[1] * t) - y
+        return out
+
+    def jac(q: np.ndarray) -> np.ndarray:
+        e = np.exp(-q[1] * t)
+        return np.column_stack((e, -q[0] * t * e))
+
+    sol = least_squares(fun, [1.0, 0.1], jac=jac, bounds=([0, 0], [5, 5]), loss=loss)
+    assert np.asarray(sol.fun).tobytes() == fun(sol.x).tobytes()

@@ -25,9 +25,7 @@ residuals correlated, so per-sample standard errors would be too small.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, TypeVar, cast
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -50,8 +48,6 @@ from theodolite_comp.method.validation import FloatArray, choice, positive_scala
 
 #: The paper's attitude-error bounds |ErrR|, |ErrP|, |ErrH| (rad).
 PAPER_BOUNDS: tuple[float, float, float] = (24.0 * ARCSEC, 24.0 * ARCSEC, 72.0 * ARCSEC)
-
-T = TypeVar("T")
 
 #: Robust losses offered (scipy names).
 ROBUST_LOSSES: tuple[str, ...] = ("soft_l1", "huber", "linear")
@@ -329,9 +325,10 @@ class _ExactModel:
 
     Both level the deck vectors with the corrected attitude (Eq. 3 without the
     heading) and differ only in what they take from the levelled vectors
-    (Eq. 2, or Eq. 4-5): a fit asks for both at each point it accepts, so the
-    deck vectors (the same at every point) are kept, and δ and the levelled
-    vectors of the last point. The operations are those of
+    (Eq. 2, or Eq. 4-5): a fit asks for both at each point it accepts, the
+    residuals first, so the deck vectors (the same at every point) are kept,
+    and δ and the levelled vectors of the last point until its Jacobian is
+    taken (a 24 h record's are some 600 MB). The operations are those of
     :func:`~theodolite_comp.method.frames._deck_to_station` and
     :func:`~theodolite_comp.method.partials._partials`, in the same order.
     """
@@ -364,8 +361,11 @@ class _ExactModel:
         return out
 
     def jacobian(self, theta: FloatArray) -> FloatArray:
-        _, _, d_delta, u, w, pitch = self._levelled(theta)
-        p = _from_levelled(u, w, pitch)
+        state = self._levelled(theta)
+        self._last = None  # the solver moves on from a point once it has its Jacobian
+        d_delta = state[2]
+        p = _from_levelled(*state[3:])
+        del state  # the levelled vectors, before the stacking's temporaries
         n = self.obs.n_samples
         top = np.stack((p.dar, p.dap, np.ones(n)), axis=-1)
         bottom = np.stack((p.der, p.dep, np.zeros(n)), axis=-1)
@@ -373,60 +373,6 @@ class _ExactModel:
             (np.einsum("ni,nip->np", top, d_delta), np.einsum("ni,nip->np", bottom, d_delta))
         )
         return out
-
-
-def _solver_functions(
-    exact: _ExactModel, truth: AnglePair, w: FloatArray, scale: FloatArray
-) -> tuple[Callable[[FloatArray], FloatArray], Callable[[FloatArray], FloatArray]]:
-    """The weighted residuals and Jacobian in the solver's units (arcseconds, milliseconds).
-
-    The solver evaluates the residuals and then the Jacobian at each point it
-    accepts, and both are wanted again at the solution: they share the
-    levelling of each point (:class:`_ExactModel`), the Jacobian is kept for
-    the last (accepted) point, the residuals for the last three (rejected
-    trials may follow).
-    """
-    memo = _Memo({"jac": 1, "fun": 3})
-
-    def fun(q: FloatArray) -> FloatArray:
-        def compute() -> FloatArray:
-            out: FloatArray = exact.residuals(q * scale, truth) * w
-            return out
-
-        return memo.get("fun", q, compute)
-
-    def jac(q: FloatArray) -> FloatArray:
-        def compute() -> FloatArray:
-            out: FloatArray = exact.jacobian(q * scale) * w[:, None] * scale
-            return out
-
-        return memo.get("jac", q, compute)
-
-    return fun, jac
-
-
-class _Memo:
-    """The last results of each function of the solver's parameter vector, by its bytes.
-
-    The functions are pure, so a result kept is the one a new call would give, bit for bit;
-    arrays are handed out as copies (the solver may scale them in place). Few are kept:
-    a Jacobian of a 24 h record is some 200 MB.
-    """
-
-    def __init__(self, kept: dict[str, int]) -> None:
-        self._limit = kept
-        self._kept: dict[str, dict[bytes, Any]] = {name: {} for name in kept}
-
-    def get(self, name: str, q: FloatArray, compute: Callable[[], T]) -> T:
-        kept = self._kept[name]
-        key = np.asarray(q, dtype=np.float64).tobytes()
-        if key in kept:
-            value = kept[key]
-        else:
-            value = kept[key] = compute()
-            while len(kept) > self._limit[name]:
-                del kept[next(iter(kept))]
-        return cast(T, value.copy() if isinstance(value, np.ndarray) else value)
 
 
 def true_directions(obs: Observations) -> AnglePair:
@@ -526,7 +472,13 @@ def joint_robust_fit(
     scale = model.scales
     x0 = np.clip(beta0, -half, half) / scale
 
-    fun, jac = _solver_functions(exact, truth, w, scale)
+    def fun(q: FloatArray) -> FloatArray:
+        out: FloatArray = exact.residuals(q * scale, truth) * w
+        return out
+
+    def jac(q: FloatArray) -> FloatArray:
+        out: FloatArray = exact.jacobian(q * scale) * w[:, None] * scale
+        return out
 
     # Imported here: scipy.optimize costs 0.3-1 s of start-up to every node importing this module.
     from scipy.optimize import least_squares  # noqa: PLC0415
@@ -544,7 +496,9 @@ def joint_robust_fit(
     if sol.status <= 0:
         raise EstimationError(f"joint robust fit: solver failed: {sol.message}")
     est = np.asarray(sol.x, dtype=np.float64) * scale
-    u = fun(sol.x)
+    # The residuals at the solution: trf's own evaluation of fun there (the very bits a new
+    # call would give), kept before its in-place robust scaling.
+    u = np.array(sol.fun, dtype=np.float64)
     try:
         cov, n_blocks = sandwich_covariance(
             jac(sol.x) / scale, u, loss=loss, f_scale=fs, blocks=block_rows
