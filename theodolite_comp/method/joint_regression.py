@@ -34,8 +34,15 @@ from theodolite_comp.errors import EstimationError, InputError
 from theodolite_comp.method.angles import ARCSEC, wrap_pi
 from theodolite_comp.method.covariance import ATTITUDE_PARAMETERS, correlation_matrix
 from theodolite_comp.method.error_terms import ErrorTerms
-from theodolite_comp.method.frames import AnglePair, _deck_to_station
-from theodolite_comp.method.partials import _partials
+from theodolite_comp.method.frames import (
+    AnglePair,
+    Vector3,
+    _deck_to_station,
+    direction_vector,
+    level,
+    levelled_to_station,
+)
+from theodolite_comp.method.partials import _from_levelled, _partials
 from theodolite_comp.method.residuals import Observations
 from theodolite_comp.method.validation import FloatArray, choice, positive_scalar
 
@@ -304,12 +311,7 @@ def exact_residuals(
     Returns:
         ``[wrap(CA(A, E, attitude - δ) - CA_true); CE(...) - CE_true]``, rad, (2n,).
     """
-    delta, _ = (terms or ErrorTerms()).error(obs, theta)
-    ca, ce = _deck_to_station(
-        obs.A, obs.E, obs.R - delta[:, 0], obs.P - delta[:, 1], obs.H - delta[:, 2]
-    )
-    out: FloatArray = np.concatenate((wrap_pi(ca - truth.azimuth), ce - truth.elevation))
-    return out
+    return _ExactModel(obs, terms).residuals(theta, truth)
 
 
 def exact_jacobian(
@@ -320,15 +322,62 @@ def exact_jacobian(
     Minus Eq. 4-6 at the corrected attitude, ``-[dAR, dAP, 1]`` and
     ``-[dER, dEP, 0]``, times ``dδ/dθ`` of the error model.
     """
-    delta, d_delta = (terms or ErrorTerms()).error(obs, theta)
-    p = _partials(obs.A, obs.E, obs.R - delta[:, 0], obs.P - delta[:, 1])
-    n = obs.n_samples
-    top = np.stack((p.dar, p.dap, np.ones(n)), axis=-1)
-    bottom = np.stack((p.der, p.dep, np.zeros(n)), axis=-1)
-    out: FloatArray = -np.vstack(
-        (np.einsum("ni,nip->np", top, d_delta), np.einsum("ni,nip->np", bottom, d_delta))
-    )
-    return out
+    return _ExactModel(obs, terms).jacobian(theta)
+
+
+class _ExactModel:
+    """:func:`exact_residuals` and :func:`exact_jacobian` of one set of observations.
+
+    Both level the deck vectors with the corrected attitude (Eq. 3 without the
+    heading) and differ only in what they take from the levelled vectors
+    (Eq. 2, or Eq. 4-5): a fit asks for both at each point it accepts, the
+    residuals first, so the deck vectors (the same at every point) are kept,
+    and δ and the levelled vectors of the last point until its Jacobian is
+    taken (a 24 h record's are some 600 MB). The operations are those of
+    :func:`~theodolite_comp.method.frames._deck_to_station` and
+    :func:`~theodolite_comp.method.partials._partials`, in the same order.
+    """
+
+    def __init__(self, obs: Observations, terms: ErrorTerms | None) -> None:
+        self.obs = obs
+        self.terms = terms or ErrorTerms()
+        self._deck: Vector3 | None = None
+        self._last: tuple[bytes, FloatArray, FloatArray, Vector3, Vector3, FloatArray] | None = None
+
+    def _levelled(
+        self, theta: FloatArray
+    ) -> tuple[bytes, FloatArray, FloatArray, Vector3, Vector3, FloatArray]:
+        key = np.asarray(theta, dtype=np.float64).tobytes()
+        if self._last is None or self._last[0] != key:
+            obs = self.obs
+            delta, d_delta = self.terms.error(obs, theta)
+            if self._deck is None:
+                self._deck = direction_vector(obs.A, obs.E)
+            d = self._deck
+            pitch = obs.P - delta[:, 1]
+            u, w = level(d.x, d.y, d.z, obs.R - delta[:, 0], pitch)
+            self._last = (key, delta, d_delta, u, w, pitch)
+        return self._last
+
+    def residuals(self, theta: FloatArray, truth: AnglePair) -> FloatArray:
+        _, delta, _, _, w, _ = self._levelled(theta)
+        ca, ce = levelled_to_station(w, self.obs.H - delta[:, 2])
+        out: FloatArray = np.concatenate((wrap_pi(ca - truth.azimuth), ce - truth.elevation))
+        return out
+
+    def jacobian(self, theta: FloatArray) -> FloatArray:
+        state = self._levelled(theta)
+        self._last = None  # the solver moves on from a point once it has its Jacobian
+        d_delta = state[2]
+        p = _from_levelled(*state[3:])
+        del state  # the levelled vectors, before the stacking's temporaries
+        n = self.obs.n_samples
+        top = np.stack((p.dar, p.dap, np.ones(n)), axis=-1)
+        bottom = np.stack((p.der, p.dep, np.zeros(n)), axis=-1)
+        out: FloatArray = -np.vstack(
+            (np.einsum("ni,nip->np", top, d_delta), np.einsum("ni,nip->np", bottom, d_delta))
+        )
+        return out
 
 
 def true_directions(obs: Observations) -> AnglePair:
@@ -397,9 +446,10 @@ def joint_robust_fit(
                 f"blocks: expected one block id per observation ({n}), got shape {ids.shape}"
             )
         block_rows = np.concatenate((ids, ids))
+    exact = _ExactModel(obs, model)
     p = len(model.parameters)
     # The first-order design: Eq. 6, with the columns of τ and of the motion terms (M1).
-    x = design_matrix(obs) if p == 3 else -exact_jacobian(obs, np.zeros(p), model)
+    x = design_matrix(obs) if p == 3 else -exact.jacobian(np.zeros(p))
     y = np.concatenate((obs.err_a, obs.err_e))
     _require_rank(x, "joint robust fit")
 
@@ -435,11 +485,11 @@ def joint_robust_fit(
     x0 = np.clip(beta0, -half, half) / scale
 
     def fun(q: FloatArray) -> FloatArray:
-        out: FloatArray = exact_residuals(obs, q * scale, truth, model) * w
+        out: FloatArray = exact.residuals(q * scale, truth) * w
         return out
 
     def jac(q: FloatArray) -> FloatArray:
-        out: FloatArray = exact_jacobian(obs, q * scale, model) * w[:, None] * scale
+        out: FloatArray = exact.jacobian(q * scale) * w[:, None] * scale
         return out
 
     # Imported here: scipy.optimize costs 0.3-1 s of start-up to every node importing this module.
@@ -458,7 +508,9 @@ def joint_robust_fit(
     if sol.status <= 0:
         raise EstimationError(f"joint robust fit: solver failed: {sol.message}")
     est = np.asarray(sol.x, dtype=np.float64) * scale
-    u = fun(sol.x)
+    # The residuals at the solution: trf's own evaluation of fun there (the very bits a new
+    # call would give), kept before its in-place robust scaling.
+    u = np.array(sol.fun, dtype=np.float64)
     try:
         cov, n_blocks = sandwich_covariance(
             jac(sol.x) / scale, u, loss=loss, f_scale=fs, blocks=block_rows
