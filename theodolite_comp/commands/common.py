@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
 import sys
 from collections import Counter
 from collections.abc import Mapping
@@ -237,7 +238,7 @@ def motion_lines(
     if selection:
         verdicts = [line.split(": ", 2) for line in selection.splitlines() if ": " in line]
         dropped = Counter(
-            parts[2].split(":")[0]
+            re.split(r"[:(]", parts[2])[0].strip()
             for parts in verdicts
             if len(parts) == 3 and parts[1] == "dropped"
         )

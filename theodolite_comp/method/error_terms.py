@@ -135,7 +135,19 @@ class ErrorTerms:
             d_delta[:, :, 3] = -(rate + tau * accel)
             k = 4
         if self.motion is not None and self.motion.terms:
-            columns = self.motion.columns(samples)
+            columns = self._motion_columns(samples)
             delta += columns @ np.asarray(theta[k:], dtype=np.float64)
             d_delta[:, :, k:] = columns
         return delta, d_delta
+
+    def _motion_columns(self, samples: MotionSamples) -> FloatArray:
+        """The motion terms' dδ/dc at the samples: the same at every point of a fit, so kept
+        for the samples last asked about (a solver evaluates δ a dozen times)."""
+        assert self.motion is not None
+        cached = self.__dict__.get("_columns_of")
+        if cached is not None and cached[0] is samples:
+            out: FloatArray = cached[1]
+            return out
+        columns = self.motion.columns(samples)
+        object.__setattr__(self, "_columns_of", (samples, columns))
+        return columns

@@ -53,7 +53,7 @@ parameter; the verdict on every candidate stays in the result.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -280,32 +280,37 @@ def _with_time_offset(
     """
     if tau is None:
         return replace(estimate, notes=(*estimate.notes, *notes))
-    value = tau.value(TIME_OFFSET)
-    applied = abs(value) > TIME_OFFSET_SIGNIFICANCE * tau.sigma(TIME_OFFSET)
+    value, sig_tau = tau.value(TIME_OFFSET), tau.sigma(TIME_OFFSET)
+    applied = abs(value) > TIME_OFFSET_SIGNIFICANCE * sig_tau
+    k = tau.parameters.index(TIME_OFFSET)
+    corr = tau.correlation
+    correlations = {p: float(corr[j, k]) for j, p in enumerate(tau.parameters) if j != k}
+    return replace(
+        _inserted_time_offset(estimate, sig_tau, correlations),
+        time_offset=value if applied else 0.0,
+        time_offset_sigma=sig_tau,
+        time_offset_status="estimated" if applied else "not significant",
+        time_offset_estimate=value,
+        notes=(*estimate.notes, *notes),
+    )
+
+
+def _inserted_time_offset(
+    estimate: AttitudeEstimate, sigma: float, correlations: Mapping[str, float]
+) -> AttitudeEstimate:
+    """The estimate's covariance with a row for τ (after the constants): its σ, and its
+    correlation with each parameter where known (0 elsewhere)."""
     names = (*estimate.parameters[:3], TIME_OFFSET, *estimate.parameters[3:])
     own = [names.index(p) for p in estimate.parameters]
-    k = tau.parameters.index(TIME_OFFSET)
-    sig_tau = tau.sigma(TIME_OFFSET)
-    corr = tau.correlation
     cov = np.zeros((len(names), len(names)))
     cov[np.ix_(own, own)] = estimate.covariance
     sig = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     i = names.index(TIME_OFFSET)
     for j, p in enumerate(names):
-        if p != TIME_OFFSET and p in tau.parameters:
-            c = corr[tau.parameters.index(p), k]
-            cov[i, j] = cov[j, i] = (c if math.isfinite(c) else 0.0) * sig[j] * sig_tau
-    cov[i, i] = sig_tau**2
-    return replace(
-        estimate,
-        covariance=_readonly(cov),
-        time_offset=value if applied else 0.0,
-        time_offset_sigma=sig_tau,
-        time_offset_status="estimated" if applied else "not significant",
-        time_offset_estimate=value,
-        parameters=names,
-        notes=(*estimate.notes, *notes),
-    )
+        c = correlations.get(p, 0.0) if p != TIME_OFFSET else 0.0
+        cov[i, j] = cov[j, i] = (c if math.isfinite(c) else 0.0) * sig[j] * sigma
+    cov[i, i] = sigma**2
+    return replace(estimate, covariance=_readonly(cov), parameters=names)
 
 
 def _estimate_time_offset(
@@ -692,40 +697,26 @@ def _with_motion_terms(
     kept = ", ".join(selection.terms)
     notes = [f"motion terms kept: {kept}; joint robust fit of the constants with them"]
     estimate_tau = time_offset is not None and time_offset.estimate and obs.rates is not None
+    status = "not estimated"
+    with_tau = False
     if estimate_tau:
-        assert time_offset is not None
-        # A clock fault is judged on the offset of the constant model, whatever terms follow.
-        _estimate_time_offset(obs, time_offset, blocks)
+        # Decided on the selection's first-order fit (τ in its base model), so that the
+        # exact joint fit is made once: with τ only when τ is there.
+        assert time_offset is not None and selection.time_offset is not None
+        tau, sigma = selection.time_offset
+        first: list[str] = []
+        status = _motion_time_offset_status(obs, tau, sigma, time_offset, blocks, first)
+        with_tau = status == "estimated"
+        if not with_tau:
+            notes.extend(first)  # else the exact fit's own figures are said
     fit = joint_robust_fit(
-        obs, blocks=blocks, terms=ErrorTerms(time_offset=estimate_tau, motion=selection.model)
+        obs, blocks=blocks, terms=ErrorTerms(time_offset=with_tau, motion=selection.model)
     )
-    tau_fit: ReferenceFitResult | None = None
-    tau_status = "not estimated"
-    if estimate_tau:
+    if with_tau:
         assert time_offset is not None
         tau, sigma = fit.value(TIME_OFFSET), fit.sigma(TIME_OFFSET)
-        if not (math.isfinite(sigma) and sigma <= time_offset.max_sigma):
-            notes.append(
-                f"time offset not determined: σ {sigma * 1e3:.2f} ms > "
-                f"{time_offset.max_sigma * 1e3:.2f} ms; not applied"
-            )
-            tau_status = "not determined"
-        elif abs(tau) > time_offset.bound:
-            raise TimeOffsetError(
-                f"time offset {tau * 1e3:+.1f} ms ± {sigma * 1e3:.1f} ms between the attitude "
-                f"and the theodolite clocks is beyond the {time_offset.bound * 1e3:.0f} ms "
-                "bound: a clock fault (check the time synchronisation of the INS and the "
-                "theodolite), not a calibration"
-            )
-        else:
-            tau_fit = fit
-            applied = abs(tau) > TIME_OFFSET_SIGNIFICANCE * sigma
-            notes.append(
-                f"time offset {tau * 1e3:+.3f} ms ± {sigma * 1e3:.3f} ms "
-                + ("estimated and applied" if applied else "within 3σ of none, not applied")
-            )
-            tau_status = "estimated" if applied else "not significant"
-        if tau_status != "estimated":
+        status = _motion_time_offset_status(obs, tau, sigma, time_offset, blocks, notes)
+        if status != "estimated":  # the exact fit disagrees with the first-order one
             fit = joint_robust_fit(obs, blocks=blocks, terms=ErrorTerms(motion=selection.model))
     start = 4 if TIME_OFFSET in fit.parameters else 3
     estimate = replace(
@@ -741,18 +732,61 @@ def _with_motion_terms(
         ),
         motion=replace(selection.model, coefficients=tuple(fit.values[start:])),
         motion_selection=selection,
+        time_offset_status=status,
     )
-    if tau_status == "estimated":
+    if status == "estimated":
+        value = fit.value(TIME_OFFSET)
         return replace(
             estimate,
-            time_offset=fit.value(TIME_OFFSET),
+            time_offset=value,
             time_offset_sigma=fit.sigma(TIME_OFFSET),
-            time_offset_status="estimated",
-            time_offset_estimate=fit.value(TIME_OFFSET),
+            time_offset_estimate=value,
         )
-    if tau_fit is not None:  # not significant: the fit without τ, τ's σ kept
-        return replace(_with_time_offset(estimate, tau_fit, ()), time_offset_status=tau_status)
-    return replace(estimate, time_offset_status=tau_status)
+    if status == "not significant":  # not applied: its σ kept, as the constant model does
+        assert selection.time_offset is not None
+        value, sigma = selection.time_offset
+        return replace(
+            _inserted_time_offset(estimate, sigma, selection.time_offset_correlations),
+            time_offset_sigma=sigma,
+            time_offset_estimate=value,
+        )
+    return estimate
+
+
+def _motion_time_offset_status(
+    obs: Observations,
+    tau: float,
+    sigma: float,
+    options: TimeOffsetOptions,
+    blocks: ArrayLike | None,
+    notes: list[str],
+) -> str:
+    """τ's status beside the motion terms (as the constant model judges it); the note said.
+
+    Raises:
+        TimeOffsetError: beyond the bound (said with the constant model's offset when that
+            is beyond it too: terms in the rates could take a share of it).
+    """
+    if not (math.isfinite(sigma) and sigma <= options.max_sigma):
+        notes.append(
+            f"time offset not determined: σ {sigma * 1e3:.2f} ms > "
+            f"{options.max_sigma * 1e3:.2f} ms; not applied"
+        )
+        return "not determined"
+    if abs(tau) > options.bound:
+        _estimate_time_offset(obs, options, blocks)  # raises with the constant model's
+        raise TimeOffsetError(
+            f"time offset {tau * 1e3:+.1f} ms ± {sigma * 1e3:.1f} ms between the attitude "
+            f"and the theodolite clocks is beyond the {options.bound * 1e3:.0f} ms "
+            "bound: a clock fault (check the time synchronisation of the INS and the "
+            "theodolite), not a calibration"
+        )
+    applied = abs(tau) > TIME_OFFSET_SIGNIFICANCE * sigma
+    notes.append(
+        f"time offset {tau * 1e3:+.3f} ms ± {sigma * 1e3:.3f} ms "
+        + ("estimated and applied" if applied else "within 3σ of none, not applied")
+    )
+    return "estimated" if applied else "not significant"
 
 
 def _estimate_constants(

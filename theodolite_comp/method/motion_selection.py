@@ -31,17 +31,17 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from theodolite_comp.errors import InputError
 from theodolite_comp.method.angles import ARCSEC
-from theodolite_comp.method.error_terms import ErrorTerms
+from theodolite_comp.method.covariance import ATTITUDE_PARAMETERS
+from theodolite_comp.method.error_terms import TIME_OFFSET
 from theodolite_comp.method.joint_regression import (
     MAD_SCALE,
-    exact_jacobian,
     sandwich_covariance,
 )
 from theodolite_comp.method.motion_terms import (
@@ -49,8 +49,8 @@ from theodolite_comp.method.motion_terms import (
     REGRESSORS,
     MotionModel,
     MotionTerm,
-    centred_model,
     parse_terms,
+    reference_of,
     regressor_values,
 )
 from theodolite_comp.method.residuals import Observations
@@ -149,6 +149,9 @@ class MotionSelection:
         cv_rms_constant: Cross-validated RMS of the weighted residuals of the
             constant model (σ units).
         cv_rms: That of the kept model.
+        time_offset: (τ, σ) of the kept model's first-order fit when τ was in the base
+            model (s), for deciding whether the joint fit needs it.
+        time_offset_correlations: τ's correlation with each other parameter of that fit.
     """
 
     terms: tuple[str, ...]
@@ -156,6 +159,8 @@ class MotionSelection:
     verdicts: tuple[TermVerdict, ...]
     cv_rms_constant: float
     cv_rms: float
+    time_offset: tuple[float, float] | None = None
+    time_offset_correlations: dict[str, float] = field(default_factory=dict)
 
     def describe(self) -> str:
         """One line per candidate, then the cross-validated RMS before and after."""
@@ -179,6 +184,8 @@ class _Design:
     n_base: int
     rows_blocks: FloatArray | None
     spreads: dict[str, float]  # RMS of each candidate's centred regressor
+    block_gram: FloatArray | None  # (B, m, m): the Gram matrix of each block's rows
+    block_xy: FloatArray | None  # (B, m)
 
     @property
     def gram(self) -> FloatArray:
@@ -217,18 +224,103 @@ def _cv_rms(d: _Design, cols: list[int]) -> float:
 
 
 def _fit(d: _Design, cols: list[int]) -> tuple[FloatArray, FloatArray] | None:
-    """Coefficients and blocked covariance of a column set on all the data (None: singular)."""
+    """Coefficients and blocked covariance of a column set on all the data (None: singular).
+
+    The sandwich of ``joint_regression.sandwich_covariance`` for least squares (ψ(u) = u),
+    from each block's sums: its score ``Σ x·r = (Xᵀy)_b - (XᵀX)_b·β``.
+    """
     idx = np.asarray(cols)
-    beta = _solve(d.gram[np.ix_(idx, idx)], d.xy[idx])
+    g = d.gram[np.ix_(idx, idx)]
+    beta = _solve(g, d.xy[idx])
     if beta is None:
         return None
-    xs = d.x[:, idx]
-    r = d.y - xs @ beta
+    if d.block_gram is None or d.block_xy is None:
+        xs = d.x[:, idx]
+        try:
+            per_row, _ = sandwich_covariance(
+                xs, d.y - xs @ beta, loss="linear", f_scale=1.0, blocks=None
+            )
+        except np.linalg.LinAlgError:
+            return None
+        return beta, per_row
+    scores = d.block_xy[:, idx] - d.block_gram[:, idx][:, :, idx] @ beta
     try:
-        cov, _ = sandwich_covariance(xs, r, loss="linear", f_scale=1.0, blocks=d.rows_blocks)
+        bread = np.linalg.inv(g)
     except np.linalg.LinAlgError:
         return None
+    m, p, n_blocks = d.y.size, idx.size, d.block_xy.shape[0]
+    # The small-sample corrections of the cluster-robust estimator (CR1), as the sandwich's.
+    correction = (m - 1) / max(m - p, 1) * n_blocks / max(n_blocks - 1, 1)
+    cov: FloatArray = correction * (bread @ (scores.T @ scores) @ bread)
     return beta, cov
+
+
+def _block_sums(
+    x: FloatArray, yw: FloatArray, blocks: ArrayLike
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Each block's XᵀX, Xᵀy and yᵀy (the A and E rows of a sample share its block), in
+    block order, and each row's block id."""
+    n = yw.size // 2
+    ids = np.asarray(blocks)
+    _, index = np.unique(ids, return_inverse=True)
+    order = np.argsort(index, kind="stable")
+    starts = np.flatnonzero(np.r_[True, np.diff(index[order]) != 0])
+    bounds = np.r_[starts, n]
+    m = x.shape[1]
+    gram = np.empty((starts.size, m, m))
+    xy = np.empty((starts.size, m))
+    yy = np.empty(starts.size)
+    for b in range(starts.size):  # per block (a few hundred), not per sample
+        samples = order[bounds[b] : bounds[b + 1]]
+        rows = np.concatenate((samples, samples + n))
+        xb, yb = x[rows], yw[rows]
+        gram[b] = xb.T @ xb
+        xy[b] = xb.T @ yb
+        yy[b] = float(yb @ yb)
+    return gram, xy, yy, np.concatenate((ids, ids))
+
+
+def _fold_sums(
+    x: FloatArray, yw: FloatArray, order: NDArray[np.intp], folds: int
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """XᵀX, Xᵀy, yᵀy of ``folds`` contiguous runs of samples in time ``order``."""
+    n = yw.size // 2
+    m = x.shape[1]
+    gram, xy, yy = np.empty((folds, m, m)), np.empty((folds, m)), np.empty(folds)
+    for f in range(folds):
+        samples = order[(f * n) // folds : ((f + 1) * n) // folds]
+        rows = np.concatenate((samples, samples + n))
+        xf, yf = x[rows], yw[rows]
+        gram[f], xy[f], yy[f] = xf.T @ xf, xf.T @ yf, float(yf @ yf)
+    return gram, xy, yy
+
+
+def _columns(
+    obs: Observations, candidates: Sequence[MotionTerm], values: FloatArray, time_offset: bool
+) -> FloatArray:
+    """The first-order design: Eq. 6 with each parameter's dδ/dθ, ``ErrA += (dAR, dAP, 1)·dδ``
+    and ``ErrE += (dER, dEP, 0)·dδ``: the constants, τ (δ = -τ·rate), then each term
+    (its centred regressor ``values`` on its axis). Shape (2n, 3 + τ + k)."""
+    n = obs.n_samples
+    p = obs.partials
+    along = ((p.dar, p.der), (p.dap, p.dep), (None, None))  # A and E partials of each axis
+    n_base = 3 + int(time_offset)
+    x = np.zeros((2 * n, n_base + len(candidates)), order="F")  # filled a column at a time
+    x[:n, 0], x[n:, 0] = p.dar, p.der
+    x[:n, 1], x[n:, 1] = p.dap, p.dep
+    x[:n, 2] = 1.0
+    if time_offset:
+        assert obs.rates is not None
+        rr, rp, rh = obs.rates
+        x[:n, 3] = -(p.dar * rr + p.dap * rp + rh)
+        x[n:, 3] = -(p.der * rr + p.dep * rp)
+    for j, term in enumerate(candidates):
+        pa, pe = along[term.axis_index]
+        c = values[:, j]
+        x[:n, n_base + j] = c if pa is None else pa * c
+        if pe is not None:
+            x[n:, n_base + j] = pe * c
+    return x
 
 
 def _design(
@@ -240,13 +332,18 @@ def _design(
     folds: int,
 ) -> tuple[_Design, MotionModel]:
     n = obs.n_samples
-    base = ErrorTerms(time_offset=time_offset)
-    model = centred_model(obs, [t.name for t in candidates])
-    x_base = -exact_jacobian(obs, np.zeros(len(base.parameters)), base)
-    x_cand = -exact_jacobian(obs, np.zeros(3 + len(candidates)), ErrorTerms(motion=model))[:, 3:]
+    reference = reference_of(obs)
+    values = regressor_values(obs, candidates, reference)
+    centres = values.mean(axis=0)
+    values -= centres
+    model = MotionModel(
+        tuple(t.name for t in candidates), (0.0,) * len(candidates), tuple(centres), reference
+    )
+    x = _columns(obs, candidates, values, time_offset)
+    n_base = 3 + int(time_offset)
     y = np.concatenate((obs.err_a, obs.err_e))
-    beta0, *_ = np.linalg.lstsq(x_base, y, rcond=None)
-    r0 = y - x_base @ beta0
+    beta0, *_ = np.linalg.lstsq(x[:, :n_base], y, rcond=None)
+    r0 = y - x[:, :n_base] @ beta0
     # Row scales: the robust noise of A and E rows, then Huber weights of the constant model.
     scale = np.ones(2 * n)
     for part in (slice(0, n), slice(n, 2 * n)):
@@ -255,30 +352,23 @@ def _design(
     u = r0 / scale
     huber = np.minimum(1.0, HUBER_CUT / np.maximum(np.abs(u), 1e-300))
     w = np.sqrt(huber) / scale
-    x = np.column_stack((x_base, x_cand)) * w[:, None]
+    x *= w[:, None]
     yw = y * w
-    order = np.argsort(obs.t, kind="stable") if obs.t is not None else np.arange(n)
-    fold_of_sample = np.empty(n, dtype=np.int64)
-    fold_of_sample[order] = (np.arange(n) * folds) // n
-    fold_rows = np.concatenate((fold_of_sample, fold_of_sample))
-    m = x.shape[1]
-    gram = np.zeros((folds, m, m))
-    xy = np.zeros((folds, m))
-    yy = np.zeros(folds)
-    for f in range(folds):
-        rows = fold_rows == f
-        gram[f] = x[rows].T @ x[rows]
-        xy[f] = x[rows].T @ yw[rows]
-        yy[f] = float(yw[rows] @ yw[rows])
-    rows_blocks = None
-    if blocks is not None:
-        ids = np.asarray(blocks)
-        rows_blocks = np.concatenate((ids, ids))
-    x_motion = regressor_values(obs, candidates, model.reference) - np.asarray(model.centres)
-    spreads = {
-        t.name: float(np.sqrt(np.mean(x_motion[:, k] ** 2))) for k, t in enumerate(candidates)
-    }
-    return _Design(x, yw, gram, xy, yy, x_base.shape[1], rows_blocks, spreads), model
+    spreads = {t.name: float(np.sqrt(np.mean(values[:, k] ** 2))) for k, t in enumerate(candidates)}
+    block_gram = block_xy = rows_blocks = None
+    if blocks is not None and np.unique(np.asarray(blocks)).size >= 2:
+        # The folds are contiguous runs of whole blocks (the ids grow with time).
+        block_gram, block_xy, block_yy, rows_blocks = _block_sums(x, yw, blocks)
+        k = min(folds, block_xy.shape[0])
+        fold = (np.arange(block_xy.shape[0]) * k) // block_xy.shape[0]
+        gram = np.stack([block_gram[fold == f].sum(axis=0) for f in range(k)])
+        xy = np.stack([block_xy[fold == f].sum(axis=0) for f in range(k)])
+        yy = np.array([block_yy[fold == f].sum() for f in range(k)])
+    else:
+        order = np.argsort(obs.t, kind="stable") if obs.t is not None else np.arange(n)
+        gram, xy, yy = _fold_sums(x, yw, order, folds)
+    design = _Design(x, yw, gram, xy, yy, n_base, rows_blocks, spreads, block_gram, block_xy)
+    return design, model
 
 
 def select_motion_terms(
@@ -354,7 +444,19 @@ def select_motion_terms(
         centres=tuple(model.centres[index[k]] for k in kept),
         reference=model.reference,
     )
-    return MotionSelection(tuple(kept), kept_model, verdicts, cv_constant, current)
+    tau = None
+    correlations: dict[str, float] = {}
+    if final is not None and time_offset:
+        beta, cov = final
+        sig = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+        tau = (float(beta[3]), float(sig[3]))
+        names = (*ATTITUDE_PARAMETERS, TIME_OFFSET, *kept)
+        for j, name in enumerate(names):
+            if j != 3 and sig[j] > 0 and sig[3] > 0:
+                correlations[name] = float(cov[3, j] / (sig[3] * sig[j]))
+    return MotionSelection(
+        tuple(kept), kept_model, verdicts, cv_constant, current, tau, correlations
+    )
 
 
 def _failure(
