@@ -405,7 +405,7 @@ def attitude_derivatives(
     length = min(length, grid.size - 1 + grid.size % 2)
     rates: list[FloatArray] = []
     accels: list[FloatArray] = []
-    for series in (np.unwrap(r), p, np.unwrap(h)):
+    for series in (r, p, np.unwrap(h)):  # a roll within ±π never jumps by 2π: no unwrap
         on_grid = np.interp(grid, ta, series)
         if grid.size < 5:
             slope = np.gradient(on_grid, dt) if grid.size > 1 else np.zeros(1)
