@@ -244,6 +244,33 @@ def within_gap(t_samples: FloatArray, t: FloatArray, max_gap: float) -> BoolArra
     return ok
 
 
+def _checked_series(
+    t: ArrayLike, t_attitude: ArrayLike, R: ArrayLike, P: ArrayLike, H: ArrayLike, *, least: int
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Epochs and an attitude series checked (finite, in range, at least ``least`` samples,
+    strictly increasing).
+
+    Raises:
+        InputError: naming what is wrong, and where.
+    """
+    tt = finite_array("t", t, unit="s")
+    ta, r, p, h = same_length_1d(
+        least,
+        t_attitude=finite_array("t_attitude", t_attitude, unit="s"),
+        R=roll_array("R", R),
+        P=elevation_array("P", P),
+        H=azimuth_array("H", H),
+    )
+    steps = np.diff(ta)
+    if np.any(steps <= 0.0):
+        i = int(np.flatnonzero(steps <= 0.0)[0])
+        raise InputError(
+            f"t_attitude: expected strictly increasing epochs, got {ta[i]!r} then {ta[i + 1]!r} "
+            f"at index {i}"
+        )
+    return tt, ta, r, p, h
+
+
 def interpolate_attitude(
     t: ArrayLike,
     t_attitude: ArrayLike,
@@ -274,21 +301,7 @@ def interpolate_attitude(
     Raises:
         InputError: bad or non-increasing epochs, mismatched lengths, bad angles.
     """
-    tt = finite_array("t", t, unit="s")
-    ta, r, p, h = same_length_1d(
-        2,
-        t_attitude=finite_array("t_attitude", t_attitude, unit="s"),
-        R=roll_array("R", R),
-        P=elevation_array("P", P),
-        H=azimuth_array("H", H),
-    )
-    steps = np.diff(ta)
-    if np.any(steps <= 0.0):
-        i = int(np.flatnonzero(steps <= 0.0)[0])
-        raise InputError(
-            f"t_attitude: expected strictly increasing epochs, got {ta[i]!r} then {ta[i + 1]!r} "
-            f"at index {i}"
-        )
+    tt, ta, r, p, h = _checked_series(t, t_attitude, R, P, H, least=2)
     valid = (tt >= ta[0]) & (tt <= ta[-1])
     if max_gap is not None:
         valid &= within_gap(ta, tt, positive_scalar("max_gap", max_gap))
@@ -383,22 +396,8 @@ def attitude_derivatives(
     Raises:
         InputError: bad or non-increasing epochs, mismatched lengths, bad angles.
     """
-    tt = finite_array("t", t, unit="s")
-    ta, r, p, h = same_length_1d(
-        3,
-        t_attitude=finite_array("t_attitude", t_attitude, unit="s"),
-        R=roll_array("R", R),
-        P=elevation_array("P", P),
-        H=azimuth_array("H", H),
-    )
-    steps = np.diff(ta)
-    if np.any(steps <= 0.0):
-        i = int(np.flatnonzero(steps <= 0.0)[0])
-        raise InputError(
-            f"t_attitude: expected strictly increasing epochs, got {ta[i]!r} then {ta[i + 1]!r} "
-            f"at index {i}"
-        )
-    dt = float(np.median(steps))
+    tt, ta, r, p, h = _checked_series(t, t_attitude, R, P, H, least=3)
+    dt = float(np.median(np.diff(ta)))
     # The tolerance keeps the last sample on the grid when rounding puts the span a hair short.
     grid = ta[0] + dt * np.arange(int(np.floor((ta[-1] - ta[0]) / dt + 1e-6)) + 1)
     length = max(5, 2 * round(0.5 * positive_scalar("window_s", window_s) / dt) + 1)

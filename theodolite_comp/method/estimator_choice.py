@@ -52,6 +52,7 @@ parameter; the verdict on every candidate stays in the result.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, replace
@@ -606,8 +607,8 @@ def estimate_attitude_errors(
                 heading_estimator=heading_estimator,
                 advice=advice,
             )
-    result = _constant_model(
-        obs,
+    constants = functools.partial(
+        _estimate_constants,
         estimator=estimator,
         eps_roll=eps_roll,
         eps_pitch=eps_pitch,
@@ -618,8 +619,8 @@ def estimate_attitude_errors(
         blocks=blocks,
         weights=weights,
         advice=advice,
-        time_offset=time_offset,
     )
+    result = _constant_model(obs, constants, time_offset=time_offset, blocks=blocks)
     if selection is None:
         return result
     return replace(
@@ -631,20 +632,13 @@ def estimate_attitude_errors(
 
 def _constant_model(
     obs: Observations,
+    constants: Callable[[Observations], AttitudeEstimate],
     *,
-    estimator: str,
-    eps_roll: float,
-    eps_pitch: float,
-    heading_estimator: str,
-    min_samples: int,
-    min_leverage: float,
-    max_sigma: float,
-    blocks: ArrayLike | None,
-    weights: WeightsProvider | None,
-    advice: Advice | None,
     time_offset: TimeOffsetOptions | None,
+    blocks: ArrayLike | None,
 ) -> AttitudeEstimate:
-    """The constants (and τ) by the estimator's rules, without motion terms."""
+    """The constants (and τ) without motion terms: τ first, then ``constants`` (the
+    estimator's rules) on the observations aligned by it."""
     tau_fit: ReferenceFitResult | None = None
     tau_notes: list[str] = []
     if time_offset is not None and time_offset.estimate:
@@ -653,19 +647,7 @@ def _constant_model(
         TIME_OFFSET_SIGNIFICANCE * tau_fit.sigma(TIME_OFFSET)
     )
     aligned = obs.shifted(tau_fit.value(TIME_OFFSET)) if tau_fit is not None and applied else obs
-    result = _estimate_constants(
-        aligned,
-        estimator=estimator,
-        eps_roll=eps_roll,
-        eps_pitch=eps_pitch,
-        heading_estimator=heading_estimator,
-        min_samples=min_samples,
-        min_leverage=min_leverage,
-        max_sigma=max_sigma,
-        blocks=blocks,
-        weights=weights,
-        advice=advice,
-    )
+    result = constants(aligned)
     if tau_fit is None and time_offset is not None and time_offset.estimate:
         return replace(
             result, notes=(*result.notes, *tau_notes), time_offset_status="not determined"

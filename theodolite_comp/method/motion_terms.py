@@ -211,11 +211,6 @@ def parse_terms(names: Sequence[str]) -> tuple[MotionTerm, ...]:
     return terms
 
 
-def needs_derivatives(names: Sequence[str]) -> bool:
-    """Whether evaluating these terms needs the attitude's rates or accelerations."""
-    return any(REGRESSORS[t.regressor].needs_derivatives for t in parse_terms(names))
-
-
 def reference_of(samples: MotionSamples) -> tuple[float, float]:
     """The reference list and trim (R₀, P₀) of (M1): the mean roll and pitch of the samples."""
     return (float(np.mean(samples.R)), float(np.mean(samples.P)))
@@ -275,7 +270,7 @@ class MotionModel:
     @property
     def needs_derivatives(self) -> bool:
         """Whether evaluating the model needs the attitude's rates or accelerations."""
-        return needs_derivatives(self.terms)
+        return any(REGRESSORS[t.regressor].needs_derivatives for t in self.parsed)
 
     def columns(self, samples: MotionSamples) -> FloatArray:
         """``dδ/dc``: shape (n, 3, k), the centred regressor on its term's axis."""
@@ -339,18 +334,3 @@ class MotionModel:
                 text += f" ± {sigmas[k]:.2g}"
             parts.append(f"{text} {term.unit}")
         return "; ".join(parts)
-
-
-def centred_model(
-    samples: MotionSamples, terms: Sequence[str], coefficients: Sequence[float] | None = None
-) -> MotionModel:
-    """A model of some terms centred on these samples (coefficients 0 unless given)."""
-    parsed = parse_terms(terms)
-    reference = reference_of(samples)
-    centres = regressor_values(samples, parsed, reference).mean(axis=0) if parsed else ()
-    return MotionModel(
-        terms=tuple(t.name for t in parsed),
-        coefficients=tuple(coefficients) if coefficients is not None else (0.0,) * len(parsed),
-        centres=tuple(float(c) for c in centres),
-        reference=reference,
-    )
