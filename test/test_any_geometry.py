@@ -18,9 +18,10 @@ from typing import Any
 
 import numpy as np
 import pytest
+from cli_runs import run_cli
 from scenario_series import ScenarioInputs, scenario_inputs
 
-from theodolite_comp.cli import EXIT_FAILURE, EXIT_OK, main
+from theodolite_comp.cli import EXIT_FAILURE, EXIT_OK
 from theodolite_comp.database import RegressionDatabase
 from theodolite_comp.errors import SegmentShortfallError
 from theodolite_comp.io.bag_files import BagReader
@@ -203,13 +204,6 @@ def test_compensated_angles_carry_an_honest_standard_deviation() -> None:
 # -- through the command line, on bags ---------------------------------------------------
 
 
-def run(capsys: pytest.CaptureFixture[str], *argv: object) -> tuple[int, str, str]:
-    capsys.readouterr()
-    status = main([str(a) for a in argv])
-    out, err = capsys.readouterr()
-    return status, out, err
-
-
 def test_regress_and_compensate_a_coastal_bag(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -230,7 +224,7 @@ def test_regress_and_compensate_a_coastal_bag(
     )
     config = pre / TRUTH_DIR / PARAMETERS_FILE
     db = f"sqlite:///{tmp_path / 'r.db'}"
-    status, out, err = run(
+    status, out, err = run_cli(
         capsys, "regress", pre, "--config", config, "--database-url", db, "--json", "-", "--quiet"
     )
     assert status == EXIT_OK, err
@@ -255,7 +249,7 @@ def test_regress_and_compensate_a_coastal_bag(
     assert stored.estimator == "joint" and stored.covariance is not None
     assert stored.covariance.to_json_dict()["matrix"] == result["covariance"]["matrix"]
 
-    status, out, err = run(
+    status, out, err = run_cli(
         capsys,
         "regress",
         pre,
@@ -270,7 +264,7 @@ def test_regress_and_compensate_a_coastal_bag(
     assert "segmented regression (Eq. 8) cannot estimate every parameter" in err
 
     out_bag = tmp_path / "compensated"
-    status, out, err = run(
+    status, out, err = run_cli(
         capsys,
         "compensate",
         mission,
@@ -324,7 +318,7 @@ def test_undetermined_geometry_is_refused_with_the_headings_that_would_help(
         bag,
     )
     db = f"sqlite:///{tmp_path / 'r.db'}"
-    status, out, _ = run(
+    status, out, _ = run_cli(
         capsys,
         "regress",
         bag,
@@ -365,7 +359,7 @@ def test_one_sided_calibration_says_so_everywhere(
         bag,
     )
     db = f"sqlite:///{tmp_path / 'r.db'}"
-    status, out, err = run(
+    status, out, err = run_cli(
         capsys,
         "regress",
         bag,
@@ -400,7 +394,7 @@ def test_plan_says_what_the_targets_fill_and_which_headings_fill_the_rest(
     scenario = simulate(kind="pre_mission", duration_s=30.0, seed=81, layout="coastal")
     write_scenario_bag(scenario, bag)
     config = bag / TRUTH_DIR / PARAMETERS_FILE
-    status, out, err = run(
+    status, out, err = run_cli(
         capsys,
         "plan",
         "--config",
@@ -434,7 +428,7 @@ def test_plan_says_what_the_targets_fill_and_which_headings_fill_the_rest(
     assert "segments filled" in err and "turn to" in err
     assert (tmp_path / "plan.png").stat().st_size > 10_000
     # From the bag's own GPS fixes instead of a position: the same plan.
-    status, out2, _ = run(
+    status, out2, _ = run_cli(
         capsys, "plan", "--config", config, "--heading", "45", "--bag", bag, "--json", "-"
     )
     assert status == EXIT_OK
@@ -453,10 +447,12 @@ def test_plan_exits_1_when_the_geometry_determines_nothing(
         '    database_url: "sqlite:///x.db"\n',
         encoding="utf-8",
     )
-    status, out, err = run(
+    status, out, err = run_cli(
         capsys, "plan", "--config", config, "--heading", "10", "--position", "30,122,15"
     )
     assert status == EXIT_FAILURE
     assert "does NOT determine every error" in out
-    status, _, err = run(capsys, "plan", "--config", config, "--heading", "10", "--position", "x")
+    status, _, err = run_cli(
+        capsys, "plan", "--config", config, "--heading", "10", "--position", "x"
+    )
     assert status == 2 and "--position: expected LAT,LON,H" in err

@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_runs import regress_bag
 from motion_scenarios import DELAY_S, GAINS, NO_MOTION, MotionCase, error_model, run_case
 
 from theodolite_comp.cli import EXIT_OK, main
@@ -31,7 +32,7 @@ from theodolite_comp.database import RegressionDatabase
 from theodolite_comp.method.extrapolation import SimilarityKernel
 from theodolite_comp.method.motion_terms import CANDIDATES
 from theodolite_comp.procedure.regression_history import fit_extrapolation
-from theodolite_comp.simulation.bag_output import PARAMETERS_FILE, TRUTH_DIR, write_scenario_bag
+from theodolite_comp.simulation.bag_output import write_scenario_bag
 from theodolite_comp.simulation.error_model import MotionError
 from theodolite_comp.simulation.scenario import simulate
 from theodolite_comp.simulation.sea_states import ShipResponse
@@ -132,15 +133,9 @@ def test_flat_sea_terms_are_dropped_with_the_reason(
         ),
         bag,
     )
-    capsys.readouterr()
     db = f"sqlite:///{tmp_path / 'r.db'}"
-    config = str(bag / TRUTH_DIR / PARAMETERS_FILE)
-    status = main(
-        ["regress", str(bag), "--config", config, "--database-url", db, "--json", "-", "--quiet"]
-    )
-    out, err = capsys.readouterr()
+    status, record, err = regress_bag(capsys, bag, "--database-url", db)
     assert status == EXIT_OK, err
-    record = json.loads(out)
     assert record["motion"] is None
     lines = record["motion_selection"].splitlines()
     assert len(lines) == len(CANDIDATES) + 1
@@ -235,18 +230,17 @@ def test_regress_motion_terms_option(tmp_path: Path, capsys: pytest.CaptureFixtu
     write_scenario_bag(
         simulate(kind="pre_mission", sea_state=4, duration_s=400.0, seed=97, errors=errors), bag
     )
-    config = str(bag / TRUTH_DIR / PARAMETERS_FILE)
-    base = ["regress", str(bag), "--config", config, "--no-store", "--json", "-", "--quiet"]
     records = {}
     for terms in ("auto", "none", "roll:roll_accel,pitch:pitch_accel"):
-        capsys.readouterr()
-        assert main([*base, "--motion-terms", terms]) == EXIT_OK
-        records[terms] = json.loads(capsys.readouterr().out)
+        status, records[terms], err = regress_bag(
+            capsys, bag, "--no-store", "--motion-terms", terms
+        )
+        assert status == EXIT_OK, err
     assert records["auto"]["motion"] is not None
     assert records["none"]["motion"] is None and records["none"]["motion_selection"] == ""
     chosen = records["roll:roll_accel,pitch:pitch_accel"]
     assert set(chosen["motion"]["terms"]) <= {"roll:roll_accel", "pitch:pitch_accel"}
     assert len(chosen["motion_selection"].splitlines()) == 3  # two candidates and the summary
-    capsys.readouterr()
-    assert main([*base, "--motion-terms", "roll:yaw"]) == 2
-    assert "--motion-terms: motion_terms: 'roll:yaw' is not a term" in capsys.readouterr().err
+    status, _, err = regress_bag(capsys, bag, "--no-store", "--motion-terms", "roll:yaw")
+    assert status == 2
+    assert "--motion-terms: motion_terms: 'roll:yaw' is not a term" in err

@@ -10,17 +10,17 @@ same mission compensated with the true mean error at the true epochs.
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
+from cli_runs import regress_bag
 from method_data import swing_attitude
 from scenario_series import ScenarioInputs, scenario_inputs
 
-from theodolite_comp.cli import EXIT_FAILURE, EXIT_OK, main
+from theodolite_comp.cli import EXIT_FAILURE, EXIT_OK
 from theodolite_comp.database import RegressionDatabase
 from theodolite_comp.method.angles import ARCSEC
 from theodolite_comp.method.attitude import attitude_derivatives
@@ -41,7 +41,7 @@ from theodolite_comp.procedure.pre_mission import (
     State,
     Tick,
 )
-from theodolite_comp.simulation.bag_output import PARAMETERS_FILE, TRUTH_DIR, write_scenario_bag
+from theodolite_comp.simulation.bag_output import write_scenario_bag
 from theodolite_comp.simulation.scenario import simulate
 from theodolite_comp.simulation.sea_states import ShipResponse
 
@@ -236,23 +236,10 @@ def test_flat_sea_leaves_the_offset_undetermined_and_unapplied(
         ),
         bag,
     )
-    capsys.readouterr()
-    status = main(
-        [
-            "regress",
-            str(bag),
-            "--config",
-            str(bag / TRUTH_DIR / PARAMETERS_FILE),
-            "--database-url",
-            f"sqlite:///{tmp_path / 'r.db'}",
-            "--json",
-            "-",
-            "--quiet",
-        ]
+    status, record, err = regress_bag(
+        capsys, bag, "--database-url", f"sqlite:///{tmp_path / 'r.db'}"
     )
-    out, err = capsys.readouterr()
     assert status == EXIT_OK, err
-    record = json.loads(out)
     assert record["time_offset"] == 0.0 and record["time_offset_stddev"] is None
     assert "time offset not determined" in record["message"]
     assert "not applied" in record["message"]
@@ -266,23 +253,8 @@ def test_an_offset_beyond_the_bound_is_a_clock_fault(
         simulate(kind="pre_mission", sea_state=3, duration_s=400.0, seed=71, clock_offset_s=-0.08),
         bag,
     )
-    capsys.readouterr()
-    status = main(
-        [
-            "regress",
-            str(bag),
-            "--config",
-            str(bag / TRUTH_DIR / PARAMETERS_FILE),
-            "--database-url",
-            f"sqlite:///{tmp_path / 'r.db'}",
-            "--json",
-            "-",
-            "--quiet",
-        ]
-    )
-    out, _ = capsys.readouterr()
+    status, record, _ = regress_bag(capsys, bag, "--database-url", f"sqlite:///{tmp_path / 'r.db'}")
     assert status == EXIT_FAILURE
-    record = json.loads(out)
     assert record["decision"] == "failed" and record["err_roll"] is None
     assert "+80." in record["message"] and "clock fault" in record["message"]
     with RegressionDatabase(f"sqlite:///{tmp_path / 'r.db'}") as db:
