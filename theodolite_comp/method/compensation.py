@@ -45,7 +45,7 @@ from numpy.typing import ArrayLike, NDArray
 from theodolite_comp.errors import InputError
 from theodolite_comp.method.angles import ARCSEC, angle_difference, wrap_two_pi
 from theodolite_comp.method.covariance import ATTITUDE_PARAMETERS, ParameterCovariance
-from theodolite_comp.method.error_terms import TIME_OFFSET, ErrorTerms
+from theodolite_comp.method.error_terms import ErrorTerms
 from theodolite_comp.method.frames import AnglePair, _deck_to_station, direction_vector, level
 from theodolite_comp.method.motion_terms import MotionAt, MotionModel
 from theodolite_comp.method.partials import (
@@ -251,13 +251,10 @@ def attitude_error_at(
             "attitude rates at the measurements"
         )
     known = calibration.covariance
-    names = known.parameters if known is not None else ATTITUDE_PARAMETERS
-    if rates is None:
-        names = tuple(n for n in names if n != TIME_OFFSET)  # τ's share needs the rates
-    names = tuple(dict.fromkeys((*ATTITUDE_PARAMETERS, *names)))
-    terms = ErrorTerms.of_parameters(names, motion)
-    if terms.motion is None and motion is not None:
-        terms = ErrorTerms(time_offset=terms.time_offset, motion=motion)
+    checked = ErrorTerms.of_parameters(known.parameters if known else ATTITUDE_PARAMETERS, motion)
+    # The terms are the calibration's whether or not its covariance covers them; τ's share
+    # of the uncertainty needs the rates.
+    terms = ErrorTerms(time_offset=checked.time_offset and rates is not None, motion=motion)
     shape = np.shape(R)
     flat = lambda v: np.ravel(np.broadcast_to(np.asarray(v, dtype=np.float64), shape))  # noqa: E731
     rates3 = None if rates is None else (flat(rates[0]), flat(rates[1]), flat(rates[2]))

@@ -55,10 +55,10 @@ class ErrorTerms:
     def of_parameters(
         cls, parameters: tuple[str, ...], motion: MotionModel | None = None
     ) -> ErrorTerms:
-        """The terms behind a covariance's parameter names (the motion model gives the centres).
+        """The terms of a calibration: its motion model, and τ when its covariance names it.
 
         Raises:
-            InputError: names the model does not explain.
+            InputError: covariance names the model does not explain.
         """
         terms = motion.terms if motion is not None else ()
         extra = [p for p in parameters if p not in (*ATTITUDE_PARAMETERS, TIME_OFFSET, *terms)]
@@ -92,7 +92,7 @@ class ErrorTerms:
         if self.motion is not None and self.motion.terms:
             if samples is None:
                 raise InputError("error terms: the motion terms' scales need the samples")
-            spread = np.sqrt(np.mean(np.sum(self.motion.columns(samples) ** 2, axis=1), axis=0))
+            spread = np.sqrt(np.mean(np.sum(self._motion_columns(samples) ** 2, axis=1), axis=0))
             units.extend(ANGLE_SCALE / np.maximum(spread, 1e-12))
         return np.array(units, dtype=np.float64)
 

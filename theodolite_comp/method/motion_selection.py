@@ -38,7 +38,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from theodolite_comp.errors import InputError
 from theodolite_comp.method.angles import ARCSEC
-from theodolite_comp.method.covariance import ATTITUDE_PARAMETERS
+from theodolite_comp.method.covariance import ATTITUDE_PARAMETERS, correlation_matrix
 from theodolite_comp.method.error_terms import TIME_OFFSET
 from theodolite_comp.method.joint_regression import (
     MAD_SCALE,
@@ -427,20 +427,21 @@ def select_motion_terms(
             gain = 1.0 - score / current if current > 0 else 0.0
             if gain < opts.min_gain:
                 break
-            if _failure(d, base, kept, name, column, opts) is None:
+            cols = base + [column[k] for k in kept] + [column[name]]
+            if _failure(d, name, _fit(d, cols), opts) is None:
                 added, gains[name] = name, gain
                 current = score
                 break
         if added is None:
             break
         kept.append(added)
-    verdicts = _verdicts(d, base, kept, gains, column, opts, all_terms, current)
     final = _fit(d, base + [column[k] for k in kept]) if kept else None
+    verdicts = _verdicts(d, base, kept, gains, column, opts, all_terms, current, final)
     coefficients = tuple(float(v) for v in final[0][d.n_base :]) if final is not None else ()
     index = {t.name: k for k, t in enumerate(usable)}
     kept_model = MotionModel(
         terms=tuple(kept),
-        coefficients=coefficients if kept else (),
+        coefficients=coefficients,
         centres=tuple(model.centres[index[k]] for k in kept),
         reference=model.reference,
     )
@@ -448,12 +449,14 @@ def select_motion_terms(
     correlations: dict[str, float] = {}
     if final is not None and time_offset:
         beta, cov = final
-        sig = np.sqrt(np.clip(np.diag(cov), 0.0, None))
-        tau = (float(beta[3]), float(sig[3]))
+        tau = (float(beta[3]), math.sqrt(max(float(cov[3, 3]), 0.0)))
+        corr = correlation_matrix(cov)[3]
         names = (*ATTITUDE_PARAMETERS, TIME_OFFSET, *kept)
-        for j, name in enumerate(names):
-            if j != 3 and sig[j] > 0 and sig[3] > 0:
-                correlations[name] = float(cov[3, j] / (sig[3] * sig[j]))
+        correlations = {
+            p: float(c)
+            for j, (p, c) in enumerate(zip(names, corr, strict=True))
+            if j != 3 and math.isfinite(c)
+        }
     return MotionSelection(
         tuple(kept), kept_model, verdicts, cv_constant, current, tau, correlations
     )
@@ -461,15 +464,18 @@ def select_motion_terms(
 
 def _failure(
     d: _Design,
-    base: list[int],
-    kept: list[str],
     name: str,
-    column: dict[str, int],
+    fitted: tuple[FloatArray, FloatArray] | None,
     opts: SelectionOptions,
 ) -> str | None:
-    """Why a term cannot join the kept ones (tests 1 and 2), None when it can."""
-    cols = base + [column[k] for k in kept if k != name] + [column[name]]
-    fitted = _fit(d, cols)
+    """Why a term cannot join the kept ones (tests 1 and 2), None when it can.
+
+    Args:
+        d: The design.
+        name: The term.
+        fitted: The fit of the constants, the kept terms and this one, last (:func:`_fit`).
+        opts: The rule's thresholds.
+    """
     regressor = MotionTerm.parse(name).regressor
     reference = REFERENCE_MOTION[regressor]
     if fitted is None:
@@ -516,8 +522,9 @@ def _verdicts(
     opts: SelectionOptions,
     all_terms: Sequence[MotionTerm],
     current: float,
+    final: tuple[FloatArray, FloatArray] | None,
 ) -> tuple[TermVerdict, ...]:
-    final = _fit(d, base + [column[k] for k in kept]) if kept else None
+    """Every candidate's verdict against the final model (``final``: its fit)."""
     out = []
     for term in all_terms:
         name = term.name
@@ -548,7 +555,7 @@ def _verdicts(
         if fitted is not None:
             c = float(fitted[0][-1])
             s = math.sqrt(max(float(fitted[1][-1, -1]), 0.0))
-        reason = _failure(d, base, kept, name, column, opts)
+        reason = _failure(d, name, fitted, opts)
         gain = 1.0 - _cv_rms(d, cols) / current if current > 0 else 0.0
         if reason is None:
             reason = (
