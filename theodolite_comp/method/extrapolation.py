@@ -310,23 +310,23 @@ def fit_motion_trend(
     chosen = models[first]
     if chosen is None:
         return None
-    same = [i for i, m in enumerate(models) if m is not None and m.terms == chosen.terms]
-    pick = np.array(same)
+    same = [(i, m) for i, m in enumerate(models) if m is not None and m.terms == chosen.terms]
+    pick = np.array([i for i, _ in same])
+    coefficients = np.array([m.coefficients for _, m in same])  # (results, terms)
+    centres = np.array([m.centres for _, m in same])
+    xs, ws = x[pick], w[pick]
     by_term = [
-        (
-            fit_trend(x[pick], [models[i].coefficients[k] for i in same], w[pick]),  # type: ignore[union-attr]
-            fit_trend(x[pick], [models[i].centres[k] for i in same], w[pick]),  # type: ignore[union-attr]
-        )
+        (fit_trend(xs, coefficients[:, k], ws), fit_trend(xs, centres[:, k], ws))
         for k in range(len(chosen.terms))
     ]
-    refs = np.array([models[i].reference for i in same])  # type: ignore[union-attr]
-    ref = np.average(refs, axis=0, weights=w[pick]) if float(w[pick].sum()) > 0 else refs[0]
+    refs = np.array([m.reference for _, m in same])
+    ref = np.average(refs, axis=0, weights=ws) if float(ws.sum()) > 0 else refs[0]
     return MotionTrend(
         terms=chosen.terms,
         coefficients=tuple(c for c, _ in by_term),
         centres=tuple(c for _, c in by_term),
         reference=(float(ref[0]), float(ref[1])),
-        calibration_ids=tuple(calibration_ids[i] for i in same),
+        calibration_ids=tuple(calibration_ids[i] for i, _ in same),
     )
 
 
