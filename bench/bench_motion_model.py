@@ -25,7 +25,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "test"))
 
-from motion_scenarios import NO_MOTION, floor_rms_arcsec
+from motion_scenarios import NO_MOTION
 from scenario_series import scenario_inputs
 
 from theodolite_comp.method.attitude_error import AttitudeErrorModel
@@ -73,7 +73,7 @@ def main() -> None:
         t_comp, batch = best_of(functools.partial(mission.compensate, model), args.repeats)
         rms = mission.rms_after_arcsec(batch)  # type: ignore[arg-type]
         rows.append((name, t_cal, t_comp, rms, result.motion_terms))
-    floor = floor_rms_arcsec(mission)
+    floor = mission.floor_rms_arcsec()
     head = f"{'calibration, s':>15} {'compensation, s':>16} {'per measurement, µs':>20}"
     print(f"{'':16} {head}  RMS after A/E, ″")
     n = len(mission.theodolite)

@@ -72,14 +72,6 @@ class MotionCase:
         return float(np.sqrt(max(0.0, 1.0 - (self.ideal[axis] / self.floor[axis]) ** 2)))
 
 
-def floor_rms_arcsec(mission: ScenarioInputs) -> tuple[float, float]:
-    """The mission compensated with its own true mean attitude error (″)."""
-    roll, pitch, heading = (float(v) for v in mission.true_mean_error())
-    return mission.rms_after_arcsec(
-        mission.compensate(AttitudeErrorModel(roll, pitch, heading, calibration_id="floor"))
-    )
-
-
 def run_case(
     form: str,
     sea_state: int,
@@ -132,8 +124,8 @@ def run_case(
         layout,
         seed,
         after,
-        floor_rms_arcsec(mission),
-        floor_rms_arcsec(mission_with(without)),
+        mission.floor_rms_arcsec(),
+        mission_with(without).floor_rms_arcsec(),
         result.motion_terms,
         selection.describe() if selection is not None else "",
     )

@@ -14,6 +14,7 @@ import numpy as np
 
 from theodolite_comp.config import Settings, settings_from_parameters
 from theodolite_comp.method.angles import angle_difference, to_arcsec
+from theodolite_comp.method.attitude_error import AttitudeErrorModel
 from theodolite_comp.method.compensation import INVALID, Calibration
 from theodolite_comp.procedure.calibration import GpsEpochs, paired_gps_epochs
 from theodolite_comp.procedure.observations import ObservationSet, observe_targets, station_track
@@ -56,6 +57,15 @@ class ScenarioInputs:
         """The true mean attitude error over the measurement epochs (rad): the floor's."""
         th = self.scenario.theodolite
         return np.array([th.err_roll.mean(), th.err_pitch.mean(), th.err_heading.mean()])
+
+    def floor_rms_arcsec(self, time_offset: float = 0.0) -> tuple[float, float]:
+        """The true-bias floor (″): compensated with the true mean attitude error (at the true
+        epochs: the attitude taken ``time_offset`` after each stamp)."""
+        roll, pitch, heading = (float(v) for v in self.true_mean_error())
+        floor = AttitudeErrorModel(
+            roll, pitch, heading, calibration_id="floor", time_offset=time_offset
+        )
+        return self.rms_after_arcsec(self.compensate(floor))
 
     def compensate(self, calibration: Calibration | None) -> CompensatedBatch:
         return compensate_measurements(

@@ -78,9 +78,7 @@ def check_calibration(pre: ScenarioInputs, mission: ScenarioInputs) -> str:
     assert np.all(np.abs(dev) <= RECOVERY_ARCSEC), (r.estimator, dev)
     model = AttitudeErrorModel.from_estimate(r, "test")
     got = mission.rms_after_arcsec(mission.compensate(model))
-    roll, pitch, heading = (float(v) for v in mission.true_mean_error())
-    floor_model = AttitudeErrorModel(roll, pitch, heading, calibration_id="floor")
-    floor = mission.rms_after_arcsec(mission.compensate(floor_model))
+    floor = mission.floor_rms_arcsec()
     raw = mission.rms_after_arcsec(mission.compensate(None))
     for axis, g, f, b in zip("AE", got, floor, raw, strict=True):
         assert g <= FLOOR_RATIO * f, f"{r.estimator} {axis}: {g:.2f}″ vs floor {f:.2f}″"

@@ -105,7 +105,6 @@ def test_real_ship_motion_with_a_motion_part(tmp_path: Path) -> None:
     mission = simulate(
         kind="mission", duration_s=600.0, seed=92, motion_source="recorded", errors=errors
     )
-    from motion_scenarios import floor_rms_arcsec
     from scenario_series import scenario_inputs
 
     from theodolite_comp.method.attitude_error import AttitudeErrorModel
@@ -114,7 +113,7 @@ def test_real_ship_motion_with_a_motion_part(tmp_path: Path) -> None:
     p, m = scenario_inputs(pre), scenario_inputs(mission)
     result = regress(p.observations(), p.settings, p.gps_epochs()).result
     after = m.rms_after_arcsec(m.compensate(AttitudeErrorModel.from_estimate(result, "x")))
-    floor = floor_rms_arcsec(m)
+    floor = m.floor_rms_arcsec()
     assert result.motion_terms
     for a, f in zip(after, floor, strict=True):
         assert a <= NEVER_ABOVE * f
@@ -152,7 +151,6 @@ def test_a_campaign_carries_the_terms_to_another_sea_state(
 ) -> None:
     """Eq. 14 for the terms: a mission at sea state 5 compensated with the coefficients
     extrapolated from calibrations at sea states 2-4 (none made at 5)."""
-    from motion_scenarios import floor_rms_arcsec
     from scenario_series import scenario_inputs
 
     from theodolite_comp.method.attitude_error import AttitudeErrorModel
@@ -193,7 +191,7 @@ def test_a_campaign_carries_the_terms_to_another_sea_state(
     constants = AttitudeErrorModel(wt.err_roll, wt.err_pitch, wt.err_heading, calibration_id="c")
     after = mission.rms_after_arcsec(mission.compensate(model))
     without = mission.rms_after_arcsec(mission.compensate(constants))
-    floor = floor_rms_arcsec(mission)
+    floor = mission.floor_rms_arcsec()
     assert after[1] < 0.8 * floor[1], (after, floor)
     assert after[0] < without[0] and after[1] < without[1]
     assert np.all(np.isfinite(after))

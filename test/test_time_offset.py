@@ -152,10 +152,7 @@ def replace_settings(pre: ScenarioInputs) -> Any:
 
 def synchronised_floor(mission: ScenarioInputs, tau: float) -> tuple[float, float]:
     """The mission compensated with its true mean error at the true epochs."""
-    r, p, h = (float(v) for v in mission.true_mean_error())
-    return mission.rms_after_arcsec(
-        mission.compensate(AttitudeErrorModel(r, p, h, calibration_id="floor", time_offset=tau))
-    )
+    return mission.floor_rms_arcsec(time_offset=tau)
 
 
 def calibrated(pre: ScenarioInputs, *, estimate: bool = True) -> AttitudeErrorModel:
