@@ -67,36 +67,65 @@ def _echo_node() -> Any:
     return Echo()
 
 
-def _compensation_node(extrapolation_s: float) -> Any:
+def _compensation_node(extrapolation_s: float, in_mission: bool) -> Any:
     from rclpy.parameter import Parameter
 
     from theodolite_comp.config import load_parameters
     from theodolite_comp.method.attitude_error import AttitudeErrorModel
+    from theodolite_comp.method.covariance import ATTITUDE_PARAMETERS, ParameterCovariance
     from theodolite_comp.nodes.compensation_node import CompensationNode
 
     params = load_parameters(CONFIG)
     params["load_calibration_from_database"] = False
     params["max_extrapolation_s"] = extrapolation_s
+    params["in_mission"] = in_mission
+    params["store_mission_terms"] = False
     node = CompensationNode(parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
-    # A calibration in force, so the node does the whole correction (not a pass-through).
-    node.calibration = AttitudeErrorModel(
-        err_roll=1e-4, err_pitch=-5e-5, err_heading=2e-4, calibration_id="bench"
+    # A calibration in force, with a covariance (the outputs' σ need the rates), so the node
+    # does the whole correction (not a pass-through); with in_mission the estimate runs too.
+    covariance = ParameterCovariance.of(ATTITUDE_PARAMETERS, np.diag([1e-12, 1e-12, 4e-12]))
+    node._put_in_force(
+        AttitudeErrorModel(
+            err_roll=1e-4,
+            err_pitch=-5e-5,
+            err_heading=2e-4,
+            calibration_id="bench",
+            covariance=covariance,
+        ),
+        "bench",
     )
     return node
 
 
-def run_node(kind: str, ready: Any, stop: Any, extrapolation_s: float = 0.0) -> None:
+def run_node(
+    kind: str, ready: Any, stop: Any, extrapolation_s: float = 0.0, cpu: Any = None
+) -> None:
+    import resource
+
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.utilities import try_shutdown
 
     rclpy.init()
-    node = _echo_node() if kind == "echo" else _compensation_node(extrapolation_s)
+    if kind == "echo":
+        node = _echo_node()
+    else:
+        node = _compensation_node(extrapolation_s, in_mission=kind == "in-mission")
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     ready.set()
+    start = resource.getrusage(resource.RUSAGE_SELF)
     while not stop.is_set():
         executor.spin_once(timeout_sec=0.05)
+    end = resource.getrusage(resource.RUSAGE_SELF)
+    if cpu is not None:
+        used = (end.ru_utime - start.ru_utime) + (end.ru_stime - start.ru_stime)
+        stream = getattr(node, "_stream", None)
+        if stream is None:
+            cpu.put((used, ""))
+        else:
+            report = stream.report()
+            cpu.put((used, "; ".join(report.describe()[:1] + report.describe()[-3:])))
     node.destroy_node()
     try_shutdown()
 
@@ -143,14 +172,19 @@ def run_receiver(expected: int, ready: Any, done: Any, out: Any, seconds: float)
     try_shutdown()
 
 
+def _attitude(t: float) -> tuple[float, float, float]:
+    """The load's ship attitude at t (s): swinging gently."""
+    return 0.05 * math.sin(0.6 * t), 0.02 * math.sin(0.8 * t), 1.0
+
+
 def _ship_state(cls: Any, t: float) -> Any:
-    """A valid ship state stamped now, swinging gently."""
+    """A valid ship state stamped now, swinging gently and heaving, placed by two antennas."""
     s = cls(valid=True)
     s.header.stamp.sec, s.header.stamp.nanosec = divmod(time.time_ns(), 10**9)
     s.attitude.header.stamp = s.header.stamp
-    s.attitude.roll = 0.05 * math.sin(0.6 * t)
-    s.attitude.pitch = 0.02 * math.sin(0.8 * t)
-    s.attitude.heading = 1.0
+    s.attitude.roll, s.attitude.pitch, s.attitude.heading = _attitude(t)
+    s.latitude, s.longitude, s.height = 30.0, 122.0, 15.0 + 0.5 * math.sin(0.8 * t)
+    s.antennas_in_use = 2
     return s
 
 
@@ -160,6 +194,7 @@ def run_load(seconds: float, rate: float) -> int:
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.utilities import try_shutdown
 
+    from theodolite_comp.method.frames import station_to_deck
     from theodolite_comp.nodes.qos import output_qos
     from theodolite_comp_msgs.msg import ShipState, TheodoliteAngles
 
@@ -189,7 +224,11 @@ def run_load(seconds: float, rate: float) -> int:
             next_state += 0.01
         due = start + k * period
         if now >= due:
-            m = TheodoliteAngles(target_id="M1", azimuth=1.0 + 1e-4 * (k % 1000), elevation=0.1)
+            # A tracked object drifting smoothly in the station frame, seen from the deck.
+            deck = station_to_deck(1.0 + 1e-3 * k * period, 0.1, *_attitude(now - start))
+            m = TheodoliteAngles(
+                target_id="", azimuth=float(deck.azimuth), elevation=float(deck.elevation)
+            )
             m.header.frame_id = "deck"
             m.header.stamp.sec, m.header.stamp.nanosec = divmod(time.time_ns(), 10**9)
             theo.publish(m)
@@ -205,12 +244,12 @@ def run_load(seconds: float, rate: float) -> int:
     return sent
 
 
-def measure(kind: str, seconds: float, rate: float, extrapolation_s: float) -> dict[str, float]:
+def measure(kind: str, seconds: float, rate: float, extrapolation_s: float) -> dict[str, Any]:
     ctx = mp.get_context("spawn")
     node_ready, stop, recv_ready, done = ctx.Event(), ctx.Event(), ctx.Event(), ctx.Event()
-    out = ctx.Queue()
+    out, cpu = ctx.Queue(), ctx.Queue()
     expected = int(seconds * rate)
-    node = ctx.Process(target=run_node, args=(kind, node_ready, stop, extrapolation_s))
+    node = ctx.Process(target=run_node, args=(kind, node_ready, stop, extrapolation_s, cpu))
     recv = ctx.Process(target=run_receiver, args=(expected, recv_ready, done, out, seconds))
     node.start()
     recv.start()
@@ -221,9 +260,12 @@ def measure(kind: str, seconds: float, rate: float, extrapolation_s: float) -> d
     latencies, statuses = out.get(timeout=60)
     recv.join(10)
     stop.set()
+    cpu_s, in_mission = cpu.get(timeout=30)
     node.join(10)
     lat = np.array(latencies)
     return {
+        "cpu_s": cpu_s,
+        "in_mission": in_mission,
         "sent": sent,
         "received": lat.size,
         "drops": sent - lat.size,
@@ -236,7 +278,9 @@ def measure(kind: str, seconds: float, rate: float, extrapolation_s: float) -> d
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seconds", type=float, default=10.0)
+    parser.add_argument(
+        "--seconds", type=float, default=60.0, help="length of each run (three trend windows: 60)"
+    )
     parser.add_argument("--rate", type=float, default=1000.0, help="theodolite rate, Hz")
     parser.add_argument(
         "--extrapolation", type=float, default=0.0, metavar="S", help="max_extrapolation_s"
@@ -250,27 +294,37 @@ def main() -> None:
     print(f"load before: {_uptime()}")
     rows = {
         kind: measure(kind, args.seconds, args.rate, args.extrapolation)
-        for kind in ("echo", "compensation")
+        for kind in ("echo", "compensation", "in-mission")
     }
     print(f"load after:  {_uptime()}")
     print(
         f"{'node':<14}{'sent':>8}{'received':>10}{'drops':>7}{'p50 ms':>9}{'p99 ms':>9}"
-        f"{'max ms':>9}"
+        f"{'max ms':>9}{'CPU s':>8}{'CPU/echo':>9}"
     )
+    e = rows["echo"]
     for kind, r in rows.items():
         print(
             f"{kind:<14}{r['sent']:>8}{r['received']:>10}{r['drops']:>7}{r['p50_ms']:>9.2f}"
-            f"{r['p99_ms']:>9.2f}{r['max_ms']:>9.2f}"
+            f"{r['p99_ms']:>9.2f}{r['max_ms']:>9.2f}{r['cpu_s']:>8.2f}"
+            f"{r['cpu_s'] / e['cpu_s']:>9.2f}"
         )
-    e, c = rows["echo"], rows["compensation"]
-    print(f"compensation node outputs with status COMPENSATED: {c['compensated']} of {c['sent']}")
+    c, m = rows["compensation"], rows["in-mission"]
     print(
-        f"compensation - echo: p50 {c['p50_ms'] - e['p50_ms']:+.2f} ms, "
-        f"p99 {c['p99_ms'] - e['p99_ms']:+.2f} ms; drops {c['drops']} (target 0)"
+        f"in_mission on / off: CPU {m['cpu_s'] / c['cpu_s']:.2f}x (target <= 1.20); the "
+        f"estimate ended {m['in_mission']!r}"
     )
-    if c["compensated"] != c["sent"]:
-        msg = f"{c['sent'] - c['compensated']} of {c['sent']} measurements not COMPENSATED"
-        raise SystemExit(msg)
+    for kind in ("compensation", "in-mission"):
+        r = rows[kind]
+        print(f"{kind}: outputs COMPENSATED {r['compensated']} of {r['sent']}")
+        print(
+            f"{kind} - echo: p50 {r['p50_ms'] - e['p50_ms']:+.2f} ms, "
+            f"p99 {r['p99_ms'] - e['p99_ms']:+.2f} ms; drops {r['drops']} (target 0)"
+        )
+    for kind in ("compensation", "in-mission"):
+        r = rows[kind]
+        if r["compensated"] != r["sent"]:
+            msg = f"{kind}: {r['sent'] - r['compensated']} of {r['sent']} not COMPENSATED"
+            raise SystemExit(msg)
 
 
 def _uptime() -> str:

@@ -62,8 +62,9 @@ from theodolite_comp.simulation.scenario import Rates, ScenarioConfig, simulate
 GOAL = 0.5
 RATES = Rates(attitude=100.0, gps=10.0, theodolite=50.0)
 THEODOLITE = "/theodolite/angles"
-COMPENSATE_TOPICS = (THEODOLITE, "/attitude")
-REGRESS_TOPICS = (THEODOLITE, "/attitude", "/gps1/fix", "/gps2/fix")
+#: compensate reads the GPS too: the in-mission estimate needs the station's heave.
+COMPENSATE_TOPICS = (THEODOLITE, "/attitude", "/gps1/fix", "/gps2/fix")
+REGRESS_TOPICS = COMPENSATE_TOPICS
 
 
 def make_bag(directory: Path, kind: str, duration_s: float) -> Path:

@@ -101,6 +101,39 @@
     motion_min_gain: 0.01
     motion_max_terms: 6
 
+    # The motion part measured in the mission itself (docs/method.md, "The motion
+    # part, measured in the mission"; METHOD.md §10). A calibration's motion terms
+    # carry into a mission only when the error is a function of the measured
+    # motion; an error at the wave frequency whose phase to the roll changes with
+    # the wave encounter (hull flexure) fits the same terms and is wrong in the
+    # mission. The direction to a tracked object is smooth over a few wave
+    # periods and the ship's motion is not, so whatever in the compensated angles
+    # follows the motion, once a smooth trend (and the station's own heave, from
+    # the GPS) is removed, is attitude error. The calibration's terms are the
+    # prior: a term moves only where the mission's data say so (by
+    # in_mission_significance σ); with too little motion, no tracked object or
+    # no station position the calibration's terms are kept, and said so. The
+    # constants and the clock offset stay the calibration's (a trend absorbs a
+    # constant). Needs the station's position (the GPS fixes offline, ship_state
+    # live).
+    # in_mission: true (default) or false (the calibration's terms as they are).
+    # in_mission_terms: "auto" (the calibration's terms and the swing and rate of
+    #   roll and pitch on every axis) or a list, e.g. "heading:roll, heading:roll_rate".
+    # in_mission_window_s: trend window, s (several wave periods; default 20).
+    #   Shorter follows the object's track better, longer keeps more of the motion.
+    # in_mission_forgetting_s: forgetting time of the live estimate, s (default
+    #   180): how fast it follows a change (a turn, a new encounter angle).
+    # in_mission_prior_arcsec: how far a term may move from the calibration's, ″
+    #   of error at a working motion (5° of roll, 2° of pitch, 3°/s ...; default 10).
+    # in_mission_significance: least fall of χ² in σ for a term to be moved
+    #   (default 4): lower moves terms on weaker evidence.
+    in_mission: true
+    in_mission_terms: "auto"
+    in_mission_window_s: 20.0
+    in_mission_forgetting_s: 180.0
+    in_mission_prior_arcsec: 10.0
+    in_mission_significance: 4.0
+
 # --- fusion node: attitude + two GPS antennas → ship_state ------------------
 fusion_node:
   ros__parameters:
@@ -206,3 +239,10 @@ compensation_node:
     # At start-up, use the database's result in force until calibration/result
     # brings one (true, default); false waits for calibration/result.
     load_calibration_from_database: true
+    # The in-mission motion terms (in_mission, above) are stored in the database
+    # as an "in_mission" record (its conditions: Ks, heading, speed) every this
+    # many seconds, when the calibration in force changes, and at shutdown.
+    # Default 3600; 0 = only on a change and at shutdown.
+    mission_record_interval_s: 3600.0
+    # Store those in-mission terms at all (true, default) or not (false).
+    store_mission_terms: true

@@ -3,32 +3,37 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 import rclpy
+from in_mission_scenarios import flexure_errors
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from ros_replay import spin_for, spin_until
 
 from theodolite_comp.config import load_parameters, load_settings
+from theodolite_comp.database import RegressionDatabase
 from theodolite_comp.io.bag_reading import read_bag_data
 from theodolite_comp.method.angles import ARCSEC, to_arcsec, wrap_pi
 from theodolite_comp.method.attitude_error import AttitudeErrorModel
 from theodolite_comp.method.compensation import COMPENSATED, INVALID, UNCOMPENSATED
 from theodolite_comp.method.covariance import ATTITUDE_PARAMETERS, ParameterCovariance
 from theodolite_comp.method.motion_terms import MotionModel
-from theodolite_comp.nodes.compensation_node import CompensationNode
+from theodolite_comp.nodes.compensation_node import CompensationNode, _station_track
 from theodolite_comp.nodes.fusion_node import FusionNode
 from theodolite_comp.nodes.qos import RESULT_QOS
+from theodolite_comp.procedure.in_mission import CAUSAL, settings_stream
 from theodolite_comp.procedure.series import AttitudeSeries
 from theodolite_comp.procedure.stream_compensation import (
     compensate_measurements,
     measurement_noise,
 )
 from theodolite_comp.simulation.bag_output import write_scenario_bag
+from theodolite_comp.simulation.error_model import ErrorModel
 from theodolite_comp.simulation.live import ScenarioPublisher
 from theodolite_comp.simulation.scenario import simulate
 from theodolite_comp_msgs.msg import (
@@ -105,23 +110,46 @@ def _result_msg(cal: AttitudeErrorModel = CAL) -> CalibrationResult:
     return msg
 
 
-@pytest.mark.parametrize("cal", [CAL, CAL_MOTION], ids=["constants", "motion-terms"])
-def test_live_equals_offline(tmp_path: Path, rclpy_context: Any, cal: AttitudeErrorModel) -> None:
-    scenario = simulate(kind="mission", sea_state=3, duration_s=30.0, seed=21)
+@pytest.mark.parametrize(
+    ("cal", "in_mission"),
+    [(CAL, False), (CAL_MOTION, False), (CAL, True), (CAL_MOTION, True)],
+    ids=["constants", "motion-terms", "constants-in-mission", "motion-terms-in-mission"],
+)
+def test_live_equals_offline(
+    tmp_path: Path, rclpy_context: Any, cal: AttitudeErrorModel, in_mission: bool
+) -> None:
+    """The node and the offline path on the same stream: the same numbers (0.01″), also
+    while the in-mission estimate moves the terms (a flexure error: issue 20)."""
+    errors = flexure_errors(4) if in_mission else ErrorModel()
+    duration = 70.0 if in_mission else 30.0  # three trend windows close: the estimate moves
+    scenario = simulate(kind="mission", sea_state=3, duration_s=duration, seed=21, errors=errors)
     bag = tmp_path / "mission"
     write_scenario_bag(scenario, bag)
     params_file = bag / "simulation" / "theodolite_comp.yaml"
 
     data = read_bag_data(bag, read_gps=False)
-    noise = measurement_noise(load_settings(params_file))
+    settings = replace(load_settings(params_file), in_mission=in_mission)
+    noise = measurement_noise(settings)
 
     # Live: fusion → compensation over DDS, the calibration from calibration/result.
     # A generous wait: under load a late ship_state must not turn an answer INVALID.
     # The whole attitude kept, to compute offline with what the node received.
     overrides = _overrides(
-        params_file, load_calibration_from_database=False, max_wait_s=2.0, attitude_buffer_s=600.0
+        params_file,
+        load_calibration_from_database=False,
+        max_wait_s=2.0,
+        attitude_buffer_s=600.0,
+        in_mission=in_mission,
+        mission_record_interval_s=0.0,
+        database_url=f"sqlite:///{tmp_path / 'regression.db'}",
     )
-    fusion = FusionNode(context=rclpy_context, parameter_overrides=_overrides(params_file))
+    # The fusion node keeps the whole attitude too, and an antenna in use for 5 s: in this
+    # busy process (every node in one executor, 6x real time) a fix comes up to a second
+    # of scenario time late, and must still find its attitude and place the station.
+    fusion = FusionNode(
+        context=rclpy_context,
+        parameter_overrides=_overrides(params_file, attitude_buffer_s=600.0, gps_timeout=5.0),
+    )
     comp = CompensationNode(context=rclpy_context, parameter_overrides=overrides)
     helper = rclpy.create_node("test_helper", context=rclpy_context)
     outputs: list[CompensatedAngles] = []
@@ -134,7 +162,9 @@ def test_live_equals_offline(tmp_path: Path, rclpy_context: Any, cal: AttitudeEr
     assert spin_until(executor, lambda: comp.calibration is not None, 10.0)
     assert comp.calibration is not None and comp.calibration.motion == cal.motion
 
-    publisher = ScenarioPublisher(scenario, context=rclpy_context, rate_factor=6.0, depth=1000)
+    # 6x real time; 3x with the in-mission estimate, whose GPS must reach the fusion node.
+    rate = 3.0 if in_mission else 6.0
+    publisher = ScenarioPublisher(scenario, context=rclpy_context, rate_factor=rate, depth=1000)
     executor.add_node(publisher.node)
     assert publisher.wait_for_subscribers(timeout_s=10.0)
     spin_for(executor, 0.5)
@@ -158,9 +188,29 @@ def test_live_equals_offline(tmp_path: Path, rclpy_context: Any, cal: AttitudeEr
     at = np.searchsorted(data.attitude.stamp_ns, received.stamp_ns)
     assert np.array_equal(data.attitude.stamp_ns[at], received.stamp_ns)
     assert np.array_equal(data.attitude.roll[at], received.roll)  # the bag's values, unchanged
+    stream = settings_stream(cal, settings, keep_windows=True)
+    station = _station_track(received.stamp_ns, np.array(comp._att_pos).reshape(-1, 3))
     offline = compensate_measurements(
-        data.theodolite, received, cal, deck_frame_id="deck", noise=noise
+        data.theodolite,
+        received,
+        cal,
+        deck_frame_id="deck",
+        noise=noise,
+        in_mission=stream,
+        station=station,
+        in_mission_mode=CAUSAL,
     )
+    if in_mission:
+        assert stream is not None
+        report = stream.report(CAUSAL)
+        assert report.windows_used >= 2 and report.estimate.in_use, report.describe()
+        assert comp._stream is not None
+        assert comp._stream.report(CAUSAL).estimate.freed == report.estimate.freed
+        # At shutdown the node stored what the mission measured, as an in_mission record.
+        with RegressionDatabase(f"sqlite:///{tmp_path / 'regression.db'}") as db:
+            (stored,) = db.list(decision="in_mission")
+        assert stored.samples == report.samples_used and stored.conditions.source == "mission"
+        assert stored.motion is not None and set(report.estimate.freed) <= set(stored.motion.terms)
 
     assert len(outputs) == expected == len(data.theodolite), "one output per input"
     live = {(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec, m.target_id): m for m in outputs}
@@ -177,6 +227,10 @@ def test_live_equals_offline(tmp_path: Path, rclpy_context: Any, cal: AttitudeEr
     keys = list(
         zip(data.theodolite.stamp_ns.tolist(), data.theodolite.target_id.tolist(), strict=True)
     )
+    # The same numbers to 0.01″, with the in-mission estimate too (about 3″ of noise per
+    # output): its windows take the rates the node computes on its buffer's slices, the
+    # same as the whole record's.
+    tolerance = 0.01
     for field, ours in (
         ("azimuth", offline.result.azimuth),
         ("elevation", offline.result.elevation),
@@ -186,7 +240,9 @@ def test_live_equals_offline(tmp_path: Path, rclpy_context: Any, cal: AttitudeEr
     ):
         theirs = np.array([getattr(live[k], field) for k in keys])
         diff = to_arcsec(wrap_pi(theirs[ok] - ours[ok]))
-        assert np.max(np.abs(diff)) < 0.01, f"{field}: live and offline differ by {diff.max()}″"
+        assert np.max(np.abs(diff)) < tolerance, (
+            f"{field}: live and offline differ by {diff.max()}″"
+        )
     assert all(m.calibration_id == "cal-test" for m in outputs if m.status == COMPENSATED)
 
 

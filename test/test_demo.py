@@ -470,3 +470,28 @@ def test_late_attitude_stamps_are_estimated_and_reach_the_synchronised_floor(
     assert "6. Clock offset" in demo.text and "offset estimated" in demo.text
     document = demo.document["clock_offset"]
     assert document["true_s"] == pytest.approx(true_offset)
+
+
+def test_a_flexure_whose_phase_changed_is_measured_in_the_mission(demo: DemoResult) -> None:
+    """Step 7 (METHOD.md §10): the calibration's terms hurt; the mission's own help."""
+    flex = demo.flexure
+    assert flex.phases_deg == (30.0, 150.0)
+    mission = flex.mission.scenario
+    th = mission.theodolite
+    mean_error = (
+        float(th.err_roll.mean()),
+        float(th.err_pitch.mean()),
+        float(th.err_heading.mean()),
+    )
+    floor = [_rms(x) for x in _independent_residuals(mission, mean_error)]
+    assert flex.floor.rms_arcsec == pytest.approx(floor, rel=0.02)
+    terms, own = flex.terms.rms_arcsec, flex.in_mission.rms_arcsec
+    # The case the step is about: the calibration's relation did not carry over.
+    assert terms[0] >= 1.2 * floor[0], (terms, floor)
+    assert own[0] <= 0.8 * floor[0] and own[1] <= 1.0 * floor[1], (own, floor)
+    assert flex.report.estimate.status == "in-mission"
+    assert "heading:roll" in flex.report.estimate.freed
+    assert "7. A flexure error whose phase to the roll changed" in demo.text
+    document = demo.document["flexure"]
+    assert document["rms_after_arcsec"]["in_mission"] == pytest.approx(list(own))
+    assert document["in_mission"]["status"] == "in-mission"

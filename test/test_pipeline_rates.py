@@ -44,6 +44,10 @@ def test_nodes_keep_up_at_ship_rates(
     parameters = (
         [f"compensation_node:max_extrapolation_s:={extrapolation_s}"] if extrapolation_s else []
     )
+    # The values are checked against the offline path with the calibration's terms: the feed
+    # is shorter than the in-mission estimate's first windows (test_compensation_node and
+    # test_in_mission_* cover that path).
+    parameters = [*parameters, "in_mission:=false"]
     with LoadRun(scenario, tmp_path, node_commands(deployment), parameters=parameters) as run:
         timeline = run.feed(calibrate_at_s=1.0, calibration=(0.0, 6.0, 1))
         result = run.calibration_result(60.0)

@@ -47,6 +47,7 @@ GAINS: dict[str, tuple[float, float, float]] = {
     "squared": (1e-2, 2e-2, -1.5e-2),
     "product": (2e-2, -1e-2, 3e-2),
     "delayed": (2e-4, -3e-4, 1e-4),
+    "flexure": (2e-4, -3e-4, 4e-4),
 }
 DELAY_S = 0.25  # between two 50 Hz attitude samples: the spline is really tested
 
@@ -78,6 +79,17 @@ def _regressors(
     if form == "rate":
         r_series = np.gradient(roll, ta, edge_order=2)
         p_series = np.gradient(pitch, ta, edge_order=2)
+    elif form == "flexure":
+        # ΔX advanced by φ at the swing period T: cos φ·ΔX + sin φ·Ẋ·T/2π.
+        m = s.config.errors.motion
+        assert m.phase_deg is not None and m.period_s is not None
+        phi, lead = math.radians(m.phase_deg), m.period_s / (2.0 * math.pi)
+        r_series = math.cos(phi) * (roll - mean_roll) + math.sin(phi) * lead * np.gradient(
+            roll, ta, edge_order=2
+        )
+        p_series = math.cos(phi) * (pitch - mean_pitch) + math.sin(phi) * lead * np.gradient(
+            pitch, ta, edge_order=2
+        )
     elif form == "acceleration":
         r_series = np.gradient(np.gradient(roll, ta, edge_order=2), ta, edge_order=2)
         p_series = np.gradient(np.gradient(pitch, ta, edge_order=2), ta, edge_order=2)
@@ -112,6 +124,7 @@ REL_TOL: dict[str, float] = {
     "rate": 1e-4,
     "acceleration": 1e-3,
     "delayed": 1e-5,
+    "flexure": 1e-4,
 }
 
 
@@ -139,8 +152,31 @@ def test_each_form_adds_gain_times_its_regressor(form: str) -> None:
     gain = GAINS[form]
     motion = MotionError(form, gain, DELAY_S) if form == "delayed" else MotionError(form, gain)
     s = _scenario(motion)
-    assert s.config.errors.motion == motion
+    if form == "flexure":  # the phase drawn, the period the roll's: recorded in the config
+        resolved = s.config.errors.motion
+        assert resolved.phase_deg is not None and 0.0 <= resolved.phase_deg < 360.0
+        assert resolved.period_s == pytest.approx(10.0, rel=0.05)  # the natural roll period
+        assert replace(resolved, phase_deg=None, period_s=None) == motion
+    else:
+        assert s.config.errors.motion == motion
     _check_errors(s, form, gain, math.radians(MEAN_ROLL_DEG), math.radians(MEAN_PITCH_DEG))
+
+
+def test_flexure_phase_is_drawn_per_run_and_kept_when_given() -> None:
+    motion = MotionError("flexure", GAINS["flexure"])
+    phases = {_scenario(motion, seed=seed).config.errors.motion.phase_deg for seed in range(6)}
+    assert len(phases) == 6  # a calibration and a mission (two seeds) see different relations
+    fixed = replace(motion, phase_deg=123.0)
+    assert _scenario(fixed, seed=3).config.errors.motion.phase_deg == 123.0
+    # The same seed draws the same phase; other forms draw nothing (their noise is unchanged).
+    assert (
+        _scenario(motion, seed=2).config.errors.motion.phase_deg
+        == _scenario(motion, seed=2).config.errors.motion.phase_deg
+    )
+    with pytest.raises(InputError, match="phase_deg: only for form 'flexure'"):
+        MotionError("swing", (1.0, 1.0, 1.0), phase_deg=10.0)
+    with pytest.raises(InputError, match="period_s"):
+        MotionError("flexure", (1.0, 1.0, 1.0), period_s=0.0)
 
 
 def test_delayed_evaluates_the_sinusoids_before_the_start() -> None:
@@ -259,6 +295,9 @@ def test_parse_round_trip_and_bad_text() -> None:
         gain = (0.0, 0.0, 0.0) if form == "none" else (1.25e-4, -3e-7, 0.1)
         e = MotionError(form, gain, 0.37) if form == "delayed" else MotionError(form, gain)
         assert MotionError.parse(e.text()) == e
+        if form == "flexure":
+            e = MotionError(form, gain, phase_deg=42.5)
+            assert MotionError.parse(e.text()) == e
         assert MotionError.from_dict(json.loads(json.dumps(e.to_dict()))) == e
     for bad in (
         "swing",

@@ -61,6 +61,12 @@ class Settings:
     motion_terms: str = "auto"
     motion_min_gain: float = 0.01
     motion_max_terms: int = 6
+    in_mission: bool = True
+    in_mission_terms: str = "auto"
+    in_mission_window_s: float = 20.0
+    in_mission_forgetting_s: float = 180.0
+    in_mission_prior_arcsec: float = 10.0
+    in_mission_significance: float = 4.0
     source: str = "<parameters>"
     #: Every parameter of the merged sections, including ones not modelled above.
     parameters: Mapping[str, Any] = field(default_factory=dict, repr=False, compare=False)
@@ -173,6 +179,10 @@ _DOUBLE_RULES: tuple[tuple[str, str, Callable[[float], bool]], ...] = (
     ("max_time_offset_s", "> 0", lambda v: v > 0.0),
     ("max_time_offset_sigma_s", "> 0", lambda v: v > 0.0),
     ("motion_min_gain", "a fraction in [0, 1)", lambda v: 0.0 <= v < 1.0),
+    ("in_mission_window_s", "in [5, 600] s", lambda v: 5.0 <= v <= 600.0),
+    ("in_mission_forgetting_s", "in [10, 86400] s", lambda v: 10.0 <= v <= 86400.0),
+    ("in_mission_prior_arcsec", "in (0, 3600] ″", lambda v: 0.0 < v <= 3600.0),
+    ("in_mission_significance", "in [1, 100] σ", lambda v: 1.0 <= v <= 100.0),
 )
 
 #: Optional integers of the shared section: (key, least value).
@@ -211,22 +221,49 @@ def with_motion_terms(settings: Settings, value: str, source: str = "--motion-te
     return replace(settings, motion_terms=_motion_terms(source, value))
 
 
-def _motion_terms(source: str, value: Any) -> str:
+def _motion_terms(source: str, value: Any, key: str = "motion_terms") -> str:
+    words = "'auto', 'none'" if key == "motion_terms" else "'auto'"
     if not isinstance(value, str) or not value.strip():
-        msg = f"{source}: motion_terms must be 'auto', 'none' or a list of terms, got {value!r}"
+        msg = f"{source}: {key} must be {words} or a list of terms, got {value!r}"
         raise ConfigError(msg)
-    if value.strip() in ("auto", "none"):
+    if value.strip() == "auto" or (key == "motion_terms" and value.strip() == "none"):
         return value.strip()
     for name in motion_term_names(value):
         axis, _, regressor = name.partition(":")
         if axis not in MOTION_AXES or regressor not in MOTION_REGRESSORS:
             msg = (
-                f"{source}: motion_terms: {name!r} is not a term; expected 'auto', 'none' or "
+                f"{source}: {key}: {name!r} is not a term; expected {words} or "
                 f"terms '<axis>:<regressor>' (axis {', '.join(MOTION_AXES)}; regressor "
                 f"{', '.join(MOTION_REGRESSORS)})"
             )
             raise ConfigError(msg)
     return value.strip()
+
+
+def _integer(source: str, key: str, value: Any, least: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < least:
+        msg = f"{source}: {key} must be an integer >= {least}, got {value!r}"
+        raise ConfigError(msg)
+    return value
+
+
+def _bool(source: str, key: str, value: Any) -> bool:
+    if not isinstance(value, bool):
+        msg = f"{source}: {key} must be true or false, got {value!r}"
+        raise ConfigError(msg)
+    return value
+
+
+def _check_in_mission_times(source: str, optional: Mapping[str, Any]) -> None:
+    """The in-mission estimate forgets over at least one trend window."""
+    window = optional.get("in_mission_window_s", Settings.in_mission_window_s)
+    forgetting = optional.get("in_mission_forgetting_s", Settings.in_mission_forgetting_s)
+    if forgetting < window:
+        msg = (
+            f"{source}: in_mission_forgetting_s ({forgetting:g} s) must be at least "
+            f"in_mission_window_s ({window:g} s)"
+        )
+        raise ConfigError(msg)
 
 
 def _optional_settings(source: str, params: Mapping[str, Any]) -> dict[str, Any]:
@@ -245,19 +282,14 @@ def _optional_settings(source: str, params: Mapping[str, Any]) -> dict[str, Any]
         optional["attitude_noise_arcsec"] = tuple(noise)
     for key, least in _INTEGER_RULES:
         if key in params:
-            value = params[key]
-            if isinstance(value, bool) or not isinstance(value, int) or value < least:
-                msg = f"{source}: {key} must be an integer >= {least}, got {value!r}"
-                raise ConfigError(msg)
-            optional[key] = value
-    if "motion_terms" in params:
-        optional["motion_terms"] = _motion_terms(source, params["motion_terms"])
-    if "estimate_time_offset" in params:
-        value = params["estimate_time_offset"]
-        if not isinstance(value, bool):
-            msg = f"{source}: estimate_time_offset must be true or false, got {value!r}"
-            raise ConfigError(msg)
-        optional["estimate_time_offset"] = value
+            optional[key] = _integer(source, key, params[key], least)
+    for key in ("motion_terms", "in_mission_terms"):
+        if key in params:
+            optional[key] = _motion_terms(source, params[key], key)
+    for key in ("estimate_time_offset", "in_mission"):
+        if key in params:
+            optional[key] = _bool(source, key, params[key])
+    _check_in_mission_times(source, optional)
     for key, allowed in (("heading_estimator", ("mean", "rms")), ("estimator", ESTIMATORS)):
         if key in params:
             optional[key] = _choice(source, key, params[key], allowed)

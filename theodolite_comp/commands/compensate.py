@@ -5,7 +5,9 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from dataclasses import replace
 from pathlib import Path
+from typing import TextIO
 
 from theodolite_comp.commands.common import (
     add_config_argument,
@@ -22,13 +24,30 @@ from theodolite_comp.commands.common import (
     write_json,
 )
 from theodolite_comp.database import RegressionDatabase, mask_url
-from theodolite_comp.errors import InputError
+from theodolite_comp.database.store_retry import keep_unstored, store_or_keep
+from theodolite_comp.errors import DatabaseError, InputError
 from theodolite_comp.io.bag_files import BagWriter, check_new_path
 from theodolite_comp.io.bag_reading import read_bag_data
 from theodolite_comp.io.bag_writing import COMPENSATED_TOPIC, write_compensated
 from theodolite_comp.io.provenance import Provenance, attach_provenance
 from theodolite_comp.procedure.calibration_record import CalibrationRecord
-from theodolite_comp.procedure.series import require_plausible_units
+from theodolite_comp.procedure.in_mission import (
+    CAUSAL,
+    MODES,
+    SMOOTHED,
+    InMissionReport,
+    InMissionStream,
+    in_mission_json,
+    settings_stream,
+)
+from theodolite_comp.procedure.mission_record import (
+    MISSION_CAMPAIGN,
+    mission_conditions,
+    mission_record,
+    mission_record_id,
+)
+from theodolite_comp.procedure.observations import station_track
+from theodolite_comp.procedure.series import TheodoliteSeries, require_plausible_units
 from theodolite_comp.procedure.stream_compensation import (
     compensate_measurements,
     measurement_noise,
@@ -74,6 +93,23 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         default=0.2,
         metavar="S",
         help="longest attitude gap interpolated across, s (default 0.2)",
+    )
+    p.add_argument(
+        "--in-mission",
+        choices=(*MODES, "off"),
+        default=None,
+        help="the motion part measured in the mission itself (METHOD.md §10): 'smoothed' "
+        "(every trend window, weighted both ways in time; the default when the config's "
+        "in_mission is true), 'causal' (what the compensation node knows when it answers) "
+        "or 'off' (the calibration's terms as they are)",
+    )
+    p.add_argument(
+        "--store-mission",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="store the mission's own terms in the database as an 'in_mission' record, "
+        "when the mission measured any (default: when the calibration came from the "
+        "database, not with --calibration FILE)",
     )
     p.add_argument("--json", metavar="FILE", help="write the summary as JSON ('-': stdout)")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
@@ -123,6 +159,7 @@ def compensation_provenance(
     topics = topics_of(args)
     options = {
         "method": args.method,
+        "in_mission": args.in_mission_mode,
         "max_attitude_gap_s": args.max_attitude_gap,
         "storage": args.storage,
         "theodolite_topic": topics.theodolite,
@@ -142,9 +179,19 @@ def run(args: argparse.Namespace) -> int:
     check_json_target(args)
     check_new_path(args.out, "--out")  # before any work: a dangling link, a parent not writable
     calibration = calibration_in_force(args)
+    mode = args.in_mission or (SMOOTHED if settings.in_mission else "off")
+    args.in_mission_mode = mode
+    stream = None
+    if mode != "off" and calibration is not None:
+        stream = settings_stream(calibration, replace(settings, in_mission=True), keep_windows=True)
     with ProgressLine("compensate: reading bag", not args.quiet) as reading:
-        data = read_bag_data(args.bag, topics_of(args), read_gps=False, progress=reading)
+        data = read_bag_data(
+            args.bag, topics_of(args), read_gps=stream is not None, progress=reading
+        )
     require_plausible_units(data.theodolite, data.attitude)
+    station = None
+    if stream is not None and (len(data.gps1 or ()) or len(data.gps2 or ())):
+        station = station_track(data.gps1, data.gps2, data.attitude, settings)
     batch = compensate_measurements(
         data.theodolite,
         data.attitude,
@@ -153,6 +200,9 @@ def run(args: argparse.Namespace) -> int:
         max_attitude_gap=args.max_attitude_gap,
         deck_frame_id=str(settings.parameters.get("deck_frame_id", "")),
         noise=measurement_noise(settings),
+        in_mission=stream,
+        station=station,
+        in_mission_mode=mode if mode != "off" else CAUSAL,
     )
     with (
         ProgressLine("compensate: writing bag", not args.quiet) as writing,
@@ -181,6 +231,25 @@ def run(args: argparse.Namespace) -> int:
     excluded = data.attitude.exclusion_counts()
     report_sample_exclusions("compensate", excluded)
     report_out_of_order("compensate", data.attitude)
+    mission: dict[str, object] = {"mode": mode}
+    status = 0
+    if stream is not None and calibration is not None:
+        report = stream.report(SMOOTHED)
+        for line in report.describe():
+            print(line, file=out)
+        if station is None:
+            print(
+                "  no GPS fixes in the bag: without the station's position its heave cannot "
+                "be told from an attitude error, so no measurement entered (the "
+                "calibration's terms are applied)",
+                file=out,
+            )
+        mission.update(in_mission_json(report))
+        store = args.store_mission if args.store_mission is not None else args.calibration is None
+        if store and report.windows_used:
+            status = _store_mission(
+                args, stream, report, calibration, data.theodolite, mission, out
+            )
     if args.json:
         write_json(
             {
@@ -192,7 +261,56 @@ def run(args: argparse.Namespace) -> int:
                 "excluded": excluded,
                 "calibration_id": calibration.calibration_id if calibration else "",
                 "method": args.method,
+                "in_mission": mission,
             },
             args.json,
         )
-    return 0
+    return status
+
+
+def _store_mission(
+    args: argparse.Namespace,
+    stream: InMissionStream,
+    report: InMissionReport,
+    calibration: CalibrationRecord,
+    measurements: TheodoliteSeries,
+    summary: dict[str, object],
+    out: TextIO,
+) -> int:
+    """Store the mission's own terms (an "in_mission" record); 1 when kept in a file instead."""
+    stamps = measurements.stamp_ns
+    record_id = mission_record_id(
+        calibration.calibration_id, int(stamps.min()), int(stamps.max()), report.samples_used
+    )
+    record = mission_record(
+        report,
+        calibration,
+        mission_conditions(stream.log),
+        calibration_id=record_id,
+        stamp_ns=int(stamps.max()),
+    )
+    summary["record_id"] = record_id
+    url = database_url_of(args)
+    try:
+        with RegressionDatabase(url) as db:
+            if db.list(calibration_id=record_id):
+                summary["stored"] = "already"
+                print(f"mission terms {record_id} already stored in {mask_url(url)}", file=out)
+                return 0
+            stored = store_or_keep(
+                db, record, campaign=MISSION_CAMPAIGN, run=record_id, keep_dir=Path.cwd()
+            )
+        error, kept = stored.error, stored.kept_in
+    except DatabaseError as err:
+        stored, error = None, str(err)
+        kept = keep_unstored(record, campaign=MISSION_CAMPAIGN, run=record_id, directory=Path.cwd())
+    summary["stored"] = stored is not None and stored.stored
+    if stored is not None and stored.stored:
+        print(f"mission terms stored in {mask_url(url)} as {record_id}", file=out)
+        return 0
+    print(
+        f"compensate: mission terms not stored in {mask_url(url)}: {error}; kept in "
+        f"{kept} (store it later with: theodolite-comp db import {kept})",
+        file=sys.stderr,
+    )
+    return 1

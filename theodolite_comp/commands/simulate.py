@@ -29,6 +29,7 @@ from theodolite_comp.simulation.error_model import (
 )
 from theodolite_comp.simulation.live import publish_scenario
 from theodolite_comp.simulation.scenario import Rates, Scenario, ScenarioConfig, simulate
+from theodolite_comp.simulation.targets import AircraftTrack
 
 #: --errors choices.
 ERROR_CHOICES: tuple[str, ...] = ("default", "random", "none")
@@ -124,7 +125,9 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         "heading), on top of --errors/--bias. x by FORM: swing ΔR,ΔP,ΔR (swing about the "
         "static list/trim); rate dR/dt,dP/dt,dR/dt; acceleration d²R/dt²,d²P/dt²,d²R/dt²; "
         "rectified |ΔR|,|ΔP|,|ΔR|; squared ΔR²,ΔP²,ΔR²; product ΔR·ΔP on all three; delayed "
-        "ΔR,ΔP,ΔR at t - DELAY_S (default 0.1 s). Gains G_R,G_P,G_H in SI units: "
+        "ΔR,ΔP,ΔR at t - DELAY_S (default 0.1 s); flexure ΔR,ΔP,ΔR advanced by PHASE_DEG at "
+        "the roll period (default: a phase drawn per seed, so a calibration and a mission "
+        "differ). Gains G_R,G_P,G_H in SI units: "
         f"{units}; e.g. swing:2e-4,2e-4,1e-4 (default none)",
     )
     p.add_argument("--no-noise", action="store_true", help="turn off every noise")
@@ -160,6 +163,13 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         default=0.0,
         metavar="S",
         help="with --motion recorded: start this far into the recording, s",
+    )
+    p.add_argument(
+        "--target-sway",
+        default=None,
+        metavar="E,N,U[:PERIOD_S]",
+        help="mission: the aircraft's own sway about its track, amplitudes east, north, up "
+        "in m, period in s (default 12)",
     )
     p.add_argument("--heading", type=float, default=45.0, help="initial heading, deg")
     p.add_argument("--speed", type=float, default=5.0, help="speed when underway (mission), m/s")
@@ -197,6 +207,17 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     p.set_defaults(handler=run)
 
 
+def _numbers(option: str, text: str, count: int) -> list[float]:
+    """``count`` comma-separated finite numbers of an option, else InputError naming it."""
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        values = []
+    if len(values) != count or not all(math.isfinite(v) for v in values):
+        raise InputError(f"{option}: expected {count} number(s) separated by commas, got {text!r}")
+    return values
+
+
 def build_config(args: argparse.Namespace) -> ScenarioConfig:
     """The ScenarioConfig of the command line (checks every value)."""
     rates = Rates(**_rates(args.rates)) if args.rates else Rates()
@@ -213,8 +234,17 @@ def build_config(args: argparse.Namespace) -> ScenarioConfig:
     motion_error = MotionError.parse(args.motion_error, name="--motion-error")
     if motion_error.form != "none":
         errors = replace(errors, motion=motion_error)
+    aircraft = AircraftTrack()
+    if args.target_sway is not None:
+        amplitudes, _, period = args.target_sway.partition(":")
+        sway = _numbers("--target-sway", amplitudes, 3)
+        aircraft = AircraftTrack(
+            sway_m=(sway[0], sway[1], sway[2]),
+            sway_period_s=_numbers("--target-sway", period, 1)[0] if period else 12.0,
+        )
     return ScenarioConfig(
         kind=args.kind,
+        aircraft=aircraft,
         sea_state=args.sea_state,
         duration_s=args.duration,
         seed=args.seed,
@@ -263,8 +293,10 @@ def run(args: argparse.Namespace) -> int:
         f"kind {config.kind}, sea state {config.sea_state}, Ks {truth.ks:.3f}, seed {config.seed}"
     )
     print(f"injected constant bias (ErrR, ErrP, ErrH): {bias} arcsec")
-    if config.errors.motion.form != "none":
-        print(f"injected motion-correlated error: {config.errors.motion.text()}")
+    motion = scenario.config.errors.motion
+    if motion.form != "none":
+        period = f" (period {motion.period_s:.2f} s)" if motion.period_s is not None else ""
+        print(f"injected motion-correlated error: {motion.text()}{period}")
     print(f"truth: {summary.truth_dir}")
     print(f"parameters: {summary.parameters_file}")
     if args.live:

@@ -56,8 +56,11 @@ from theodolite_comp.procedure.calibration_record import (
 )
 from theodolite_comp.procedure.regression_history import (
     MEASURED_DECISIONS,
+    MOTION_DECISIONS,
+    StoredTerm,
     WeightedRecord,
     fit_extrapolation,
+    stored_terms,
     weigh_by_similarity,
 )
 
@@ -334,8 +337,22 @@ class RegressionDatabase:
         Raises:
             EstimationError: fewer than three distinct Ks among them.
         """
-        records = self.list(decision=MEASURED_DECISIONS, ship_id=ship_id, device_id=device_id)
+        records = self.list(decision=MOTION_DECISIONS, ship_id=ship_id, device_id=device_id)
         return fit_extrapolation(records, ks, power_on_s, kernel=kernel)
+
+    def stored_terms(
+        self,
+        ks: float,
+        power_on_s: float | None = None,
+        *,
+        kernel: SimilarityKernel | None = None,
+        ship_id: str | None = None,
+        device_id: str | None = None,
+    ) -> dict[str, StoredTerm]:
+        """Every motion term of the stored calibrations and missions, weighted for the
+        conditions now (`regression_history.stored_terms`)."""
+        records = self.list(decision=MOTION_DECISIONS, ship_id=ship_id, device_id=device_id)
+        return stored_terms(records, ks, power_on_s, kernel=kernel)
 
     # -- export --------------------------------------------------------------------
 

@@ -218,6 +218,51 @@ def _v6_motion_terms(conn: Connection) -> None:
     conn.execute(text("ALTER TABLE results ADD COLUMN motion_selection TEXT NOT NULL DEFAULT ''"))
 
 
+#: The decisions' CHECK before and after version 7.
+_DECISIONS_V1 = "decision IN ('accepted', 'blended', 'extrapolated', 'failed')"
+_DECISIONS_V7 = "decision IN ('accepted', 'blended', 'extrapolated', 'failed', 'in_mission')"
+
+
+def _v7_in_mission_records(conn: Connection) -> None:
+    """results.decision may be 'in_mission' (the motion terms a mission measured itself);
+    conditions.heading_deg, conditions.speed_mps (NULL: not recorded).
+
+    PostgreSQL replaces the CHECK constraint; SQLite, which cannot alter one, rebuilds
+    the table from its own definition with the new CHECK (rows, ids and indexes kept).
+    """
+    conn.execute(text("ALTER TABLE conditions ADD COLUMN heading_deg DOUBLE PRECISION"))
+    conn.execute(text("ALTER TABLE conditions ADD COLUMN speed_mps DOUBLE PRECISION"))
+    if conn.dialect.name != "sqlite":
+        conn.execute(text("ALTER TABLE results DROP CONSTRAINT ck_results_decision"))
+        conn.execute(
+            text(f"ALTER TABLE results ADD CONSTRAINT ck_results_decision CHECK ({_DECISIONS_V7})")
+        )
+        return
+    sql = conn.execute(
+        text("SELECT sql FROM sqlite_master WHERE type = 'table' AND name = 'results'")
+    ).scalar_one()
+    if _DECISIONS_V1 not in sql:
+        raise DatabaseError("results: the decision CHECK of version 1 was not found; not migrated")
+    indexes = [
+        row[0]
+        for row in conn.execute(
+            text(
+                "SELECT sql FROM sqlite_master WHERE type = 'index' AND tbl_name = 'results' "
+                "AND sql IS NOT NULL"
+            )
+        )
+    ]
+    rebuilt = sql.replace(_DECISIONS_V1, _DECISIONS_V7).replace(
+        "CREATE TABLE results", "CREATE TABLE results_v7", 1
+    )
+    conn.execute(text(rebuilt))
+    conn.execute(text("INSERT INTO results_v7 SELECT * FROM results"))
+    conn.execute(text("DROP TABLE results"))
+    conn.execute(text("ALTER TABLE results_v7 RENAME TO results"))
+    for index in indexes:
+        conn.execute(text(index))
+
+
 MIGRATIONS: Final[tuple[Migration, ...]] = (
     Migration(1, "initial schema: campaigns, runs, conditions, results", _v1_initial),
     Migration(
@@ -244,6 +289,11 @@ MIGRATIONS: Final[tuple[Migration, ...]] = (
         6,
         "results.motion, results.motion_selection: motion-correlated error terms (JSON, text)",
         _v6_motion_terms,
+    ),
+    Migration(
+        7,
+        "results.decision 'in_mission'; conditions.heading_deg, conditions.speed_mps",
+        _v7_in_mission_records,
     ),
 )
 

@@ -91,6 +91,8 @@ class ConditionsRow(Base):
     ship_id: Mapped[str] = mapped_column(String(NAME_LENGTH))
     device_id: Mapped[str] = mapped_column(String(NAME_LENGTH))
     sea_state: Mapped[int | None] = mapped_column(Integer)
+    heading_deg: Mapped[float | None] = mapped_column(Double)
+    speed_mps: Mapped[float | None] = mapped_column(Double)
 
 
 class ResultRow(Base):
@@ -99,7 +101,7 @@ class ResultRow(Base):
     __tablename__ = "results"
     __table_args__ = (
         CheckConstraint(
-            "decision IN ('accepted', 'blended', 'extrapolated', 'failed')",
+            "decision IN ('accepted', 'blended', 'extrapolated', 'failed', 'in_mission')",
             name="ck_results_decision",
         ),
         CheckConstraint("heading_estimator IN ('mean', 'rms')", name="ck_results_heading"),

@@ -64,6 +64,8 @@ _CONDITION_COLUMNS: Final[tuple[str, ...]] = (
     "ship_id",
     "device_id",
     "sea_state",
+    "heading_deg",
+    "speed_mps",
 )
 
 
@@ -145,6 +147,8 @@ def record_of_row(
             ship_id=cond.ship_id,
             device_id=cond.device_id,
             sea_state=cond.sea_state,
+            heading_deg=cond.heading_deg,
+            speed_mps=cond.speed_mps,
         )
         values: dict[str, Any] = {
             name: _nan_if_null(getattr(result, name)) for name in _PLAIN_FLOATS

@@ -28,6 +28,7 @@ from theodolite_comp.demo.clock_offset_stage import (
     run_clock_offset,
 )
 from theodolite_comp.demo.coastal_stage import CoastalCalibration, run_coastal
+from theodolite_comp.demo.flexure_stage import FlexureResult, run_flexure
 from theodolite_comp.demo.mission import MissionSegment, run_mission_segment
 from theodolite_comp.demo.options import MISSION_HEADINGS_DEG, DemoOptions
 from theodolite_comp.demo.output import staged_output
@@ -58,6 +59,7 @@ class DemoResult:
     mission: list[MissionSegment]
     coastal: CoastalCalibration
     clock_offset: ClockOffsetResult
+    flexure: FlexureResult
     rows: list[TableRow]
     text: str
     document: dict[str, Any]
@@ -78,7 +80,7 @@ def run_demo(
         InputError: ``out`` may not be written (it exists; see ``output.check_target``).
     """
     plan = swing_table_plan(options)
-    progress = steps or Steps(len(plan) + 1 + MISSION_SEGMENTS + 3 + int(options.plots), False)
+    progress = steps or Steps(len(plan) + 1 + MISSION_SEGMENTS + 4 + int(options.plots), False)
     with staged_output(out, force=force) as staged:
         bag_dir = staged / BAGS_DIR if options.keep_bags else staged.parent / BAGS_DIR
         bag_dir.mkdir()
@@ -145,6 +147,12 @@ def run_demo(
                     f"estimated {clock.estimated.outcome.time_offset * 1e3:+.3f} ms "
                     f"(true {clock.time_offset * 1e3:+.3f} ms)"
                 )
+            progress.step(
+                "a flexure error whose phase to the roll changes: calibrate, compensate a "
+                "mission with the constants, the calibration's terms, the in-mission estimate"
+            )
+            flexure = run_flexure(options, len(plan) + 5 + MISSION_SEGMENTS, bag_dir)
+            progress.note(f"in-mission: {flexure.report.estimate.status}")
             stored = db.count()
         rows = table_rows(swing, mission)
         plots: list[Path] = []
@@ -161,11 +169,12 @@ def run_demo(
         if options.keep_bags:
             outputs.append(f"{out}/{BAGS_DIR}/")
         elapsed = progress.elapsed_s
+        stages = (coastal, clock, flexure)
         text = report_text(
-            options, swing, pre, mission, coastal, clock, rows, elapsed_s=elapsed, outputs=outputs
+            options, swing, pre, mission, *stages, rows, elapsed_s=elapsed, outputs=outputs
         )
         document = report_json(
-            options, swing, pre, mission, coastal, clock, rows, elapsed_s=elapsed, outputs=outputs
+            options, swing, pre, mission, *stages, rows, elapsed_s=elapsed, outputs=outputs
         )
         (staged / REPORT_TEXT).write_text(text, encoding="utf-8")
         (staged / REPORT_JSON).write_text(
@@ -179,6 +188,7 @@ def run_demo(
         mission=mission,
         coastal=coastal,
         clock_offset=clock,
+        flexure=flexure,
         rows=rows,
         text=text,
         document=document,

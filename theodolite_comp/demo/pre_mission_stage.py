@@ -242,6 +242,7 @@ def calibrate(options: DemoOptions, run: SimulatedRun, db: RegressionDatabase) -
         clock=lambda: clock[0],
         power_on_at=0.0,
         deadline=start + duration,
+        term_history=db.stored_terms,
     )
     attempt_batches, last_success = drive(machine, run, clock, start, duration, cycle_s)
     decisive = attempt_batches.get(last_success, [])

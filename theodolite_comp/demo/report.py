@@ -19,12 +19,14 @@ from theodolite_comp.demo.campaign import SwingTableRun
 from theodolite_comp.demo.clock_offset_stage import ClockOffsetResult
 from theodolite_comp.demo.coastal_stage import COASTAL_ESTIMATORS, CoastalCalibration
 from theodolite_comp.demo.evaluate import ESTIMATORS, Evaluation, pooled
+from theodolite_comp.demo.flexure_stage import FlexureResult
 from theodolite_comp.demo.mission import MissionSegment
 from theodolite_comp.demo.options import SWING_TABLE_SEA_STATES, DemoOptions
 from theodolite_comp.demo.pre_mission_stage import PreMissionResult
 from theodolite_comp.method.angles import to_arcsec
 from theodolite_comp.method.sea_state import SeaState
 from theodolite_comp.procedure.calibration import sea_state_of
+from theodolite_comp.procedure.in_mission import in_mission_json
 
 #: Format tag of the JSON report.
 REPORT_FORMAT = "theodolite_comp.demo.report/1"
@@ -490,6 +492,35 @@ def clock_offset_lines(clock: ClockOffsetResult) -> list[str]:
     return lines
 
 
+def flexure_lines(flex: FlexureResult) -> list[str]:
+    """Step 7: the flexure whose phase changed, four ways of compensating the mission."""
+    floor = flex.floor.rms_arcsec
+    before = flex.before.rms_arcsec
+    pre_phase, mission_phase = flex.phases_deg
+    terms = ", ".join(flex.calibration.motion.terms) if flex.calibration.motion else "none"
+    lines = [
+        f"sea state {flex.mission.scenario.config.sea_state}: flexure phase to the swing "
+        f"{pre_phase:.0f}° in the calibration, {mission_phase:.0f}° in the mission; "
+        f"before compensation: A {before[0]:.2f}″, E {before[1]:.2f}″",
+        f"the calibration kept: {terms}",
+        f"{'':<34} mission after, ″  after / floor",
+        f"{'':<34} {'A':>7} {'E':>6}   {'A':>6} {'E':>6}",
+    ]
+    for title, residuals in (
+        ("constant model (motion_terms none)", flex.constant),
+        ("the calibration's terms", flex.terms),
+        ("in-mission terms (compensate)", flex.in_mission),
+    ):
+        a, e = residuals.rms_arcsec
+        lines.append(
+            f"{title:<34} {_f(a, 2):>7}{_f(e, 2):>7}   "
+            f"{_ratio(a, floor[0]):6.3f} {_ratio(e, floor[1]):6.3f}"
+        )
+    lines.append(f"{'true-bias floor':<34} {_f(floor[0], 2):>7}{_f(floor[1], 2):>7}")
+    lines.extend(flex.report.describe())
+    return lines
+
+
 def check_lines(checks: Checks) -> list[str]:
     """Section 5: the figures of merit."""
     return [
@@ -516,6 +547,7 @@ def report_text(
     mission: Sequence[MissionSegment],
     coastal: CoastalCalibration,
     clock: ClockOffsetResult,
+    flexure: FlexureResult,
     rows: Sequence[TableRow],
     *,
     elapsed_s: float,
@@ -566,7 +598,12 @@ def report_text(
             "6. Clock offset: the attitude stamped late, calibrated with and without its estimate",
             clock_offset_lines(clock),
         ),
-        *section("7. Checks", check_lines(checks)),
+        *section(
+            "7. A flexure error whose phase to the roll changed: the mission measures its own "
+            "motion terms",
+            flexure_lines(flexure),
+        ),
+        *section("8. Checks", check_lines(checks)),
         "output:",
         *(f"{_INDENT}{o}" for o in outputs),
         f"elapsed: {elapsed_s:.1f} s",
@@ -596,6 +633,7 @@ def report_json(
     mission: Sequence[MissionSegment],
     coastal: CoastalCalibration,
     clock: ClockOffsetResult,
+    flexure: FlexureResult,
     rows: Sequence[TableRow],
     *,
     elapsed_s: float,
@@ -721,5 +759,19 @@ def report_json(
                     ("configured", clock.configured),
                 )
             },
+        },
+        "flexure": {
+            "phase_deg": {"calibration": flexure.phases_deg[0], "mission": flexure.phases_deg[1]},
+            "calibration_terms": list(flexure.calibration.motion.terms)
+            if flexure.calibration.motion
+            else [],
+            "rms_before_arcsec": list(flexure.before.rms_arcsec),
+            "floor_arcsec": list(flexure.floor.rms_arcsec),
+            "rms_after_arcsec": {
+                "constant": list(flexure.constant.rms_arcsec),
+                "calibration_terms": list(flexure.terms.rms_arcsec),
+                "in_mission": list(flexure.in_mission.rms_arcsec),
+            },
+            "in_mission": in_mission_json(flexure.report),
         },
     }

@@ -400,7 +400,11 @@ def attitude_derivatives(
     dt = float(np.median(np.diff(ta)))
     # The tolerance keeps the last sample on the grid when rounding puts the span a hair short.
     grid = ta[0] + dt * np.arange(int(np.floor((ta[-1] - ta[0]) / dt + 1e-6)) + 1)
-    length = max(5, 2 * round(0.5 * positive_scalar("window_s", window_s) / dt) + 1)
+    # Half a window in samples, rounded half up: at 50 Hz a 0.5 s window is 12.5 samples, and
+    # a step read as 0.0199999999999996 s or 0.02 s must give the same window (round() would
+    # give 13 for one and 12 for the other: live slices and a whole record would differ).
+    half = math.floor(0.5 * positive_scalar("window_s", window_s) / dt + 0.5 + 1e-9)
+    length = max(5, 2 * half + 1)
     length = min(length, grid.size - 1 + grid.size % 2)
     rates: list[FloatArray] = []
     accels: list[FloatArray] = []

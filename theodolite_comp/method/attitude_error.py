@@ -100,6 +100,9 @@ class AttitudeErrorModel:
         motion: Motion terms of the error (M1,
             :mod:`theodolite_comp.method.motion_terms`): δ per sample is the
             constants plus these; None = the constants only.
+        rms_azimuth_after: RMS of the calibration's azimuth residuals after its fit, rad
+            (NaN: unknown): what it left unexplained, the least random σ it states.
+        rms_elevation_after: The same of the elevation, rad.
     """
 
     err_roll: float = 0.0
@@ -113,6 +116,8 @@ class AttitudeErrorModel:
     covariance: ParameterCovariance | None = None
     time_offset: float = 0.0
     motion: MotionModel | None = None
+    rms_azimuth_after: float = math.nan
+    rms_elevation_after: float = math.nan
 
     def __post_init__(self) -> None:
         """Require finite errors and finite non-negative sigmas; a covariance from the sigmas."""
@@ -122,6 +127,11 @@ class AttitudeErrorModel:
             value = getattr(self, name)
             if value is not None:
                 object.__setattr__(self, name, finite_scalar(name, value, 0.0, math.inf))
+        for name in ("rms_azimuth_after", "rms_elevation_after"):
+            value = float(getattr(self, name))
+            object.__setattr__(
+                self, name, value if math.isfinite(value) and value >= 0 else math.nan
+            )
         if not isinstance(self.calibration_id, str):
             raise InputError(f"calibration_id: expected a string, got {self.calibration_id!r}")
         if self.covariance is not None and not isinstance(self.covariance, ParameterCovariance):
@@ -361,6 +371,9 @@ class AttitudeErrorModel:
             "time_offset",
         )
         values = {k: record[k] for k in fields if k in record}
+        for k in ("rms_azimuth_after", "rms_elevation_after"):
+            if isinstance(record.get(k), int | float):
+                values[k] = float(record[k])
         motion = record.get("motion")
         if isinstance(motion, Mapping):
             values["motion"] = MotionModel.from_json_dict(motion)

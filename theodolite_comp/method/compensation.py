@@ -16,15 +16,22 @@ The two agree to well under 0.1″ for errors within the paper's bounds
 (24″, 24″, 72″) below 70° of elevation (METHOD.md §7d); the exact form has
 no elevation limit but the station zenith, where the azimuth is undefined.
 
+A mission's own estimate of the motion part (:mod:`theodolite_comp.method.mission_motion`)
+comes as a :class:`MotionPart`: δ's motion part per sample and its covariance, in place
+of the calibration's terms (whose constants and clock offset stay).
+
 Uncertainty (:func:`angle_uncertainty`): the standard deviation of each
 compensated angle propagates, to first order, the calibration's covariance
 through Eq. 6 (every parameter's: the constants, the clock offset through
 the attitude rates, the motion terms through their regressors, via
-``dδ/dθ`` at the sample), the attitude system's random error of one sample through the
-partials (Eq. 4-5), and the theodolite's random error of one reading through
-the derivatives of Eq. 1-3 in A and E. Without a calibration (UNCOMPENSATED)
-the attitude errors are taken as uniform within the paper's bounds (24″,
-24″, 72″), i.e. σ = bound/√3, in the calibration's place.
+``dδ/dθ`` at the sample; a :class:`MotionPart`'s covariance likewise), the attitude
+system's random error of one sample through the partials (Eq. 4-5), and the
+theodolite's random error of one reading through the derivatives of Eq. 1-3 in A
+and E. That random part is at least the residual scatter observed (the
+calibration's, or the mission's own: what no model explains) when one is given.
+Without a calibration (UNCOMPENSATED) the attitude errors are taken as uniform
+within the paper's bounds (24″, 24″, 72″), i.e. σ = bound/√3, in the calibration's
+place.
 
 Status per sample: ``COMPENSATED`` (0), ``UNCOMPENSATED`` (1, no calibration:
 raw station angles passed through, correction 0), ``INVALID`` (2, A, E, R, P
@@ -45,11 +52,12 @@ from numpy.typing import ArrayLike, NDArray
 from theodolite_comp.errors import InputError
 from theodolite_comp.method.angles import ARCSEC, angle_difference, wrap_two_pi
 from theodolite_comp.method.covariance import ATTITUDE_PARAMETERS, ParameterCovariance
-from theodolite_comp.method.error_terms import ErrorTerms
+from theodolite_comp.method.error_terms import TIME_OFFSET, ErrorTerms
 from theodolite_comp.method.frames import AnglePair, _deck_to_station, direction_vector, level
 from theodolite_comp.method.motion_terms import MotionAt, MotionModel
 from theodolite_comp.method.partials import (
     RHO2_FLOOR,
+    Partials,
     _angle_errors,
     _partials,
     _station_angles_and_partials,
@@ -142,6 +150,22 @@ class MeasurementNoise:
         for name in ("theodolite", "roll", "pitch", "heading"):
             finite_scalar(f"noise.{name}", getattr(self, name), 0.0, math.inf)
 
+    @classmethod
+    def from_arcsec(
+        cls, theodolite: float, attitude: tuple[float, float, float]
+    ) -> MeasurementNoise:
+        """From σ in arcseconds: the theodolite's, the attitude's (roll, pitch, heading)."""
+        roll, pitch, heading = attitude
+        return cls(theodolite * ARCSEC, roll * ARCSEC, pitch * ARCSEC, heading * ARCSEC)
+
+    def level_deck_sigmas(self) -> tuple[float, float]:
+        """σ of CA and CE on a level deck, averaged over the deck azimuth (dCA/dA = dCE/dE = 1,
+        dER² + dEP² = 1), rad: what one reading should scatter by, for rough checks."""
+        return (
+            math.hypot(self.theodolite, self.heading),
+            math.sqrt(self.theodolite**2 + 0.5 * (self.roll**2 + self.pitch**2)),
+        )
+
 
 def deck_angle_derivatives(
     A: FloatArray, E: FloatArray, R: FloatArray, P: FloatArray
@@ -167,6 +191,53 @@ def deck_angle_derivatives(
     )
 
 
+def random_angle_variance(
+    A: FloatArray,
+    E: FloatArray,
+    R: FloatArray,
+    P: FloatArray,
+    noise: MeasurementNoise,
+    partials: Partials | None = None,
+) -> tuple[FloatArray, FloatArray]:
+    """Variance of CA and CE from one reading's random errors (the attitude sample's through
+    Eq. 4-5, the theodolite's through Eq. 1-3), rad²."""
+    p = partials if partials is not None else _partials(A, E, R, P)
+    var_a = (p.dar * noise.roll) ** 2 + (p.dap * noise.pitch) ** 2 + noise.heading**2
+    var_e = (p.der * noise.roll) ** 2 + (p.dep * noise.pitch) ** 2
+    a_a, a_e, e_a, e_e = deck_angle_derivatives(A, E, R, P)
+    var_a = var_a + noise.theodolite**2 * (a_a * a_a + a_e * a_e)
+    var_e = var_e + noise.theodolite**2 * (e_a * e_a + e_e * e_e)
+    return var_a, var_e
+
+
+@dataclass(frozen=True)
+class MotionPart:
+    """δ's motion part at each sample, in place of the calibration's motion terms.
+
+    Attributes:
+        delta: (n, 3): roll, pitch, heading, rad (M1's terms at the samples).
+        azimuth_variance: (n,): the variance its uncertainty adds to ErrA, rad².
+        elevation_variance: (n,): the same of ErrE, rad².
+    """
+
+    delta: FloatArray
+    azimuth_variance: FloatArray
+    elevation_variance: FloatArray
+
+
+@dataclass(frozen=True)
+class ResidualScatter:
+    """The RMS scatter of compensated angles no model explains, per sample (rad).
+
+    Attributes:
+        azimuth: σ of the azimuth's unexplained part (scalar or per sample).
+        elevation: σ of the elevation's.
+    """
+
+    azimuth: ArrayLike
+    elevation: ArrayLike
+
+
 def angle_uncertainty(
     A: FloatArray,
     E: FloatArray,
@@ -175,6 +246,9 @@ def angle_uncertainty(
     covariance: FloatArray | None,
     noise: MeasurementNoise,
     error_jacobian: FloatArray | None = None,
+    *,
+    motion: MotionPart | None = None,
+    scatter: ResidualScatter | None = None,
 ) -> AnglePair:
     """Standard deviation of compensated (CA, CE) at each sample (module docstring), rad.
 
@@ -188,6 +262,8 @@ def angle_uncertainty(
         noise: Random errors of one theodolite reading and one attitude sample.
         error_jacobian: ``dδ/dθ`` at each sample, shape (n, 3, p) (:func:`attitude_error_at`);
             None = the constants alone (p = 3, ``dδ/dθ`` the identity).
+        motion: A :class:`MotionPart` whose variances add to the calibration's.
+        scatter: The observed unexplained scatter: the random part is at least it.
 
     Returns:
         (σ of the azimuth, σ of the elevation), rad; NaN where an input is NaN.
@@ -202,12 +278,46 @@ def angle_uncertainty(
         je = np.einsum("...i,...ip->...p", je, error_jacobian)
     var_a = np.einsum("...i,ij,...j->...", ja, cov, ja)
     var_e = np.einsum("...i,ij,...j->...", je, cov, je)
-    var_a += (p.dar * noise.roll) ** 2 + (p.dap * noise.pitch) ** 2 + noise.heading**2
-    var_e += (p.der * noise.roll) ** 2 + (p.dep * noise.pitch) ** 2
-    a_a, a_e, e_a, e_e = deck_angle_derivatives(A, E, R, P)
-    var_a += noise.theodolite**2 * (a_a * a_a + a_e * a_e)
-    var_e += noise.theodolite**2 * (e_a * e_a + e_e * e_e)
+    if motion is not None:
+        var_a = var_a + np.reshape(motion.azimuth_variance, np.shape(var_a))
+        var_e = var_e + np.reshape(motion.elevation_variance, np.shape(var_e))
+    random_a, random_e = random_angle_variance(A, E, R, P, noise, p)
+    if scatter is not None:
+        random_a = np.fmax(random_a, np.square(np.asarray(scatter.azimuth, dtype=np.float64)))
+        random_e = np.fmax(random_e, np.square(np.asarray(scatter.elevation, dtype=np.float64)))
+    var_a = var_a + random_a
+    var_e = var_e + random_e
     return AnglePair(np.sqrt(np.maximum(var_a, 0.0)), np.sqrt(np.maximum(var_e, 0.0)))
+
+
+@dataclass(frozen=True)
+class CalibrationConstants:
+    """A calibration's constants and clock offset, without its motion terms (a Calibration)."""
+
+    err_roll: float
+    err_pitch: float
+    err_heading: float
+    calibration_id: str
+    covariance: ParameterCovariance | None
+    time_offset: float
+    motion: MotionModel | None = None
+
+
+def without_motion(calibration: Calibration) -> CalibrationConstants:
+    """The calibration less its motion terms (their rows and columns of the covariance too)."""
+    known = calibration.covariance
+    covariance = None
+    if known is not None:
+        kept = tuple(n for n in known.parameters if n in (*ATTITUDE_PARAMETERS, TIME_OFFSET))
+        covariance = ParameterCovariance.of(kept, known.restricted(kept)) if kept else None
+    return CalibrationConstants(
+        float(calibration.err_roll),
+        float(calibration.err_pitch),
+        float(calibration.err_heading),
+        str(calibration.calibration_id),
+        covariance,
+        float(getattr(calibration, "time_offset", 0.0)),
+    )
 
 
 @dataclass(frozen=True)
@@ -328,6 +438,8 @@ def compensate(
     noise: MeasurementNoise | None = None,
     rates: tuple[ArrayLike, ArrayLike, ArrayLike] | None = None,
     accelerations: tuple[ArrayLike, ArrayLike, ArrayLike] | None = None,
+    motion: MotionPart | None = None,
+    scatter: ResidualScatter | None = None,
 ) -> CompensationResult:
     """Compensate theodolite measurements for the attitude errors of a calibration.
 
@@ -346,6 +458,10 @@ def compensate(
             rates and the clock offset's share of the uncertainty (None = without;
             required by terms in rates).
         accelerations: (R̈, P̈, Ḧ) at each sample, rad/s², for terms in them.
+        motion: δ's motion part per sample, added to the calibration's δ (a mission's own
+            estimate, over the calibration's constants: :func:`without_motion`).
+        scatter: The unexplained scatter observed (the calibration's residuals, the
+            mission's): the outputs' random σ is at least it.
 
     Returns:
         Per sample: REA, REE, raw CA, CE, the correction, the status and the
@@ -384,6 +500,8 @@ def compensate(
                 None if rates is None else _broadcast3(rates, r),
                 None if accelerations is None else _broadcast3(accelerations, r),
             )
+            if motion is not None:
+                error = replace(error, delta=error.delta + motion.delta.reshape(error.delta.shape))
         result = _compensate(a, e, r, p, h, valid, calibration, method, error)
         sigma = angle_uncertainty(
             a,
@@ -393,6 +511,8 @@ def compensate(
             None if error is None else error.covariance,
             noise or MeasurementNoise(),
             None if error is None else error.jacobian,
+            motion=motion if error is not None else None,
+            scatter=scatter if calibration is not None else None,
         )
         sig_a, sig_e = _invalidate(valid, sigma.azimuth, sigma.elevation)
     return replace(result, azimuth_stddev=sig_a, elevation_stddev=sig_e)

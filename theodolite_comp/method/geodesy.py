@@ -281,3 +281,31 @@ def geodetic_to_enu(point: Geodetic, origin: Geodetic) -> FloatArray:
     lat, lon, h = _geodetic("point", point)
     e, n, u = pymap3d.geodetic2enu(lat, lon, h, lat0, lon0, h0, deg=False)
     return np.stack(np.broadcast_arrays(e, n, u), axis=-1).astype(np.float64)
+
+
+@dataclass(frozen=True)
+class LocalFrame:
+    """A local ENU frame: its origin in ECEF and the rotation of ECEF axes onto it.
+
+    Attributes:
+        origin_ecef: The origin, ECEF, m, shape (3,).
+        rotation: Rows ê, n̂, û in ECEF axes, shape (3, 3).
+    """
+
+    origin_ecef: FloatArray
+    rotation: FloatArray
+
+    @classmethod
+    def at(cls, origin: Geodetic) -> LocalFrame:
+        """The ENU frame at a geodetic origin (rad, rad, m)."""
+        lat, lon, _ = (float(v) for v in _geodetic("origin", origin))
+        sl, cl, sp, cp = math.sin(lon), math.cos(lon), math.sin(lat), math.cos(lat)
+        rotation = np.array(
+            [[-sl, cl, 0.0], [-sp * cl, -sp * sl, cp], [cp * cl, cp * sl, sp]], dtype=np.float64
+        )
+        return cls(geodetic_to_ecef(origin).reshape(3), rotation)
+
+    def enu(self, ecef: ArrayLike) -> FloatArray:
+        """ENU coordinates of ECEF points, m, shape ``(..., 3)`` (no checks: a hot path)."""
+        out: FloatArray = (np.asarray(ecef, dtype=np.float64) - self.origin_ecef) @ self.rotation.T
+        return out

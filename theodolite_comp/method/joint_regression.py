@@ -242,7 +242,8 @@ def conventional_regression(obs: Observations) -> ReferenceFitResult:
     )
 
 
-def _robust_sigma(r: FloatArray) -> float:
+def robust_sigma(r: FloatArray) -> float:
+    """The MAD estimate of a residual's σ (1.4826 × the median absolute deviation)."""
     mad = float(np.median(np.abs(r - np.median(r))))
     return MAD_SCALE * mad
 
@@ -459,12 +460,12 @@ def joint_robust_fit(
     sa = (
         positive_scalar("sigma_azimuth", sigma_azimuth)
         if sigma_azimuth is not None
-        else _robust_sigma(r0[:n])
+        else robust_sigma(r0[:n])
     )
     se = (
         positive_scalar("sigma_elevation", sigma_elevation)
         if sigma_elevation is not None
-        else _robust_sigma(r0[n:])
+        else robust_sigma(r0[n:])
     )
     floor = 1e-3 * ARCSEC  # noise-free synthetic data would otherwise give σ = 0
     sa, se = max(sa, floor), max(se, floor)

@@ -41,7 +41,7 @@ from theodolite_comp.method.angles import ARCSEC
 from theodolite_comp.method.covariance import ATTITUDE_PARAMETERS, correlation_matrix
 from theodolite_comp.method.error_terms import TIME_OFFSET
 from theodolite_comp.method.joint_regression import (
-    MAD_SCALE,
+    robust_sigma,
     sandwich_covariance,
 )
 from theodolite_comp.method.motion_terms import (
@@ -347,7 +347,7 @@ def _design(
     # Row scales: the robust noise of A and E rows, then Huber weights of the constant model.
     scale = np.ones(2 * n)
     for part in (slice(0, n), slice(n, 2 * n)):
-        mad = MAD_SCALE * float(np.median(np.abs(r0[part] - np.median(r0[part]))))
+        mad = robust_sigma(r0[part])
         scale[part] = max(mad, 1e-3 * ARCSEC)
     u = r0 / scale
     huber = np.minimum(1.0, HUBER_CUT / np.maximum(np.abs(u), 1e-300))

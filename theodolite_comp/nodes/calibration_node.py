@@ -26,7 +26,7 @@ import functools
 import itertools
 import math
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any
 
@@ -79,6 +79,7 @@ from theodolite_comp.procedure.pre_mission_batches import (
     observation_batch,
     pre_mission_config,
 )
+from theodolite_comp.procedure.regression_history import StoredTerm
 from theodolite_comp.procedure.sample_validation import Verdicts, quaternion_fault
 from theodolite_comp.procedure.series import (
     AttitudeSeries,
@@ -253,6 +254,12 @@ class CalibrationNode(Node):
         assert self._db is not None
         return self._db.extrapolate(ks, power_on_s).at(ks)
 
+    def _stored_terms(self, ks: float, power_on_s: float | None) -> Mapping[str, StoredTerm]:
+        if not self._connect_database():
+            raise EstimationError(f"database unreachable: {self._db_problem}")
+        assert self._db is not None
+        return self._db.stored_terms(ks, power_on_s)
+
     # --- inputs ----------------------------------------------------------------
     def _collecting(self) -> bool:
         return self.machine is not None and not self.machine.state.terminal
@@ -366,6 +373,7 @@ class CalibrationNode(Node):
             power_on_at=power_on,
             deadline=deadline,
             new_id=lambda: f"{self.session_id}-{next(counter)}",
+            term_history=self._stored_terms,
         )
         self.machine.handle(Start())
         self.get_logger().info(f"calibration {self.session_id} started ({self.machine.message})")
@@ -578,8 +586,11 @@ class CalibrationNode(Node):
         jumps = self.machine.time_offset_warnings if self.machine else []
         for i, jump in enumerate(jumps):
             values[f"clock offset jump {i + 1}"] = jump
-        if jumps:
-            return WARN, jumps[-1], values
+        terms = self.machine.motion_warnings if self.machine else []
+        for i, line in enumerate(terms):
+            values[f"motion term disagreement {i + 1}"] = line
+        if jumps or terms:
+            return WARN, (jumps or terms)[-1], values
         if self.in_force is None:
             return WARN, "no calibration in force", values
         return OK, f"result in force: {self.in_force.calibration_id}", values

@@ -23,6 +23,7 @@ rclpy's one-message-per-wait executor would otherwise fall behind.
 from __future__ import annotations
 
 import bisect
+import math
 import sys
 import time
 from collections import Counter, deque
@@ -38,6 +39,7 @@ from theodolite_comp.errors import DatabaseError
 from theodolite_comp.method.angles import ARCSEC
 from theodolite_comp.method.attitude import DEFAULT_DERIVATIVE_WINDOW_S
 from theodolite_comp.method.attitude_error import AttitudeErrorModel
+from theodolite_comp.method.geodesy import Geodetic, geodetic_to_ecef
 from theodolite_comp.nodes.messages import model_of_record, result_in_force
 from theodolite_comp.nodes.qos import (
     ATTITUDE_DEPTH,
@@ -64,6 +66,19 @@ from theodolite_comp.nodes.ros_support import (
 )
 from theodolite_comp.procedure import sample_validation as sample_rule
 from theodolite_comp.procedure.attitude_extrapolation import ERROR_WINDOW_S
+from theodolite_comp.procedure.in_mission import (
+    CAUSAL,
+    InMissionStream,
+    in_mission_values,
+    settings_stream,
+)
+from theodolite_comp.procedure.mission_record import (
+    MISSION_CAMPAIGN,
+    mission_conditions,
+    mission_record,
+    mission_record_id,
+)
+from theodolite_comp.procedure.observations import StationTrack
 from theodolite_comp.procedure.sample_validation import Verdicts
 from theodolite_comp.procedure.series import (
     CONFLICTING_STAMP,
@@ -140,6 +155,19 @@ SPECS: tuple[ParameterSpec, ...] = (
         True,
         "At start-up, use the database's result in force until calibration/result brings one.",
     ),
+    ParameterSpec(
+        "store_mission_terms",
+        True,
+        "Store the in-mission motion terms in the database (database_url) as 'in_mission' records.",
+    ),
+    ParameterSpec(
+        "mission_record_interval_s",
+        3600.0,
+        "Store the in-mission motion terms in the database this often, s (0: only when the "
+        "calibration changes and at shutdown).",
+        low=0.0,
+        high=86400.0,
+    ),
 )
 
 
@@ -158,9 +186,14 @@ class CompensationNode(Node):
         self.calibration: AttitudeErrorModel | None = None
         self.calibration_source = "none"
         # Attitude history as parallel lists (sorted by stamp): a batch slices out
-        # only the samples around its epochs, so kHz input stays cheap.
+        # only the samples around its epochs, so kHz input stays cheap. The station's
+        # position rides along (NaN without an antenna): the in-mission estimate needs it.
         self._att_t: list[int] = []
         self._att_rph: list[tuple[float, float, float]] = []
+        self._att_pos: list[tuple[float, float, float]] = []
+        self._stream: InMissionStream | None = None
+        self._station: StationTrack | None = None
+        self._record_due = time.monotonic() + self.params["mission_record_interval_s"]
         # Ship states whose attitude fails the sample rule: the epochs around them are INVALID.
         self._bad_t: deque[tuple[int, str]] = deque()
         self._excluded = Counter[str]()
@@ -212,9 +245,45 @@ class CompensationNode(Node):
             )
             return
         if record is not None and self.calibration is None:
-            self.calibration = model_of_record(record)
-            self.calibration_source = "database"
+            self._put_in_force(model_of_record(record), "database")
             self.get_logger().info(f"calibration {record.calibration_id} in force (database)")
+
+    def _put_in_force(self, model: AttitudeErrorModel, source: str) -> None:
+        """A new calibration: the last one's in-mission terms stored, a new estimate begun."""
+        self._store_mission_record()
+        self.calibration = model
+        self.calibration_source = source
+        self._stream = (
+            settings_stream(model, self.settings, keep_windows=False) if self.settings else None
+        )
+
+    def _store_mission_record(self) -> None:
+        """Store what the in-mission estimate measured since the last record (if anything)."""
+        stream, calibration = self._stream, self.calibration
+        self._record_due = time.monotonic() + self.params["mission_record_interval_s"]
+        if stream is None or calibration is None or not self.params["store_mission_terms"]:
+            return
+        report, first_ns, last_ns = stream.take_total()
+        if not report.windows_used:
+            return
+        record = mission_record(
+            report,
+            calibration,
+            mission_conditions(stream.log),
+            calibration_id=mission_record_id(
+                calibration.calibration_id, first_ns, last_ns, report.samples_used
+            ),
+            stamp_ns=last_ns,
+        )
+        try:
+            with RegressionDatabase(self.params["database_url"]) as db:
+                db.store(record, campaign=MISSION_CAMPAIGN, run=record.calibration_id)
+        except DatabaseError as err:
+            self.get_logger().error(f"in-mission terms {record.calibration_id} not stored: {err}")
+            return
+        self.get_logger().info(
+            f"in-mission terms stored as {record.calibration_id} ({report.estimate.status})"
+        )
 
     def _on_result(self, msg: CalibrationResult) -> None:
         model = result_in_force(msg)
@@ -225,8 +294,7 @@ class CompensationNode(Node):
                 f"{self.calibration.calibration_id if self.calibration else 'none'}"
             )
             return
-        self.calibration = model
-        self.calibration_source = "calibration/result"
+        self._put_in_force(model, "calibration/result")
         self.get_logger().info(f"calibration {model.calibration_id} in force ({msg.decision})")
 
     # --- inputs -------------------------------------------------------------
@@ -240,7 +308,10 @@ class CompensationNode(Node):
             if old > 256:  # trim in chunks, not per message
                 del self._att_t[:old]
                 del self._att_rph[:old]
+                del self._att_pos[:old]
         self._flush()
+        if self.params["mission_record_interval_s"] > 0.0 and time.monotonic() >= self._record_due:
+            self._store_mission_record()
 
     def _take_state(self, msg: ShipState) -> None:
         """One ship state into the attitude buffer, or its attitude excluded (the sample rule)."""
@@ -260,6 +331,7 @@ class CompensationNode(Node):
             # A conflict, as offline: both excluded (from now on: earlier answers stand).
             self._att_t.pop()
             self._att_rph.pop()
+            self._att_pos.pop()
             self._exclude(t, CONFLICTING_STAMP)
             reason = CONFLICTING_STAMP
         elif not reason and self._bad_t and self._bad_t[-1] == (t, CONFLICTING_STAMP):
@@ -279,6 +351,13 @@ class CompensationNode(Node):
             )
         self._att_t.append(t)
         self._att_rph.append(values)
+        nan = math.nan
+        placed = msg.antennas_in_use > 0 and all(
+            math.isfinite(v) for v in (msg.latitude, msg.longitude, msg.height)
+        )
+        self._att_pos.append(
+            (msg.latitude, msg.longitude, msg.height) if placed else (nan, nan, nan)
+        )
         self._attitude_samples += 1
 
     def _exclude(self, t: int, reason: str) -> None:
@@ -328,6 +407,11 @@ class CompensationNode(Node):
         stamps = np.array(self._att_t[lo:hi], dtype=np.int64)
         angles = np.array(self._att_rph[lo:hi], dtype=np.float64).reshape(-1, 3)
         series = AttitudeSeries(stamps, angles[:, 0], angles[:, 1], angles[:, 2], "ship_state")
+        self._station = None
+        if self._stream is not None and stamps.size:
+            self._station = _station_track(
+                stamps, np.array(self._att_pos[lo:hi], dtype=np.float64).reshape(-1, 3)
+            )
         if not self._bad_t or not stamps.size:
             return series
         # Beyond the newest usable sample only when extrapolating past it (stream_compensation).
@@ -353,7 +437,7 @@ class CompensationNode(Node):
         tau = self._time_offset_ns()
         # Motion terms in rates wait for the attitude the rates' fit needs after the epoch
         # (not when extrapolating: then the answer comes at once, from the fit's edge).
-        lead = 0 if horizon > 0 else round(derivative_lead_s(self.calibration) * 1e9)
+        lead = 0 if horizon > 0 else round(derivative_lead_s(self.calibration, self._stream) * 1e9)
         while self._pending:
             arrived, msg = self._pending[0]
             stamp = stamp_ns(msg.header.stamp) + tau + lead
@@ -385,6 +469,7 @@ class CompensationNode(Node):
             frame_id=np.array([m.header.frame_id for m in batch], dtype=np.str_),
         )
         attitude = self._attitude_series(int(series.stamp_ns.min()), int(series.stamp_ns.max()))
+
         result = compensate_measurements(
             series,
             attitude,
@@ -394,6 +479,9 @@ class CompensationNode(Node):
             deck_frame_id=self.params["deck_frame_id"],
             noise=self._noise,
             max_extrapolation_s=self.params["max_extrapolation_s"],
+            in_mission=self._stream,
+            station=self._station,
+            in_mission_mode=CAUSAL,
         )
         r = result.result
         frame = self.params["station_frame_id"]
@@ -435,6 +523,8 @@ class CompensationNode(Node):
         values.update({f"invalid: {k}": v for k, v in self._invalid.items()})
         values.update({f"not used: {k}": v for k, v in self._excluded.items()})
         values.update(self._extrapolation.report())
+        if self._stream is not None:
+            values.update(in_mission_values(self._stream.report(CAUSAL)))
         values.update({f"unknown target {k!r}": v for k, v in self._unknown_targets.items()})
         problems = list(self.params.problems)
         if self._db_problem:
@@ -448,6 +538,26 @@ class CompensationNode(Node):
         if self._meters["ship_state"].age(now) > 1.0:
             return WARN, "ship state stale: outputs INVALID", values
         return OK, f"compensating with {self.calibration.calibration_id}", values
+
+    def destroy_node(self) -> None:
+        """Store the in-mission terms measured since the last record, then go."""
+        try:
+            self._store_mission_record()
+        finally:
+            super().destroy_node()
+
+
+def _station_track(stamps: np.ndarray, geodetic: np.ndarray) -> StationTrack:
+    """The ship states' station positions (deg, deg, m) as a track the compensation reads."""
+    ok = np.all(np.isfinite(geodetic), axis=1)
+    ecef = np.full((stamps.size, 3), np.nan)
+    if ok.any():
+        g = geodetic[ok]
+        ecef[ok] = geodetic_to_ecef(Geodetic(np.radians(g[:, 0]), np.radians(g[:, 1]), g[:, 2]))
+    origin = int(stamps[0])
+    t = (stamps[ok] - origin) * 1e-9
+    empty = np.zeros(0)
+    return StationTrack(origin, (t, empty), (ecef[ok], empty.reshape(0, 3)))
 
 
 class _ExtrapolationStats:

@@ -11,6 +11,7 @@ attitude waits for it. Attitude stale → an invalid state is published each
 
 from __future__ import annotations
 
+import functools
 import math
 import sys
 from collections import Counter, deque
@@ -119,18 +120,23 @@ class FusionNode(Node):
             "fix_rejected": 0,
         }
         self._excluded = Counter[str]()
+        self._published = Counter[str]()
         self._last_state_valid = False
         self._last_message = "waiting for attitude"
         self._last_disagreement = math.nan
         self._pub = self.create_publisher(ShipState, "ship_state", output_qos(ATTITUDE_DEPTH))
         self._att_sub: Any = None
         self._subscribe_attitude()
-        self.create_subscription(
-            NavSatFix, "gps1/fix", lambda m: self._on_fix(1, m), sensor_qos(GPS_DEPTH)
-        )
-        self.create_subscription(
-            NavSatFix, "gps2/fix", lambda m: self._on_fix(2, m), sensor_qos(GPS_DEPTH)
-        )
+        # Each GPS callback takes its whole backlog too: a fix left waiting behind the attitude
+        # batches is a fix the station track lacks.
+        for antenna in (1, 2):
+            batch_subscription(
+                self,
+                NavSatFix,
+                f"gps{antenna}/fix",
+                functools.partial(self._on_fixes, antenna),
+                sensor_qos(GPS_DEPTH),
+            )
         self._stale_reported_at = -math.inf
         self._watchdog = self.create_timer(self.params["attitude_timeout"], self._check_stale)
         self._diagnostics = Diagnostics(self, self._diagnostic_report)
@@ -228,6 +234,11 @@ class FusionNode(Node):
         self._fuse_pending(t)
         self._publish_state(msg, t)
 
+    def _on_fixes(self, antenna: int, batch: list[NavSatFix]) -> None:
+        self._meters[f"gps{antenna}"].note_batch(len(batch))
+        for msg in batch:
+            self._on_fix(antenna, msg)
+
     def _on_fix(self, antenna: int, msg: NavSatFix) -> None:
         self._meters[f"gps{antenna}"].tick(self._now())
         fault = sample_rule.fault(sample_rule.FIX, (msg.latitude, msg.longitude, msg.altitude))
@@ -307,7 +318,7 @@ class FusionNode(Node):
             self._last_disagreement = est.disagreement
         self._last_state_valid = state.valid
         self._last_message = state.status_message
-        self._pub.publish(state)
+        self._publish(state)
 
     def _fill_invalid(self, state: ShipState, reason: str) -> None:
         state.latitude = state.longitude = state.height = math.nan
@@ -330,6 +341,11 @@ class FusionNode(Node):
         self._fill_invalid(state, reason)
         self._last_state_valid = False
         self._last_message = reason
+        self._publish(state)
+
+    def _publish(self, state: ShipState) -> None:
+        """Publish one ship state, counted (of an attitude sample, or a stale state)."""
+        self._published["stale" if not state.attitude.header.stamp.sec else "of an attitude"] += 1
         self._pub.publish(state)
 
     def _check_stale(self) -> None:
@@ -357,6 +373,7 @@ class FusionNode(Node):
         values: dict[str, Any] = input_values(self._meters, now)
         values["antenna disagreement (m)"] = self._last_disagreement
         values.update(self._counts)
+        values.update({f"ship_state published {k}": v for k, v in self._published.items()})
         values.update({f"not used: {k}": v for k, v in self._excluded.items()})
         for i, problem in enumerate(self.params.problems):
             values[f"problem {i + 1}"] = problem

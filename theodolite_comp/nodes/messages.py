@@ -108,6 +108,8 @@ def result_in_force(msg: Any) -> AttitudeErrorModel | None:
         covariance=covariance,
         time_offset=_finite_or_zero(getattr(msg, "time_offset", 0.0)),
         motion=motion,
+        rms_azimuth_after=float(msg.rms_azimuth_after),
+        rms_elevation_after=float(msg.rms_elevation_after),
     )
 
 
@@ -125,4 +127,6 @@ def model_of_record(record: CalibrationRecord) -> AttitudeErrorModel:
         covariance=record.covariance,
         time_offset=record.time_offset,
         motion=record.motion,
+        rms_azimuth_after=record.rms_azimuth_after,
+        rms_elevation_after=record.rms_elevation_after,
     )

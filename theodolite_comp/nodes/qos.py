@@ -15,7 +15,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 #: History depths of the inputs: about 5 s at the highest rates the nodes are built for.
 THEODOLITE_DEPTH = 5000
-ATTITUDE_DEPTH = 1000
+ATTITUDE_DEPTH = 5000
 GPS_DEPTH = 100
 
 RESULT_QOS = QoSProfile(

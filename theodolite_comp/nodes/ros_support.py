@@ -318,6 +318,46 @@ SHARED_SPECS: tuple[ParameterSpec, ...] = (
         low=0,
         high=18,
     ),
+    ParameterSpec(
+        "in_mission",
+        True,
+        "Measure the motion part of the attitude error in the mission itself (from the "
+        "tracked object's smooth track), the calibration's terms as the prior.",
+    ),
+    ParameterSpec(
+        "in_mission_terms",
+        "auto",
+        "Terms a mission estimates: 'auto' (the calibration's and the wave-band terms) or "
+        "'<axis>:<regressor>' separated by commas.",
+    ),
+    ParameterSpec(
+        "in_mission_window_s",
+        20.0,
+        "Trend window of the tracked object's direction, s (several wave periods).",
+        low=5.0,
+        high=600.0,
+    ),
+    ParameterSpec(
+        "in_mission_forgetting_s",
+        180.0,
+        "Forgetting time of the in-mission estimate, s.",
+        low=10.0,
+        high=86400.0,
+    ),
+    ParameterSpec(
+        "in_mission_prior_arcsec",
+        10.0,
+        "How far a term may move from the calibration's, ″ of error at a working motion.",
+        low=1e-3,
+        high=3600.0,
+    ),
+    ParameterSpec(
+        "in_mission_significance",
+        4.0,
+        "Least fall of χ² (in σ) for the mission to free a term from the calibration's.",
+        low=1.0,
+        high=100.0,
+    ),
 )
 
 

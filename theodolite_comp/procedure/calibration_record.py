@@ -36,8 +36,10 @@ from theodolite_comp.method.motion_terms import MotionModel
 
 T = TypeVar("T")
 
-Decision = Literal["accepted", "blended", "extrapolated", "failed"]
-"""How a calibration was decided (CONTRACT.md; METHOD.md §7)."""
+Decision = Literal["accepted", "blended", "extrapolated", "failed", "in_mission"]
+"""How a calibration was decided (CONTRACT.md; METHOD.md §7); "in_mission": the motion
+terms a mission measured itself (METHOD.md §10), the constants the calibration's (never
+in force, never in Eq. 14's constants)."""
 
 HeadingEstimator = Literal["mean", "rms"]
 """ErrH from the azimuth residuals: their mean (METHOD.md §4) or the paper's RMS."""
@@ -137,6 +139,9 @@ class Conditions:
         ship_id: the ship ("" when not given).
         device_id: the theodolite ("" when not given).
         sea_state: the observed sea state 1-5, None when not given.
+        heading_deg: the ship's mean heading over the data, deg in [0, 360), None
+            when not recorded.
+        speed_mps: the ship's mean speed over ground, m/s, None when not recorded.
     """
 
     ks: float | None = None
@@ -148,10 +153,15 @@ class Conditions:
     ship_id: str = ""
     device_id: str = ""
     sea_state: int | None = None
+    heading_deg: float | None = None
+    speed_mps: float | None = None
 
     def __post_init__(self) -> None:
-        for name in ("ks", "swing_roll_deg", "swing_pitch_deg", "power_on_s"):
+        for name in ("ks", "swing_roll_deg", "swing_pitch_deg", "power_on_s", "speed_mps"):
             self._set_optional_float(name, minimum=0.0, strict=False)
+        self._set_optional_float("heading_deg", minimum=0.0, strict=False)
+        if self.heading_deg is not None and self.heading_deg >= 360.0:
+            raise InputError(f"Conditions.heading_deg: must be in [0, 360), got {self.heading_deg}")
         self._set_optional_float("swing_period_s", minimum=0.0, strict=True)
         if self.source not in SOURCES:
             raise InputError(
@@ -582,6 +592,8 @@ LATER_FIELDS: Final[dict[str, object]] = {
     "time_offset_stddev": math.nan,
     "motion": None,
     "motion_selection": "",
+    "conditions.heading_deg": None,
+    "conditions.speed_mps": None,
 }
 
 OPTIONAL_FIELDS: Final[tuple[str, ...]] = ("excluded", *LATER_FIELDS)
@@ -597,6 +609,8 @@ CONDITION_FIELD_KINDS: Final[dict[str, _Kind]] = {
     "ship_id": "str",
     "device_id": "str",
     "sea_state": "opt_int",
+    "heading_deg": "opt_float",
+    "speed_mps": "opt_float",
 }
 
 FLAT_FIELDS: Final[tuple[str, ...]] = (

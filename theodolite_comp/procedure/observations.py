@@ -27,7 +27,6 @@ from theodolite_comp.method.attitude import (
     Attitude,
     attitude_derivatives,
     interpolate_attitude,
-    within_gap,
 )
 from theodolite_comp.method.geodesy import (
     Geodetic,
@@ -110,12 +109,26 @@ class StationTrack:
         for tj, xj in zip(self.t, self.ecef, strict=True):
             if tj.size < 2:
                 continue
-            ok = (t >= tj[0]) & (t <= tj[-1]) & within_gap(tj, t, max_gap)
-            for k in range(3):
-                total[:, k] += np.where(ok, np.interp(t, tj, xj[:, k]), 0.0)
+            value, ok = interpolate_rows(tj, xj, t, max_gap)
+            total += np.where(ok[:, None], value, 0.0)
             count += ok
         with np.errstate(invalid="ignore", divide="ignore"):
             return total / count[:, None], count > 0
+
+
+def interpolate_rows(
+    t_samples: FloatArray, values: FloatArray, t: FloatArray, max_gap: float
+) -> tuple[FloatArray, NDArray[np.bool_]]:
+    """Rows of ``values`` (m, d) linearly interpolated to ``t``, and where that is valid:
+    within the samples (at least two) and not inside a gap longer than ``max_gap``
+    (``np.interp`` and ``within_gap`` at once, one search for every column)."""
+    i = np.clip(np.searchsorted(t_samples, t, side="right"), 1, t_samples.size - 1)
+    t0, t1 = t_samples[i - 1], t_samples[i]
+    w = (t - t0) / (t1 - t0)
+    out: FloatArray = values[i - 1] + w[:, None] * (values[i] - values[i - 1])
+    on_sample = (t == t0) | (t == t1)
+    ok = (t >= t_samples[0]) & (t <= t_samples[-1]) & (on_sample | (t1 - t0 <= max_gap))
+    return out, ok
 
 
 def station_track(

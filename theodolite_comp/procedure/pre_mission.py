@@ -50,7 +50,7 @@ import enum
 import math
 import time
 import uuid
-from collections.abc import Callable, Sequence, Sized
+from collections.abc import Callable, Mapping, Sequence, Sized
 from dataclasses import dataclass
 from typing import Any, Final, Generic, Protocol, TypeVar
 
@@ -73,6 +73,7 @@ from theodolite_comp.procedure.calibration_record import (
     Conditions,
     Source,
 )
+from theodolite_comp.procedure.regression_history import StoredTerm, term_disagreements
 
 B = TypeVar("B", bound=Sized)
 B_contra = TypeVar("B_contra", bound=Sized, contravariant=True)
@@ -163,6 +164,13 @@ class Extrapolator(Protocol):
     """
 
     def __call__(self, ks: float, power_on_s: float | None, /) -> ExtrapolatedErrors: ...
+
+
+class TermHistory(Protocol):
+    """The stored results' motion terms at (Ks, power-on duration): e.g.
+    ``db.stored_terms`` (`regression_history.stored_terms`)."""
+
+    def __call__(self, ks: float, power_on_s: float | None, /) -> Mapping[str, StoredTerm]: ...
 
 
 class Store(Protocol):
@@ -288,6 +296,8 @@ class PreMission(Generic[B]):
         wall_clock_ns: UTC time for the records' stamps (ns).
         new_id: makes calibration ids (default ``pm-`` and 16 hex digits).
         rescore: optional; residual RMS after an Eq. 15 blend.
+        term_history: optional; the stored results' motion terms, against which each
+            successful regression's terms are checked (`motion_warnings`).
 
     Attributes:
         outcome: the final record (accepted, blended, extrapolated or
@@ -297,6 +307,8 @@ class PreMission(Generic[B]):
         failures: one line per failed attempt.
         time_offset_warnings: one line per jump of the clock offset between
             successful attempts (beyond `TIME_OFFSET_JUMP_SIGMAS` standard errors).
+        motion_warnings: one line per motion term of a successful regression that
+            disagrees with the stored results of the same term beyond their σ.
         message: the latest human-readable note.
         history: every event handled, as `Transition` entries.
     """
@@ -315,6 +327,7 @@ class PreMission(Generic[B]):
         wall_clock_ns: Callable[[], int] = time.time_ns,
         new_id: Callable[[], str] | None = None,
         rescore: Rescorer[B] | None = None,
+        term_history: TermHistory | None = None,
     ) -> None:
         if not math.isfinite(power_on_at):
             raise InputError("power_on_at: must be finite")
@@ -347,6 +360,8 @@ class PreMission(Generic[B]):
         self.history: list[Transition] = []
         self.failures: list[str] = []
         self.time_offset_warnings: list[str] = []
+        self.motion_warnings: list[str] = []
+        self._term_history = term_history
         self.records: list[CalibrationRecord] = []
         self.unstored: list[tuple[CalibrationRecord, str]] = []
         self.outcome: CalibrationRecord | None = None
@@ -480,6 +495,7 @@ class PreMission(Generic[B]):
             return self._attempt_failed(now, f"regression failed: {exc}", attempt)
         previous = self._latest_success
         self._latest_success = attempt
+        self._check_terms(attempt)
         jump = _time_offset_jump(previous, attempt)
         if jump:
             self.time_offset_warnings.append(jump)
@@ -544,6 +560,20 @@ class PreMission(Generic[B]):
     def _begin_attempt(self, now: float, number: int) -> tuple[State, str]:
         self._attempt = Attempt(number=number, started=now)
         return State.OBSERVE, f"attempt {number} of {self.config.max_attempts}: observing"
+
+    def _check_terms(self, attempt: Attempt[B]) -> None:
+        """Flag the attempt's motion terms that the stored results of the same term contradict."""
+        fj = attempt.estimate
+        if self._term_history is None or fj is None or fj.motion is None or attempt.ks is None:
+            return
+        try:
+            stored = self._term_history(attempt.ks, attempt.power_on_s)
+        except (DatabaseError, EstimationError, InputError) as exc:
+            attempt.ks_note += f"; motion terms not checked against the stored results ({exc})"
+            return
+        for line in term_disagreements(fj.motion, fj.covariance, stored):
+            self.motion_warnings.append(f"attempt {attempt.number}: {line}")
+            attempt.ks_note += f"; {line}"
 
     def _evaluate_wt(self, attempt: Attempt[B]) -> None:
         if attempt.wt is not None:

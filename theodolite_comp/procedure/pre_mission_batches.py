@@ -31,7 +31,13 @@ from theodolite_comp.procedure.calibration import (
 )
 from theodolite_comp.procedure.calibration_record import Source
 from theodolite_comp.procedure.observations import ObservationSet, observe_targets, station_track
-from theodolite_comp.procedure.pre_mission import Extrapolator, PreMission, PreMissionConfig, Store
+from theodolite_comp.procedure.pre_mission import (
+    Extrapolator,
+    PreMission,
+    PreMissionConfig,
+    Store,
+    TermHistory,
+)
 from theodolite_comp.procedure.series import (
     AttitudeSeries,
     FixSeries,
@@ -187,6 +193,7 @@ def batch_pre_mission(
     power_on_at: float,
     deadline: float | None = None,
     new_id: Callable[[], str] | None = None,
+    term_history: TermHistory | None = None,
 ) -> BatchPreMission:
     """The pre-mission procedure over observation batches, with this module's injected work.
 
@@ -206,4 +213,5 @@ def batch_pre_mission(
         deadline=deadline,
         new_id=new_id,
         rescore=rescore_batches,
+        term_history=term_history,
     )

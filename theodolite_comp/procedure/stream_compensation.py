@@ -28,13 +28,14 @@ measurement noise.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
 from theodolite_comp.config import Settings
-from theodolite_comp.method.angles import ARCSEC
 from theodolite_comp.method.attitude import (
     DEFAULT_DERIVATIVE_WINDOW_S,
     Attitude,
@@ -48,10 +49,25 @@ from theodolite_comp.method.compensation import (
     Calibration,
     CompensationResult,
     MeasurementNoise,
+    MotionPart,
+    ResidualScatter,
     compensate,
 )
-from theodolite_comp.method.partials import _partials, angle_error_stddev
+from theodolite_comp.method.mission_motion import motion_delta
+from theodolite_comp.method.motion_terms import MotionAt, regressor_values
+from theodolite_comp.method.partials import (
+    _partials,
+    _station_angles_and_partials,
+    angle_error_stddev,
+)
+from theodolite_comp.method.validation import FloatArray
 from theodolite_comp.procedure.attitude_extrapolation import extrapolate_attitude
+from theodolite_comp.procedure.in_mission import (
+    CAUSAL,
+    SMOOTHED,
+    InMissionStream,
+    MissionSamples,
+)
 from theodolite_comp.procedure.observations import (
     DEFAULT_MAX_ATTITUDE_GAP,
     attitude_at,
@@ -62,6 +78,9 @@ from theodolite_comp.procedure.sample_validation import Codes, Tally, Verdicts
 from theodolite_comp.procedure.series import AttitudeSeries, TheodoliteSeries
 
 NO_ATTITUDE = "no attitude at the epoch (gap, stale, or outside the record)"
+
+#: Attitude after the rates' local fit's half window that a live answer waits for, s.
+LEAD_MARGIN_S = 0.05
 WRONG_FRAME = "frame_id is not the deck frame"
 
 
@@ -132,6 +151,9 @@ def compensate_measurements(
     deck_frame_id: str = "",
     noise: MeasurementNoise | None = None,
     max_extrapolation_s: float = 0.0,
+    in_mission: InMissionStream | None = None,
+    station: StationPositions | None = None,
+    in_mission_mode: str = CAUSAL,
 ) -> CompensatedBatch:
     """Compensated station angles of every measurement (see the module docstring).
 
@@ -146,6 +168,13 @@ def compensate_measurements(
             outputs' standard deviations (:func:`measurement_noise` of the settings).
         max_extrapolation_s: Longest extrapolation of the attitude past its latest
             sample, s (0: none, such measurements are INVALID).
+        in_mission: The mission's own estimate of the motion part (fed these
+            measurements, then applied: :mod:`theodolite_comp.procedure.in_mission`);
+            None: the calibration's terms as they are.
+        station: The station's positions (for ``in_mission``: the heave it must not
+            take for an attitude error); None: no measurement enters the estimate.
+        in_mission_mode: "causal" (what a node knows when it answers) or "smoothed"
+            (the whole record: the stream is finished first).
     """
     a = measurements.azimuth.astype(np.float64, copy=True)
     e = measurements.elevation.astype(np.float64, copy=True)
@@ -171,9 +200,12 @@ def compensate_measurements(
     e[bad] = np.nan
     derivatives = None
     motion = getattr(calibration, "motion", None) if calibration is not None else None
-    wanted = calibration is not None and (
-        calibration.covariance is not None or (motion is not None and motion.needs_derivatives)
+    if calibration is None:
+        in_mission = None
+    needs = (motion is not None and motion.needs_derivatives) or (
+        in_mission is not None and in_mission.needs_derivatives
     )
+    wanted = calibration is not None and (calibration.covariance is not None or needs)
     if wanted and len(attitude) >= 3:
         derivatives = attitude_derivatives(
             seconds(epochs, origin),
@@ -182,21 +214,35 @@ def compensate_measurements(
             attitude.pitch,
             attitude.heading,
         )
-    elif wanted and motion is not None and motion.needs_derivatives:
+    elif wanted and needs:
         # Too little attitude for a rate: such measurements have no attitude either.
         zero = np.zeros(a.size)
         derivatives = AttitudeDerivatives((zero, zero, zero), (zero, zero, zero))
+    scatter = calibration_scatter(calibration)
+    part = None
+    if in_mission is not None:
+        assert calibration is not None and derivatives is not None
+        part, scatter = _in_mission_part(
+            in_mission,
+            MeasurementInputs(epochs, measurements.target_id, a, e, att, derivatives, ~bad, noise),
+            calibration,
+            station,
+            in_mission_mode,
+            scatter,
+        )
     result = compensate(
         a,
         e,
         att.roll,
         att.pitch,
         att.heading,
-        calibration=calibration,
+        calibration=calibration if in_mission is None else in_mission.constants,
         method=method,
         noise=noise,
         rates=None if derivatives is None else derivatives.rate,
         accelerations=None if derivatives is None else derivatives.acceleration,
+        motion=part,
+        scatter=scatter,
     )
     extrapolation = None
     if sigma is not None:
@@ -210,25 +256,205 @@ def compensate_measurements(
     return CompensatedBatch(result, found.code, found.reasons, extrapolation)
 
 
-def derivative_lead_s(calibration: Calibration | None) -> float:
+def derivative_lead_s(
+    calibration: Calibration | None, in_mission: InMissionStream | None = None
+) -> float:
     """How much attitude after a measurement its compensation needs, s (beyond the bracket).
 
-    Motion terms in rates or accelerations (M1) take them from a symmetric local
-    fit of the attitude (``attitude_derivatives``): half its window after the
-    epoch, for the value a whole recording gives; 0 otherwise.
+    Motion terms in rates or accelerations (M1), the calibration's or those a
+    mission estimates, take them from a symmetric local fit of the attitude
+    (``attitude_derivatives``): half its window after the epoch, and one more
+    attitude period for the grid point after the epoch that the rate is interpolated
+    from (:data:`LEAD_MARGIN_S`: attitude at 20 Hz or more), for the value a whole
+    recording gives; 0 otherwise.
     """
-    motion = getattr(calibration, "motion", None) if calibration is not None else None
-    return 0.5 * DEFAULT_DERIVATIVE_WINDOW_S if motion and motion.needs_derivatives else 0.0
+    if calibration is None:
+        return 0.0
+    motion = getattr(calibration, "motion", None)
+    needs = bool(motion and motion.needs_derivatives)
+    needs = needs or (in_mission is not None and in_mission.needs_derivatives)
+    return 0.5 * DEFAULT_DERIVATIVE_WINDOW_S + LEAD_MARGIN_S if needs else 0.0
+
+
+def calibration_scatter(calibration: Calibration | None) -> ResidualScatter | None:
+    """The residual RMS after the fit a calibration observed (A, E), as the outputs' least
+    random σ; None when it has none."""
+    if calibration is None:
+        return None
+    rms = (
+        getattr(calibration, "rms_azimuth_after", math.nan),
+        getattr(calibration, "rms_elevation_after", math.nan),
+    )
+    if not all(isinstance(v, float | int) and math.isfinite(v) and v > 0.0 for v in rms):
+        return None
+    return ResidualScatter(float(rms[0]), float(rms[1]))
+
+
+class StationPositions(Protocol):
+    """The station's positions over time (``observations.StationTrack`` is one)."""
+
+    def at(
+        self, stamp_ns: NDArray[np.int64], max_gap: float = ...
+    ) -> tuple[FloatArray, NDArray[np.bool_]]:
+        """ECEF positions (n, 3), m, at epochs, and where they exist."""
+        ...
+
+
+@dataclass(frozen=True)
+class MeasurementInputs:
+    """What the in-mission estimate takes of a batch of measurements (all rows).
+
+    Attributes:
+        epochs: Stamps plus the clock offset, ns.
+        target_id: The tracked object of each.
+        azimuth, elevation: Deck angles, rad (NaN where not usable).
+        attitude: Measured attitude at the epochs.
+        derivatives: Its rates and accelerations.
+        usable: Rows with an attitude and valid angles.
+        noise: The configured random errors.
+    """
+
+    epochs: NDArray[np.int64]
+    target_id: NDArray[np.str_]
+    azimuth: FloatArray
+    elevation: FloatArray
+    attitude: Attitude
+    derivatives: AttitudeDerivatives
+    usable: NDArray[np.bool_]
+    noise: MeasurementNoise | None
+
+    def take(self, rows: NDArray[np.intp]) -> MeasurementInputs:
+        """These rows."""
+        d = self.derivatives
+        return MeasurementInputs(
+            self.epochs[rows],
+            self.target_id[rows],
+            self.azimuth[rows],
+            self.elevation[rows],
+            Attitude(
+                self.attitude.roll[rows], self.attitude.pitch[rows], self.attitude.heading[rows]
+            ),
+            AttitudeDerivatives(
+                (d.rate[0][rows], d.rate[1][rows], d.rate[2][rows]),
+                (d.acceleration[0][rows], d.acceleration[1][rows], d.acceleration[2][rows]),
+            ),
+            self.usable[rows],
+            self.noise,
+        )
+
+
+#: Measurements the in-mission estimate takes at a time (bounds its arrays on a long record).
+IN_MISSION_CHUNK = 65536
+
+
+def _in_mission_part(
+    stream: InMissionStream,
+    m: MeasurementInputs,
+    calibration: Calibration,
+    station: StationPositions | None,
+    mode: str,
+    fallback: ResidualScatter | None,
+) -> tuple[MotionPart, ResidualScatter | None]:
+    """Feed the batch to the stream (M2) in time order, then δ's motion part of the estimates
+    in force; both a chunk of measurements at a time (a node's batch is one chunk)."""
+    n = m.epochs.size
+    order = np.flatnonzero(m.usable)
+    if np.any(np.diff(m.epochs[order]) < 0):
+        order = order[np.argsort(m.epochs[order], kind="stable")]
+    chunks = [order[i : i + IN_MISSION_CHUNK] for i in range(0, order.size, IN_MISSION_CHUNK)]
+    kept: ChunkTerms | None = None
+    for rows in chunks:
+        terms = chunk_terms(stream, m.take(rows))
+        stream.feed(mission_samples(stream, m.take(rows), terms, calibration, station))
+        kept = terms if len(chunks) == 1 else None
+    if mode == SMOOTHED:
+        stream.finish()
+    which, estimates = stream.estimates_for(m.epochs, mode)
+    delta, var_a, var_e = np.zeros((n, 3)), np.zeros(n), np.zeros(n)
+    sa, se = np.full(n, math.nan), np.full(n, math.nan)
+    for rows in chunks:
+        terms = kept if kept is not None else chunk_terms(stream, m.take(rows))
+        for j in np.unique(which[rows]):
+            here = which[rows] == j
+            at = rows[here]
+            delta[at], var_a[at], var_e[at] = motion_delta(
+                estimates[j],
+                terms.x[here],
+                stream.prior.axes,
+                terms.azimuth_partials[here],
+                terms.elevation_partials[here],
+            )
+            if estimates[j].scatter is not None:
+                sa[at], se[at] = estimates[j].scatter
+    if fallback is not None:
+        sa = np.where(np.isnan(sa), float(np.asarray(fallback.azimuth)), sa)
+        se = np.where(np.isnan(se), float(np.asarray(fallback.elevation)), se)
+    return MotionPart(delta, var_a, var_e), ResidualScatter(sa, se)
+
+
+@dataclass(frozen=True)
+class ChunkTerms:
+    """What the estimate and its application share of some measurements (n rows).
+
+    Attributes:
+        x: (n, K): the terms' regressors.
+        station_angles: CA, CE with the measured attitude, rad.
+        azimuth_partials: (n, 3): (dAR, dAP, 1), the row of Eq. 6 that carries δ into CA.
+        elevation_partials: (n, 3): (dER, dEP, 0).
+    """
+
+    x: FloatArray
+    station_angles: tuple[FloatArray, FloatArray]
+    azimuth_partials: FloatArray
+    elevation_partials: FloatArray
+
+
+def chunk_terms(stream: InMissionStream, m: MeasurementInputs) -> ChunkTerms:
+    """The stream's terms' regressors at the measurements and Eq. 6's rows there."""
+    att = m.attitude
+    (ca, ce), p = _station_angles_and_partials(
+        m.azimuth, m.elevation, att.roll, att.pitch, att.heading
+    )
+    samples = MotionAt(att.roll, att.pitch, m.derivatives.rate, m.derivatives.acceleration)
+    x = regressor_values(samples, stream.prior.parsed, stream.prior.reference)
+    ka = np.stack((p.dar, p.dap, np.ones_like(p.dar)), axis=-1)
+    ke = np.stack((p.der, p.dep, np.zeros_like(p.der)), axis=-1)
+    return ChunkTerms(x, (ca, ce), ka, ke)
+
+
+def mission_samples(
+    stream: InMissionStream,
+    m: MeasurementInputs,
+    terms: ChunkTerms,
+    calibration: Calibration,
+    station: StationPositions | None,
+) -> MissionSamples:
+    """(M2)'s terms of the measurements (all usable)."""
+    att = m.attitude
+    ca, ce = terms.station_angles
+    ka, ke = terms.azimuth_partials, terms.elevation_partials
+    constants = np.array((calibration.err_roll, calibration.err_pitch, calibration.err_heading))
+    axes = list(stream.prior.axes)
+    z = np.stack((ka[:, axes] * terms.x, ke[:, axes] * terms.x), axis=1)
+    position = np.full((m.epochs.size, 3), np.nan)
+    if station is not None:
+        ecef, ok = station.at(m.epochs)
+        position[ok] = stream.enu(ecef[ok])
+    return MissionSamples(
+        m.epochs,
+        np.asarray(m.target_id).astype(np.str_),
+        np.stack((ca - ka @ constants, ce - ke @ constants), axis=-1),
+        z,
+        terms.x,
+        np.stack((att.roll, att.pitch, att.heading), axis=-1),
+        position,
+    )
 
 
 def measurement_noise(settings: Settings) -> MeasurementNoise:
     """The random errors of one reading that the settings give (arcseconds there, rad here)."""
-    roll, pitch, heading = settings.attitude_noise_arcsec
-    return MeasurementNoise(
-        theodolite=settings.theodolite_noise_arcsec * ARCSEC,
-        roll=roll * ARCSEC,
-        pitch=pitch * ARCSEC,
-        heading=heading * ARCSEC,
+    return MeasurementNoise.from_arcsec(
+        settings.theodolite_noise_arcsec, settings.attitude_noise_arcsec
     )
 
 

@@ -17,9 +17,11 @@ Per axis (roll, pitch, heading) the error is the sum of:
 4. a configurable **motion-correlated** part (:class:`MotionError`, default
    none): ``gain[axis]·x[axis](t)`` with x one of several forms of the
    ship's motion (swing, rate, acceleration, |swing|, swing², roll·pitch,
-   delayed swing; roll and pitch axes follow roll and pitch, the heading
-   axis follows roll), for holding estimators of motion-following errors
-   against forms they do not assume;
+   delayed swing, and "flexure": the swing at a phase drawn per run, so that
+   a calibration and a mission see different relations to the measured
+   motion; roll and pitch axes follow roll and pitch, the heading axis
+   follows roll), for holding estimators of motion-following errors against
+   forms they do not assume;
 5. white **noise** on every published attitude sample.
 
 Defaults are one "reference attitude system" (fixed numbers, so that scenarios
@@ -42,6 +44,7 @@ from theodolite_comp.errors import InputError
 from theodolite_comp.method.angles import ARCSEC
 from theodolite_comp.method.validation import FloatArray
 from theodolite_comp.simulation.motion import MotionState
+from theodolite_comp.simulation.sea_states import motion_spec
 
 #: The paper's bounds on |ErrR|, |ErrP|, |ErrH|, rad.
 BOUNDS: tuple[float, float, float] = (24.0 * ARCSEC, 24.0 * ARCSEC, 72.0 * ARCSEC)
@@ -71,6 +74,7 @@ MOTION_ERROR_FORMS: tuple[str, ...] = (
     "squared",
     "product",
     "delayed",
+    "flexure",
 )
 
 #: SI unit of each form's gains: error (rad) per unit of its regressor.
@@ -84,6 +88,7 @@ MOTION_ERROR_GAIN_UNITS: Mapping[str, str] = MappingProxyType(
         "squared": "1/rad",
         "product": "1/rad",
         "delayed": "rad/rad",
+        "flexure": "rad/rad",
     }
 )
 
@@ -91,7 +96,7 @@ MOTION_ERROR_GAIN_UNITS: Mapping[str, str] = MappingProxyType(
 DEFAULT_MOTION_DELAY_S: float = 0.1
 
 #: Syntax of :meth:`MotionError.parse` (the simulate command's ``--motion-error``).
-MOTION_ERROR_SYNTAX: str = "FORM:G_R,G_P,G_H[:DELAY_S]"
+MOTION_ERROR_SYNTAX: str = "FORM:G_R,G_P,G_H[:DELAY_S|:PHASE_DEG]"
 
 
 def _needed(form: str, name: str, value: FloatArray | None) -> FloatArray:
@@ -122,6 +127,7 @@ class MotionError:
     squared       ΔR², ΔP², ΔR²         1/rad
     product       ΔR·ΔP on all three    1/rad
     delayed       ΔR, ΔP, ΔR at t - d   rad/rad
+    flexure       ΔR_φ, ΔP_φ, ΔR_φ      rad/rad
     ============  ====================  =========
 
     "rectified", "squared" and "product" are not centred: they have a mean,
@@ -130,16 +136,29 @@ class MotionError:
     can give (:attr:`~theodolite_comp.simulation.motion.Motion.earliest_s`:
     the start of a recording) it is clamped there.
 
+    "flexure" is the swing advanced by a phase φ at the swing period T:
+    ``ΔX_φ = cos φ·ΔX + sin φ·Ẋ·T/2π`` (exactly ΔX shifted by φ for a swing at
+    T). It stands for an error at the wave frequency whose phase to the roll
+    depends on the wave encounter (hull flexure between the INS and the
+    theodolite): a scenario draws φ per run (from its seed) unless
+    ``phase_deg`` is given, and takes T from its own roll spectrum unless
+    ``period_s`` is given, so a calibration and a mission of different seeds
+    see different relations of the same size (METHOD.md §10).
+
     Attributes:
         form: One of :data:`MOTION_ERROR_FORMS` (default "none": no error).
         gain: (roll, pitch, heading) gains in the form's unit
             (:data:`MOTION_ERROR_GAIN_UNITS`); must be 0 for "none".
         delay_s: d of "delayed", s (> 0); the other forms take none (leave the default).
+        phase_deg: φ of "flexure", deg; None: drawn by the scenario.
+        period_s: T of "flexure", s (> 0); None: the scenario's roll period.
     """
 
     form: str = "none"
     gain: Triple = (0.0, 0.0, 0.0)
     delay_s: float = DEFAULT_MOTION_DELAY_S
+    phase_deg: float | None = None
+    period_s: float | None = None
 
     def __post_init__(self) -> None:
         """Check the form, the gains (three finite numbers) and the delay; gains as floats."""
@@ -174,11 +193,40 @@ class MotionError:
                 f"{DEFAULT_MOTION_DELAY_S:g} s for {self.form!r}), got {d!r}"
             )
         object.__setattr__(self, "delay_s", float(d))
+        self._check_flexure()
+
+    def _check_flexure(self) -> None:
+        """phase_deg and period_s: finite (period > 0), and only for form "flexure"."""
+        for name, low in (("phase_deg", -math.inf), ("period_s", 0.0)):
+            v = getattr(self, name)
+            if v is None:
+                continue
+            if self.form != "flexure":
+                raise InputError(f"MotionError.{name}: only for form 'flexure', got {v!r}")
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+                raise InputError(f"MotionError.{name}: expected a finite number, got {v!r}")
+            if v <= low:
+                raise InputError(f"MotionError.{name}: expected > {low:g}, got {v!r}")
+            object.__setattr__(self, name, float(v))
 
     @property
     def delayed(self) -> bool:
         """True when the error needs the motion ``delay_s`` earlier (form "delayed")."""
         return self.form == "delayed"
+
+    @property
+    def unresolved(self) -> bool:
+        """True for a "flexure" whose phase or period the scenario still has to set."""
+        return self.form == "flexure" and (self.phase_deg is None or self.period_s is None)
+
+    def resolved(self, rng: np.random.Generator, period_s: float) -> MotionError:
+        """This error with a "flexure"'s missing phase drawn (uniform in [0°, 360°)) and its
+        missing period set to ``period_s``; other forms unchanged."""
+        if not self.unresolved:
+            return self
+        phase = self.phase_deg if self.phase_deg is not None else float(rng.uniform(0.0, 360.0))
+        period = self.period_s if self.period_s is not None else float(period_s)
+        return replace(self, phase_deg=phase, period_s=period)
 
     def regressors(
         self,
@@ -197,8 +245,8 @@ class MotionError:
         Args:
             roll_deviation: ΔR, rad.
             pitch_deviation: ΔP, rad.
-            roll_rate: Ṙ, rad/s ("rate" only).
-            pitch_rate: Ṗ, rad/s ("rate" only).
+            roll_rate: Ṙ, rad/s ("rate" and "flexure" only).
+            pitch_rate: Ṗ, rad/s ("rate" and "flexure" only).
             roll_acceleration: R̈, rad/s² ("acceleration" only).
             pitch_acceleration: P̈, rad/s² ("acceleration" only).
             delayed_roll_deviation: ΔR at t - delay_s, rad ("delayed" only).
@@ -225,6 +273,14 @@ class MotionError:
             r, p = dev_r * dev_r, dev_p * dev_p
         elif form == "product":
             r = p = dev_r * dev_p
+        elif form == "flexure":
+            if self.phase_deg is None or self.period_s is None:
+                raise ValueError("MotionError form 'flexure' needs its phase and period")
+            phi, lead = math.radians(self.phase_deg), self.period_s / (2.0 * math.pi)
+            r = math.cos(phi) * dev_r + math.sin(phi) * lead * _needed(form, "roll_rate", roll_rate)
+            p = math.cos(phi) * dev_p + math.sin(phi) * lead * _needed(
+                form, "pitch_rate", pitch_rate
+            )
         else:  # "delayed"
             r = _needed(form, "delayed_roll_deviation", delayed_roll_deviation)
             p = _needed(form, "delayed_pitch_deviation", delayed_pitch_deviation)
@@ -276,10 +332,11 @@ class MotionError:
 
     @classmethod
     def parse(cls, text: str, *, name: str = "motion error") -> MotionError:
-        """``FORM:G_R,G_P,G_H[:DELAY_S]`` (gains in the form's SI unit), or ``none``.
+        """``FORM:G_R,G_P,G_H[:DELAY_S|:PHASE_DEG]`` (gains in the form's SI unit), or ``none``.
 
         Args:
-            text: e.g. ``swing:2e-4,2e-4,1e-4`` or ``delayed:1e-4,1e-4,0:0.5``.
+            text: e.g. ``swing:2e-4,2e-4,1e-4``, ``delayed:1e-4,1e-4,0:0.5`` or
+                ``flexure:0,0,3e-4`` (phase drawn per run) / ``flexure:0,0,3e-4:90``.
             name: What the messages call the text (the CLI passes its option).
 
         Raises:
@@ -294,12 +351,16 @@ class MotionError:
             )
         if form == "none" and len(parts) == 1:
             return cls()
-        if len(parts) not in (2, 3) or (len(parts) == 3 and form != "delayed"):
-            extra = "; DELAY_S only for form 'delayed'" if len(parts) == 3 else ""
+        if len(parts) not in (2, 3) or (len(parts) == 3 and form not in ("delayed", "flexure")):
+            extra = (
+                "; DELAY_S only for form 'delayed', PHASE_DEG only for 'flexure'"
+                if len(parts) == 3
+                else ""
+            )
             raise InputError(f"{name}: expected {MOTION_ERROR_SYNTAX}{extra}, got {text!r}")
         try:
             gain = tuple(float(g) for g in parts[1].split(","))
-            delay = float(parts[2]) if len(parts) == 3 else DEFAULT_MOTION_DELAY_S
+            third = float(parts[2]) if len(parts) == 3 else None
         except ValueError:
             raise InputError(
                 f"{name}: expected numbers in {MOTION_ERROR_SYNTAX}, got {text!r}"
@@ -310,20 +371,32 @@ class MotionError:
                 f"got {parts[1]!r}"
             )
         try:
+            if form == "flexure":
+                return cls(form, gain, phase_deg=third)
+            delay = DEFAULT_MOTION_DELAY_S if third is None else third
             return cls(form, gain, delay)
         except InputError as err:
             raise InputError(f"{name}: {err}") from None
 
     def text(self) -> str:
-        """This error in the syntax of :meth:`parse` (``parse(e.text()) == e``)."""
+        """This error in the syntax of :meth:`parse` (``parse(e.text()) == e`` but for a
+        flexure's period, which the syntax leaves to the scenario)."""
         if self.form == "none":
             return "none"
         out = f"{self.form}:{','.join(repr(g) for g in self.gain)}"
+        if self.form == "flexure" and self.phase_deg is not None:
+            return f"{out}:{self.phase_deg!r}"
         return f"{out}:{self.delay_s!r}" if self.delayed else out
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain values: form, gain (list), delay_s."""
-        return {"form": self.form, "gain": list(self.gain), "delay_s": self.delay_s}
+        """Plain values: form, gain (list), delay_s, phase_deg, period_s (None: not set)."""
+        return {
+            "form": self.form,
+            "gain": list(self.gain),
+            "delay_s": self.delay_s,
+            "phase_deg": self.phase_deg,
+            "period_s": self.period_s,
+        }
 
     @classmethod
     def from_dict(cls, record: Mapping[str, Any]) -> MotionError:
@@ -543,3 +616,23 @@ class ErrorModel:
         }
         values["motion"] = MotionError.from_dict(record.get("motion", {}))
         return cls(**values)
+
+
+#: The flexure family's amplitudes on the roll, pitch and heading axes, ″ at the sea state's
+#: swing (METHOD.md §10; issue 20's failing case).
+FLEXURE_ARCSEC: Triple = (4.0, 3.0, 8.0)
+
+
+def flexure_error_model(sea_state: int, arcsec: Triple = FLEXURE_ARCSEC) -> ErrorModel:
+    """The reference attitude system whose only motion-following error is a flexure of these
+    amplitudes at the sea state's swing (its phase drawn per run; Fig. 4's periodic part off).
+    """
+    spec = motion_spec(sea_state)
+    a_r, a_p = spec.roll_amplitude, spec.pitch_amplitude
+    gains = (arcsec[0] * ARCSEC / a_r, arcsec[1] * ARCSEC / a_p, arcsec[2] * ARCSEC / a_r)
+    return replace(
+        ErrorModel(),
+        periodic_scale=0.0,
+        periodic_accel_s2=0.0,
+        motion=MotionError("flexure", gains),
+    )

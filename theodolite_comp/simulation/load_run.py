@@ -313,9 +313,10 @@ class LoadRun:
         for node, inputs in NODE_INPUTS.items():
             for key, topic in inputs:
                 if topic is None:
-                    # ship_state: those with an attitude (one per attitude sample, sent
-                    # during the feed only) against those the node buffered.
-                    published = self.probe.attitude_states
+                    # ship_state: one per attitude sample sent (the fusion node's own count of
+                    # those it took is its "attitude received") against those the node
+                    # buffered; a probe in this busy process would miss some.
+                    published = self.publisher.counts["attitude"]
                 else:
                     published = self.publisher.counts[topic]
                 received = self.timeline.received(self.probe, node, key)

@@ -8,9 +8,12 @@ simulator's sinusoidal :class:`~theodolite_comp.simulation.motion.ShipMotion`:
 the angles and heave through cubic splines (scipy) of the 1 Hz samples, so
 that the theodolite's and the attitude system's epochs fall between samples
 smoothly and the rates and accelerations the error model needs exist (the
-splines' first and second derivatives); the track through the fixes,
-relative to the first one. Seapath's conventions match METHOD.md §1 (roll
-positive starboard down, pitch bow up, heading true).
+splines' first and second derivatives); the track, relative to the first fix,
+through the fixes smoothed over ``TRACK_SMOOTHING_S`` (the ship's nominal course
+and speed: the fixes' quantisation and noise are not the station's motion, and the
+simulator adds the heave itself; a track with a kink at every fix would move the
+station, and anything circling it, in steps). Seapath's conventions match
+METHOD.md §1 (roll positive starboard down, pitch bow up, heading true).
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ from pathlib import Path
 import numpy as np
 import pymap3d
 from scipy.interpolate import CubicSpline
+from scipy.signal import savgol_filter
 
 from theodolite_comp.errors import InputError
 from theodolite_comp.method.angles import wrap_two_pi
@@ -35,6 +39,9 @@ from theodolite_comp.simulation.motion import MotionState
 
 #: The recording shipped with the package.
 SEAPATH_LOG = "nbp1406_seapath.nmea"
+
+#: Span of the local quadratic fit that smooths the fixes into the nominal track, s.
+TRACK_SMOOTHING_S = 31.0
 
 _LINE = re.compile(r"^(?P<time>\S+)Z \$(?P<body>[^*]*)\*[0-9A-Fa-f]{2}\s*$")
 
@@ -169,9 +176,7 @@ class RecordedMotion:
     _pitch: CubicSpline
     _heading: CubicSpline
     _heave: CubicSpline
-    _fix_t: FloatArray
-    _east: FloatArray
-    _north: FloatArray
+    _track: CubicSpline
 
     @property
     def earliest_s(self) -> float:
@@ -181,8 +186,7 @@ class RecordedMotion:
     def track(self, t: FloatArray) -> FloatArray:
         """Position of T without heave, ENU about the origin, m, shape (n, 3)."""
         s = np.asarray(t, dtype=np.float64) + self.start_s
-        east = np.interp(s, self._fix_t, self._east)
-        north = np.interp(s, self._fix_t, self._north)
+        east, north = self._track(s).T
         return np.stack([east, north, np.zeros_like(east)], axis=-1)
 
     def at(self, t: FloatArray) -> MotionState:
@@ -243,6 +247,11 @@ def recorded_motion(
     east, north, _ = pymap3d.geodetic2enu(
         rec.latitude, rec.longitude, np.zeros_like(rec.latitude), lat0, lon0, 0.0, deg=False
     )
+    step = float(np.median(np.diff(rec.fix_t)))
+    span = 2 * int(TRACK_SMOOTHING_S / step / 2) + 1
+    track = savgol_filter(
+        np.column_stack([east, north]), min(span, 2 * (east.size // 2) - 1), 2, axis=0
+    )
     return RecordedMotion(
         origin=(lat0, lon0, height_m),
         start_s=start_s,
@@ -253,7 +262,5 @@ def recorded_motion(
         _pitch=CubicSpline(rec.t, rec.pitch),
         _heading=CubicSpline(rec.t, rec.heading),
         _heave=CubicSpline(rec.t, rec.heave),
-        _fix_t=rec.fix_t,
-        _east=np.asarray(east, dtype=np.float64),
-        _north=np.asarray(north, dtype=np.float64),
+        _track=CubicSpline(rec.fix_t, track),
     )

@@ -608,6 +608,18 @@ def _deterministic_error(
     )
 
 
+def _with_motion_error_resolved(cfg: ScenarioConfig, sea: SeaState) -> ScenarioConfig:
+    """A flexure's phase drawn for this run (apart, like the layout: the other draws do not
+    move) and its period the roll's; the scenario's config records both."""
+    if not cfg.errors.motion.unresolved:
+        return cfg
+    period = sea.roll_period_s
+    if not math.isfinite(period):
+        period = cfg.response.roll_natural_period_s
+    drawn = cfg.errors.motion.resolved(np.random.default_rng([cfg.seed, 2]), period)
+    return cfg.replace(errors=replace(cfg.errors, motion=drawn))
+
+
 def simulate(config: ScenarioConfig | None = None, **overrides: Any) -> Scenario:
     """Simulate a scenario.
 
@@ -659,6 +671,7 @@ def simulate(config: ScenarioConfig | None = None, **overrides: Any) -> Scenario
             gps_range_m=cfg.gps_target_range_m,
         )
     sea = _ks(motion, cfg.duration_s)
+    cfg = _with_motion_error_resolved(cfg, sea)
     model = cfg.errors
 
     # Attitude samples: truth, errors, published values.

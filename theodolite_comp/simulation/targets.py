@@ -19,7 +19,9 @@ of the sector with the largest leverage, at true azimuth ``CA`` of that deck
 direction for the ship's initial heading and a chosen slant range.
 
 The mission target is an aircraft circling the ship's nominal position at a
-fixed radius and altitude (``target_id`` "" on the wire).
+fixed radius and altitude (``target_id`` "" on the wire), optionally swaying about
+its track (a balloon in the wind, an aircraft in turbulence: a motion of its own
+in the wave band that an in-mission estimate must not take for the ship's).
 """
 
 from __future__ import annotations
@@ -90,21 +92,38 @@ class AircraftTrack:
         altitude_m: Height above the origin's ellipsoidal height, m.
         speed_mps: Speed along the circle, m/s (the sign sets the direction).
         start_bearing_deg: Bearing from the ship at t = 0, deg.
+        sway_m: Amplitude of its own sway (east, north, up), m: ``sway·sin(2π·t/T)``.
+        sway_period_s: T of the sway, s.
     """
 
     radius_m: float = 15000.0
     altitude_m: float = 3000.0
     speed_mps: float = 150.0
     start_bearing_deg: float = 30.0
+    sway_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    sway_period_s: float = 12.0
 
     def __post_init__(self) -> None:
         """Check the geometry."""
-        for name in ("radius_m", "altitude_m", "speed_mps", "start_bearing_deg"):
+        for name in ("radius_m", "altitude_m", "speed_mps", "start_bearing_deg", "sway_period_s"):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value)):
                 raise InputError(f"AircraftTrack.{name}: expected a finite number, got {value!r}")
         if self.radius_m < 100.0:
             raise InputError(f"AircraftTrack.radius_m: expected >= 100 m, got {self.radius_m!r}")
+        if self.sway_period_s <= 0.0:
+            raise InputError(
+                f"AircraftTrack.sway_period_s: expected a period > 0 s, got {self.sway_period_s!r}"
+            )
+        sway = tuple(self.sway_m)
+        if len(sway) != 3 or not all(
+            isinstance(v, int | float) and math.isfinite(v) and abs(v) <= 1000.0 for v in sway
+        ):
+            raise InputError(
+                f"AircraftTrack.sway_m: expected three amplitudes (east, north, up) within "
+                f"±1000 m, got {self.sway_m!r}"
+            )
+        object.__setattr__(self, "sway_m", tuple(float(v) for v in sway))
 
     def enu(self, t: FloatArray, track_enu: FloatArray) -> FloatArray:
         """Aircraft position, ENU about the origin, m, shape (n, 3).
@@ -122,6 +141,9 @@ class AircraftTrack:
             ],
             axis=-1,
         )
+        if any(self.sway_m):
+            phase = np.sin(2.0 * math.pi * np.asarray(t) / self.sway_period_s)
+            offset = offset + np.multiply.outer(phase, np.array(self.sway_m))
         out: FloatArray = track_enu + offset
         return out
 
