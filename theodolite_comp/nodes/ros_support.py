@@ -32,7 +32,7 @@ from rclpy.exceptions import (
     InvalidParameterValueException,
     ParameterUninitializedException,
 )
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
@@ -59,8 +59,12 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
     rclpy.init(args=list(args) if args is not None else None)
     node: Node | None = None
     try:
+        # The executor before the node: a signal right after the node says
+        # "ready" must not interrupt an executor half built (its __del__ then
+        # prints a traceback on the way out).
+        executor = SingleThreadedExecutor()
         node = factory()
-        rclpy.spin(node)
+        rclpy.spin(node, executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:
