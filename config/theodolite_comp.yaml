@@ -12,7 +12,8 @@
   ros__parameters:
     # --- station and GPS antennas (CONTRACT) --------------------------------
     # Position of the theodolite's axis intersection T as seen from each GPS
-    # antenna, in the deck frame [x bow, y up, z starboard], metres, surveyed
+    # antenna (lever_arm_gps1 from antenna 1, lever_arm_gps2 from antenna 2),
+    # in the deck frame [x bow, y up, z starboard], metres, surveyed
     # (e.g. by laser ranging) with the ship in dock. Change when an antenna or
     # the theodolite is moved.
     lever_arm_gps1: [12.0, 4.0, -1.5]
@@ -21,7 +22,9 @@
     # --- cooperative targets (CONTRACT) --------------------------------------
     # Surveyed markers and GPS targets whose true direction from T is known.
     # Parallel arrays (ROS 2 parameters hold no lists of records): entry k of
-    # each list describes target k. Ids must match TheodoliteAngles.target_id.
+    # each list (target_ids, target_latitudes in [-90, 90], target_longitudes
+    # in [-180, 180], target_heights) describes target k. Ids must be unique
+    # and match TheodoliteAngles.target_id.
     target_ids: ["M1", "M2", "G1"]
     target_latitudes: [30.12, 29.95, 29.90]      # deg, WGS-84
     target_longitudes: [122.05, 122.10, 121.98]  # deg, WGS-84
@@ -35,8 +38,9 @@
 
     # --- method thresholds (METHOD.md §4-7) -----------------------------------
     # Selection threshold of the segmented regression (Eq. 8): a sample joins
-    # the ErrP segment when |dAR| <= epsilon_roll, etc. 0.02 keeps the leak of
-    # a 24″ error below 0.5″. Raise it only when a segment stays empty.
+    # the ErrP segment when |dAR| <= epsilon_roll, etc. (epsilon_pitch on |dAP|,
+    # |dEP|); each in (0, 1). 0.02 keeps the leak of a 24″ error below 0.5″.
+    # Raise it only when a segment stays empty.
     epsilon_roll: 0.02
     epsilon_pitch: 0.02
     # Fewest samples a segment of Eq. 8 needs to give its parameter.
@@ -68,8 +72,9 @@
     error_block_s: 30.0
     # Random errors (1σ) for the compensated angles' uncertainty
     # (CompensatedAngles.azimuth_stddev, elevation_stddev): one theodolite
-    # reading, arcseconds, and one attitude sample [roll, pitch, heading],
-    # arcseconds. Take them from the instruments' specifications.
+    # reading (theodolite_noise_arcsec), arcseconds, and one attitude sample
+    # [roll, pitch, heading] (attitude_noise_arcsec), arcseconds; each in
+    # [0, 3600]. Take them from the instruments' specifications.
     theodolite_noise_arcsec: 2.0
     attitude_noise_arcsec: [1.0, 1.0, 2.0]
     # Clock offset between the attitude system and the theodolite (METHOD.md

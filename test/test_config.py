@@ -47,11 +47,17 @@ def _write(tmp_path: Path, **changes: object) -> Path:
         ({"lever_arm_gps2": [1.0, 2.0]}, "lever_arm_gps2 must have 3 elements"),
         ({"epsilon_roll": 50}, r"epsilon_roll must be a double, got 50 \(write 50.0\)"),
         ({"target_heights": [1.0, 2.0]}, "target_heights must have 3 elements"),
-        ({"target_latitudes": [30.0, 95.0, 1.0]}, r"target_latitudes\[1\] = 95.0 is outside"),
+        (
+            {"target_latitudes": [30.0, 95.0, 1.0]},
+            r"target_latitudes\[1\] must be in \[-90, 90\], got 95.0",
+        ),
         ({"target_ids": ["M1", "M1", "G1"]}, "target_ids repeats M1"),
         ({"database_url": ""}, "database_url must be a non-empty string"),
         ({"heading_estimator": "median"}, "heading_estimator must be 'mean' or 'rms'"),
-        ({"min_segment_samples": 0}, "min_segment_samples must be an integer >= 1"),
+        (
+            {"min_segment_samples": 0},
+            r"min_segment_samples must be an integer in \[1, 1000000\], got 0",
+        ),
     ],
 )
 def test_bad_parameters_are_named(

@@ -109,7 +109,7 @@ def test_wrong_parameter_type_keeps_running(rclpy_context: Any) -> None:
     assert node.params["attitude_timeout"] == pytest.approx(0.5)
     assert any("attitude_timeout" in p for p in node.params.problems)
     result = node.set_parameters([Parameter("attitude_source", value="gyro")])[0]
-    assert not result.successful and "attitude_source must be one of" in result.reason
+    assert not result.successful and "attitude_source must be 'attitude' or 'imu'" in result.reason
     assert node.params["attitude_source"] == "attitude"
     result = node.set_parameters([Parameter("gps_timeout", value=2.5)])[0]
     assert result.successful and node.params["gps_timeout"] == 2.5

@@ -333,8 +333,8 @@ def test_bad_motion_terms_are_refused_with_what_was_wrong(tmp_path: Path) -> Non
     for key, value, words in (
         ("motion_terms", "roll:yaw_rate", "motion_terms: 'roll:yaw_rate' is not a term"),
         ("motion_terms", 3, "motion_terms must be 'auto', 'none' or a list of terms"),
-        ("motion_min_gain", 1.5, "motion_min_gain must be a fraction in [0, 1)"),
-        ("motion_max_terms", -1, "motion_max_terms must be an integer >= 0"),
+        ("motion_min_gain", 1.5, "motion_min_gain must be in [0, 1), got 1.5"),
+        ("motion_max_terms", -1, "motion_max_terms must be an integer in [0, 30], got -1"),
     ):
         with pytest.raises(ConfigError, match=re.escape(words)):
             settings_from_parameters({**base, key: value}, "cfg.yaml")

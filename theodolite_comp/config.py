@@ -9,8 +9,7 @@ type. A bad file is refused with the file, the key and what was expected.
 
 from __future__ import annotations
 
-import math
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -18,11 +17,25 @@ from typing import Any
 import yaml
 
 from theodolite_comp.errors import ConfigError
+from theodolite_comp.parameters import MOTION_AXES, MOTION_REGRESSORS, SHARED, SHARED_SECTION
 
-SHARED_SECTION = "/**"
+__all__ = [
+    "MOTION_AXES",
+    "MOTION_REGRESSORS",
+    "SHARED_SECTION",
+    "Settings",
+    "Target",
+    "load_parameters",
+    "load_settings",
+    "motion_term_names",
+    "settings_from_parameters",
+    "with_motion_terms",
+]
 
-#: The estimator choices (theodolite_comp.method.estimator_choice.ESTIMATORS).
-ESTIMATORS: tuple[str, ...] = ("auto", "segmented", "joint")
+#: The keys whose value is a list of motion terms (grammar: :func:`_motion_terms`).
+MOTION_TERM_KEYS: tuple[str, ...] = ("motion_terms", "in_mission_terms")
+#: The targets' parallel arrays besides target_ids, in Target's field order.
+TARGET_COLUMNS: tuple[str, ...] = ("target_latitudes", "target_longitudes", "target_heights")
 
 
 @dataclass(frozen=True)
@@ -120,93 +133,6 @@ def load_parameters(path: Path | str, node_name: str | None = None) -> dict[str,
     return merged
 
 
-def _double(source: str, key: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, float):
-        hint = (
-            f" (write {value}.0)" if isinstance(value, int) and not isinstance(value, bool) else ""
-        )
-        msg = f"{source}: {key} must be a double, got {value!r}{hint}"
-        raise ConfigError(msg)
-    if not math.isfinite(value):
-        msg = f"{source}: {key} must be finite, got {value!r}"
-        raise ConfigError(msg)
-    return value
-
-
-def _doubles(source: str, key: str, value: Any, length: int | None = None) -> list[float]:
-    if not isinstance(value, list):
-        msg = f"{source}: {key} must be a list of doubles, got {value!r}"
-        raise ConfigError(msg)
-    if length is not None and len(value) != length:
-        msg = f"{source}: {key} must have {length} elements, got {len(value)}"
-        raise ConfigError(msg)
-    return [_double(source, f"{key}[{i}]", v) for i, v in enumerate(value)]
-
-
-def _required(source: str, params: Mapping[str, Any], key: str) -> Any:
-    if key not in params:
-        msg = f"{source}: missing required parameter {key!r} under '/**'"
-        raise ConfigError(msg)
-    return params[key]
-
-
-def _in_range(source: str, key: str, values: list[float], low: float, high: float) -> None:
-    for i, v in enumerate(values):
-        if not low <= v <= high:
-            msg = f"{source}: {key}[{i}] = {v} is outside [{low}, {high}]"
-            raise ConfigError(msg)
-
-
-def _choice(source: str, key: str, value: Any, allowed: tuple[str, ...]) -> str:
-    if value not in allowed:
-        names = [repr(a) for a in allowed]
-        expected = " or ".join(names) if len(names) == 2 else f"one of {', '.join(names)}"
-        msg = f"{source}: {key} must be {expected}, got {value!r}"
-        raise ConfigError(msg)
-    return str(value)
-
-
-#: Optional doubles of the shared section: (key, what a valid value is, test).
-_DOUBLE_RULES: tuple[tuple[str, str, Callable[[float], bool]], ...] = (
-    ("epsilon_roll", "in (0, 1)", lambda v: 0.0 < v < 1.0),
-    ("epsilon_pitch", "in (0, 1)", lambda v: 0.0 < v < 1.0),
-    ("refraction_coefficient", "finite", lambda v: True),
-    ("agreement_tolerance_arcsec", "> 0", lambda v: v > 0.0),
-    ("max_estimate_sigma_arcsec", "> 0", lambda v: v > 0.0),
-    ("error_block_s", "> 0", lambda v: v > 0.0),
-    ("theodolite_noise_arcsec", ">= 0", lambda v: v >= 0.0),
-    ("time_offset_s", "within ±1 s", lambda v: abs(v) <= 1.0),
-    ("max_time_offset_s", "> 0", lambda v: v > 0.0),
-    ("max_time_offset_sigma_s", "> 0", lambda v: v > 0.0),
-    ("motion_min_gain", "a fraction in [0, 1)", lambda v: 0.0 <= v < 1.0),
-    ("in_mission_window_s", "in [5, 600] s", lambda v: 5.0 <= v <= 600.0),
-    ("in_mission_forgetting_s", "in [10, 86400] s", lambda v: 10.0 <= v <= 86400.0),
-    ("in_mission_prior_arcsec", "in (0, 3600] ″", lambda v: 0.0 < v <= 3600.0),
-    ("in_mission_significance", "in [1, 100] σ", lambda v: 1.0 <= v <= 100.0),
-)
-
-#: Optional integers of the shared section: (key, least value).
-_INTEGER_RULES: tuple[tuple[str, int], ...] = (
-    ("min_segment_samples", 1),
-    ("motion_max_terms", 0),
-)
-
-#: Names a motion term may have: "<axis>:<regressor>" (theodolite_comp.method.motion_terms).
-MOTION_AXES: tuple[str, ...] = ("roll", "pitch", "heading")
-MOTION_REGRESSORS: tuple[str, ...] = (
-    "roll",
-    "pitch",
-    "abs_roll",
-    "abs_pitch",
-    "roll_pitch",
-    "roll_rate",
-    "pitch_rate",
-    "heading_rate",
-    "roll_accel",
-    "pitch_accel",
-)
-
-
 def motion_term_names(value: str) -> tuple[str, ...]:
     """The candidates a ``motion_terms`` value lists (separated by commas or spaces)."""
     return tuple(t for t in value.replace(",", " ").split() if t)
@@ -240,20 +166,6 @@ def _motion_terms(source: str, value: Any, key: str = "motion_terms") -> str:
     return value.strip()
 
 
-def _integer(source: str, key: str, value: Any, least: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < least:
-        msg = f"{source}: {key} must be an integer >= {least}, got {value!r}"
-        raise ConfigError(msg)
-    return value
-
-
-def _bool(source: str, key: str, value: Any) -> bool:
-    if not isinstance(value, bool):
-        msg = f"{source}: {key} must be true or false, got {value!r}"
-        raise ConfigError(msg)
-    return value
-
-
 def _check_in_mission_times(source: str, optional: Mapping[str, Any]) -> None:
     """The in-mission estimate forgets over at least one trend window."""
     window = optional.get("in_mission_window_s", Settings.in_mission_window_s)
@@ -266,85 +178,54 @@ def _check_in_mission_times(source: str, optional: Mapping[str, Any]) -> None:
         raise ConfigError(msg)
 
 
-def _optional_settings(source: str, params: Mapping[str, Any]) -> dict[str, Any]:
-    """The optional keys of the shared section that are given, validated."""
-    optional: dict[str, Any] = {}
-    for key, expected, valid in _DOUBLE_RULES:
-        if key in params:
-            value = _double(source, key, params[key])
-            if not valid(value):
-                msg = f"{source}: {key} must be {expected}, got {value}"
+def _validated(source: str, params: Mapping[str, Any]) -> dict[str, Any]:
+    """The shared keys given, each checked by its table entry; every required one must be."""
+    values: dict[str, Any] = {}
+    for entry in SHARED:
+        if entry.name not in params:
+            if entry.required:
+                msg = f"{source}: missing required parameter {entry.name!r} under '/**'"
                 raise ConfigError(msg)
-            optional[key] = value
-    if "attitude_noise_arcsec" in params:
-        noise = _doubles(source, "attitude_noise_arcsec", params["attitude_noise_arcsec"], 3)
-        _in_range(source, "attitude_noise_arcsec", noise, 0.0, 3600.0)
-        optional["attitude_noise_arcsec"] = tuple(noise)
-    for key, least in _INTEGER_RULES:
-        if key in params:
-            optional[key] = _integer(source, key, params[key], least)
-    for key in ("motion_terms", "in_mission_terms"):
-        if key in params:
-            optional[key] = _motion_terms(source, params[key], key)
-    for key in ("estimate_time_offset", "in_mission"):
-        if key in params:
-            optional[key] = _bool(source, key, params[key])
-    _check_in_mission_times(source, optional)
-    for key, allowed in (("heading_estimator", ("mean", "rms")), ("estimator", ESTIMATORS)):
-        if key in params:
-            optional[key] = _choice(source, key, params[key], allowed)
-    return optional
+            continue
+        value = params[entry.name]
+        if entry.name in MOTION_TERM_KEYS:
+            values[entry.name] = _motion_terms(source, value, entry.name)
+            continue
+        reason = entry.problem(value)
+        if reason is not None:
+            msg = f"{source}: {reason}"
+            raise ConfigError(msg)
+        values[entry.name] = tuple(value) if isinstance(value, list) else value
+    return values
 
 
-def settings_from_parameters(params: Mapping[str, Any], source: str = "<parameters>") -> Settings:
-    """Validate merged parameters into :class:`Settings`.
-
-    Raises:
-        ConfigError: A key is missing, of the wrong type, or out of range.
-    """
-    arms = [
-        tuple(_doubles(source, k, _required(source, params, k), 3))
-        for k in ("lever_arm_gps1", "lever_arm_gps2")
-    ]
-    ids = _required(source, params, "target_ids")
-    if not isinstance(ids, list) or not all(isinstance(i, str) and i for i in ids):
-        msg = f"{source}: target_ids must be a list of non-empty strings, got {ids!r}"
-        raise ConfigError(msg)
+def _targets(source: str, values: dict[str, Any]) -> tuple[Target, ...]:
+    """The targets from their parallel arrays (taken out of `values`), one per id."""
+    ids = values.pop("target_ids")
     if len(set(ids)) != len(ids):
         duplicates = sorted({i for i in ids if ids.count(i) > 1})
         msg = f"{source}: target_ids repeats {', '.join(duplicates)}"
         raise ConfigError(msg)
-    columns = {
-        k: _doubles(source, k, _required(source, params, k), len(ids))
-        for k in ("target_latitudes", "target_longitudes", "target_heights")
-    }
-    _in_range(source, "target_latitudes", columns["target_latitudes"], -90.0, 90.0)
-    _in_range(source, "target_longitudes", columns["target_longitudes"], -180.0, 180.0)
-    targets = tuple(
-        Target(i, lat, lon, h)
-        for i, lat, lon, h in zip(
-            ids,
-            columns["target_latitudes"],
-            columns["target_longitudes"],
-            columns["target_heights"],
-            strict=True,
-        )
-    )
-    url = _required(source, params, "database_url")
-    if not isinstance(url, str) or not url:
-        msg = f"{source}: database_url must be a non-empty string (sqlite:///file.db or postgresql+psycopg://...)"
-        raise ConfigError(msg)
+    columns = [values.pop(key) for key in TARGET_COLUMNS]
+    for key, column in zip(TARGET_COLUMNS, columns, strict=True):
+        if len(column) != len(ids):
+            msg = (
+                f"{source}: {key} must have {len(ids)} elements (one per target), got {len(column)}"
+            )
+            raise ConfigError(msg)
+    return tuple(Target(*row) for row in zip(ids, *columns, strict=True))
 
-    optional = _optional_settings(source, params)
-    return Settings(
-        lever_arm_gps1=arms[0],  # type: ignore[arg-type]
-        lever_arm_gps2=arms[1],  # type: ignore[arg-type]
-        targets=targets,
-        database_url=url,
-        source=source,
-        parameters=dict(params),
-        **optional,
-    )
+
+def settings_from_parameters(params: Mapping[str, Any], source: str = "<parameters>") -> Settings:
+    """Validate merged parameters into :class:`Settings` (the table: parameters.SHARED).
+
+    Raises:
+        ConfigError: A key is missing, of the wrong type, or out of range.
+    """
+    values = _validated(source, params)
+    _check_in_mission_times(source, values)
+    targets = _targets(source, values)
+    return Settings(targets=targets, source=source, parameters=dict(params), **values)
 
 
 def load_settings(path: Path | str, node_name: str | None = None) -> Settings:

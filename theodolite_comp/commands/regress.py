@@ -36,6 +36,7 @@ from theodolite_comp.database.store_retry import (
 )
 from theodolite_comp.errors import EstimationError
 from theodolite_comp.io.bag_reading import read_bag_data
+from theodolite_comp.parameters import ESTIMATORS, HEADING_ESTIMATORS
 from theodolite_comp.procedure.calibration import (
     conditions_of,
     failed_record,
@@ -92,13 +93,13 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     p.add_argument("--device-id", default="", help="theodolite id (stored condition)")
     p.add_argument(
         "--heading-estimator",
-        choices=("mean", "rms"),
+        choices=HEADING_ESTIMATORS,
         default=None,
         help="Eq. 7's ErrH estimator (default: the config's)",
     )
     p.add_argument(
         "--estimator",
-        choices=("auto", "segmented", "joint"),
+        choices=ESTIMATORS,
         default=None,
         help="how the errors are computed: 'auto' uses the paper's segmented regression "
         "where the targets fill its segments, one-sided Eq. 9 or a joint robust fit where "

@@ -90,9 +90,7 @@ from theodolite_comp.method.segmented_regression import (
 )
 from theodolite_comp.method.target_sectors import SEGMENTS, plan_target_sectors
 from theodolite_comp.method.validation import FloatArray, choice, positive_scalar
-
-#: The estimator choices (config key ``estimator``, option ``--estimator``).
-ESTIMATORS: tuple[str, ...] = ("auto", "segmented", "joint")
+from theodolite_comp.parameters import ESTIMATORS
 
 #: The attitude errors, in covariance order.
 PARAMETERS: tuple[str, str, str] = ("roll", "pitch", "heading")

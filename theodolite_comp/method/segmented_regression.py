@@ -46,9 +46,7 @@ from theodolite_comp.method.validation import (
     finite_scalar,
     positive_scalar,
 )
-
-#: Heading estimators of stage 1 (Eq. 7).
-HEADING_ESTIMATORS: tuple[str, ...] = ("mean", "rms")
+from theodolite_comp.parameters import HEADING_ESTIMATORS
 
 #: Paper's selection threshold ε_R = ε_P.
 DEFAULT_EPS: float = 0.02

@@ -50,7 +50,6 @@ from theodolite_comp.nodes.qos import (
 from theodolite_comp.nodes.ros_support import (
     ERROR,
     OK,
-    SHARED_SPECS,
     WARN,
     Diagnostics,
     NodeParameters,
@@ -58,6 +57,7 @@ from theodolite_comp.nodes.ros_support import (
     RateMeter,
     batch_subscription,
     input_values,
+    node_specs,
     run_node,
     shared_settings,
     stamp_ns,
@@ -98,58 +98,7 @@ from theodolite_comp_msgs.srv import AbortCalibration, StartCalibration
 
 NODE_NAME = "calibration_node"
 
-SPECS: tuple[ParameterSpec, ...] = (
-    *SHARED_SPECS,
-    ParameterSpec(
-        "attitude_source",
-        "attitude",
-        "Attitude input: 'attitude' (ShipAttitude) or 'imu' (REP-103 sensor_msgs/Imu).",
-        choices=("attitude", "imu"),
-    ),
-    ParameterSpec(
-        "warm_up_s",
-        1800.0,
-        "Settling time of the attitude system after power-on, s (the default of "
-        "calibration/start; a request's own value >= 0 overrides it, 0 = no warm-up).",
-        low=0.0,
-        high=86400.0,
-    ),
-    ParameterSpec(
-        "power_on_stamp",
-        0.0,
-        "ROS time (s) the attitude system was powered on; 0 = when this node started.",
-        low=0.0,
-        high=1e10,
-    ),
-    ParameterSpec(
-        "observation_s", 600.0, "Observation window of one attempt, s.", low=1.0, high=86400.0
-    ),
-    ParameterSpec(
-        "min_samples", 200, "Target observations an attempt needs.", low=1, high=10_000_000
-    ),
-    ParameterSpec("retry_delay_s", 600.0, "Wait between attempts, s.", low=0.0, high=86400.0),
-    ParameterSpec("max_attempts", 3, "Attempts before the Eq. 15 blend.", low=1, high=100),
-    ParameterSpec(
-        "require_extrapolation",
-        False,
-        "Fail an attempt that cannot be checked "
-        "against the extrapolation (fewer than 3 Ks stored) instead of accepting it.",
-    ),
-    ParameterSpec(
-        "mission_start_stamp",
-        0.0,
-        "ROS time (s) of the mission start: the procedure finalizes by then (0 = no deadline).",
-        low=0.0,
-        high=1e10,
-    ),
-    ParameterSpec("campaign", "pre_mission", "Database campaign of the records."),
-    ParameterSpec("run", "", "Database run of the records ('' = the calibration id)."),
-    ParameterSpec("ship_id", "", "Ship id stored with the records."),
-    ParameterSpec("device_id", "", "Theodolite id stored with the records."),
-    ParameterSpec(
-        "tick_period_s", 1.0, "Period of the procedure's clock ticks, s.", low=0.01, high=60.0
-    ),
-)
+SPECS: tuple[ParameterSpec, ...] = node_specs(NODE_NAME)
 
 TERMINAL_IN_FORCE = (State.ACCEPTED, State.BLENDED, State.EXTRAPOLATED)
 

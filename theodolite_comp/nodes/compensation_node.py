@@ -44,14 +44,12 @@ from theodolite_comp.nodes.messages import model_of_record, result_in_force
 from theodolite_comp.nodes.qos import (
     ATTITUDE_DEPTH,
     RESULT_QOS,
-    THEODOLITE_DEPTH,
     output_qos,
     sensor_qos,
 )
 from theodolite_comp.nodes.ros_support import (
     ERROR,
     OK,
-    SHARED_SPECS,
     WARN,
     Diagnostics,
     NodeParameters,
@@ -60,6 +58,7 @@ from theodolite_comp.nodes.ros_support import (
     batch_subscription,
     import_in_background,
     input_values,
+    node_specs,
     run_node,
     shared_settings,
     stamp_ns,
@@ -108,67 +107,7 @@ RATES_MODULE = "scipy.signal"
 #: A ship state without an attitude epoch (the fusion node's stale or no-attitude-yet state).
 STALE_STATE = "no attitude epoch (a stale state, not a sample)"
 
-SPECS: tuple[ParameterSpec, ...] = (
-    *SHARED_SPECS,
-    ParameterSpec(
-        "method",
-        "linearized",
-        "Compensation: Eq. 6/16 'linearized' or 'exact' (recomputed with the corrected attitude).",
-        choices=("linearized", "exact"),
-    ),
-    ParameterSpec(
-        "max_wait_s",
-        1.0,
-        "Longest wait (s, wall clock) for attitude newer than a "
-        "measurement before answering it anyway.",
-        low=0.0,
-        high=10.0,
-    ),
-    ParameterSpec(
-        "max_extrapolation_s",
-        0.0,
-        "Answer a measurement newer than the latest attitude at once, extrapolating the "
-        "attitude up to this far (s; 0 = wait for the attitude sample after it).",
-        low=0.0,
-        high=0.1,
-    ),
-    ParameterSpec(
-        "max_attitude_gap",
-        0.2,
-        "Longest attitude gap interpolated across, s.",
-        low=0.001,
-        high=10.0,
-    ),
-    ParameterSpec("attitude_buffer_s", 10.0, "Attitude history kept, s.", low=0.5, high=600.0),
-    ParameterSpec("deck_frame_id", "deck", "Required frame_id of theodolite/angles ('' = any)."),
-    ParameterSpec("station_frame_id", "station", "frame_id of theodolite/compensated."),
-    ParameterSpec(
-        "input_queue_depth",
-        THEODOLITE_DEPTH,
-        "Depth of the best-effort theodolite input "
-        "queue (sensor-data QoS with a deeper history for kHz rates).",
-        low=1,
-        high=100000,
-    ),
-    ParameterSpec(
-        "load_calibration_from_database",
-        True,
-        "At start-up, use the database's result in force until calibration/result brings one.",
-    ),
-    ParameterSpec(
-        "store_mission_terms",
-        True,
-        "Store the in-mission motion terms in the database (database_url) as 'in_mission' records.",
-    ),
-    ParameterSpec(
-        "mission_record_interval_s",
-        3600.0,
-        "Store the in-mission motion terms in the database this often, s (0: only when the "
-        "calibration changes and at shutdown).",
-        low=0.0,
-        high=86400.0,
-    ),
-)
+SPECS: tuple[ParameterSpec, ...] = node_specs(NODE_NAME)
 
 
 class CompensationNode(Node):

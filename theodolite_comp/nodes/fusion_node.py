@@ -36,6 +36,7 @@ from theodolite_comp.nodes.ros_support import (
     batch_subscription,
     import_in_background,
     input_values,
+    node_specs,
     run_node,
     shared_settings,
     stamp_seconds,
@@ -53,52 +54,7 @@ NODE_NAME = "fusion_node"
 #: imported in the background while the node comes up, the filter made at the first fix.
 STATION_FILTER_MODULE = "theodolite_comp.procedure.station_filter"
 
-SPECS: tuple[ParameterSpec, ...] = (
-    *SHARED_SPECS,
-    ParameterSpec(
-        "attitude_source",
-        "attitude",
-        "Attitude input: the ShipAttitude topic "
-        "'attitude' or the REP-103 sensor_msgs/Imu topic 'imu'.",
-        choices=("attitude", "imu"),
-    ),
-    ParameterSpec(
-        "attitude_timeout",
-        0.5,
-        "Attitude older than this (s) makes the state invalid.",
-        low=0.001,
-        high=60.0,
-    ),
-    ParameterSpec(
-        "gps_timeout",
-        1.0,
-        "An antenna silent longer than this (s) is out of use.",
-        low=0.01,
-        high=600.0,
-    ),
-    ParameterSpec(
-        "acceleration_sigma",
-        0.5,
-        "Ship acceleration noise of the T filter, m/s^2.",
-        low=1e-4,
-        high=100.0,
-    ),
-    ParameterSpec(
-        "default_fix_sigma",
-        0.05,
-        "Fix sigma (m) when NavSatFix has no covariance.",
-        low=1e-4,
-        high=1000.0,
-    ),
-    ParameterSpec(
-        "attitude_buffer_s",
-        10.0,
-        "Attitude history kept for interpolation, s.",
-        low=0.1,
-        high=600.0,
-    ),
-    ParameterSpec("station_frame_id", "station", "frame_id of the published state."),
-)
+SPECS: tuple[ParameterSpec, ...] = node_specs(NODE_NAME)
 
 
 class FusionNode(Node):

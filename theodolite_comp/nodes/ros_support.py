@@ -9,6 +9,7 @@ node: the default stays in force, and the log and /diagnostics say so.
 
 from __future__ import annotations
 
+import array
 import importlib
 import math
 from collections import deque
@@ -41,6 +42,7 @@ from rclpy.utilities import try_shutdown
 
 from theodolite_comp.config import Settings, settings_from_parameters
 from theodolite_comp.errors import ConfigError
+from theodolite_comp.parameters import NODES, SHARED, ParameterEntry
 
 # Diagnostic levels (bytes in rclpy's DiagnosticStatus).
 OK: bytes = DiagnosticStatus.OK
@@ -129,236 +131,88 @@ def stamp_ns(stamp: Any) -> int:
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
-_TYPES = {
-    float: ParameterType.PARAMETER_DOUBLE,
-    int: ParameterType.PARAMETER_INTEGER,
-    str: ParameterType.PARAMETER_STRING,
-    bool: ParameterType.PARAMETER_BOOL,
-}
-_ARRAY_TYPES = {
-    float: ParameterType.PARAMETER_DOUBLE_ARRAY,
-    str: ParameterType.PARAMETER_STRING_ARRAY,
-    int: ParameterType.PARAMETER_INTEGER_ARRAY,
+_TYPES: dict[str, int] = {
+    "double": ParameterType.PARAMETER_DOUBLE,
+    "integer": ParameterType.PARAMETER_INTEGER,
+    "string": ParameterType.PARAMETER_STRING,
+    "bool": ParameterType.PARAMETER_BOOL,
+    "double_list": ParameterType.PARAMETER_DOUBLE_ARRAY,
+    "string_list": ParameterType.PARAMETER_STRING_ARRAY,
 }
 
 
 @dataclass(frozen=True)
 class ParameterSpec:
-    """One node parameter: its default (which fixes its type), meaning and bounds.
+    """One node parameter as ROS declares it: an entry of theodolite_comp.parameters.
 
-    ``default=None`` with ``kind`` set declares a parameter that has no default
-    and must come from the parameter file (e.g. the lever arms).
+    A required entry (no default) is declared without a value: it must come
+    from the parameter file (e.g. the lever arms).
     """
 
-    name: str
-    default: Any
-    description: str
-    low: float | None = None
-    high: float | None = None
-    choices: tuple[str, ...] = ()
-    kind: type | None = None  # element type for list parameters, or the type without a default
-    is_list: bool = False
+    entry: ParameterEntry
+
+    @property
+    def name(self) -> str:
+        return self.entry.name
+
+    @property
+    def default(self) -> Any:
+        """The default as ROS takes it (lists, not tuples); None when required."""
+        default = self.entry.default
+        return list(default) if isinstance(default, tuple) else default
 
     def parameter_type(self) -> int:
-        element = self.kind or (type(self.default[0]) if self.is_list else type(self.default))
-        return int((_ARRAY_TYPES if self.is_list else _TYPES)[element])
+        return int(_TYPES[self.entry.kind])
 
     def descriptor(self) -> ParameterDescriptor:
-        text = self.description + (f" One of: {', '.join(self.choices)}." if self.choices else "")
-        d = ParameterDescriptor(name=self.name, type=self.parameter_type(), description=text)
-        if self.low is not None and self.high is not None:
-            if d.type == ParameterType.PARAMETER_INTEGER:
-                d.integer_range = [IntegerRange(from_value=int(self.low), to_value=int(self.high))]
-            elif d.type == ParameterType.PARAMETER_DOUBLE:
+        """Type, description and range; what a range cannot say, in additional_constraints."""
+        entry, bounds = self.entry, self.entry.bounds
+        d = ParameterDescriptor(
+            name=entry.name,
+            type=self.parameter_type(),
+            description=entry.description,
+            additional_constraints=constraints(entry),
+        )
+        if bounds is not None and bounds.low is not None and bounds.high is not None:
+            # ROS ranges are closed: an open end is refused by check() on set.
+            if entry.kind == "integer":
+                d.integer_range = [
+                    IntegerRange(from_value=int(bounds.low), to_value=int(bounds.high))
+                ]
+            elif entry.kind == "double":
                 d.floating_point_range = [
-                    FloatingPointRange(from_value=float(self.low), to_value=float(self.high))
+                    FloatingPointRange(from_value=float(bounds.low), to_value=float(bounds.high))
                 ]
         return d
 
     def check(self, value: Any) -> str | None:
-        """Why `value` is refused (beyond ROS's own type/range checks), or None."""
-        if self.choices and value not in self.choices:
-            return f"{self.name} must be one of {', '.join(self.choices)}, got {value!r}"
-        if isinstance(value, float) and not math.isfinite(value):
-            return f"{self.name} must be finite, got {value!r}"
-        return None
+        """Why `value` is refused (the table's rule, beyond ROS's type/range checks), or None."""
+        # rclpy gives double arrays as array.array.
+        return self.entry.problem(list(value) if isinstance(value, array.array) else value)
+
+
+def constraints(entry: ParameterEntry) -> str:
+    """What a valid value is, in words: choices, open ends, a list's length and elements."""
+    parts = []
+    if entry.choices:
+        parts.append(f"One of: {', '.join(entry.choices)}.")
+    if entry.length is not None:
+        parts.append(f"{entry.length} elements.")
+    if entry.bounds is not None:
+        subject = "Each element" if entry.kind == "double_list" else "Value"
+        parts.append(f"{subject} {entry.bounds}.")
+    if entry.non_empty:
+        parts.append("Not empty.")
+    return " ".join(parts)
 
 
 #: The CONTRACT keys every node reads from `/**` (the parameter file's shared section).
-SHARED_SPECS: tuple[ParameterSpec, ...] = (
-    ParameterSpec(
-        "lever_arm_gps1",
-        None,
-        "T as seen from GPS antenna 1, deck frame [x bow, y up, z starboard], m.",
-        kind=float,
-        is_list=True,
-    ),
-    ParameterSpec(
-        "lever_arm_gps2",
-        None,
-        "T as seen from GPS antenna 2, deck frame, m.",
-        kind=float,
-        is_list=True,
-    ),
-    ParameterSpec(
-        "target_ids", None, "Cooperative target ids (parallel arrays).", kind=str, is_list=True
-    ),
-    ParameterSpec(
-        "target_latitudes", None, "Target latitudes, deg, WGS-84.", kind=float, is_list=True
-    ),
-    ParameterSpec(
-        "target_longitudes", None, "Target longitudes, deg, WGS-84.", kind=float, is_list=True
-    ),
-    ParameterSpec(
-        "target_heights", None, "Target ellipsoidal heights, m.", kind=float, is_list=True
-    ),
-    ParameterSpec("database_url", "sqlite:///regression.db", "Regression database URL."),
-    ParameterSpec(
-        "epsilon_roll", 0.02, "Eq. 8 selection threshold on |dAR|, |dER|.", low=1e-6, high=0.5
-    ),
-    ParameterSpec(
-        "epsilon_pitch", 0.02, "Eq. 8 selection threshold on |dAP|, |dEP|.", low=1e-6, high=0.5
-    ),
-    ParameterSpec(
-        "min_segment_samples", 20, "Fewest samples per Eq. 8 segment.", low=1, high=1_000_000
-    ),
-    ParameterSpec("heading_estimator", "mean", "ErrH estimator of Eq. 7.", choices=("mean", "rms")),
-    ParameterSpec(
-        "refraction_coefficient", 0.0, "Refraction coefficient k (0 = off).", low=0.0, high=1.0
-    ),
-    ParameterSpec(
-        "agreement_tolerance_arcsec",
-        6.0,
-        "Pre-mission agreement tolerance, ″.",
-        low=1e-3,
-        high=3600.0,
-    ),
-    ParameterSpec(
-        "estimator",
-        "auto",
-        "How a calibration is computed: 'auto' (what the geometry determines), "
-        "'segmented' (the paper's Eq. 7-9 only) or 'joint'.",
-        choices=("auto", "segmented", "joint"),
-    ),
-    ParameterSpec(
-        "max_estimate_sigma_arcsec",
-        3.0,
-        "Largest standard error of a determined attitude error, ″; beyond it a calibration "
-        "is refused.",
-        low=1e-3,
-        high=3600.0,
-    ),
-    ParameterSpec(
-        "error_block_s",
-        30.0,
-        "Window of possibly correlated residuals for the standard errors, s.",
-        low=1e-3,
-        high=86400.0,
-    ),
-    ParameterSpec(
-        "theodolite_noise_arcsec",
-        2.0,
-        "Random error of one theodolite azimuth/elevation reading, ″ (1σ).",
-        low=0.0,
-        high=3600.0,
-    ),
-    ParameterSpec(
-        "attitude_noise_arcsec",
-        [1.0, 1.0, 2.0],
-        "Random error of one attitude sample [roll, pitch, heading], ″ (1σ).",
-        kind=float,
-        is_list=True,
-    ),
-    ParameterSpec(
-        "time_offset_s",
-        0.0,
-        "Known clock offset, attitude stamp minus measurement epoch, s (applied before any "
-        "estimate).",
-        low=-1.0,
-        high=1.0,
-    ),
-    ParameterSpec(
-        "estimate_time_offset",
-        True,
-        "Estimate the clock offset with the attitude errors (from the ship's motion).",
-    ),
-    ParameterSpec(
-        "max_time_offset_s",
-        0.05,
-        "Largest |clock offset| accepted, s; beyond it a calibration is refused (clock fault).",
-        low=1e-6,
-        high=10.0,
-    ),
-    ParameterSpec(
-        "max_time_offset_sigma_s",
-        0.0002,
-        "Largest standard error of a determined clock offset, s; beyond it the offset is "
-        "not applied.",
-        low=1e-9,
-        high=10.0,
-    ),
-    ParameterSpec(
-        "motion_terms",
-        "auto",
-        "Motion-correlated attitude-error terms a calibration may keep: 'auto' (the "
-        "default candidates), 'none' (constants only) or the candidates, "
-        "'<axis>:<regressor>' separated by commas.",
-    ),
-    ParameterSpec(
-        "motion_min_gain",
-        0.01,
-        "Least fall of the held-out residual RMS for a motion term to be kept (fraction).",
-        low=0.0,
-        high=0.99,
-    ),
-    ParameterSpec(
-        "motion_max_terms",
-        6,
-        "Most motion terms a calibration keeps.",
-        low=0,
-        high=18,
-    ),
-    ParameterSpec(
-        "in_mission",
-        True,
-        "Measure the motion part of the attitude error in the mission itself (from the "
-        "tracked object's smooth track), the calibration's terms as the prior.",
-    ),
-    ParameterSpec(
-        "in_mission_terms",
-        "auto",
-        "Terms a mission estimates: 'auto' (the calibration's and the wave-band terms) or "
-        "'<axis>:<regressor>' separated by commas.",
-    ),
-    ParameterSpec(
-        "in_mission_window_s",
-        20.0,
-        "Trend window of the tracked object's direction, s (several wave periods).",
-        low=5.0,
-        high=600.0,
-    ),
-    ParameterSpec(
-        "in_mission_forgetting_s",
-        180.0,
-        "Forgetting time of the in-mission estimate, s.",
-        low=10.0,
-        high=86400.0,
-    ),
-    ParameterSpec(
-        "in_mission_prior_arcsec",
-        10.0,
-        "How far a term may move from the calibration's, ″ of error at a working motion.",
-        low=1e-3,
-        high=3600.0,
-    ),
-    ParameterSpec(
-        "in_mission_significance",
-        4.0,
-        "Least fall of χ² (in σ) for the mission to free a term from the calibration's.",
-        low=1.0,
-        high=100.0,
-    ),
-)
+SHARED_SPECS: tuple[ParameterSpec, ...] = tuple(ParameterSpec(e) for e in SHARED)
+
+
+def node_specs(node_name: str) -> tuple[ParameterSpec, ...]:
+    """What a node declares: the shared parameters, then its own (parameters.NODES)."""
+    return (*SHARED_SPECS, *(ParameterSpec(e) for e in NODES[node_name]))
 
 
 @dataclass
