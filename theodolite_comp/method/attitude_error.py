@@ -4,12 +4,19 @@
 with their standard errors and the id of the calibration they came from, and
 offers the verbs a user thinks in:
 
+* :meth:`~AttitudeErrorModel.fit`: estimate it from target observations by the
+  production estimator (:func:`~theodolite_comp.method.estimator_choice.estimate_attitude_errors`:
+  the paper's method or what the geometry determines, the clock offset, motion terms);
 * :meth:`~AttitudeErrorModel.offset`: (ErrA, ErrE) at given angles (Eq. 6);
-* :meth:`~AttitudeErrorModel.apply`: compensated station angles (Eq. 16, or exact);
+* :meth:`~AttitudeErrorModel.apply`: compensated station angles (Eq. 16, or exact),
+  with the attitude rates a model with motion terms needs;
 * :meth:`~AttitudeErrorModel.reverse`: the deck angles at which the theodolite
   sees a given true station direction (e.g. to point at a surveyed target);
-* ``fit_segmented`` / ``fit_conventional`` / ``fit_joint``: estimate it from
-  target observations, with standard errors.
+* ``fit_segmented`` / ``fit_conventional`` / ``fit_joint``: one estimator each
+  (the paper's, ordinary and robust least squares), for comparisons.
+
+The model keeps one covariance over its parameters; the standard errors
+``sigma_roll`` ... are read from it. docs/python_api.md shows a session.
 
 Parameters (all rad; an error is measured minus true attitude):
 
@@ -26,22 +33,22 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
-from dataclasses import fields as dataclass_fields
+from dataclasses import dataclass, replace
 from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from theodolite_comp.errors import InputError
-from theodolite_comp.method.angles import ARCSEC
-from theodolite_comp.method.compensation import CompensationResult, compensate
+from theodolite_comp.method.angles import ARCSEC, wrap_pi
+from theodolite_comp.method.compensation import CompensationResult, MeasurementNoise, compensate
 from theodolite_comp.method.covariance import ATTITUDE_PARAMETERS, ParameterCovariance
+from theodolite_comp.method.estimator_choice import estimate_attitude_errors
 from theodolite_comp.method.frames import AnglePair, _station_to_deck
 from theodolite_comp.method.joint_regression import conventional_regression, joint_robust_fit
 from theodolite_comp.method.motion_terms import MotionModel
-from theodolite_comp.method.partials import angle_errors
-from theodolite_comp.method.residuals import Observations
+from theodolite_comp.method.partials import _angle_errors, angle_errors
+from theodolite_comp.method.residuals import Observations, rms
 from theodolite_comp.method.segmented_regression import segmented_regression
 from theodolite_comp.method.validation import (
     azimuth_array,
@@ -78,22 +85,69 @@ class ErrorEstimate(Protocol):
     def method(self) -> str: ...
 
 
-@dataclass(frozen=True)
+#: The axes of the three errors, in covariance order (``err_<axis>``, ``sigma_<axis>``).
+ERROR_AXES: tuple[str, str, str] = ("roll", "pitch", "heading")
+
+#: A record's fields (:meth:`AttitudeErrorModel.to_dict`), in CONTRACT order.
+RECORD_FIELDS: tuple[str, ...] = (
+    *(f"err_{a}" for a in ERROR_AXES),
+    *(f"sigma_{a}" for a in ERROR_AXES),
+    "calibration_id",
+    "method",
+    "covariance",
+    "time_offset",
+    "motion",
+    "rms_azimuth_after",
+    "rms_elevation_after",
+)
+
+#: Relative disagreement tolerated between a standard error given and the covariance's.
+SIGMA_TOLERANCE: float = 1e-6
+
+
+def _one_covariance(
+    sigmas: Mapping[str, float | None], covariance: ParameterCovariance | None
+) -> ParameterCovariance | None:
+    """The model's one covariance: the one given (each sigma given beside it must be its
+    own), else the diagonal of three standard errors, else None."""
+    given = {
+        name: finite_scalar(name, value, 0.0, math.inf)
+        for name, value in sigmas.items()
+        if value is not None
+    }
+    if covariance is not None:
+        for name, value in given.items():
+            parameter = "err_" + name.removeprefix("sigma_")
+            own = covariance.sigma(parameter) if parameter in covariance.parameters else None
+            if own is None or not math.isclose(value, own, rel_tol=SIGMA_TOLERANCE, abs_tol=1e-15):
+                raise InputError(
+                    f"{name}: {value!r} is not the covariance's standard error of {parameter} "
+                    f"({own!r}); give the covariance alone"
+                )
+        return covariance
+    if not given:
+        return None
+    if len(given) < len(sigmas):
+        missing = ", ".join(n for n in sigmas if n not in given)
+        raise InputError(f"{missing}: missing; give all three standard errors, or a covariance")
+    diagonal = np.diag(np.square(np.array(list(given.values()), dtype=np.float64)))
+    return ParameterCovariance.of(ATTITUDE_PARAMETERS, diagonal)
+
+
+@dataclass(frozen=True, init=False)
 class AttitudeErrorModel:
-    """Constant attitude errors (ErrR, ErrP, ErrH) with standard errors.
+    """Constant attitude errors (ErrR, ErrP, ErrH), their covariance, and motion terms.
 
     Attributes:
         err_roll: ErrR, rad.
         err_pitch: ErrP, rad.
         err_heading: ErrH, rad.
-        sigma_roll: Standard error of ErrR, rad; None when unknown.
-        sigma_pitch: Standard error of ErrP, rad; None when unknown.
-        sigma_heading: Standard error of ErrH, rad; None when unknown.
         calibration_id: Id of the calibration ("" for a hand-made model).
-        method: The estimator that produced it ("segmented", "conventional",
-            "joint_robust", or "" when given by hand).
-        covariance: Covariance of the parameters, for the compensated angles'
-            uncertainty; None = unknown (the standard errors alone, if given).
+        method: The estimator that produced it ("segmented", "one-sided", "joint",
+            "conventional", "joint_robust", or "" when given by hand).
+        covariance: Covariance of the parameters (the three errors, then the clock
+            offset and the motion terms when estimated), for the standard errors and
+            the compensated angles' uncertainty; None = unknown.
         time_offset: Clock offset, attitude stamp minus measurement epoch, s
             (METHOD.md §9): the attitude of a measurement is the one stamped
             ``t + time_offset`` (applied by the stream compensation).
@@ -103,14 +157,14 @@ class AttitudeErrorModel:
         rms_azimuth_after: RMS of the calibration's azimuth residuals after its fit, rad
             (NaN: unknown): what it left unexplained, the least random σ it states.
         rms_elevation_after: The same of the elevation, rad.
+
+    The standard errors ``sigma_roll``, ``sigma_pitch``, ``sigma_heading`` are
+    read from the covariance (None without one).
     """
 
     err_roll: float = 0.0
     err_pitch: float = 0.0
     err_heading: float = 0.0
-    sigma_roll: float | None = None
-    sigma_pitch: float | None = None
-    sigma_heading: float | None = None
     calibration_id: str = ""
     method: str = ""
     covariance: ParameterCovariance | None = None
@@ -119,38 +173,108 @@ class AttitudeErrorModel:
     rms_azimuth_after: float = math.nan
     rms_elevation_after: float = math.nan
 
-    def __post_init__(self) -> None:
-        """Require finite errors and finite non-negative sigmas; a covariance from the sigmas."""
-        for name in ("err_roll", "err_pitch", "err_heading", "time_offset"):
-            object.__setattr__(self, name, finite_scalar(name, getattr(self, name)))
-        for name in ("sigma_roll", "sigma_pitch", "sigma_heading"):
-            value = getattr(self, name)
-            if value is not None:
-                object.__setattr__(self, name, finite_scalar(name, value, 0.0, math.inf))
-        for name in ("rms_azimuth_after", "rms_elevation_after"):
-            value = float(getattr(self, name))
-            object.__setattr__(
-                self, name, value if math.isfinite(value) and value >= 0 else math.nan
-            )
-        if not isinstance(self.calibration_id, str):
-            raise InputError(f"calibration_id: expected a string, got {self.calibration_id!r}")
-        if self.covariance is not None and not isinstance(self.covariance, ParameterCovariance):
-            raise InputError(f"covariance: expected a ParameterCovariance, got {self.covariance!r}")
-        if self.motion is not None and not isinstance(self.motion, MotionModel):
-            raise InputError(f"motion: expected a MotionModel, got {self.motion!r}")
-        if self.motion is not None and not self.motion.terms:
-            object.__setattr__(self, "motion", None)
-        sigmas = (self.sigma_roll, self.sigma_pitch, self.sigma_heading)
-        if self.covariance is None and all(v is not None for v in sigmas):
-            diagonal = np.diag(np.square(np.array(sigmas, dtype=np.float64)))
-            object.__setattr__(
-                self, "covariance", ParameterCovariance.of(ATTITUDE_PARAMETERS, diagonal)
-            )
+    def __init__(
+        self,
+        err_roll: float = 0.0,
+        err_pitch: float = 0.0,
+        err_heading: float = 0.0,
+        *,
+        sigma_roll: float | None = None,
+        sigma_pitch: float | None = None,
+        sigma_heading: float | None = None,
+        calibration_id: str = "",
+        method: str = "",
+        covariance: ParameterCovariance | None = None,
+        time_offset: float = 0.0,
+        motion: MotionModel | None = None,
+        rms_azimuth_after: float = math.nan,
+        rms_elevation_after: float = math.nan,
+    ) -> None:
+        """Check the values; the covariance is the one given, else that of three sigmas.
+
+        Args:
+            err_roll: ErrR, rad.
+            err_pitch: ErrP, rad.
+            err_heading: ErrH, rad.
+            sigma_roll: Standard error of ErrR, rad: with the other two and no
+                covariance, a diagonal covariance; beside a covariance, it must be
+                the covariance's own (so that the two cannot disagree).
+            sigma_pitch: Standard error of ErrP, rad.
+            sigma_heading: Standard error of ErrH, rad.
+            calibration_id: See the class attributes (and the rest).
+            method: The estimator.
+            covariance: The parameters' covariance.
+            time_offset: Clock offset, s.
+            motion: Motion terms (empty: None).
+            rms_azimuth_after: Residual RMS after the fit, rad (not finite or < 0: NaN).
+            rms_elevation_after: The same of the elevation, rad.
+
+        Raises:
+            InputError: a non-finite error or offset, a negative or non-finite sigma,
+                one or two sigmas without a covariance, a sigma that is not the
+                covariance's, or a field of the wrong type.
+        """
+        for name, value in (
+            ("err_roll", err_roll),
+            ("err_pitch", err_pitch),
+            ("err_heading", err_heading),
+            ("time_offset", time_offset),
+        ):
+            object.__setattr__(self, name, finite_scalar(name, value))
+        for name, value in (
+            ("rms_azimuth_after", rms_azimuth_after),
+            ("rms_elevation_after", rms_elevation_after),
+        ):
+            rms_value = float(value)
+            ok = math.isfinite(rms_value) and rms_value >= 0
+            object.__setattr__(self, name, rms_value if ok else math.nan)
+        if not isinstance(calibration_id, str):
+            raise InputError(f"calibration_id: expected a string, got {calibration_id!r}")
+        if covariance is not None and not isinstance(covariance, ParameterCovariance):
+            raise InputError(f"covariance: expected a ParameterCovariance, got {covariance!r}")
+        if motion is not None and not isinstance(motion, MotionModel):
+            raise InputError(f"motion: expected a MotionModel, got {motion!r}")
+        object.__setattr__(self, "calibration_id", calibration_id)
+        object.__setattr__(self, "method", method)
+        object.__setattr__(self, "motion", motion if motion is not None and motion.terms else None)
+        sigmas = {
+            "sigma_roll": sigma_roll,
+            "sigma_pitch": sigma_pitch,
+            "sigma_heading": sigma_heading,
+        }
+        object.__setattr__(self, "covariance", _one_covariance(sigmas, covariance))
+
+    @property
+    def sigma_roll(self) -> float | None:
+        """Standard error of ErrR, rad, from the covariance (None: unknown)."""
+        return self._sigma("err_roll")
+
+    @property
+    def sigma_pitch(self) -> float | None:
+        """Standard error of ErrP, rad (None: unknown)."""
+        return self._sigma("err_pitch")
+
+    @property
+    def sigma_heading(self) -> float | None:
+        """Standard error of ErrH, rad (None: unknown)."""
+        return self._sigma("err_heading")
+
+    def _sigma(self, name: str) -> float | None:
+        known = self.covariance
+        return known.sigma(name) if known is not None and name in known.parameters else None
 
     # --- the verbs ---------------------------------------------------------------
 
     def offset(
-        self, A: ArrayLike, E: ArrayLike, R: ArrayLike, P: ArrayLike, H: ArrayLike
+        self,
+        A: ArrayLike,
+        E: ArrayLike,
+        R: ArrayLike,
+        P: ArrayLike,
+        H: ArrayLike,
+        *,
+        rates: tuple[ArrayLike, ArrayLike, ArrayLike] | None = None,
+        accelerations: tuple[ArrayLike, ArrayLike, ArrayLike] | None = None,
     ) -> AnglePair:
         """Station-angle errors (ErrA, ErrE) at the given angles, Eq. 6.
 
@@ -161,14 +285,20 @@ class AttitudeErrorModel:
             P: Measured pitch, rad.
             H: Measured heading, rad (checked; it does not change the offsets,
                 since dAH = 1 and dEH = 0).
+            rates: (Ṙ, Ṗ, Ḣ) at each sample, rad/s, for motion terms in rates.
+            accelerations: (R̈, P̈, Ḧ), rad/s², for terms in them (None: 0).
 
         Returns:
-            ``(ErrA, ErrE)``: to be *subtracted* from (CA, CE), rad.
+            ``(ErrA, ErrE)``: to be *subtracted* from (CA, CE), rad. With motion
+            terms, Eq. 6 of δ at each sample: the linearized compensation's correction.
 
         Raises:
-            InputError: bad angles.
+            InputError: bad angles; motion terms in rates and no rates.
         """
         azimuth_array("H", H)
+        if self.motion is not None:
+            result = self.apply(A, E, R, P, H, rates=rates, accelerations=accelerations)
+            return AnglePair(result.correction_azimuth, result.correction_elevation)
         return angle_errors(
             A,
             E,
@@ -188,8 +318,17 @@ class AttitudeErrorModel:
         H: ArrayLike,
         *,
         method: str = "linearized",
+        rates: tuple[ArrayLike, ArrayLike, ArrayLike] | None = None,
+        accelerations: tuple[ArrayLike, ArrayLike, ArrayLike] | None = None,
+        noise: MeasurementNoise | None = None,
     ) -> CompensationResult:
         """Compensated station angles (Eq. 16, or the exact recomputation).
+
+        The production compensation (:func:`theodolite_comp.method.compensation.compensate`):
+        δ at each sample is the constants plus the motion terms evaluated at its
+        attitude, rates and accelerations. The attitude given is the one valid at
+        each measurement: this does not shift epochs by ``time_offset`` (the stream
+        compensation interpolates the attitude at ``t + time_offset``).
 
         Args:
             A: Deck azimuth, rad.
@@ -198,14 +337,31 @@ class AttitudeErrorModel:
             P: Measured pitch, rad.
             H: Measured heading, rad.
             method: "linearized" or "exact".
+            rates: (Ṙ, Ṗ, Ḣ) at each sample, rad/s: needed by motion terms in
+                rates or accelerations; with them the clock offset's σ is propagated.
+            accelerations: (R̈, P̈, Ḧ), rad/s² (None with rates: 0).
+            noise: Random errors of one reading, added to the covariance's share of
+                the output σ (None: the covariance's alone).
 
         Returns:
-            The compensation result (angles, raw angles, correction, status, id).
+            The compensation result (angles, raw angles, correction, status, σ, id).
 
         Raises:
-            InputError: see :func:`theodolite_comp.method.compensation.compensate`.
+            InputError: see :func:`theodolite_comp.method.compensation.compensate`
+                (among them: motion terms in rates and no rates).
         """
-        return compensate(A, E, R, P, H, calibration=self, method=method)
+        return compensate(
+            A,
+            E,
+            R,
+            P,
+            H,
+            calibration=self,
+            method=method,
+            noise=noise,
+            rates=rates,
+            accelerations=accelerations,
+        )
 
     def reverse(
         self, CA: ArrayLike, CE: ArrayLike, R: ArrayLike, P: ArrayLike, H: ArrayLike
@@ -241,27 +397,85 @@ class AttitudeErrorModel:
     # --- construction ------------------------------------------------------------
 
     @classmethod
-    def from_estimate(cls, estimate: ErrorEstimate, calibration_id: str = "") -> AttitudeErrorModel:
-        """The model of an estimator's result (any of the three).
+    def fit(
+        cls,
+        observations: Observations,
+        estimator: str = "auto",
+        *,
+        calibration_id: str = "",
+        **options: Any,
+    ) -> AttitudeErrorModel:
+        """Fit by the production estimator (the calibration's: ``regress``, the nodes).
+
+        :func:`~theodolite_comp.method.estimator_choice.estimate_attitude_errors`
+        with the same options gives the same errors, covariance, clock offset and
+        motion terms; the residual RMS after the fit is that of the production
+        record (on the observations aligned by the clock offset).
 
         Args:
-            estimate: A segmented, conventional or joint-robust result.
+            observations: Target observations with residuals (with epochs ``t``
+                for ``blocks``, and rates for the clock offset and motion terms).
+            estimator: "auto" (what the data determine), "segmented" (the
+                paper's Eq. 7-9) or "joint" (the joint robust fit).
+            calibration_id: Id to give the calibration.
+            **options: Passed to ``estimate_attitude_errors``: ``blocks``
+                (:func:`~theodolite_comp.method.residuals.time_blocks`, as production
+                does), ``time_offset`` (:class:`TimeOffsetOptions`), ``motion``
+                (:class:`SelectionOptions`), ``max_sigma``, ``eps_roll``, ``eps_pitch``,
+                ``heading_estimator``, ``min_samples``, ``min_leverage``,
+                ``weights``, ``advice``. Their defaults are that function's (no
+                clock offset, no motion terms, every sample its own block).
+
+        Returns:
+            The fitted model: errors, one covariance over every fitted parameter,
+            clock offset, motion terms, residual RMS after.
+
+        Raises:
+            InputError: an unknown estimator or bad options.
+            SegmentShortfallError: ``estimator="segmented"`` and a segment is short.
+            UndeterminedError: a parameter is not determined (``auto`` or ``joint``).
+            TimeOffsetError: the clock offset is beyond its bound.
+            EstimationError: too few observations.
+        """
+        estimate = estimate_attitude_errors(observations, estimator=estimator, **options)
+        after = residual_rms_after(
+            observations.shifted(estimate.time_offset),
+            estimate.err_roll,
+            estimate.err_pitch,
+            estimate.err_heading,
+            estimate.motion,
+        )
+        return replace(
+            cls.from_estimate(estimate, calibration_id),
+            method=estimate.estimator,  # as the production record names it
+            rms_azimuth_after=after[0],
+            rms_elevation_after=after[1],
+        )
+
+    @classmethod
+    def from_estimate(cls, estimate: ErrorEstimate, calibration_id: str = "") -> AttitudeErrorModel:
+        """The model of an estimator's result (any of the three, or the production one).
+
+        Args:
+            estimate: A segmented, conventional, joint-robust or
+                :class:`~theodolite_comp.method.estimator_choice.AttitudeEstimate` result.
             calibration_id: Id to give the calibration.
 
         Returns:
-            The model, with the estimate's standard errors and method.
+            The model, with the estimate's covariance (else its standard errors) and method.
         """
         matrix = getattr(estimate, "covariance", None)
         names = getattr(estimate, "parameters", ATTITUDE_PARAMETERS)
         tau = float(getattr(estimate, "time_offset", 0.0))
         motion = getattr(estimate, "motion", None)
+        alone = matrix is None  # the standard errors alone: a diagonal covariance
         return cls(
-            err_roll=estimate.err_roll,
-            err_pitch=estimate.err_pitch,
-            err_heading=estimate.err_heading,
-            sigma_roll=estimate.sigma_roll,
-            sigma_pitch=estimate.sigma_pitch,
-            sigma_heading=estimate.sigma_heading,
+            estimate.err_roll,
+            estimate.err_pitch,
+            estimate.err_heading,
+            sigma_roll=estimate.sigma_roll if alone else None,
+            sigma_pitch=estimate.sigma_pitch if alone else None,
+            sigma_heading=estimate.sigma_heading if alone else None,
             calibration_id=calibration_id,
             method=estimate.method,
             covariance=None if matrix is None else ParameterCovariance.of(names, matrix),
@@ -332,7 +546,7 @@ class AttitudeErrorModel:
 
     def to_dict(self) -> dict[str, Any]:
         """Fields under their CONTRACT names (err_roll, ..., calibration_id), rad."""
-        out = {f.name: getattr(self, f.name) for f in dataclass_fields(self)}
+        out = {name: getattr(self, name) for name in RECORD_FIELDS}
         if self.covariance is not None:
             out["covariance"] = self.covariance.to_json_dict()
         out["motion"] = None if self.motion is None else self.motion.to_json_dict()
@@ -405,3 +619,19 @@ class AttitudeErrorModel:
         ident = f"id {self.calibration_id}" if self.calibration_id else ""
         tags = ", ".join(t for t in (self.method, ident) if t)
         return body + (f" [{tags}]" if tags else "")
+
+
+def residual_rms_after(
+    obs: Observations,
+    err_roll: float,
+    err_pitch: float,
+    err_heading: float,
+    motion: MotionModel | None = None,
+) -> tuple[float, float]:
+    """RMS of ErrA, ErrE left after removing Eq. 6's error for the given attitude errors
+    (the constants, plus the motion terms (M1) at each sample when given)."""
+    delta = np.tile(np.array([err_roll, err_pitch, err_heading]), (obs.n_samples, 1))
+    if motion is not None:
+        delta = delta + motion.error(obs)
+    model = _angle_errors(obs.partials, delta[:, 0], delta[:, 1], delta[:, 2])
+    return rms(wrap_pi(obs.err_a - model[0])), rms(obs.err_e - model[1])

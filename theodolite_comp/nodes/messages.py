@@ -91,7 +91,9 @@ def result_in_force(msg: Any) -> AttitudeErrorModel | None:
             covariance = ParameterCovariance(tuple(names), tuple(msg.covariance))
         except InputError:
             covariance = None  # a malformed covariance: the errors stay usable, σ from the stddevs
-    sigmas = [getattr(msg, f"err_{a}_stddev", math.nan) for a in ("roll", "pitch", "heading")]
+    stddevs = [getattr(msg, f"err_{a}_stddev", math.nan) for a in ("roll", "pitch", "heading")]
+    # The model keeps one covariance: the stddevs stand in only for a missing one.
+    sigmas = stddevs if covariance is None and all(map(math.isfinite, stddevs)) else [None] * 3
     try:
         motion = _motion_of(msg)
     except InputError:
@@ -100,9 +102,9 @@ def result_in_force(msg: Any) -> AttitudeErrorModel | None:
         err_roll=msg.err_roll,
         err_pitch=msg.err_pitch,
         err_heading=msg.err_heading,
-        sigma_roll=sigmas[0] if math.isfinite(sigmas[0]) else None,
-        sigma_pitch=sigmas[1] if math.isfinite(sigmas[1]) else None,
-        sigma_heading=sigmas[2] if math.isfinite(sigmas[2]) else None,
+        sigma_roll=sigmas[0],
+        sigma_pitch=sigmas[1],
+        sigma_heading=sigmas[2],
         calibration_id=msg.calibration_id,
         method=getattr(msg, "estimator", "") or "segmented",
         covariance=covariance,
@@ -115,13 +117,16 @@ def result_in_force(msg: Any) -> AttitudeErrorModel | None:
 
 def model_of_record(record: CalibrationRecord) -> AttitudeErrorModel:
     """The calibration a stored record puts in force (errors, standard errors, covariance)."""
+    ses = (record.err_roll_se, record.err_pitch_se, record.err_heading_se)
+    # The model keeps one covariance: the standard errors stand in only for a missing one.
+    sigmas = ses if record.covariance is None and None not in ses else (None, None, None)
     return AttitudeErrorModel(
         err_roll=record.err_roll,
         err_pitch=record.err_pitch,
         err_heading=record.err_heading,
-        sigma_roll=record.err_roll_se,
-        sigma_pitch=record.err_pitch_se,
-        sigma_heading=record.err_heading_se,
+        sigma_roll=sigmas[0],
+        sigma_pitch=sigmas[1],
+        sigma_heading=sigmas[2],
         calibration_id=record.calibration_id,
         method=record.estimator or "segmented",
         covariance=record.covariance,

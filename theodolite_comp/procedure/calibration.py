@@ -22,8 +22,9 @@ import numpy as np
 
 from theodolite_comp.config import Settings, motion_term_names
 from theodolite_comp.errors import EstimationError, InputError
-from theodolite_comp.method.angles import ARCSEC, wrap_pi
+from theodolite_comp.method.angles import ARCSEC
 from theodolite_comp.method.attitude import Attitude
+from theodolite_comp.method.attitude_error import residual_rms_after
 from theodolite_comp.method.covariance import ParameterCovariance
 from theodolite_comp.method.estimator_choice import (
     AttitudeEstimate,
@@ -34,8 +35,7 @@ from theodolite_comp.method.estimator_choice import (
 from theodolite_comp.method.fusion_weights import FusionWeights, estimate_fusion_weights
 from theodolite_comp.method.geodesy import Geodetic
 from theodolite_comp.method.motion_selection import SelectionOptions
-from theodolite_comp.method.motion_terms import CANDIDATES, MotionModel
-from theodolite_comp.method.partials import _angle_errors
+from theodolite_comp.method.motion_terms import CANDIDATES
 from theodolite_comp.method.residuals import Observations, rms, time_blocks
 from theodolite_comp.method.sea_state import SeaState, estimate_sea_state
 from theodolite_comp.method.segmented_regression import SegmentEstimates
@@ -223,22 +223,6 @@ def motion_options(settings: Settings) -> SelectionOptions | None:
         max_terms=settings.motion_max_terms,
         max_effect_sigma=settings.max_estimate_sigma_arcsec * ARCSEC,
     )
-
-
-def residual_rms_after(
-    obs: Observations,
-    err_roll: float,
-    err_pitch: float,
-    err_heading: float,
-    motion: MotionModel | None = None,
-) -> tuple[float, float]:
-    """RMS of ErrA, ErrE left after removing Eq. 6's error for the given attitude errors
-    (the constants, plus the motion terms (M1) at each sample when given)."""
-    delta = np.tile(np.array([err_roll, err_pitch, err_heading]), (obs.n_samples, 1))
-    if motion is not None:
-        delta = delta + motion.error(obs)
-    model = _angle_errors(obs.partials, delta[:, 0], delta[:, 1], delta[:, 2])
-    return rms(wrap_pi(obs.err_a - model[0])), rms(obs.err_e - model[1])
 
 
 def regress(

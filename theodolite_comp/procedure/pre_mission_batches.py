@@ -17,6 +17,7 @@ import numpy as np
 from theodolite_comp.config import Settings
 from theodolite_comp.method.angles import ARCSEC
 from theodolite_comp.method.attitude import Attitude
+from theodolite_comp.method.attitude_error import residual_rms_after
 from theodolite_comp.method.geodesy import Geodetic
 from theodolite_comp.method.motion_terms import MotionModel
 from theodolite_comp.method.sea_state import SeaState
@@ -26,7 +27,6 @@ from theodolite_comp.procedure.calibration import (
     merge_observations,
     paired_gps_epochs,
     regress,
-    residual_rms_after,
     sea_state_of,
 )
 from theodolite_comp.procedure.calibration_record import Source
