@@ -36,7 +36,6 @@ if TYPE_CHECKING:
     from theodolite_comp.method.compensation import CompensationResult, MeasurementNoise
     from theodolite_comp.method.covariance import ParameterCovariance
     from theodolite_comp.method.estimator_choice import (
-        ESTIMATORS,
         AttitudeEstimate,
         TimeOffsetError,
         TimeOffsetOptions,
@@ -46,6 +45,7 @@ if TYPE_CHECKING:
     from theodolite_comp.method.motion_selection import SelectionOptions
     from theodolite_comp.method.motion_terms import CANDIDATES, MotionModel
     from theodolite_comp.method.residuals import Observations, time_blocks
+    from theodolite_comp.parameters import ESTIMATORS
 
 #: Where each public name lives (module, relative to ``theodolite_comp``).
 _HOMES: dict[str, str] = {
@@ -54,7 +54,7 @@ _HOMES: dict[str, str] = {
     "time_blocks": "method.residuals",
     "estimate_attitude_errors": "method.estimator_choice",
     "AttitudeEstimate": "method.estimator_choice",
-    "ESTIMATORS": "method.estimator_choice",
+    "ESTIMATORS": "parameters",
     "TimeOffsetOptions": "method.estimator_choice",
     "SelectionOptions": "method.motion_selection",
     "CANDIDATES": "method.motion_terms",
