@@ -61,6 +61,7 @@ from theodolite_comp.method.partials import (
     _angle_errors,
     _partials,
     _station_angles_and_partials,
+    eq6_rows,
 )
 from theodolite_comp.method.validation import (
     AZIMUTH_LIMIT,
@@ -270,8 +271,7 @@ def angle_uncertainty(
     """
     p = _partials(A, E, R, P)
     cov = np.diag(np.square(UNCALIBRATED_SIGMAS)) if covariance is None else covariance
-    ja = np.stack((p.dar, p.dap, np.ones_like(p.dar)), axis=-1)
-    je = np.stack((p.der, p.dep, np.zeros_like(p.der)), axis=-1)
+    ja, je = eq6_rows(p)
     if error_jacobian is not None and covariance is not None:
         # Eq. 6 per parameter: ErrA = (dAR, dAP, 1)·δ, ErrE = (dER, dEP, 0)·δ.
         ja = np.einsum("...i,...ip->...p", ja, error_jacobian)

@@ -6,6 +6,11 @@ the parameter names (CONTRACT field names: ``err_roll``, ``err_pitch``,
 ``err_heading``, ...), so that a record, a message and the compensation that
 propagates it to each measurement all read the same matrix. Units are those
 of the parameters (rad for angles): the matrix holds rad² and so on.
+
+The numeric kernels every estimator shares are here too: the rank test of a
+design (:func:`rank_deficient`, :func:`null_direction`, one tolerance,
+:data:`RANK_RTOL`) and the small-sample correction of a (cluster-)robust
+covariance (:func:`cr1_correction`).
 """
 
 from __future__ import annotations
@@ -15,7 +20,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from theodolite_comp.errors import InputError
 from theodolite_comp.method.validation import FloatArray
@@ -25,6 +30,71 @@ ATTITUDE_PARAMETERS: tuple[str, str, str] = ("err_roll", "err_pitch", "err_headi
 
 #: Relative asymmetry tolerated before a matrix is refused as not a covariance.
 SYMMETRY_TOLERANCE: float = 1e-9
+
+
+#: The rank tolerance: a singular value at most this fraction of the largest counts as zero.
+#: Relative, so that it does not depend on the units or the weights of the rows. 1e-12 is
+#: above the rounding of an SVD (a design singular in exact arithmetic computes its smallest
+#: at 1e-17..1e-15 of the largest in the tests, about sqrt(rows)·eps ≈ 3e-13 at most for the
+#: 2·10⁶ rows of a 24 h record) and below any geometry that determines something (10¹² times
+#: the noise in the estimates: undetermined whatever the tolerance). It is the one the
+#: motion-term Gram matrices had; the Eq. 6 designs, the fusion-weight Jacobian and the
+#: in-mission information matrices had 1e-10, and none of theirs in the tests lies between
+#: the two, whereas 41 of the Gram matrices the motion-term tests solve do.
+RANK_RTOL: float = 1e-12
+
+
+def singular_values(matrix: ArrayLike, *, hermitian: bool = False) -> FloatArray:
+    """The singular values of a matrix, largest first (``hermitian``: of a symmetric one)."""
+    s: FloatArray = np.linalg.svd(
+        np.asarray(matrix, dtype=np.float64), compute_uv=False, hermitian=hermitian
+    )
+    return s
+
+
+def negligible(singular: FloatArray) -> NDArray[np.bool_]:
+    """Which singular values (largest first) count as zero: ``s <= RANK_RTOL · s_max``."""
+    s = np.asarray(singular, dtype=np.float64)
+    out: NDArray[np.bool_] = s <= RANK_RTOL * (s[0] if s.size else 1.0)
+    return out
+
+
+def numerical_rank(matrix: ArrayLike, *, hermitian: bool = False) -> int:
+    """The numerical rank: the singular values that are not :func:`negligible`."""
+    s = singular_values(matrix, hermitian=hermitian)
+    return int(np.count_nonzero(~negligible(s)))
+
+
+def rank_deficient(matrix: ArrayLike) -> bool:
+    """Whether the columns of a matrix are dependent (its smallest singular value negligible)."""
+    s = singular_values(matrix)
+    return bool(s.size and negligible(s)[-1])
+
+
+def null_direction(matrix: ArrayLike) -> FloatArray | None:
+    """The combination of the columns the matrix does not determine (its last right singular
+    vector, unit norm) when it is :func:`rank_deficient`, else None."""
+    _, s, vt = np.linalg.svd(np.asarray(matrix, dtype=np.float64), full_matrices=False)
+    if not (s.size and negligible(s)[-1]):
+        return None
+    out: FloatArray = vt[-1]
+    return out
+
+
+def cr1_correction(rows: int, parameters: int, clusters: int | None) -> float:
+    """The small-sample factor (CR1) of a sandwich covariance: ``(m-1)/(m-p)``, times
+    ``G/(G-1)`` over G clusters (None: every row its own, no cluster factor).
+
+    The HC1 factor ``(m-1)/(m-p)`` corrects the residuals' shrinkage by the p
+    fitted parameters; the cluster factor ``G/(G-1)`` that of the G cluster
+    scores by their sum being zero (Cameron & Miller 2015, §VI.A). Each is
+    floored at a divisor of 1 (no more rows or clusters than parameters: no
+    correction can make that precise, the factor stays finite).
+    """
+    correction = (rows - 1) / max(rows - parameters, 1)
+    if clusters is not None:
+        correction *= clusters / max(clusters - 1, 1)
+    return correction
 
 
 def correlation_matrix(covariance: ArrayLike) -> FloatArray:

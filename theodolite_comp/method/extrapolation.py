@@ -200,15 +200,16 @@ def fit_quadratic(
             f"have {distinct.size} (Ks = {shown})"
         )
     root_w = np.sqrt(w)
-    design = np.column_stack([x * x, x, np.ones_like(x)]) * root_w[:, None]
-    q, r = np.linalg.qr(design)
+    # Eq. 14's design, rows (K², K, 1), built once: weighted for the fit, as is for the residuals.
+    vander = np.column_stack([x * x, x, np.ones_like(x)])
+    q, r = np.linalg.qr(vander * root_w[:, None])
     singular = np.linalg.svd(r, compute_uv=False)
     if not singular[-1] > 0.0 or singular[0] / singular[-1] > _MAX_CONDITION:
         raise EstimationError(
             f"Eq. 14 is numerically singular for Ks in [{x.min():.4g}, {x.max():.4g}]"
         )
     beta = np.linalg.solve(r, q.T @ (y * root_w))
-    residuals = y - np.column_stack([x * x, x, np.ones_like(x)]) @ beta
+    residuals = y - vander @ beta
     dof = int(x.size) - 3
     r_inv = np.linalg.inv(r)
     unscaled = r_inv @ r_inv.T

@@ -31,6 +31,7 @@ from numpy.typing import ArrayLike
 
 from theodolite_comp.errors import EstimationError
 from theodolite_comp.method.attitude import Attitude
+from theodolite_comp.method.covariance import rank_deficient
 from theodolite_comp.method.frames import _attitude_matrices
 from theodolite_comp.method.geodesy import Geodetic, enu_to_ecef_rotation, geodetic_to_ecef
 from theodolite_comp.method.segmented_regression import SegmentEstimates
@@ -246,8 +247,7 @@ def _fit(
         j = problem.jacobian(w)[:, free]
         dof = r.size - len(free)
         s2 = float(r @ r) / dof
-        sv = np.linalg.svd(j, compute_uv=False)
-        if sv[-1] > 1e-10 * sv[0]:
+        if not rank_deficient(j):
             sig[free] = np.sqrt(np.diag(s2 * np.linalg.inv(j.T @ j)))
     return full, sig, r
 

@@ -32,7 +32,14 @@ from numpy.typing import ArrayLike
 
 from theodolite_comp.errors import EstimationError, InputError
 from theodolite_comp.method.angles import ARCSEC, wrap_pi
-from theodolite_comp.method.covariance import ATTITUDE_PARAMETERS, correlation_matrix
+from theodolite_comp.method.covariance import (
+    ATTITUDE_PARAMETERS,
+    correlation_matrix,
+    cr1_correction,
+    negligible,
+    null_direction,
+    singular_values,
+)
 from theodolite_comp.method.error_terms import ErrorTerms
 from theodolite_comp.method.frames import (
     AnglePair,
@@ -42,7 +49,7 @@ from theodolite_comp.method.frames import (
     level,
     levelled_to_station,
 )
-from theodolite_comp.method.partials import _from_levelled, _partials
+from theodolite_comp.method.partials import _from_levelled, _partials, eq6_rows
 from theodolite_comp.method.residuals import Observations
 from theodolite_comp.method.validation import FloatArray, choice, positive_scalar
 
@@ -138,11 +145,7 @@ def design_matrix(obs: Observations) -> FloatArray:
     Returns:
         Array of shape (2n, 3), columns (ErrR, ErrP, ErrH).
     """
-    p = obs.partials
-    n = obs.n_samples
-    top = np.column_stack((p.dar, p.dap, np.ones(n)))
-    bottom = np.column_stack((p.der, p.dep, np.zeros(n)))
-    return np.vstack((top, bottom))
+    return np.vstack(eq6_rows(obs.partials))
 
 
 def _readonly(a: FloatArray) -> FloatArray:
@@ -193,9 +196,10 @@ def _result(
     )
 
 
-def _require_rank(x: FloatArray, what: str, rcond: float = 1e-10) -> float:
-    s = np.linalg.svd(x, compute_uv=False)
-    if s[-1] <= rcond * s[0]:
+def _require_rank(x: FloatArray, what: str) -> float:
+    """The design's condition number; refused when it is rank-deficient (covariance.RANK_RTOL)."""
+    s = singular_values(x)
+    if negligible(s)[-1]:
         raise EstimationError(
             f"{what}: the design [dAR, dAP, 1; dER, dEP, 0] is rank-deficient "
             f"(singular values {', '.join(f'{v:.3g}' for v in s)}); the observations "
@@ -289,12 +293,10 @@ def sandwich_covariance(
         n_blocks = int(ids.size)
         summed = np.zeros((n_blocks, p))
         np.add.at(summed, index, scores)
-    # Small-sample corrections of the cluster-robust estimator (CR1).
-    correction = (m - 1) / max(m - p, 1)
-    if n_blocks < m:
-        correction *= n_blocks / max(n_blocks - 1, 1)
     meat = summed.T @ summed
-    cov: FloatArray = correction * (bread @ meat @ bread)
+    cov: FloatArray = cr1_correction(m, p, None if blocks is None else n_blocks) * (
+        bread @ meat @ bread
+    )
     return cov, n_blocks
 
 
@@ -372,9 +374,7 @@ class _ExactModel:
         d_delta = state[2]
         p = _from_levelled(*state[3:])
         del state  # the levelled vectors, before the stacking's temporaries
-        n = self.obs.n_samples
-        top = np.stack((p.dar, p.dap, np.ones(n)), axis=-1)
-        bottom = np.stack((p.der, p.dep, np.zeros(n)), axis=-1)
+        top, bottom = eq6_rows(p)
         out: FloatArray = -np.vstack(
             (np.einsum("ni,nip->np", top, d_delta), np.einsum("ni,nip->np", bottom, d_delta))
         )
@@ -563,19 +563,18 @@ def expected_covariance(
         The 3x3 covariance, rad².
     """
     p = _partials(*(np.atleast_1d(np.asarray(v, dtype=np.float64)) for v in (A, E, R, P)))
-    n = p.dar.size
-    top = np.column_stack((p.dar, p.dap, np.ones(n))) / positive_scalar(
-        "sigma_azimuth", sigma_azimuth
+    top, bottom = eq6_rows(p)
+    x = np.vstack(
+        (
+            top / positive_scalar("sigma_azimuth", sigma_azimuth),
+            bottom / positive_scalar("sigma_elevation", sigma_elevation),
+        )
     )
-    bottom = np.column_stack((p.der, p.dep, np.zeros(n))) / positive_scalar(
-        "sigma_elevation", sigma_elevation
-    )
-    x = np.vstack((top, bottom))
     info = x.T @ x
-    _, s, vt = np.linalg.svd(x, full_matrices=False)
     cov = np.asarray(np.linalg.pinv(info), dtype=np.float64)
-    if s[-1] <= 1e-10 * s[0]:
-        null = np.abs(vt[-1]) > 0.1
-        cov[null, :] = np.inf
-        cov[:, null] = np.inf
+    null = null_direction(x)
+    if null is not None:
+        undetermined = np.abs(null) > 0.1
+        cov[undetermined, :] = np.inf
+        cov[:, undetermined] = np.inf
     return cov

@@ -84,7 +84,12 @@ import numpy as np
 
 from theodolite_comp.errors import InputError
 from theodolite_comp.method.angles import ARCSEC
-from theodolite_comp.method.covariance import ParameterCovariance
+from theodolite_comp.method.covariance import (
+    RANK_RTOL,
+    ParameterCovariance,
+    negligible,
+    numerical_rank,
+)
 from theodolite_comp.method.joint_regression import robust_sigma
 from theodolite_comp.method.motion_selection import HUBER_CUT, REFERENCE_MOTION
 from theodolite_comp.method.motion_terms import MotionModel, MotionTerm, parse_terms
@@ -323,7 +328,7 @@ class WindowEvidence:
 def _orthonormal_basis(b: FloatArray) -> FloatArray:
     """An orthonormal basis of the columns of ``b`` (rank-revealing: SVD)."""
     u, s, _ = np.linalg.svd(b, full_matrices=False)
-    keep = s > 1e-10 * (s[0] if s.size else 1.0)
+    keep = ~negligible(s)
     out: FloatArray = u[:, keep]
     return out
 
@@ -395,7 +400,7 @@ def window_evidence(
     dof = np.full(2, 0.5 * (2 * n - rank))
     parts = (slice(0, n), slice(n, 2 * n))
     information, score = zw.T @ z, zw.T @ y
-    own_info = np.linalg.pinv(information, rcond=1e-10, hermitian=True)
+    own_info = np.linalg.pinv(information, rcond=RANK_RTOL, hermitian=True)
     evidence = MissionEvidence(
         information=information,
         score=score,
@@ -407,7 +412,7 @@ def window_evidence(
         samples=float(n),
         windows=1.0,
         consistency=float(score @ own_info @ score),
-        ranks=float(np.linalg.matrix_rank(information, hermitian=True, rtol=1e-10)) if k else 0.0,
+        ranks=float(numerical_rank(information, hermitian=True)) if k else 0.0,
     )
     return WindowEvidence(evidence, noise, downweighted=int(np.count_nonzero(huber < 1.0)))
 

@@ -38,7 +38,12 @@ from numpy.typing import ArrayLike, NDArray
 
 from theodolite_comp.errors import InputError
 from theodolite_comp.method.angles import ARCSEC
-from theodolite_comp.method.covariance import ATTITUDE_PARAMETERS, correlation_matrix
+from theodolite_comp.method.covariance import (
+    ATTITUDE_PARAMETERS,
+    correlation_matrix,
+    cr1_correction,
+    rank_deficient,
+)
 from theodolite_comp.method.error_terms import TIME_OFFSET
 from theodolite_comp.method.joint_regression import (
     robust_sigma,
@@ -53,6 +58,7 @@ from theodolite_comp.method.motion_terms import (
     reference_of,
     regressor_values,
 )
+from theodolite_comp.method.partials import eq6_rows
 from theodolite_comp.method.residuals import Observations
 from theodolite_comp.method.validation import FloatArray, positive_scalar
 
@@ -200,8 +206,7 @@ class _Design:
 
 def _solve(gram: FloatArray, xy: FloatArray) -> FloatArray | None:
     try:
-        s = np.linalg.svd(gram, compute_uv=False)
-        if s[-1] <= 1e-12 * s[0]:
+        if rank_deficient(gram):
             return None
         out: FloatArray = np.asarray(np.linalg.solve(gram, xy), dtype=np.float64)
         return out
@@ -249,9 +254,7 @@ def _fit(d: _Design, cols: list[int]) -> tuple[FloatArray, FloatArray] | None:
     except np.linalg.LinAlgError:
         return None
     m, p, n_blocks = d.y.size, idx.size, d.block_xy.shape[0]
-    # The small-sample corrections of the cluster-robust estimator (CR1), as the sandwich's.
-    correction = (m - 1) / max(m - p, 1) * n_blocks / max(n_blocks - 1, 1)
-    cov: FloatArray = correction * (bread @ (scores.T @ scores) @ bread)
+    cov: FloatArray = cr1_correction(m, p, n_blocks) * (bread @ (scores.T @ scores) @ bread)
     return beta, cov
 
 
@@ -306,9 +309,7 @@ def _columns(
     along = ((p.dar, p.der), (p.dap, p.dep), (None, None))  # A and E partials of each axis
     n_base = 3 + int(time_offset)
     x = np.zeros((2 * n, n_base + len(candidates)), order="F")  # filled a column at a time
-    x[:n, 0], x[n:, 0] = p.dar, p.der
-    x[:n, 1], x[n:, 1] = p.dap, p.dep
-    x[:n, 2] = 1.0
+    x[:n, :3], x[n:, :3] = eq6_rows(p)
     if time_offset:
         assert obs.rates is not None
         rr, rp, rh = obs.rates

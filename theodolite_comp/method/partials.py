@@ -121,6 +121,21 @@ def attitude_partials(A: ArrayLike, E: ArrayLike, R: ArrayLike, P: ArrayLike) ->
     return _partials(a, e, r, p)
 
 
+def eq6_rows(partials: Partials) -> tuple[FloatArray, FloatArray]:
+    """The rows of Eq. 6 at each sample: ``[dAR, dAP, 1]`` (ErrA) and ``[dER, dEP, 0]`` (ErrE).
+
+    ``ErrA = [dAR, dAP, 1]·(ErrR, ErrP, ErrH)`` and ``ErrE = [dER, dEP, 0]·(...)``:
+    the design of every fit of Eq. 6 and the gradient every propagation of a
+    parameter covariance takes.
+
+    Returns:
+        (azimuth rows, elevation rows), each of the partials' shape + (3,).
+    """
+    azimuth = np.stack((partials.dar, partials.dap, np.ones_like(partials.dar)), axis=-1)
+    elevation = np.stack((partials.der, partials.dep, np.zeros_like(partials.der)), axis=-1)
+    return azimuth, elevation
+
+
 def _angle_errors(
     partials: Partials,
     err_roll: float | FloatArray,

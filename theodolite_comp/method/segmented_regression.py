@@ -38,6 +38,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from theodolite_comp.errors import InputError, SegmentShortfallError
 from theodolite_comp.method.angles import ARCSEC
+from theodolite_comp.method.covariance import cr1_correction
 from theodolite_comp.method.residuals import Observations
 from theodolite_comp.method.target_sectors import SEGMENTS, plan_target_sectors
 from theodolite_comp.method.validation import (
@@ -193,7 +194,7 @@ def _through_origin(
         _, index = np.unique(blocks, return_inverse=True)
         scores = np.bincount(index, weights=x * r)
         c = scores.size
-        se = math.sqrt(float(np.dot(scores, scores)) * c / max(c - 1, 1)) / sxx
+        se = math.sqrt(float(np.dot(scores, scores)) * cr1_correction(x.size, 1, c)) / sxx
     return b, se, math.sqrt(rss / x.size)
 
 
