@@ -62,7 +62,11 @@ from numpy.typing import ArrayLike
 
 from theodolite_comp.errors import EstimationError
 from theodolite_comp.method.angles import ARCSEC
-from theodolite_comp.method.covariance import ATTITUDE_PARAMETERS, correlation_matrix
+from theodolite_comp.method.covariance import (
+    ATTITUDE_PARAMETERS,
+    correlation_matrix,
+    null_direction,
+)
 from theodolite_comp.method.error_terms import TIME_OFFSET, ErrorTerms
 from theodolite_comp.method.fusion_weights import FusionWeights
 from theodolite_comp.method.joint_regression import (
@@ -136,6 +140,43 @@ TIME_OFFSET_SIGNIFICANCE: float = 3.0
 
 class TimeOffsetError(EstimationError):
     """The clock offset is beyond its bound: a clock fault, not a calibration."""
+
+
+def time_offset_verdict(tau: float, sigma: float, options: TimeOffsetOptions) -> tuple[str, str]:
+    """The verdict on a fitted clock offset τ ± σ (METHOD.md §9; docs/method.md's table).
+
+    * "not determined": σ not finite or above ``options.max_sigma`` (too little
+      motion): not applied;
+    * beyond ``options.bound``: refused (:class:`TimeOffsetError`);
+    * "not significant": ``|τ| <= TIME_OFFSET_SIGNIFICANCE·σ``: not applied, its σ kept;
+    * "estimated": applied.
+
+    Returns:
+        (status, the note saying it).
+
+    Raises:
+        TimeOffsetError: |τ| beyond the bound (a clock fault, not a calibration).
+    """
+    if not (math.isfinite(sigma) and sigma <= options.max_sigma):
+        return "not determined", (
+            f"time offset not determined: σ {sigma * 1e3:.2f} ms > "
+            f"{options.max_sigma * 1e3:.2f} ms "
+            "(too little motion: it shows only through the attitude rates); not applied"
+        )
+    if abs(tau) > options.bound:
+        raise TimeOffsetError(
+            f"time offset {tau * 1e3:+.1f} ms ± {sigma * 1e3:.1f} ms between the attitude and the "
+            f"theodolite clocks is beyond the {options.bound * 1e3:.0f} ms bound: a clock fault "
+            "(check the time synchronisation of the INS and the theodolite), not a calibration"
+        )
+    if abs(tau) <= TIME_OFFSET_SIGNIFICANCE * sigma:
+        return "not significant", (
+            f"time offset {tau * 1e3:+.3f} ms ± {sigma * 1e3:.3f} ms: within "
+            f"{TIME_OFFSET_SIGNIFICANCE:g}σ of none, not applied (its σ is kept in the covariance)"
+        )
+    return "estimated", (
+        f"time offset {tau * 1e3:+.3f} ms ± {sigma * 1e3:.3f} ms estimated and applied"
+    )
 
 
 class UndeterminedError(EstimationError):
@@ -272,17 +313,17 @@ class AttitudeEstimate:
 
 
 def _with_time_offset(
-    estimate: AttitudeEstimate, tau: ReferenceFitResult | None, notes: Sequence[str]
+    estimate: AttitudeEstimate, tau: ReferenceFitResult, status: str, notes: Sequence[str]
 ) -> AttitudeEstimate:
-    """The estimate with τ of a fit that estimated it (τ not applied to the estimate's own).
+    """The estimate with τ of a fit that determined it, its :func:`time_offset_verdict`
+    ``status`` ("estimated": applied, or "not significant"), τ not applied to the
+    estimate's own.
 
     The estimate's covariance stays; τ's variance and its correlations with the
     estimate's parameters are the τ fit's (τ is inserted after the constants).
     """
-    if tau is None:
-        return replace(estimate, notes=(*estimate.notes, *notes))
     value, sig_tau = tau.value(TIME_OFFSET), tau.sigma(TIME_OFFSET)
-    applied = abs(value) > TIME_OFFSET_SIGNIFICANCE * sig_tau
+    applied = status == "estimated"
     k = tau.parameters.index(TIME_OFFSET)
     corr = tau.correlation
     correlations = {p: float(corr[j, k]) for j, p in enumerate(tau.parameters) if j != k}
@@ -290,7 +331,7 @@ def _with_time_offset(
         _inserted_time_offset(estimate, sig_tau, correlations),
         time_offset=value if applied else 0.0,
         time_offset_sigma=sig_tau,
-        time_offset_status="estimated" if applied else "not significant",
+        time_offset_status=status,
         time_offset_estimate=value,
         notes=(*estimate.notes, *notes),
     )
@@ -318,33 +359,25 @@ def _estimate_time_offset(
     obs: Observations,
     options: TimeOffsetOptions,
     blocks: ArrayLike | None,
-) -> tuple[ReferenceFitResult | None, list[str]]:
-    """The four-parameter joint fit when it determines τ (None when it does not), and why."""
+) -> tuple[ReferenceFitResult | None, str, list[str]]:
+    """The four-parameter joint fit when it determines τ (None when it does not), τ's
+    status (:func:`time_offset_verdict`), and why.
+
+    Raises:
+        TimeOffsetError: τ beyond its bound.
+    """
     if obs.rates is None or obs.accelerations is None:
-        return None, ["time offset not estimated: the observations carry no attitude rates"]
+        return (
+            None,
+            "not determined",
+            ["time offset not estimated: the observations carry no attitude rates"],
+        )
     try:
         fit = joint_robust_fit(obs, blocks=blocks, terms=ErrorTerms(time_offset=True))
     except EstimationError as err:
-        return None, [f"time offset not determined ({err}); not applied"]
-    tau, sigma = fit.value(TIME_OFFSET), fit.sigma(TIME_OFFSET)
-    if not (math.isfinite(sigma) and sigma <= options.max_sigma):
-        return None, [
-            f"time offset not determined: σ {sigma * 1e3:.2f} ms > "
-            f"{options.max_sigma * 1e3:.2f} ms "
-            "(too little motion: it shows only through the attitude rates); not applied"
-        ]
-    if abs(tau) > options.bound:
-        raise TimeOffsetError(
-            f"time offset {tau * 1e3:+.1f} ms ± {sigma * 1e3:.1f} ms between the attitude and the "
-            f"theodolite clocks is beyond the {options.bound * 1e3:.0f} ms bound: a clock fault "
-            "(check the time synchronisation of the INS and the theodolite), not a calibration"
-        )
-    if abs(tau) <= TIME_OFFSET_SIGNIFICANCE * sigma:
-        return fit, [
-            f"time offset {tau * 1e3:+.3f} ms ± {sigma * 1e3:.3f} ms: within "
-            f"{TIME_OFFSET_SIGNIFICANCE:g}σ of none, not applied (its σ is kept in the covariance)"
-        ]
-    return fit, [f"time offset {tau * 1e3:+.3f} ms ± {sigma * 1e3:.3f} ms estimated and applied"]
+        return None, "not determined", [f"time offset not determined ({err}); not applied"]
+    status, note = time_offset_verdict(fit.value(TIME_OFFSET), fit.sigma(TIME_OFFSET), options)
+    return (None if status == "not determined" else fit), status, [note]
 
 
 def _readonly(a: FloatArray) -> FloatArray:
@@ -419,11 +452,9 @@ def _undetermined(sigmas: Sequence[float], max_sigma: float) -> tuple[list[str],
 
 def _rank_deficient(obs: Observations) -> tuple[list[str], list[float]] | None:
     """The parameters in the design's null space, when it is rank-deficient."""
-    x = design_matrix(obs)
-    _, s, vt = np.linalg.svd(x, full_matrices=False)
-    if s[-1] > 1e-10 * s[0]:
+    null = null_direction(design_matrix(obs))
+    if null is None:
         return None
-    null = vt[-1]
     involved = [p for p, v in zip(PARAMETERS, np.abs(null), strict=True) if v > 0.1]
     return involved, [math.inf] * len(involved)
 
@@ -639,19 +670,14 @@ def _constant_model(
 ) -> AttitudeEstimate:
     """The constants (and τ) without motion terms: τ first, then ``constants`` (the
     estimator's rules) on the observations aligned by it."""
-    tau_fit: ReferenceFitResult | None = None
-    tau_notes: list[str] = []
-    if time_offset is not None and time_offset.estimate:
-        tau_fit, tau_notes = _estimate_time_offset(obs, time_offset, blocks)
-    applied = tau_fit is not None and abs(tau_fit.value(TIME_OFFSET)) > (
-        TIME_OFFSET_SIGNIFICANCE * tau_fit.sigma(TIME_OFFSET)
-    )
+    if time_offset is None or not time_offset.estimate:
+        return constants(obs)
+    tau_fit, status, tau_notes = _estimate_time_offset(obs, time_offset, blocks)
+    applied = tau_fit is not None and status == "estimated"
     aligned = obs.shifted(tau_fit.value(TIME_OFFSET)) if tau_fit is not None and applied else obs
     result = constants(aligned)
-    if tau_fit is None and time_offset is not None and time_offset.estimate:
-        return replace(
-            result, notes=(*result.notes, *tau_notes), time_offset_status="not determined"
-        )
+    if tau_fit is None:
+        return replace(result, notes=(*result.notes, *tau_notes), time_offset_status=status)
     if tau_fit is not None and applied and result.joint is not None:
         # The joint result is the four-parameter fit itself (one fit, one covariance).
         result = replace(
@@ -662,7 +688,7 @@ def _constant_model(
             covariance=_readonly(np.array(tau_fit.covariance[:3, :3])),
             joint=tau_fit,
         )
-    return _with_time_offset(result, tau_fit, tau_notes)
+    return _with_time_offset(result, tau_fit, status, tau_notes)
 
 
 def _with_motion_terms(
@@ -743,32 +769,20 @@ def _motion_time_offset_status(
     blocks: ArrayLike | None,
     notes: list[str],
 ) -> str:
-    """τ's status beside the motion terms (as the constant model judges it); the note said.
+    """τ's status beside the motion terms (:func:`time_offset_verdict`, as the constant
+    model's); the note said.
 
     Raises:
         TimeOffsetError: beyond the bound (said with the constant model's offset when that
             is beyond it too: terms in the rates could take a share of it).
     """
-    if not (math.isfinite(sigma) and sigma <= options.max_sigma):
-        notes.append(
-            f"time offset not determined: σ {sigma * 1e3:.2f} ms > "
-            f"{options.max_sigma * 1e3:.2f} ms; not applied"
-        )
-        return "not determined"
-    if abs(tau) > options.bound:
+    try:
+        status, note = time_offset_verdict(tau, sigma, options)
+    except TimeOffsetError:
         _estimate_time_offset(obs, options, blocks)  # raises with the constant model's
-        raise TimeOffsetError(
-            f"time offset {tau * 1e3:+.1f} ms ± {sigma * 1e3:.1f} ms between the attitude "
-            f"and the theodolite clocks is beyond the {options.bound * 1e3:.0f} ms "
-            "bound: a clock fault (check the time synchronisation of the INS and the "
-            "theodolite), not a calibration"
-        )
-    applied = abs(tau) > TIME_OFFSET_SIGNIFICANCE * sigma
-    notes.append(
-        f"time offset {tau * 1e3:+.3f} ms ± {sigma * 1e3:.3f} ms "
-        + ("estimated and applied" if applied else "within 3σ of none, not applied")
-    )
-    return "estimated" if applied else "not significant"
+        raise
+    notes.append(note)
+    return status
 
 
 def _estimate_constants(
