@@ -31,14 +31,27 @@ from theodolite_comp.demo.runs import SimulatedRun
 from theodolite_comp.errors import TheodoliteCompError
 from theodolite_comp.method.angles import angle_difference, to_arcsec, wrap_two_pi
 from theodolite_comp.method.frames import deck_to_station
+from theodolite_comp.progress import Steps
 from theodolite_comp.simulation.scenario import Scenario
 
 OPTIONS = DemoOptions.quick(runs_per_sea_state=1, seed=1)
 
 
+#: The progress of the module's demo run (its steps counted, nothing printed).
+PROGRESS = Steps(demo_pipeline.demo_step_count(OPTIONS), enabled=False)
+
+
 @pytest.fixture(scope="module")
 def demo(tmp_path_factory: pytest.TempPathFactory) -> DemoResult:
-    return run_demo(OPTIONS, tmp_path_factory.mktemp("demo") / "demo_output")
+    return run_demo(OPTIONS, tmp_path_factory.mktemp("demo") / "demo_output", steps=PROGRESS)
+
+
+def test_the_progress_announces_the_steps_it_makes(demo: DemoResult) -> None:
+    # 5 swing-table runs (sea states 1-5, one each), the pre-mission calibration,
+    # 3 mission segments, the coastal layout, the clock offset, the flexure
+    # mission, the plots, the report.
+    assert OPTIONS.plots
+    assert PROGRESS.done == PROGRESS.total == 5 + 1 + 3 + 3 + 1 + 1
 
 
 @pytest.fixture(scope="module")

@@ -8,9 +8,8 @@ from pathlib import Path
 
 from theodolite_comp.commands.common import write_json
 from theodolite_comp.demo import DemoOptions, run_demo
-from theodolite_comp.demo.campaign import swing_table_plan
 from theodolite_comp.demo.output import check_target
-from theodolite_comp.demo.pipeline import MISSION_SEGMENTS
+from theodolite_comp.demo.pipeline import demo_step_count
 from theodolite_comp.errors import InputError
 from theodolite_comp.progress import Steps
 
@@ -119,8 +118,7 @@ def run(args: argparse.Namespace) -> int:
             f"--json {args.json}: the directory {Path(args.json).absolute().parent} does not exist"
         )
         raise InputError(msg)
-    total = len(swing_table_plan(options)) + 1 + MISSION_SEGMENTS + 1 + int(options.plots)
-    with Steps(total, not args.quiet) as steps:
+    with Steps(demo_step_count(options), not args.quiet) as steps:
         result = run_demo(options, args.out, force=args.force, steps=steps)
         steps.finish()
     if args.json != "-":  # with --json -, stdout is the JSON alone (the text is in DIR)

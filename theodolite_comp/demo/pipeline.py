@@ -71,6 +71,18 @@ def _arcsec(value: float) -> str:
     return f"{float(to_arcsec(value)):+.2f}″"
 
 
+def _terms_applied(status: str) -> str:
+    """What an in-mission status means for the terms applied, in the progress line."""
+    return "the mission's own" if status == "in-mission" else status
+
+
+def demo_step_count(options: DemoOptions) -> int:
+    """The steps :func:`run_demo` announces: the swing-table runs, the pre-mission
+    calibration, the mission segments, the coastal layout, the clock offset, the
+    flexure mission, the plots (if made) and the report."""
+    return len(swing_table_plan(options)) + 1 + MISSION_SEGMENTS + 3 + int(options.plots) + 1
+
+
 def run_demo(
     options: DemoOptions, out: Path, *, force: bool = False, steps: Steps | None = None
 ) -> DemoResult:
@@ -80,7 +92,7 @@ def run_demo(
         InputError: ``out`` may not be written (it exists; see ``output.check_target``).
     """
     plan = swing_table_plan(options)
-    progress = steps or Steps(len(plan) + 1 + MISSION_SEGMENTS + 4 + int(options.plots), False)
+    progress = steps or Steps(demo_step_count(options), False)
     with staged_output(out, force=force) as staged:
         bag_dir = staged / BAGS_DIR if options.keep_bags else staged.parent / BAGS_DIR
         bag_dir.mkdir()
@@ -152,7 +164,7 @@ def run_demo(
                 "mission with the constants, the calibration's terms, the in-mission estimate"
             )
             flexure = run_flexure(options, len(plan) + 5 + MISSION_SEGMENTS, bag_dir)
-            progress.note(f"in-mission: {flexure.report.estimate.status}")
+            progress.note(f"motion terms applied: {_terms_applied(flexure.report.estimate.status)}")
             stored = db.count()
         rows = table_rows(swing, mission)
         plots: list[Path] = []
