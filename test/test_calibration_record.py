@@ -11,7 +11,9 @@ import pytest
 
 from theodolite_comp.errors import InputError
 from theodolite_comp.procedure.calibration_record import (
+    CONDITION_FIELD_KINDS,
     FLAT_FIELDS,
+    RECORD_FIELD_KINDS,
     CalibrationRecord,
     Conditions,
 )
@@ -290,3 +292,34 @@ def test_in_force() -> None:
     assert make_record().in_force
     assert make_record(decision="blended").in_force
     assert not failed_record().in_force
+
+
+def test_the_csv_header_keeps_its_columns_in_order() -> None:
+    # The export's header (db export, CSV): CalibrationResult's fields, the
+    # extras, the conditions; written out here, not derived, so that a field
+    # added, renamed or moved in a dataclass shows as a changed export format.
+    segments = ("pitch_from_azimuth", "roll_from_azimuth", "pitch_from_elevation")
+    segments += ("roll_from_elevation",)
+    result = "calibration_id decision err_roll err_pitch err_heading fusion_roll fusion_pitch"
+    result += " sea_state_ks rms_azimuth_before rms_elevation_before rms_azimuth_after"
+    result += " rms_elevation_after samples message stamp_ns"
+    extras = "heading_estimator err_roll_se err_pitch_se err_heading_se fusion_roll_se"
+    extras += " fusion_pitch_se"
+    later = "estimator condition_number covariance time_offset time_offset_stddev excluded"
+    later += " motion motion_selection"
+    conditions = "ks swing_roll_deg swing_pitch_deg swing_period_s power_on_s source ship_id"
+    conditions += " device_id sea_state heading_deg speed_mps"
+    expected = (
+        *result.split(),
+        *extras.split(),
+        *(f"err_{s}" for s in segments),
+        *(f"samples_{s}" for s in segments),
+        *later.split(),
+        *(f"conditions.{c}" for c in conditions.split()),
+    )
+    assert expected == FLAT_FIELDS
+    assert RECORD_FIELD_KINDS["covariance"] == "covariance"
+    assert RECORD_FIELD_KINDS["err_roll_se"] == "opt_float"
+    assert RECORD_FIELD_KINDS["samples_roll_from_elevation"] == "int"
+    assert CONDITION_FIELD_KINDS["sea_state"] == "opt_int"
+    assert CONDITION_FIELD_KINDS["source"] == "source"

@@ -28,7 +28,7 @@ import math
 import numbers
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, fields
-from typing import Final, Literal, TypeVar, cast, get_args
+from typing import Final, Literal, TypeVar, cast, get_args, get_type_hints
 
 from theodolite_comp.errors import InputError
 from theodolite_comp.method.covariance import ParameterCovariance
@@ -76,6 +76,22 @@ _Kind = Literal[
     "motion",
     "counts",
 ]
+
+
+#: The kind of each field type a record declares (its annotation).
+_KIND_OF_TYPE: Final[tuple[tuple[object, _Kind], ...]] = (
+    (str, "str"),
+    (float, "float"),
+    (float | None, "opt_float"),
+    (int, "int"),
+    (int | None, "opt_int"),
+    (Decision, "decision"),
+    (HeadingEstimator, "estimator"),
+    (Source, "source"),
+    (ParameterCovariance | None, "covariance"),
+    (MotionModel | None, "motion"),
+    (dict[str, int], "counts"),
+)
 
 
 def _check_float(owner: str, name: str, value: object) -> float:
@@ -547,39 +563,27 @@ def _field_of(exc: InputError) -> str:
     return f"conditions.{name}" if owner == "Conditions" else name or head
 
 
-RECORD_FIELD_KINDS: Final[dict[str, _Kind]] = {
-    "calibration_id": "str",
-    "decision": "decision",
-    "err_roll": "float",
-    "err_pitch": "float",
-    "err_heading": "float",
-    "fusion_roll": "float",
-    "fusion_pitch": "float",
-    "sea_state_ks": "float",
-    "rms_azimuth_before": "float",
-    "rms_elevation_before": "float",
-    "rms_azimuth_after": "float",
-    "rms_elevation_after": "float",
-    "samples": "int",
-    "message": "str",
-    "stamp_ns": "int",
-    "heading_estimator": "estimator",
-    "err_roll_se": "opt_float",
-    "err_pitch_se": "opt_float",
-    "err_heading_se": "opt_float",
-    "fusion_roll_se": "opt_float",
-    "fusion_pitch_se": "opt_float",
-    **{f"err_{segment}": "opt_float" for segment in SEGMENTS},
-    **{f"samples_{segment}": "int" for segment in SEGMENTS},
-    "estimator": "str",
-    "condition_number": "opt_float",
-    "covariance": "covariance",
-    "time_offset": "float",
-    "time_offset_stddev": "float",
-    "excluded": "counts",
-    "motion": "motion",
-    "motion_selection": "str",
-}
+def _field_kinds(owner: type) -> dict[str, _Kind]:
+    """Each field of a record class (but ``conditions``) with its kind, read from its annotation.
+
+    The annotations are the one declaration of a field's type; validation, JSON
+    and CSV parsing read the kind from here. The class's own fields come before
+    the inherited ones, so that the CSV header starts with CalibrationResult's.
+    """
+    hints = get_type_hints(owner)
+    names = [f.name for f in fields(owner) if f.name != "conditions"]
+    own = [n for n in vars(owner).get("__annotations__", {}) if n in names]
+    kinds: dict[str, _Kind] = {}
+    for name in own + [n for n in names if n not in own]:
+        kind = next((k for t, k in _KIND_OF_TYPE if hints[name] == t), None)
+        if kind is None:
+            msg = f"{owner.__name__}.{name}: no field kind for {hints[name]!r}"
+            raise TypeError(msg)
+        kinds[name] = kind
+    return kinds
+
+
+RECORD_FIELD_KINDS: Final[dict[str, _Kind]] = _field_kinds(CalibrationRecord)
 """Every CalibrationRecord field except ``conditions``, with its kind."""
 
 #: Fields added after the first schema: a JSON or CSV export without them reads as unknown
@@ -599,19 +603,7 @@ LATER_FIELDS: Final[dict[str, object]] = {
 OPTIONAL_FIELDS: Final[tuple[str, ...]] = ("excluded", *LATER_FIELDS)
 """Fields that results written before them lack: absent on reading means unknown or empty."""
 
-CONDITION_FIELD_KINDS: Final[dict[str, _Kind]] = {
-    "ks": "opt_float",
-    "swing_roll_deg": "opt_float",
-    "swing_pitch_deg": "opt_float",
-    "swing_period_s": "opt_float",
-    "power_on_s": "opt_float",
-    "source": "source",
-    "ship_id": "str",
-    "device_id": "str",
-    "sea_state": "opt_int",
-    "heading_deg": "opt_float",
-    "speed_mps": "opt_float",
-}
+CONDITION_FIELD_KINDS: Final[dict[str, _Kind]] = _field_kinds(Conditions)
 
 FLAT_FIELDS: Final[tuple[str, ...]] = (
     *RECORD_FIELD_KINDS,
