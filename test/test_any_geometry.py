@@ -29,7 +29,11 @@ from theodolite_comp.io.bag_writing import COMPENSATED_TOPIC
 from theodolite_comp.method.angles import ARCSEC
 from theodolite_comp.method.attitude_error import AttitudeErrorModel
 from theodolite_comp.method.compensation import COMPENSATED
-from theodolite_comp.method.segmented_regression import fit_segments, fuse_segments
+from theodolite_comp.method.segmented_regression import (
+    SegmentOptions,
+    fit_segments,
+    fuse_segments,
+)
 from theodolite_comp.procedure.calibration import fusion_weights, merge_observations, regress
 from theodolite_comp.simulation.bag_output import (
     PARAMETERS_FILE,
@@ -154,7 +158,7 @@ def test_planned_layout_keeps_the_papers_numbers() -> None:
     paper = regress(obs_set, settings, gps, estimator="segmented").result
     # Today's computation, by the paper's functions directly (Eq. 7-9 with Eq. 10-12 weights).
     segments = fit_segments(
-        merge_observations(obs_set), min_samples=pre.settings.min_segment_samples
+        merge_observations(obs_set), SegmentOptions(min_samples=pre.settings.min_segment_samples)
     )
     weights, _ = fusion_weights(segments, pre.settings, gps)
     today = fuse_segments(

@@ -14,6 +14,7 @@ from theodolite_comp.errors import EmptySegmentError, InputError, SegmentShortfa
 from theodolite_comp.method.angles import ARCSEC
 from theodolite_comp.method.residuals import Observations
 from theodolite_comp.method.segmented_regression import (
+    SegmentOptions,
     fit_segments,
     fuse_segments,
     heading_error_eq9,
@@ -60,7 +61,9 @@ def test_hand_computed_case() -> None:
     err_r = wr * r_a[0] + (1 - wr) * r_e[0]
     err_h = np.mean(HAND_ERR_A - dap * err_p - dar * err_r)
 
-    res = segmented_regression(hand_observations(), fusion_pitch=wp, fusion_roll=wr, min_samples=3)
+    res = segmented_regression(
+        hand_observations(), fusion_pitch=wp, fusion_roll=wr, options=SegmentOptions(min_samples=3)
+    )
     s = res.segments
     assert s.pitch_a.n_samples == 4
     assert s.roll_a.n_samples == 3
@@ -80,16 +83,16 @@ def test_hand_computed_case() -> None:
 
 def test_hand_case_rms_heading_option() -> None:
     obs = hand_observations()
-    res = segmented_regression(obs, min_samples=3, heading_estimator="rms")
+    res = segmented_regression(obs, options=SegmentOptions(min_samples=3, heading_estimator="rms"))
     assert res.heading_estimator == "rms"
     assert math.isclose(res.segments.err_heading_initial, math.sqrt(np.mean(HAND_ERR_A**2)))
-    mean = segmented_regression(obs, min_samples=3)
+    mean = segmented_regression(obs, options=SegmentOptions(min_samples=3))
     assert res.segments.pitch_a.value != mean.segments.pitch_a.value
 
 
 def test_heading_eq9_function() -> None:
     obs = hand_observations()
-    res = segmented_regression(obs, min_samples=3)
+    res = segmented_regression(obs, options=SegmentOptions(min_samples=3))
     assert math.isclose(
         heading_error_eq9(obs, err_pitch=res.err_pitch, err_roll=res.err_roll),
         res.err_heading,
@@ -144,7 +147,7 @@ def test_empty_segment_names_segment_count_minimum_and_sectors() -> None:
     E = np.radians(rng.uniform(10, 60, n))
     obs = Observations(A=A, E=E, R=D(1.0), P=D(-0.5), H=0.0, err_a=np.zeros(n), err_e=np.zeros(n))
     with pytest.raises(SegmentShortfallError) as info:
-        fit_segments(obs, min_samples=5)
+        fit_segments(obs, SegmentOptions(min_samples=5))
     err = info.value
     assert isinstance(err, EmptySegmentError)
     assert err.segment == "ErrP_A"
@@ -173,8 +176,8 @@ def test_too_few_samples_and_bad_options() -> None:
     with pytest.raises(EmptySegmentError, match="at least 5 needed"):
         fit_segments(obs)  # default min_samples = 5 > 4
     with pytest.raises(InputError, match="min_samples"):
-        fit_segments(obs, min_samples=1)
+        fit_segments(obs, SegmentOptions(min_samples=1))
     with pytest.raises(InputError, match="heading_estimator: expected one of 'mean', 'rms'"):
-        fit_segments(obs, min_samples=3, heading_estimator="std")
+        fit_segments(obs, SegmentOptions(min_samples=3, heading_estimator="std"))
     with pytest.raises(InputError, match="eps_roll"):
-        fit_segments(obs, eps_roll=-0.02)
+        fit_segments(obs, SegmentOptions(eps_roll=-0.02))

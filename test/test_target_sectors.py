@@ -10,7 +10,7 @@ import pytest
 from theodolite_comp.errors import InputError
 from theodolite_comp.method.partials import attitude_partials
 from theodolite_comp.method.residuals import Observations
-from theodolite_comp.method.segmented_regression import fit_segments
+from theodolite_comp.method.segmented_regression import SegmentOptions, fit_segments
 from theodolite_comp.method.target_sectors import plan_target_sectors
 
 D = math.radians
@@ -72,7 +72,7 @@ def test_planned_sectors_fill_the_segments() -> None:
     obs = Observations(
         A=np.array(A), E=np.array(E), R=R, P=P, H=0.0, err_a=np.zeros(n), err_e=np.zeros(n)
     )
-    seg = fit_segments(obs, min_samples=5)
+    seg = fit_segments(obs, SegmentOptions(min_samples=5))
     assert min(f.n_samples for f in (seg.pitch_a, seg.roll_a, seg.pitch_e, seg.roll_e)) >= 5
 
 

@@ -83,11 +83,10 @@ from theodolite_comp.method.motion_terms import MotionModel
 from theodolite_comp.method.residuals import Observations
 from theodolite_comp.method.segmented_regression import (
     DEFAULT_EPS,
-    DEFAULT_MIN_LEVERAGE,
-    DEFAULT_MIN_SAMPLES,
     NEGLECTED_TERM_TOLERANCE,
     SegmentedRegressionResult,
     SegmentEstimates,
+    SegmentOptions,
     SegmentSurvey,
     fuse_segments,
     survey_segments,
@@ -576,11 +575,7 @@ def estimate_attitude_errors(
     obs: Observations,
     *,
     estimator: str = "auto",
-    eps_roll: float = DEFAULT_EPS,
-    eps_pitch: float = DEFAULT_EPS,
-    heading_estimator: str = "mean",
-    min_samples: int = DEFAULT_MIN_SAMPLES,
-    min_leverage: float = DEFAULT_MIN_LEVERAGE,
+    segments: SegmentOptions | None = None,
     max_sigma: float = DEFAULT_MAX_SIGMA,
     blocks: ArrayLike | None = None,
     weights: WeightsProvider | None = None,
@@ -594,11 +589,8 @@ def estimate_attitude_errors(
         obs: Target observations with residuals.
         estimator: "auto" (default), "segmented" (the paper's, all four segments)
             or "joint" (the joint robust fit).
-        eps_roll: ε_R of Eq. 8.
-        eps_pitch: ε_P of Eq. 8.
-        heading_estimator: Stage-1 ErrH of Eq. 7: "mean" or "rms".
-        min_samples: Fewest samples an Eq. 8 segment needs.
-        min_leverage: Smallest RMS regressor an Eq. 8 segment needs.
+        segments: The selection of Eq. 8 (ε_R, ε_P, the stage-1 ErrH of Eq. 7, the
+            samples and leverage a segment needs); None = the defaults.
         max_sigma: Largest standard error of a determined parameter, rad.
         blocks: Block id of each observation for the joint fit's covariance
             (:func:`theodolite_comp.method.residuals.time_blocks`); None = per sample.
@@ -622,6 +614,7 @@ def estimate_attitude_errors(
     """
     choice("estimator", estimator, ESTIMATORS)
     positive_scalar("max_sigma", max_sigma)
+    options = segments or SegmentOptions()
     selection = None
     if motion is not None and estimator != "segmented":
         estimate_tau = time_offset is not None and time_offset.estimate
@@ -633,17 +626,13 @@ def estimate_attitude_errors(
                 time_offset=time_offset,
                 blocks=blocks,
                 max_sigma=max_sigma,
-                heading_estimator=heading_estimator,
+                heading_estimator=options.heading_estimator,
                 advice=advice,
             )
     constants = functools.partial(
         _estimate_constants,
         estimator=estimator,
-        eps_roll=eps_roll,
-        eps_pitch=eps_pitch,
-        heading_estimator=heading_estimator,
-        min_samples=min_samples,
-        min_leverage=min_leverage,
+        segments=options,
         max_sigma=max_sigma,
         blocks=blocks,
         weights=weights,
@@ -787,11 +776,7 @@ def _estimate_constants(
     obs: Observations,
     *,
     estimator: str,
-    eps_roll: float,
-    eps_pitch: float,
-    heading_estimator: str,
-    min_samples: int,
-    min_leverage: float,
+    segments: SegmentOptions,
     max_sigma: float,
     blocks: ArrayLike | None,
     weights: WeightsProvider | None,
@@ -799,6 +784,7 @@ def _estimate_constants(
 ) -> AttitudeEstimate:
     """The three constants by the estimator asked for (the body of the module's rules)."""
     limit = max_sigma
+    heading_estimator = segments.heading_estimator
     notes: list[str] = []
     if estimator == "joint":
         notes.append("joint robust fit (estimator: joint)")
@@ -811,18 +797,10 @@ def _estimate_constants(
             notes=notes,
             advice=advice,
         )
-    survey = survey_segments(
-        obs,
-        eps_roll=eps_roll,
-        eps_pitch=eps_pitch,
-        heading_estimator=heading_estimator,
-        min_samples=min_samples,
-        min_leverage=min_leverage,
-        blocks=blocks,
-    )
+    survey = survey_segments(obs, segments, blocks=blocks)
     if estimator == "segmented":
         if not survey.complete:
-            raise survey.shortfall_error(min_leverage)
+            raise survey.shortfall_error(segments.min_leverage)
         return _fused(obs, survey, dict.fromkeys(survey.fits, ""), weights, notes)
 
     usable, left_out = filled_segments(survey)

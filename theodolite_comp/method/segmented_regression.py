@@ -67,6 +67,27 @@ NEGLECTED_TERM_TOLERANCE: float = 0.5 * ARCSEC
 
 
 @dataclass(frozen=True)
+class SegmentOptions:
+    """The selection of Eq. 8 and what a segment needs to count as fitted.
+
+    Checked where they are used (:func:`survey_segments`: InputError names the field).
+
+    Attributes:
+        eps_roll: ε_R, bound on |dAR| and |dER| for selection.
+        eps_pitch: ε_P, bound on |dAP| and |dEP|.
+        heading_estimator: Stage-1 ErrH of Eq. 7: "mean" (default) or "rms".
+        min_samples: Fewest samples a segment needs (>= 2).
+        min_leverage: Smallest RMS of the regressor within a segment.
+    """
+
+    eps_roll: float = DEFAULT_EPS
+    eps_pitch: float = DEFAULT_EPS
+    heading_estimator: str = "mean"
+    min_samples: int = DEFAULT_MIN_SAMPLES
+    min_leverage: float = DEFAULT_MIN_LEVERAGE
+
+
+@dataclass(frozen=True)
 class SegmentFit:
     """One single-parameter regression through the origin (Eq. 8).
 
@@ -346,23 +367,15 @@ def stage_one_leak_bound(
 
 def survey_segments(
     obs: Observations,
+    options: SegmentOptions | None = None,
     *,
-    eps_roll: float = DEFAULT_EPS,
-    eps_pitch: float = DEFAULT_EPS,
-    heading_estimator: str = "mean",
-    min_samples: int = DEFAULT_MIN_SAMPLES,
-    min_leverage: float = DEFAULT_MIN_LEVERAGE,
     blocks: ArrayLike | None = None,
 ) -> SegmentSurvey:
     """Stage 1 and each segment regression of Eq. 7-8 that the data can give.
 
     Args:
         obs: Target observations with residuals.
-        eps_roll: ε_R, bound on |dAR| and |dER| for selection.
-        eps_pitch: ε_P, bound on |dAP| and |dEP|.
-        heading_estimator: "mean" (default) or "rms" for the stage-1 ErrH.
-        min_samples: Fewest samples a segment needs (>= 2).
-        min_leverage: Smallest RMS of the regressor within a segment.
+        options: The selection of Eq. 8 (None: the defaults, ε = 0.02).
         blocks: Block id of each observation (samples whose residuals may be
             correlated, :func:`theodolite_comp.method.residuals.time_blocks`) for
             the standard errors; None = every sample independent (the paper's).
@@ -374,11 +387,12 @@ def survey_segments(
     Raises:
         InputError: bad thresholds or estimator name.
     """
-    er = positive_scalar("eps_roll", eps_roll)
-    ep = positive_scalar("eps_pitch", eps_pitch)
-    lev_min = positive_scalar("min_leverage", min_leverage, allow_zero=True)
-    need = int(finite_scalar("min_samples", min_samples, 2, math.inf))
-    h0 = stage_one_heading(obs.err_a, heading_estimator)
+    o = options or SegmentOptions()
+    er = positive_scalar("eps_roll", o.eps_roll)
+    ep = positive_scalar("eps_pitch", o.eps_pitch)
+    lev_min = positive_scalar("min_leverage", o.min_leverage, allow_zero=True)
+    need = int(finite_scalar("min_samples", o.min_samples, 2, math.inf))
+    h0 = stage_one_heading(obs.err_a, o.heading_estimator)
 
     p = obs.partials
     mean_dap, mean_dar = float(np.mean(p.dap)), float(np.mean(p.dar))
@@ -418,7 +432,7 @@ def survey_segments(
         shortfalls=tuple(short),
         min_samples=need,
         err_heading_initial=h0,
-        heading_estimator=heading_estimator,
+        heading_estimator=o.heading_estimator,
         eps_roll=er,
         eps_pitch=ep,
         n_samples=obs.n_samples,
@@ -431,24 +445,12 @@ def survey_segments(
     )
 
 
-def fit_segments(
-    obs: Observations,
-    *,
-    eps_roll: float = DEFAULT_EPS,
-    eps_pitch: float = DEFAULT_EPS,
-    heading_estimator: str = "mean",
-    min_samples: int = DEFAULT_MIN_SAMPLES,
-    min_leverage: float = DEFAULT_MIN_LEVERAGE,
-) -> SegmentEstimates:
+def fit_segments(obs: Observations, options: SegmentOptions | None = None) -> SegmentEstimates:
     """Stage 1 and the four segment regressions (Eq. 7-8), all of them or none.
 
     Args:
         obs: Target observations with residuals.
-        eps_roll: ε_R, bound on |dAR| and |dER| for selection.
-        eps_pitch: ε_P, bound on |dAP| and |dEP|.
-        heading_estimator: "mean" (default) or "rms" for the stage-1 ErrH.
-        min_samples: Fewest samples a segment needs (>= 2).
-        min_leverage: Smallest RMS of the regressor within a segment.
+        options: The selection of Eq. 8 (None: the defaults).
 
     Returns:
         The four fits and the stage-1 heading.
@@ -460,16 +462,12 @@ def fit_segments(
             such segment, its count, the minimum and the (A, E) sectors that would
             fill it for the data's median roll and pitch.
     """
-    survey = survey_segments(
-        obs,
-        eps_roll=eps_roll,
-        eps_pitch=eps_pitch,
-        heading_estimator=heading_estimator,
-        min_samples=min_samples,
-        min_leverage=min_leverage,
-    )
+    o = options or SegmentOptions()
+    survey = survey_segments(obs, o)
     if not survey.complete:
-        raise survey.shortfall_error(positive_scalar("min_leverage", min_leverage, allow_zero=True))
+        raise survey.shortfall_error(
+            positive_scalar("min_leverage", o.min_leverage, allow_zero=True)
+        )
     return survey.estimates()
 
 
@@ -519,11 +517,7 @@ def segmented_regression(
     *,
     fusion_pitch: float = 0.5,
     fusion_roll: float = 0.5,
-    eps_roll: float = DEFAULT_EPS,
-    eps_pitch: float = DEFAULT_EPS,
-    heading_estimator: str = "mean",
-    min_samples: int = DEFAULT_MIN_SAMPLES,
-    min_leverage: float = DEFAULT_MIN_LEVERAGE,
+    options: SegmentOptions | None = None,
 ) -> SegmentedRegressionResult:
     """The whole segmented dual regression (Eq. 7-9) with given fusion weights.
 
@@ -534,11 +528,7 @@ def segmented_regression(
         obs: Target observations with residuals.
         fusion_pitch: ∂P ∈ [0, 1].
         fusion_roll: ∂R ∈ [0, 1].
-        eps_roll: ε_R.
-        eps_pitch: ε_P.
-        heading_estimator: "mean" (default) or "rms".
-        min_samples: Fewest samples per segment.
-        min_leverage: Smallest RMS regressor per segment.
+        options: The selection of Eq. 8 (None: the defaults).
 
     Returns:
         ErrR, ErrP, ErrH with standard errors and the segment fits.
@@ -547,14 +537,7 @@ def segmented_regression(
         InputError: bad thresholds, weights or estimator name.
         SegmentShortfallError: a segment cannot be fitted (see :func:`fit_segments`).
     """
-    segments = fit_segments(
-        obs,
-        eps_roll=eps_roll,
-        eps_pitch=eps_pitch,
-        heading_estimator=heading_estimator,
-        min_samples=min_samples,
-        min_leverage=min_leverage,
-    )
+    segments = fit_segments(obs, options)
     return fuse_segments(segments, fusion_pitch=fusion_pitch, fusion_roll=fusion_roll)
 
 

@@ -38,7 +38,7 @@ from theodolite_comp.method.motion_selection import SelectionOptions
 from theodolite_comp.method.motion_terms import CANDIDATES
 from theodolite_comp.method.residuals import Observations, rms, time_blocks
 from theodolite_comp.method.sea_state import SeaState, estimate_sea_state
-from theodolite_comp.method.segmented_regression import SegmentEstimates
+from theodolite_comp.method.segmented_regression import SegmentEstimates, SegmentOptions
 from theodolite_comp.procedure.attempt_records import RegressionEstimate
 from theodolite_comp.procedure.calibration_record import (
     CalibrationRecord,
@@ -266,10 +266,12 @@ def regress(
     result = estimate_attitude_errors(
         obs,
         estimator=estimator or settings.estimator,
-        eps_roll=settings.epsilon_roll,
-        eps_pitch=settings.epsilon_pitch,
-        heading_estimator=heading_estimator or settings.heading_estimator,
-        min_samples=settings.min_segment_samples,
+        segments=SegmentOptions(
+            eps_roll=settings.epsilon_roll,
+            eps_pitch=settings.epsilon_pitch,
+            heading_estimator=heading_estimator or settings.heading_estimator,
+            min_samples=settings.min_segment_samples,
+        ),
         max_sigma=settings.max_estimate_sigma_arcsec * ARCSEC,
         blocks=time_blocks(obs, settings.error_block_s),
         weights=weights_for,
