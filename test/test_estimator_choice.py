@@ -24,6 +24,7 @@ from theodolite_comp.method.estimator_choice import (
 )
 from theodolite_comp.method.frames import deck_to_station
 from theodolite_comp.method.joint_regression import (
+    RobustFitOptions,
     expected_covariance,
     joint_robust_fit,
     sandwich_covariance,
@@ -31,6 +32,7 @@ from theodolite_comp.method.joint_regression import (
 from theodolite_comp.method.residuals import Observations, time_blocks
 from theodolite_comp.method.segmented_regression import (
     NEGLECTED_TERM_TOLERANCE,
+    SegmentOptions,
     fit_segments,
     fuse_segments,
     stage_one_leak_bound,
@@ -75,8 +77,8 @@ def low_targets(n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
 
 def test_full_layout_auto_is_the_papers_segmented_regression() -> None:
     obs = exact_observations(4000, TRUE, seed=3)
-    auto = estimate_attitude_errors(obs, min_samples=20)
-    segments = fit_segments(obs, min_samples=20)
+    auto = estimate_attitude_errors(obs, segments=SegmentOptions(min_samples=20))
+    segments = fit_segments(obs, SegmentOptions(min_samples=20))
     paper = fuse_segments(segments)  # ∂ = 0.5 without GPS weights
     assert auto.estimator == "segmented"
     assert (auto.err_roll, auto.err_pitch, auto.err_heading) == (
@@ -90,9 +92,11 @@ def test_full_layout_auto_is_the_papers_segmented_regression() -> None:
 def test_no_segment_filled_gives_the_joint_fit_and_the_truth() -> None:
     A, E = low_targets(3000, seed=1)
     obs = observations_at(A, E, seed=1)
-    survey = survey_segments(obs, min_samples=20)
+    survey = survey_segments(obs, SegmentOptions(min_samples=20))
     assert not survey.complete
-    est = estimate_attitude_errors(obs, min_samples=20, blocks=time_blocks(obs))
+    est = estimate_attitude_errors(
+        obs, segments=SegmentOptions(min_samples=20), blocks=time_blocks(obs)
+    )
     assert est.estimator == "joint" and est.method == "joint"
     assert est.joint is not None and est.segmented is None
     assert math.isnan(est.fusion_roll) and math.isnan(est.fusion_pitch)
@@ -114,7 +118,7 @@ def test_one_segment_short_fuses_one_sided_and_says_so() -> None:
     cut = Observations(
         **{k: getattr(obs, k)[keep] for k in ("A", "E", "R", "P", "H", "err_a", "err_e")}
     )
-    est = estimate_attitude_errors(cut, min_samples=20)
+    est = estimate_attitude_errors(cut, segments=SegmentOptions(min_samples=20))
     assert est.sources == ("segmented", "one-sided:E", "segmented")
     assert est.estimator == "roll=segmented pitch=one-sided:E heading=segmented"
     assert est.fusion_pitch == 0.0
@@ -135,10 +139,10 @@ def test_a_one_sided_azimuth_segment_leaks_the_stage_one_heading() -> None:
     A = np.radians(np.r_[np.full(500, 90.0), np.full(500, 20.0), np.full(500, 200.0)])
     E = np.radians(np.r_[np.full(500, 35.0), np.full(500, 1.5), np.full(500, 1.2)])
     obs = observations_at(A, E, seed=2)
-    survey = survey_segments(obs, min_samples=20)
+    survey = survey_segments(obs, SegmentOptions(min_samples=20))
     assert "ErrP_A" in survey.fits
     assert survey.fits["ErrP_A"].leak_bound > NEGLECTED_TERM_TOLERANCE
-    est = estimate_attitude_errors(obs, min_samples=20)
+    est = estimate_attitude_errors(obs, segments=SegmentOptions(min_samples=20))
     assert "pitch=segmented" not in est.estimator
     assert any("ErrP_A" in n and "leak" in n for n in est.notes)
 
@@ -150,7 +154,7 @@ def test_undetermined_geometry_is_refused_naming_the_parameter() -> None:
     E = np.radians(np.r_[np.full(n // 2, 1.2), np.full(n - n // 2, 1.8)])
     obs = observations_at(A, E, motion=False, seed=4)
     with pytest.raises(UndeterminedError) as info:
-        estimate_attitude_errors(obs, min_samples=20)
+        estimate_attitude_errors(obs, segments=SegmentOptions(min_samples=20))
     err = info.value
     assert "roll" in err.parameters or "pitch" in err.parameters
     text = str(err)
@@ -172,7 +176,9 @@ def test_standard_error_limit_refuses_and_the_advice_is_used() -> None:
         return "turn to 288.0° ± 1.1° to fill ErrP_E with M2"
 
     with pytest.raises(UndeterminedError, match=re.escape("turn to 288.0° ± 1.1°")) as info:
-        estimate_attitude_errors(obs, min_samples=20, max_sigma=3 * ARCSEC, advice=advice)
+        estimate_attitude_errors(
+            obs, segments=SegmentOptions(min_samples=20), max_sigma=3 * ARCSEC, advice=advice
+        )
     assert calls and set(calls[0]) == set(info.value.parameters)
     assert all(s > 3 * ARCSEC for s in info.value.sigmas)
 
@@ -181,8 +187,12 @@ def test_explicit_segmented_refuses_what_auto_accepts() -> None:
     A, E = low_targets(2000, seed=6)
     obs = observations_at(A, E, seed=6)
     with pytest.raises(SegmentShortfallError, match="cannot estimate every parameter"):
-        estimate_attitude_errors(obs, estimator="segmented", min_samples=20)
-    assert estimate_attitude_errors(obs, min_samples=20).estimator == "joint"
+        estimate_attitude_errors(
+            obs, estimator="segmented", segments=SegmentOptions(min_samples=20)
+        )
+    assert (
+        estimate_attitude_errors(obs, segments=SegmentOptions(min_samples=20)).estimator == "joint"
+    )
     with pytest.raises(InputError, match="estimator: expected one of"):
         estimate_attitude_errors(obs, estimator="best")
 
@@ -191,7 +201,7 @@ def test_exact_model_recovers_noise_free_errors_to_the_microarcsecond() -> None:
     A, E = low_targets(500, seed=7)
     big = (24 * ARCSEC, -24 * ARCSEC, 72 * ARCSEC)  # the paper's bounds: second order matters
     obs = observations_at(A, E, errors=big, noise=0.0, seed=7)
-    fit = joint_robust_fit(obs, loss="linear")
+    fit = joint_robust_fit(obs, RobustFitOptions(loss="linear"))
     got = np.array([fit.err_roll, fit.err_pitch, fit.err_heading])
     assert np.max(np.abs(got - np.array(big))) < 1e-6 * ARCSEC
 
@@ -231,8 +241,10 @@ def test_blocked_errors_grow_with_correlated_noise() -> None:
         err_e=base.err_e + np.roll(runs, 7),
         t=base.t,
     )
-    per_sample = joint_robust_fit(shifted, loss="linear")
-    blocked = joint_robust_fit(shifted, loss="linear", blocks=np.arange(3000) // 30)
+    per_sample = joint_robust_fit(shifted, RobustFitOptions(loss="linear"))
+    blocked = joint_robust_fit(
+        shifted, RobustFitOptions(loss="linear"), blocks=np.arange(3000) // 30
+    )
     assert blocked.sigma_heading > 3 * per_sample.sigma_heading
     assert blocked.n_blocks == 100
 

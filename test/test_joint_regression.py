@@ -13,6 +13,7 @@ from theodolite_comp.errors import EstimationError, InputError
 from theodolite_comp.method.angles import ARCSEC
 from theodolite_comp.method.joint_regression import (
     ReferenceFitResult,
+    RobustFitOptions,
     conventional_regression,
     design_matrix,
     joint_robust_fit,
@@ -83,7 +84,7 @@ def test_robust_fit_resists_outliers() -> None:
 
 def test_bounds_are_enforced_and_reported() -> None:
     big = (15 * ARCSEC, -20 * ARCSEC, 100 * ARCSEC)  # ErrH beyond the paper's 72″
-    res = joint_robust_fit(eq6_observations(2000, big, seed=5), bound_factor=1.0)
+    res = joint_robust_fit(eq6_observations(2000, big, seed=5), RobustFitOptions(bound_factor=1.0))
     assert res.at_bound == (False, False, True)
     assert math.isclose(res.err_heading, 72 * ARCSEC, rel_tol=1e-9)
     res = joint_robust_fit(eq6_observations(2000, big, seed=5))  # default widening x3
@@ -106,9 +107,9 @@ def test_too_few_and_bad_options() -> None:
         conventional_regression(one)
     obs = eq6_observations(100, TRUE, seed=1)
     with pytest.raises(InputError, match="loss: expected one of"):
-        joint_robust_fit(obs, loss="cauchyish")
+        joint_robust_fit(obs, RobustFitOptions(loss="cauchyish"))
     with pytest.raises(InputError, match="bound_factor"):
-        joint_robust_fit(obs, bound_factor=0.0)
+        joint_robust_fit(obs, RobustFitOptions(bound_factor=0.0))
 
 
 def test_the_fits_shared_levelling_gives_every_bit_of_eq_1_to_6() -> None:

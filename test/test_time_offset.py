@@ -27,7 +27,7 @@ from theodolite_comp.method.attitude import attitude_derivatives
 from theodolite_comp.method.attitude_error import AttitudeErrorModel
 from theodolite_comp.method.error_terms import TIME_OFFSET, ErrorTerms
 from theodolite_comp.method.frames import deck_to_station
-from theodolite_comp.method.joint_regression import joint_robust_fit
+from theodolite_comp.method.joint_regression import RobustFitOptions, joint_robust_fit
 from theodolite_comp.method.residuals import Observations
 from theodolite_comp.method.sea_state import SeaState
 from theodolite_comp.procedure.attempt_records import RegressionEstimate
@@ -116,7 +116,7 @@ def test_joint_fit_recovers_the_offset_and_the_errors_exactly_without_noise() ->
     obs = Observations.from_targets(
         A, E, R, P, H, ca_true=ca, ce_true=ce, t=t, rates=rates, accelerations=accels
     )
-    fit = joint_robust_fit(obs, loss="linear", terms=ErrorTerms(time_offset=True))
+    fit = joint_robust_fit(obs, RobustFitOptions(loss="linear"), terms=ErrorTerms(time_offset=True))
     assert fit.parameters == ("err_roll", "err_pitch", "err_heading", TIME_OFFSET)
     assert abs(fit.value(TIME_OFFSET) - tau) < 1e-8
     assert max(abs(fit.err_roll - er), abs(fit.err_pitch - ep), abs(fit.err_heading - eh)) < (

@@ -292,6 +292,52 @@ def estimate_fusion_weights(
     bound = positive_scalar("max_std_error", max_std_error)
     fb = finite_scalar("fallback", fallback, 0.0, 1.0)
     fixed_h = None if err_heading is None else finite_scalar("err_heading", err_heading)
+    diff, rot1, rot2, angles = _epochs(antenna1, antenna2, attitude)
+    problem = _Problem(
+        diff_ecef=diff,
+        rot1=rot1,
+        rot2=rot2,
+        attitude=angles,
+        c1=c1,
+        c2=c2,
+        segments=segments,
+        err_heading=fixed_h,
+    )
+    n = int(problem.diff.shape[0])
+    before = problem.disagreement((0.0, 0.0, 0.0))
+    rms_before = float(np.sqrt(np.mean(np.sum(before**2, axis=1))))
+    free, reasons = _weights_in_eq12(problem, segments)
+    w, sig = _determined_weights(problem, free, fb, bound, reasons)
+    wp, wr = float(w[0]), float(w[1])
+    err = problem.errors(wp, wr)
+    after = problem.disagreement(err)
+    return FusionWeights(
+        fusion_pitch=wp,
+        fusion_roll=wr,
+        sigma_pitch=float(sig[0]),
+        sigma_roll=float(sig[1]),
+        pitch_fallback=0 not in free,
+        roll_fallback=1 not in free,
+        reason="; ".join(reasons + ([f"fallback weight {fb:g}"] if reasons else [])),
+        err_roll=err[0],
+        err_pitch=err[1],
+        err_heading=err[2],
+        heading_source="eq9" if fixed_h is None else "given",
+        n_epochs=n,
+        rms_disagreement_before=rms_before,
+        rms_disagreement_after=float(np.sqrt(np.mean(np.sum(after**2, axis=1)))),
+    )
+
+
+def _epochs(
+    antenna1: Geodetic, antenna2: Geodetic, attitude: Attitude
+) -> tuple[FloatArray, FloatArray, FloatArray, tuple[FloatArray, FloatArray, FloatArray]]:
+    """The checked epochs as :class:`_Problem` takes them: G1 - G2 in ECEF, the local
+    rotations at each antenna, the measured attitude (R, P, H).
+
+    Raises:
+        InputError: bad coordinates or attitude, mismatched lengths, fewer than 3 epochs.
+    """
     arrays = same_length_1d(
         MIN_EPOCHS,
         **{
@@ -308,24 +354,13 @@ def estimate_fusion_weights(
     )
     lat1, lon1, h1, lat2, lon2, h2, R, P, H = arrays
     diff = geodetic_to_ecef(Geodetic(lat1, lon1, h1)) - geodetic_to_ecef(Geodetic(lat2, lon2, h2))
-    problem = _Problem(
-        diff_ecef=diff,
-        rot1=_rotations(lat1, lon1),
-        rot2=_rotations(lat2, lon2),
-        attitude=(R, P, H),
-        c1=c1,
-        c2=c2,
-        segments=segments,
-        err_heading=fixed_h,
-    )
-    n = int(lat1.size)
-    before = problem.disagreement((0.0, 0.0, 0.0))
-    rms_before = float(np.sqrt(np.mean(np.sum(before**2, axis=1))))
+    return diff, _rotations(lat1, lon1), _rotations(lat2, lon2), (R, P, H)
 
-    # Weights that do not enter Eq. 12 at all cannot be estimated.
+
+def _weights_in_eq12(problem: _Problem, segments: SegmentEstimates) -> tuple[list[int], list[str]]:
+    """The weights (0: ∂P, 1: ∂R) that enter Eq. 12, and why each other cannot be estimated."""
     reasons: list[str] = []
     free: list[int] = []
-    sigma_at_fallback = [math.inf, math.inf]
     j0 = problem.jacobian((0.5, 0.5))
     segs = (
         (segments.pitch_a, segments.pitch_e),
@@ -342,7 +377,21 @@ def estimate_fusion_weights(
             )
         else:
             free.append(k)
+    return free, reasons
 
+
+def _determined_weights(
+    problem: _Problem, free: list[int], fb: float, bound: float, reasons: list[str]
+) -> tuple[FloatArray, FloatArray]:
+    """The fit of Eq. 12 over the weights in ``free``, dropping the least determined one (its
+    standard error above ``bound``) until all are determined; a dropped weight is the fallback
+    ``fb`` with the σ it had. ``free`` loses the dropped ones, ``reasons`` says why.
+
+    Returns:
+        (∂P, ∂R) and their standard errors.
+    """
+    n = int(problem.diff.shape[0])
+    sigma_at_fallback = [math.inf, math.inf]
     while True:
         w, sig, r = _fit(problem, free, fb)
         bad = [k for k in free if not sig[k] <= bound]
@@ -367,22 +416,4 @@ def estimate_fusion_weights(
         if k not in free:
             w[k] = fb
             sig[k] = sigma_at_fallback[k]
-    wp, wr = float(w[0]), float(w[1])
-    err = problem.errors(wp, wr)
-    after = problem.disagreement(err)
-    return FusionWeights(
-        fusion_pitch=wp,
-        fusion_roll=wr,
-        sigma_pitch=float(sig[0]),
-        sigma_roll=float(sig[1]),
-        pitch_fallback=0 not in free,
-        roll_fallback=1 not in free,
-        reason="; ".join(reasons + ([f"fallback weight {fb:g}"] if reasons else [])),
-        err_roll=err[0],
-        err_pitch=err[1],
-        err_heading=err[2],
-        heading_source="eq9" if fixed_h is None else "given",
-        n_epochs=n,
-        rms_disagreement_before=rms_before,
-        rms_disagreement_after=float(np.sqrt(np.mean(np.sum(after**2, axis=1)))),
-    )
+    return w, sig

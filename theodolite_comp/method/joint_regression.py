@@ -26,9 +26,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from theodolite_comp.errors import EstimationError, InputError
 from theodolite_comp.method.angles import ARCSEC, wrap_pi
@@ -387,15 +388,34 @@ def true_directions(obs: Observations) -> AnglePair:
     return AnglePair(ca - obs.err_a, ce - obs.err_e)
 
 
+@dataclass(frozen=True)
+class RobustFitOptions:
+    """How the joint robust fit weighs its rows, treats outliers and bounds its search.
+
+    Checked by :func:`joint_robust_fit` (InputError names the field).
+
+    Attributes:
+        loss: "soft_l1" (default), "huber", or "linear" (plain weighted LSQ).
+        f_scale: Inlier scale, in units of each row's σ.
+        bound_factor: The bounds ``bounds`` are multiplied by this (>= 1 keeps
+            the paper's range inside).
+        bounds: Half-widths for (ErrR, ErrP, ErrH), rad (paper: 24″, 24″, 72″).
+        sigma_azimuth: σ_A, rad; None = robust (MAD) estimate from an OLS fit.
+        sigma_elevation: σ_E, rad; None = likewise.
+    """
+
+    loss: str = "soft_l1"
+    f_scale: float = 1.5
+    bound_factor: float = 3.0
+    bounds: tuple[float, float, float] = PAPER_BOUNDS
+    sigma_azimuth: float | None = None
+    sigma_elevation: float | None = None
+
+
 def joint_robust_fit(
     obs: Observations,
+    options: RobustFitOptions | None = None,
     *,
-    loss: str = "soft_l1",
-    f_scale: float = 1.5,
-    bound_factor: float = 3.0,
-    bounds: tuple[float, float, float] = PAPER_BOUNDS,
-    sigma_azimuth: float | None = None,
-    sigma_elevation: float | None = None,
     blocks: ArrayLike | None = None,
     terms: ErrorTerms | None = None,
 ) -> ReferenceFitResult:
@@ -410,13 +430,7 @@ def joint_robust_fit(
 
     Args:
         obs: Observations (at least 2).
-        loss: "soft_l1" (default), "huber", or "linear" (plain weighted LSQ).
-        f_scale: Inlier scale, in units of each row's σ.
-        bound_factor: The bounds ``bounds`` are multiplied by this (>= 1 keeps
-            the paper's range inside).
-        bounds: Half-widths for (ErrR, ErrP, ErrH), rad (paper: 24″, 24″, 72″).
-        sigma_azimuth: σ_A, rad; None = robust (MAD) estimate from an OLS fit.
-        sigma_elevation: σ_E, rad; None = likewise.
+        options: Loss, inlier scale, bounds and row σ (None: the defaults).
         blocks: Block id of each observation (e.g. a time window), for the
             covariance; None = every observation its own block.
         terms: What to estimate beyond the constants (default: nothing).
@@ -430,91 +444,35 @@ def joint_robust_fit(
         EstimationError: fewer than 2 observations, rank-deficient design, or the
             solver failed.
     """
+    o = options or RobustFitOptions()
     model = terms or ErrorTerms()
     model.check(obs)
-    choice("loss", loss, ROBUST_LOSSES)
-    fs = positive_scalar("f_scale", f_scale)
-    factor = positive_scalar("bound_factor", bound_factor)
-    half3 = np.array([positive_scalar(f"bounds[{i}]", b) for i, b in enumerate(bounds)]) * factor
+    choice("loss", o.loss, ROBUST_LOSSES)
+    fs = positive_scalar("f_scale", o.f_scale)
+    factor = positive_scalar("bound_factor", o.bound_factor)
+    half3 = np.array([positive_scalar(f"bounds[{i}]", b) for i, b in enumerate(o.bounds)]) * factor
     n = obs.n_samples
     if n < 2:
         raise EstimationError(f"joint robust fit: {n} observation(s), at least 2 needed")
-    block_rows = None
-    if blocks is not None:
-        ids = np.asarray(blocks)
-        if ids.shape != (n,):
-            raise InputError(
-                f"blocks: expected one block id per observation ({n}), got shape {ids.shape}"
-            )
-        block_rows = np.concatenate((ids, ids))
+    block_rows = _block_rows(blocks, n)
     exact = _ExactModel(obs, model)
     p = len(model.parameters)
     # The first-order design: Eq. 6, with the columns of τ and of the motion terms (M1).
     x = design_matrix(obs) if p == 3 else -exact.jacobian(np.zeros(p))
     y = np.concatenate((obs.err_a, obs.err_e))
     _require_rank(x, "joint robust fit")
-
-    # Row weights from a first OLS pass, robustly, unless the caller knows the noise.
-    beta0, *_ = np.linalg.lstsq(x, y, rcond=None)
-    r0 = y - x @ beta0
-    sa = (
-        positive_scalar("sigma_azimuth", sigma_azimuth)
-        if sigma_azimuth is not None
-        else robust_sigma(r0[:n])
-    )
-    se = (
-        positive_scalar("sigma_elevation", sigma_elevation)
-        if sigma_elevation is not None
-        else robust_sigma(r0[n:])
-    )
-    floor = 1e-3 * ARCSEC  # noise-free synthetic data would otherwise give σ = 0
-    sa, se = max(sa, floor), max(se, floor)
-    w = np.concatenate((np.full(n, 1.0 / sa), np.full(n, 1.0 / se)))
+    beta0, w = _row_weights(x, y, o)
     cond = float(np.linalg.cond(design_matrix(obs) * w[:, None]))
-    truth = true_directions(obs)
-
-    # Parameters in arcseconds, milliseconds and arcseconds of motion effect, so that the
-    # solver's tolerances are meaningful.
-    scale = model.scales(obs)
-    half = np.concatenate(
-        (
-            half3,
-            [TIME_OFFSET_SEARCH_S] if model.time_offset else [],
-            MOTION_EFFECT_SEARCH / ARCSEC * scale[3 + int(model.time_offset) :],
-        )
-    )
-    x0 = np.clip(beta0, -half, half) / scale
-
-    def fun(q: FloatArray) -> FloatArray:
-        out: FloatArray = exact.residuals(q * scale, truth) * w
-        return out
-
-    def jac(q: FloatArray) -> FloatArray:
-        out: FloatArray = exact.jacobian(q * scale) * w[:, None] * scale
-        return out
-
-    # Imported here: scipy.optimize costs 0.3-1 s of start-up to every node importing this module.
-    from scipy.optimize import least_squares  # noqa: PLC0415
-
-    sol = least_squares(
-        fun,
-        x0,
-        jac=jac,
-        bounds=(-half / scale, half / scale),
-        loss=loss,
-        f_scale=fs,
-        method="trf",
-        x_scale=1.0,
-    )
-    if sol.status <= 0:
-        raise EstimationError(f"joint robust fit: solver failed: {sol.message}")
-    est = np.asarray(sol.x, dtype=np.float64) * scale
+    scaled = _ScaledProblem(exact, true_directions(obs), w, model.scales(obs))
+    half = _search_half_widths(model, half3, scaled.scale)
+    sol = scaled.solve(np.clip(beta0, -half, half), half, loss=o.loss, f_scale=fs)
+    est = np.asarray(sol.x, dtype=np.float64) * scaled.scale
     # The residuals at the solution: trf's own evaluation of fun there (the very bits a new
     # call would give), kept before its in-place robust scaling.
     u = np.array(sol.fun, dtype=np.float64)
     try:
         cov, n_blocks = sandwich_covariance(
-            jac(sol.x) / scale, u, loss=loss, f_scale=fs, blocks=block_rows
+            scaled.jac(sol.x) / scaled.scale, u, loss=o.loss, f_scale=fs, blocks=block_rows
         )
     except np.linalg.LinAlgError as exc:
         raise EstimationError(
@@ -527,13 +485,104 @@ def joint_robust_fit(
         obs,
         cond,
         method="joint_robust",
-        loss=loss,
+        loss=o.loss,
         at_bound=(at_bound[0], at_bound[1], at_bound[2]),
         message=str(sol.message),
         n_blocks=n_blocks,
         residuals=u / w,
         parameters=model.parameters,
     )
+
+
+def _block_rows(blocks: ArrayLike | None, n: int) -> NDArray[Any] | None:
+    """The block id of each residual row (the A rows, then the E rows), checked."""
+    if blocks is None:
+        return None
+    ids = np.asarray(blocks)
+    if ids.shape != (n,):
+        raise InputError(
+            f"blocks: expected one block id per observation ({n}), got shape {ids.shape}"
+        )
+    return np.concatenate((ids, ids))
+
+
+def _row_weights(
+    x: FloatArray, y: FloatArray, options: RobustFitOptions
+) -> tuple[FloatArray, FloatArray]:
+    """The first OLS pass of the first-order design, and the row weights 1/σ_A, 1/σ_E: the
+    given σ, else robust (MAD) estimates from that pass's residuals."""
+    n = y.size // 2
+    beta0, *_ = np.linalg.lstsq(x, y, rcond=None)
+    r0 = y - x @ beta0
+    sa = (
+        positive_scalar("sigma_azimuth", options.sigma_azimuth)
+        if options.sigma_azimuth is not None
+        else robust_sigma(r0[:n])
+    )
+    se = (
+        positive_scalar("sigma_elevation", options.sigma_elevation)
+        if options.sigma_elevation is not None
+        else robust_sigma(r0[n:])
+    )
+    floor = 1e-3 * ARCSEC  # noise-free synthetic data would otherwise give σ = 0
+    sa, se = max(sa, floor), max(se, floor)
+    weights = np.concatenate((np.full(n, 1.0 / sa), np.full(n, 1.0 / se)))
+    return np.asarray(beta0, dtype=np.float64), weights
+
+
+def _search_half_widths(model: ErrorTerms, half3: FloatArray, scale: FloatArray) -> FloatArray:
+    """Half-widths of the search for every parameter: the constants' bounds, τ's search range,
+    and for a motion term the coefficient that moves δ by ``MOTION_EFFECT_SEARCH`` RMS."""
+    return np.concatenate(
+        (
+            half3,
+            [TIME_OFFSET_SEARCH_S] if model.time_offset else [],
+            MOTION_EFFECT_SEARCH / ARCSEC * scale[3 + int(model.time_offset) :],
+        )
+    )
+
+
+class _ScaledProblem:
+    """The weighted exact residuals in solver units: parameters in arcseconds, milliseconds
+    and arcseconds of motion effect (:meth:`ErrorTerms.scales`), so that the solver's
+    tolerances are meaningful."""
+
+    def __init__(
+        self, exact: _ExactModel, truth: AnglePair, w: FloatArray, scale: FloatArray
+    ) -> None:
+        self.exact, self.truth, self.w, self.scale = exact, truth, w, scale
+
+    def fun(self, q: FloatArray) -> FloatArray:
+        out: FloatArray = self.exact.residuals(q * self.scale, self.truth) * self.w
+        return out
+
+    def jac(self, q: FloatArray) -> FloatArray:
+        out: FloatArray = self.exact.jacobian(q * self.scale) * self.w[:, None] * self.scale
+        return out
+
+    def solve(self, start: FloatArray, half: FloatArray, *, loss: str, f_scale: float) -> Any:
+        """scipy's trf from ``start`` within ±``half`` (parameter units).
+
+        Raises:
+            EstimationError: the solver failed.
+        """
+        # Imported here: scipy.optimize costs 0.3-1 s of start-up to every node importing
+        # this module.
+        from scipy.optimize import least_squares  # noqa: PLC0415
+
+        sol = least_squares(
+            self.fun,
+            start / self.scale,
+            jac=self.jac,
+            bounds=(-half / self.scale, half / self.scale),
+            loss=loss,
+            f_scale=f_scale,
+            method="trf",
+            x_scale=1.0,
+        )
+        if sol.status <= 0:
+            raise EstimationError(f"joint robust fit: solver failed: {sol.message}")
+        return sol
 
 
 def expected_covariance(
