@@ -19,6 +19,7 @@ import pytest
 from theodolite_comp.config import MOTION_REGRESSORS
 from theodolite_comp.errors import InputError
 from theodolite_comp.method.angles import ARCSEC, wrap_pi
+from theodolite_comp.method.attitude import AttitudeDerivatives
 from theodolite_comp.method.compensation import MeasurementNoise, compensate
 from theodolite_comp.method.covariance import ParameterCovariance
 from theodolite_comp.method.estimator_choice import estimate_attitude_errors
@@ -209,8 +210,9 @@ def test_compensation_with_the_terms_reaches_the_noise() -> None:
             obs.P,
             obs.H,
             calibration=Model(r),
-            rates=(m["rr"], m["rp"], m["rh"]),
-            accelerations=(m["ar"], m["ap"], m["ah"]),
+            derivatives=AttitudeDerivatives(
+                (m["rr"], m["rp"], m["rh"]), (m["ar"], m["ap"], m["ah"])
+            ),
         )
         return float(np.sqrt(np.mean(wrap_pi(out.azimuth - np.mod(m["ca"], 2 * np.pi)) ** 2)))
 
@@ -245,8 +247,7 @@ def test_stated_uncertainty_includes_the_terms() -> None:
         P,
         H,
         calibration=Cal(),
-        rates=rates,
-        accelerations=accels,
+        derivatives=AttitudeDerivatives.of(rates, accels),
         noise=MeasurementNoise(),
     )
     draws = rng.multivariate_normal(np.zeros(6), cov, 200_000)

@@ -25,6 +25,7 @@ import theodolite_comp.method as front
 from theodolite_comp.config import load_settings
 from theodolite_comp.errors import InputError
 from theodolite_comp.method.angles import ARCSEC, angle_difference
+from theodolite_comp.method.attitude import AttitudeDerivatives
 from theodolite_comp.method.attitude_error import AttitudeErrorModel
 from theodolite_comp.method.covariance import ATTITUDE_PARAMETERS, ParameterCovariance
 from theodolite_comp.procedure.calibration import regress
@@ -126,8 +127,9 @@ def test_a_model_with_rate_terms_needs_the_rates(example: dict[str, Any]) -> Non
     with pytest.raises(InputError, match="need the attitude rates"):
         model.apply(A2, E2, *attitude)
     # offset is Eq. 6 of δ at each sample: the linearized compensation's correction.
-    ea, ee = model.offset(A2, E2, *attitude, rates=rates)
-    result = model.apply(A2, E2, *attitude, rates=rates)
+    derivatives = AttitudeDerivatives.of(rates)
+    ea, ee = model.offset(A2, E2, *attitude, derivatives=derivatives)
+    result = model.apply(A2, E2, *attitude, derivatives=derivatives)
     assert np.array_equal(ea, result.correction_azimuth)
     assert np.array_equal(ee, result.correction_elevation)
 

@@ -13,7 +13,7 @@ The front door (docs/python_api.md): fit and apply the model without ROS::
 
     obs = Observations.from_targets(A, E, R, P, H, ca_true=..., ce_true=...)
     model = AttitudeErrorModel.fit(obs)
-    result = model.apply(A2, E2, R2, P2, H2, rates=(dR, dP, dH))
+    result = model.apply(A2, E2, R2, P2, H2, derivatives=AttitudeDerivatives.of((dR, dP, dH)))
 
 The names below are loaded on first use, so that importing a submodule
 (``theodolite_comp.method.angles``) does not pay for the estimators
@@ -32,6 +32,7 @@ if TYPE_CHECKING:
         SegmentShortfallError,
         TheodoliteCompError,
     )
+    from theodolite_comp.method.attitude import AttitudeDerivatives
     from theodolite_comp.method.attitude_error import AttitudeErrorModel
     from theodolite_comp.method.compensation import CompensationResult, MeasurementNoise
     from theodolite_comp.method.covariance import ParameterCovariance
@@ -45,11 +46,13 @@ if TYPE_CHECKING:
     from theodolite_comp.method.motion_selection import SelectionOptions
     from theodolite_comp.method.motion_terms import CANDIDATES, MotionModel
     from theodolite_comp.method.residuals import Observations, time_blocks
+    from theodolite_comp.method.segmented_regression import SegmentOptions
     from theodolite_comp.parameters import ESTIMATORS
 
 #: Where each public name lives (module, relative to ``theodolite_comp``).
 _HOMES: dict[str, str] = {
     "AttitudeErrorModel": "method.attitude_error",
+    "AttitudeDerivatives": "method.attitude",
     "Observations": "method.residuals",
     "time_blocks": "method.residuals",
     "estimate_attitude_errors": "method.estimator_choice",
@@ -57,6 +60,7 @@ _HOMES: dict[str, str] = {
     "ESTIMATORS": "parameters",
     "TimeOffsetOptions": "method.estimator_choice",
     "SelectionOptions": "method.motion_selection",
+    "SegmentOptions": "method.segmented_regression",
     "CANDIDATES": "method.motion_terms",
     "MotionModel": "method.motion_terms",
     "ParameterCovariance": "method.covariance",
@@ -73,6 +77,7 @@ _HOMES: dict[str, str] = {
 __all__ = [
     "CANDIDATES",
     "ESTIMATORS",
+    "AttitudeDerivatives",
     "AttitudeErrorModel",
     "AttitudeEstimate",
     "CompensationResult",
@@ -82,6 +87,7 @@ __all__ = [
     "MotionModel",
     "Observations",
     "ParameterCovariance",
+    "SegmentOptions",
     "SegmentShortfallError",
     "SelectionOptions",
     "TheodoliteCompError",

@@ -333,6 +333,20 @@ class AttitudeDerivatives:
     rate: tuple[FloatArray, FloatArray, FloatArray]
     acceleration: tuple[FloatArray, FloatArray, FloatArray]
 
+    @classmethod
+    def of(
+        cls,
+        rate: tuple[ArrayLike, ArrayLike, ArrayLike],
+        acceleration: tuple[ArrayLike, ArrayLike, ArrayLike] | None = None,
+    ) -> AttitudeDerivatives:
+        """From array-likes; without accelerations, zero ones (for terms in the rates alone)."""
+        r, p, h = (np.asarray(v, dtype=np.float64) for v in rate)
+        if acceleration is None:
+            zero = np.zeros(np.broadcast(r, p, h).shape)
+            return cls((r, p, h), (zero, zero, zero))
+        ar, ap, ah = (np.asarray(v, dtype=np.float64) for v in acceleration)
+        return cls((r, p, h), (ar, ap, ah))
+
 
 @functools.lru_cache(maxsize=32)
 def _savgol_rows(length: int, order: int, deriv: int) -> FloatArray:

@@ -41,6 +41,7 @@ from numpy.typing import ArrayLike
 
 from theodolite_comp.errors import InputError
 from theodolite_comp.method.angles import ARCSEC, wrap_pi
+from theodolite_comp.method.attitude import AttitudeDerivatives
 from theodolite_comp.method.compensation import CompensationResult, MeasurementNoise, compensate
 from theodolite_comp.method.covariance import ATTITUDE_PARAMETERS, ParameterCovariance
 from theodolite_comp.method.estimator_choice import estimate_attitude_errors
@@ -273,8 +274,7 @@ class AttitudeErrorModel:
         P: ArrayLike,
         H: ArrayLike,
         *,
-        rates: tuple[ArrayLike, ArrayLike, ArrayLike] | None = None,
-        accelerations: tuple[ArrayLike, ArrayLike, ArrayLike] | None = None,
+        derivatives: AttitudeDerivatives | None = None,
     ) -> AnglePair:
         """Station-angle errors (ErrA, ErrE) at the given angles, Eq. 6.
 
@@ -285,8 +285,9 @@ class AttitudeErrorModel:
             P: Measured pitch, rad.
             H: Measured heading, rad (checked; it does not change the offsets,
                 since dAH = 1 and dEH = 0).
-            rates: (Ṙ, Ṗ, Ḣ) at each sample, rad/s, for motion terms in rates.
-            accelerations: (R̈, P̈, Ḧ), rad/s², for terms in them (None: 0).
+            derivatives: The attitude rates (Ṙ, Ṗ, Ḣ, rad/s) and accelerations (R̈, P̈, Ḧ,
+                rad/s²) at each sample, for motion terms in them
+                (:meth:`AttitudeDerivatives.of`: the rates with zero accelerations).
 
         Returns:
             ``(ErrA, ErrE)``: to be *subtracted* from (CA, CE), rad. With motion
@@ -297,7 +298,7 @@ class AttitudeErrorModel:
         """
         azimuth_array("H", H)
         if self.motion is not None:
-            result = self.apply(A, E, R, P, H, rates=rates, accelerations=accelerations)
+            result = self.apply(A, E, R, P, H, derivatives=derivatives)
             return AnglePair(result.correction_azimuth, result.correction_elevation)
         return angle_errors(
             A,
@@ -318,8 +319,7 @@ class AttitudeErrorModel:
         H: ArrayLike,
         *,
         method: str = "linearized",
-        rates: tuple[ArrayLike, ArrayLike, ArrayLike] | None = None,
-        accelerations: tuple[ArrayLike, ArrayLike, ArrayLike] | None = None,
+        derivatives: AttitudeDerivatives | None = None,
         noise: MeasurementNoise | None = None,
     ) -> CompensationResult:
         """Compensated station angles (Eq. 16, or the exact recomputation).
@@ -337,9 +337,10 @@ class AttitudeErrorModel:
             P: Measured pitch, rad.
             H: Measured heading, rad.
             method: "linearized" or "exact".
-            rates: (Ṙ, Ṗ, Ḣ) at each sample, rad/s: needed by motion terms in
-                rates or accelerations; with them the clock offset's σ is propagated.
-            accelerations: (R̈, P̈, Ḧ), rad/s² (None with rates: 0).
+            derivatives: The attitude rates (Ṙ, Ṗ, Ḣ, rad/s) and accelerations (R̈, P̈,
+                Ḧ, rad/s²) at each sample: needed by motion terms in them; with them the
+                clock offset's σ is propagated (:meth:`AttitudeDerivatives.of`:
+                the rates with zero accelerations).
             noise: Random errors of one reading, added to the covariance's share of
                 the output σ (None: the covariance's alone).
 
@@ -359,8 +360,7 @@ class AttitudeErrorModel:
             calibration=self,
             method=method,
             noise=noise,
-            rates=rates,
-            accelerations=accelerations,
+            derivatives=derivatives,
         )
 
     def reverse(
@@ -421,8 +421,8 @@ class AttitudeErrorModel:
             **options: Passed to ``estimate_attitude_errors``: ``blocks``
                 (:func:`~theodolite_comp.method.residuals.time_blocks`, as production
                 does), ``time_offset`` (:class:`TimeOffsetOptions`), ``motion``
-                (:class:`SelectionOptions`), ``max_sigma``, ``eps_roll``, ``eps_pitch``,
-                ``heading_estimator``, ``min_samples``, ``min_leverage``,
+                (:class:`SelectionOptions`), ``segments`` (:class:`SegmentOptions`: ε_R,
+                ε_P, the stage-1 ErrH, ``min_samples``, ``min_leverage``), ``max_sigma``,
                 ``weights``, ``advice``. Their defaults are that function's (no
                 clock offset, no motion terms, every sample its own block).
 
@@ -494,7 +494,7 @@ class AttitudeErrorModel:
             calibration_id: Id to give the calibration.
             **options: Passed to
                 :func:`theodolite_comp.method.segmented_regression.segmented_regression`
-                (fusion_pitch, fusion_roll, eps_roll, eps_pitch, heading_estimator, ...).
+                (fusion_pitch, fusion_roll, options: a :class:`SegmentOptions`).
 
         Returns:
             The fitted model with standard errors.

@@ -51,6 +51,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from theodolite_comp.errors import InputError
 from theodolite_comp.method.angles import ARCSEC, angle_difference, wrap_two_pi
+from theodolite_comp.method.attitude import AttitudeDerivatives
 from theodolite_comp.method.covariance import ATTITUDE_PARAMETERS, ParameterCovariance
 from theodolite_comp.method.error_terms import TIME_OFFSET, ErrorTerms
 from theodolite_comp.method.frames import AnglePair, _deck_to_station, direction_vector, level
@@ -331,22 +332,26 @@ class AttitudeErrorAt:
         covariance: The p x p covariance over `parameters` (zeros when unknown).
         parameters: The parameters (the calibration's covariance's, less those the
             samples cannot evaluate: τ without attitude rates).
+        calibration_id: Id of the calibration.
     """
 
     delta: FloatArray
     jacobian: FloatArray
     covariance: FloatArray
     parameters: tuple[str, ...]
+    calibration_id: str = ""
 
 
 def attitude_error_at(
     calibration: Calibration,
     R: FloatArray,
     P: FloatArray,
-    rates: tuple[FloatArray, FloatArray, FloatArray] | None = None,
-    accelerations: tuple[FloatArray, FloatArray, FloatArray] | None = None,
+    derivatives: AttitudeDerivatives | None = None,
 ) -> AttitudeErrorAt:
     """δ of a calibration at samples of the measured attitude, with its Jacobian (M1, Eq. 6).
+
+    ``derivatives``: the attitude rates and accelerations at the samples (None: without;
+    motion terms in them then raise).
 
     Raises:
         InputError: motion terms in rates or accelerations and none given; a
@@ -355,7 +360,7 @@ def attitude_error_at(
     motion = getattr(calibration, "motion", None)
     if motion is not None and not motion.terms:
         motion = None
-    if motion is not None and motion.needs_derivatives and rates is None:
+    if motion is not None and motion.needs_derivatives and derivatives is None:
         raise InputError(
             f"compensation: the calibration's motion terms {', '.join(motion.terms)} need the "
             "attitude rates at the measurements"
@@ -364,18 +369,14 @@ def attitude_error_at(
     checked = ErrorTerms.of_parameters(known.parameters if known else ATTITUDE_PARAMETERS, motion)
     # The terms are the calibration's whether or not its covariance covers them; τ's share
     # of the uncertainty needs the rates.
-    terms = ErrorTerms(time_offset=checked.time_offset and rates is not None, motion=motion)
+    terms = ErrorTerms(time_offset=checked.time_offset and derivatives is not None, motion=motion)
     shape = np.shape(R)
     flat = lambda v: np.ravel(np.broadcast_to(np.asarray(v, dtype=np.float64), shape))  # noqa: E731
-    rates3 = None if rates is None else (flat(rates[0]), flat(rates[1]), flat(rates[2]))
-    accel3 = (
-        None
-        if accelerations is None
-        else (flat(accelerations[0]), flat(accelerations[1]), flat(accelerations[2]))
-    )
-    if rates3 is not None and accel3 is None:
-        zero = np.zeros(int(np.prod(shape)))
-        accel3 = (zero, zero, zero)
+    rates3 = accel3 = None
+    if derivatives is not None:
+        rates, accelerations = derivatives.rate, derivatives.acceleration
+        rates3 = (flat(rates[0]), flat(rates[1]), flat(rates[2]))
+        accel3 = (flat(accelerations[0]), flat(accelerations[1]), flat(accelerations[2]))
     samples = MotionAt(flat(R), flat(P), rates3, accel3)
     constants = [
         finite_scalar(f"calibration.{n}", float(getattr(calibration, n)))
@@ -391,7 +392,11 @@ def attitude_error_at(
     )
     p = len(terms.parameters)
     return AttitudeErrorAt(
-        delta.reshape(*shape, 3), jacobian.reshape(*shape, 3, p), cov, terms.parameters
+        delta.reshape(*shape, 3),
+        jacobian.reshape(*shape, 3, p),
+        cov,
+        terms.parameters,
+        str(calibration.calibration_id),
     )
 
 
@@ -436,8 +441,7 @@ def compensate(
     calibration: Calibration | None,
     method: str = "linearized",
     noise: MeasurementNoise | None = None,
-    rates: tuple[ArrayLike, ArrayLike, ArrayLike] | None = None,
-    accelerations: tuple[ArrayLike, ArrayLike, ArrayLike] | None = None,
+    derivatives: AttitudeDerivatives | None = None,
     motion: MotionPart | None = None,
     scatter: ResidualScatter | None = None,
 ) -> CompensationResult:
@@ -454,10 +458,10 @@ def compensate(
         method: "linearized" (Eq. 6, 16; default) or "exact".
         noise: Random errors of one theodolite reading and one attitude sample,
             for the uncertainty (None = none: the calibration's alone).
-        rates: Attitude rates (Ṙ, Ṗ, Ḣ) at each sample, rad/s: for motion terms in
-            rates and the clock offset's share of the uncertainty (None = without;
-            required by terms in rates).
-        accelerations: (R̈, P̈, Ḧ) at each sample, rad/s², for terms in them.
+        derivatives: Attitude rates (Ṙ, Ṗ, Ḣ, rad/s) and accelerations (R̈, P̈, Ḧ, rad/s²)
+            at each sample: for motion terms in them and the clock offset's share of the
+            uncertainty (None = without; required by terms in them).
+            :meth:`AttitudeDerivatives.of` gives rates with zero accelerations.
         motion: δ's motion part per sample, added to the calibration's δ (a mission's own
             estimate, over the calibration's constants: :func:`without_motion`).
         scatter: The unexplained scatter observed (the calibration's residuals, the
@@ -493,16 +497,10 @@ def compensate(
     with np.errstate(invalid="ignore"):  # non-finite samples are expected: they become INVALID
         error = None
         if calibration is not None:
-            error = attitude_error_at(
-                calibration,
-                r,
-                p,
-                None if rates is None else _broadcast3(rates, r),
-                None if accelerations is None else _broadcast3(accelerations, r),
-            )
+            error = attitude_error_at(calibration, r, p, _at_samples(derivatives, r))
             if motion is not None:
                 error = replace(error, delta=error.delta + motion.delta.reshape(error.delta.shape))
-        result = _compensate(a, e, r, p, h, valid, calibration, method, error)
+        result = _compensate(a, e, r, p, h, valid, method, error)
         sigma = angle_uncertainty(
             a,
             e,
@@ -518,11 +516,18 @@ def compensate(
     return replace(result, azimuth_stddev=sig_a, elevation_stddev=sig_e)
 
 
-def _broadcast3(
-    triple: tuple[ArrayLike, ArrayLike, ArrayLike], like: FloatArray
-) -> tuple[FloatArray, FloatArray, FloatArray]:
-    x, y, z = (np.broadcast_to(np.asarray(v, dtype=np.float64), like.shape) for v in triple)
-    return (x, y, z)
+def _at_samples(
+    derivatives: AttitudeDerivatives | None, like: FloatArray
+) -> AttitudeDerivatives | None:
+    """The rates and accelerations broadcast to the samples' shape."""
+    if derivatives is None:
+        return None
+
+    def three(triple: tuple[ArrayLike, ArrayLike, ArrayLike]) -> tuple[FloatArray, ...]:
+        return tuple(np.broadcast_to(np.asarray(v, dtype=np.float64), like.shape) for v in triple)
+
+    r, a = three(derivatives.rate), three(derivatives.acceleration)
+    return AttitudeDerivatives((r[0], r[1], r[2]), (a[0], a[1], a[2]))
 
 
 def _compensate(
@@ -532,13 +537,13 @@ def _compensate(
     p: FloatArray,
     h: FloatArray,
     valid: BoolArray,
-    calibration: Calibration | None,
     method: str,
     error: AttitudeErrorAt | None,
 ) -> CompensationResult:
-    """The body of :func:`compensate` after the checks."""
+    """The body of :func:`compensate` after the checks: ``error`` is the calibration's δ at the
+    samples (None: no calibration, UNCOMPENSATED)."""
     status = np.where(valid, UNCOMPENSATED, INVALID).astype(np.uint8)
-    if calibration is None:
+    if error is None:
         ca, ce = _invalidate(valid, *_deck_to_station(a, e, r, p, h))
         zero = np.where(valid, 0.0, np.nan)
         return CompensationResult(
@@ -555,7 +560,6 @@ def _compensate(
             elevation_stddev=np.full(valid.shape, np.nan),
         )
 
-    assert error is not None  # made with the calibration
     er, ep, eh = error.delta[..., 0], error.delta[..., 1], error.delta[..., 2]
     if method == "linearized":
         (ca, ce), partials = _station_angles_and_partials(a, e, r, p, h)
@@ -576,7 +580,7 @@ def _compensate(
         correction_azimuth=out[4],
         correction_elevation=out[5],
         status=status,
-        calibration_id=str(calibration.calibration_id),
+        calibration_id=error.calibration_id,
         method=method,
         azimuth_stddev=np.full(valid.shape, np.nan),
         elevation_stddev=np.full(valid.shape, np.nan),

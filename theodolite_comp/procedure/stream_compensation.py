@@ -239,8 +239,7 @@ def compensate_measurements(
         calibration=calibration if in_mission is None else in_mission.constants,
         method=method,
         noise=noise,
-        rates=None if derivatives is None else derivatives.rate,
-        accelerations=None if derivatives is None else derivatives.acceleration,
+        derivatives=derivatives,
         motion=part,
         scatter=scatter,
     )
