@@ -298,8 +298,7 @@ def test_the_csv_header_keeps_its_columns_in_order() -> None:
     # The export's header (db export, CSV): CalibrationResult's fields, the
     # extras, the conditions; written out here, not derived, so that a field
     # added, renamed or moved in a dataclass shows as a changed export format.
-    segments = ("pitch_from_azimuth", "roll_from_azimuth", "pitch_from_elevation")
-    segments += ("roll_from_elevation",)
+    segments = "pitch_from_azimuth roll_from_azimuth pitch_from_elevation roll_from_elevation"
     result = "calibration_id decision err_roll err_pitch err_heading fusion_roll fusion_pitch"
     result += " sea_state_ks rms_azimuth_before rms_elevation_before rms_azimuth_after"
     result += " rms_elevation_after samples message stamp_ns"
@@ -312,8 +311,8 @@ def test_the_csv_header_keeps_its_columns_in_order() -> None:
     expected = (
         *result.split(),
         *extras.split(),
-        *(f"err_{s}" for s in segments),
-        *(f"samples_{s}" for s in segments),
+        *(f"err_{s}" for s in segments.split()),
+        *(f"samples_{s}" for s in segments.split()),
         *later.split(),
         *(f"conditions.{c}" for c in conditions.split()),
     )
