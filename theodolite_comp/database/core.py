@@ -248,7 +248,7 @@ class RegressionDatabase:
 
     def entries(self, **filters: Unpack[ResultFilters]) -> builtins.list[StoredResult]:
         """As `list`, with each result's campaign and run."""
-        query = results_query(**filters)
+        query = results_query(filters)
         with self._guard("read results"), Session(self._engine) as session:
             return [
                 record_of_row(result, conditions, run_row, campaign_row)

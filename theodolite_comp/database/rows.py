@@ -199,55 +199,40 @@ class ResultFilters(TypedDict, total=False):
     newest_first: bool
 
 
-def results_query(
-    *,
-    calibration_id: str | None = None,
-    decision: Decision | Iterable[Decision] | None = None,
-    source: Source | None = None,
-    campaign: str | None = None,
-    run: str | None = None,
-    ship_id: str | None = None,
-    device_id: str | None = None,
-    since_ns: int | None = None,
-    until_ns: int | None = None,
-    ks_min: float | None = None,
-    ks_max: float | None = None,
-    limit: int | None = None,
-    newest_first: bool = True,
-) -> Select[ResultRow, ConditionsRow, RunRow, CampaignRow]:
+def results_query(filters: ResultFilters) -> Select[ResultRow, ConditionsRow, RunRow, CampaignRow]:
     """The query of the results matching every filter given (see `RegressionDatabase.list`).
 
     Raises:
         InputError: a negative limit.
     """
     query = joined()
-    if calibration_id is not None:
+    if (calibration_id := filters.get("calibration_id")) is not None:
         query = query.where(ResultRow.calibration_id == calibration_id)
-    if decision is not None:
+    if (decision := filters.get("decision")) is not None:
         wanted = [decision] if isinstance(decision, str) else list(decision)
         query = query.where(ResultRow.decision.in_(wanted))
-    for column, value in (
-        (ConditionsRow.source, source),
-        (CampaignRow.name, campaign),
-        (RunRow.name, run),
-        (ConditionsRow.ship_id, ship_id),
-        (ConditionsRow.device_id, device_id),
+    for column, key in (
+        (ConditionsRow.source, "source"),
+        (CampaignRow.name, "campaign"),
+        (RunRow.name, "run"),
+        (ConditionsRow.ship_id, "ship_id"),
+        (ConditionsRow.device_id, "device_id"),
     ):
-        if value is not None:
+        if (value := filters.get(key)) is not None:
             query = query.where(column == value)
-    if since_ns is not None:
-        query = query.where(ResultRow.stamp_ns >= since_ns)
-    if until_ns is not None:
-        query = query.where(ResultRow.stamp_ns <= until_ns)
-    if ks_min is not None:
-        query = query.where(ConditionsRow.ks >= ks_min)
-    if ks_max is not None:
-        query = query.where(ConditionsRow.ks <= ks_max)
-    if newest_first:
+    for bounded, key, at_least in (
+        (ResultRow.stamp_ns, "since_ns", True),
+        (ResultRow.stamp_ns, "until_ns", False),
+        (ConditionsRow.ks, "ks_min", True),
+        (ConditionsRow.ks, "ks_max", False),
+    ):
+        if (bound := filters.get(key)) is not None:
+            query = query.where(bounded >= bound if at_least else bounded <= bound)
+    if filters.get("newest_first", True):
         query = query.order_by(ResultRow.stamp_ns.desc(), ResultRow.id.desc())
     else:
         query = query.order_by(ResultRow.stamp_ns, ResultRow.id)
-    if limit is not None:
+    if (limit := filters.get("limit")) is not None:
         if limit < 0:
             raise InputError(f"limit: must be >= 0, got {limit}")
         query = query.limit(limit)
