@@ -197,9 +197,10 @@ def _reference_periods(
 
 def _recordings() -> list[tuple[str, np.ndarray, np.ndarray, np.ndarray]]:
     """Roll and pitch of simulated sea states 1-5, the recorded Seapath motion, and odd cases."""
-    from theodolite_comp.simulation.motion import build_motion
+    from theodolite_comp.simulation.motion import Route, build_motion
     from theodolite_comp.simulation.recorded_motion import read_seapath_log
     from theodolite_comp.simulation.sea_states import motion_spec
+    from theodolite_comp.simulation.start_pose import StartPose
 
     out = []
     rng = np.random.default_rng(RNG_SEED + 7)
@@ -211,9 +212,8 @@ def _recordings() -> list[tuple[str, np.ndarray, np.ndarray, np.ndarray]]:
             spec=motion_spec(sea_state),
             duration_s=duration,
             rng=rng,
-            origin=(0.5, 2.1, 15.0),
-            heading0=0.3,
-            speed_mps=0.0,
+            start=StartPose(origin=(0.5, 2.1, 15.0), heading=0.3),
+            route=Route(speed_mps=0.0),
         )
         t = np.arange(0.0, duration, 1.0 / rate)
         state = motion.at(t)

@@ -32,6 +32,7 @@ from theodolite_comp.simulation.error_model import (
     MOTION_ERROR_GAIN_UNITS,
     ErrorModel,
     MotionError,
+    Swing,
 )
 from theodolite_comp.simulation.recorded_motion import read_seapath_log
 from theodolite_comp.simulation.scenario import Scenario, simulate
@@ -274,10 +275,9 @@ def test_error_model_checks_its_motion_and_needs_the_arrays_of_a_form() -> None:
             x,
             ks=1.0,
             power_on_s=0.0,
-            roll_deviation=x,
-            pitch_deviation=x,
-            roll_acceleration=x,
-            pitch_acceleration=x,
+            swing=Swing(
+                roll_deviation=x, pitch_deviation=x, roll_acceleration=x, pitch_acceleration=x
+            ),
         )
     assert ErrorModel.zero().motion.form == "none"
     assert ErrorModel.random(np.random.default_rng(4)).motion.form == "none"

@@ -107,6 +107,45 @@ def _needed(form: str, name: str, value: FloatArray | None) -> FloatArray:
 
 
 @dataclass(frozen=True)
+class Swing:
+    """The motion an attitude error follows at a set of epochs (roll and pitch, rad).
+
+    Attributes:
+        roll_deviation: ΔR, the roll minus the static list.
+        pitch_deviation: ΔP, the pitch minus the static trim.
+        roll_acceleration: R̈, rad/s².
+        pitch_acceleration: P̈, rad/s².
+        roll_rate: Ṙ, rad/s (needed by motion forms "rate" and "flexure").
+        pitch_rate: Ṗ, rad/s (likewise).
+        delayed_roll_deviation: ΔR at ``t - delay_s`` (needed by "delayed").
+        delayed_pitch_deviation: ΔP at ``t - delay_s`` (likewise).
+    """
+
+    roll_deviation: FloatArray
+    pitch_deviation: FloatArray
+    roll_acceleration: FloatArray
+    pitch_acceleration: FloatArray
+    roll_rate: FloatArray | None = None
+    pitch_rate: FloatArray | None = None
+    delayed_roll_deviation: FloatArray | None = None
+    delayed_pitch_deviation: FloatArray | None = None
+
+    @classmethod
+    def of(cls, state: MotionState, delayed: MotionState | None = None) -> Swing:
+        """The swing of a true motion state (and of the state ``delay_s`` earlier, if given)."""
+        return cls(
+            roll_deviation=state.roll_deviation,
+            pitch_deviation=state.pitch_deviation,
+            roll_acceleration=state.roll_acceleration,
+            pitch_acceleration=state.pitch_acceleration,
+            roll_rate=state.roll_rate,
+            pitch_rate=state.pitch_rate,
+            delayed_roll_deviation=None if delayed is None else delayed.roll_deviation,
+            delayed_pitch_deviation=None if delayed is None else delayed.pitch_deviation,
+        )
+
+
+@dataclass(frozen=True)
 class MotionError:
     """An attitude error that follows the ship's motion: ``gain[axis]·x[axis](t)``, rad.
 
@@ -319,15 +358,19 @@ class MotionError:
             state: The motion at the epochs.
             delayed: The motion ``delay_s`` earlier (form "delayed" only).
         """
+        return self.of_swing(Swing.of(state, delayed))
+
+    def of_swing(self, swing: Swing) -> FloatArray:
+        """``gain[axis]·x[axis]`` of a swing, shape (n, 3), rad."""
         return self.error(
-            roll_deviation=state.roll_deviation,
-            pitch_deviation=state.pitch_deviation,
-            roll_rate=state.roll_rate,
-            pitch_rate=state.pitch_rate,
-            roll_acceleration=state.roll_acceleration,
-            pitch_acceleration=state.pitch_acceleration,
-            delayed_roll_deviation=None if delayed is None else delayed.roll_deviation,
-            delayed_pitch_deviation=None if delayed is None else delayed.pitch_deviation,
+            roll_deviation=swing.roll_deviation,
+            pitch_deviation=swing.pitch_deviation,
+            roll_rate=swing.roll_rate,
+            pitch_rate=swing.pitch_rate,
+            roll_acceleration=swing.roll_acceleration,
+            pitch_acceleration=swing.pitch_acceleration,
+            delayed_roll_deviation=swing.delayed_roll_deviation,
+            delayed_pitch_deviation=swing.delayed_pitch_deviation,
         )
 
     @classmethod
@@ -532,19 +575,7 @@ class ErrorModel:
         return np.stack([roll, pitch, np.zeros_like(roll)], axis=-1)
 
     def deterministic(
-        self,
-        t: FloatArray,
-        *,
-        ks: float,
-        power_on_s: float,
-        roll_deviation: FloatArray,
-        pitch_deviation: FloatArray,
-        roll_acceleration: FloatArray,
-        pitch_acceleration: FloatArray,
-        roll_rate: FloatArray | None = None,
-        pitch_rate: FloatArray | None = None,
-        delayed_roll_deviation: FloatArray | None = None,
-        delayed_pitch_deviation: FloatArray | None = None,
+        self, t: FloatArray, *, ks: float, power_on_s: float, swing: Swing
     ) -> FloatArray:
         """Bias + settling + periodic + motion-correlated error at epochs ``t``, rad (no noise).
 
@@ -552,14 +583,7 @@ class ErrorModel:
             t: Epochs, s from the start.
             ks: Sea state Ks (Eq. 13).
             power_on_s: Time the system has been on at t = 0, s.
-            roll_deviation: ΔR at ``t``, rad.
-            pitch_deviation: ΔP, rad.
-            roll_acceleration: R̈, rad/s².
-            pitch_acceleration: P̈, rad/s².
-            roll_rate: Ṙ, rad/s (needed by motion form "rate").
-            pitch_rate: Ṗ, rad/s (needed by motion form "rate").
-            delayed_roll_deviation: ΔR at ``t - motion.delay_s`` (needed by "delayed").
-            delayed_pitch_deviation: ΔP at ``t - motion.delay_s`` (needed by "delayed").
+            swing: The motion at ``t`` (and ``motion.delay_s`` earlier, for "delayed").
 
         Returns:
             Shape (n, 3): roll, pitch, heading error. With motion form "none" the
@@ -568,19 +592,15 @@ class ErrorModel:
         out: FloatArray = (
             self.constant_bias(ks)
             + self.settling_bias(t, power_on_s)
-            + self.periodic(roll_deviation, pitch_deviation, roll_acceleration, pitch_acceleration)
+            + self.periodic(
+                swing.roll_deviation,
+                swing.pitch_deviation,
+                swing.roll_acceleration,
+                swing.pitch_acceleration,
+            )
         )
         if self.motion.form != "none":
-            out = out + self.motion.error(
-                roll_deviation=roll_deviation,
-                pitch_deviation=pitch_deviation,
-                roll_rate=roll_rate,
-                pitch_rate=pitch_rate,
-                roll_acceleration=roll_acceleration,
-                pitch_acceleration=pitch_acceleration,
-                delayed_roll_deviation=delayed_roll_deviation,
-                delayed_pitch_deviation=delayed_pitch_deviation,
-            )
+            out = out + self.motion.of_swing(swing)
         return out
 
     def draw_noise(self, n: int, rng: np.random.Generator) -> FloatArray:

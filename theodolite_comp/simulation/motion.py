@@ -30,6 +30,7 @@ from theodolite_comp.method.attitude import Attitude
 from theodolite_comp.method.geodesy import Geodetic
 from theodolite_comp.method.validation import FloatArray
 from theodolite_comp.simulation.sea_states import Component, MotionSpec
+from theodolite_comp.simulation.start_pose import StartPose
 
 #: Scenario kinds.
 KINDS: tuple[str, ...] = ("swing_table", "pre_mission", "mission")
@@ -220,18 +221,32 @@ class ShipMotion:
         )
 
 
+@dataclass(frozen=True)
+class Route:
+    """How the ship steams when underway (kind "mission"): straight legs joined by turns.
+
+    Attributes:
+        speed_mps: Speed over ground, m/s.
+        leg_duration_s: Length of a straight leg, s.
+        turn_deg: Heading change between legs (alternating sides), degrees.
+        turn_rate_deg_s: Rate of turn, degrees/s.
+    """
+
+    speed_mps: float
+    leg_duration_s: float = 600.0
+    turn_deg: float = 60.0
+    turn_rate_deg_s: float = 1.0
+
+
 def _heading_knots(
-    kind: str,
-    duration_s: float,
-    heading0: float,
-    leg_duration_s: float,
-    turn: float,
-    turn_rate: float,
+    kind: str, duration_s: float, heading0: float, route: Route
 ) -> tuple[FloatArray, FloatArray]:
     """Knots of the nominal heading: constant, or legs joined by alternating turns."""
+    turn = math.radians(route.turn_deg)
     if kind != "mission" or turn == 0.0:
         return np.array([0.0, duration_s]), np.array([heading0, heading0])
-    turn_time = abs(turn) / turn_rate
+    leg_duration_s = route.leg_duration_s
+    turn_time = abs(turn) / math.radians(route.turn_rate_deg_s)
     times, values = [0.0], [heading0]
     t, h, side = 0.0, heading0, 1.0
     while t + leg_duration_s < duration_s:  # one iteration per leg, not per sample
@@ -248,20 +263,28 @@ def _heading_knots(
     return np.array(times), np.array(values)
 
 
+def _track(
+    speed: float, duration_s: float, knots_t: FloatArray, knots_h: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Epochs, east and north of the tabulated track (m) at ``speed`` along the nominal heading."""
+    n = math.ceil(duration_s / TRACK_STEP_S) + 2
+    track_t = np.arange(n, dtype=np.float64) * TRACK_STEP_S
+    course = np.interp(track_t, knots_t, knots_h)
+    # Trapezoidal integral of the velocity along the nominal heading (course).
+    ve, vn = speed * np.sin(course), speed * np.cos(course)
+    east = np.concatenate(([0.0], np.cumsum(0.5 * (ve[1:] + ve[:-1]) * TRACK_STEP_S)))
+    north = np.concatenate(([0.0], np.cumsum(0.5 * (vn[1:] + vn[:-1]) * TRACK_STEP_S)))
+    return track_t, east, north
+
+
 def build_motion(
     *,
     kind: str,
     spec: MotionSpec,
     duration_s: float,
     rng: np.random.Generator,
-    origin: tuple[float, float, float],
-    heading0: float,
-    speed_mps: float,
-    mean_roll: float = 0.0,
-    mean_pitch: float = 0.0,
-    leg_duration_s: float = 600.0,
-    turn_deg: float = 60.0,
-    turn_rate_deg_s: float = 1.0,
+    start: StartPose,
+    route: Route,
 ) -> ShipMotion:
     """The true motion of a scenario (arguments checked by the scenario config).
 
@@ -270,14 +293,8 @@ def build_motion(
         spec: Frequency content of the sea state.
         duration_s: Scenario length, s.
         rng: The scenario's generator (draws the phases).
-        origin: Position of T at t = 0 (lat rad, lon rad, h m).
-        heading0: Heading at t = 0, rad.
-        speed_mps: Speed over ground (mission only), m/s.
-        mean_roll: Static list, rad.
-        mean_pitch: Static trim, rad.
-        leg_duration_s: Length of a straight leg (mission), s.
-        turn_deg: Heading change between legs (mission), degrees.
-        turn_rate_deg_s: Rate of turn, degrees/s.
+        start: Position of T, heading, static list and trim at t = 0.
+        route: Speed, legs and turns (mission only).
 
     Returns:
         The motion.
@@ -292,22 +309,9 @@ def build_motion(
             yaw_c = (*yaw_c, Component(MOORING_WANDER[0], MOORING_WANDER[1]))
         yaw = Sinusoids.from_components(yaw_c, rng)
         heave = Sinusoids.from_components(spec.heave, rng)
-    knots_t, knots_h = _heading_knots(
-        kind,
-        duration_s,
-        heading0,
-        leg_duration_s,
-        math.radians(turn_deg),
-        math.radians(turn_rate_deg_s),
-    )
-    speed = speed_mps if kind == "mission" else 0.0
-    n = math.ceil(duration_s / TRACK_STEP_S) + 2
-    track_t = np.arange(n, dtype=np.float64) * TRACK_STEP_S
-    course = np.interp(track_t, knots_t, knots_h)
-    # Trapezoidal integral of the velocity along the nominal heading (course).
-    ve, vn = speed * np.sin(course), speed * np.cos(course)
-    east = np.concatenate(([0.0], np.cumsum(0.5 * (ve[1:] + ve[:-1]) * TRACK_STEP_S)))
-    north = np.concatenate(([0.0], np.cumsum(0.5 * (vn[1:] + vn[:-1]) * TRACK_STEP_S)))
+    knots_t, knots_h = _heading_knots(kind, duration_s, start.heading, route)
+    speed = route.speed_mps if kind == "mission" else 0.0
+    track_t, east, north = _track(speed, duration_s, knots_t, knots_h)
     return ShipMotion(
         kind=kind,
         spec=spec,
@@ -315,12 +319,12 @@ def build_motion(
         pitch=pitch,
         yaw=yaw,
         heave=heave,
-        mean_roll=mean_roll,
-        mean_pitch=mean_pitch,
+        mean_roll=start.mean_roll,
+        mean_pitch=start.mean_pitch,
         heading_knots_t=knots_t,
         heading_knots=knots_h,
         speed_mps=speed,
-        origin=origin,
+        origin=start.origin,
         track_t=track_t,
         track_east=east,
         track_north=north,

@@ -28,14 +28,8 @@ from theodolite_comp.method.attitude import Attitude
 from theodolite_comp.method.geodesy import Geodetic, target_direction
 from theodolite_comp.method.sea_state import SeaState, estimate_sea_state
 from theodolite_comp.method.validation import FloatArray, lever_arm
-from theodolite_comp.simulation.error_model import ErrorModel
-from theodolite_comp.simulation.motion import (
-    KINDS,
-    Motion,
-    MotionState,
-    ShipMotion,
-    build_motion,
-)
+from theodolite_comp.simulation.error_model import ErrorModel, Swing
+from theodolite_comp.simulation.motion import KINDS, Motion, MotionState, Route, build_motion
 from theodolite_comp.simulation.recorded_motion import recorded_motion
 from theodolite_comp.simulation.sea_states import (
     MotionSpec,
@@ -52,9 +46,11 @@ from theodolite_comp.simulation.sensors import (
     mission_schedule,
     observation_schedule,
 )
+from theodolite_comp.simulation.start_pose import StartPose
 from theodolite_comp.simulation.targets import (
     LAYOUTS,
     AircraftTrack,
+    PlannedLayout,
     SimTarget,
     coastal_targets,
     plan_targets,
@@ -556,28 +552,55 @@ def _observations(
     return t_ns, ids, Geodetic(lat, lon, h), t
 
 
-def _simulated_motion(
-    cfg: ScenarioConfig,
-    spec: MotionSpec,
-    rng: np.random.Generator,
-    origin: tuple[float, float, float],
-    heading0: float,
-    mean_roll: float,
-    mean_pitch: float,
-) -> ShipMotion:
-    """The sea-state sinusoids' motion (underway with legs and turns when asked)."""
-    return build_motion(
+def _start_and_motion(
+    cfg: ScenarioConfig, spec: MotionSpec, rng: np.random.Generator
+) -> tuple[StartPose, Motion]:
+    """The true motion and its start: the config's, or the recording's (``origin_height_m``
+    aside) for a recorded motion; the sea-state sinusoids underway with legs and turns when
+    asked."""
+    if cfg.motion_source == "recorded":
+        recorded = recorded_motion(
+            cfg.duration_s, start_s=cfg.recording_start_s, height_m=cfg.origin_height_m
+        )
+        heading0 = float(recorded.at(np.zeros(1)).attitude.heading[0])
+        start = StartPose(recorded.origin, heading0, recorded.mean_roll, recorded.mean_pitch)
+        return start, recorded
+    start = StartPose(
+        origin=(
+            math.radians(cfg.origin_latitude_deg),
+            math.radians(cfg.origin_longitude_deg),
+            cfg.origin_height_m,
+        ),
+        heading=math.radians(cfg.heading_deg) % (2.0 * math.pi),
+        mean_roll=math.radians(cfg.mean_roll_deg),
+        mean_pitch=math.radians(cfg.mean_pitch_deg),
+    )
+    motion = build_motion(
         kind="mission" if cfg.underway else cfg.kind,
         spec=spec,
         duration_s=cfg.duration_s,
         rng=rng,
-        origin=origin,
-        heading0=heading0,
-        speed_mps=cfg.speed_mps,
-        mean_roll=mean_roll,
-        mean_pitch=mean_pitch,
-        leg_duration_s=cfg.leg_duration_s,
-        turn_deg=cfg.turn_deg,
+        start=start,
+        route=Route(cfg.speed_mps, leg_duration_s=cfg.leg_duration_s, turn_deg=cfg.turn_deg),
+    )
+    return start, motion
+
+
+def _targets(cfg: ScenarioConfig, start: StartPose) -> tuple[SimTarget, ...]:
+    """The config's targets, or those of its layout."""
+    if cfg.targets is not None:
+        return cfg.targets
+    if cfg.layout == "coastal":
+        layout_rng = np.random.default_rng([cfg.seed, 1])  # apart: a layout does not move the noise
+        return coastal_targets(layout_rng, origin=start.origin)
+    return plan_targets(
+        start=start,
+        layout=PlannedLayout(
+            marker_elevation=math.radians(cfg.marker_elevation_deg),
+            marker_range_m=cfg.marker_range_m,
+            gps_elevation=math.radians(cfg.gps_target_elevation_deg),
+            gps_range_m=cfg.gps_target_range_m,
+        ),
     )
 
 
@@ -593,19 +616,7 @@ def _deterministic_error(
     delayed: MotionState | None = None
     if model.motion.delayed:
         delayed = motion.at(np.maximum(t - model.motion.delay_s, motion.earliest_s))
-    return model.deterministic(
-        t,
-        ks=ks,
-        power_on_s=cfg.power_on_s,
-        roll_deviation=state.roll_deviation,
-        pitch_deviation=state.pitch_deviation,
-        roll_acceleration=state.roll_acceleration,
-        pitch_acceleration=state.pitch_acceleration,
-        roll_rate=state.roll_rate,
-        pitch_rate=state.pitch_rate,
-        delayed_roll_deviation=None if delayed is None else delayed.roll_deviation,
-        delayed_pitch_deviation=None if delayed is None else delayed.pitch_deviation,
-    )
+    return model.deterministic(t, ks=ks, power_on_s=cfg.power_on_s, swing=Swing.of(state, delayed))
 
 
 def _with_motion_error_resolved(cfg: ScenarioConfig, sea: SeaState) -> ScenarioConfig:
@@ -620,68 +631,17 @@ def _with_motion_error_resolved(cfg: ScenarioConfig, sea: SeaState) -> ScenarioC
     return cfg.replace(errors=replace(cfg.errors, motion=drawn))
 
 
-def simulate(config: ScenarioConfig | None = None, **overrides: Any) -> Scenario:
-    """Simulate a scenario.
-
-    Args:
-        config: The configuration (default :class:`ScenarioConfig`).
-        **overrides: Fields of the config to change, e.g. ``sea_state=5``.
-
-    Returns:
-        The scenario with its truth.
-
-    Raises:
-        InputError: a bad configuration value (named).
-    """
-    cfg = config or ScenarioConfig()
-    if overrides:
-        cfg = cfg.replace(**overrides)
-    rng = np.random.default_rng(cfg.seed)
-    spec = motion_spec(cfg.sea_state, cfg.response)
-    origin = (
-        math.radians(cfg.origin_latitude_deg),
-        math.radians(cfg.origin_longitude_deg),
-        cfg.origin_height_m,
-    )
-    heading0 = math.radians(cfg.heading_deg) % (2.0 * math.pi)
-    mean_roll, mean_pitch = math.radians(cfg.mean_roll_deg), math.radians(cfg.mean_pitch_deg)
-    motion: Motion
-    if cfg.motion_source == "recorded":
-        motion = recorded_motion(
-            cfg.duration_s, start_s=cfg.recording_start_s, height_m=cfg.origin_height_m
-        )
-        origin = motion.origin
-        heading0 = float(motion.at(np.zeros(1)).attitude.heading[0])
-        mean_roll, mean_pitch = motion.mean_roll, motion.mean_pitch
-    else:
-        motion = _simulated_motion(cfg, spec, rng, origin, heading0, mean_roll, mean_pitch)
-    layout_rng = np.random.default_rng([cfg.seed, 1])  # apart: a layout does not move the noise
-    targets = cfg.targets
-    if targets is None and cfg.layout == "coastal":
-        targets = coastal_targets(layout_rng, origin=origin)
-    if targets is None:
-        targets = plan_targets(
-            origin=origin,
-            heading=heading0,
-            mean_roll=mean_roll,
-            mean_pitch=mean_pitch,
-            marker_elevation=math.radians(cfg.marker_elevation_deg),
-            marker_range_m=cfg.marker_range_m,
-            gps_elevation=math.radians(cfg.gps_target_elevation_deg),
-            gps_range_m=cfg.gps_target_range_m,
-        )
-    sea = _ks(motion, cfg.duration_s)
-    cfg = _with_motion_error_resolved(cfg, sea)
-    model = cfg.errors
-
-    # Attitude samples: truth, errors, published values.
+def _attitude(
+    cfg: ScenarioConfig, motion: Motion, ks: float, rng: np.random.Generator
+) -> tuple[AttitudeData, MotionState, FloatArray]:
+    """The attitude samples (truth, errors, published values), the true state at their
+    epochs, and their total errors, shape (n, 3)."""
     att_ns = epochs_ns(cfg.duration_s, cfg.rates.attitude)
     t_att = _seconds(att_ns)
     state = motion.at(t_att)
-
-    err = _deterministic_error(cfg, motion, sea.ks, t_att, state)
+    err = _deterministic_error(cfg, motion, ks, t_att, state)
     if cfg.noise:
-        err = err + model.draw_noise(att_ns.size, rng)
+        err = err + cfg.errors.draw_noise(att_ns.size, rng)
     true_att = state.attitude
     attitude = AttitudeData(
         stamp_ns=_frozen(att_ns + cfg.start_time_ns),
@@ -695,21 +655,27 @@ def simulate(config: ScenarioConfig | None = None, **overrides: Any) -> Scenario
         err_pitch=_frozen(err[:, 1]),
         err_heading=_frozen(err[:, 2]),
     )
+    return attitude, state, err
 
-    gps_ns = epochs_ns(cfg.duration_s, cfg.rates.gps)
-    gps1 = _fixes(cfg, motion, gps_ns, cfg.lever_arm_gps1, rng)
-    gps2 = _fixes(cfg, motion, gps_ns, cfg.lever_arm_gps2, rng)
 
-    # Theodolite: true direction from the true T, deck angles at the true attitude.
+def _theodolite(
+    cfg: ScenarioConfig,
+    motion: Motion,
+    targets: tuple[SimTarget, ...],
+    ks: float,
+    rng: np.random.Generator,
+) -> TheodoliteData:
+    """The theodolite's samples: true direction from the true T, deck angles at the true
+    attitude, encoder noise; stamped on the theodolite's clock."""
     obs_ns, ids, target_pos, t_obs = _observations(cfg, motion, targets)
     obs_state = motion.at(t_obs)
     direction = target_direction(obs_state.station, target_pos, refraction_k=cfg.refraction_k)
     true_deck = deck_angles(direction.azimuth, direction.elevation, obs_state.attitude)
     sigma = cfg.theodolite_noise if cfg.noise else 0.0
     measured = add_angle_noise(true_deck, sigma, rng)
-    obs_err = _deterministic_error(cfg, motion, sea.ks, t_obs, obs_state)
+    obs_err = _deterministic_error(cfg, motion, ks, t_obs, obs_state)
     offset_ns = round(cfg.clock_offset_s * 1e9)
-    theodolite = TheodoliteData(
+    return TheodoliteData(
         stamp_ns=_frozen(obs_ns + cfg.start_time_ns + offset_ns),
         true_time_ns=_frozen(obs_ns + cfg.start_time_ns),
         target_id=_frozen(ids),
@@ -728,8 +694,20 @@ def simulate(config: ScenarioConfig | None = None, **overrides: Any) -> Scenario
         err_heading=_frozen(obs_err[:, 2]),
     )
 
+
+def _truth(
+    cfg: ScenarioConfig,
+    sea: SeaState,
+    spec: MotionSpec,
+    attitude: AttitudeData,
+    state: MotionState,
+    err: FloatArray,
+) -> Truth:
+    """What was injected: the error's parts, its mean over the attitude samples (``err``),
+    Ks, and the true station at the attitude epochs (``state``)."""
+    model = cfg.errors
     settle = model.settling_bias(np.array([0.0, cfg.duration_s]), cfg.power_on_s)
-    truth = Truth(
+    return Truth(
         constant_bias=_triple(model.constant_bias(sea.ks)),
         settling_bias_start=_triple(settle[0]),
         settling_bias_end=_triple(settle[1]),
@@ -742,6 +720,38 @@ def simulate(config: ScenarioConfig | None = None, **overrides: Any) -> Scenario
         station_longitude_deg=_frozen(np.degrees(state.station.lon)),
         station_height_m=_frozen(np.asarray(state.station.h, dtype=np.float64)),
     )
+
+
+def simulate(config: ScenarioConfig | None = None, **overrides: Any) -> Scenario:
+    """Simulate a scenario.
+
+    Every draw of the scenario's generator comes in one order: the motion's
+    phases, the attitude noise, the two antennas' noise, the theodolite's.
+
+    Args:
+        config: The configuration (default :class:`ScenarioConfig`).
+        **overrides: Fields of the config to change, e.g. ``sea_state=5``.
+
+    Returns:
+        The scenario with its truth.
+
+    Raises:
+        InputError: a bad configuration value (named).
+    """
+    cfg = config or ScenarioConfig()
+    if overrides:
+        cfg = cfg.replace(**overrides)
+    rng = np.random.default_rng(cfg.seed)
+    spec = motion_spec(cfg.sea_state, cfg.response)
+    start, motion = _start_and_motion(cfg, spec, rng)
+    targets = _targets(cfg, start)
+    sea = _ks(motion, cfg.duration_s)
+    cfg = _with_motion_error_resolved(cfg, sea)
+    attitude, state, err = _attitude(cfg, motion, sea.ks, rng)
+    gps_ns = epochs_ns(cfg.duration_s, cfg.rates.gps)
+    gps1 = _fixes(cfg, motion, gps_ns, cfg.lever_arm_gps1, rng)
+    gps2 = _fixes(cfg, motion, gps_ns, cfg.lever_arm_gps2, rng)
+    theodolite = _theodolite(cfg, motion, targets, sea.ks, rng)
     return Scenario(
         config=cfg,
         spec=spec,
@@ -750,7 +760,7 @@ def simulate(config: ScenarioConfig | None = None, **overrides: Any) -> Scenario
         gps1=gps1,
         gps2=gps2,
         theodolite=theodolite,
-        truth=truth,
+        truth=_truth(cfg, sea, spec, attitude, state, err),
     )
 
 

@@ -37,6 +37,7 @@ from theodolite_comp.method.angles import TWO_PI
 from theodolite_comp.method.frames import deck_to_station
 from theodolite_comp.method.target_sectors import SEGMENTS, Sector, plan_target_sectors
 from theodolite_comp.method.validation import FloatArray
+from theodolite_comp.simulation.start_pose import StartPose
 
 #: Target kinds.
 TARGET_KINDS: tuple[str, ...] = ("marker", "gps")
@@ -165,56 +166,64 @@ def _two_sides(sectors: tuple[Sector, ...]) -> list[Sector]:
     return [first]
 
 
+@dataclass(frozen=True)
+class PlannedLayout:
+    """Where :func:`plan_targets` puts its targets: deck elevation and slant range of each kind.
+
+    Attributes:
+        marker_elevation: Deck elevation of the markers, rad.
+        marker_range_m: Slant range of the markers, m (>= 10).
+        gps_elevation: Deck elevation of the GPS targets, rad.
+        gps_range_m: Slant range of the GPS targets, m (>= 10).
+        eps: Selection threshold ε of Eq. 8.
+
+    Raises:
+        InputError: a bad range.
+    """
+
+    marker_elevation: float = math.radians(0.5)
+    marker_range_m: float = 15000.0
+    gps_elevation: float = math.radians(35.0)
+    gps_range_m: float = 5000.0
+    eps: float = 0.02
+
+    def __post_init__(self) -> None:
+        """Check the slant ranges."""
+        for name in ("marker_range_m", "gps_range_m"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 10.0):
+                raise InputError(f"{name}: expected a slant range >= 10 m, got {value!r}")
+
+
 def plan_targets(
-    *,
-    origin: tuple[float, float, float],
-    heading: float,
-    mean_roll: float = 0.0,
-    mean_pitch: float = 0.0,
-    marker_elevation: float = math.radians(0.5),
-    marker_range_m: float = 15000.0,
-    gps_elevation: float = math.radians(35.0),
-    gps_range_m: float = 5000.0,
-    eps: float = 0.02,
+    *, start: StartPose, layout: PlannedLayout = PlannedLayout()
 ) -> tuple[SimTarget, ...]:
     """Markers and GPS targets placed so that every segment of Eq. 8 gets samples.
 
     Args:
-        origin: Station T (lat rad, lon rad, h m).
-        heading: Ship heading the plan is made for, rad.
-        mean_roll: Static list, rad.
-        mean_pitch: Static trim, rad.
-        marker_elevation: Deck elevation of the markers, rad.
-        marker_range_m: Slant range of the markers, m.
-        gps_elevation: Deck elevation of the GPS targets, rad.
-        gps_range_m: Slant range of the GPS targets, m.
-        eps: Selection threshold ε of Eq. 8.
+        start: Station T, and the heading, list and trim the plan is made for.
+        layout: Elevations and ranges of the targets, and ε.
 
     Returns:
         Markers M1.. then GPS targets G1.., each with the segment it fills.
-
-    Raises:
-        InputError: bad elevations or ranges.
     """
-    for name, value in (("marker_range_m", marker_range_m), ("gps_range_m", gps_range_m)):
-        if not (math.isfinite(value) and value >= 10.0):
-            raise InputError(f"{name}: expected a slant range >= 10 m, got {value!r}")
+    mean_roll, mean_pitch = start.mean_roll, start.mean_pitch
     plan = plan_target_sectors(
         mean_roll,
         mean_pitch,
-        eps_roll=eps,
-        eps_pitch=eps,
-        elevations=(marker_elevation, gps_elevation),
+        eps_roll=layout.eps,
+        eps_pitch=layout.eps,
+        elevations=(layout.marker_elevation, layout.gps_elevation),
     )
-    lat0, lon0, h0 = origin
+    lat0, lon0, h0 = start.origin
     targets: list[SimTarget] = []
     counts = {"marker": 0, "gps": 0}
     # Markers for the elevation segments first, then GPS targets for the azimuth ones.
     ordered = sorted(SEGMENTS, key=lambda s: 0 if s[0].endswith("_E") else 1)
     for segment, partial, _, _ in ordered:
         kind = "marker" if segment.endswith("_E") else "gps"
-        elevation = marker_elevation if kind == "marker" else gps_elevation
-        rng_m = marker_range_m if kind == "marker" else gps_range_m
+        elevation = layout.marker_elevation if kind == "marker" else layout.gps_elevation
+        rng_m = layout.marker_range_m if kind == "marker" else layout.gps_range_m
         rows = tuple(
             s
             for s in plan.for_partial(partial)
@@ -222,7 +231,7 @@ def plan_targets(
         )
         for sector in _two_sides(rows):
             a = _centre(sector)
-            ca, ce = deck_to_station(a, elevation, mean_roll, mean_pitch, heading)
+            ca, ce = deck_to_station(a, elevation, mean_roll, mean_pitch, start.heading)
             lat, lon, h = pymap3d.aer2geodetic(
                 float(ca), float(ce), rng_m, lat0, lon0, h0, deg=False
             )
@@ -246,18 +255,52 @@ def plan_targets(
 LAYOUTS: tuple[str, ...] = ("planned", "coastal")
 
 
+@dataclass(frozen=True)
+class CoastalLayout:
+    """What :func:`coastal_targets` draws: how many targets of each kind, and where from.
+
+    Attributes:
+        markers: Number of shore markers (M1..).
+        gps_targets: Number of GPS targets (G1..).
+        coast_bearing: Centre of the coast's arc, rad; None = drawn.
+        coast_width: Width of the coast's arc, rad.
+        marker_elevation: (low, high) elevation of the markers from T, rad.
+        marker_range_m: (low, high) slant range of the markers, m.
+        gps_elevation: (low, high) elevation of the GPS targets, rad.
+        gps_range_m: (low, high) slant range of the GPS targets, m.
+
+    Raises:
+        InputError: no target at all, or bad ranges.
+    """
+
+    markers: int = 3
+    gps_targets: int = 2
+    coast_bearing: float | None = None
+    coast_width: float = math.radians(160.0)
+    marker_elevation: tuple[float, float] = (math.radians(1.0), math.radians(2.0))
+    marker_range_m: tuple[float, float] = (5000.0, 15000.0)
+    gps_elevation: tuple[float, float] = (math.radians(8.0), math.radians(12.0))
+    gps_range_m: tuple[float, float] = (2000.0, 4000.0)
+
+    def __post_init__(self) -> None:
+        """Check the counts and the ranges."""
+        markers, gps_targets = self.markers, self.gps_targets
+        if markers < 0 or gps_targets < 0 or markers + gps_targets == 0:
+            raise InputError(
+                f"coastal_targets: expected at least one target, got {markers} markers and "
+                f"{gps_targets} GPS targets"
+            )
+        for name in ("marker_range_m", "gps_range_m"):
+            low, high = getattr(self, name)
+            if not (math.isfinite(low) and math.isfinite(high) and 10.0 <= low <= high):
+                raise InputError(f"{name}: expected 10 <= low <= high m, got ({low!r}, {high!r})")
+
+
 def coastal_targets(
     rng: np.random.Generator,
     *,
     origin: tuple[float, float, float],
-    markers: int = 3,
-    gps_targets: int = 2,
-    coast_bearing: float | None = None,
-    coast_width: float = math.radians(160.0),
-    marker_elevation: tuple[float, float] = (math.radians(1.0), math.radians(2.0)),
-    marker_range_m: tuple[float, float] = (5000.0, 15000.0),
-    gps_elevation: tuple[float, float] = (math.radians(8.0), math.radians(12.0)),
-    gps_range_m: tuple[float, float] = (2000.0, 4000.0),
+    layout: CoastalLayout = CoastalLayout(),
 ) -> tuple[SimTarget, ...]:
     """An unplanned, realistic layout: targets where the coast puts them, not in Eq. 8's sectors.
 
@@ -270,39 +313,22 @@ def coastal_targets(
     Args:
         rng: The scenario's generator.
         origin: Station T (lat rad, lon rad, h m).
-        markers: Number of shore markers (M1..).
-        gps_targets: Number of GPS targets (G1..).
-        coast_bearing: Centre of the coast's arc, rad; None = drawn.
-        coast_width: Width of the coast's arc, rad.
-        marker_elevation: (low, high) elevation of the markers from T, rad.
-        marker_range_m: (low, high) slant range of the markers, m.
-        gps_elevation: (low, high) elevation of the GPS targets, rad.
-        gps_range_m: (low, high) slant range of the GPS targets, m.
+        layout: Counts, the coast's arc, elevations and ranges.
 
     Returns:
         Markers M1.. then GPS targets G1.., none with a planned segment.
-
-    Raises:
-        InputError: no target at all, or bad ranges.
     """
-    if markers < 0 or gps_targets < 0 or markers + gps_targets == 0:
-        raise InputError(
-            f"coastal_targets: expected at least one target, got {markers} markers and "
-            f"{gps_targets} GPS targets"
-        )
-    for name, (low, high) in (("marker_range_m", marker_range_m), ("gps_range_m", gps_range_m)):
-        if not (math.isfinite(low) and math.isfinite(high) and 10.0 <= low <= high):
-            raise InputError(f"{name}: expected 10 <= low <= high m, got ({low!r}, {high!r})")
-    centre = float(rng.uniform(0.0, TWO_PI)) if coast_bearing is None else coast_bearing
+    given = layout.coast_bearing
+    centre = float(rng.uniform(0.0, TWO_PI)) if given is None else given
     lat0, lon0, h0 = origin
     out: list[SimTarget] = []
     for kind, count, elevation, rng_m in (
-        ("marker", markers, marker_elevation, marker_range_m),
-        ("gps", gps_targets, gps_elevation, gps_range_m),
+        ("marker", layout.markers, layout.marker_elevation, layout.marker_range_m),
+        ("gps", layout.gps_targets, layout.gps_elevation, layout.gps_range_m),
     ):
         for k in range(count):
             if kind == "marker":
-                bearing = centre + float(rng.uniform(-0.5, 0.5)) * coast_width
+                bearing = centre + float(rng.uniform(-0.5, 0.5)) * layout.coast_width
             else:
                 bearing = float(rng.uniform(0.0, TWO_PI))
             el = float(rng.uniform(*elevation))
