@@ -18,7 +18,7 @@ from rclpy.parameter import Parameter
 from theodolite_comp.config import load_parameters
 from theodolite_comp.nodes.calibration_node import CalibrationNode
 from theodolite_comp.simulation.bag_output import write_scenario_bag
-from theodolite_comp.simulation.live import ScenarioPublisher
+from theodolite_comp.simulation.live import PublishOptions, ScenarioPublisher
 from theodolite_comp.simulation.scenario import simulate
 
 
@@ -87,7 +87,9 @@ def test_calibrate_wait_success_and_failure(tmp_path: Path, rclpy_context: Any) 
 
         # Live data: the result arrives and is printed → exit 0.
         publisher = ScenarioPublisher(
-            scenario, context=rclpy_context, rate_factor=20.0, restamp=True, depth=1000
+            scenario,
+            PublishOptions(rate_factor=20.0, restamp=True, depth=1000),
+            context=rclpy_context,
         )
         assert publisher.wait_for_subscribers(timeout_s=10.0)
         proc = subprocess.Popen(

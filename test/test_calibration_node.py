@@ -22,7 +22,7 @@ from theodolite_comp.procedure.calibration import paired_gps_epochs, regress
 from theodolite_comp.procedure.calibration_record import CalibrationRecord
 from theodolite_comp.procedure.observations import observe_targets, station_track
 from theodolite_comp.simulation.bag_output import read_truth, write_scenario_bag
-from theodolite_comp.simulation.live import ScenarioPublisher
+from theodolite_comp.simulation.live import PublishOptions, ScenarioPublisher
 from theodolite_comp.simulation.load_run import calibration_in_force
 from theodolite_comp.simulation.scenario import simulate
 from theodolite_comp_msgs.msg import CalibrationResult
@@ -72,7 +72,7 @@ def test_live_calibration_matches_offline_regress(tmp_path: Path, rclpy_context:
     executor.add_node(node)
     executor.add_node(helper)
     publisher = ScenarioPublisher(
-        scenario, context=rclpy_context, rate_factor=20.0, restamp=True, depth=1000
+        scenario, PublishOptions(rate_factor=20.0, restamp=True, depth=1000), context=rclpy_context
     )
     executor.add_node(publisher.node)
     assert client.wait_for_service(timeout_sec=10.0)

@@ -34,7 +34,7 @@ from theodolite_comp.procedure.stream_compensation import (
 )
 from theodolite_comp.simulation.bag_output import write_scenario_bag
 from theodolite_comp.simulation.error_model import ErrorModel
-from theodolite_comp.simulation.live import ScenarioPublisher
+from theodolite_comp.simulation.live import PublishOptions, ScenarioPublisher
 from theodolite_comp.simulation.scenario import simulate
 from theodolite_comp_msgs.msg import (
     CalibrationResult,
@@ -164,7 +164,9 @@ def test_live_equals_offline(
 
     # 6x real time; 3x with the in-mission estimate, whose GPS must reach the fusion node.
     rate = 3.0 if in_mission else 6.0
-    publisher = ScenarioPublisher(scenario, context=rclpy_context, rate_factor=rate, depth=1000)
+    publisher = ScenarioPublisher(
+        scenario, PublishOptions(rate_factor=rate, depth=1000), context=rclpy_context
+    )
     executor.add_node(publisher.node)
     assert publisher.wait_for_subscribers(timeout_s=10.0)
     spin_for(executor, 0.5)

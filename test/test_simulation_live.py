@@ -13,7 +13,7 @@ from typing import Any
 import pytest
 
 from theodolite_comp.errors import InputError
-from theodolite_comp.simulation.live import ScenarioPublisher
+from theodolite_comp.simulation.live import PublishOptions, ScenarioPublisher
 from theodolite_comp.simulation.scenario import Rates, simulate
 
 
@@ -42,7 +42,9 @@ def test_live_publishing_delivers_every_message(rclpy_context: Any) -> None:
         listener.create_subscription(cls, topic, received[topic].append, qos)
     executor = SingleThreadedExecutor(context=rclpy_context)
     executor.add_node(listener)
-    publisher = ScenarioPublisher(scenario, context=rclpy_context, rate_factor=8.0, imu=True)
+    publisher = ScenarioPublisher(
+        scenario, PublishOptions(rate_factor=8.0, imu=True), context=rclpy_context
+    )
     try:
         assert publisher.wait_for_subscribers(1, timeout_s=10.0)
         expected = publisher.expected_counts
@@ -71,11 +73,10 @@ def test_live_publishing_delivers_every_message(rclpy_context: Any) -> None:
     assert stamp == scenario.theodolite.stamp_ns[0]
 
 
-def test_bad_rate_factor_is_refused(rclpy_context: Any) -> None:
-    scenario = simulate(duration_s=2.0)
+def test_bad_rate_factor_is_refused() -> None:
     for bad in (0.0, -1.0, math.nan):
         with pytest.raises(InputError, match="rate_factor"):
-            ScenarioPublisher(scenario, context=rclpy_context, rate_factor=bad)
+            PublishOptions(rate_factor=bad)
 
 
 def test_simulate_live_command_publishes(tmp_path: Path, rclpy_context: Any) -> None:

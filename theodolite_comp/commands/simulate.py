@@ -27,7 +27,7 @@ from theodolite_comp.simulation.error_model import (
     ErrorModel,
     MotionError,
 )
-from theodolite_comp.simulation.live import publish_scenario
+from theodolite_comp.simulation.live import PublishOptions, publish_scenario
 from theodolite_comp.simulation.scenario import Rates, Scenario, ScenarioConfig, simulate
 from theodolite_comp.simulation.targets import AircraftTrack
 
@@ -311,12 +311,8 @@ def publish_live(scenario: Scenario, args: argparse.Namespace) -> None:
         f"{os.environ.get('ROS_DOMAIN_ID', '0')}) ...",
         flush=True,
     )
-    counts = publish_scenario(
-        scenario,
-        rate_factor=args.rate_factor,
-        restamp=True,
-        imu=args.imu,
-        attitude=not args.no_attitude,
-        wait_for_subscribers=args.wait_for_subscribers,
+    options = PublishOptions(
+        rate_factor=args.rate_factor, restamp=True, imu=args.imu, attitude=not args.no_attitude
     )
+    counts = publish_scenario(scenario, options, wait_for_subscribers=args.wait_for_subscribers)
     print("published: " + ", ".join(f"{t} {n}" for t, n in counts.items()))

@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 import threading
 import time
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -104,12 +105,11 @@ class _RclpyMessages:
         )
 
 
-class ScenarioPublisher:
-    """Publishes a scenario on the CONTRACT topics; ``start()``, ``stop()``, ``wait()``.
+@dataclass(frozen=True)
+class PublishOptions:
+    """What a :class:`ScenarioPublisher` sends, how fast, and as which node.
 
-    Args:
-        scenario: The scenario.
-        context: rclpy context (initialised by the caller); None = the default context.
+    Attributes:
         rate_factor: Scenario seconds per wall-clock second (> 0; ``math.inf`` = no pacing).
         attitude: Publish ``attitude`` (ShipAttitude).
         imu: Publish ``imu`` (sensor_msgs/Imu) as well.
@@ -119,27 +119,25 @@ class ScenarioPublisher:
         depth: QoS history depth.
         restamp: Shift the stamps to the wall clock at start.
         record_publication: Keep each message's publication time (wall clock, ns), for
-            latency measurements: :meth:`publication_ns`.
+            latency measurements: :meth:`ScenarioPublisher.publication_ns`.
 
     Raises:
         InputError: a bad rate factor, depth, or no attitude topic.
     """
 
-    def __init__(
-        self,
-        scenario: Scenario,
-        *,
-        context: Any = None,
-        rate_factor: float = 1.0,
-        attitude: bool = True,
-        imu: bool = False,
-        names: TopicNames | None = None,
-        node_name: str = "scenario_publisher",
-        namespace: str = "",
-        depth: int = 100,
-        restamp: bool = False,
-        record_publication: bool = False,
-    ) -> None:
+    rate_factor: float = 1.0
+    attitude: bool = True
+    imu: bool = False
+    names: TopicNames | None = None
+    node_name: str = "scenario_publisher"
+    namespace: str = ""
+    depth: int = 100
+    restamp: bool = False
+    record_publication: bool = False
+
+    def __post_init__(self) -> None:
+        """Check the rate factor, the depth, and that an attitude topic is published."""
+        rate_factor, depth = self.rate_factor, self.depth
         if isinstance(rate_factor, bool) or not isinstance(rate_factor, int | float):
             raise InputError(f"rate_factor: expected a number > 0, got {rate_factor!r}")
         if math.isnan(rate_factor) or rate_factor <= 0.0:
@@ -148,17 +146,38 @@ class ScenarioPublisher:
             )
         if isinstance(depth, bool) or not isinstance(depth, int) or depth < 1:
             raise InputError(f"depth: expected an integer >= 1, got {depth!r}")
-        if not (attitude or imu):
+        if not (self.attitude or self.imu):
             raise InputError("attitude, imu: at least one attitude topic must be published")
+        object.__setattr__(self, "rate_factor", float(rate_factor))
+
+
+class ScenarioPublisher:
+    """Publishes a scenario on the CONTRACT topics; ``start()``, ``stop()``, ``wait()``.
+
+    Args:
+        scenario: The scenario.
+        options: What to publish, how fast, as which node.
+        context: rclpy context (initialised by the caller); None = the default context.
+    """
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        options: PublishOptions = PublishOptions(),
+        *,
+        context: Any = None,
+    ) -> None:
         self.scenario = scenario
-        self.rate_factor = float(rate_factor)
-        self.restamp = restamp
-        self._streams = wire.streams(scenario, names=names, attitude=attitude, imu=imu)
+        self.rate_factor = options.rate_factor
+        self.restamp = options.restamp
+        self._streams = wire.streams(
+            scenario, names=options.names, attitude=options.attitude, imu=options.imu
+        )
         self._order = wire.merged_order(self._streams)
-        self.node = Node(node_name, namespace=namespace, context=context)
+        self.node = Node(options.node_name, namespace=options.namespace, context=context)
         qos = QoSProfile(
             history=HistoryPolicy.KEEP_LAST,
-            depth=depth,
+            depth=options.depth,
             reliability=ReliabilityPolicy.RELIABLE,
             durability=DurabilityPolicy.VOLATILE,
         )
@@ -177,7 +196,7 @@ class ScenarioPublisher:
         self.stamp_shift_ns = 0
         self._published: list[np.ndarray] | None = (
             [np.zeros(s.stamp_ns.size, dtype=np.int64) for s in self._streams]
-            if record_publication
+            if options.record_publication
             else None
         )
         self._stop = threading.Event()
@@ -200,10 +219,10 @@ class ScenarioPublisher:
         0 for a message not (yet) published.
 
         Raises:
-            RuntimeError: the publisher was made without ``record_publication``.
+            RuntimeError: the publisher's options have no ``record_publication``.
         """
         if self._published is None:
-            raise RuntimeError("ScenarioPublisher(record_publication=True) keeps these times")
+            raise RuntimeError("PublishOptions(record_publication=True) keeps these times")
         return self._published[self._stream(topic)[0]]
 
     def _stream(self, topic: str) -> tuple[int, wire.Stream]:
@@ -302,12 +321,11 @@ class ScenarioPublisher:
 
 def publish_scenario(
     scenario: Scenario,
+    options: PublishOptions = PublishOptions(),
     *,
-    rate_factor: float = 1.0,
     context: Any = None,
     wait_for_subscribers: int = 0,
     subscriber_timeout_s: float = 10.0,
-    **options: Any,
 ) -> dict[str, int]:
     """Publish a whole scenario and return when done.
 
@@ -316,17 +334,15 @@ def publish_scenario(
 
     Args:
         scenario: The scenario.
-        rate_factor: Scenario seconds per wall-clock second (``math.inf``: unpaced).
+        options: What to publish, how fast (``rate_factor``), as which node.
         context: rclpy context, or None.
         wait_for_subscribers: Wait for this many subscriptions on every topic first.
         subscriber_timeout_s: How long to wait for them.
-        **options: Further :class:`ScenarioPublisher` arguments (imu, names, restamp, ...).
 
     Returns:
         Messages published per topic.
 
     Raises:
-        InputError: bad options.
         TimeoutError: the subscribers did not appear in time.
     """
     own: Context | None = None
@@ -335,9 +351,7 @@ def publish_scenario(
         rclpy.init(context=own)
         context = own
     try:
-        with ScenarioPublisher(
-            scenario, context=context, rate_factor=rate_factor, **options
-        ) as pub:
+        with ScenarioPublisher(scenario, options, context=context) as pub:
             if wait_for_subscribers and not pub.wait_for_subscribers(
                 wait_for_subscribers, subscriber_timeout_s
             ):

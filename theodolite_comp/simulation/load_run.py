@@ -37,7 +37,7 @@ from theodolite_comp.database import RegressionDatabase
 from theodolite_comp.method.angles import ARCSEC
 from theodolite_comp.procedure.calibration_record import CalibrationRecord, Conditions
 from theodolite_comp.simulation.bag_output import write_parameters
-from theodolite_comp.simulation.live import ScenarioPublisher
+from theodolite_comp.simulation.live import PublishOptions, ScenarioPublisher
 from theodolite_comp.simulation.pipeline_probe import (
     NODE_NAMES,
     FeedTimeline,
@@ -199,7 +199,9 @@ class LoadRun:
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.probe.node)
         self.publisher = ScenarioPublisher(
-            self.scenario, context=self.context, restamp=True, depth=1000, record_publication=True
+            self.scenario,
+            PublishOptions(restamp=True, depth=1000, record_publication=True),
+            context=self.context,
         )
         launched = time.monotonic()
         for k, cmd in enumerate(self._command_lines):
