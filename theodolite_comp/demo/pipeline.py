@@ -34,8 +34,10 @@ from theodolite_comp.demo.options import MISSION_HEADINGS_DEG, DemoOptions
 from theodolite_comp.demo.output import staged_output
 from theodolite_comp.demo.plots import write_plots
 from theodolite_comp.demo.pre_mission_stage import PreMissionResult, run_pre_mission
-from theodolite_comp.demo.report import TableRow, report_json, report_text, table_rows
+from theodolite_comp.demo.report import ReportInputs, TableRow, report_text, table_rows
+from theodolite_comp.demo.report_json import report_json
 from theodolite_comp.method.angles import to_arcsec
+from theodolite_comp.procedure.calibration_record import CalibrationRecord
 from theodolite_comp.progress import Steps
 
 DATABASE_FILE = "regression.db"
@@ -71,6 +73,132 @@ def _arcsec(value: float) -> str:
     return f"{float(to_arcsec(value)):+.2f}″"
 
 
+@dataclass(frozen=True)
+class _Stage:
+    """What every stage is run with: the options, where bags go, the progress it reports."""
+
+    options: DemoOptions
+    bag_dir: Path
+    progress: Steps
+
+
+def _campaign(
+    stage: _Stage, plan: list[tuple[int, int]], db: RegressionDatabase
+) -> list[SwingTableRun]:
+    """Step 1: the swing-table runs of the plan, each stored in the database."""
+    options, progress = stage.options, stage.progress
+    swing: list[SwingTableRun] = []
+    for index, (state, number) in enumerate(plan):
+        progress.step(
+            f"swing table, sea state {state}, run {number + 1} of "
+            f"{options.runs_per_sea_state}: simulate, bag, regress, store, compensate"
+        )
+        run = run_swing_table(options, state, number, index, stage.bag_dir, db)
+        swing.append(run)
+        rec = run.record
+        progress.note(
+            f"Ks {rec.sea_state_ks:.3f}: {rec.decision}, ErrR {_arcsec(rec.err_roll)} "
+            f"ErrP {_arcsec(rec.err_pitch)} ErrH {_arcsec(rec.err_heading)}, "
+            f"{rec.samples} samples"
+        )
+    return swing
+
+
+def _pre_mission(stage: _Stage, index: int, db: RegressionDatabase) -> PreMissionResult:
+    """Step 2: the pre-mission calibration against the campaign's Eq. 14 extrapolation."""
+    stage.progress.step(
+        f"pre-mission calibration at sea state {stage.options.premission_sea_state}: "
+        "observation windows → PreMission machine (simulated clock) → Eq. 14 check"
+    )
+    pre = run_pre_mission(stage.options, index, stage.bag_dir, db)
+    stage.progress.note(f"{pre.decision}: {pre.machine.message}")
+    return pre
+
+
+def _mission(
+    stage: _Stage, first_index: int, pre: PreMissionResult, in_force: CalibrationRecord | None
+) -> list[MissionSegment]:
+    """Step 3: the mission segments, after the pre-mission run, compensated with ``in_force``."""
+    options = stage.options
+    pre_end = options.warm_up_s + pre.run.scenario.config.duration_s
+    mission: list[MissionSegment] = []
+    for k in range(MISSION_SEGMENTS):
+        power_on = pre_end + (k + 1) * options.mission_gap_s + k * options.mission_duration_s
+        stage.progress.step(
+            f"mission segment {k + 1} of {MISSION_SEGMENTS}: simulate, bag, compensate "
+            f"with {in_force.calibration_id if in_force else 'no calibration'}"
+        )
+        segment = run_mission_segment(
+            options, k + 1, first_index + k, stage.bag_dir, power_on, in_force, pre.calibrations
+        )
+        mission.append(segment)
+    return mission
+
+
+def _coastal(stage: _Stage, index: int, db: RegressionDatabase) -> CoastalCalibration:
+    """Step 5: the unplanned (coastal) layout, calibrated by every estimator."""
+    stage.progress.step(
+        "unplanned (coastal) target layout: simulate, regress by every estimator, "
+        "compensate a mission segment with each"
+    )
+    coastal = run_coastal(stage.options, index, stage.bag_dir, db)
+    stage.progress.note(
+        f"auto: {coastal.results['auto'].estimator or 'refused'}; "
+        "segmented (paper): " + ("refused" if coastal.results["segmented"].refusal else "used")
+    )
+    return coastal
+
+
+def _clock_offset(stage: _Stage, index: int) -> ClockOffsetResult:
+    """Step 6: late attitude stamps, calibrated with and without the offset's estimate."""
+    stage.progress.step(
+        f"clock offset: attitude stamped {CLOCK_OFFSET_S * 1e3:g} ms late; calibrate "
+        "with and without its estimate, compensate a mission segment with each"
+    )
+    clock = run_clock_offset(stage.options, index, stage.bag_dir)
+    if clock.estimated.outcome is not None:
+        stage.progress.note(
+            f"estimated {clock.estimated.outcome.time_offset * 1e3:+.3f} ms "
+            f"(true {clock.time_offset * 1e3:+.3f} ms)"
+        )
+    return clock
+
+
+def _flexure(stage: _Stage, index: int) -> FlexureResult:
+    """Step 7: a flexure whose phase to the roll changes between calibration and mission."""
+    stage.progress.step(
+        "a flexure error whose phase to the roll changes: calibrate, compensate a "
+        "mission with the constants, the calibration's terms, the in-mission estimate"
+    )
+    flexure = run_flexure(stage.options, index, stage.bag_dir)
+    stage.progress.note(f"in-mission: {flexure.report.estimate.status}")
+    return flexure
+
+
+def _outputs(out: Path, stored: int, plots: list[Path], keep_bags: bool) -> list[str]:
+    """The files the demo wrote, as the report lists them (under ``out``, its final place)."""
+    outputs = [
+        f"{out}/{REPORT_TEXT}",
+        f"{out}/{REPORT_JSON}",
+        f"{out}/{DATABASE_FILE} ({stored} results)",
+        *(f"{out}/{PLOTS_DIR}/{p.name}" for p in plots),
+    ]
+    if keep_bags:
+        outputs.append(f"{out}/{BAGS_DIR}/")
+    return outputs
+
+
+def _write_report(staged: Path, inputs: ReportInputs) -> tuple[str, dict[str, Any]]:
+    """The report as text and JSON, written into ``staged``."""
+    text = report_text(inputs)
+    document = report_json(inputs)
+    (staged / REPORT_TEXT).write_text(text, encoding="utf-8")
+    (staged / REPORT_JSON).write_text(
+        json.dumps(_finite(document), indent=2) + "\n", encoding="utf-8"
+    )
+    return text, document
+
+
 def run_demo(
     options: DemoOptions, out: Path, *, force: bool = False, steps: Steps | None = None
 ) -> DemoResult:
@@ -84,75 +212,17 @@ def run_demo(
     with staged_output(out, force=force) as staged:
         bag_dir = staged / BAGS_DIR if options.keep_bags else staged.parent / BAGS_DIR
         bag_dir.mkdir()
+        stage = _Stage(options, bag_dir, progress)
         url = f"sqlite:///{(staged / DATABASE_FILE).absolute()}"
-        swing: list[SwingTableRun] = []
-        mission: list[MissionSegment] = []
+        # Scenario indices (they seed the runs): the plan's, then pre-mission, mission, the rest.
+        first_mission = len(plan) + 1
         with RegressionDatabase(url) as db:
-            for index, (state, number) in enumerate(plan):
-                progress.step(
-                    f"swing table, sea state {state}, run {number + 1} of "
-                    f"{options.runs_per_sea_state}: simulate, bag, regress, store, compensate"
-                )
-                run = run_swing_table(options, state, number, index, bag_dir, db)
-                swing.append(run)
-                rec = run.record
-                progress.note(
-                    f"Ks {rec.sea_state_ks:.3f}: {rec.decision}, ErrR {_arcsec(rec.err_roll)} "
-                    f"ErrP {_arcsec(rec.err_pitch)} ErrH {_arcsec(rec.err_heading)}, "
-                    f"{rec.samples} samples"
-                )
-            progress.step(
-                f"pre-mission calibration at sea state {options.premission_sea_state}: "
-                "observation windows → PreMission machine (simulated clock) → Eq. 14 check"
-            )
-            pre = run_pre_mission(options, len(plan), bag_dir, db)
-            progress.note(f"{pre.decision}: {pre.machine.message}")
-            in_force = db.latest_in_force()
-            pre_end = options.warm_up_s + pre.run.scenario.config.duration_s
-            for k in range(MISSION_SEGMENTS):
-                power_on = (
-                    pre_end + (k + 1) * options.mission_gap_s + k * options.mission_duration_s
-                )
-                progress.step(
-                    f"mission segment {k + 1} of {MISSION_SEGMENTS}: simulate, bag, compensate "
-                    f"with {in_force.calibration_id if in_force else 'no calibration'}"
-                )
-                segment = run_mission_segment(
-                    options,
-                    k + 1,
-                    len(plan) + 1 + k,
-                    bag_dir,
-                    power_on,
-                    in_force,
-                    pre.calibrations,
-                )
-                mission.append(segment)
-            progress.step(
-                "unplanned (coastal) target layout: simulate, regress by every estimator, "
-                "compensate a mission segment with each"
-            )
-            coastal = run_coastal(options, len(plan) + 1 + MISSION_SEGMENTS, bag_dir, db)
-            progress.note(
-                f"auto: {coastal.results['auto'].estimator or 'refused'}; "
-                "segmented (paper): "
-                + ("refused" if coastal.results["segmented"].refusal else "used")
-            )
-            progress.step(
-                f"clock offset: attitude stamped {CLOCK_OFFSET_S * 1e3:g} ms late; calibrate "
-                "with and without its estimate, compensate a mission segment with each"
-            )
-            clock = run_clock_offset(options, len(plan) + 3 + MISSION_SEGMENTS, bag_dir)
-            if clock.estimated.outcome is not None:
-                progress.note(
-                    f"estimated {clock.estimated.outcome.time_offset * 1e3:+.3f} ms "
-                    f"(true {clock.time_offset * 1e3:+.3f} ms)"
-                )
-            progress.step(
-                "a flexure error whose phase to the roll changes: calibrate, compensate a "
-                "mission with the constants, the calibration's terms, the in-mission estimate"
-            )
-            flexure = run_flexure(options, len(plan) + 5 + MISSION_SEGMENTS, bag_dir)
-            progress.note(f"in-mission: {flexure.report.estimate.status}")
+            swing = _campaign(stage, plan, db)
+            pre = _pre_mission(stage, len(plan), db)
+            mission = _mission(stage, first_mission, pre, db.latest_in_force())
+            coastal = _coastal(stage, first_mission + MISSION_SEGMENTS, db)
+            clock = _clock_offset(stage, first_mission + MISSION_SEGMENTS + 2)
+            flexure = _flexure(stage, first_mission + MISSION_SEGMENTS + 4)
             stored = db.count()
         rows = table_rows(swing, mission)
         plots: list[Path] = []
@@ -160,26 +230,19 @@ def run_demo(
             progress.step("plots: Fig. 1-2 partials, Fig. 5-6 residuals, Ks extrapolation")
             plots = write_plots(staged / PLOTS_DIR, swing, pre, mission)
         progress.step("report")
-        outputs = [
-            f"{out}/{REPORT_TEXT}",
-            f"{out}/{REPORT_JSON}",
-            f"{out}/{DATABASE_FILE} ({stored} results)",
-            *(f"{out}/{PLOTS_DIR}/{p.name}" for p in plots),
-        ]
-        if options.keep_bags:
-            outputs.append(f"{out}/{BAGS_DIR}/")
-        elapsed = progress.elapsed_s
-        stages = (coastal, clock, flexure)
-        text = report_text(
-            options, swing, pre, mission, *stages, rows, elapsed_s=elapsed, outputs=outputs
+        inputs = ReportInputs(
+            options=options,
+            swing=swing,
+            pre=pre,
+            mission=mission,
+            coastal=coastal,
+            clock=clock,
+            flexure=flexure,
+            rows=rows,
+            outputs=_outputs(out, stored, plots, options.keep_bags),
+            elapsed_s=progress.elapsed_s,
         )
-        document = report_json(
-            options, swing, pre, mission, *stages, rows, elapsed_s=elapsed, outputs=outputs
-        )
-        (staged / REPORT_TEXT).write_text(text, encoding="utf-8")
-        (staged / REPORT_JSON).write_text(
-            json.dumps(_finite(document), indent=2) + "\n", encoding="utf-8"
-        )
+        text, document = _write_report(staged, inputs)
     return DemoResult(
         options=options,
         out=out,
@@ -193,7 +256,7 @@ def run_demo(
         text=text,
         document=document,
         plots=[out / PLOTS_DIR / p.name for p in plots],
-        elapsed_s=elapsed,
+        elapsed_s=inputs.elapsed_s,
     )
 
 

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -49,19 +50,35 @@ def _save(fig: Figure, path: Path) -> Path:
     return path
 
 
+@dataclass(frozen=True)
+class PartialsView:
+    """How a figure of the four partials is drawn: its labels, and what it marks.
+
+    Attributes:
+        xlabel: Label of the x axis.
+        ylabel: Label of the y axis.
+        title: The figure's title.
+        eps: The |d| ≤ ε band hatched (``symmetric`` only).
+        symmetric: A diverging map about zero with the zero line and the ε band (Fig. 1),
+            else a sequential map with contours (Fig. 2).
+        marker: A point (x, y) to mark with the partials' values there, or None.
+        xticks: Ticks of the x axis, or None (matplotlib's).
+    """
+
+    xlabel: str
+    ylabel: str
+    title: str
+    eps: float
+    symmetric: bool
+    marker: tuple[float, float] | None = None
+    xticks: np.ndarray | None = None
+
+
 def _partials_figure(
-    x: np.ndarray,
-    y: np.ndarray,
-    partials: Partials,
-    *,
-    xlabel: str,
-    ylabel: str,
-    title: str,
-    eps: float,
-    symmetric: bool,
-    marker: tuple[float, float] | None = None,
-    xticks: np.ndarray | None = None,
+    x: np.ndarray, y: np.ndarray, partials: Partials, view: PartialsView
 ) -> Figure:
+    """The four partials over the grid ``x`` × ``y``, one panel each."""
+    eps, symmetric, marker, xticks = view.eps, view.symmetric, view.marker, view.xticks
     fig = Figure(figsize=(11.0, 7.5), layout="constrained")
     axes = fig.subplots(2, 2)
     for ax, (name, short, derivative) in zip(axes.flat, PARTIALS, strict=True):
@@ -79,8 +96,8 @@ def _partials_figure(
         cbar = fig.colorbar(mesh, ax=ax)
         cbar.set_label(f"{short} (rad/rad)")
         ax.set_title(f"{short} = {derivative}")
-        ax.set_xlabel(xlabel)
-        ax.set_ylabel(ylabel)
+        ax.set_xlabel(view.xlabel)
+        ax.set_ylabel(view.ylabel)
         if xticks is not None:
             ax.set_xticks(xticks)
         if marker is not None:
@@ -96,7 +113,7 @@ def _partials_figure(
                 fontweight="bold",
                 bbox={"boxstyle": "round", "fc": "w", "alpha": 0.8},
             )
-    fig.suptitle(title)
+    fig.suptitle(view.title)
     return fig
 
 
@@ -108,10 +125,7 @@ def partials_over_ae(path: Path, eps: float = 0.02) -> Path:
     p = attitude_partials(
         np.radians(grid_a), np.radians(grid_e), math.radians(3.0), math.radians(-3.0)
     )
-    fig = _partials_figure(
-        a,
-        e,
-        p,
+    view = PartialsView(
         xlabel="deck azimuth A (°)",
         ylabel="deck elevation E (°)",
         title=(
@@ -122,6 +136,7 @@ def partials_over_ae(path: Path, eps: float = 0.02) -> Path:
         symmetric=True,
         xticks=np.arange(0, 361, 60),
     )
+    fig = _partials_figure(a, e, p, view)
     return _save(fig, path)
 
 
@@ -133,10 +148,7 @@ def partials_over_rp(path: Path) -> Path:
     p = attitude_partials(
         math.radians(100.0), math.radians(10.0), np.radians(grid_r), np.radians(grid_p)
     )
-    fig = _partials_figure(
-        r,
-        p_deg,
-        p,
+    view = PartialsView(
         xlabel="roll R (°)",
         ylabel="pitch P (°)",
         title=(
@@ -147,6 +159,7 @@ def partials_over_rp(path: Path) -> Path:
         symmetric=False,
         marker=(3.0, -3.0),
     )
+    fig = _partials_figure(r, p_deg, p, view)
     return _save(fig, path)
 
 

@@ -1,4 +1,5 @@
-"""Step 4: the report, in the shape of the paper's Table 1, as text and as JSON.
+"""Step 4: the report, in the shape of the paper's Table 1, as text (its numbers as JSON:
+:mod:`theodolite_comp.demo.report_json`).
 
 Every number is computed from this run's data, except `PAPER_TABLE_1`: the
 paper's published Table 1 (SHENG Lei et al. 2014, Tab. 1), typed in and
@@ -26,7 +27,6 @@ from theodolite_comp.demo.pre_mission_stage import PreMissionResult
 from theodolite_comp.method.angles import to_arcsec
 from theodolite_comp.method.sea_state import SeaState
 from theodolite_comp.procedure.calibration import sea_state_of
-from theodolite_comp.procedure.in_mission import in_mission_json
 
 #: Format tag of the JSON report.
 REPORT_FORMAT = "theodolite_comp.demo.report/1"
@@ -540,20 +540,39 @@ def check_lines(checks: Checks) -> list[str]:
     ]
 
 
-def report_text(
-    options: DemoOptions,
-    swing: Sequence[SwingTableRun],
-    pre: PreMissionResult,
-    mission: Sequence[MissionSegment],
-    coastal: CoastalCalibration,
-    clock: ClockOffsetResult,
-    flexure: FlexureResult,
-    rows: Sequence[TableRow],
-    *,
-    elapsed_s: float,
-    outputs: Sequence[str],
-) -> str:
+@dataclass(frozen=True)
+class ReportInputs:
+    """What the report shows: the options, every stage's result, Table 1, and where it went.
+
+    Attributes:
+        options: The demo's options.
+        swing: The swing-table campaign's runs.
+        pre: The pre-mission calibration.
+        mission: The mission segments.
+        coastal: The unplanned (coastal) layout's calibrations.
+        clock: The clock-offset stage.
+        flexure: The flexure stage.
+        rows: Table 1's rows (:func:`table_rows`).
+        elapsed_s: Time the demo took, s.
+        outputs: The files written, as printed.
+    """
+
+    options: DemoOptions
+    swing: Sequence[SwingTableRun]
+    pre: PreMissionResult
+    mission: Sequence[MissionSegment]
+    coastal: CoastalCalibration
+    clock: ClockOffsetResult
+    flexure: FlexureResult
+    rows: Sequence[TableRow]
+    elapsed_s: float
+    outputs: Sequence[str]
+
+
+def report_text(inputs: ReportInputs) -> str:
     """The whole printed report."""
+    options, swing, pre, mission = inputs.options, inputs.swing, inputs.pre, inputs.mission
+    rows = inputs.rows
     checks = checks_of(rows)
 
     def section(title: str, body: Sequence[str]) -> list[str]:
@@ -592,186 +611,20 @@ def report_text(
         *section(
             "5. Unplanned target layout (the coast's), calibrated by every estimator; a mission "
             "segment compensated with each",
-            coastal_lines(coastal),
+            coastal_lines(inputs.coastal),
         ),
         *section(
             "6. Clock offset: the attitude stamped late, calibrated with and without its estimate",
-            clock_offset_lines(clock),
+            clock_offset_lines(inputs.clock),
         ),
         *section(
             "7. A flexure error whose phase to the roll changed: the mission measures its own "
             "motion terms",
-            flexure_lines(flexure),
+            flexure_lines(inputs.flexure),
         ),
         *section("8. Checks", check_lines(checks)),
         "output:",
-        *(f"{_INDENT}{o}" for o in outputs),
-        f"elapsed: {elapsed_s:.1f} s",
+        *(f"{_INDENT}{o}" for o in inputs.outputs),
+        f"elapsed: {inputs.elapsed_s:.1f} s",
     ]
     return "\n".join(lines) + "\n"
-
-
-def _record_json(record: Any) -> dict[str, Any] | None:
-    return None if record is None else dict(record.to_json_dict())
-
-
-def _calibration_json(cal: Any) -> dict[str, Any] | None:
-    if cal is None:
-        return None
-    return {
-        "calibration_id": str(cal.calibration_id),
-        "err_roll_arcsec": float(to_arcsec(cal.err_roll)),
-        "err_pitch_arcsec": float(to_arcsec(cal.err_pitch)),
-        "err_heading_arcsec": float(to_arcsec(cal.err_heading)),
-    }
-
-
-def report_json(
-    options: DemoOptions,
-    swing: Sequence[SwingTableRun],
-    pre: PreMissionResult,
-    mission: Sequence[MissionSegment],
-    coastal: CoastalCalibration,
-    clock: ClockOffsetResult,
-    flexure: FlexureResult,
-    rows: Sequence[TableRow],
-    *,
-    elapsed_s: float,
-    outputs: Sequence[str],
-) -> dict[str, Any]:
-    """The report's numbers as a JSON document (arcseconds unless named otherwise)."""
-    checks = checks_of(rows)
-    return {
-        "format": REPORT_FORMAT,
-        "options": asdict(options),
-        "elapsed_s": elapsed_s,
-        "outputs": list(outputs),
-        "estimators": list(ESTIMATORS),
-        "table_1": [r.to_json() for r in rows],
-        "checks": asdict(checks),
-        "paper_swing_table_factor": PAPER_SWING_TABLE_FACTOR,
-        "swing_table_runs": [
-            {
-                "name": r.run.name,
-                "sea_state": r.sea_state,
-                "seed": r.run.scenario.config.seed,
-                "ks": r.record.sea_state_ks,
-                "power_on_s": r.power_on_s,
-                "samples": len(r.evaluation.before),
-                "record": _record_json(r.record),
-                "calibrations": {k: _calibration_json(v) for k, v in r.calibrations.items()},
-                "ols_condition_number": r.references.condition_number,
-                "rms_before_arcsec": list(r.evaluation.before.rms_arcsec),
-                "rms_after_arcsec": {k: list(v.rms_arcsec) for k, v in r.evaluation.after.items()},
-            }
-            for r in swing
-        ],
-        "pre_mission": {
-            "decision": pre.decision,
-            "message": pre.machine.message,
-            "seed": pre.run.scenario.config.seed,
-            "true_ks": pre.run.scenario.truth.ks,
-            "true_mean_error_arcsec": [
-                float(to_arcsec(v)) for v in pre.run.scenario.truth.mean_error
-            ],
-            "window_s": pre.window_s,
-            "min_samples": pre.min_samples,
-            "failures": list(pre.machine.failures),
-            "records": [_record_json(r) for r in pre.machine.records],
-            "extrapolations": [
-                {
-                    "ks": c.ks,
-                    "power_on_s": c.power_on_s,
-                    "error": c.error,
-                    "points": c.value.points if c.value else None,
-                    "err_arcsec": (
-                        [
-                            float(to_arcsec(x))
-                            for x in (c.value.err_roll, c.value.err_pitch, c.value.err_heading)
-                        ]
-                        if c.value
-                        else None
-                    ),
-                    "se_arcsec": (
-                        [
-                            float(to_arcsec(x))
-                            for x in (
-                                c.value.err_roll_se,
-                                c.value.err_pitch_se,
-                                c.value.err_heading_se,
-                            )
-                        ]
-                        if c.value
-                        else None
-                    ),
-                }
-                for c in pre.extrapolations
-            ],
-            "calibrations": {k: _calibration_json(v) for k, v in pre.calibrations.items()},
-        },
-        "mission_segments": [
-            {
-                "number": m.number,
-                "seed": m.run.scenario.config.seed,
-                "heading_deg": m.run.scenario.config.heading_deg,
-                "power_on_s": m.power_on_s,
-                "ks": mission_sea_state(m).ks,
-                "samples": len(m.evaluation.before),
-                "invalid": m.evaluation.invalid,
-                "calibration_in_force": m.in_force.calibration_id if m.in_force else None,
-                "calibrations": {k: _calibration_json(v) for k, v in m.calibrations.items()},
-            }
-            for m in mission
-        ],
-        "coastal": {
-            "heading_deg": coastal.run.scenario.config.heading_deg,
-            "targets": [t.target_id for t in coastal.run.scenario.targets],
-            "true_mean_error_arcsec": [float(to_arcsec(v)) for v in coastal.true_mean_error],
-            "record": _record_json(coastal.record),
-            "rms_before_arcsec": list(coastal.before.rms_arcsec),
-            "estimators": {
-                name: {
-                    "calibration": _calibration_json(r.calibration),
-                    "estimator": r.estimator,
-                    "sigma_arcsec": [float(to_arcsec(v)) for v in r.sigmas],
-                    "refusal": r.refusal,
-                    "rms_after_arcsec": list(r.after.rms_arcsec),
-                }
-                for name, r in coastal.results.items()
-            },
-        },
-        "clock_offset": {
-            "true_s": clock.time_offset,
-            "rms_before_arcsec": list(clock.before.rms_arcsec),
-            "synchronised_floor_arcsec": list(clock.floor.rms_arcsec),
-            "cases": {
-                name: {
-                    "time_offset_s": case.outcome.time_offset if case.outcome else None,
-                    "time_offset_stddev_s": (
-                        case.outcome.result.time_offset_sigma if case.outcome else None
-                    ),
-                    "refusal": case.refusal,
-                    "rms_after_arcsec": list(case.after.rms_arcsec),
-                }
-                for name, case in (
-                    ("estimated", clock.estimated),
-                    ("ignored", clock.ignored),
-                    ("configured", clock.configured),
-                )
-            },
-        },
-        "flexure": {
-            "phase_deg": {"calibration": flexure.phases_deg[0], "mission": flexure.phases_deg[1]},
-            "calibration_terms": list(flexure.calibration.motion.terms)
-            if flexure.calibration.motion
-            else [],
-            "rms_before_arcsec": list(flexure.before.rms_arcsec),
-            "floor_arcsec": list(flexure.floor.rms_arcsec),
-            "rms_after_arcsec": {
-                "constant": list(flexure.constant.rms_arcsec),
-                "calibration_terms": list(flexure.terms.rms_arcsec),
-                "in_mission": list(flexure.in_mission.rms_arcsec),
-            },
-            "in_mission": in_mission_json(flexure.report),
-        },
-    }
