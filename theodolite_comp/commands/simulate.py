@@ -76,15 +76,8 @@ def _triple_arcsec(text: str) -> tuple[float, float, float]:
     return (values[0] * ARCSEC, values[1] * ARCSEC, values[2] * ARCSEC)
 
 
-def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    """Add the ``simulate`` parser."""
-    p = subparsers.add_parser(
-        "simulate",
-        help="write a simulated scenario (swing table, pre-mission, mission) as a rosbag2",
-        description="Simulate ship motion, attitude-system errors, two GPS antennas and the "
-        "theodolite, and write them as a rosbag2 with the truth and a parameter file in "
-        "OUT_BAG/simulation/.",
-    )
+def _scenario_arguments(p: argparse.ArgumentParser) -> None:
+    """The bag, the scenario's kind, sea state, length, seed, rates and clocks."""
     p.add_argument("out_bag", metavar="OUT_BAG", help="bag directory to create (must not exist)")
     p.add_argument(
         "--kind", choices=("swing_table", "pre_mission", "mission"), default="pre_mission"
@@ -107,6 +100,10 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         default=1800.0,
         help="attitude system on-time at the start, s (default 1800)",
     )
+
+
+def _error_arguments(p: argparse.ArgumentParser) -> None:
+    """The attitude system's errors and the noise."""
     p.add_argument(
         "--errors",
         choices=ERROR_CHOICES,
@@ -131,10 +128,18 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         f"{units}; e.g. swing:2e-4,2e-4,1e-4 (default none)",
     )
     p.add_argument("--no-noise", action="store_true", help="turn off every noise")
+
+
+def _topic_arguments(p: argparse.ArgumentParser) -> None:
+    """Which attitude topics the bag carries."""
     p.add_argument("--imu", action="store_true", help="also write the imu topic (sensor_msgs/Imu)")
     p.add_argument(
         "--no-attitude", action="store_true", help="omit the attitude topic (use with --imu)"
     )
+
+
+def _geometry_arguments(p: argparse.ArgumentParser) -> None:
+    """The targets, the true motion, the start and the refraction."""
     p.add_argument(
         "--layout",
         choices=("planned", "coastal"),
@@ -178,12 +183,20 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     p.add_argument(
         "--refraction", type=float, default=0.0, help="refraction coefficient k (0: none)"
     )
+
+
+def _output_arguments(p: argparse.ArgumentParser) -> None:
+    """The parameter file's database and the progress."""
     p.add_argument(
         "--database-url",
         default="sqlite:///regression.db",
         help="database_url of the parameter file",
     )
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+
+
+def _live_arguments(p: argparse.ArgumentParser) -> None:
+    """Publishing over ROS 2 after the bag is written."""
     p.add_argument(
         "--live",
         action="store_true",
@@ -204,6 +217,23 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         metavar="N",
         help="with --live: wait for N subscribers on every topic first",
     )
+
+
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Add the ``simulate`` parser."""
+    p = subparsers.add_parser(
+        "simulate",
+        help="write a simulated scenario (swing table, pre-mission, mission) as a rosbag2",
+        description="Simulate ship motion, attitude-system errors, two GPS antennas and the "
+        "theodolite, and write them as a rosbag2 with the truth and a parameter file in "
+        "OUT_BAG/simulation/.",
+    )
+    _scenario_arguments(p)
+    _error_arguments(p)
+    _topic_arguments(p)
+    _geometry_arguments(p)
+    _output_arguments(p)
+    _live_arguments(p)
     p.set_defaults(handler=run)
 
 
