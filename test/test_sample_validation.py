@@ -302,3 +302,13 @@ def test_counts_over_batches_sum_measurements_and_count_shared_samples_once() ->
         "theo: azimuth not finite": 5,
         "attitude: roll not finite": 4,
     }
+
+
+def test_verdicts_of_reasons_number_the_reasons_in_order() -> None:
+    from theodolite_comp.procedure.sample_validation import verdicts_of_reasons
+
+    found = verdicts_of_reasons(["", "b", "a", "", "b"])
+    assert found.reasons == ("b", "a")
+    assert found.code.tolist() == [0, 1, 2, 0, 1]
+    assert found.counts() == {"b": 2, "a": 1}
+    assert len(verdicts_of_reasons([])) == 0

@@ -131,6 +131,14 @@ def no_verdicts(n: int) -> Verdicts:
     return Verdicts(np.zeros(n, dtype=np.uint16), ())
 
 
+def verdicts_of_reasons(reasons: Sequence[str]) -> Verdicts:
+    """Verdicts of samples judged one at a time (the nodes' callbacks): each sample's
+    reason, "" when usable; the reasons numbered in the order they first occur."""
+    named = tuple(dict.fromkeys(r for r in reasons if r))
+    code = np.array([named.index(r) + 1 if r else 0 for r in reasons], dtype=np.uint16)
+    return Verdicts(code, named)
+
+
 class Tally:
     """Builds per-sample verdicts from several checks; the first reason found for a sample stays."""
 
