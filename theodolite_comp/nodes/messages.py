@@ -20,8 +20,14 @@ from theodolite_comp.procedure.calibration_record import (
     RECORD_FIELD_KINDS,
     CalibrationRecord,
 )
+from theodolite_comp.procedure.pre_mission_batches import BatchPreMission
 from theodolite_comp.procedure.series import TheodoliteSeries
-from theodolite_comp_msgs.msg import CalibrationResult, CompensatedAngles, TheodoliteAngles
+from theodolite_comp_msgs.msg import (
+    CalibrationResult,
+    CalibrationState,
+    CompensatedAngles,
+    TheodoliteAngles,
+)
 
 #: CompensatedAngles fields copied from the CompensationResult arrays of the same name.
 RESULT_FIELDS = (
@@ -179,3 +185,21 @@ def compensated_angles(
             setattr(out, name, column[i])
         outputs.append(out)
     return outputs
+
+
+def calibration_state(machine: BatchPreMission | None, calibration_id: str) -> CalibrationState:
+    """The CONTRACT CalibrationState of the procedure (unstamped), "idle" before any."""
+    msg = CalibrationState()
+    if machine is None:
+        msg.state, msg.message = "idle", "no calibration started"
+        return msg
+    msg.calibration_id = calibration_id
+    msg.state = machine.state.value
+    msg.progress = float(machine.progress)
+    msg.attempt = machine.attempt
+    msg.max_attempts = machine.config.max_attempts
+    msg.samples = machine.samples
+    msg.message = machine.message
+    if machine.outcome is not None:
+        msg.message = f"{machine.message} [result {machine.outcome.calibration_id}]"
+    return msg

@@ -18,6 +18,7 @@ their verdicts are `TheodoliteSeries.verdicts`.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -252,6 +253,19 @@ def attitude_series_from_quaternions(stamps: IntArray, q: FloatArray, topic: str
         att = quaternion_to_attitude(q[good])
         r[good], p[good], h[good] = att.roll, att.pitch, att.heading
     return sorted_attitude_series(stamps, r, p, h, topic, found=found)
+
+
+def orientation_angles(
+    x: float, y: float, z: float, w: float
+) -> tuple[tuple[float, float, float], str]:
+    """One REP-103 orientation as (roll, pitch, heading), rad, and "" (as
+    `attitude_series_from_quaternions` for arrays); NaN angles and the reason when it is no
+    rotation."""
+    fault = rule.quaternion_fault(x, y, z, w)
+    if fault:
+        return (math.nan, math.nan, math.nan), fault
+    att = quaternion_to_attitude(np.array([x, y, z, w]))
+    return (float(att.roll), float(att.pitch), float(att.heading)), ""
 
 
 def sorted_fix_series(
