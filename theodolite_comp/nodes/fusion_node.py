@@ -14,7 +14,7 @@ from __future__ import annotations
 import functools
 import math
 import sys
-from collections import Counter, deque
+from collections import Counter
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
@@ -22,7 +22,6 @@ import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import Imu, NavSatFix, NavSatStatus
 
-from theodolite_comp.method.attitude import Attitude, interpolate_attitude, quaternion_to_attitude
 from theodolite_comp.nodes.qos import ATTITUDE_DEPTH, GPS_DEPTH, output_qos, sensor_qos
 from theodolite_comp.nodes.ros_support import (
     ERROR,
@@ -41,7 +40,8 @@ from theodolite_comp.nodes.ros_support import (
     stamp_seconds,
 )
 from theodolite_comp.procedure import sample_validation as sample_rule
-from theodolite_comp.procedure.sample_validation import quaternion_fault
+from theodolite_comp.procedure.series import orientation_angles
+from theodolite_comp.procedure.station_fusion import GpsFix, StationFusion
 
 if TYPE_CHECKING:
     from theodolite_comp.procedure.station_filter import StationFilter
@@ -110,8 +110,7 @@ class FusionNode(Node):
         self.settings = shared_settings(self.params)
         self._filter: StationFilter | None = None
         self._filter_module = import_in_background(STATION_FILTER_MODULE)
-        self._attitude: deque[tuple[float, float, float, float]] = deque()
-        self._pending: list[tuple[int, float, NavSatFix]] = []
+        self._fusion = StationFusion()
         self._meters = {"attitude": RateMeter(), "gps1": RateMeter(), "gps2": RateMeter()}
         self._counts = {
             "invalid_attitude": 0,
@@ -191,15 +190,14 @@ class FusionNode(Node):
     # --- inputs -----------------------------------------------------------
     def _on_imu(self, msg: Imu) -> None:
         o = msg.orientation
-        out = ShipAttitude(header=msg.header)
-        fault = quaternion_fault(o.x, o.y, o.z, o.w)
+        angles, fault = orientation_angles(o.x, o.y, o.z, o.w)
         if fault:
             self._counts["invalid_attitude"] += 1
             self._excluded[f"imu: {fault}"] += 1
             self._publish_invalid(msg.header, f"imu orientation unusable: {fault}")
             return
-        att = quaternion_to_attitude(np.array([o.x, o.y, o.z, o.w]))
-        out.roll, out.pitch, out.heading = float(att.roll), float(att.pitch), float(att.heading)
+        out = ShipAttitude(header=msg.header)
+        out.roll, out.pitch, out.heading = angles
         self._on_attitude(out)
 
     def _on_attitudes(self, batch: list[ShipAttitude]) -> None:
@@ -220,18 +218,16 @@ class FusionNode(Node):
                 msg.header, f"attitude not usable ({fault}): roll, pitch, heading = {values}"
             )
             return
-        if self._attitude and t <= self._attitude[-1][0]:
+        previous = self._fusion.latest
+        if not self._fusion.add_attitude(t, values, self.params["attitude_buffer_s"]):
             self._counts["out_of_order_attitude"] += 1
             self._publish_invalid(
                 msg.header,
-                f"attitude stamp {t:.9f} not after the previous one ({self._attitude[-1][0]:.9f})",
+                f"attitude stamp {t:.9f} not after the previous one ({previous:.9f})",
                 attitude=msg,
             )
             return
-        self._attitude.append((t, msg.roll, msg.pitch, msg.heading % (2 * math.pi)))
-        while self._attitude and self._attitude[0][0] < t - self.params["attitude_buffer_s"]:
-            self._attitude.popleft()
-        self._fuse_pending(t)
+        self._fuse_waiting()
         self._publish_state(msg, t)
 
     def _on_fixes(self, antenna: int, batch: list[NavSatFix]) -> None:
@@ -247,52 +243,23 @@ class FusionNode(Node):
         if msg.status.status < NavSatStatus.STATUS_FIX or fault:
             self._counts["fix_rejected"] += 1
             return
-        self._pending.append((antenna, stamp_seconds(msg.header.stamp), msg))
-        if self._attitude:
-            self._fuse_pending(self._attitude[-1][0])
-
-    # --- fusion -----------------------------------------------------------
-    def _attitude_at(self, times: Sequence[float]) -> Attitude | None:
-        if len(self._attitude) < 2:
-            return None
-        buf = np.array(self._attitude)
-        interp = interpolate_attitude(
-            np.array(times),
-            buf[:, 0],
-            buf[:, 1],
-            buf[:, 2],
-            buf[:, 3],
-            max_gap=self.params["attitude_timeout"],
-        )
-        return interp if bool(np.all(interp.valid)) else None
-
-    def _fuse_pending(self, latest: float) -> None:
-        if not self._pending:
-            return
-        station = self._station_filter()
-        if station is None:
-            self._pending.clear()
-            return
-        ready = sorted((p for p in self._pending if p[1] <= latest), key=lambda p: p[1])
-        # Fixes newer than the latest attitude wait for it; a bounded number, so a
-        # dead attitude input cannot grow the queue.
-        waiting = [p for p in self._pending if p[1] > latest][-100:]
-        for antenna, t, fix in ready:
-            attitude = self._attitude_at([t])
-            if attitude is None:
-                self._counts["fix_no_attitude"] += 1
-                continue
-            station.update_fix(
+        self._fusion.waiting.append(
+            GpsFix(
                 antenna,
-                t,
-                fix.latitude,
-                fix.longitude,
-                fix.altitude,
-                Attitude(attitude.roll[0], attitude.pitch[0], attitude.heading[0]),
-                covariance=np.array(fix.position_covariance),
-                covariance_type=fix.position_covariance_type,
+                stamp_seconds(msg.header.stamp),
+                msg.latitude,
+                msg.longitude,
+                msg.altitude,
+                np.array(msg.position_covariance),
+                msg.position_covariance_type,
             )
-        self._pending = waiting
+        )
+        self._fuse_waiting()
+
+    def _fuse_waiting(self) -> None:
+        """Fuse the fixes the attitude now covers (the filter made at the first)."""
+        lost = self._fusion.fuse(self._station_filter, self.params["attitude_timeout"])
+        self._counts["fix_no_attitude"] += lost
 
     # --- outputs ----------------------------------------------------------
     def _frame(self) -> str:
