@@ -3,33 +3,25 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
 from theodolite_comp.method.attitude import Attitude
+from theodolite_comp.procedure.station_filter import StationFilter
 from theodolite_comp.procedure.station_fusion import MAX_WAITING_FIXES, GpsFix, StationFusion
 
 T0 = 1_700_000_000.0
 
 
-class _Filter:
-    """Records the fixes fused (antenna, t, attitude)."""
+class _Filter(StationFilter):
+    """Records the fixes fused (antenna, t, attitude) instead of filtering them."""
 
     def __init__(self) -> None:
         self.fused: list[tuple[int, float, Attitude]] = []
 
-    def update_fix(
-        self,
-        antenna: int,
-        t: float,
-        latitude_deg: float,
-        longitude_deg: float,
-        height: float,
-        attitude: Attitude,
-        covariance: np.ndarray | None = None,
-        covariance_type: int = 0,
-    ) -> None:
-        self.fused.append((antenna, t, attitude))
+    def update_fix(self, *args: Any, **kwargs: Any) -> None:
+        self.fused.append((args[0], args[1], args[5]))
 
 
 def _fix(antenna: int, t: float) -> GpsFix:

@@ -14,32 +14,18 @@ import math
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Protocol
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
 from theodolite_comp.method.attitude import Attitude, interpolate_attitude
 
+if TYPE_CHECKING:  # (it imports filterpy and scipy: the node imports it in the background)
+    from theodolite_comp.procedure.station_filter import StationFilter
+
 #: Fixes newer than the latest attitude kept waiting for it, at most.
 MAX_WAITING_FIXES = 100
-
-
-class FixFilter(Protocol):
-    """What fusing needs of the station filter (``StationFilter.update_fix``; not imported
-    here: it imports filterpy and scipy, which the node imports in the background)."""
-
-    def update_fix(
-        self,
-        antenna: int,
-        t: float,
-        latitude_deg: float,
-        longitude_deg: float,
-        height: float,
-        attitude: Attitude,
-        covariance: NDArray[np.float64] | None = None,
-        covariance_type: int = 0,
-    ) -> None: ...
 
 
 @dataclass(frozen=True)
@@ -92,7 +78,7 @@ class StationFusion:
         )
         return interp if bool(np.all(interp.valid)) else None
 
-    def fuse(self, station_filter: Callable[[], FixFilter | None], max_gap: float) -> int:
+    def fuse(self, station_filter: Callable[[], StationFilter | None], max_gap: float) -> int:
         """Fuse the waiting fixes the attitude covers now, in stamp order.
 
         Args:
