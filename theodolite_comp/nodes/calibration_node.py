@@ -24,16 +24,14 @@ from __future__ import annotations
 
 import functools
 import sys
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from typing import Any
 
 from rclpy.node import Node
 from sensor_msgs.msg import Imu, NavSatFix
 
-from theodolite_comp.database import RegressionDatabase
+from theodolite_comp.database.service_connection import ServiceConnection
 from theodolite_comp.database.store_retry import keep_dir_of, keep_unstored
-from theodolite_comp.errors import DatabaseError, EstimationError
-from theodolite_comp.method.extrapolation import ExtrapolatedErrors
 from theodolite_comp.nodes.messages import calibration_state, record_to_result
 from theodolite_comp.nodes.qos import (
     ATTITUDE_DEPTH,
@@ -65,7 +63,6 @@ from theodolite_comp.procedure.calibration_session import (
 )
 from theodolite_comp.procedure.calibration_window import attitude_series as _attitude_series
 from theodolite_comp.procedure.pre_mission_batches import BatchPreMission
-from theodolite_comp.procedure.regression_history import StoredTerm
 from theodolite_comp.procedure.series import orientation_angles
 from theodolite_comp_msgs.msg import (
     CalibrationResult,
@@ -142,19 +139,18 @@ class CalibrationNode(Node):
         self.params = NodeParameters(self, SPECS)
         self.settings = shared_settings(self.params)
         # The session reads the parameters' current values when a calibration starts.
+        self._db = ServiceConnection(lambda: self.params["database_url"], self.get_logger().error)
         self.session = CalibrationSession(
             self.params.values,
             clock=self._now,
-            extrapolate=self._extrapolate,
+            extrapolate=self._db.extrapolate,
             store=self._store,
-            term_history=self._stored_terms,
+            term_history=self._db.stored_terms,
             log=self.get_logger(),
             changed=self._publish_state,
             ended=self._finish,
         )
         self.in_force: CalibrationRecord | None = None
-        self._db: RegressionDatabase | None = None
-        self._db_problem = ""
         self._meters = {k: RateMeter() for k in ("theodolite", "attitude", "gps1", "gps2")}
         self._result_pub = self.create_publisher(
             CalibrationResult, "calibration/result", RESULT_QOS
@@ -186,7 +182,7 @@ class CalibrationNode(Node):
             )
         self.create_service(StartCalibration, "calibration/start", self._start)
         self.create_service(AbortCalibration, "calibration/abort", self._abort)
-        self._connect_database()
+        self._db.connect()
         self._republish_in_force()
         self._timer = self.create_timer(self.params["tick_period_s"], self._tick)
         self._diagnostics = Diagnostics(self, self._report)
@@ -198,50 +194,19 @@ class CalibrationNode(Node):
         return self.session.machine
 
     # --- database -----------------------------------------------------------
-    def _connect_database(self) -> bool:
-        if self._db is not None:
-            return True
-        try:
-            self._db = RegressionDatabase(self.params["database_url"]).__enter__()
-        except DatabaseError as err:
-            self._db_problem = str(err)
-            self.get_logger().error(f"regression database unreachable: {err}")
-            return False
-        self._db_problem = ""
-        return True
-
-    def _database(
-        self, error: type[Exception], what: str = "database unreachable"
-    ) -> RegressionDatabase:
-        """The database, connected now if it was not; ``error`` when it cannot be."""
-        if not self._connect_database():
-            raise error(f"{what}: {self._db_problem}")
-        assert self._db is not None
-        return self._db
-
     def _republish_in_force(self) -> None:
-        if self._db is None:
-            return
-        try:
-            record = self._db.latest_in_force()
-        except DatabaseError as err:
-            self._db_problem = str(err)
-            return
+        record = self._db.latest_in_force()
         if record is not None:
             self.in_force = record
             self._result_pub.publish(record_to_result(record))
             self.get_logger().info(f"republished the result in force: {record.calibration_id}")
 
     def _store(self, record: CalibrationRecord) -> None:
-        run = self.params["run"] or self.session.session_id
-        self._database(DatabaseError).store(record, campaign=self.params["campaign"], run=run)
+        self._db.store(record, campaign=self.params["campaign"], run=self._run())
 
-    def _extrapolate(self, ks: float, power_on_s: float | None) -> ExtrapolatedErrors:
-        db = self._database(EstimationError, "no extrapolation: database unreachable")
-        return db.extrapolate(ks, power_on_s).at(ks)
-
-    def _stored_terms(self, ks: float, power_on_s: float | None) -> Mapping[str, StoredTerm]:
-        return self._database(EstimationError).stored_terms(ks, power_on_s)
+    def _run(self) -> str:
+        """The database run of the records: the parameter, or the calibration id."""
+        return str(self.params["run"] or self.session.session_id)
 
     # --- inputs ----------------------------------------------------------------
     def _on_theodolite(self, measurements: list[TheodoliteAngles]) -> None:
@@ -327,7 +292,7 @@ class CalibrationNode(Node):
             path = keep_unstored(
                 record,
                 campaign=self.params["campaign"],
-                run=self.params["run"] or self.session.session_id,
+                run=self._run(),
                 directory=keep_dir_of(url),
             )
         except OSError as err:
@@ -350,8 +315,8 @@ class CalibrationNode(Node):
         exclusions = self.session.exclusions
         values.update({f"not used (last window): {k}": v for k, v in exclusions.items()})
         problems = list(self.params.problems)
-        if self._db_problem:
-            problems.append(f"database: {self._db_problem}")
+        if self._db.problem:
+            problems.append(f"database: {self._db.problem}")
         for i, p in enumerate(problems):
             values[f"problem {i + 1}"] = p
         if problems:
@@ -370,9 +335,7 @@ class CalibrationNode(Node):
 
     def destroy_node(self) -> None:
         self.session.shutdown()
-        if self._db is not None:
-            self._db.close()
-            self._db = None
+        self._db.close()
         super().destroy_node()
 
 
