@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -20,7 +20,6 @@ from theodolite_comp.procedure.calibration_record import (
     RECORD_FIELD_KINDS,
     CalibrationRecord,
 )
-from theodolite_comp.procedure.pre_mission_batches import BatchPreMission
 from theodolite_comp.procedure.series import TheodoliteSeries
 from theodolite_comp_msgs.msg import (
     CalibrationResult,
@@ -28,6 +27,9 @@ from theodolite_comp_msgs.msg import (
     CompensatedAngles,
     TheodoliteAngles,
 )
+
+if TYPE_CHECKING:  # (the calibration node's procedure: the other nodes need not import it)
+    from theodolite_comp.procedure.pre_mission_batches import BatchPreMission
 
 #: CompensatedAngles fields copied from the CompensationResult arrays of the same name.
 RESULT_FIELDS = (
