@@ -61,7 +61,7 @@ from theodolite_comp.nodes.ros_support import (
     shared_settings,
     stamp_ns,
 )
-from theodolite_comp.procedure.attitude_buffer import STALE_STATE, placed_position
+from theodolite_comp.procedure.attitude_buffer import placed_position
 from theodolite_comp.procedure.attitude_buffer import station_track as _station_track
 from theodolite_comp.procedure.in_mission import InMissionStream
 from theodolite_comp.procedure.live_compensation import LiveCompensation
@@ -73,8 +73,8 @@ from theodolite_comp_msgs.msg import (
     TheodoliteAngles,
 )
 
-# Where they were before the stream moved to procedure.live_compensation (tests import them).
-__all__ = ["STALE_STATE", "CompensationNode", "_station_track", "main"]
+# _station_track: where it was before the buffer moved to procedure (a test imports it).
+__all__ = ["CompensationNode", "_station_track", "main"]
 
 NODE_NAME = "compensation_node"
 
