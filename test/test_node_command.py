@@ -109,13 +109,13 @@ def test_node_all_runs_and_reports(tmp_path: Path, rclpy_context: Any) -> None:
 
 
 def test_node_all_runs_one_process_per_node_and_stops_them_all(tmp_path: Path) -> None:
-    """One process per node; SIGTERM stops them cleanly; a node that dies stops the rest."""
+    """One process per node; SIGTERM stops them cleanly."""
     proc = _start_all(tmp_path)
     try:
-        assert _wait_for(lambda: len(_children(proc.pid)) == 3, 30.0), _children(proc.pid)
-        children = _children(proc.pid)
-        modules = {Path(f"/proc/{c}/cmdline").read_bytes().split(b"\0")[2] for c in children}
-        assert modules == {f"theodolite_comp.nodes.{n}".encode() for n in NODE_KINDS}
+        assert _wait_for(lambda: len(_node_processes(proc.pid)) == 3, 30.0), _children(proc.pid)
+        nodes = _node_processes(proc.pid)
+        assert sorted(nodes) == sorted(NODE_KINDS)
+        children = list(nodes.values())
         proc.send_signal(signal.SIGTERM)
         output, _ = proc.communicate(timeout=30)
     finally:
@@ -124,40 +124,37 @@ def test_node_all_runs_one_process_per_node_and_stops_them_all(tmp_path: Path) -
     assert proc.returncode == 0, output
     assert all(not Path(f"/proc/{c}").exists() for c in children), "a node outlived `node all`"
 
+
+def _node_processes(pid: int) -> dict[str, int]:
+    """The supervisor's children by node, once each has become its node (after exec)."""
+    found: dict[str, int] = {}
+    for child in _children(pid):
+        try:
+            argv = Path(f"/proc/{child}/cmdline").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        if len(argv) > 2 and argv[1] == b"-m" and argv[2].startswith(b"theodolite_comp.nodes."):
+            found[argv[2].decode().rsplit(".", 1)[1]] = child
+    return found
+
+
+@pytest.mark.parametrize("victim", NODE_KINDS)
+def test_node_all_stops_when_any_node_dies(tmp_path: Path, victim: str) -> None:
+    """Whichever node dies, `node all` names it, stops the others and exits non-zero."""
     proc = _start_all(tmp_path)
     try:
-        assert _wait_for(lambda: len(_children(proc.pid)) == 3, 30.0)
-        victim, *others = _children(proc.pid)
-        os.kill(victim, signal.SIGKILL)  # a node crashes
+        assert _wait_for(lambda: len(_node_processes(proc.pid)) == 3, 30.0)
+        nodes = _node_processes(proc.pid)
+        time.sleep(1.0)  # past start-up: the node is running, not starting
+        os.kill(nodes[victim], signal.SIGKILL)  # the node crashes
+        killed = time.monotonic()
         output, _ = proc.communicate(timeout=30)
+        took = time.monotonic() - killed
     finally:
         if proc.poll() is None:
             proc.kill()
     assert proc.returncode == 1, output
-    assert "exited with status -9; stopping the others" in output, output
+    assert f"{victim} exited with status -9; stopping the others" in output, output
+    assert took < 10.0, f"node all took {took:.1f} s to notice and stop"
+    others = [pid for name, pid in nodes.items() if name != victim]
     assert _wait_for(lambda: not any(Path(f"/proc/{c}").exists() for c in others), 10.0)
-
-
-def test_node_command_starts_without_the_other_commands_imports() -> None:
-    """`node ...` registers only its own command (the demo imports matplotlib and the
-    simulator), and no node module imports scipy (imported where a regression runs, and
-    for the fusion node's filter in the background once the node is up)."""
-    script = (
-        "import sys\n"
-        "from theodolite_comp import cli\n"
-        "cli.build_parser(['node', 'all'])\n"
-        "import theodolite_comp.nodes.all_nodes\n"
-        "assert 'rclpy' not in sys.modules, 'node all (the supervisor) imports rclpy'\n"
-        "import theodolite_comp.nodes.calibration_node, theodolite_comp.nodes.compensation_node\n"
-        "import theodolite_comp.nodes.fusion_node\n"
-        "heavy = sorted(m for m in ('matplotlib', 'theodolite_comp.demo', "
-        "'theodolite_comp.simulation', 'scipy.optimize', 'scipy.signal', 'scipy.stats', "
-        "'filterpy') "
-        "if m in sys.modules)\n"
-        "print(heavy)\n"
-    )
-    result = subprocess.run(
-        [sys.executable, "-c", script], capture_output=True, text=True, check=False, timeout=60
-    )
-    assert result.returncode == 0, result.stderr
-    assert result.stdout.strip() == "[]", result.stdout

@@ -92,23 +92,28 @@ class Supervisor:
         (1 if it ended on a signal or with 0).
         """
         failed: int | None = None
-        while any(c.poll() is None for c in self.children.values()):
+        while True:
+            # Every child polled each round: a node that died is noticed whichever it is.
+            codes = {module: child.poll() for module, child in self.children.items()}
+            if all(code is not None for code in codes.values()):
+                break
             if self._stopping:
                 self._reap()
                 break
-            for module, child in self.children.items():
-                if child.returncode is not None:  # exited on its own
-                    name = module.rsplit(".", 1)[1]
-                    _log(f"{name} exited with status {child.returncode}; stopping the others")
-                    failed = child.returncode if child.returncode > 0 else 1
-                    self.request_stop()
-                    break
-            else:
-                time.sleep(0.1)
+            ended = [(module, code) for module, code in codes.items() if code is not None]
+            if ended:
+                module, code = ended[0]
+                assert code is not None
+                name = module.rsplit(".", 1)[1]
+                _log(f"{name} exited with status {code}; stopping the others")
+                failed = code if code > 0 else 1
+                self.request_stop()
+                continue
+            time.sleep(0.1)
         if failed is not None:
             return failed
-        codes = [c.returncode for c in self.children.values()]
-        return 0 if all(code in (0, -signal.SIGTERM) for code in codes) else 1
+        statuses = [c.returncode for c in self.children.values()]
+        return 0 if all(code in (0, -signal.SIGTERM) for code in statuses) else 1
 
     def _reap(self) -> None:
         deadline = time.monotonic() + STOP_TIMEOUT_S
