@@ -6,8 +6,10 @@
 # arcseconds (″) where a key says so. Frames (METHOD.md §1): deck x to the bow,
 # y up (deck normal), z to starboard; station x north, y up, z east.
 #
-# Keys under /** are shared by every node. The first block is fixed by
-# CONTRACT.md: programs outside this package read it too.
+# Keys under /** are shared by every node; each node's own keys are under
+# /**/<node name>, which matches the node in any namespace (-r __ns:=/ship2).
+# The first block is fixed by CONTRACT.md: programs outside this package read
+# it too.
 /**:
   ros__parameters:
     # --- station and GPS antennas (CONTRACT) --------------------------------
@@ -140,7 +142,7 @@
     in_mission_significance: 4.0
 
 # --- fusion node: attitude + two GPS antennas → ship_state ------------------
-fusion_node:
+/**/fusion_node:
   ros__parameters:
     # Attitude input: "attitude" (theodolite_comp_msgs/ShipAttitude, the ship's
     # own convention) or "imu" (sensor_msgs/Imu, REP-103 orientation of the
@@ -165,7 +167,7 @@ fusion_node:
     station_frame_id: "station"
 
 # --- calibration node: the pre-mission procedure (METHOD.md §7) ------------
-calibration_node:
+/**/calibration_node:
   ros__parameters:
     # Attitude input, as for the fusion node. Default "attitude".
     attitude_source: "attitude"
@@ -205,7 +207,7 @@ calibration_node:
     tick_period_s: 1.0
 
 # --- compensation node: theodolite/angles → theodolite/compensated ----------
-compensation_node:
+/**/compensation_node:
   ros__parameters:
     # "linearized" (Eq. 6 and 16, default) or "exact" (station angles
     # recomputed with the corrected attitude). They agree to < 0.1″ below 70°

@@ -17,6 +17,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.executors import SingleThreadedExecutor
 from ros_replay import spin_until
 
+from theodolite_comp.config import node_section
 from theodolite_comp.nodes import calibration_node, compensation_node, fusion_node
 from theodolite_comp.nodes.ros_support import SHARED_SPECS
 
@@ -66,7 +67,7 @@ def test_config_documents_every_parameter(module: Any) -> None:
     """config/ is the manual: each node section lists exactly that node's own parameters."""
     document = yaml.safe_load(CONFIG.read_text())
     shared = set(document["/**"]["ros__parameters"])
-    own = set(document[module.NODE_NAME]["ros__parameters"])
+    own = set(document[node_section(module.NODE_NAME)]["ros__parameters"])
     declared = {spec.name for spec in module.SPECS}
     assert own | shared == declared
     assert {s.name for s in SHARED_SPECS} <= shared
@@ -158,3 +159,67 @@ def test_node_all_stops_when_any_node_dies(tmp_path: Path, victim: str) -> None:
     assert took < 10.0, f"node all took {took:.1f} s to notice and stop"
     others = [pid for name, pid in nodes.items() if name != victim]
     assert _wait_for(lambda: not any(Path(f"/proc/{c}").exists() for c in others), 10.0)
+
+
+def test_the_shipped_file_applies_under_a_namespace(tmp_path: Path, rclpy_context: Any) -> None:
+    """Two ships, two theodolites: each node under ``/ship2`` takes its own section."""
+    from rclpy.parameter_client import AsyncParameterClient
+
+    document = yaml.safe_load(CONFIG.read_text())
+    # A value other than the default in each node's section, as a ship's file would set.
+    changed = {
+        "fusion_node": ("attitude_source", "imu"),
+        "calibration_node": ("warm_up_s", 7.5),
+        "compensation_node": ("max_wait_s", 0.25),
+    }
+    for name, (key, value) in changed.items():
+        section = document[node_section(name)]["ros__parameters"]
+        assert section[key] != value
+        section[key] = value
+    config = tmp_path / "ship2.yaml"
+    config.write_text(yaml.safe_dump(document), encoding="utf-8")
+    procs = [
+        subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                f"theodolite_comp.nodes.{name}",
+                "--ros-args",
+                "--params-file",
+                str(config),
+                "-p",
+                f"database_url:=sqlite:///{tmp_path / 'r.db'}",
+                "-r",
+                "__ns:=/ship2",
+            ],
+            cwd=tmp_path,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
+        for name in changed
+    ]
+    try:
+        node = rclpy.create_node("namespace_probe", context=rclpy_context)
+        executor = SingleThreadedExecutor(context=rclpy_context)
+        executor.add_node(node)
+        for name, (key, value) in changed.items():
+            client = AsyncParameterClient(node, f"/ship2/{name}")
+            assert client.wait_for_services(timeout_sec=30.0), f"/ship2/{name} did not come up"
+            future = client.get_parameters([key])
+            assert spin_until(executor, future.done, 10.0), f"/ship2/{name}: no answer"
+            answer = future.result()
+            assert answer is not None
+            got = answer.values[0]
+            assert (got.string_value if isinstance(value, str) else got.double_value) == value, (
+                name,
+                key,
+            )
+        executor.shutdown()
+        node.destroy_node()
+    finally:
+        for proc in procs:
+            proc.send_signal(signal.SIGINT)
+        outputs = [proc.communicate(timeout=20)[0] for proc in procs]
+    for proc, output in zip(procs, outputs, strict=True):
+        assert proc.returncode == 0, output

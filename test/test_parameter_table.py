@@ -18,7 +18,12 @@ import pytest
 import yaml
 from rcl_interfaces.msg import ParameterType
 
-from theodolite_comp.config import Settings, load_parameters, settings_from_parameters
+from theodolite_comp.config import (
+    Settings,
+    load_parameters,
+    node_section,
+    settings_from_parameters,
+)
 from theodolite_comp.errors import ConfigError
 from theodolite_comp.nodes import calibration_node, compensation_node, fusion_node, qos
 from theodolite_comp.nodes.ros_support import SHARED_SPECS, ParameterSpec
@@ -240,7 +245,7 @@ def _document() -> dict[str, Any]:
 
 def test_the_shipped_file_lists_every_parameter_with_a_valid_value() -> None:
     doc = _document()
-    sections = {"/**": SHARED, **NODES}
+    sections = {"/**": SHARED, **{node_section(n): e for n, e in NODES.items()}}
     assert set(doc) == set(sections)
     for section, entries in sections.items():
         values = doc[section]["ros__parameters"]
@@ -286,7 +291,10 @@ def _about(comment: str, name: str, names: set[str]) -> str:
 
 def test_every_key_of_the_shipped_file_is_documented_with_its_default() -> None:
     blocks = _comment_blocks()
-    for section, entries in {"/**": SHARED, **NODES}.items():
+    for section, entries in {
+        "/**": SHARED,
+        **{node_section(n): e for n, e in NODES.items()},
+    }.items():
         names = {e.name for e in entries}
         for entry in entries:
             comment = blocks[(section, entry.name)]

@@ -97,6 +97,16 @@ class Settings:
         return tuple(t.target_id for t in self.targets)
 
 
+def node_section(node_name: str) -> str:
+    """The section of a node's own parameters, matching the node under any namespace.
+
+    ``fusion_node:`` alone matches only ``/fusion_node``: started with
+    ``-r __ns:=/ship2`` the node would silently take its defaults. rcl reads
+    ``/**/fusion_node`` as that node name in any namespace.
+    """
+    return f"{SHARED_SECTION}/{node_name}"
+
+
 def load_parameters(path: Path | str, node_name: str | None = None) -> dict[str, Any]:
     """The ``/**`` parameters of a ROS 2 parameter file, overlaid by `node_name`'s own.
 
@@ -118,7 +128,10 @@ def load_parameters(path: Path | str, node_name: str | None = None) -> dict[str,
     merged: dict[str, Any] = {}
     wanted = [SHARED_SECTION] + ([node_name] if node_name else [])
     for section in wanted:
-        candidates = [section, section.lstrip("/"), "/" + section.lstrip("/")]
+        name = section.lstrip("/")
+        candidates = [section, name, "/" + name]
+        if section != SHARED_SECTION:
+            candidates.append(node_section(name))
         body = next((document[c] for c in candidates if c in document), None)
         if body is None:
             if section == SHARED_SECTION:
