@@ -72,6 +72,38 @@ class Attempt(Generic[B]):
     wt_reason: str = ""
 
 
+@dataclass(frozen=True)
+class DecidedErrors:
+    """Errors decided other than an attempt's regression (an extrapolation, an Eq. 15 blend).
+
+    Attributes:
+        values: (ErrR, ErrP, ErrH) decided, rad.
+        se: Their standard errors (None where unknown); None: fj's.
+        rms_after: Residual RMS (azimuth, elevation) after ``values``; None: fj's.
+        covariance: Their covariance; None with ``se``: the diagonal of the ``se``
+            (correlations unknown).
+        motion: Their motion terms; None: fj's.
+    """
+
+    values: tuple[float, float, float]
+    se: tuple[float | None, float | None, float | None] | None = None
+    rms_after: tuple[float, float] | None = None
+    covariance: ParameterCovariance | None = None
+    motion: MotionModel | None = None
+
+
+#: fj's details that fill a record (beyond the errors), NaN when there is no fj.
+_MEASURED_DETAILS = (
+    "fusion_roll",
+    "fusion_pitch",
+    "rms_azimuth_before",
+    "rms_elevation_before",
+    "rms_azimuth_after",
+    "rms_elevation_after",
+)
+_SE_NAMES = ("err_roll_se", "err_pitch_se", "err_heading_se")
+
+
 class AttemptRecords:
     """Makes the records of attempts under fixed conditions (source, ship, device, sea state).
 
@@ -96,82 +128,31 @@ class AttemptRecords:
         self,
         decision: Decision,
         attempt: Attempt[Any],
-        values: tuple[float, float, float],
         message: str,
         fj: RegressionEstimate | None,
-        *,
-        se: tuple[float | None, float | None, float | None] | None = None,
-        rms_after: tuple[float, float] | None = None,
-        covariance: ParameterCovariance | None = None,
-        motion: MotionModel | None = None,
+        decided: DecidedErrors | None = None,
     ) -> CalibrationRecord:
         """The record of an attempt: its conditions, the decided errors (rad) and fj's details.
 
         Args:
             decision: The record's decision.
             attempt: The attempt (its Ks, sea state, power-on time, samples).
-            values: (ErrR, ErrP, ErrH) decided, rad (NaN for a failure without numbers).
             message: Why.
             fj: The attempt's regression, whose details fill the record; None if none.
-            se: Standard errors of ``values`` when they are not fj's (a blend).
-            rms_after: Residual RMS after ``values`` when they are not fj's.
-            covariance: Covariance of ``values`` when they are not fj's; with ``se``
-                and no covariance, the diagonal of the ``se`` (correlations unknown).
-            motion: Motion terms when they are not fj's (an extrapolation, a blend).
+            decided: The errors decided when they are not fj's; None: fj's errors
+                (NaN for a failure without a regression).
         """
-        cfg = self._conditions
-        sea = attempt.sea
-        conditions = Conditions(
-            ks=attempt.ks,
-            swing_roll_deg=sea.swing_roll_deg if sea else None,
-            swing_pitch_deg=sea.swing_pitch_deg if sea else None,
-            swing_period_s=sea.period_s if sea and math.isfinite(sea.period_s) else None,
-            power_on_s=attempt.power_on_s,
-            source=cfg.source,
-            ship_id=cfg.ship_id,
-            device_id=cfg.device_id,
-            sea_state=cfg.sea_state,
-        )
-        extras: dict[str, Any] = {}
-        if fj is not None:
-            extras = {
-                name: getattr(fj, name)
-                for name in (
-                    "fusion_roll",
-                    "fusion_pitch",
-                    "rms_azimuth_before",
-                    "rms_elevation_before",
-                    "rms_azimuth_after",
-                    "rms_elevation_after",
-                    *(f.name for f in fields(EstimateDetails)),
-                )
-            }
-            extras["samples"] = fj.samples
-        if se is not None:
-            for name, value in zip(
-                ("err_roll_se", "err_pitch_se", "err_heading_se"), se, strict=True
-            ):
-                extras[name] = value if value is not None and math.isfinite(value) else None
-            known = [extras[n] for n in ("err_roll_se", "err_pitch_se", "err_heading_se")]
-            extras["covariance"] = covariance or (
-                ParameterCovariance.of(ATTITUDE_PARAMETERS, np.diag(np.square(known)))
-                if all(v is not None for v in known)
-                else None
-            )
-        if rms_after is not None:
-            extras["rms_azimuth_after"], extras["rms_elevation_after"] = rms_after
-        if motion is not None:
-            extras["motion"] = motion
-        base: dict[str, Any] = {
-            "fusion_roll": math.nan,
-            "fusion_pitch": math.nan,
-            "rms_azimuth_before": math.nan,
-            "rms_elevation_before": math.nan,
-            "rms_azimuth_after": math.nan,
-            "rms_elevation_after": math.nan,
-            "samples": attempt.samples,
-        }
-        base.update(extras)
+        if decided is not None:
+            values = decided.values
+        elif fj is not None:
+            values = (fj.err_roll, fj.err_pitch, fj.err_heading)
+        else:
+            values = (math.nan, math.nan, math.nan)
+        details: dict[str, Any] = dict.fromkeys(_MEASURED_DETAILS, math.nan)
+        details["samples"] = attempt.samples
+        details.update(_regression_details(fj))
+        if decided is not None:
+            details.update(_decided_details(decided))
         return CalibrationRecord(
             calibration_id=self._new_id(),
             decision=decision,
@@ -181,6 +162,51 @@ class AttemptRecords:
             sea_state_ks=math.nan if attempt.ks is None else attempt.ks,
             message=message,
             stamp_ns=self._wall_clock_ns(),
-            conditions=conditions,
-            **base,
+            conditions=self._conditions_of(attempt),
+            **details,
         )
+
+    def _conditions_of(self, attempt: Attempt[Any]) -> Conditions:
+        """The fixed conditions with the attempt's Ks, swing and power-on time."""
+        fixed = self._conditions
+        sea = attempt.sea
+        return Conditions(
+            ks=attempt.ks,
+            swing_roll_deg=sea.swing_roll_deg if sea else None,
+            swing_pitch_deg=sea.swing_pitch_deg if sea else None,
+            swing_period_s=sea.period_s if sea and math.isfinite(sea.period_s) else None,
+            power_on_s=attempt.power_on_s,
+            source=fixed.source,
+            ship_id=fixed.ship_id,
+            device_id=fixed.device_id,
+            sea_state=fixed.sea_state,
+        )
+
+
+def _regression_details(fj: RegressionEstimate | None) -> dict[str, Any]:
+    """fj's details for its record (none without fj)."""
+    if fj is None:
+        return {}
+    names = (*_MEASURED_DETAILS, *(f.name for f in fields(EstimateDetails)))
+    details = {name: getattr(fj, name) for name in names}
+    details["samples"] = fj.samples
+    return details
+
+
+def _decided_details(decided: DecidedErrors) -> dict[str, Any]:
+    """What the decided errors replace of fj's details."""
+    details: dict[str, Any] = {}
+    if decided.se is not None:
+        known = [v if v is not None and math.isfinite(v) else None for v in decided.se]
+        details.update(zip(_SE_NAMES, known, strict=True))
+        finite = [v for v in known if v is not None]
+        details["covariance"] = decided.covariance or (
+            ParameterCovariance.of(ATTITUDE_PARAMETERS, np.diag(np.square(finite)))
+            if len(finite) == len(known)
+            else None
+        )
+    if decided.rms_after is not None:
+        details["rms_azimuth_after"], details["rms_elevation_after"] = decided.rms_after
+    if decided.motion is not None:
+        details["motion"] = decided.motion
+    return details

@@ -67,7 +67,12 @@ from theodolite_comp.method.covariance import ATTITUDE_PARAMETERS, ParameterCova
 from theodolite_comp.method.extrapolation import ExtrapolatedErrors
 from theodolite_comp.method.motion_terms import MotionModel
 from theodolite_comp.method.sea_state import SeaState
-from theodolite_comp.procedure.attempt_records import Attempt, AttemptRecords, RegressionEstimate
+from theodolite_comp.procedure.attempt_records import (
+    Attempt,
+    AttemptRecords,
+    DecidedErrors,
+    RegressionEstimate,
+)
 from theodolite_comp.procedure.calibration_record import (
     CalibrationRecord,
     Conditions,
@@ -518,7 +523,7 @@ class PreMission(Generic[B]):
                 f"accepted unchecked: no extrapolation to compare with ({attempt.wt_reason})"
                 f"{attempt.ks_note}"
             )
-            self._keep(self._records.record("accepted", attempt, _values(fj), note, fj), final=True)
+            self._keep(self._records.record("accepted", attempt, note, fj), final=True)
             return State.ACCEPTED, note
         diffs = _differences(fj, wt)
         tolerances = (
@@ -532,9 +537,7 @@ class PreMission(Generic[B]):
         )
         if all(d <= t for d, t in zip(diffs, tolerances, strict=True)):
             note = f"attempt {attempt.number} agrees with the extrapolation: {text}"
-            record = self._records.record(
-                "accepted", attempt, _values(fj), note + attempt.ks_note, fj
-            )
+            record = self._records.record("accepted", attempt, note + attempt.ks_note, fj)
             self._keep(record, final=True)
             return State.ACCEPTED, note
         return self._attempt_failed(
@@ -590,10 +593,10 @@ class PreMission(Generic[B]):
         cfg = self.config
         note = f"attempt {attempt.number} of {cfg.max_attempts}: {reason}"
         self.failures.append(note)
-        fj = attempt.estimate
-        values = _values(fj) if fj is not None else (math.nan, math.nan, math.nan)
         attempt.power_on_s = attempt.power_on_s or max(0.0, now - self._power_on_at)
-        self._keep(self._records.record("failed", attempt, values, note + attempt.ks_note, fj))
+        self._keep(
+            self._records.record("failed", attempt, note + attempt.ks_note, attempt.estimate)
+        )
         time_left = self._deadline is None or now + cfg.retry_delay_s < self._deadline
         if attempt.number < cfg.max_attempts and time_left:
             self._wait_until = now + cfg.retry_delay_s
@@ -634,15 +637,12 @@ class PreMission(Generic[B]):
             power_on_s=power_on_s,
         )
         note = f"extrapolated only (Eq. 14 at Ks {ks:.3g}): {why}"
-        record = self._records.record(
-            "extrapolated",
-            attempt,
+        decided = DecidedErrors(
             (wt.err_roll, wt.err_pitch, wt.err_heading),
-            note,
-            None,
             se=(wt.err_roll_se, wt.err_pitch_se, wt.err_heading_se),
             motion=wt.motion,
         )
+        record = self._records.record("extrapolated", attempt, note, None, decided)
         self._keep(record, final=True)
         return State.EXTRAPOLATED, note
 
@@ -671,23 +671,16 @@ class PreMission(Generic[B]):
         )
         if fj.motion is not None and motion is fj.motion:
             note += "; the attempt's motion terms as they are (the extrapolation has other terms)"
-        record = self._records.record(
-            "blended",
-            attempt,
-            values,
-            note,
-            fj,
-            se=se,
-            rms_after=after,
-            covariance=_blend_covariance(k, fj, wt),
-            motion=motion,
+        decided = DecidedErrors(
+            values, se=se, rms_after=after, covariance=_blend_covariance(k, fj, wt), motion=motion
         )
+        record = self._records.record("blended", attempt, note, fj, decided)
         self._keep(record, final=True)
         return State.BLENDED, note
 
     def _final_failure(self, note: str) -> tuple[State, str]:
         attempt = self._attempt or Attempt[B](number=0, started=self._power_on_at)
-        record = self._records.record("failed", attempt, (math.nan, math.nan, math.nan), note, None)
+        record = self._records.record("failed", attempt, note, None)
         self._keep(record, final=True)
         return State.FAILED, note
 
@@ -723,10 +716,6 @@ def _time_offset_jump(previous: Attempt[Any] | None, attempt: Attempt[Any]) -> s
         f"than {TIME_OFFSET_JUMP_SIGMAS:g}σ ({sigma * 1e3:.3f} ms): check the time "
         "synchronisation of the attitude system and the theodolite"
     )
-
-
-def _values(fj: RegressionEstimate) -> tuple[float, float, float]:
-    return (fj.err_roll, fj.err_pitch, fj.err_heading)
 
 
 def _differences(fj: RegressionEstimate, wt: ExtrapolatedErrors) -> tuple[float, float, float]:
