@@ -31,7 +31,9 @@ from theodolite_comp.procedure.calibration_record import CalibrationRecord, Cond
 from theodolite_comp.procedure.pre_mission import (
     Observation,
     PreMission,
+    PreMissionClock,
     PreMissionConfig,
+    PreMissionWork,
     Start,
     State,
     Tick,
@@ -229,13 +231,14 @@ def _run_pre_mission(c: float, history: Any) -> PreMission[list[int]]:
 
     machine = PreMission[list[int]](
         PreMissionConfig(5 * ARCSEC, 5 * ARCSEC, 5 * ARCSEC, warm_up_s=0.0, min_samples=1),
-        regress=lambda batches: _estimate(c),
-        sea_state=lambda batches: SeaState(2.0, 1.0, 0.5, 9.0, 9.0, 8.0, "periodogram", 500),
-        extrapolate=extrapolate,
-        store=lambda record: None,
-        clock=lambda: now[0],
-        power_on_at=0.0,
-        term_history=history,
+        PreMissionWork(
+            regress=lambda batches: _estimate(c),
+            sea_state=lambda batches: SeaState(2.0, 1.0, 0.5, 9.0, 9.0, 8.0, "periodogram", 500),
+            extrapolate=extrapolate,
+            store=lambda record: None,
+            term_history=history,
+        ),
+        PreMissionClock(lambda: now[0], power_on_at=0.0),
     )
     machine.handle(Start())
     machine.handle(Tick())

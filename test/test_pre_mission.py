@@ -22,7 +22,9 @@ from theodolite_comp.procedure.pre_mission import (
     Abort,
     Observation,
     PreMission,
+    PreMissionClock,
     PreMissionConfig,
+    PreMissionWork,
     Start,
     State,
     Tick,
@@ -169,16 +171,20 @@ def machine(
     counter = iter(range(1, 1000))
     return PreMission(
         config(**overrides),
-        regress=fakes.regress,
-        sea_state=fakes.sea_state,
-        extrapolate=fakes.extrapolate,
-        store=fakes.store,
-        clock=clock,
-        power_on_at=clock.now,
-        deadline=deadline,
-        wall_clock_ns=lambda: 1_700_000_000_000_000_000 + int(clock.now * 1e9),
+        PreMissionWork(
+            regress=fakes.regress,
+            sea_state=fakes.sea_state,
+            extrapolate=fakes.extrapolate,
+            store=fakes.store,
+            rescore=fakes.rescore,
+        ),
+        PreMissionClock(
+            clock,
+            power_on_at=clock.now,
+            deadline=deadline,
+            wall_clock_ns=lambda: 1_700_000_000_000_000_000 + int(clock.now * 1e9),
+        ),
         new_id=lambda: f"id-{next(counter)}",
-        rescore=fakes.rescore,
     )
 
 
@@ -703,12 +709,13 @@ def test_wired_to_the_real_modules(tmp_path: Path) -> None:
         clock = FakeClock()
         pm: PreMission[AttitudeBatch] = PreMission(
             config(min_samples=1200),
-            regress=regress,
-            sea_state=sea,
-            extrapolate=lambda ks, power_on_s: db.extrapolate(ks, power_on_s).estimate,
-            store=lambda record: db.store(record, campaign="voyage", run="pre-mission"),
-            clock=clock,
-            power_on_at=clock.now,
+            PreMissionWork(
+                regress=regress,
+                sea_state=sea,
+                extrapolate=lambda ks, power_on_s: db.extrapolate(ks, power_on_s).estimate,
+                store=lambda record: db.store(record, campaign="voyage", run="pre-mission"),
+            ),
+            PreMissionClock(clock, power_on_at=clock.now),
         )
         to_observe(pm, clock)
         t = np.arange(0.0, 120.0, 0.1)

@@ -21,7 +21,9 @@ from theodolite_comp.procedure.observations import observe_targets, station_trac
 from theodolite_comp.procedure.pre_mission import (
     Observation,
     PreMission,
+    PreMissionClock,
     PreMissionConfig,
+    PreMissionWork,
     Start,
     State,
     Tick,
@@ -77,13 +79,14 @@ def test_premission_accepts_simulated_observations(tmp_path: Path) -> None:
                 warm_up_s=60.0,
                 min_samples=500,
             ),
-            regress=BatchRegressor(settings),
-            sea_state=sea_state_of_batches,
-            extrapolate=extrapolate,
-            store=db.store,
-            clock=lambda: now[0],
-            power_on_at=0.0,
-            rescore=rescore_batches,
+            PreMissionWork(
+                regress=BatchRegressor(settings),
+                sea_state=sea_state_of_batches,
+                extrapolate=extrapolate,
+                store=db.store,
+                rescore=rescore_batches,
+            ),
+            PreMissionClock(lambda: now[0], power_on_at=0.0),
         )
         machine.handle(Start())
         for _ in range(100):

@@ -36,7 +36,9 @@ from theodolite_comp.procedure.calibration_record import CalibrationRecord
 from theodolite_comp.procedure.pre_mission import (
     Observation,
     PreMission,
+    PreMissionClock,
     PreMissionConfig,
+    PreMissionWork,
     Start,
     State,
     Tick,
@@ -290,12 +292,13 @@ def test_a_jump_of_the_offset_between_attempts_is_reported() -> None:
             require_extrapolation=True,
             retry_delay_s=0.0,
         ),
-        regress=fake_regress,
-        sea_state=lambda b, /: SeaState(1.0, 1.0, 1.0, 8.0, 8.0, 8.0, "periodogram", 10),
-        extrapolate=no_extrapolation,
-        store=stored.append,
-        clock=lambda: clock[0],
-        power_on_at=0.0,
+        PreMissionWork(
+            regress=fake_regress,
+            sea_state=lambda b, /: SeaState(1.0, 1.0, 1.0, 8.0, 8.0, 8.0, "periodogram", 10),
+            extrapolate=no_extrapolation,
+            store=stored.append,
+        ),
+        PreMissionClock(lambda: clock[0], power_on_at=0.0),
     )
     machine.handle(Start())
     for _ in range(20):

@@ -34,8 +34,9 @@ from theodolite_comp.method.compensation import Calibration
 from theodolite_comp.method.extrapolation import ExtrapolatedErrors, Extrapolation
 from theodolite_comp.procedure.calibration import merge_observations
 from theodolite_comp.procedure.calibration_record import CalibrationRecord
-from theodolite_comp.procedure.pre_mission import Observation, Start, State, Tick
+from theodolite_comp.procedure.pre_mission import Observation, PreMissionClock, Start, State, Tick
 from theodolite_comp.procedure.pre_mission_batches import (
+    AttemptSchedule,
     BatchPreMission,
     ObservationBatch,
     batch_pre_mission,
@@ -228,20 +229,20 @@ def calibrate(options: DemoOptions, run: SimulatedRun, db: RegressionDatabase) -
         run.settings,
         pre_mission_config(
             run.settings,
-            warm_up_s=options.warm_up_s,
-            min_samples=min_samples,
-            window_s=cycle_s,
-            windows_per_attempt=options.cycles_per_attempt,
-            retry_delay_s=options.retry_delay_s,
-            max_attempts=options.max_attempts,
+            AttemptSchedule(
+                warm_up_s=options.warm_up_s,
+                window_s=cycle_s,
+                min_samples=min_samples,
+                retry_delay_s=options.retry_delay_s,
+                max_attempts=options.max_attempts,
+                windows_per_attempt=options.cycles_per_attempt,
+            ),
             tolerance_arcsec=options.tolerance_arcsec,
             sea_state=options.premission_sea_state,
         ),
+        PreMissionClock(lambda: clock[0], power_on_at=0.0, deadline=start + duration),
         extrapolate=extrapolate,
         store=store,
-        clock=lambda: clock[0],
-        power_on_at=0.0,
-        deadline=start + duration,
         term_history=db.stored_terms,
     )
     attempt_batches, last_success = drive(machine, run, clock, start, duration, cycle_s)

@@ -38,6 +38,7 @@ from theodolite_comp.procedure.pre_mission import (
     Abort,
     Extrapolator,
     Observation,
+    PreMissionClock,
     Start,
     State,
     Store,
@@ -45,6 +46,7 @@ from theodolite_comp.procedure.pre_mission import (
     Tick,
 )
 from theodolite_comp.procedure.pre_mission_batches import (
+    AttemptSchedule,
     BatchPreMission,
     ObservationBatch,
     batch_pre_mission,
@@ -140,13 +142,16 @@ class CalibrationSession:
         window_s = observation_s if observation_s > 0 else o["observation_s"]
         default_warm_up = math.isnan(warm_up_s) or warm_up_s < 0
         try:
-            config = pre_mission_config(
-                settings,
+            schedule = AttemptSchedule(
                 warm_up_s=o["warm_up_s"] if default_warm_up else warm_up_s,
-                min_samples=o["min_samples"],
                 window_s=window_s,
+                min_samples=o["min_samples"],
                 retry_delay_s=o["retry_delay_s"],
                 max_attempts=max_attempts or o["max_attempts"],
+            )
+            config = pre_mission_config(
+                settings,
+                schedule,
                 require_extrapolation=o["require_extrapolation"],
                 ship_id=o["ship_id"],
                 device_id=o["device_id"],
@@ -160,11 +165,13 @@ class CalibrationSession:
         self.machine = batch_pre_mission(
             settings,
             config,
+            PreMissionClock(
+                self._clock,
+                power_on_at=o["power_on_stamp"] or self.started_at,
+                deadline=o["mission_start_stamp"] or None,
+            ),
             extrapolate=self._extrapolate,
             store=self._store,
-            clock=self._clock,
-            power_on_at=o["power_on_stamp"] or self.started_at,
-            deadline=o["mission_start_stamp"] or None,
             new_id=lambda: f"{session_id}-{next(counter)}",
             term_history=self._term_history,
         )

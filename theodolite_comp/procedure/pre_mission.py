@@ -198,6 +198,55 @@ class Rescorer(Protocol[B_contra]):
     ) -> tuple[float, float]: ...
 
 
+@dataclass(frozen=True)
+class PreMissionWork(Generic[B]):
+    """The work the procedure orders, injected (it depends on none of their implementations).
+
+    Attributes:
+        regress: the segmented dual regression.
+        sea_state: Ks of the batches.
+        extrapolate: Eq. 14 at (Ks, power-on duration).
+        store: keeps every record.
+        rescore: optional; residual RMS after an Eq. 15 blend.
+        term_history: optional; the stored results' motion terms, against which each
+            successful regression's terms are checked (`PreMission.motion_warnings`).
+    """
+
+    regress: Regressor[B]
+    sea_state: SeaStateEstimator[B]
+    extrapolate: Extrapolator
+    store: Store
+    rescore: Rescorer[B] | None = None
+    term_history: TermHistory | None = None
+
+
+@dataclass(frozen=True)
+class PreMissionClock:
+    """The procedure's times: where it reads the time, and its fixed instants.
+
+    Attributes:
+        clock: monotonic time in seconds (injected; tests use a fake).
+        power_on_at: clock time at which the attitude system was powered on.
+        deadline: clock time of the mission start, None for none; when it
+            comes the procedure finalizes with what it has.
+        wall_clock_ns: UTC time for the records' stamps (ns).
+
+    Raises:
+        InputError: ``power_on_at`` or ``deadline`` not finite.
+    """
+
+    clock: Callable[[], float]
+    power_on_at: float
+    deadline: float | None = None
+    wall_clock_ns: Callable[[], int] = time.time_ns
+
+    def __post_init__(self) -> None:
+        if not math.isfinite(self.power_on_at):
+            raise InputError("power_on_at: must be finite")
+        if self.deadline is not None and not math.isfinite(self.deadline):
+            raise InputError("deadline: must be finite or None")
+
+
 # -- configuration --------------------------------------------------------------------
 
 
@@ -290,19 +339,10 @@ class PreMission(Generic[B]):
 
     Args:
         config: thresholds.
-        regress: the segmented dual regression.
-        sea_state: Ks of the batches.
-        extrapolate: Eq. 14 at (Ks, power-on duration).
-        store: keeps every record.
-        clock: monotonic time in seconds (injected; tests use a fake).
-        power_on_at: clock time at which the attitude system was powered on.
-        deadline: clock time of the mission start, None for none; when it
-            comes the procedure finalizes with what it has.
-        wall_clock_ns: UTC time for the records' stamps (ns).
+        work: the regression, sea state, extrapolation, store (and optional rescoring
+            and term history) it orders.
+        clock: its clock, the power-on time and the deadline.
         new_id: makes calibration ids (default ``pm-`` and 16 hex digits).
-        rescore: optional; residual RMS after an Eq. 15 blend.
-        term_history: optional; the stored results' motion terms, against which each
-            successful regression's terms are checked (`motion_warnings`).
 
     Attributes:
         outcome: the final record (accepted, blended, extrapolated or
@@ -321,31 +361,19 @@ class PreMission(Generic[B]):
     def __init__(
         self,
         config: PreMissionConfig,
+        work: PreMissionWork[B],
+        clock: PreMissionClock,
         *,
-        regress: Regressor[B],
-        sea_state: SeaStateEstimator[B],
-        extrapolate: Extrapolator,
-        store: Store,
-        clock: Callable[[], float],
-        power_on_at: float,
-        deadline: float | None = None,
-        wall_clock_ns: Callable[[], int] = time.time_ns,
         new_id: Callable[[], str] | None = None,
-        rescore: Rescorer[B] | None = None,
-        term_history: TermHistory | None = None,
     ) -> None:
-        if not math.isfinite(power_on_at):
-            raise InputError("power_on_at: must be finite")
-        if deadline is not None and not math.isfinite(deadline):
-            raise InputError("deadline: must be finite or None")
         self.config = config
-        self._regress = regress
-        self._sea_state = sea_state
-        self._extrapolate = extrapolate
-        self._store = store
-        self._clock = clock
-        self._power_on_at = power_on_at
-        self._deadline = deadline
+        self._regress = work.regress
+        self._sea_state = work.sea_state
+        self._extrapolate = work.extrapolate
+        self._store = work.store
+        self._clock = clock.clock
+        self._power_on_at = clock.power_on_at
+        self._deadline = clock.deadline
         self._records = AttemptRecords(
             Conditions(
                 source=config.source,
@@ -354,9 +382,9 @@ class PreMission(Generic[B]):
                 sea_state=config.sea_state,
             ),
             new_id or _new_id,
-            wall_clock_ns,
+            clock.wall_clock_ns,
         )
-        self._rescore = rescore
+        self._rescore = work.rescore
         self._state = State.IDLE
         self._attempt: Attempt[B] | None = None
         self._latest_success: Attempt[B] | None = None
@@ -366,7 +394,7 @@ class PreMission(Generic[B]):
         self.failures: list[str] = []
         self.time_offset_warnings: list[str] = []
         self.motion_warnings: list[str] = []
-        self._term_history = term_history
+        self._term_history = work.term_history
         self.records: list[CalibrationRecord] = []
         self.unstored: list[tuple[CalibrationRecord, str]] = []
         self.outcome: CalibrationRecord | None = None

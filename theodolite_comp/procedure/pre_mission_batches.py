@@ -34,7 +34,9 @@ from theodolite_comp.procedure.observations import ObservationSet, observe_targe
 from theodolite_comp.procedure.pre_mission import (
     Extrapolator,
     PreMission,
+    PreMissionClock,
     PreMissionConfig,
+    PreMissionWork,
     Store,
     TermHistory,
 )
@@ -138,15 +140,37 @@ def rescore_batches(
 OBSERVE_SLACK_WINDOWS = 2
 
 
+@dataclass(frozen=True)
+class AttemptSchedule:
+    """The procedure's attempts in observation windows of ``window_s`` seconds.
+
+    Attributes:
+        warm_up_s: the attitude system's settling time after power-on.
+        window_s: one observation window, s.
+        min_samples: samples an attempt collects before its regression.
+        retry_delay_s: wait between a failed attempt and the next.
+        max_attempts: attempts before finalizing (Eq. 15 blend).
+        windows_per_attempt: windows an attempt observes; it fails when it has not
+            collected ``min_samples`` within `OBSERVE_SLACK_WINDOWS` windows more.
+    """
+
+    warm_up_s: float
+    window_s: float
+    min_samples: int
+    retry_delay_s: float
+    max_attempts: int
+    windows_per_attempt: int = 1
+
+    @property
+    def observe_timeout_s(self) -> float:
+        """How long an attempt may observe before it fails ("no observation possible")."""
+        return (self.windows_per_attempt + OBSERVE_SLACK_WINDOWS) * self.window_s
+
+
 def pre_mission_config(
     settings: Settings,
+    schedule: AttemptSchedule,
     *,
-    warm_up_s: float,
-    min_samples: int,
-    window_s: float,
-    windows_per_attempt: int = 1,
-    retry_delay_s: float,
-    max_attempts: int,
     tolerance_arcsec: float | None = None,
     require_extrapolation: bool = False,
     source: Source = "pre_mission",
@@ -154,12 +178,11 @@ def pre_mission_config(
     device_id: str = "",
     sea_state: int | None = None,
 ) -> PreMissionConfig:
-    """The state machine's thresholds for observation windows of ``window_s`` seconds.
+    """The state machine's thresholds for the attempts of ``schedule``.
 
     The tolerance is the same on every axis (``tolerance_arcsec``, default the
-    settings' ``agreement_tolerance_arcsec``); an attempt observes
-    ``windows_per_attempt`` windows and fails when it has not collected
-    ``min_samples`` within `OBSERVE_SLACK_WINDOWS` windows more.
+    settings' ``agreement_tolerance_arcsec``); ``source`` to ``sea_state`` go
+    into the records' conditions.
 
     Raises:
         InputError: a threshold out of range (see `PreMissionConfig`).
@@ -170,11 +193,11 @@ def pre_mission_config(
         tolerance_roll=tolerance,
         tolerance_pitch=tolerance,
         tolerance_heading=tolerance,
-        warm_up_s=warm_up_s,
-        min_samples=min_samples,
-        observe_timeout_s=(windows_per_attempt + OBSERVE_SLACK_WINDOWS) * window_s,
-        retry_delay_s=retry_delay_s,
-        max_attempts=max_attempts,
+        warm_up_s=schedule.warm_up_s,
+        min_samples=schedule.min_samples,
+        observe_timeout_s=schedule.observe_timeout_s,
+        retry_delay_s=schedule.retry_delay_s,
+        max_attempts=schedule.max_attempts,
         require_extrapolation=require_extrapolation,
         source=source,
         ship_id=ship_id,
@@ -186,12 +209,10 @@ def pre_mission_config(
 def batch_pre_mission(
     settings: Settings,
     config: PreMissionConfig,
+    clock: PreMissionClock,
     *,
     extrapolate: Extrapolator,
     store: Store,
-    clock: Callable[[], float],
-    power_on_at: float,
-    deadline: float | None = None,
     new_id: Callable[[], str] | None = None,
     term_history: TermHistory | None = None,
 ) -> BatchPreMission:
@@ -202,16 +223,12 @@ def batch_pre_mission(
     calibration node and the demo; the database, the clock and the deadline
     are theirs.
     """
-    return PreMission(
-        config,
+    work = PreMissionWork[ObservationBatch](
         regress=BatchRegressor(settings),
         sea_state=sea_state_of_batches,
         extrapolate=extrapolate,
         store=store,
-        clock=clock,
-        power_on_at=power_on_at,
-        deadline=deadline,
-        new_id=new_id,
         rescore=rescore_batches,
         term_history=term_history,
     )
+    return PreMission(config, work, clock, new_id=new_id)
