@@ -39,6 +39,11 @@ from theodolite_comp.procedure.calibration import (
     sea_state_of,
 )
 from theodolite_comp.procedure.calibration_record import CalibrationRecord
+from theodolite_comp.procedure.compensation_options import (
+    CompensationOptions,
+    InMissionEstimation,
+    measurement_noise,
+)
 from theodolite_comp.procedure.in_mission import (
     CAUSAL,
     SMOOTHED,
@@ -49,7 +54,6 @@ from theodolite_comp.procedure.observations import station_track
 from theodolite_comp.procedure.stream_compensation import (
     CompensatedBatch,
     compensate_measurements,
-    measurement_noise,
 )
 from theodolite_comp.simulation.error_model import ErrorModel, flexure_error_model
 from theodolite_comp.simulation.scenario import simulate
@@ -185,10 +189,8 @@ def run_in_mission_case(
             mission.theodolite,
             mission.attitude,
             calibration,
-            noise=noise,
-            in_mission=stream,
-            station=track,
-            in_mission_mode=way,
+            CompensationOptions(noise=noise),
+            InMissionEstimation(stream, track, way),
         )
         outcomes[way] = _outcome(mission, batch, CAUSAL_AFTER_S if way == CAUSAL else 0.0)
         if way == SMOOTHED:

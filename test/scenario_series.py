@@ -17,6 +17,7 @@ from theodolite_comp.method.angles import angle_difference, to_arcsec
 from theodolite_comp.method.attitude_error import AttitudeErrorModel
 from theodolite_comp.method.compensation import INVALID, Calibration
 from theodolite_comp.procedure.calibration import GpsEpochs, paired_gps_epochs
+from theodolite_comp.procedure.compensation_options import CompensationOptions, measurement_noise
 from theodolite_comp.procedure.observations import ObservationSet, observe_targets, station_track
 from theodolite_comp.procedure.series import (
     AttitudeSeries,
@@ -28,7 +29,6 @@ from theodolite_comp.procedure.series import (
 from theodolite_comp.procedure.stream_compensation import (
     CompensatedBatch,
     compensate_measurements,
-    measurement_noise,
 )
 from theodolite_comp.simulation.bag_output import scenario_parameters
 from theodolite_comp.simulation.scenario import Scenario
@@ -69,7 +69,10 @@ class ScenarioInputs:
 
     def compensate(self, calibration: Calibration | None) -> CompensatedBatch:
         return compensate_measurements(
-            self.theodolite, self.attitude, calibration, noise=measurement_noise(self.settings)
+            self.theodolite,
+            self.attitude,
+            calibration,
+            CompensationOptions(noise=measurement_noise(self.settings)),
         )
 
     def rms_after_arcsec(self, batch: CompensatedBatch) -> tuple[float, float]:

@@ -15,6 +15,7 @@ from theodolite_comp.method.covariance import ATTITUDE_PARAMETERS, ParameterCova
 from theodolite_comp.method.frames import deck_to_station
 from theodolite_comp.method.partials import angle_error_stddev, attitude_partials
 from theodolite_comp.procedure.attitude_extrapolation import ERROR_WINDOW_S, extrapolate_attitude
+from theodolite_comp.procedure.compensation_options import CompensationOptions
 from theodolite_comp.procedure.series import AttitudeSeries, TheodoliteSeries
 from theodolite_comp.procedure.stream_compensation import (
     CompensatedBatch,
@@ -65,7 +66,9 @@ def at_true_attitude(
     the series holds exactly those epochs, which interpolation returns as they are)."""
     t = (epochs - T0) * 1e-9
     truth = AttitudeSeries(epochs, roll_at(t), pitch_at(t), heading_at(t), "truth")
-    return compensate_measurements(meas, truth, cal, deck_frame_id="deck", noise=noise)
+    return compensate_measurements(
+        meas, truth, cal, CompensationOptions(deck_frame_id="deck", noise=noise)
+    )
 
 
 def test_extrapolation_is_linear_from_the_last_two_samples() -> None:
@@ -211,7 +214,10 @@ def test_compensation_answers_at_once_when_extrapolating(max_extrapolation_s: fl
     )
     cal = AttitudeErrorModel(10 * ARCSEC, -6 * ARCSEC, 30 * ARCSEC, calibration_id="c")
     batch = compensate_measurements(
-        meas, att, cal, deck_frame_id="deck", max_extrapolation_s=max_extrapolation_s
+        meas,
+        att,
+        cal,
+        CompensationOptions(deck_frame_id="deck", max_extrapolation_s=max_extrapolation_s),
     )
     past = stamps > last
     status = batch.result.status
@@ -270,7 +276,10 @@ def test_extrapolated_outputs_at_the_offset_epochs_carry_both_stddevs() -> None:
         theodolite=2 * ARCSEC, roll=1 * ARCSEC, pitch=1 * ARCSEC, heading=3 * ARCSEC
     )
     batch = compensate_measurements(
-        meas, att, cal, deck_frame_id="deck", noise=noise, max_extrapolation_s=0.01
+        meas,
+        att,
+        cal,
+        CompensationOptions(deck_frame_id="deck", noise=noise, max_extrapolation_s=0.01),
     )
     epochs = stamps + tau
     past = epochs > last

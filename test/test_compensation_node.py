@@ -26,12 +26,14 @@ from theodolite_comp.method.motion_terms import MotionModel
 from theodolite_comp.nodes.compensation_node import CompensationNode, _station_track
 from theodolite_comp.nodes.fusion_node import FusionNode
 from theodolite_comp.nodes.qos import RESULT_QOS
-from theodolite_comp.procedure.in_mission import CAUSAL, settings_stream
-from theodolite_comp.procedure.series import AttitudeSeries
-from theodolite_comp.procedure.stream_compensation import (
-    compensate_measurements,
+from theodolite_comp.procedure.compensation_options import (
+    CompensationOptions,
+    InMissionEstimation,
     measurement_noise,
 )
+from theodolite_comp.procedure.in_mission import CAUSAL, settings_stream
+from theodolite_comp.procedure.series import AttitudeSeries
+from theodolite_comp.procedure.stream_compensation import compensate_measurements
 from theodolite_comp.simulation.bag_output import write_scenario_bag
 from theodolite_comp.simulation.error_model import ErrorModel
 from theodolite_comp.simulation.live import PublishOptions, ScenarioPublisher
@@ -196,11 +198,8 @@ def test_live_equals_offline(
         data.theodolite,
         received,
         cal,
-        deck_frame_id="deck",
-        noise=noise,
-        in_mission=stream,
-        station=station,
-        in_mission_mode=CAUSAL,
+        CompensationOptions(deck_frame_id="deck", noise=noise),
+        InMissionEstimation(stream, station, CAUSAL) if stream is not None else None,
     )
     if in_mission:
         assert stream is not None

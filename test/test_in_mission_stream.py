@@ -18,6 +18,11 @@ from theodolite_comp.procedure.calibration import (
     sea_state_of,
 )
 from theodolite_comp.procedure.calibration_record import CalibrationRecord
+from theodolite_comp.procedure.compensation_options import (
+    CompensationOptions,
+    InMissionEstimation,
+    measurement_noise,
+)
 from theodolite_comp.procedure.in_mission import (
     CAUSAL,
     LATE,
@@ -28,10 +33,7 @@ from theodolite_comp.procedure.in_mission import (
 )
 from theodolite_comp.procedure.observations import StationTrack, station_track
 from theodolite_comp.procedure.series import TheodoliteSeries
-from theodolite_comp.procedure.stream_compensation import (
-    compensate_measurements,
-    measurement_noise,
-)
+from theodolite_comp.procedure.stream_compensation import compensate_measurements
 from theodolite_comp.simulation.scenario import simulate
 
 
@@ -78,10 +80,8 @@ def _run(
             th,
             mission.attitude,
             calibration,
-            noise=noise,
-            in_mission=stream,
-            station=track,
-            in_mission_mode=mode,
+            CompensationOptions(noise=noise),
+            InMissionEstimation(stream, track, mode),
         )
         return batch.result.azimuth, stream
     out, start = [], 0
@@ -98,10 +98,8 @@ def _run(
             part,
             mission.attitude,
             calibration,
-            noise=noise,
-            in_mission=stream,
-            station=track,
-            in_mission_mode=mode,
+            CompensationOptions(noise=noise),
+            InMissionEstimation(stream, track, mode),
         )
         out.append(batch.result.azimuth)
         start += size
@@ -181,7 +179,11 @@ def test_every_measurement_is_accounted_for(
             th.frame_id[rows],
         )
         batch = compensate_measurements(
-            part, mission.attitude, calibration, noise=noise, in_mission=late, station=track
+            part,
+            mission.attitude,
+            calibration,
+            CompensationOptions(noise=noise),
+            InMissionEstimation(late, track),
         )
         # Late or not, each is answered (the first measurement has no attitude yet).
         assert batch.status_counts["compensated"] + batch.status_counts["invalid"] == len(rows)

@@ -12,13 +12,13 @@ from theodolite_comp.config import load_settings
 from theodolite_comp.method.angles import ARCSEC
 from theodolite_comp.method.attitude import Attitude
 from theodolite_comp.method.attitude_error import AttitudeErrorModel
+from theodolite_comp.procedure.compensation_options import CompensationOptions, measurement_noise
 from theodolite_comp.procedure.extrapolation_summary import ExtrapolationSummary
 from theodolite_comp.procedure.live_compensation import LiveCompensation
 from theodolite_comp.procedure.series import AttitudeSeries, TheodoliteSeries
 from theodolite_comp.procedure.stream_compensation import (
     ExtrapolationError,
     compensate_measurements,
-    measurement_noise,
 )
 
 PARAMS = Path(__file__).resolve().parents[1] / "config" / "theodolite_comp.yaml"
@@ -92,7 +92,10 @@ def test_the_stream_answers_as_the_offline_compensation() -> None:
     assert answered == list(range(len(theodolite)))
 
     offline = compensate_measurements(
-        theodolite, attitude, calibration, deck_frame_id="deck", noise=measurement_noise(settings)
+        theodolite,
+        attitude,
+        calibration,
+        CompensationOptions(deck_frame_id="deck", noise=measurement_noise(settings)),
     ).result
     status = np.concatenate([r.status for r in results])
     assert np.array_equal(status, offline.status)

@@ -20,6 +20,7 @@ import pytest
 from theodolite_comp.method.angles import ARCSEC, angle_difference
 from theodolite_comp.method.compensation import COMPENSATED, INVALID, UNCOMPENSATED
 from theodolite_comp.nodes.messages import result_in_force
+from theodolite_comp.procedure.compensation_options import CompensationOptions
 from theodolite_comp.procedure.series import AttitudeSeries, TheodoliteSeries
 from theodolite_comp.procedure.stream_compensation import compensate_measurements
 from theodolite_comp.simulation.load_run import (
@@ -112,7 +113,10 @@ def test_nodes_keep_up_at_ship_rates(
         # Extrapolating, the node may answer past the last attitude sample (the epoch is the
         # stamp plus the calibration's clock offset): offline extrapolates there too.
         offline = compensate_measurements(
-            theo, attitude, calibration, deck_frame_id="deck", max_extrapolation_s=extrapolation_s
+            theo,
+            attitude,
+            calibration,
+            CompensationOptions(deck_frame_id="deck", max_extrapolation_s=extrapolation_s),
         )
         diff_a = np.abs(angle_difference(azimuth, offline.result.azimuth))[mine]
         diff_e = np.abs(elevation - offline.result.elevation)[mine]

@@ -28,6 +28,7 @@ from theodolite_comp.method.attitude_error import AttitudeErrorModel
 from theodolite_comp.method.compensation import COMPENSATED, INVALID
 from theodolite_comp.procedure import sample_validation as rule
 from theodolite_comp.procedure.calibration import regress
+from theodolite_comp.procedure.compensation_options import CompensationOptions
 from theodolite_comp.procedure.observations import (
     ObservationSet,
     merged_exclusions,
@@ -254,7 +255,9 @@ def test_random_bad_samples_never_change_the_outputs_nor_abort(
         k in bad_measurements or bool(depends_on(samples, int(t)) & bad_stamps)
         for k, t in enumerate(theo.stamp_ns)
     ]
-    batch = compensate_measurements(measurements, sprinkled, CAL, deck_frame_id="deck")
+    batch = compensate_measurements(
+        measurements, sprinkled, CAL, CompensationOptions(deck_frame_id="deck")
+    )
     assert batch.result.status.size == len(theo)  # one output per measurement
     assert batch.result.status.tolist() == [INVALID if e else COMPENSATED for e in expected]
     assert sum(batch.counts.values()) == sum(expected)

@@ -31,8 +31,8 @@ from theodolite_comp.io.bag_reading import read_bag_data
 from theodolite_comp.io.bag_writing import COMPENSATED_TOPIC, write_compensated
 from theodolite_comp.io.provenance import Provenance, attach_provenance
 from theodolite_comp.procedure.calibration_record import CalibrationRecord
+from theodolite_comp.procedure.compensation_options import CompensationOptions, InMissionEstimation
 from theodolite_comp.procedure.in_mission import (
-    CAUSAL,
     MODES,
     SMOOTHED,
     InMissionReport,
@@ -48,10 +48,7 @@ from theodolite_comp.procedure.mission_record import (
 )
 from theodolite_comp.procedure.observations import station_track
 from theodolite_comp.procedure.series import TheodoliteSeries, require_plausible_units
-from theodolite_comp.procedure.stream_compensation import (
-    compensate_measurements,
-    measurement_noise,
-)
+from theodolite_comp.procedure.stream_compensation import compensate_measurements
 from theodolite_comp.progress import ProgressLine
 
 
@@ -196,13 +193,12 @@ def run(args: argparse.Namespace) -> int:
         data.theodolite,
         data.attitude,
         calibration,
-        method=args.method,
-        max_attitude_gap=args.max_attitude_gap,
-        deck_frame_id=str(settings.parameters.get("deck_frame_id", "")),
-        noise=measurement_noise(settings),
-        in_mission=stream,
-        station=station,
-        in_mission_mode=mode if mode != "off" else CAUSAL,
+        replace(
+            CompensationOptions.from_settings(settings),
+            method=args.method,
+            max_attitude_gap=args.max_attitude_gap,
+        ),
+        InMissionEstimation(stream, station, mode) if stream is not None else None,
     )
     with (
         ProgressLine("compensate: writing bag", not args.quiet) as writing,

@@ -29,10 +29,10 @@ from theodolite_comp.method.angles import angle_difference, to_arcsec
 from theodolite_comp.method.attitude_error import AttitudeErrorModel
 from theodolite_comp.method.compensation import INVALID, Calibration
 from theodolite_comp.method.validation import FloatArray
+from theodolite_comp.procedure.compensation_options import CompensationOptions
 from theodolite_comp.procedure.stream_compensation import (
     CompensatedBatch,
     compensate_measurements,
-    measurement_noise,
 )
 
 #: The estimators compared, in table order.
@@ -87,8 +87,7 @@ def compensate_run(run: SimulatedRun, calibration: Calibration | None) -> Compen
         run.data.theodolite,
         run.data.attitude,
         calibration,
-        deck_frame_id=str(run.settings.parameters.get("deck_frame_id", "")),
-        noise=measurement_noise(run.settings),
+        CompensationOptions.from_settings(run.settings),
     )
 
 

@@ -31,12 +31,10 @@ from theodolite_comp.procedure.calibration import (
     sea_state_of,
 )
 from theodolite_comp.procedure.calibration_record import CalibrationRecord
+from theodolite_comp.procedure.compensation_options import CompensationOptions, InMissionEstimation
 from theodolite_comp.procedure.in_mission import SMOOTHED, InMissionReport, settings_stream
 from theodolite_comp.procedure.observations import observe_targets, station_track
-from theodolite_comp.procedure.stream_compensation import (
-    compensate_measurements,
-    measurement_noise,
-)
+from theodolite_comp.procedure.stream_compensation import compensate_measurements
 from theodolite_comp.simulation.error_model import ErrorModel, flexure_error_model
 
 #: Sea state of the step (enough motion for the terms to matter).
@@ -130,11 +128,12 @@ def run_flexure(options: DemoOptions, index: int, bag_dir: Path) -> FlexureResul
         data.theodolite,
         data.attitude,
         calibration,
-        deck_frame_id=str(mission.settings.parameters.get("deck_frame_id", "")),
-        noise=measurement_noise(mission.settings),
-        in_mission=stream,
-        station=station_track(data.gps1, data.gps2, data.attitude, mission.settings),
-        in_mission_mode=SMOOTHED,
+        CompensationOptions.from_settings(mission.settings),
+        InMissionEstimation(
+            stream,
+            station_track(data.gps1, data.gps2, data.attitude, mission.settings),
+            SMOOTHED,
+        ),
     )
     return FlexureResult(
         run=run,

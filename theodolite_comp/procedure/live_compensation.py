@@ -23,6 +23,11 @@ from theodolite_comp.config import Settings
 from theodolite_comp.method.attitude_error import AttitudeErrorModel
 from theodolite_comp.procedure.attitude_buffer import Angles, AttitudeBuffer
 from theodolite_comp.procedure.calibration_record import CalibrationRecord
+from theodolite_comp.procedure.compensation_options import (
+    CompensationOptions,
+    InMissionEstimation,
+    measurement_noise,
+)
 from theodolite_comp.procedure.extrapolation_summary import ExtrapolationSummary
 from theodolite_comp.procedure.in_mission import (
     CAUSAL,
@@ -41,7 +46,6 @@ from theodolite_comp.procedure.stream_compensation import (
     CompensatedBatch,
     compensate_measurements,
     derivative_lead_s,
-    measurement_noise,
 )
 
 Item = TypeVar("Item")
@@ -142,20 +146,18 @@ class LiveCompensation(Generic[Item]):
             int(series.stamp_ns.max()) + tau,
             extrapolating=max_extrapolation_s > 0.0,
         )
-        with_station = self.stream is not None and len(attitude) > 0
-        result = compensate_measurements(
-            series,
-            attitude,
-            self.calibration,
+        options = CompensationOptions(
             method=self.options["method"],
             max_attitude_gap=self.options["max_attitude_gap"],
             deck_frame_id=self.options["deck_frame_id"],
             noise=self.noise,
             max_extrapolation_s=max_extrapolation_s,
-            in_mission=self.stream,
-            station=self.attitude.station_track(rows) if with_station else None,
-            in_mission_mode=CAUSAL,
         )
+        in_mission = None
+        if self.stream is not None:
+            station = self.attitude.station_track(rows) if len(attitude) > 0 else None
+            in_mission = InMissionEstimation(self.stream, station, CAUSAL)
+        result = compensate_measurements(series, attitude, self.calibration, options, in_mission)
         self.unknown_targets.update(
             t for t in series.target_id.tolist() if t and t not in self._known
         )

@@ -30,12 +30,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
-from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
-from theodolite_comp.config import Settings
 from theodolite_comp.method.attitude import (
     DEFAULT_DERIVATIVE_WINDOW_S,
     Attitude,
@@ -62,14 +60,17 @@ from theodolite_comp.method.partials import (
 )
 from theodolite_comp.method.validation import FloatArray
 from theodolite_comp.procedure.attitude_extrapolation import extrapolate_attitude
+from theodolite_comp.procedure.compensation_options import (
+    CompensationOptions,
+    InMissionEstimation,
+    StationPositions,
+)
 from theodolite_comp.procedure.in_mission import (
-    CAUSAL,
     SMOOTHED,
     InMissionStream,
     MissionSamples,
 )
 from theodolite_comp.procedure.observations import (
-    DEFAULT_MAX_ATTITUDE_GAP,
     attitude_at,
     excluded_attitude_reason,
     seconds,
@@ -145,15 +146,8 @@ def compensate_measurements(
     measurements: TheodoliteSeries,
     attitude: AttitudeSeries,
     calibration: Calibration | None,
-    *,
-    method: str = "linearized",
-    max_attitude_gap: float = DEFAULT_MAX_ATTITUDE_GAP,
-    deck_frame_id: str = "",
-    noise: MeasurementNoise | None = None,
-    max_extrapolation_s: float = 0.0,
-    in_mission: InMissionStream | None = None,
-    station: StationPositions | None = None,
-    in_mission_mode: str = CAUSAL,
+    options: CompensationOptions | None = None,
+    in_mission: InMissionEstimation | None = None,
 ) -> CompensatedBatch:
     """Compensated station angles of every measurement (see the module docstring).
 
@@ -161,98 +155,111 @@ def compensate_measurements(
         measurements: Theodolite measurements (deck frame), any order.
         attitude: Measured attitude, sorted by stamp.
         calibration: The calibration in force; None = UNCOMPENSATED pass-through.
-        method: "linearized" (Eq. 6, 16) or "exact".
-        max_attitude_gap: Longest attitude gap interpolated across, s.
-        deck_frame_id: Required frame_id of the measurements; "" accepts any.
-        noise: Random errors of one reading (theodolite, attitude) for the
-            outputs' standard deviations (:func:`measurement_noise` of the settings).
-        max_extrapolation_s: Longest extrapolation of the attitude past its latest
-            sample, s (0: none, such measurements are INVALID).
+        options: How (method, attitude gap, deck frame, noise, extrapolation);
+            None: the defaults of `CompensationOptions`.
         in_mission: The mission's own estimate of the motion part (fed these
-            measurements, then applied: :mod:`theodolite_comp.procedure.in_mission`);
-            None: the calibration's terms as they are.
-        station: The station's positions (for ``in_mission``: the heave it must not
-            take for an attitude error); None: no measurement enters the estimate.
-        in_mission_mode: "causal" (what a node knows when it answers) or "smoothed"
-            (the whole record: the stream is finished first).
+            measurements, then applied); None, or no calibration: the calibration's
+            terms as they are.
     """
-    a = measurements.azimuth.astype(np.float64, copy=True)
-    e = measurements.elevation.astype(np.float64, copy=True)
-    tally = Tally(a.size)
-    tally.add_verdicts(measurements.verdicts())
-    if deck_frame_id:
-        tally.add(WRONG_FRAME, measurements.frame_id != deck_frame_id)
+    options = options or CompensationOptions()
+    if calibration is None:
+        in_mission = None
     # The attitude valid at a measurement is the one stamped time_offset later (METHOD.md §9).
     tau = float(getattr(calibration, "time_offset", 0.0)) if calibration is not None else 0.0
     epochs = measurements.stamp_ns + round(tau * 1e9)
-    tally.add_verdicts(
-        _excluded_near(attitude, epochs, max_extrapolation_s),
-        lambda reason: excluded_attitude_reason(attitude, reason),
-    )
     origin = int(attitude.stamp_ns[0]) if len(attitude) else 0
     att, ok, horizon, sigma = _attitude_at_epochs(
-        attitude, epochs, origin, max_attitude_gap, max_extrapolation_s
+        attitude, epochs, origin, options.max_attitude_gap, options.max_extrapolation_s
     )
-    tally.add(NO_ATTITUDE, ~ok)
-    found = tally.verdicts()
+    found = _first_reasons(measurements, attitude, epochs, ok, options)
     bad = ~found.usable
-    a[bad] = np.nan  # compensate() reports non-finite samples as INVALID
-    e[bad] = np.nan
-    derivatives = None
-    motion = getattr(calibration, "motion", None) if calibration is not None else None
-    if calibration is None:
-        in_mission = None
-    needs = (motion is not None and motion.needs_derivatives) or (
-        in_mission is not None and in_mission.needs_derivatives
-    )
-    wanted = calibration is not None and (calibration.covariance is not None or needs)
-    if wanted and len(attitude) >= 3:
-        derivatives = attitude_derivatives(
-            seconds(epochs, origin),
-            seconds(attitude.stamp_ns, origin),
-            attitude.roll,
-            attitude.pitch,
-            attitude.heading,
-        )
-    elif wanted and needs:
-        # Too little attitude for a rate: such measurements have no attitude either.
-        zero = np.zeros(a.size)
-        derivatives = AttitudeDerivatives((zero, zero, zero), (zero, zero, zero))
+    a = np.where(bad, np.nan, measurements.azimuth.astype(np.float64))
+    e = np.where(bad, np.nan, measurements.elevation.astype(np.float64))
+    derivatives = _attitude_rates(calibration, in_mission, attitude, epochs, origin)
     scatter = calibration_scatter(calibration)
     part = None
     if in_mission is not None:
         assert calibration is not None and derivatives is not None
-        part, scatter = _in_mission_part(
-            in_mission,
-            MeasurementInputs(epochs, measurements.target_id, a, e, att, derivatives, ~bad, noise),
-            calibration,
-            station,
-            in_mission_mode,
-            scatter,
+        inputs = MeasurementInputs(
+            epochs, measurements.target_id, a, e, att, derivatives, ~bad, options.noise
         )
+        part, scatter = _in_mission_part(in_mission, inputs, calibration, scatter)
     result = compensate(
         a,
         e,
         att.roll,
         att.pitch,
         att.heading,
-        calibration=calibration if in_mission is None else in_mission.constants,
-        method=method,
-        noise=noise,
+        calibration=calibration if in_mission is None else in_mission.stream.constants,
+        method=options.method,
+        noise=options.noise,
         derivatives=derivatives,
         motion=part,
         scatter=scatter,
     )
-    extrapolation = None
-    if sigma is not None:
-        extrapolation = _extrapolation_error(a, e, att, horizon, sigma, bad)
-        # Independent errors: the extrapolation's adds to the others' in quadrature.
-        result = replace(
-            result,
-            azimuth_stddev=np.hypot(result.azimuth_stddev, extrapolation.azimuth_stddev),
-            elevation_stddev=np.hypot(result.elevation_stddev, extrapolation.elevation_stddev),
-        )
+    if sigma is None:
+        return CompensatedBatch(result, found.code, found.reasons)
+    extrapolation = _extrapolation_error(a, e, att, horizon, sigma, bad)
+    # Independent errors: the extrapolation's adds to the others' in quadrature.
+    result = replace(
+        result,
+        azimuth_stddev=np.hypot(result.azimuth_stddev, extrapolation.azimuth_stddev),
+        elevation_stddev=np.hypot(result.elevation_stddev, extrapolation.elevation_stddev),
+    )
     return CompensatedBatch(result, found.code, found.reasons, extrapolation)
+
+
+def _first_reasons(
+    measurements: TheodoliteSeries,
+    attitude: AttitudeSeries,
+    epochs: NDArray[np.int64],
+    has_attitude: NDArray[np.bool_],
+    options: CompensationOptions,
+) -> Verdicts:
+    """Why each measurement cannot be compensated, the first reason of the module docstring's
+    list that applies (usable: none)."""
+    tally = Tally(measurements.azimuth.size)
+    tally.add_verdicts(measurements.verdicts())
+    if options.deck_frame_id:
+        tally.add(WRONG_FRAME, measurements.frame_id != options.deck_frame_id)
+    tally.add_verdicts(
+        _excluded_near(attitude, epochs, options.max_extrapolation_s),
+        lambda reason: excluded_attitude_reason(attitude, reason),
+    )
+    tally.add(NO_ATTITUDE, ~has_attitude)
+    return tally.verdicts()
+
+
+def _attitude_rates(
+    calibration: Calibration | None,
+    in_mission: InMissionEstimation | None,
+    attitude: AttitudeSeries,
+    epochs: NDArray[np.int64],
+    origin: int,
+) -> AttitudeDerivatives | None:
+    """The attitude's rates and accelerations at the epochs, when the outputs' σ (a
+    covariance) or motion terms in them need them; else None."""
+    if calibration is None:
+        return None
+    motion = getattr(calibration, "motion", None)
+    needs = (motion is not None and motion.needs_derivatives) or (
+        in_mission is not None and in_mission.stream.needs_derivatives
+    )
+    if calibration.covariance is None and not needs:
+        return None
+    if len(attitude) >= 3:
+        return attitude_derivatives(
+            seconds(epochs, origin),
+            seconds(attitude.stamp_ns, origin),
+            attitude.roll,
+            attitude.pitch,
+            attitude.heading,
+        )
+    if not needs:
+        return None
+    # Too little attitude for a rate: such measurements have no attitude either.
+    zero = np.zeros(epochs.size)
+    return AttitudeDerivatives((zero, zero, zero), (zero, zero, zero))
 
 
 def derivative_lead_s(
@@ -287,16 +294,6 @@ def calibration_scatter(calibration: Calibration | None) -> ResidualScatter | No
     if not all(isinstance(v, float | int) and math.isfinite(v) and v > 0.0 for v in rms):
         return None
     return ResidualScatter(float(rms[0]), float(rms[1]))
-
-
-class StationPositions(Protocol):
-    """The station's positions over time (``observations.StationTrack`` is one)."""
-
-    def at(
-        self, stamp_ns: NDArray[np.int64], max_gap: float = ...
-    ) -> tuple[FloatArray, NDArray[np.bool_]]:
-        """ECEF positions (n, 3), m, at epochs, and where they exist."""
-        ...
 
 
 @dataclass(frozen=True)
@@ -347,15 +344,14 @@ IN_MISSION_CHUNK = 65536
 
 
 def _in_mission_part(
-    stream: InMissionStream,
+    in_mission: InMissionEstimation,
     m: MeasurementInputs,
     calibration: Calibration,
-    station: StationPositions | None,
-    mode: str,
     fallback: ResidualScatter | None,
 ) -> tuple[MotionPart, ResidualScatter | None]:
     """Feed the batch to the stream (M2) in time order, then δ's motion part of the estimates
     in force; both a chunk of measurements at a time (a node's batch is one chunk)."""
+    stream, station, mode = in_mission.stream, in_mission.station, in_mission.mode
     n = m.epochs.size
     order = np.flatnonzero(m.usable)
     if np.any(np.diff(m.epochs[order]) < 0):
@@ -447,13 +443,6 @@ def mission_samples(
         terms.x,
         np.stack((att.roll, att.pitch, att.heading), axis=-1),
         position,
-    )
-
-
-def measurement_noise(settings: Settings) -> MeasurementNoise:
-    """The random errors of one reading that the settings give (arcseconds there, rad here)."""
-    return MeasurementNoise.from_arcsec(
-        settings.theodolite_noise_arcsec, settings.attitude_noise_arcsec
     )
 
 
