@@ -36,7 +36,7 @@ from theodolite_comp.method.geodesy import (
 )
 from theodolite_comp.method.residuals import Observations
 from theodolite_comp.method.validation import FloatArray
-from theodolite_comp.procedure.sample_validation import Tally
+from theodolite_comp.procedure.sample_validation import Tally, Verdicts
 from theodolite_comp.procedure.series import AttitudeSeries, FixSeries, TheodoliteSeries
 
 NS = 1e-9
@@ -252,26 +252,14 @@ def observe_targets(
         time_offset: τ, attitude stamp minus measurement epoch, s; None = the
             settings' known ``time_offset_s``.
     """
-    excluded: Counter[str] = Counter()
     ids = theodolite.target_id
-    known = np.isin(ids, np.array(settings.target_ids, dtype=np.str_))
-    cooperative = ids != ""
-    excluded["not a cooperative target (target_id '')"] = int(np.count_nonzero(~cooperative))
-    for name, count in Counter(ids[cooperative & ~known].tolist()).items():
-        excluded[f"unknown target id {name!r}"] = count
+    known, excluded = _target_exclusions(ids, settings)
     # The sample rule, then the attitude at each epoch: the first reason found counts.
-    tally = Tally(len(theodolite))
-    tally.add_verdicts(theodolite.verdicts())
     tau = settings.time_offset_s if time_offset is None else time_offset
     attitude_epochs = theodolite.stamp_ns + round(tau * 1e9)
-    tally.add_verdicts(
-        attitude.excluded_near(attitude_epochs),
-        lambda reason: excluded_attitude_reason(attitude, reason),
-    )
     origin = int(attitude.stamp_ns[0]) if len(attitude) else 0
     att, att_ok = attitude_at(attitude, attitude_epochs, origin, max_attitude_gap)
-    tally.add("no attitude at the epoch (gap or outside the record)", ~att_ok)
-    verdicts = tally.verdicts()
+    verdicts = _first_reasons(theodolite, attitude, attitude_epochs, att_ok)
     for k, reason in enumerate(verdicts.reasons, 1):
         excluded[reason] = int(np.count_nonzero(known & (verdicts.code == k)))
     use = known & verdicts.usable
@@ -297,14 +285,9 @@ def observe_targets(
         return result(None)
 
     t_geo = ecef_to_geodetic(t_ecef[index]) if isinstance(station, StationTrack) else station
-    lookup = {t.target_id: t for t in settings.targets}
-    chosen = [lookup[i] for i in ids[index].tolist()]
-    target = Geodetic(
-        np.radians([t.latitude for t in chosen]),
-        np.radians([t.longitude for t in chosen]),
-        np.array([t.height for t in chosen]),
+    truth = target_direction(
+        t_geo, _targets_of(ids[index], settings), refraction_k=settings.refraction_coefficient
     )
-    truth = target_direction(t_geo, target, refraction_k=settings.refraction_coefficient)
     motion = (
         attitude_derivatives(
             seconds(attitude_epochs[index], origin),
@@ -332,10 +315,55 @@ def observe_targets(
     except InputError as err:
         msg = f"theodolite measurements: {err}"
         raise InputError(msg) from err
-    n = index.size
-    station_at = Geodetic(
-        np.broadcast_to(np.asarray(t_geo.lat, dtype=np.float64), (n,)),
-        np.broadcast_to(np.asarray(t_geo.lon, dtype=np.float64), (n,)),
-        np.broadcast_to(np.asarray(t_geo.h, dtype=np.float64), (n,)),
+    return result(obs, _per_observation(t_geo, index.size))
+
+
+def _target_exclusions(
+    ids: NDArray[np.str_], settings: Settings
+) -> tuple[NDArray[np.bool_], Counter[str]]:
+    """Which measurements are of a configured target, and the count of those that are not."""
+    excluded: Counter[str] = Counter()
+    known = np.isin(ids, np.array(settings.target_ids, dtype=np.str_))
+    cooperative = ids != ""
+    excluded["not a cooperative target (target_id '')"] = int(np.count_nonzero(~cooperative))
+    for name, count in Counter(ids[cooperative & ~known].tolist()).items():
+        excluded[f"unknown target id {name!r}"] = count
+    return known, excluded
+
+
+def _first_reasons(
+    theodolite: TheodoliteSeries,
+    attitude: AttitudeSeries,
+    epochs: NDArray[np.int64],
+    has_attitude: NDArray[np.bool_],
+) -> Verdicts:
+    """Why each measurement is not used: the sample rule, an excluded attitude sample at its
+    epoch, no attitude there (the first that applies)."""
+    tally = Tally(len(theodolite))
+    tally.add_verdicts(theodolite.verdicts())
+    tally.add_verdicts(
+        attitude.excluded_near(epochs),
+        lambda reason: excluded_attitude_reason(attitude, reason),
     )
-    return result(obs, station_at)
+    tally.add("no attitude at the epoch (gap or outside the record)", ~has_attitude)
+    return tally.verdicts()
+
+
+def _targets_of(ids: NDArray[np.str_], settings: Settings) -> Geodetic:
+    """The configured position of each measurement's target (rad, rad, m)."""
+    lookup = {t.target_id: t for t in settings.targets}
+    chosen = [lookup[i] for i in ids.tolist()]
+    return Geodetic(
+        np.radians([t.latitude for t in chosen]),
+        np.radians([t.longitude for t in chosen]),
+        np.array([t.height for t in chosen]),
+    )
+
+
+def _per_observation(position: Geodetic, n: int) -> Geodetic:
+    """A station position (one, or one per observation) as n positions."""
+    return Geodetic(
+        np.broadcast_to(np.asarray(position.lat, dtype=np.float64), (n,)),
+        np.broadcast_to(np.asarray(position.lon, dtype=np.float64), (n,)),
+        np.broadcast_to(np.asarray(position.h, dtype=np.float64), (n,)),
+    )
