@@ -67,7 +67,12 @@ from theodolite_comp.method.covariance import ATTITUDE_PARAMETERS, ParameterCova
 from theodolite_comp.method.extrapolation import ExtrapolatedErrors
 from theodolite_comp.method.motion_terms import MotionModel
 from theodolite_comp.method.sea_state import SeaState
-from theodolite_comp.procedure.attempt_records import Attempt, AttemptRecords, RegressionEstimate
+from theodolite_comp.procedure.attempt_records import (
+    Attempt,
+    AttemptRecords,
+    DecidedErrors,
+    RegressionEstimate,
+)
 from theodolite_comp.procedure.calibration_record import (
     CalibrationRecord,
     Conditions,
@@ -193,6 +198,55 @@ class Rescorer(Protocol[B_contra]):
     ) -> tuple[float, float]: ...
 
 
+@dataclass(frozen=True)
+class PreMissionWork(Generic[B]):
+    """The work the procedure orders, injected (it depends on none of their implementations).
+
+    Attributes:
+        regress: the segmented dual regression.
+        sea_state: Ks of the batches.
+        extrapolate: Eq. 14 at (Ks, power-on duration).
+        store: keeps every record.
+        rescore: optional; residual RMS after an Eq. 15 blend.
+        term_history: optional; the stored results' motion terms, against which each
+            successful regression's terms are checked (`PreMission.motion_warnings`).
+    """
+
+    regress: Regressor[B]
+    sea_state: SeaStateEstimator[B]
+    extrapolate: Extrapolator
+    store: Store
+    rescore: Rescorer[B] | None = None
+    term_history: TermHistory | None = None
+
+
+@dataclass(frozen=True)
+class PreMissionClock:
+    """The procedure's times: where it reads the time, and its fixed instants.
+
+    Attributes:
+        clock: monotonic time in seconds (injected; tests use a fake).
+        power_on_at: clock time at which the attitude system was powered on.
+        deadline: clock time of the mission start, None for none; when it
+            comes the procedure finalizes with what it has.
+        wall_clock_ns: UTC time for the records' stamps (ns).
+
+    Raises:
+        InputError: ``power_on_at`` or ``deadline`` not finite.
+    """
+
+    clock: Callable[[], float]
+    power_on_at: float
+    deadline: float | None = None
+    wall_clock_ns: Callable[[], int] = time.time_ns
+
+    def __post_init__(self) -> None:
+        if not math.isfinite(self.power_on_at):
+            raise InputError("power_on_at: must be finite")
+        if self.deadline is not None and not math.isfinite(self.deadline):
+            raise InputError("deadline: must be finite or None")
+
+
 # -- configuration --------------------------------------------------------------------
 
 
@@ -285,19 +339,10 @@ class PreMission(Generic[B]):
 
     Args:
         config: thresholds.
-        regress: the segmented dual regression.
-        sea_state: Ks of the batches.
-        extrapolate: Eq. 14 at (Ks, power-on duration).
-        store: keeps every record.
-        clock: monotonic time in seconds (injected; tests use a fake).
-        power_on_at: clock time at which the attitude system was powered on.
-        deadline: clock time of the mission start, None for none; when it
-            comes the procedure finalizes with what it has.
-        wall_clock_ns: UTC time for the records' stamps (ns).
+        work: the regression, sea state, extrapolation, store (and optional rescoring
+            and term history) it orders.
+        clock: its clock, the power-on time and the deadline.
         new_id: makes calibration ids (default ``pm-`` and 16 hex digits).
-        rescore: optional; residual RMS after an Eq. 15 blend.
-        term_history: optional; the stored results' motion terms, against which each
-            successful regression's terms are checked (`motion_warnings`).
 
     Attributes:
         outcome: the final record (accepted, blended, extrapolated or
@@ -316,31 +361,19 @@ class PreMission(Generic[B]):
     def __init__(
         self,
         config: PreMissionConfig,
+        work: PreMissionWork[B],
+        clock: PreMissionClock,
         *,
-        regress: Regressor[B],
-        sea_state: SeaStateEstimator[B],
-        extrapolate: Extrapolator,
-        store: Store,
-        clock: Callable[[], float],
-        power_on_at: float,
-        deadline: float | None = None,
-        wall_clock_ns: Callable[[], int] = time.time_ns,
         new_id: Callable[[], str] | None = None,
-        rescore: Rescorer[B] | None = None,
-        term_history: TermHistory | None = None,
     ) -> None:
-        if not math.isfinite(power_on_at):
-            raise InputError("power_on_at: must be finite")
-        if deadline is not None and not math.isfinite(deadline):
-            raise InputError("deadline: must be finite or None")
         self.config = config
-        self._regress = regress
-        self._sea_state = sea_state
-        self._extrapolate = extrapolate
-        self._store = store
-        self._clock = clock
-        self._power_on_at = power_on_at
-        self._deadline = deadline
+        self._regress = work.regress
+        self._sea_state = work.sea_state
+        self._extrapolate = work.extrapolate
+        self._store = work.store
+        self._clock = clock.clock
+        self._power_on_at = clock.power_on_at
+        self._deadline = clock.deadline
         self._records = AttemptRecords(
             Conditions(
                 source=config.source,
@@ -349,9 +382,9 @@ class PreMission(Generic[B]):
                 sea_state=config.sea_state,
             ),
             new_id or _new_id,
-            wall_clock_ns,
+            clock.wall_clock_ns,
         )
-        self._rescore = rescore
+        self._rescore = work.rescore
         self._state = State.IDLE
         self._attempt: Attempt[B] | None = None
         self._latest_success: Attempt[B] | None = None
@@ -361,7 +394,7 @@ class PreMission(Generic[B]):
         self.failures: list[str] = []
         self.time_offset_warnings: list[str] = []
         self.motion_warnings: list[str] = []
-        self._term_history = term_history
+        self._term_history = work.term_history
         self.records: list[CalibrationRecord] = []
         self.unstored: list[tuple[CalibrationRecord, str]] = []
         self.outcome: CalibrationRecord | None = None
@@ -518,7 +551,7 @@ class PreMission(Generic[B]):
                 f"accepted unchecked: no extrapolation to compare with ({attempt.wt_reason})"
                 f"{attempt.ks_note}"
             )
-            self._keep(self._records.record("accepted", attempt, _values(fj), note, fj), final=True)
+            self._keep(self._records.record("accepted", attempt, note, fj), final=True)
             return State.ACCEPTED, note
         diffs = _differences(fj, wt)
         tolerances = (
@@ -532,9 +565,7 @@ class PreMission(Generic[B]):
         )
         if all(d <= t for d, t in zip(diffs, tolerances, strict=True)):
             note = f"attempt {attempt.number} agrees with the extrapolation: {text}"
-            record = self._records.record(
-                "accepted", attempt, _values(fj), note + attempt.ks_note, fj
-            )
+            record = self._records.record("accepted", attempt, note + attempt.ks_note, fj)
             self._keep(record, final=True)
             return State.ACCEPTED, note
         return self._attempt_failed(
@@ -590,10 +621,10 @@ class PreMission(Generic[B]):
         cfg = self.config
         note = f"attempt {attempt.number} of {cfg.max_attempts}: {reason}"
         self.failures.append(note)
-        fj = attempt.estimate
-        values = _values(fj) if fj is not None else (math.nan, math.nan, math.nan)
         attempt.power_on_s = attempt.power_on_s or max(0.0, now - self._power_on_at)
-        self._keep(self._records.record("failed", attempt, values, note + attempt.ks_note, fj))
+        self._keep(
+            self._records.record("failed", attempt, note + attempt.ks_note, attempt.estimate)
+        )
         time_left = self._deadline is None or now + cfg.retry_delay_s < self._deadline
         if attempt.number < cfg.max_attempts and time_left:
             self._wait_until = now + cfg.retry_delay_s
@@ -634,15 +665,12 @@ class PreMission(Generic[B]):
             power_on_s=power_on_s,
         )
         note = f"extrapolated only (Eq. 14 at Ks {ks:.3g}): {why}"
-        record = self._records.record(
-            "extrapolated",
-            attempt,
+        decided = DecidedErrors(
             (wt.err_roll, wt.err_pitch, wt.err_heading),
-            note,
-            None,
             se=(wt.err_roll_se, wt.err_pitch_se, wt.err_heading_se),
             motion=wt.motion,
         )
+        record = self._records.record("extrapolated", attempt, note, None, decided)
         self._keep(record, final=True)
         return State.EXTRAPOLATED, note
 
@@ -671,23 +699,16 @@ class PreMission(Generic[B]):
         )
         if fj.motion is not None and motion is fj.motion:
             note += "; the attempt's motion terms as they are (the extrapolation has other terms)"
-        record = self._records.record(
-            "blended",
-            attempt,
-            values,
-            note,
-            fj,
-            se=se,
-            rms_after=after,
-            covariance=_blend_covariance(k, fj, wt),
-            motion=motion,
+        decided = DecidedErrors(
+            values, se=se, rms_after=after, covariance=_blend_covariance(k, fj, wt), motion=motion
         )
+        record = self._records.record("blended", attempt, note, fj, decided)
         self._keep(record, final=True)
         return State.BLENDED, note
 
     def _final_failure(self, note: str) -> tuple[State, str]:
         attempt = self._attempt or Attempt[B](number=0, started=self._power_on_at)
-        record = self._records.record("failed", attempt, (math.nan, math.nan, math.nan), note, None)
+        record = self._records.record("failed", attempt, note, None)
         self._keep(record, final=True)
         return State.FAILED, note
 
@@ -723,10 +744,6 @@ def _time_offset_jump(previous: Attempt[Any] | None, attempt: Attempt[Any]) -> s
         f"than {TIME_OFFSET_JUMP_SIGMAS:g}σ ({sigma * 1e3:.3f} ms): check the time "
         "synchronisation of the attitude system and the theodolite"
     )
-
-
-def _values(fj: RegressionEstimate) -> tuple[float, float, float]:
-    return (fj.err_roll, fj.err_pitch, fj.err_heading)
 
 
 def _differences(fj: RegressionEstimate, wt: ExtrapolatedErrors) -> tuple[float, float, float]:
