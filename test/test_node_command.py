@@ -223,3 +223,21 @@ def test_the_shipped_file_applies_under_a_namespace(tmp_path: Path, rclpy_contex
         outputs = [proc.communicate(timeout=20)[0] for proc in procs]
     for proc, output in zip(procs, outputs, strict=True):
         assert proc.returncode == 0, output
+
+
+@pytest.mark.parametrize("which", ["fusion", "calibration", "compensation", "all"])
+def test_help_prints_usage_and_starts_nothing(which: str) -> None:
+    exe = Path(sys.executable).with_name("theodolite-comp")
+    module = (
+        f"theodolite_comp.nodes.{which}_node"
+        if which != "all"
+        else "theodolite_comp.nodes.all_nodes"
+    )
+    for argv in ([str(exe), "node", which, "--help"], [sys.executable, "-m", module, "-h"]):
+        done = subprocess.run(argv, capture_output=True, text=True, timeout=60, check=False)
+        assert done.returncode == 0, done.stderr
+        assert done.stdout.startswith("usage: ros2 run theodolite_comp "), done.stdout
+        assert "[INFO]" not in done.stdout + done.stderr, "the node started (it logged)"
+        if which != "all":
+            assert "max_wait_s" in done.stdout or which != "compensation"
+            assert "database_url (string, required)" in done.stdout

@@ -16,8 +16,9 @@ NODES = {
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = subparsers.add_parser(
         "node",
-        help="run a node (or all three in one process)",
-        description="Run one node, or all three in one process, with the usual ROS arguments "
+        help="run a node (or all three, one process each)",
+        description="Run one node, or all three (one process each, supervised), with the usual ROS "
+        "arguments "
         "after --ros-args (--params-file FILE, -r from:=to remaps, ...). The DDS settings "
         "(ROS_DOMAIN_ID, ROS_AUTOMATIC_DISCOVERY_RANGE) are taken from the environment.",
     )

@@ -129,8 +129,19 @@ class Supervisor:
 def main(args: Sequence[str] | None = None) -> int:
     """Run the three nodes, one process each, until they stop."""
     argv = list(sys.argv if args is None else args)[1:]
+    own = argv[: argv.index("--ros-args")] if "--ros-args" in argv else argv
+    if "-h" in own or "--help" in own:
+        sys.stdout.write(
+            "usage: ros2 run theodolite_comp theodolite_comp_nodes [--ros-args ...]\n"
+            "       theodolite-comp node all [--ros-args ...]\n\n" + (__doc__ or "")
+        )
+        return 0
     supervisor = Supervisor(argv)
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, supervisor.request_stop)
     supervisor.start()
     return supervisor.wait()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

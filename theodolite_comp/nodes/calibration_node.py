@@ -51,6 +51,7 @@ from theodolite_comp.nodes.ros_support import (
     batch_subscription,
     input_values,
     node_specs,
+    node_usage,
     run_node,
     shared_settings,
     stamp_ns,
@@ -290,7 +291,7 @@ class CalibrationNode(Node):
 
 def main(args: Sequence[str] | None = None) -> int:
     """`ros2 run theodolite_comp calibration_node`."""
-    return run_node(CalibrationNode, args)
+    return run_node(CalibrationNode, args, usage=node_usage(NODE_NAME, __doc__ or "", SPECS))
 
 
 if __name__ == "__main__":

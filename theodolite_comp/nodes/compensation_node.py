@@ -56,6 +56,7 @@ from theodolite_comp.nodes.ros_support import (
     import_in_background,
     input_values,
     node_specs,
+    node_usage,
     run_node,
     shared_settings,
     stamp_ns,
@@ -270,7 +271,7 @@ class CompensationNode(Node):
 
 def main(args: Sequence[str] | None = None) -> int:
     """`ros2 run theodolite_comp compensation_node`."""
-    return run_node(CompensationNode, args)
+    return run_node(CompensationNode, args, usage=node_usage(NODE_NAME, __doc__ or "", SPECS))
 
 
 if __name__ == "__main__":

@@ -36,6 +36,7 @@ from theodolite_comp.nodes.ros_support import (
     import_in_background,
     input_values,
     node_specs,
+    node_usage,
     run_node,
     shared_settings,
     stamp_seconds,
@@ -309,7 +310,7 @@ class FusionNode(Node):
 
 def main(args: Sequence[str] | None = None) -> int:
     """`ros2 run theodolite_comp fusion_node`."""
-    return run_node(FusionNode, args)
+    return run_node(FusionNode, args, usage=node_usage(NODE_NAME, __doc__ or "", SPECS))
 
 
 if __name__ == "__main__":

@@ -12,6 +12,7 @@ from __future__ import annotations
 import array
 import importlib
 import math
+import sys
 from collections import deque
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
@@ -50,14 +51,46 @@ WARN: bytes = DiagnosticStatus.WARN
 ERROR: bytes = DiagnosticStatus.ERROR
 
 
-def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
+def wants_help(args: Sequence[str]) -> bool:
+    """``-h``/``--help`` among the program's own arguments (those before ``--ros-args``)."""
+    own = list(args)[1:]
+    if "--ros-args" in own:
+        own = own[: own.index("--ros-args")]
+    return "-h" in own or "--help" in own
+
+
+def node_usage(node_name: str, about: str, specs: Sequence[ParameterSpec]) -> str:
+    """What ``<node> --help`` prints: what the node does, how to start it, its parameters."""
+    lines = [
+        f"usage: ros2 run theodolite_comp {node_name} [--ros-args --params-file FILE "
+        "[-p NAME:=VALUE ...] [-r __ns:=/NAMESPACE]]",
+        "",
+        about.strip(),
+        "",
+        "parameters (config/theodolite_comp.yaml documents each; `ros2 param describe` "
+        "gives the range):",
+    ]
+    for spec in specs:
+        default = "required" if spec.entry.required else f"default {spec.default!r}"
+        lines.append(f"  {spec.name} ({spec.entry.kind}, {default}): {spec.entry.description}")
+    return "\n".join(lines) + "\n"
+
+
+def run_node(
+    factory: Callable[[], Node], args: Sequence[str] | None = None, *, usage: str = ""
+) -> int:
     """Init, spin one node until shutdown, clean up (the ros2/demos main pattern).
+
+    ``--help`` (before any ``--ros-args``) prints ``usage`` and starts nothing.
 
     SIGINT or SIGTERM shuts rclpy's context down at once, also in the middle of
     a callback: what that callback or the executor calls next then fails
     (RCLError "context is invalid"). That is the shutdown, not an error: the
     node exits with 0. Any error while the context is still up is raised.
     """
+    if usage and wants_help(sys.argv if args is None else args):
+        sys.stdout.write(usage)
+        return 0
     rclpy.init(args=list(args) if args is not None else None)
     node: Node | None = None
     try:
