@@ -16,7 +16,12 @@ from method_data import exact_observations, swing_attitude
 
 from theodolite_comp.errors import EstimationError, InputError, SegmentShortfallError
 from theodolite_comp.method.angles import ARCSEC, wrap_pi
-from theodolite_comp.method.compensation import MeasurementNoise, angle_uncertainty
+from theodolite_comp.method.compensation import (
+    AttitudeErrorAt,
+    MeasurementNoise,
+    RandomError,
+    angle_uncertainty,
+)
 from theodolite_comp.method.covariance import ATTITUDE_PARAMETERS, ParameterCovariance
 from theodolite_comp.method.estimator_choice import (
     UndeterminedError,
@@ -289,8 +294,10 @@ def test_angle_uncertainty_matches_a_monte_carlo_of_the_exact_transform() -> Non
     noise = MeasurementNoise(
         theodolite=2 * ARCSEC, roll=1 * ARCSEC, pitch=1.5 * ARCSEC, heading=3 * ARCSEC
     )
+    # The constants alone: dδ/dθ the identity.
+    error = AttitudeErrorAt(np.zeros((1, 3)), np.eye(3)[None], cov, ATTITUDE_PARAMETERS)
     sigma = angle_uncertainty(
-        np.array([A]), np.array([E]), np.array([R]), np.array([P]), cov, noise
+        np.array([A]), np.array([E]), np.array([R]), np.array([P]), error, RandomError(noise)
     )
     n = 200_000
     cal = rng.multivariate_normal(np.zeros(3), cov, n)

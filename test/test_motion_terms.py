@@ -20,7 +20,7 @@ from theodolite_comp.config import MOTION_REGRESSORS
 from theodolite_comp.errors import InputError
 from theodolite_comp.method.angles import ARCSEC, wrap_pi
 from theodolite_comp.method.attitude import AttitudeDerivatives
-from theodolite_comp.method.compensation import MeasurementNoise, compensate
+from theodolite_comp.method.compensation import RandomError, compensate
 from theodolite_comp.method.covariance import ParameterCovariance
 from theodolite_comp.method.estimator_choice import estimate_attitude_errors
 from theodolite_comp.method.extrapolation import fit_motion_trend
@@ -248,7 +248,7 @@ def test_stated_uncertainty_includes_the_terms() -> None:
         H,
         calibration=Cal(),
         derivatives=AttitudeDerivatives.of(rates, accels),
-        noise=MeasurementNoise(),
+        random=RandomError(),
     )
     draws = rng.multivariate_normal(np.zeros(6), cov, 200_000)
     # δ by hand: constants, τ through the rates, the two terms at this sample.

@@ -42,7 +42,12 @@ from numpy.typing import ArrayLike
 from theodolite_comp.errors import InputError
 from theodolite_comp.method.angles import ARCSEC, wrap_pi
 from theodolite_comp.method.attitude import AttitudeDerivatives
-from theodolite_comp.method.compensation import CompensationResult, MeasurementNoise, compensate
+from theodolite_comp.method.compensation import (
+    CompensationResult,
+    MeasurementNoise,
+    RandomError,
+    compensate,
+)
 from theodolite_comp.method.covariance import ATTITUDE_PARAMETERS, ParameterCovariance
 from theodolite_comp.method.estimator_choice import estimate_attitude_errors
 from theodolite_comp.method.frames import AnglePair, _station_to_deck
@@ -359,7 +364,7 @@ class AttitudeErrorModel:
             H,
             calibration=self,
             method=method,
-            noise=noise,
+            random=RandomError.of(noise),
             derivatives=derivatives,
         )
 

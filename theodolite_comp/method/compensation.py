@@ -43,7 +43,7 @@ raise InputError.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Protocol
 
 import numpy as np
@@ -240,17 +240,48 @@ class ResidualScatter:
     elevation: ArrayLike
 
 
+@dataclass(frozen=True)
+class RandomError:
+    """The random part of a compensated angle's uncertainty: one reading's errors, at least
+    the scatter observed.
+
+    Attributes:
+        noise: Random errors of one theodolite reading and one attitude sample (through
+            Eq. 1-3 and Eq. 4-5: :func:`random_angle_variance`).
+        scatter: The unexplained scatter observed (a calibration's residuals, a mission's);
+            None = none observed: the noise alone.
+    """
+
+    noise: MeasurementNoise = field(default_factory=MeasurementNoise)
+    scatter: ResidualScatter | None = None
+
+    @classmethod
+    def of(
+        cls, noise: MeasurementNoise | None, scatter: ResidualScatter | None = None
+    ) -> RandomError:
+        """From an optional noise (None: no noise) and scatter."""
+        return cls(noise if noise is not None else MeasurementNoise(), scatter)
+
+    def variance(
+        self, A: FloatArray, E: FloatArray, R: FloatArray, P: FloatArray, partials: Partials
+    ) -> tuple[FloatArray, FloatArray]:
+        """Variance of CA and CE of the random part: the noise's, at least the scatter's², rad²."""
+        var_a, var_e = random_angle_variance(A, E, R, P, self.noise, partials)
+        if self.scatter is not None:
+            var_a = np.fmax(var_a, np.square(np.asarray(self.scatter.azimuth, dtype=np.float64)))
+            var_e = np.fmax(var_e, np.square(np.asarray(self.scatter.elevation, dtype=np.float64)))
+        return var_a, var_e
+
+
 def angle_uncertainty(
     A: FloatArray,
     E: FloatArray,
     R: FloatArray,
     P: FloatArray,
-    covariance: FloatArray | None,
-    noise: MeasurementNoise,
-    error_jacobian: FloatArray | None = None,
+    error: AttitudeErrorAt | None,
+    random: RandomError,
     *,
     motion: MotionPart | None = None,
-    scatter: ResidualScatter | None = None,
 ) -> AnglePair:
     """Standard deviation of compensated (CA, CE) at each sample (module docstring), rad.
 
@@ -259,33 +290,30 @@ def angle_uncertainty(
         E: Deck elevation, rad.
         R: Measured roll, rad.
         P: Measured pitch, rad.
-        covariance: p x p covariance of the calibration's parameters; None = the
-            uniform prior of the paper's bounds on (ErrR, ErrP, ErrH) (no calibration).
-        noise: Random errors of one theodolite reading and one attitude sample.
-        error_jacobian: ``dδ/dθ`` at each sample, shape (n, 3, p) (:func:`attitude_error_at`);
-            None = the constants alone (p = 3, ``dδ/dθ`` the identity).
+        error: The calibration's δ at the samples (:func:`attitude_error_at`): its
+            covariance propagates through its Jacobian ``dδ/dθ``; None = the uniform
+            prior of the paper's bounds on (ErrR, ErrP, ErrH) (no calibration).
+        random: The random part: one reading's errors, at least the observed scatter.
         motion: A :class:`MotionPart` whose variances add to the calibration's.
-        scatter: The observed unexplained scatter: the random part is at least it.
 
     Returns:
         (σ of the azimuth, σ of the elevation), rad; NaN where an input is NaN.
     """
     p = _partials(A, E, R, P)
-    cov = np.diag(np.square(UNCALIBRATED_SIGMAS)) if covariance is None else covariance
     ja, je = eq6_rows(p)
-    if error_jacobian is not None and covariance is not None:
+    if error is None:
+        cov = np.diag(np.square(UNCALIBRATED_SIGMAS))
+    else:
+        cov = error.covariance
         # Eq. 6 per parameter: ErrA = (dAR, dAP, 1)·δ, ErrE = (dER, dEP, 0)·δ.
-        ja = np.einsum("...i,...ip->...p", ja, error_jacobian)
-        je = np.einsum("...i,...ip->...p", je, error_jacobian)
+        ja = np.einsum("...i,...ip->...p", ja, error.jacobian)
+        je = np.einsum("...i,...ip->...p", je, error.jacobian)
     var_a = np.einsum("...i,ij,...j->...", ja, cov, ja)
     var_e = np.einsum("...i,ij,...j->...", je, cov, je)
     if motion is not None:
         var_a = var_a + np.reshape(motion.azimuth_variance, np.shape(var_a))
         var_e = var_e + np.reshape(motion.elevation_variance, np.shape(var_e))
-    random_a, random_e = random_angle_variance(A, E, R, P, noise, p)
-    if scatter is not None:
-        random_a = np.fmax(random_a, np.square(np.asarray(scatter.azimuth, dtype=np.float64)))
-        random_e = np.fmax(random_e, np.square(np.asarray(scatter.elevation, dtype=np.float64)))
+    random_a, random_e = random.variance(A, E, R, P, p)
     var_a = var_a + random_a
     var_e = var_e + random_e
     return AnglePair(np.sqrt(np.maximum(var_a, 0.0)), np.sqrt(np.maximum(var_e, 0.0)))
@@ -440,10 +468,9 @@ def compensate(
     *,
     calibration: Calibration | None,
     method: str = "linearized",
-    noise: MeasurementNoise | None = None,
+    random: RandomError | None = None,
     derivatives: AttitudeDerivatives | None = None,
     motion: MotionPart | None = None,
-    scatter: ResidualScatter | None = None,
 ) -> CompensationResult:
     """Compensate theodolite measurements for the attitude errors of a calibration.
 
@@ -456,16 +483,17 @@ def compensate(
         calibration: The calibration in force (ErrR, ErrP, ErrH, id); None =
             pass the raw station angles through as UNCOMPENSATED.
         method: "linearized" (Eq. 6, 16; default) or "exact".
-        noise: Random errors of one theodolite reading and one attitude sample,
-            for the uncertainty (None = none: the calibration's alone).
+        random: The random part of the uncertainty: one theodolite reading's and one
+            attitude sample's errors, and the unexplained scatter observed (the
+            calibration's residuals, the mission's), which the outputs' random σ is at
+            least (None = none: the calibration's alone; with no calibration the
+            scatter is not used).
         derivatives: Attitude rates (Ṙ, Ṗ, Ḣ, rad/s) and accelerations (R̈, P̈, Ḧ, rad/s²)
             at each sample: for motion terms in them and the clock offset's share of the
             uncertainty (None = without; required by terms in them).
             :meth:`AttitudeDerivatives.of` gives rates with zero accelerations.
         motion: δ's motion part per sample, added to the calibration's δ (a mission's own
             estimate, over the calibration's constants: :func:`without_motion`).
-        scatter: The unexplained scatter observed (the calibration's residuals, the
-            mission's): the outputs' random σ is at least it.
 
     Returns:
         Per sample: REA, REE, raw CA, CE, the correction, the status and the
@@ -501,16 +529,15 @@ def compensate(
             if motion is not None:
                 error = replace(error, delta=error.delta + motion.delta.reshape(error.delta.shape))
         result = _compensate(a, e, r, p, h, valid, method, error)
+        known = random or RandomError()
         sigma = angle_uncertainty(
             a,
             e,
             r,
             p,
-            None if error is None else error.covariance,
-            noise or MeasurementNoise(),
-            None if error is None else error.jacobian,
+            error,
+            known if error is not None else RandomError(known.noise),
             motion=motion if error is not None else None,
-            scatter=scatter if calibration is not None else None,
         )
         sig_a, sig_e = _invalidate(valid, sigma.azimuth, sigma.elevation)
     return replace(result, azimuth_stddev=sig_a, elevation_stddev=sig_e)

@@ -50,6 +50,7 @@ from theodolite_comp.method.compensation import (
     CompensationResult,
     MeasurementNoise,
     MotionPart,
+    RandomError,
     ResidualScatter,
     compensate,
 )
@@ -238,10 +239,9 @@ def compensate_measurements(
         att.heading,
         calibration=calibration if in_mission is None else in_mission.constants,
         method=method,
-        noise=noise,
+        random=RandomError.of(noise, scatter),
         derivatives=derivatives,
         motion=part,
-        scatter=scatter,
     )
     extrapolation = None
     if sigma is not None:
