@@ -154,20 +154,29 @@ def _readonly(a: FloatArray) -> FloatArray:
     return a
 
 
+@dataclass(frozen=True)
+class _FitReport:
+    """How a fit went, as :class:`ReferenceFitResult` reports it beside the estimates."""
+
+    method: str
+    loss: str
+    condition_number: float
+    at_bound: tuple[bool, bool, bool]
+    message: str
+    n_blocks: int
+
+
 def _result(
     x: FloatArray,
     cov: FloatArray,
     obs: Observations,
-    cond: float,
+    report: _FitReport,
     *,
-    method: str,
-    loss: str,
-    at_bound: tuple[bool, bool, bool],
-    message: str,
-    n_blocks: int,
     residuals: FloatArray | None = None,
     parameters: tuple[str, ...] = ATTITUDE_PARAMETERS,
 ) -> ReferenceFitResult:
+    """The result of estimates ``x`` (over ``parameters``) with covariance ``cov``; the RMS
+    from ``residuals`` (None: Eq. 6's at ``x``)."""
     r = (
         np.concatenate((obs.err_a, obs.err_e)) - design_matrix(obs) @ x
         if residuals is None
@@ -186,12 +195,12 @@ def _result(
         n_samples=n,
         rms_residual_azimuth=float(np.sqrt(np.mean(r[:n] ** 2))),
         rms_residual_elevation=float(np.sqrt(np.mean(r[n:] ** 2))),
-        condition_number=cond,
-        method=method,
-        loss=loss,
-        at_bound=at_bound,
-        message=message,
-        n_blocks=n_blocks,
+        condition_number=report.condition_number,
+        method=report.method,
+        loss=report.loss,
+        at_bound=report.at_bound,
+        message=report.message,
+        n_blocks=report.n_blocks,
         parameters=parameters,
         values=tuple(float(v) for v in x),
     )
@@ -235,15 +244,7 @@ def conventional_regression(obs: Observations) -> ReferenceFitResult:
     s2 = float(r @ r) / (2 * n - 3)
     cov = np.asarray(s2 * np.linalg.inv(x.T @ x), dtype=np.float64)
     return _result(
-        beta,
-        cov,
-        obs,
-        cond,
-        method="conventional",
-        loss="linear",
-        at_bound=(False, False, False),
-        message="",
-        n_blocks=n,
+        beta, cov, obs, _FitReport("conventional", "linear", cond, (False, False, False), "", n)
     )
 
 
@@ -479,19 +480,15 @@ def joint_robust_fit(
             "joint robust fit: singular Jacobian at the solution (every row an outlier?)"
         ) from exc
     at_bound = tuple(bool(abs(abs(v) - h) <= 1e-9 * h) for v, h in zip(est, half, strict=True))
-    return _result(
-        est,
-        cov,
-        obs,
+    report = _FitReport(
+        "joint_robust",
+        o.loss,
         cond,
-        method="joint_robust",
-        loss=o.loss,
-        at_bound=(at_bound[0], at_bound[1], at_bound[2]),
-        message=str(sol.message),
-        n_blocks=n_blocks,
-        residuals=u / w,
-        parameters=model.parameters,
+        (at_bound[0], at_bound[1], at_bound[2]),
+        str(sol.message),
+        n_blocks,
     )
+    return _result(est, cov, obs, report, residuals=u / w, parameters=model.parameters)
 
 
 def _block_rows(blocks: ArrayLike | None, n: int) -> NDArray[Any] | None:

@@ -437,7 +437,8 @@ def select_motion_terms(
             break
         kept.append(added)
     final = _fit(d, base + [column[k] for k in kept]) if kept else None
-    verdicts = _verdicts(d, base, kept, gains, column, opts, all_terms, current, final)
+    forward = _Forward(base, column, kept, gains, current)
+    verdicts = _verdicts(d, forward, final, opts, all_terms)
     coefficients = tuple(float(v) for v in final[0][d.n_base :]) if final is not None else ()
     index = {t.name: k for k, t in enumerate(usable)}
     kept_model = MotionModel(
@@ -514,18 +515,35 @@ def _motion_text(regressor: str, value: float) -> str:
     return f"{math.degrees(value):.3g}°{unit[3:]}"
 
 
+@dataclass(frozen=True)
+class _Forward:
+    """Where the forward selection ended.
+
+    Attributes:
+        base: The design's columns of the base model.
+        column: Each usable candidate's column.
+        kept: The terms kept, in the order added.
+        gains: Each kept term's held-out gain when it was added.
+        current: The held-out RMS of the final model.
+    """
+
+    base: list[int]
+    column: dict[str, int]
+    kept: list[str]
+    gains: dict[str, float]
+    current: float
+
+
 def _verdicts(
     d: _Design,
-    base: list[int],
-    kept: list[str],
-    gains: dict[str, float],
-    column: dict[str, int],
+    forward: _Forward,
+    final: tuple[FloatArray, FloatArray] | None,
     opts: SelectionOptions,
     all_terms: Sequence[MotionTerm],
-    current: float,
-    final: tuple[FloatArray, FloatArray] | None,
 ) -> tuple[TermVerdict, ...]:
     """Every candidate's verdict against the final model (``final``: its fit)."""
+    base, column, kept, gains = forward.base, forward.column, forward.kept, forward.gains
+    current = forward.current
     out = []
     for term in all_terms:
         name = term.name
