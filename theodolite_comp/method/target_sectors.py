@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -34,6 +35,9 @@ from theodolite_comp.method.validation import (
     finite_scalar,
     positive_scalar,
 )
+
+if TYPE_CHECKING:  # segmented_regression imports this module: the type for annotations only
+    from theodolite_comp.method.segmented_regression import SegmentOptions
 
 #: The segments of Eq. 8: (segment, partial that must vanish, eps kind, partial regressed on).
 SEGMENTS: tuple[tuple[str, str, str, str], ...] = (
@@ -272,10 +276,21 @@ def _segment(segment: str) -> tuple[str, str, str]:
     raise InputError(f"segment: expected one of {known}, got {segment!r}")
 
 
-def _in_sector(
-    p: Partials, segment: str, eps_roll: float, eps_pitch: float, min_leverage: float
-) -> BoolArray:
+#: The selection a plan uses unless told (ε_R, ε_P of Eq. 8; least |regressor|).
+SECTOR_EPS: float = 0.02
+SECTOR_MIN_LEVERAGE: float = 0.05
+
+
+def _in_sector(p: Partials, segment: str, selection: SegmentOptions | None) -> BoolArray:
+    """Where ``segment``'s partial vanishes (Eq. 8, ``|d..| ≤ ε``) and its regressor has the
+    least leverage (one direction's samples: the RMS is the |value| there)."""
     vanishing, kind, regressor = _segment(segment)
+    if selection is None:
+        eps_roll = eps_pitch = SECTOR_EPS
+        min_leverage = SECTOR_MIN_LEVERAGE
+    else:
+        eps_roll, eps_pitch = selection.eps_roll, selection.eps_pitch
+        min_leverage = selection.min_leverage
     eps = eps_roll if kind == "roll" else eps_pitch
     out: BoolArray = (np.abs(_select(p, vanishing)) <= eps) & (
         np.abs(_select(p, regressor)) >= min_leverage
@@ -289,9 +304,7 @@ def segments_filled_at(
     *,
     roll: float = 0.0,
     pitch: float = 0.0,
-    eps_roll: float = 0.02,
-    eps_pitch: float = 0.02,
-    min_leverage: float = 0.05,
+    selection: SegmentOptions | None = None,
 ) -> tuple[str, ...]:
     """The Eq. 8 segments a target seen at deck direction (A, E) fills.
 
@@ -303,19 +316,15 @@ def segments_filled_at(
         E: Deck elevation, rad.
         roll: Roll, rad.
         pitch: Pitch, rad.
-        eps_roll: ε_R.
-        eps_pitch: ε_P.
-        min_leverage: Smallest |regressor| that makes the samples useful.
+        selection: ε_R, ε_P and the least leverage (``eps_roll``, ``eps_pitch``,
+            ``min_leverage``: the smallest |regressor| that makes the samples useful);
+            None = 0.02, 0.02, 0.05.
 
     Returns:
         The segment names ("ErrP_A", ...), in Eq. 8 order.
     """
     p = _partials(np.array([A]), np.array([E]), np.array([roll]), np.array([pitch]))
-    return tuple(
-        name
-        for name, *_ in SEGMENTS
-        if bool(_in_sector(p, name, eps_roll, eps_pitch, min_leverage)[0])
-    )
+    return tuple(name for name, *_ in SEGMENTS if bool(_in_sector(p, name, selection)[0]))
 
 
 def headings_filling(
@@ -325,9 +334,7 @@ def headings_filling(
     *,
     roll: float = 0.0,
     pitch: float = 0.0,
-    eps_roll: float = 0.02,
-    eps_pitch: float = 0.02,
-    min_leverage: float = 0.05,
+    selection: SegmentOptions | None = None,
     step: float = math.radians(0.05),
 ) -> tuple[HeadingInterval, ...]:
     """Ship headings at which a target of true direction (CA, CE) from T fills a segment of Eq. 8.
@@ -343,9 +350,7 @@ def headings_filling(
         ce: True elevation, rad.
         roll: Roll to plan for, rad.
         pitch: Pitch, rad.
-        eps_roll: ε_R.
-        eps_pitch: ε_P.
-        min_leverage: Smallest |regressor| that makes the samples useful.
+        selection: ε_R, ε_P and the least leverage, as :func:`segments_filled_at`.
         step: Heading scan step, rad.
 
     Returns:
@@ -365,11 +370,5 @@ def headings_filling(
     a_deck, e_deck = _station_to_deck(
         np.full(n, c), np.full(n, e), np.full(n, r), np.full(n, pt), h
     )
-    mask = _in_sector(
-        _partials(a_deck, e_deck, np.full(n, r), np.full(n, pt)),
-        segment,
-        eps_roll,
-        eps_pitch,
-        min_leverage,
-    )
+    mask = _in_sector(_partials(a_deck, e_deck, np.full(n, r), np.full(n, pt)), segment, selection)
     return tuple(HeadingInterval(float(h[i]), float(h[j])) for i, j in _runs(mask))

@@ -24,6 +24,7 @@ from theodolite_comp.method.angles import ARCSEC, wrap_two_pi
 from theodolite_comp.method.frames import station_to_deck
 from theodolite_comp.method.geodesy import Geodetic, target_direction
 from theodolite_comp.method.joint_regression import expected_covariance
+from theodolite_comp.method.segmented_regression import SegmentOptions
 from theodolite_comp.method.target_sectors import (
     SEGMENTS,
     HeadingInterval,
@@ -179,7 +180,11 @@ def plan_targets(
     ca, ce, rng = target_directions(settings, station)
     n = ca.size
     deck = station_to_deck(ca, ce, np.full(n, roll), np.full(n, pitch), np.full(n, heading))
-    eps = {"eps_roll": settings.epsilon_roll, "eps_pitch": settings.epsilon_pitch}
+    selection = SegmentOptions(
+        eps_roll=settings.epsilon_roll,
+        eps_pitch=settings.epsilon_pitch,
+        min_leverage=PLAN_MIN_LEVERAGE,
+    )
     views = tuple(
         TargetView(
             target=settings.targets[k],
@@ -193,8 +198,7 @@ def plan_targets(
                 float(deck.elevation[k]),
                 roll=roll,
                 pitch=pitch,
-                min_leverage=PLAN_MIN_LEVERAGE,
-                **eps,
+                selection=selection,
             ),
         )
         for k in range(n)
@@ -212,8 +216,7 @@ def plan_targets(
                     v.elevation,
                     roll=roll,
                     pitch=pitch,
-                    min_leverage=PLAN_MIN_LEVERAGE,
-                    **eps,
+                    selection=selection,
                 )
             )
         )
@@ -244,7 +247,11 @@ def refusal_advice(
 ) -> str:
     """What would determine some parameters: per segment, the headings that bring a target there."""
     ca, ce, _ = target_directions(settings, station)
-    eps = {"eps_roll": settings.epsilon_roll, "eps_pitch": settings.epsilon_pitch}
+    selection = SegmentOptions(
+        eps_roll=settings.epsilon_roll,
+        eps_pitch=settings.epsilon_pitch,
+        min_leverage=PLAN_MIN_LEVERAGE,
+    )
     lines = []
     for p in parameters:
         if p == "heading":
@@ -261,8 +268,7 @@ def refusal_advice(
                     float(ce[k]),
                     roll=roll,
                     pitch=pitch,
-                    min_leverage=PLAN_MIN_LEVERAGE,
-                    **eps,
+                    selection=selection,
                 )
                 if found:
                     where = " or ".join(i.describe() for i in found)
