@@ -11,7 +11,7 @@ from theodolite_comp.errors import InputError
 from theodolite_comp.method.angles import ARCSEC
 from theodolite_comp.method.attitude import Attitude
 from theodolite_comp.method.frames import attitude_matrix
-from theodolite_comp.method.fusion_weights import estimate_fusion_weights
+from theodolite_comp.method.fusion_weights import FallbackRule, estimate_fusion_weights
 from theodolite_comp.method.geodesy import (
     Geodetic,
     ecef_to_geodetic,
@@ -153,7 +153,7 @@ def test_noisy_gps_falls_back_on_standard_error() -> None:
         segments(P_A, R_A, P_E, R_E, mean_err_a=TRUE[2]),
         lever_arm_1=C1,
         lever_arm_2=C2,
-        max_std_error=0.2,
+        fallback=FallbackRule(max_std_error=0.2),
     )
     assert fw.pitch_fallback
     assert fw.roll_fallback
@@ -177,7 +177,9 @@ def test_missing_lever_arm_and_bad_input() -> None:
             two, two, Attitude(0.0, 0.0, 0.0), seg, lever_arm_1=C1, lever_arm_2=C2
         )
     with pytest.raises(InputError, match="fallback"):
-        estimate_fusion_weights(g1, g2, att, seg, lever_arm_1=C1, lever_arm_2=C2, fallback=2.0)
+        estimate_fusion_weights(
+            g1, g2, att, seg, lever_arm_1=C1, lever_arm_2=C2, fallback=FallbackRule(weight=2.0)
+        )
 
 
 @pytest.mark.parametrize("noise_m", [0.001, 0.05])  # weights estimated; weights falling back

@@ -61,6 +61,29 @@ PARAMS: tuple[str, str] = ("fusion_pitch", "fusion_roll")
 
 
 @dataclass(frozen=True)
+class FallbackRule:
+    """When a fusion weight is not taken from the GPS, and what it is then (METHOD.md §5).
+
+    Checked where used (:func:`estimate_fusion_weights`: InputError names the field).
+
+    Attributes:
+        max_std_error: A weight with a larger standard error (or none: not in Eq. 12,
+            rank-deficient) falls back.
+        weight: The fallback weight, in [0, 1] (0.5: the mean of the two segments).
+    """
+
+    max_std_error: float = DEFAULT_MAX_STD_ERROR
+    weight: float = 0.5
+
+    def checked(self) -> FallbackRule:
+        """The rule with its values checked (a bound > 0, a weight in [0, 1])."""
+        return FallbackRule(
+            positive_scalar("fallback.max_std_error", self.max_std_error),
+            finite_scalar("fallback.weight", self.weight, 0.0, 1.0),
+        )
+
+
+@dataclass(frozen=True)
 class FusionWeights:
     """∂P, ∂R with their uncertainty, and the attitude errors they give (Eq. 9).
 
@@ -261,8 +284,7 @@ def estimate_fusion_weights(
     lever_arm_1: ArrayLike | None,
     lever_arm_2: ArrayLike | None,
     err_heading: float | None = None,
-    max_std_error: float = DEFAULT_MAX_STD_ERROR,
-    fallback: float = 0.5,
+    fallback: FallbackRule | None = None,
 ) -> FusionWeights:
     """∂P, ∂R by bounded least squares of Eq. 12 over GPS epochs.
 
@@ -275,8 +297,8 @@ def estimate_fusion_weights(
         lever_arm_1: T as seen from G1, deck frame (x bow, y up, z starboard), m.
         lever_arm_2: T as seen from G2, m.
         err_heading: ErrH to hold fixed, rad; None = Eq. 9 with the weights.
-        max_std_error: A weight with a larger standard error falls back.
-        fallback: The fallback weight (METHOD.md §5: 0.5).
+        fallback: When a weight falls back and to what (None: :class:`FallbackRule`'s
+            defaults, a standard error above 0.2 falls back to 0.5).
 
     Returns:
         The weights, their standard errors, fallback flags with the reason, and
@@ -289,8 +311,7 @@ def estimate_fusion_weights(
     """
     c1 = lever_arm("lever_arm_1", lever_arm_1)
     c2 = lever_arm("lever_arm_2", lever_arm_2)
-    bound = positive_scalar("max_std_error", max_std_error)
-    fb = finite_scalar("fallback", fallback, 0.0, 1.0)
+    rule = (fallback or FallbackRule()).checked()
     fixed_h = None if err_heading is None else finite_scalar("err_heading", err_heading)
     diff, rot1, rot2, angles = _epochs(antenna1, antenna2, attitude)
     problem = _Problem(
@@ -307,7 +328,7 @@ def estimate_fusion_weights(
     before = problem.disagreement((0.0, 0.0, 0.0))
     rms_before = float(np.sqrt(np.mean(np.sum(before**2, axis=1))))
     free, reasons = _weights_in_eq12(problem, segments)
-    w, sig = _determined_weights(problem, free, fb, bound, reasons)
+    w, sig = _determined_weights(problem, free, rule, reasons)
     wp, wr = float(w[0]), float(w[1])
     err = problem.errors(wp, wr)
     after = problem.disagreement(err)
@@ -318,7 +339,7 @@ def estimate_fusion_weights(
         sigma_roll=float(sig[1]),
         pitch_fallback=0 not in free,
         roll_fallback=1 not in free,
-        reason="; ".join(reasons + ([f"fallback weight {fb:g}"] if reasons else [])),
+        reason="; ".join(reasons + ([f"fallback weight {rule.weight:g}"] if reasons else [])),
         err_roll=err[0],
         err_pitch=err[1],
         err_heading=err[2],
@@ -381,16 +402,17 @@ def _weights_in_eq12(problem: _Problem, segments: SegmentEstimates) -> tuple[lis
 
 
 def _determined_weights(
-    problem: _Problem, free: list[int], fb: float, bound: float, reasons: list[str]
+    problem: _Problem, free: list[int], rule: FallbackRule, reasons: list[str]
 ) -> tuple[FloatArray, FloatArray]:
     """The fit of Eq. 12 over the weights in ``free``, dropping the least determined one (its
-    standard error above ``bound``) until all are determined; a dropped weight is the fallback
-    ``fb`` with the σ it had. ``free`` loses the dropped ones, ``reasons`` says why.
+    standard error above ``rule.max_std_error``) until all are determined; a dropped weight is
+    ``rule.weight`` with the σ it had. ``free`` loses the dropped ones, ``reasons`` says why.
 
     Returns:
         (∂P, ∂R) and their standard errors.
     """
     n = int(problem.diff.shape[0])
+    fb, bound = rule.weight, rule.max_std_error
     sigma_at_fallback = [math.inf, math.inf]
     while True:
         w, sig, r = _fit(problem, free, fb)
