@@ -24,6 +24,7 @@ from theodolite_comp.method.compensation import (
 )
 from theodolite_comp.method.covariance import ATTITUDE_PARAMETERS, ParameterCovariance
 from theodolite_comp.method.estimator_choice import (
+    DeterminationRule,
     UndeterminedError,
     estimate_attitude_errors,
 )
@@ -182,7 +183,9 @@ def test_standard_error_limit_refuses_and_the_advice_is_used() -> None:
 
     with pytest.raises(UndeterminedError, match=re.escape("turn to 288.0° ± 1.1°")) as info:
         estimate_attitude_errors(
-            obs, segments=SegmentOptions(min_samples=20), max_sigma=3 * ARCSEC, advice=advice
+            obs,
+            segments=SegmentOptions(min_samples=20),
+            determination=DeterminationRule(3 * ARCSEC, advice),
         )
     assert calls and set(calls[0]) == set(info.value.parameters)
     assert all(s > 3 * ARCSEC for s in info.value.sigmas)

@@ -38,6 +38,7 @@ if TYPE_CHECKING:
     from theodolite_comp.method.covariance import ParameterCovariance
     from theodolite_comp.method.estimator_choice import (
         AttitudeEstimate,
+        DeterminationRule,
         TimeOffsetError,
         TimeOffsetOptions,
         UndeterminedError,
@@ -59,6 +60,7 @@ _HOMES: dict[str, str] = {
     "AttitudeEstimate": "method.estimator_choice",
     "ESTIMATORS": "parameters",
     "TimeOffsetOptions": "method.estimator_choice",
+    "DeterminationRule": "method.estimator_choice",
     "SelectionOptions": "method.motion_selection",
     "SegmentOptions": "method.segmented_regression",
     "CANDIDATES": "method.motion_terms",
@@ -81,6 +83,7 @@ __all__ = [
     "AttitudeErrorModel",
     "AttitudeEstimate",
     "CompensationResult",
+    "DeterminationRule",
     "EstimationError",
     "InputError",
     "MeasurementNoise",

@@ -11,7 +11,8 @@ sample (:func:`theodolite_comp.method.joint_regression.joint_robust_fit`).
 2. one of a parameter's two segments short: Eq. 9 one-sided for it (∂ = 1
    with only ErrX_A, ∂ = 0 with only ErrX_E), the other parameter as the paper;
 3. both segments of a parameter short: the joint robust fit of all three;
-4. then a parameter whose standard error exceeds ``max_sigma`` (default 3″)
+4. then a parameter whose standard error exceeds ``max_sigma`` (of the
+   :class:`DeterminationRule`, default 3″)
    moves the result to the joint fit, and if the joint fit cannot determine
    it either (rank deficiency, or its standard error above ``max_sigma``),
    the result is refused: :class:`UndeterminedError` names the parameter and
@@ -112,6 +113,26 @@ WeightsProvider = Callable[[SegmentEstimates], tuple[FusionWeights | None, str]]
 
 Advice = Callable[[Sequence[str]], str]
 """What would determine some parameters ("roll", "pitch", "heading"), for a refusal."""
+
+
+@dataclass(frozen=True)
+class DeterminationRule:
+    """When a parameter counts as determined, and what a refusal says would determine it.
+
+    Attributes:
+        max_sigma: Largest standard error of a determined parameter, rad (default 3″).
+        advice: What would determine some parameters (for a refusal); None = the
+            deck-azimuth sectors of their segments (:func:`sector_advice`).
+    """
+
+    max_sigma: float = DEFAULT_MAX_SIGMA
+    advice: Advice | None = None
+
+    def advise(self, survey: SegmentSurvey | None, parameters: Sequence[str]) -> str:
+        """What would determine ``parameters`` (the advice, else their segments' sectors)."""
+        if self.advice is not None:
+            return self.advice(parameters)
+        return sector_advice(survey, parameters)
 
 
 @dataclass(frozen=True)
@@ -460,26 +481,24 @@ def _joint(
     obs: Observations,
     *,
     blocks: ArrayLike | None,
-    max_sigma: float,
+    rule: DeterminationRule,
     heading_estimator: str,
     survey: SegmentSurvey | None,
     notes: list[str],
-    advice: Advice | None,
 ) -> AttitudeEstimate:
     deficient = _rank_deficient(obs)
     if deficient is not None:
         names, sigmas = deficient
-        detail = (advice or (lambda ps: sector_advice(survey, ps)))(names)
+        detail = rule.advise(survey, names)
         raise UndeterminedError(names, sigmas, "The design is rank-deficient. " + detail)
     fit = joint_robust_fit(obs, blocks=blocks)
     return _joint_estimate(
         obs,
         fit,
-        max_sigma=max_sigma,
+        rule=rule,
         heading_estimator=heading_estimator,
         survey=survey,
         notes=notes,
-        advice=advice,
         what="joint robust fit",
     )
 
@@ -488,20 +507,19 @@ def _joint_estimate(
     obs: Observations,
     fit: ReferenceFitResult,
     *,
-    max_sigma: float,
+    rule: DeterminationRule,
     heading_estimator: str,
     survey: SegmentSurvey | None,
     notes: Sequence[str],
-    advice: Advice | None,
     what: str,
 ) -> AttitudeEstimate:
     """A joint fit as the estimate, refused when it does not determine a constant."""
     sig = (fit.sigma_roll, fit.sigma_pitch, fit.sigma_heading)
-    names, values = _undetermined(sig, max_sigma)
+    names, values = _undetermined(sig, rule.max_sigma)
     if names:
-        detail = (advice or (lambda ps: sector_advice(survey, ps)))(names)
+        detail = rule.advise(survey, names)
         raise UndeterminedError(
-            names, values, f"Limit {max_sigma / ARCSEC:.1f}″ ({what}). {detail}"
+            names, values, f"Limit {rule.max_sigma / ARCSEC:.1f}″ ({what}). {detail}"
         )
     return AttitudeEstimate(
         err_roll=fit.err_roll,
@@ -576,10 +594,9 @@ def estimate_attitude_errors(
     *,
     estimator: str = "auto",
     segments: SegmentOptions | None = None,
-    max_sigma: float = DEFAULT_MAX_SIGMA,
+    determination: DeterminationRule | None = None,
     blocks: ArrayLike | None = None,
     weights: WeightsProvider | None = None,
-    advice: Advice | None = None,
     time_offset: TimeOffsetOptions | None = None,
     motion: SelectionOptions | None = None,
 ) -> AttitudeEstimate:
@@ -591,12 +608,11 @@ def estimate_attitude_errors(
             or "joint" (the joint robust fit).
         segments: The selection of Eq. 8 (ε_R, ε_P, the stage-1 ErrH of Eq. 7, the
             samples and leverage a segment needs); None = the defaults.
-        max_sigma: Largest standard error of a determined parameter, rad.
+        determination: The largest standard error of a determined parameter (rad) and
+            what a refusal advises (None: 3″, the deck-azimuth sectors of the segments).
         blocks: Block id of each observation for the joint fit's covariance
             (:func:`theodolite_comp.method.residuals.time_blocks`); None = per sample.
         weights: Fusion weights for segment estimates (Eq. 10-12); None = 0.5.
-        advice: What would determine some parameters (for a refusal); None =
-            the deck-azimuth sectors of their segments.
         time_offset: Estimate the clock offset τ first (module docstring); None =
             not estimated.
         motion: Select motion terms of (M1) by these options (module docstring);
@@ -613,7 +629,8 @@ def estimate_attitude_errors(
         EstimationError: too few observations for the joint fit.
     """
     choice("estimator", estimator, ESTIMATORS)
-    positive_scalar("max_sigma", max_sigma)
+    rule = determination or DeterminationRule()
+    positive_scalar("max_sigma", rule.max_sigma)
     options = segments or SegmentOptions()
     selection = None
     if motion is not None and estimator != "segmented":
@@ -625,18 +642,16 @@ def estimate_attitude_errors(
                 selection,
                 time_offset=time_offset,
                 blocks=blocks,
-                max_sigma=max_sigma,
+                rule=rule,
                 heading_estimator=options.heading_estimator,
-                advice=advice,
             )
     constants = functools.partial(
         _estimate_constants,
         estimator=estimator,
         segments=options,
-        max_sigma=max_sigma,
+        rule=rule,
         blocks=blocks,
         weights=weights,
-        advice=advice,
     )
     result = _constant_model(obs, constants, time_offset=time_offset, blocks=blocks)
     if selection is None:
@@ -684,9 +699,8 @@ def _with_motion_terms(
     *,
     time_offset: TimeOffsetOptions | None,
     blocks: ArrayLike | None,
-    max_sigma: float,
+    rule: DeterminationRule,
     heading_estimator: str,
-    advice: Advice | None,
 ) -> AttitudeEstimate:
     """The joint fit of the constants with the kept motion terms (and τ when it holds)."""
     kept = ", ".join(selection.terms)
@@ -718,11 +732,10 @@ def _with_motion_terms(
         _joint_estimate(
             obs,
             fit,
-            max_sigma=max_sigma,
+            rule=rule,
             heading_estimator=heading_estimator,
             survey=None,
             notes=notes,
-            advice=advice,
             what=f"joint fit with motion terms {kept}",
         ),
         motion=replace(selection.model, coefficients=tuple(fit.values[start:])),
@@ -777,13 +790,12 @@ def _estimate_constants(
     *,
     estimator: str,
     segments: SegmentOptions,
-    max_sigma: float,
+    rule: DeterminationRule,
     blocks: ArrayLike | None,
     weights: WeightsProvider | None,
-    advice: Advice | None,
 ) -> AttitudeEstimate:
     """The three constants by the estimator asked for (the body of the module's rules)."""
-    limit = max_sigma
+    limit = rule.max_sigma
     heading_estimator = segments.heading_estimator
     notes: list[str] = []
     if estimator == "joint":
@@ -791,11 +803,10 @@ def _estimate_constants(
         return _joint(
             obs,
             blocks=blocks,
-            max_sigma=limit,
+            rule=rule,
             heading_estimator=heading_estimator,
             survey=None,
             notes=notes,
-            advice=advice,
         )
     survey = survey_segments(obs, segments, blocks=blocks)
     if estimator == "segmented":
@@ -825,9 +836,8 @@ def _estimate_constants(
     return _joint(
         obs,
         blocks=blocks,
-        max_sigma=limit,
+        rule=rule,
         heading_estimator=heading_estimator,
         survey=survey,
         notes=notes,
-        advice=advice,
     )

@@ -28,6 +28,7 @@ from theodolite_comp.method.attitude_error import residual_rms_after
 from theodolite_comp.method.covariance import ParameterCovariance
 from theodolite_comp.method.estimator_choice import (
     AttitudeEstimate,
+    DeterminationRule,
     TimeOffsetOptions,
     estimate_attitude_errors,
     sector_advice,
@@ -272,10 +273,9 @@ def regress(
             heading_estimator=heading_estimator or settings.heading_estimator,
             min_samples=settings.min_segment_samples,
         ),
-        max_sigma=settings.max_estimate_sigma_arcsec * ARCSEC,
+        determination=DeterminationRule(settings.max_estimate_sigma_arcsec * ARCSEC, advice),
         blocks=time_blocks(obs, settings.error_block_s),
         weights=weights_for,
-        advice=advice,
         time_offset=TimeOffsetOptions(
             estimate=settings.estimate_time_offset,
             max_sigma=settings.max_time_offset_sigma_s,
