@@ -16,9 +16,15 @@ from method_data import exact_observations, swing_attitude
 
 from theodolite_comp.errors import EstimationError, InputError, SegmentShortfallError
 from theodolite_comp.method.angles import ARCSEC, wrap_pi
-from theodolite_comp.method.compensation import MeasurementNoise, angle_uncertainty
+from theodolite_comp.method.compensation import (
+    AttitudeErrorAt,
+    MeasurementNoise,
+    RandomError,
+    angle_uncertainty,
+)
 from theodolite_comp.method.covariance import ATTITUDE_PARAMETERS, ParameterCovariance
 from theodolite_comp.method.estimator_choice import (
+    DeterminationRule,
     UndeterminedError,
     estimate_attitude_errors,
 )
@@ -177,7 +183,9 @@ def test_standard_error_limit_refuses_and_the_advice_is_used() -> None:
 
     with pytest.raises(UndeterminedError, match=re.escape("turn to 288.0° ± 1.1°")) as info:
         estimate_attitude_errors(
-            obs, segments=SegmentOptions(min_samples=20), max_sigma=3 * ARCSEC, advice=advice
+            obs,
+            segments=SegmentOptions(min_samples=20),
+            determination=DeterminationRule(3 * ARCSEC, advice),
         )
     assert calls and set(calls[0]) == set(info.value.parameters)
     assert all(s > 3 * ARCSEC for s in info.value.sigmas)
@@ -289,8 +297,10 @@ def test_angle_uncertainty_matches_a_monte_carlo_of_the_exact_transform() -> Non
     noise = MeasurementNoise(
         theodolite=2 * ARCSEC, roll=1 * ARCSEC, pitch=1.5 * ARCSEC, heading=3 * ARCSEC
     )
+    # The constants alone: dδ/dθ the identity.
+    error = AttitudeErrorAt(np.zeros((1, 3)), np.eye(3)[None], cov, ATTITUDE_PARAMETERS)
     sigma = angle_uncertainty(
-        np.array([A]), np.array([E]), np.array([R]), np.array([P]), cov, noise
+        np.array([A]), np.array([E]), np.array([R]), np.array([P]), error, RandomError(noise)
     )
     n = 200_000
     cal = rng.multivariate_normal(np.zeros(3), cov, n)

@@ -48,6 +48,7 @@ from theodolite_comp.method.compensation import (
     CompensationResult,
     MeasurementNoise,
     MotionPart,
+    RandomError,
     ResidualScatter,
     compensate,
 )
@@ -192,10 +193,9 @@ def compensate_measurements(
         att.heading,
         calibration=calibration if in_mission is None else in_mission.stream.constants,
         method=options.method,
-        noise=options.noise,
+        random=RandomError.of(options.noise, scatter),
         derivatives=derivatives,
         motion=part,
-        scatter=scatter,
     )
     if sigma is None:
         return CompensatedBatch(result, found.code, found.reasons)
