@@ -52,7 +52,7 @@ def test_fits_return_models_with_standard_errors(fit: str) -> None:
     assert model.calibration_id == "run-1"
     assert model.method in ("segmented", "conventional", "joint_robust")
     for name, true in zip(("roll", "pitch", "heading"), TRUE, strict=True):
-        sigma = getattr(model, f"sigma_{name}")
+        sigma = getattr(model, f"err_{name}_stddev")
         assert sigma is not None
         assert 0 < sigma < 1 * ARCSEC
         assert abs(getattr(model, f"err_{name}") - true) < 3 * sigma
@@ -70,7 +70,7 @@ def test_record_round_trip_and_display() -> None:
 def test_bad_model_values() -> None:
     with pytest.raises(InputError, match="err_heading"):
         AttitudeErrorModel(0.0, 0.0, math.inf)
-    with pytest.raises(InputError, match="sigma_roll"):
-        AttitudeErrorModel(sigma_roll=-1.0)
+    with pytest.raises(InputError, match="err_roll_stddev"):
+        AttitudeErrorModel(err_roll_stddev=-1.0)
     with pytest.raises(InputError, match="missing field\\(s\\) err_pitch"):
         AttitudeErrorModel.from_dict({"err_roll": 0.0, "err_heading": 0.0})

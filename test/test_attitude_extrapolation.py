@@ -100,7 +100,7 @@ def _extrapolations(
         ext = extrapolate_attitude(att, stamps, max_horizon_s=0.02, max_gap_s=0.2)
         stamps_out.append(stamps)
         values.append(np.concatenate([ext.roll, ext.pitch]))
-        sigmas.append(np.concatenate([ext.sigma_roll, ext.sigma_pitch]))
+        sigmas.append(np.concatenate([ext.err_roll_stddev, ext.err_pitch_stddev]))
     return stamps_out, values, sigmas
 
 
@@ -150,7 +150,7 @@ def test_no_extrapolation_where_it_is_not_supported() -> None:
     ext = extrapolate_attitude(att, stamps, max_horizon_s=0.02, max_gap_s=0.2)
     # At or before the latest sample (interpolation's business), or past the horizon.
     assert ext.valid.tolist() == [False, False, True, False]
-    assert np.isnan(ext.roll[[0, 1, 3]]).all() and np.isnan(ext.sigma_heading[[0, 1, 3]]).all()
+    assert np.isnan(ext.roll[[0, 1, 3]]).all() and np.isnan(ext.err_heading_stddev[[0, 1, 3]]).all()
     # A last gap longer than the attitude gap allowed, or too few samples for an error.
     gap = AttitudeSeries(
         np.array([T0, T0 + 5 * MS, T0 + 300 * MS]), np.zeros(3), np.zeros(3), np.zeros(3), "a"
@@ -173,7 +173,7 @@ def test_error_window_holds_the_recent_motion_only() -> None:
     ext = extrapolate_attitude(
         quiet, np.array([att.stamp_ns[-1] + 5 * MS]), max_horizon_s=0.02, max_gap_s=0.2
     )
-    assert ext.valid[0] and ext.sigma_roll[0] == 0.0
+    assert ext.valid[0] and ext.err_roll_stddev[0] == 0.0
 
 
 def test_angle_stddev_is_eq6_propagated() -> None:

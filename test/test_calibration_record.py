@@ -77,11 +77,11 @@ def make_record(**overrides: Any) -> CalibrationRecord:
         "stamp_ns": 1_700_000_000_123_456_789,
         "conditions": conditions,
         "heading_estimator": "mean",
-        "err_roll_se": 1e-6,
-        "err_pitch_se": 2e-6,
-        "err_heading_se": 3e-6,
-        "fusion_roll_se": 0.05,
-        "fusion_pitch_se": None,
+        "err_roll_stddev": 1e-6,
+        "err_pitch_stddev": 2e-6,
+        "err_heading_stddev": 3e-6,
+        "fusion_roll_stddev": 0.05,
+        "fusion_pitch_stddev": None,
         "err_pitch_from_azimuth": -0.8e-4,
         "err_roll_from_azimuth": 1.0e-4,
         "err_pitch_from_elevation": -1.0e-4,
@@ -171,7 +171,7 @@ def test_missing_conditions_field_is_named() -> None:
         ("message", 3, "a string"),
         ("decision", None, "a string"),
         ("stamp_ns", None, "an integer"),
-        ("err_roll_se", [1.0], "a number"),
+        ("err_roll_stddev", [1.0], "a number"),
     ],
 )
 def test_wrong_typed_json_field_is_named(field: str, value: object, expected: str) -> None:
@@ -202,8 +202,8 @@ def test_out_of_range_json_value_is_named() -> None:
         ({"samples": 1.0}, "samples"),
         ({"stamp_ns": -5}, "stamp_ns"),
         ({"heading_estimator": "median"}, "heading_estimator"),
-        ({"err_roll_se": -1e-7}, "err_roll_se"),
-        ({"err_roll_se": math.nan}, "err_roll_se"),
+        ({"err_roll_stddev": -1e-7}, "err_roll_stddev"),
+        ({"err_roll_stddev": math.nan}, "err_roll_stddev"),
         ({"err_pitch_from_azimuth": math.nan}, "err_pitch_from_azimuth"),
         ({"samples_roll_from_elevation": -3}, "samples_roll_from_elevation"),
         ({"sea_state_ks": 0.9}, "sea_state_ks"),
@@ -302,8 +302,10 @@ def test_the_csv_header_keeps_its_columns_in_order() -> None:
     result = "calibration_id decision err_roll err_pitch err_heading fusion_roll fusion_pitch"
     result += " sea_state_ks rms_azimuth_before rms_elevation_before rms_azimuth_after"
     result += " rms_elevation_after samples message stamp_ns"
-    extras = "heading_estimator err_roll_se err_pitch_se err_heading_se fusion_roll_se"
-    extras += " fusion_pitch_se"
+    extras = (
+        "heading_estimator err_roll_stddev err_pitch_stddev err_heading_stddev fusion_roll_stddev"
+    )
+    extras += " fusion_pitch_stddev"
     later = "estimator condition_number covariance time_offset time_offset_stddev excluded"
     later += " motion motion_selection"
     conditions = "ks swing_roll_deg swing_pitch_deg swing_period_s power_on_s source ship_id"
@@ -318,7 +320,25 @@ def test_the_csv_header_keeps_its_columns_in_order() -> None:
     )
     assert expected == FLAT_FIELDS
     assert RECORD_FIELD_KINDS["covariance"] == "covariance"
-    assert RECORD_FIELD_KINDS["err_roll_se"] == "opt_float"
+    assert RECORD_FIELD_KINDS["err_roll_stddev"] == "opt_float"
     assert RECORD_FIELD_KINDS["samples_roll_from_elevation"] == "int"
     assert CONDITION_FIELD_KINDS["sea_state"] == "opt_int"
     assert CONDITION_FIELD_KINDS["source"] == "source"
+
+
+def test_an_export_with_the_earlier_field_names_reads_the_same() -> None:
+    # Exports written before the standard errors were called *_stddev named them *_se.
+    record = make_record()
+    assert record.err_roll_stddev is not None
+    old = {"err_roll_stddev": "err_roll_se", "fusion_pitch_stddev": "fusion_pitch_se"}
+    document = {old.get(k, k): v for k, v in record.to_json_dict().items()}
+    assert "err_roll_se" in document and "err_roll_stddev" not in document
+    assert CalibrationRecord.from_json_dict(document) == record
+    flat = record.to_flat_dict()
+    text = {
+        old.get(k, k): "" if v is None else (repr(v) if isinstance(v, float) else str(v))
+        for k, v in flat.items()
+    }
+    back = CalibrationRecord.from_text_row(text)
+    assert back.err_roll_stddev == record.err_roll_stddev
+    assert back.fusion_pitch_stddev == record.fusion_pitch_stddev

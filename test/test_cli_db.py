@@ -63,7 +63,7 @@ def make_record(
         message="too few samples in segment ErrP_A" if failed else "",
         stamp_ns=stamp_ns,
         conditions=Conditions(ks=ks, source=source, power_on_s=power_on_s, ship_id="ship-1"),
-        err_roll_se=None if failed else 0.2 * ARCSEC,
+        err_roll_stddev=None if failed else 0.2 * ARCSEC,
     )
 
 

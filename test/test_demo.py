@@ -463,7 +463,7 @@ def test_late_attitude_stamps_are_estimated_and_reach_the_synchronised_floor(
     assert estimated is not None, clock.estimated.refusal
     assert estimated.result.time_offset_status == "estimated"
     assert abs(estimated.time_offset - true_offset) <= 0.2e-3
-    assert estimated.result.time_offset_sigma < 0.1e-3
+    assert estimated.result.time_offset_stddev < 0.1e-3
     ignored = clock.ignored.outcome
     assert ignored is not None and ignored.result.time_offset_status == "not estimated"
     # The floor, computed here: the true mean error taken off at the true epochs.

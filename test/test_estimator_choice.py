@@ -130,7 +130,7 @@ def test_one_segment_short_fuses_one_sided_and_says_so() -> None:
     assert est.fusion_pitch == 0.0
     assert est.survey is not None
     assert est.err_pitch == est.survey.fits["ErrP_E"].value  # ∂P = 0: ErrP_E alone
-    assert abs(est.err_pitch - TRUE[1]) < 4 * est.sigma_pitch
+    assert abs(est.err_pitch - TRUE[1]) < 4 * est.err_pitch_stddev
     assert any("one-sided" in n for n in est.notes)
 
 
@@ -253,7 +253,7 @@ def test_blocked_errors_grow_with_correlated_noise() -> None:
     blocked = joint_robust_fit(
         shifted, RobustFitOptions(loss="linear"), blocks=np.arange(3000) // 30
     )
-    assert blocked.sigma_heading > 3 * per_sample.sigma_heading
+    assert blocked.err_heading_stddev > 3 * per_sample.err_heading_stddev
     assert blocked.n_blocks == 100
 
 

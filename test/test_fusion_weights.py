@@ -99,9 +99,9 @@ def test_recovers_weights_within_three_sigma() -> None:
         lever_arm_2=C2,
     )
     assert not fw.fallback, fw.reason
-    assert abs(fw.fusion_pitch - WP) < 3 * fw.sigma_pitch
-    assert abs(fw.fusion_roll - WR) < 3 * fw.sigma_roll
-    assert fw.sigma_pitch < 0.05
+    assert abs(fw.fusion_pitch - WP) < 3 * fw.fusion_pitch_stddev
+    assert abs(fw.fusion_roll - WR) < 3 * fw.fusion_roll_stddev
+    assert fw.fusion_pitch_stddev < 0.05
     assert fw.rms_disagreement_after < fw.rms_disagreement_before
     assert fw.heading_source == "eq9"
     # The fused errors are Eq. 9 with the estimated weights.
@@ -122,8 +122,8 @@ def test_fixed_heading_is_used() -> None:
     assert fw.heading_source == "given"
     assert fw.err_heading == TRUE[2]
     assert not fw.fallback, fw.reason
-    assert abs(fw.fusion_pitch - WP) < 3 * fw.sigma_pitch
-    assert abs(fw.fusion_roll - WR) < 3 * fw.sigma_roll
+    assert abs(fw.fusion_pitch - WP) < 3 * fw.fusion_pitch_stddev
+    assert abs(fw.fusion_roll - WR) < 3 * fw.fusion_roll_stddev
 
 
 def test_undetermined_weight_falls_back_with_reason() -> None:
@@ -139,7 +139,7 @@ def test_undetermined_weight_falls_back_with_reason() -> None:
     )
     assert fw.pitch_fallback
     assert fw.fusion_pitch == 0.5
-    assert fw.sigma_pitch == math.inf
+    assert fw.fusion_pitch_stddev == math.inf
     assert "fusion_pitch: the GPS disagreement does not depend on it" in fw.reason
 
 
@@ -153,14 +153,14 @@ def test_noisy_gps_falls_back_on_standard_error() -> None:
         segments(P_A, R_A, P_E, R_E, mean_err_a=TRUE[2]),
         lever_arm_1=C1,
         lever_arm_2=C2,
-        fallback=FallbackRule(max_std_error=0.2),
+        fallback=FallbackRule(max_stddev=0.2),
     )
     assert fw.pitch_fallback
     assert fw.roll_fallback
     assert (fw.fusion_pitch, fw.fusion_roll) == (0.5, 0.5)
     assert "standard error" in fw.reason
     assert "> 0.2" in fw.reason
-    assert fw.sigma_pitch > 0.2
+    assert fw.fusion_pitch_stddev > 0.2
 
 
 def test_missing_lever_arm_and_bad_input() -> None:
@@ -193,5 +193,11 @@ def test_kept_results_change_no_bit(monkeypatch: pytest.MonkeyPatch, noise_m: fl
     monkeypatch.setattr(fusion_weights, "_KEPT", 0)  # nothing kept: every call computes
     computed = estimate_fusion_weights(g1, g2, att, seg, lever_arm_1=C1, lever_arm_2=C2)
     assert repr(kept) == repr(computed)
-    for field in ("fusion_pitch", "fusion_roll", "sigma_pitch", "sigma_roll", "err_heading"):
+    for field in (
+        "fusion_pitch",
+        "fusion_roll",
+        "fusion_pitch_stddev",
+        "fusion_roll_stddev",
+        "err_heading",
+    ):
         assert getattr(kept, field).hex() == getattr(computed, field).hex(), field

@@ -27,9 +27,9 @@ def check_within_three_sigma(
     res: ReferenceFitResult, true: tuple[float, float, float] = TRUE
 ) -> None:
     for est, sig, t in (
-        (res.err_roll, res.sigma_roll, true[0]),
-        (res.err_pitch, res.sigma_pitch, true[1]),
-        (res.err_heading, res.sigma_heading, true[2]),
+        (res.err_roll, res.err_roll_stddev, true[0]),
+        (res.err_pitch, res.err_pitch_stddev, true[1]),
+        (res.err_heading, res.err_heading_stddev, true[2]),
     ):
         assert abs(est - t) < 3 * sig, (est / ARCSEC, sig / ARCSEC, t / ARCSEC)
         assert sig < 0.5 * ARCSEC
@@ -79,7 +79,7 @@ def test_robust_fit_resists_outliers() -> None:
     check_within_three_sigma(robust)
     plain = conventional_regression(dirty)
     # OLS is dragged by the outliers: its errors are much larger.
-    assert plain.sigma_heading > 3 * robust.sigma_heading
+    assert plain.err_heading_stddev > 3 * robust.err_heading_stddev
 
 
 def test_bounds_are_enforced_and_reported() -> None:

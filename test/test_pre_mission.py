@@ -67,9 +67,9 @@ def estimate(
         rms_elevation_before=20 * ARCSEC,
         rms_azimuth_after=8 * ARCSEC,
         rms_elevation_after=4 * ARCSEC,
-        err_roll_se=se,
-        err_pitch_se=se,
-        err_heading_se=se,
+        err_roll_stddev=se,
+        err_pitch_stddev=se,
+        err_heading_stddev=se,
         err_pitch_from_azimuth=pitch * ARCSEC,
         samples_pitch_from_azimuth=30,
     )
@@ -81,9 +81,9 @@ def wt(roll: float, pitch: float, heading: float, ks: float = 0.76) -> Extrapola
         err_roll=roll * ARCSEC,
         err_pitch=pitch * ARCSEC,
         err_heading=heading * ARCSEC,
-        err_roll_se=2 * ARCSEC,
-        err_pitch_se=2 * ARCSEC,
-        err_heading_se=3 * ARCSEC,
+        err_roll_stddev=2 * ARCSEC,
+        err_pitch_stddev=2 * ARCSEC,
+        err_heading_stddev=3 * ARCSEC,
         outside_range=False,
         points=6,
     )
@@ -319,7 +319,7 @@ def test_exhausted_attempts_blend_by_eq_15() -> None:
         0.8 * last.err_heading + 0.2 * extrapolated.err_heading
     )
     assert blended.err_roll == pytest.approx((0.8 * 29 + 0.2 * 12) * ARCSEC, rel=1e-12)
-    assert blended.err_heading_se == pytest.approx(math.hypot(0.8 * 1.0, 0.2 * 3 * ARCSEC))
+    assert blended.err_heading_stddev == pytest.approx(math.hypot(0.8 * 1.0, 0.2 * 3 * ARCSEC))
     assert blended.rms_azimuth_before == last.rms_azimuth_before
     assert (blended.rms_azimuth_after, blended.rms_elevation_after) == (7 * ARCSEC, 3 * ARCSEC)
     assert fakes.rescored == [(blended.err_roll, blended.err_pitch, blended.err_heading)]
@@ -358,7 +358,7 @@ def test_every_regression_failing_gives_extrapolated() -> None:
         -6 * ARCSEC,
         45 * ARCSEC,
     )
-    assert outcome.err_heading_se == 3 * ARCSEC
+    assert outcome.err_heading_stddev == 3 * ARCSEC
     assert outcome.sea_state_ks == 0.76
     assert math.isnan(outcome.fusion_roll)
     assert "extrapolated only" in outcome.message

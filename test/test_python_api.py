@@ -59,7 +59,7 @@ def test_the_fit_recovers_the_simulated_errors_and_term(example: dict[str, Any])
     model: AttitudeErrorModel = example["model"]
     assert model.calibration_id == "python-example"
     for name, true in zip(("roll", "pitch", "heading"), TRUTH, strict=True):
-        sigma = getattr(model, f"sigma_{name}")
+        sigma = getattr(model, f"err_{name}_stddev")
         assert sigma is not None and 0.0 < sigma < 0.5 * ARCSEC
         assert abs(getattr(model, f"err_{name}") - true) < 4 * sigma + 0.02 * ARCSEC, name
     assert model.motion is not None and model.motion.terms == (TERM,)
@@ -109,8 +109,12 @@ def test_fit_gives_the_production_calibrations_numbers(example: dict[str, Any]) 
         record.err_heading,
     )
     assert model.covariance == record.covariance
-    assert (model.sigma_roll, model.sigma_pitch, model.sigma_heading) == pytest.approx(
-        (record.err_roll_se, record.err_pitch_se, record.err_heading_se), rel=1e-12
+    assert (
+        model.err_roll_stddev,
+        model.err_pitch_stddev,
+        model.err_heading_stddev,
+    ) == pytest.approx(
+        (record.err_roll_stddev, record.err_pitch_stddev, record.err_heading_stddev), rel=1e-12
     )
     assert model.motion == record.motion and model.time_offset == record.time_offset
     assert model.method == record.estimator
@@ -143,7 +147,7 @@ def test_fit_chooses_the_estimator() -> None:
         assert model.covariance is not None
         assert model.covariance.parameters == ATTITUDE_PARAMETERS
         errors = np.array([model.err_roll, model.err_pitch, model.err_heading])
-        sigmas = np.array([model.sigma_roll, model.sigma_pitch, model.sigma_heading])
+        sigmas = np.array([model.err_roll_stddev, model.err_pitch_stddev, model.err_heading_stddev])
         assert np.all(np.abs(errors - TRUTH) < 4 * sigmas)
     with pytest.raises(InputError, match="estimator"):
         AttitudeErrorModel.fit(obs, "best")
@@ -152,24 +156,29 @@ def test_fit_chooses_the_estimator() -> None:
 def test_one_covariance_the_sigmas_read_from_it() -> None:
     cov = ParameterCovariance.of(ATTITUDE_PARAMETERS, np.diag([4.0, 9.0, 16.0]) * ARCSEC**2)
     model = AttitudeErrorModel(*TRUTH, covariance=cov)
-    assert (model.sigma_roll, model.sigma_pitch, model.sigma_heading) == pytest.approx(
-        (2 * ARCSEC, 3 * ARCSEC, 4 * ARCSEC)
-    )
+    assert (
+        model.err_roll_stddev,
+        model.err_pitch_stddev,
+        model.err_heading_stddev,
+    ) == pytest.approx((2 * ARCSEC, 3 * ARCSEC, 4 * ARCSEC))
     # Three sigmas alone make the diagonal covariance; given beside one, they must be its own.
     by_sigmas = AttitudeErrorModel(
-        *TRUTH, sigma_roll=2 * ARCSEC, sigma_pitch=3 * ARCSEC, sigma_heading=4 * ARCSEC
+        *TRUTH,
+        err_roll_stddev=2 * ARCSEC,
+        err_pitch_stddev=3 * ARCSEC,
+        err_heading_stddev=4 * ARCSEC,
     )
     assert by_sigmas.covariance is not None
     assert np.allclose(by_sigmas.covariance.array, cov.array, rtol=1e-12, atol=0.0)
-    assert AttitudeErrorModel(*TRUTH, sigma_pitch=3 * ARCSEC, covariance=cov) == model
-    with pytest.raises(InputError, match=r"sigma_roll: .* not the covariance's"):
-        AttitudeErrorModel(*TRUTH, sigma_roll=1 * ARCSEC, covariance=cov)
-    with pytest.raises(InputError, match="sigma_pitch, sigma_heading: missing"):
-        AttitudeErrorModel(*TRUTH, sigma_roll=1 * ARCSEC)
-    assert AttitudeErrorModel(*TRUTH).sigma_roll is None
+    assert AttitudeErrorModel(*TRUTH, err_pitch_stddev=3 * ARCSEC, covariance=cov) == model
+    with pytest.raises(InputError, match=r"err_roll_stddev: .* not the covariance's"):
+        AttitudeErrorModel(*TRUTH, err_roll_stddev=1 * ARCSEC, covariance=cov)
+    with pytest.raises(InputError, match="err_pitch_stddev, err_heading_stddev: missing"):
+        AttitudeErrorModel(*TRUTH, err_roll_stddev=1 * ARCSEC)
+    assert AttitudeErrorModel(*TRUTH).err_roll_stddev is None
     # A record keeps its sigma fields (read from the covariance) and reads back the same.
     record = model.to_dict()
-    assert record["sigma_heading"] == pytest.approx(4 * ARCSEC)
+    assert record["err_heading_stddev"] == pytest.approx(4 * ARCSEC)
     assert AttitudeErrorModel.from_dict(record) == model
 
 

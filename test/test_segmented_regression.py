@@ -71,12 +71,14 @@ def test_hand_computed_case() -> None:
     assert s.roll_e.n_samples == 4
     for fit, (b, se) in ((s.pitch_a, p_a), (s.roll_a, r_a), (s.pitch_e, p_e), (s.roll_e, r_e)):
         assert math.isclose(fit.value, b, rel_tol=1e-12, abs_tol=1e-18)
-        assert math.isclose(fit.std_error, se, rel_tol=1e-9)
+        assert math.isclose(fit.stddev, se, rel_tol=1e-9)
     assert math.isclose(s.err_heading_initial, h0, rel_tol=1e-12)
     assert math.isclose(res.err_pitch, err_p, rel_tol=1e-12)
     assert math.isclose(res.err_roll, err_r, rel_tol=1e-12)
     assert math.isclose(res.err_heading, err_h, rel_tol=1e-12)
-    assert math.isclose(res.sigma_pitch, math.hypot(wp * p_a[1], (1 - wp) * p_e[1]), rel_tol=1e-12)
+    assert math.isclose(
+        res.err_pitch_stddev, math.hypot(wp * p_a[1], (1 - wp) * p_e[1]), rel_tol=1e-12
+    )
     assert res.heading_estimator == "mean"
     assert res.method == "segmented"
 
@@ -107,9 +109,9 @@ def test_recovers_known_errors_within_three_sigma(
 ) -> None:
     res = segmented_regression(builder(20000, TRUE, seed=seed))
     for est, sig, true in (
-        (res.err_roll, res.sigma_roll, TRUE[0]),
-        (res.err_pitch, res.sigma_pitch, TRUE[1]),
-        (res.err_heading, res.sigma_heading, TRUE[2]),
+        (res.err_roll, res.err_roll_stddev, TRUE[0]),
+        (res.err_pitch, res.err_pitch_stddev, TRUE[1]),
+        (res.err_heading, res.err_heading_stddev, TRUE[2]),
     ):
         assert abs(est - true) < 3 * sig
         assert sig < 1.0 * ARCSEC  # and the sigma is not inflated into meaninglessness
@@ -121,7 +123,7 @@ def test_standard_errors_are_honest() -> None:
     for seed in range(40):
         r = segmented_regression(eq6_observations(4000, TRUE, seed=100 + seed))
         est.append((r.err_roll, r.err_pitch, r.err_heading))
-        sig.append((r.sigma_roll, r.sigma_pitch, r.sigma_heading))
+        sig.append((r.err_roll_stddev, r.err_pitch_stddev, r.err_heading_stddev))
     ratio = np.std(est, axis=0, ddof=1) / np.mean(sig, axis=0)
     assert np.all(ratio > 0.6), ratio
     assert np.all(ratio < 1.6), ratio

@@ -204,8 +204,8 @@ def test_no_offset_changes_nothing_and_is_found_within_its_sigma() -> None:
             pre.gps_epochs(),
         )
         r = with_tau.result
-        within.append(abs(r.time_offset_estimate) <= r.time_offset_sigma)
-        assert abs(r.time_offset_estimate) <= 3 * r.time_offset_sigma
+        within.append(abs(r.time_offset_estimate) <= r.time_offset_stddev)
+        assert abs(r.time_offset_estimate) <= 3 * r.time_offset_stddev
         assert with_tau.time_offset == 0.0 and r.time_offset_status == "not significant"
         a = np.array([r.err_roll, r.err_pitch, r.err_heading])
         b = np.array(

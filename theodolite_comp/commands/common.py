@@ -195,9 +195,9 @@ def record_summary(record: CalibrationRecord) -> str:
         "  "
         + "   ".join(
             (
-                estimate("ErrR", record.err_roll, record.err_roll_se),
-                estimate("ErrP", record.err_pitch, record.err_pitch_se),
-                estimate("ErrH", record.err_heading, record.err_heading_se),
+                estimate("ErrR", record.err_roll, record.err_roll_stddev),
+                estimate("ErrP", record.err_pitch, record.err_pitch_stddev),
+                estimate("ErrH", record.err_heading, record.err_heading_stddev),
             )
         ),
         f"  estimator: {record.estimator or 'n/a'}; fusion weights dR {record.fusion_roll:.3f}, "

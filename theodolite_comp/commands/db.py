@@ -363,9 +363,9 @@ def _fit_document(ext: Extrapolation, where: str, origin: str) -> dict[str, Any]
         "err_roll": at.err_roll,
         "err_pitch": at.err_pitch,
         "err_heading": at.err_heading,
-        "err_roll_se": at.err_roll_se,
-        "err_pitch_se": at.err_pitch_se,
-        "err_heading_se": at.err_heading_se,
+        "err_roll_stddev": at.err_roll_stddev,
+        "err_pitch_stddev": at.err_pitch_stddev,
+        "err_heading_stddev": at.err_heading_stddev,
         "band_z": BAND_Z,
         "fits": {
             "err_roll": _fit_json(ext.roll, ext.reference_ks),

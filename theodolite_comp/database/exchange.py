@@ -35,6 +35,7 @@ from theodolite_comp.procedure.calibration_record import (
     FLAT_FIELDS,
     OPTIONAL_FIELDS,
     CalibrationRecord,
+    current_names,
 )
 
 EXPORT_FORMAT: Final = "theodolite_comp.regression_database"
@@ -158,7 +159,7 @@ def read_csv(source: PathOrFile, *, default_campaign: str, default_run: str) -> 
     with _open(source, "r") as handle:
         reader = csv.DictReader(handle)
         header = reader.fieldnames or []
-        present = {*header, *OPTIONAL_FIELDS}
+        present = {*current_names(dict.fromkeys(header)), *OPTIONAL_FIELDS}
         missing = [name for name in FLAT_FIELDS if name not in present]
         if missing:
             raise InputError(

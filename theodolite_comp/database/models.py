@@ -130,12 +130,13 @@ class ResultRow(Base):
     rms_elevation_before: Mapped[float | None] = mapped_column(Double)
     rms_azimuth_after: Mapped[float | None] = mapped_column(Double)
     rms_elevation_after: Mapped[float | None] = mapped_column(Double)
-    # Standard errors: NULL is "not estimated".
-    err_roll_se: Mapped[float | None] = mapped_column(Double)
-    err_pitch_se: Mapped[float | None] = mapped_column(Double)
-    err_heading_se: Mapped[float | None] = mapped_column(Double)
-    fusion_roll_se: Mapped[float | None] = mapped_column(Double)
-    fusion_pitch_se: Mapped[float | None] = mapped_column(Double)
+    # Standard errors: NULL is "not estimated". The columns keep the first schema's
+    # names (``_se``); the records call them ``_stddev``, as CalibrationResult does.
+    err_roll_stddev: Mapped[float | None] = mapped_column("err_roll_se", Double)
+    err_pitch_stddev: Mapped[float | None] = mapped_column("err_pitch_se", Double)
+    err_heading_stddev: Mapped[float | None] = mapped_column("err_heading_se", Double)
+    fusion_roll_stddev: Mapped[float | None] = mapped_column("fusion_roll_se", Double)
+    fusion_pitch_stddev: Mapped[float | None] = mapped_column("fusion_pitch_se", Double)
     # The four segment regressions of Eq. 8 and their sample counts.
     err_pitch_from_azimuth: Mapped[float | None] = mapped_column(Double)
     err_roll_from_azimuth: Mapped[float | None] = mapped_column(Double)

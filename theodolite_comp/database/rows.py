@@ -41,11 +41,11 @@ _PLAIN_FLOATS: Final[tuple[str, ...]] = (
     "time_offset_stddev",
 )
 _OPTIONAL_FLOATS: Final[tuple[str, ...]] = (
-    "err_roll_se",
-    "err_pitch_se",
-    "err_heading_se",
-    "fusion_roll_se",
-    "fusion_pitch_se",
+    "err_roll_stddev",
+    "err_pitch_stddev",
+    "err_heading_stddev",
+    "fusion_roll_stddev",
+    "fusion_pitch_stddev",
     *(f"err_{segment}" for segment in SEGMENTS),
     "condition_number",
 )

@@ -192,7 +192,7 @@ def run_coastal(
             mission,
             AttitudeErrorModel.from_estimate(ols, "conventional"),
             "",
-            (ols.sigma_roll, ols.sigma_pitch, ols.sigma_heading),
+            (ols.err_roll_stddev, ols.err_pitch_stddev, ols.err_heading_stddev),
         )
     results["floor"] = _result(mission, floor_model(mission), "", _NAN3)
     truth = floor_model(run)

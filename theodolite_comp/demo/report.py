@@ -476,7 +476,7 @@ def clock_offset_lines(clock: ClockOffsetResult) -> list[str]:
             continue
         r = case.outcome.result
         tau = (
-            f"{case.outcome.time_offset * 1e3:+.3f} ± {r.time_offset_sigma * 1e3:.3f}"
+            f"{case.outcome.time_offset * 1e3:+.3f} ± {r.time_offset_stddev * 1e3:.3f}"
             if r.time_offset_status == "estimated"
             else "not estimated"
         )

@@ -80,7 +80,7 @@ def _extrapolation_json(call: Any) -> dict[str, Any]:
             _arcsec_list((value.err_roll, value.err_pitch, value.err_heading)) if value else None
         ),
         "se_arcsec": (
-            _arcsec_list((value.err_roll_se, value.err_pitch_se, value.err_heading_se))
+            _arcsec_list((value.err_roll_stddev, value.err_pitch_stddev, value.err_heading_stddev))
             if value
             else None
         ),
@@ -154,7 +154,7 @@ def clock_offset_json(clock: ClockOffsetResult) -> dict[str, Any]:
             name: {
                 "time_offset_s": case.outcome.time_offset if case.outcome else None,
                 "time_offset_stddev_s": (
-                    case.outcome.result.time_offset_sigma if case.outcome else None
+                    case.outcome.result.time_offset_stddev if case.outcome else None
                 ),
                 "refusal": case.refusal,
                 "rms_after_arcsec": list(case.after.rms_arcsec),

@@ -16,7 +16,7 @@ offers the verbs a user thinks in:
   (the paper's, ordinary and robust least squares), for comparisons.
 
 The model keeps one covariance over its parameters; the standard errors
-``sigma_roll`` ... are read from it. docs/python_api.md shows a session.
+``err_roll_stddev`` ... are read from it. docs/python_api.md shows a session.
 
 Parameters (all rad; an error is measured minus true attitude):
 
@@ -82,22 +82,25 @@ class ErrorEstimate(Protocol):
     @property
     def err_heading(self) -> float: ...
     @property
-    def sigma_roll(self) -> float: ...
+    def err_roll_stddev(self) -> float: ...
     @property
-    def sigma_pitch(self) -> float: ...
+    def err_pitch_stddev(self) -> float: ...
     @property
-    def sigma_heading(self) -> float: ...
+    def err_heading_stddev(self) -> float: ...
     @property
     def method(self) -> str: ...
 
 
-#: The axes of the three errors, in covariance order (``err_<axis>``, ``sigma_<axis>``).
+#: The axes of the three errors, in covariance order (``err_<axis>``, ``err_<axis>_stddev``).
 ERROR_AXES: tuple[str, str, str] = ("roll", "pitch", "heading")
+
+#: The standard errors' keys in dicts written before they were called ``*_stddev``.
+_EARLIER_SIGMAS: frozenset[str] = frozenset(f"sigma_{a}" for a in ERROR_AXES)
 
 #: A record's fields (:meth:`AttitudeErrorModel.to_dict`), in CONTRACT order.
 RECORD_FIELDS: tuple[str, ...] = (
     *(f"err_{a}" for a in ERROR_AXES),
-    *(f"sigma_{a}" for a in ERROR_AXES),
+    *(f"err_{a}_stddev" for a in ERROR_AXES),
     "calibration_id",
     "method",
     "covariance",
@@ -123,7 +126,7 @@ def _one_covariance(
     }
     if covariance is not None:
         for name, value in given.items():
-            parameter = "err_" + name.removeprefix("sigma_")
+            parameter = name.removesuffix("_stddev")
             own = covariance.sigma(parameter) if parameter in covariance.parameters else None
             if own is None or not math.isclose(value, own, rel_tol=SIGMA_TOLERANCE, abs_tol=1e-15):
                 raise InputError(
@@ -164,7 +167,7 @@ class AttitudeErrorModel:
             (NaN: unknown): what it left unexplained, the least random σ it states.
         rms_elevation_after: The same of the elevation, rad.
 
-    The standard errors ``sigma_roll``, ``sigma_pitch``, ``sigma_heading`` are
+    The standard errors ``err_roll_stddev``, ``err_pitch_stddev``, ``err_heading_stddev`` are
     read from the covariance (None without one).
     """
 
@@ -185,9 +188,9 @@ class AttitudeErrorModel:
         err_pitch: float = 0.0,
         err_heading: float = 0.0,
         *,
-        sigma_roll: float | None = None,
-        sigma_pitch: float | None = None,
-        sigma_heading: float | None = None,
+        err_roll_stddev: float | None = None,
+        err_pitch_stddev: float | None = None,
+        err_heading_stddev: float | None = None,
         calibration_id: str = "",
         method: str = "",
         covariance: ParameterCovariance | None = None,
@@ -202,11 +205,11 @@ class AttitudeErrorModel:
             err_roll: ErrR, rad.
             err_pitch: ErrP, rad.
             err_heading: ErrH, rad.
-            sigma_roll: Standard error of ErrR, rad: with the other two and no
+            err_roll_stddev: Standard error of ErrR, rad: with the other two and no
                 covariance, a diagonal covariance; beside a covariance, it must be
                 the covariance's own (so that the two cannot disagree).
-            sigma_pitch: Standard error of ErrP, rad.
-            sigma_heading: Standard error of ErrH, rad.
+            err_pitch_stddev: Standard error of ErrP, rad.
+            err_heading_stddev: Standard error of ErrH, rad.
             calibration_id: See the class attributes (and the rest).
             method: The estimator.
             covariance: The parameters' covariance.
@@ -244,24 +247,24 @@ class AttitudeErrorModel:
         object.__setattr__(self, "method", method)
         object.__setattr__(self, "motion", motion if motion is not None and motion.terms else None)
         sigmas = {
-            "sigma_roll": sigma_roll,
-            "sigma_pitch": sigma_pitch,
-            "sigma_heading": sigma_heading,
+            "err_roll_stddev": err_roll_stddev,
+            "err_pitch_stddev": err_pitch_stddev,
+            "err_heading_stddev": err_heading_stddev,
         }
         object.__setattr__(self, "covariance", _one_covariance(sigmas, covariance))
 
     @property
-    def sigma_roll(self) -> float | None:
+    def err_roll_stddev(self) -> float | None:
         """Standard error of ErrR, rad, from the covariance (None: unknown)."""
         return self._sigma("err_roll")
 
     @property
-    def sigma_pitch(self) -> float | None:
+    def err_pitch_stddev(self) -> float | None:
         """Standard error of ErrP, rad (None: unknown)."""
         return self._sigma("err_pitch")
 
     @property
-    def sigma_heading(self) -> float | None:
+    def err_heading_stddev(self) -> float | None:
         """Standard error of ErrH, rad (None: unknown)."""
         return self._sigma("err_heading")
 
@@ -478,9 +481,9 @@ class AttitudeErrorModel:
             estimate.err_roll,
             estimate.err_pitch,
             estimate.err_heading,
-            sigma_roll=estimate.sigma_roll if alone else None,
-            sigma_pitch=estimate.sigma_pitch if alone else None,
-            sigma_heading=estimate.sigma_heading if alone else None,
+            err_roll_stddev=estimate.err_roll_stddev if alone else None,
+            err_pitch_stddev=estimate.err_pitch_stddev if alone else None,
+            err_heading_stddev=estimate.err_heading_stddev if alone else None,
             calibration_id=calibration_id,
             method=estimate.method,
             covariance=None if matrix is None else ParameterCovariance.of(names, matrix),
@@ -582,13 +585,18 @@ class AttitudeErrorModel:
             "err_roll",
             "err_pitch",
             "err_heading",
-            "sigma_roll",
-            "sigma_pitch",
-            "sigma_heading",
+            "err_roll_stddev",
+            "err_pitch_stddev",
+            "err_heading_stddev",
             "calibration_id",
             "method",
             "time_offset",
         )
+        # Dicts written before the standard errors were called *_stddev: sigma_<axis>.
+        record = {
+            (f"err_{k.removeprefix('sigma_')}_stddev" if k in _EARLIER_SIGMAS else k): v
+            for k, v in record.items()
+        }
         values = {k: record[k] for k in fields if k in record}
         for k in ("rms_azimuth_after", "rms_elevation_after"):
             if isinstance(record.get(k), int | float):
@@ -614,9 +622,9 @@ class AttitudeErrorModel:
 
         body = ", ".join(
             (
-                one("ErrR", self.err_roll, self.sigma_roll),
-                one("ErrP", self.err_pitch, self.sigma_pitch),
-                one("ErrH", self.err_heading, self.sigma_heading),
+                one("ErrR", self.err_roll, self.err_roll_stddev),
+                one("ErrP", self.err_pitch, self.err_pitch_stddev),
+                one("ErrH", self.err_heading, self.err_heading_stddev),
             )
         )
         if self.motion is not None:

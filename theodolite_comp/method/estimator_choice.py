@@ -239,7 +239,7 @@ class AttitudeEstimate:
         notes: Why this estimator, in words.
         time_offset: τ estimated and applied (relative to the observations' own
             alignment), s; 0 when not estimated or not determined.
-        time_offset_sigma: Its standard error, s; NaN when not estimated or not
+        time_offset_stddev: Its standard error, s; NaN when not estimated or not
             determined.
         time_offset_status: "estimated" (and applied), "not significant" (estimated
             within `TIME_OFFSET_SIGNIFICANCE` σ of 0: not applied, its σ kept),
@@ -269,7 +269,7 @@ class AttitudeEstimate:
     weights: FusionWeights | None
     notes: tuple[str, ...]
     time_offset: float = 0.0
-    time_offset_sigma: float = math.nan
+    time_offset_stddev: float = math.nan
     time_offset_status: str = "not estimated"
     time_offset_estimate: float = math.nan
     parameters: tuple[str, ...] = ATTITUDE_PARAMETERS
@@ -310,17 +310,17 @@ class AttitudeEstimate:
         return (float(s[0]), float(s[1]), float(s[2]))
 
     @property
-    def sigma_roll(self) -> float:
+    def err_roll_stddev(self) -> float:
         """Standard error of ErrR, rad."""
         return self.sigmas[0]
 
     @property
-    def sigma_pitch(self) -> float:
+    def err_pitch_stddev(self) -> float:
         """Standard error of ErrP, rad."""
         return self.sigmas[1]
 
     @property
-    def sigma_heading(self) -> float:
+    def err_heading_stddev(self) -> float:
         """Standard error of ErrH, rad."""
         return self.sigmas[2]
 
@@ -348,7 +348,7 @@ def _with_time_offset(
     return replace(
         _inserted_time_offset(estimate, sig_tau, correlations),
         time_offset=value if applied else 0.0,
-        time_offset_sigma=sig_tau,
+        time_offset_stddev=sig_tau,
         time_offset_status=status,
         time_offset_estimate=value,
         notes=(*estimate.notes, *notes),
@@ -409,7 +409,11 @@ def segmented_covariance(result: SegmentedRegressionResult) -> FloatArray:
     ErrH = mean(ErrA) - mean(dAP)·ErrP - mean(dAR)·ErrR, so it covaries with
     ErrP and ErrR through the two means; ErrR and ErrP come from disjoint fits.
     """
-    var_r, var_p, var_h = result.sigma_roll**2, result.sigma_pitch**2, result.sigma_heading**2
+    var_r, var_p, var_h = (
+        result.err_roll_stddev**2,
+        result.err_pitch_stddev**2,
+        result.err_heading_stddev**2,
+    )
     seg = result.segments
     c_hr, c_hp = -seg.mean_dar * var_r, -seg.mean_dap * var_p
     return np.array([[var_r, 0.0, c_hr], [0.0, var_p, c_hp], [c_hr, c_hp, var_h]])
@@ -514,7 +518,7 @@ def _joint_estimate(
     what: str,
 ) -> AttitudeEstimate:
     """A joint fit as the estimate, refused when it does not determine a constant."""
-    sig = (fit.sigma_roll, fit.sigma_pitch, fit.sigma_heading)
+    sig = (fit.err_roll_stddev, fit.err_pitch_stddev, fit.err_heading_stddev)
     names, values = _undetermined(sig, rule.max_sigma)
     if names:
         detail = rule.advise(survey, names)
@@ -747,7 +751,7 @@ def _with_motion_terms(
         return replace(
             estimate,
             time_offset=value,
-            time_offset_sigma=fit.sigma(TIME_OFFSET),
+            time_offset_stddev=fit.sigma(TIME_OFFSET),
             time_offset_estimate=value,
         )
     if status == "not significant":  # not applied: its σ kept, as the constant model does
@@ -755,7 +759,7 @@ def _with_motion_terms(
         value, sigma = selection.time_offset
         return replace(
             _inserted_time_offset(estimate, sigma, selection.time_offset_correlations),
-            time_offset_sigma=sigma,
+            time_offset_stddev=sigma,
             time_offset_estimate=value,
         )
     return estimate

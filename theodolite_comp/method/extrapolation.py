@@ -346,7 +346,7 @@ class ExtrapolatedErrors:
     Attributes:
         ks: the Ks evaluated at.
         err_roll, err_pitch, err_heading: the extrapolated errors (rad).
-        err_roll_se, err_pitch_se, err_heading_se: prediction standard errors
+        err_roll_stddev, err_pitch_stddev, err_heading_stddev: prediction standard errors
             of an observation under the reference conditions (rad; NaN when a
             fit has no degree of freedom).
         outside_range: True when ks lies outside the Ks range of the data.
@@ -358,9 +358,9 @@ class ExtrapolatedErrors:
     err_roll: float
     err_pitch: float
     err_heading: float
-    err_roll_se: float
-    err_pitch_se: float
-    err_heading_se: float
+    err_roll_stddev: float
+    err_pitch_stddev: float
+    err_heading_stddev: float
     outside_range: bool
     points: int
     motion: MotionModel | None = None
@@ -398,9 +398,9 @@ class Extrapolation:
             err_roll=self.roll.value(ks),
             err_pitch=self.pitch.value(ks),
             err_heading=self.heading.value(ks),
-            err_roll_se=self.roll.prediction_standard_error(ks),
-            err_pitch_se=self.pitch.prediction_standard_error(ks),
-            err_heading_se=self.heading.prediction_standard_error(ks),
+            err_roll_stddev=self.roll.prediction_standard_error(ks),
+            err_pitch_stddev=self.pitch.prediction_standard_error(ks),
+            err_heading_stddev=self.heading.prediction_standard_error(ks),
             outside_range=not self.roll.ks_min <= ks <= self.roll.ks_max,
             points=min(f.points for f in fits),
             motion=self.motion.at(ks) if self.motion is not None else None,

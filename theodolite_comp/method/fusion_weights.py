@@ -12,7 +12,7 @@ Over the epochs, ∂P, ∂R ∈ [0, 1] minimise Σ|RX_1 - RX_2|² (bounded nonli
 least squares with the exact model and an analytic Jacobian; the paper's
 small-angle quadratic expansion is not needed). The data are weak: with a 30 m
 baseline, 24″ moves T by about 3 mm, while differential GPS is good to about
-5 cm an epoch. A weight whose standard error exceeds ``max_std_error``, or on
+5 cm an epoch. A weight whose standard error exceeds ``max_stddev``, or on
 which the disagreement does not depend (ErrP_A = ErrP_E, or a rank-deficient
 Jacobian), falls back to ``fallback`` (0.5) and the result says so and why.
 
@@ -48,7 +48,7 @@ from theodolite_comp.method.validation import (
 )
 
 #: Default bound on a weight's standard error above which it falls back.
-DEFAULT_MAX_STD_ERROR: float = 0.2
+DEFAULT_MAX_STDDEV: float = 0.2
 
 #: Fewest epochs accepted (three equations each, two unknowns).
 MIN_EPOCHS: int = 3
@@ -67,18 +67,18 @@ class FallbackRule:
     Checked where used (:func:`estimate_fusion_weights`: InputError names the field).
 
     Attributes:
-        max_std_error: A weight with a larger standard error (or none: not in Eq. 12,
+        max_stddev: A weight with a larger standard error (or none: not in Eq. 12,
             rank-deficient) falls back.
         weight: The fallback weight, in [0, 1] (0.5: the mean of the two segments).
     """
 
-    max_std_error: float = DEFAULT_MAX_STD_ERROR
+    max_stddev: float = DEFAULT_MAX_STDDEV
     weight: float = 0.5
 
     def checked(self) -> FallbackRule:
         """The rule with its values checked (a bound > 0, a weight in [0, 1])."""
         return FallbackRule(
-            positive_scalar("fallback.max_std_error", self.max_std_error),
+            positive_scalar("fallback.max_stddev", self.max_stddev),
             finite_scalar("fallback.weight", self.weight, 0.0, 1.0),
         )
 
@@ -90,8 +90,8 @@ class FusionWeights:
     Attributes:
         fusion_pitch: ∂P ∈ [0, 1].
         fusion_roll: ∂R ∈ [0, 1].
-        sigma_pitch: Standard error of ∂P (``inf`` when it does not enter the equations).
-        sigma_roll: Standard error of ∂R.
+        fusion_pitch_stddev: Standard error of ∂P (``inf`` when it does not enter the equations).
+        fusion_roll_stddev: Standard error of ∂R.
         pitch_fallback: ∂P is the fallback value, not an estimate.
         roll_fallback: ∂R is the fallback value.
         reason: Why a weight fell back ("" when neither did).
@@ -106,8 +106,8 @@ class FusionWeights:
 
     fusion_pitch: float
     fusion_roll: float
-    sigma_pitch: float
-    sigma_roll: float
+    fusion_pitch_stddev: float
+    fusion_roll_stddev: float
     pitch_fallback: bool
     roll_fallback: bool
     reason: str
@@ -335,8 +335,8 @@ def estimate_fusion_weights(
     return FusionWeights(
         fusion_pitch=wp,
         fusion_roll=wr,
-        sigma_pitch=float(sig[0]),
-        sigma_roll=float(sig[1]),
+        fusion_pitch_stddev=float(sig[0]),
+        fusion_roll_stddev=float(sig[1]),
         pitch_fallback=0 not in free,
         roll_fallback=1 not in free,
         reason="; ".join(reasons + ([f"fallback weight {rule.weight:g}"] if reasons else [])),
@@ -405,14 +405,14 @@ def _determined_weights(
     problem: _Problem, free: list[int], rule: FallbackRule, reasons: list[str]
 ) -> tuple[FloatArray, FloatArray]:
     """The fit of Eq. 12 over the weights in ``free``, dropping the least determined one (its
-    standard error above ``rule.max_std_error``) until all are determined; a dropped weight is
+    standard error above ``rule.max_stddev``) until all are determined; a dropped weight is
     ``rule.weight`` with the σ it had. ``free`` loses the dropped ones, ``reasons`` says why.
 
     Returns:
         (∂P, ∂R) and their standard errors.
     """
     n = int(problem.diff.shape[0])
-    fb, bound = rule.weight, rule.max_std_error
+    fb, bound = rule.weight, rule.max_stddev
     sigma_at_fallback = [math.inf, math.inf]
     while True:
         w, sig, r = _fit(problem, free, fb)

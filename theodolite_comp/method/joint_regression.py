@@ -80,9 +80,9 @@ class ReferenceFitResult:
         err_roll: ErrR, rad.
         err_pitch: ErrP, rad.
         err_heading: ErrH, rad.
-        sigma_roll: Standard error of ErrR, rad.
-        sigma_pitch: Standard error of ErrP, rad.
-        sigma_heading: Standard error of ErrH, rad.
+        err_roll_stddev: Standard error of ErrR, rad.
+        err_pitch_stddev: Standard error of ErrP, rad.
+        err_heading_stddev: Standard error of ErrH, rad.
         covariance: 3x3 parameter covariance (order R, P, H), rad², read-only.
         n_samples: Observations used (each gives an A and an E row).
         rms_residual_azimuth: RMS of the A rows after the fit, rad.
@@ -102,9 +102,9 @@ class ReferenceFitResult:
     err_roll: float
     err_pitch: float
     err_heading: float
-    sigma_roll: float
-    sigma_pitch: float
-    sigma_heading: float
+    err_roll_stddev: float
+    err_pitch_stddev: float
+    err_heading_stddev: float
     covariance: FloatArray
     n_samples: int
     rms_residual_azimuth: float
@@ -188,9 +188,9 @@ def _result(
         err_roll=float(x[0]),
         err_pitch=float(x[1]),
         err_heading=float(x[2]),
-        sigma_roll=float(sig[0]),
-        sigma_pitch=float(sig[1]),
-        sigma_heading=float(sig[2]),
+        err_roll_stddev=float(sig[0]),
+        err_pitch_stddev=float(sig[1]),
+        err_heading_stddev=float(sig[2]),
         covariance=_readonly(cov),
         n_samples=n,
         rms_residual_azimuth=float(np.sqrt(np.mean(r[:n] ** 2))),

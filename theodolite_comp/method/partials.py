@@ -188,7 +188,10 @@ def angle_errors(
 
 
 def angle_error_stddev(
-    partials: Partials, sigma_roll: ArrayLike, sigma_pitch: ArrayLike, sigma_heading: ArrayLike
+    partials: Partials,
+    err_roll_stddev: ArrayLike,
+    err_pitch_stddev: ArrayLike,
+    err_heading_stddev: ArrayLike,
 ) -> AnglePair:
     """Standard deviations of (CA, CE) from independent attitude errors, Eq. 6 in variance form.
 
@@ -199,7 +202,10 @@ def angle_error_stddev(
     Returns:
         ``(σA, σE)``, rad.
     """
-    sr, sp, sh = (np.asarray(s, dtype=np.float64) for s in (sigma_roll, sigma_pitch, sigma_heading))
+    sr, sp, sh = (
+        np.asarray(s, dtype=np.float64)
+        for s in (err_roll_stddev, err_pitch_stddev, err_heading_stddev)
+    )
     return AnglePair(
         np.sqrt((partials.dar * sr) ** 2 + (partials.dap * sp) ** 2 + sh**2),
         np.sqrt((partials.der * sr) ** 2 + (partials.dep * sp) ** 2),

@@ -96,7 +96,7 @@ class SegmentFit:
         selection: The sample selection, e.g. ``|dAR| <= 0.02``.
         regressor: The partial regressed on ("dAP", ...).
         value: The estimate, rad.
-        std_error: Its standard error, rad.
+        stddev: Its standard error, rad.
         n_samples: Samples selected.
         leverage: RMS of the regressor over the selected samples.
         rms_residual: RMS of the fit's residuals, rad.
@@ -108,7 +108,7 @@ class SegmentFit:
     selection: str
     regressor: str
     value: float
-    std_error: float
+    stddev: float
     n_samples: int
     leverage: float
     rms_residual: float
@@ -169,9 +169,9 @@ class SegmentedRegressionResult:
         err_roll: ErrR, rad (measured minus true roll).
         err_pitch: ErrP, rad.
         err_heading: ErrH of Eq. 9, rad.
-        sigma_roll: Standard error of ErrR, rad.
-        sigma_pitch: Standard error of ErrP, rad.
-        sigma_heading: Standard error of ErrH, rad.
+        err_roll_stddev: Standard error of ErrR, rad.
+        err_pitch_stddev: Standard error of ErrP, rad.
+        err_heading_stddev: Standard error of ErrH, rad.
         fusion_pitch: ∂P used.
         fusion_roll: ∂R used.
         heading_estimator: Stage-1 estimator used ("mean" or "rms").
@@ -183,9 +183,9 @@ class SegmentedRegressionResult:
     err_roll: float
     err_pitch: float
     err_heading: float
-    sigma_roll: float
-    sigma_pitch: float
-    sigma_heading: float
+    err_roll_stddev: float
+    err_pitch_stddev: float
+    err_heading_stddev: float
     fusion_pitch: float
     fusion_roll: float
     heading_estimator: str
@@ -490,8 +490,8 @@ def fuse_segments(
     wp = finite_scalar("fusion_pitch", fusion_pitch, 0.0, 1.0)
     wr = finite_scalar("fusion_roll", fusion_roll, 0.0, 1.0)
     err_roll, err_pitch, err_heading = segments.fused(wp, wr)
-    var_p = (wp * segments.pitch_a.std_error) ** 2 + ((1 - wp) * segments.pitch_e.std_error) ** 2
-    var_r = (wr * segments.roll_a.std_error) ** 2 + ((1 - wr) * segments.roll_e.std_error) ** 2
+    var_p = (wp * segments.pitch_a.stddev) ** 2 + ((1 - wp) * segments.pitch_e.stddev) ** 2
+    var_r = (wr * segments.roll_a.stddev) ** 2 + ((1 - wr) * segments.roll_e.stddev) ** 2
     # Scatter of q = ErrA - dAP·ErrP - dAR·ErrR over the data, then the mean's variance.
     c = np.asarray(segments.cov_terms).reshape(3, 3)
     g = np.array([1.0, -err_pitch, -err_roll])
@@ -501,9 +501,9 @@ def fuse_segments(
         err_roll=err_roll,
         err_pitch=err_pitch,
         err_heading=err_heading,
-        sigma_roll=math.sqrt(var_r),
-        sigma_pitch=math.sqrt(var_p),
-        sigma_heading=math.sqrt(var_h),
+        err_roll_stddev=math.sqrt(var_r),
+        err_pitch_stddev=math.sqrt(var_p),
+        err_heading_stddev=math.sqrt(var_h),
         fusion_pitch=wp,
         fusion_roll=wr,
         heading_estimator=segments.heading_estimator,

@@ -73,9 +73,9 @@ def record_to_result(record: CalibrationRecord, frame_id: str = "") -> Calibrati
         record.message,
     )
     msg.samples = int(record.samples)
-    msg.err_roll_stddev = _or_nan(record.err_roll_se)
-    msg.err_pitch_stddev = _or_nan(record.err_pitch_se)
-    msg.err_heading_stddev = _or_nan(record.err_heading_se)
+    msg.err_roll_stddev = _or_nan(record.err_roll_stddev)
+    msg.err_pitch_stddev = _or_nan(record.err_pitch_stddev)
+    msg.err_heading_stddev = _or_nan(record.err_heading_stddev)
     msg.estimator = record.estimator
     msg.condition_number = _or_nan(record.condition_number)
     if record.covariance is not None:
@@ -127,9 +127,9 @@ def result_in_force(msg: Any) -> AttitudeErrorModel | None:
         err_roll=msg.err_roll,
         err_pitch=msg.err_pitch,
         err_heading=msg.err_heading,
-        sigma_roll=sigmas[0],
-        sigma_pitch=sigmas[1],
-        sigma_heading=sigmas[2],
+        err_roll_stddev=sigmas[0],
+        err_pitch_stddev=sigmas[1],
+        err_heading_stddev=sigmas[2],
         calibration_id=msg.calibration_id,
         method=getattr(msg, "estimator", "") or "segmented",
         covariance=covariance,
@@ -142,16 +142,16 @@ def result_in_force(msg: Any) -> AttitudeErrorModel | None:
 
 def model_of_record(record: CalibrationRecord) -> AttitudeErrorModel:
     """The calibration a stored record puts in force (errors, standard errors, covariance)."""
-    ses = (record.err_roll_se, record.err_pitch_se, record.err_heading_se)
+    ses = (record.err_roll_stddev, record.err_pitch_stddev, record.err_heading_stddev)
     # The model keeps one covariance: the standard errors stand in only for a missing one.
     sigmas = ses if record.covariance is None and None not in ses else (None, None, None)
     return AttitudeErrorModel(
         err_roll=record.err_roll,
         err_pitch=record.err_pitch,
         err_heading=record.err_heading,
-        sigma_roll=sigmas[0],
-        sigma_pitch=sigmas[1],
-        sigma_heading=sigmas[2],
+        err_roll_stddev=sigmas[0],
+        err_pitch_stddev=sigmas[1],
+        err_heading_stddev=sigmas[2],
         calibration_id=record.calibration_id,
         method=record.estimator or "segmented",
         covariance=record.covariance,

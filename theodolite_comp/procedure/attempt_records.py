@@ -101,7 +101,7 @@ _MEASURED_DETAILS = (
     "rms_azimuth_after",
     "rms_elevation_after",
 )
-_SE_NAMES = ("err_roll_se", "err_pitch_se", "err_heading_se")
+_SE_NAMES = ("err_roll_stddev", "err_pitch_stddev", "err_heading_stddev")
 
 
 class AttemptRecords:

@@ -69,7 +69,7 @@ class ExtrapolatedAttitude:
         roll, pitch, heading: Extrapolated attitude, rad (heading in [0, 2π)).
         valid: Where the extrapolation exists.
         horizon_s: d, the epoch minus the latest attitude sample, s.
-        sigma_roll, sigma_pitch, sigma_heading: σ(d) of (X2), rad.
+        err_roll_stddev, err_pitch_stddev, err_heading_stddev: σ(d) of (X2), rad.
     """
 
     roll: FloatArray
@@ -77,9 +77,9 @@ class ExtrapolatedAttitude:
     heading: FloatArray
     valid: NDArray[np.bool_]
     horizon_s: FloatArray
-    sigma_roll: FloatArray
-    sigma_pitch: FloatArray
-    sigma_heading: FloatArray
+    err_roll_stddev: FloatArray
+    err_pitch_stddev: FloatArray
+    err_heading_stddev: FloatArray
 
 
 def _rms_second_derivative(t: FloatArray, y: FloatArray) -> FloatArray:
@@ -141,7 +141,7 @@ def extrapolate_attitude(
         heading=wrap_two_pi(value[2]),
         valid=valid,
         horizon_s=np.where(valid, d, np.nan),
-        sigma_roll=sigma[0],
-        sigma_pitch=sigma[1],
-        sigma_heading=sigma[2],
+        err_roll_stddev=sigma[0],
+        err_pitch_stddev=sigma[1],
+        err_heading_stddev=sigma[2],
     )

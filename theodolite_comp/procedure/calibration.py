@@ -178,11 +178,15 @@ class RegressionOutcome:
             rms_azimuth_after=self.rms_azimuth_after,
             rms_elevation_after=self.rms_elevation_after,
             heading_estimator="rms" if r.heading_estimator == "rms" else "mean",
-            err_roll_se=r.sigma_roll,
-            err_pitch_se=r.sigma_pitch,
-            err_heading_se=r.sigma_heading,
-            fusion_roll_se=_finite_or_none(w.sigma_roll) if w and not w.roll_fallback else None,
-            fusion_pitch_se=_finite_or_none(w.sigma_pitch) if w and not w.pitch_fallback else None,
+            err_roll_stddev=r.err_roll_stddev,
+            err_pitch_stddev=r.err_pitch_stddev,
+            err_heading_stddev=r.err_heading_stddev,
+            fusion_roll_stddev=_finite_or_none(w.fusion_roll_stddev)
+            if w and not w.roll_fallback
+            else None,
+            fusion_pitch_stddev=_finite_or_none(w.fusion_pitch_stddev)
+            if w and not w.pitch_fallback
+            else None,
             err_pitch_from_azimuth=segment("ErrP_A"),
             err_roll_from_azimuth=segment("ErrR_A"),
             err_pitch_from_elevation=segment("ErrP_E"),
@@ -195,7 +199,7 @@ class RegressionOutcome:
             condition_number=_finite_or_none(r.condition_number),
             covariance=ParameterCovariance.of(r.parameters, r.covariance),
             time_offset=self.time_offset,
-            time_offset_stddev=r.time_offset_sigma,
+            time_offset_stddev=r.time_offset_stddev,
             excluded=dict(self.excluded),
             motion=r.motion,
             motion_selection=r.motion_selection.describe() if r.motion_selection else "",

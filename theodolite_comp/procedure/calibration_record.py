@@ -267,11 +267,11 @@ class EstimateDetails:
     """
 
     heading_estimator: HeadingEstimator = "mean"
-    err_roll_se: float | None = None
-    err_pitch_se: float | None = None
-    err_heading_se: float | None = None
-    fusion_roll_se: float | None = None
-    fusion_pitch_se: float | None = None
+    err_roll_stddev: float | None = None
+    err_pitch_stddev: float | None = None
+    err_heading_stddev: float | None = None
+    fusion_roll_stddev: float | None = None
+    fusion_pitch_stddev: float | None = None
     err_pitch_from_azimuth: float | None = None
     err_roll_from_azimuth: float | None = None
     err_pitch_from_elevation: float | None = None
@@ -406,11 +406,11 @@ class CalibrationRecord(EstimateDetails):
                 f"got {self.heading_estimator!r}"
             )
         for name in (
-            "err_roll_se",
-            "err_pitch_se",
-            "err_heading_se",
-            "fusion_roll_se",
-            "fusion_pitch_se",
+            "err_roll_stddev",
+            "err_pitch_stddev",
+            "err_heading_stddev",
+            "fusion_roll_stddev",
+            "fusion_pitch_stddev",
         ):
             self._set_optional_float(name, nonnegative=True)
         for segment in SEGMENTS:
@@ -506,6 +506,7 @@ class CalibrationRecord(EstimateDetails):
         """
         if not isinstance(data, Mapping):
             raise InputError(f"a calibration result must be a JSON object, got {data!r}")
+        data = current_names(data)
         values: dict[str, object] = {
             name: _parse_json(name, kind, data, name) for name, kind in RECORD_FIELD_KINDS.items()
         }
@@ -542,6 +543,7 @@ class CalibrationRecord(EstimateDetails):
         Raises:
             InputError: naming the field that is missing or malformed.
         """
+        row = current_names(row)
         values: dict[str, object] = {
             name: _parse_text(name, kind, row) for name, kind in RECORD_FIELD_KINDS.items()
         }
@@ -585,6 +587,21 @@ def _field_kinds(owner: type) -> dict[str, _Kind]:
 
 RECORD_FIELD_KINDS: Final[dict[str, _Kind]] = _field_kinds(CalibrationRecord)
 """Every CalibrationRecord field except ``conditions``, with its kind."""
+
+#: Fields renamed since: an export written under the old name reads as the new one.
+RENAMED_FIELDS: Final[dict[str, str]] = {
+    "err_roll_se": "err_roll_stddev",
+    "err_pitch_se": "err_pitch_stddev",
+    "err_heading_se": "err_heading_stddev",
+    "fusion_roll_se": "fusion_roll_stddev",
+    "fusion_pitch_se": "fusion_pitch_stddev",
+}
+
+
+def current_names(data: Mapping[str, T]) -> dict[str, T]:
+    """``data`` with fields under an earlier name (`RENAMED_FIELDS`) under today's."""
+    return {RENAMED_FIELDS.get(key, key): value for key, value in data.items()}
+
 
 #: Fields added after the first schema: a JSON or CSV export without them reads as unknown
 #: (``excluded``, of kind "counts", reads as empty).

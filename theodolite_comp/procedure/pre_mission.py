@@ -667,7 +667,7 @@ class PreMission(Generic[B]):
         note = f"extrapolated only (Eq. 14 at Ks {ks:.3g}): {why}"
         decided = DecidedErrors(
             (wt.err_roll, wt.err_pitch, wt.err_heading),
-            se=(wt.err_roll_se, wt.err_pitch_se, wt.err_heading_se),
+            se=(wt.err_roll_stddev, wt.err_pitch_stddev, wt.err_heading_stddev),
             motion=wt.motion,
         )
         record = self._records.record("extrapolated", attempt, note, None, decided)
@@ -685,9 +685,9 @@ class PreMission(Generic[B]):
             k * fj.err_heading + (1.0 - k) * wt.err_heading,
         )
         se = (
-            _blend_se(k, fj.err_roll_se, wt.err_roll_se),
-            _blend_se(k, fj.err_pitch_se, wt.err_pitch_se),
-            _blend_se(k, fj.err_heading_se, wt.err_heading_se),
+            _blend_se(k, fj.err_roll_stddev, wt.err_roll_stddev),
+            _blend_se(k, fj.err_pitch_stddev, wt.err_pitch_stddev),
+            _blend_se(k, fj.err_heading_stddev, wt.err_heading_stddev),
         )
         motion = _blend_motion(k, fj.motion, wt.motion)
         after = (math.nan, math.nan)
@@ -777,7 +777,7 @@ def _blend_covariance(
     Over the constants and fj's motion terms (whose blended part, like τ's, keeps fj's
     covariance scaled by k²: the extrapolation gives them no standard error).
     """
-    wt_se = (wt.err_roll_se, wt.err_pitch_se, wt.err_heading_se)
+    wt_se = (wt.err_roll_stddev, wt.err_pitch_stddev, wt.err_heading_stddev)
     if fj.covariance is None or not all(math.isfinite(v) for v in wt_se):
         return None
     names = (*ATTITUDE_PARAMETERS, *(fj.motion.terms if fj.motion is not None else ()))

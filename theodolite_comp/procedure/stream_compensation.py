@@ -492,8 +492,8 @@ def _attitude_at_epochs(
     ok[beyond] = ext.valid
     horizon[beyond] = ext.horizon_s
     sigma = Attitude(np.zeros(n), np.zeros(n), np.zeros(n))
-    sigma.roll[beyond], sigma.pitch[beyond] = ext.sigma_roll, ext.sigma_pitch
-    sigma.heading[beyond] = ext.sigma_heading
+    sigma.roll[beyond], sigma.pitch[beyond] = ext.err_roll_stddev, ext.err_pitch_stddev
+    sigma.heading[beyond] = ext.err_heading_stddev
     return att, ok, horizon, sigma
 
 
