@@ -201,6 +201,12 @@ def test_the_shipped_file_applies_under_a_namespace(tmp_path: Path, rclpy_contex
     ]
     try:
         node = rclpy.create_node("namespace_probe", context=rclpy_context)
+        statuses: set[str] = set()
+
+        def on_diag(msg: DiagnosticArray) -> None:
+            statuses.update(status.name for status in msg.status)
+
+        node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 50)
         executor = SingleThreadedExecutor(context=rclpy_context)
         executor.add_node(node)
         for name, (key, value) in changed.items():
@@ -215,6 +221,9 @@ def test_the_shipped_file_applies_under_a_namespace(tmp_path: Path, rclpy_contex
                 name,
                 key,
             )
+        # /diagnostics names each node with its namespace.
+        wanted = {f"theodolite_comp: ship2/{name}" for name in changed}
+        assert spin_until(executor, lambda: wanted <= statuses, 10.0), sorted(statuses)
         executor.shutdown()
         node.destroy_node()
     finally:

@@ -335,6 +335,12 @@ def shared_settings(params: NodeParameters) -> Settings | None:
         return None
 
 
+def status_name(fully_qualified_name: str) -> str:
+    """The node as /diagnostics names it: ``fusion_node`` at the root, ``ship2/fusion_node``
+    under ``/ship2`` (two ships' nodes must not share a status name)."""
+    return fully_qualified_name.lstrip("/")
+
+
 class Diagnostics:
     """Publishes one DiagnosticStatus of this node on /diagnostics, once per period."""
 
@@ -353,7 +359,7 @@ class Diagnostics:
         level, message, values = self._report()
         status = DiagnosticStatus(
             level=level,
-            name=f"theodolite_comp: {self._node.get_name()}",
+            name=f"theodolite_comp: {status_name(self._node.get_fully_qualified_name())}",
             message=message,
             hardware_id="theodolite_comp",
             values=[KeyValue(key=k, value=_format(v)) for k, v in values.items()],
