@@ -250,3 +250,51 @@ def test_help_prints_usage_and_starts_nothing(which: str) -> None:
         if which != "all":
             assert "max_wait_s" in done.stdout or which != "compensation"
             assert "database_url (string, required)" in done.stdout
+
+
+def test_two_nodes_of_one_name_are_reported(tmp_path: Path, rclpy_context: Any) -> None:
+    """Two compensation nodes of the same name: each says so, in its log and on /diagnostics."""
+    argv = [
+        sys.executable,
+        "-m",
+        "theodolite_comp.nodes.compensation_node",
+        "--ros-args",
+        "--params-file",
+        str(CONFIG),
+        "-p",
+        f"database_url:=sqlite:///{tmp_path / 'r.db'}",
+    ]
+    procs = [
+        subprocess.Popen(
+            argv, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+        )
+        for _ in range(2)
+    ]
+    try:
+        node = rclpy.create_node("namesake_probe", context=rclpy_context)
+        errors: list[str] = []
+
+        def on_diag(msg: DiagnosticArray) -> None:
+            errors.extend(
+                s.message
+                for s in msg.status
+                if s.name == "theodolite_comp: compensation_node" and s.level == s.ERROR
+            )
+
+        node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 50)
+        executor = SingleThreadedExecutor(context=rclpy_context)
+        executor.add_node(node)
+        ok = spin_until(
+            executor,
+            lambda: any("another node named /compensation_node" in m for m in errors),
+            30.0,
+        )
+        executor.shutdown()
+        node.destroy_node()
+        assert ok, errors
+    finally:
+        for proc in procs:
+            proc.send_signal(signal.SIGINT)
+        outputs = [proc.communicate(timeout=20)[0] for proc in procs]
+    for output in outputs:
+        assert "other node(s) named /compensation_node are running" in output, output

@@ -341,8 +341,20 @@ def status_name(fully_qualified_name: str) -> str:
     return fully_qualified_name.lstrip("/")
 
 
+def namesakes(node: Node) -> int:
+    """How many other nodes on the graph have this node's full name (DDS allows it)."""
+    own = (node.get_name(), node.get_namespace())
+    return sum(1 for name in node.get_node_names_and_namespaces() if name == own) - 1
+
+
 class Diagnostics:
-    """Publishes one DiagnosticStatus of this node on /diagnostics, once per period."""
+    """Publishes one DiagnosticStatus of this node on /diagnostics, once per period.
+
+    It also watches the graph for another node of the same full name: two
+    compensation nodes would publish ``theodolite/compensated`` twice and two
+    calibration nodes serve ``calibration/start`` side by side. Such a node is
+    logged as an error once and its status is an ERROR for as long as it runs.
+    """
 
     def __init__(
         self,
@@ -354,9 +366,26 @@ class Diagnostics:
         self._report = report
         self._pub = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self._timer = node.create_timer(period, self.publish)
+        self._namesakes = 0
+
+    def _check_namesakes(self) -> None:
+        found = namesakes(self._node)
+        if found > 0 and self._namesakes == 0:
+            self._node.get_logger().error(
+                f"{found} other node(s) named {self._node.get_fully_qualified_name()} are "
+                "running: their outputs and services mix with this one's; stop one, or start "
+                "this one under its own namespace (-r __ns:=/NAME)"
+            )
+        self._namesakes = found
 
     def publish(self) -> None:
+        self._check_namesakes()
         level, message, values = self._report()
+        if self._namesakes > 0:
+            level = ERROR
+            name = self._node.get_fully_qualified_name()
+            message = f"another node named {name} is running; {message}"
+            values = {**values, "nodes of the same name": self._namesakes + 1}
         status = DiagnosticStatus(
             level=level,
             name=f"theodolite_comp: {status_name(self._node.get_fully_qualified_name())}",
