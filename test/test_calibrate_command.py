@@ -76,7 +76,7 @@ def test_calibrate_wait_success_and_failure(tmp_path: Path, rclpy_context: Any) 
             "--warm-up",
             "0.01",
             "--observation",
-            "0.5",
+            "1.0",  # the least the parameter allows
             "--attempts",
             "1",
             "--timeout",

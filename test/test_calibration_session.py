@@ -9,6 +9,8 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+import pytest
+
 from theodolite_comp.config import load_settings
 from theodolite_comp.errors import EstimationError
 from theodolite_comp.method.extrapolation import ExtrapolatedErrors
@@ -102,6 +104,29 @@ def test_start_takes_the_request_or_the_options_and_refuses_a_second() -> None:
     assert not again.done and again.calibration_id == s.session_id
     assert again.message.endswith("is already running (warm_up)")
     assert h.changes == 1  # the start only
+
+
+@pytest.mark.parametrize(
+    ("options", "said"),
+    [
+        ({"warm_up_s": 1e300}, "warm_up_s must be in [0, 86400], got 1e+300"),
+        (
+            {"max_attempts": 4294967295},
+            "max_attempts must be an integer in [1, 100], got 4294967295",
+        ),
+        ({"observation_s": 0.5}, "observation_s must be in [1, 86400], got 0.5"),
+        ({"warm_up_s": math.inf}, "warm_up_s must be finite"),
+    ],
+)
+def test_a_request_beyond_the_parameters_bounds_is_refused(
+    options: dict[str, Any], said: str
+) -> None:
+    h = _Harness()
+    asked = {"observation_s": 0.0, "warm_up_s": -1.0, "max_attempts": 0, **options}
+    answer = h.session.start(load_settings(PARAMS), [], **asked)
+    assert not answer.done and answer.message.startswith("invalid options: "), answer
+    assert said in answer.message, answer.message
+    assert h.session.machine is None and h.changes == 0  # nothing started
 
 
 def test_a_window_is_observed_then_the_operator_aborts() -> None:

@@ -383,7 +383,10 @@ def test_no_observation_and_no_extrapolation_fails() -> None:
     assert [r.decision for r in fakes.stored] == ["failed", "failed", "failed"]
     outcome = fakes.stored[-1]
     assert pm.outcome == outcome
-    assert "no regression and no Ks to extrapolate at" in outcome.message
+    assert (
+        "no regression, and no sea state (Ks) to extrapolate the stored results to"
+        in outcome.message
+    )
     assert outcome.samples == 0
 
 

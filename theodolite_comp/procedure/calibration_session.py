@@ -26,6 +26,7 @@ from typing import Any, Protocol
 
 from theodolite_comp.config import Settings
 from theodolite_comp.errors import EstimationError, InputError
+from theodolite_comp.parameters import NODES, ParameterEntry
 from theodolite_comp.procedure.calibration import new_calibration_id
 from theodolite_comp.procedure.calibration_record import CalibrationRecord
 from theodolite_comp.procedure.calibration_window import (
@@ -55,6 +56,14 @@ from theodolite_comp.procedure.pre_mission_batches import (
 
 #: The terminal states whose outcome is put in force.
 TERMINAL_IN_FORCE = (State.ACCEPTED, State.BLENDED, State.EXTRAPOLATED)
+
+
+#: The table's rules for the options a calibration/start request may give.
+_REQUEST_RULES: dict[str, ParameterEntry] = {
+    e.name: e
+    for e in NODES["calibration_node"]
+    if e.name in ("warm_up_s", "observation_s", "max_attempts")
+}
 
 
 class Log(Protocol):
@@ -141,13 +150,22 @@ class CalibrationSession:
         o = self.options
         window_s = observation_s if observation_s > 0 else o["observation_s"]
         default_warm_up = math.isnan(warm_up_s) or warm_up_s < 0
+        asked: dict[str, Any] = {
+            "warm_up_s": o["warm_up_s"] if default_warm_up else warm_up_s,
+            "observation_s": window_s,
+            "max_attempts": max_attempts or o["max_attempts"],
+        }
+        # A request's options are bounded as the parameters of the same names are.
+        refused = [p for name, v in asked.items() if (p := _REQUEST_RULES[name].problem(v))]
+        if refused:
+            return Answer(False, "", f"invalid options: {'; '.join(refused)}")
         try:
             schedule = AttemptSchedule(
-                warm_up_s=o["warm_up_s"] if default_warm_up else warm_up_s,
+                warm_up_s=asked["warm_up_s"],
                 window_s=window_s,
                 min_samples=o["min_samples"],
                 retry_delay_s=o["retry_delay_s"],
-                max_attempts=max_attempts or o["max_attempts"],
+                max_attempts=asked["max_attempts"],
             )
             config = pre_mission_config(
                 settings,
@@ -273,7 +291,18 @@ class CalibrationSession:
         return True
 
     def _finish(self, machine: BatchPreMission) -> None:
-        self._log.info(f"calibration {self.session_id}: {machine.state.value}: {machine.message}")
+        state, message = machine.state.value, machine.message
+        # One sentence, at the level of the outcome; the message names its state already
+        # when it starts with it ("failed: ...").
+        text = message if message.startswith(f"{state}:") else f"{state}: {message}"
+        line = f"calibration {self.session_id} {text}"
+        # One call site per severity: rclpy's loggers refuse a call site whose severity changes.
+        if state == "accepted":
+            self._log.info(line)
+        elif state == "failed":
+            self._log.error(line)
+        else:
+            self._log.warning(line)
         self._ended(machine)
         self.window.clear()
 

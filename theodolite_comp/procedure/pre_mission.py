@@ -647,7 +647,10 @@ class PreMission(Generic[B]):
             return self._final_failure(note)
         ks = self._last_ks if self._last_ks is not None else cfg.expected_ks
         if ks is None:
-            return self._final_failure(f"failed: {why}; no regression and no Ks to extrapolate at")
+            return self._final_failure(
+                f"failed: {why}; no regression, and no sea state (Ks) to extrapolate the "
+                "stored results to"
+            )
         power_on_s = max(0.0, now - self._power_on_at)
         try:
             wt = self._extrapolate(ks, power_on_s)
