@@ -34,6 +34,7 @@ if TYPE_CHECKING:
     )
     from theodolite_comp.method.attitude import AttitudeDerivatives
     from theodolite_comp.method.attitude_error import AttitudeErrorModel
+    from theodolite_comp.method.attitude_errors import AttitudeErrors
     from theodolite_comp.method.compensation import CompensationResult, MeasurementNoise
     from theodolite_comp.method.covariance import ParameterCovariance
     from theodolite_comp.method.estimator_choice import (
@@ -53,6 +54,7 @@ if TYPE_CHECKING:
 #: Where each public name lives (module, relative to ``theodolite_comp``).
 _HOMES: dict[str, str] = {
     "AttitudeErrorModel": "method.attitude_error",
+    "AttitudeErrors": "method.attitude_errors",
     "AttitudeDerivatives": "method.attitude",
     "Observations": "method.residuals",
     "time_blocks": "method.residuals",
@@ -81,6 +83,7 @@ __all__ = [
     "ESTIMATORS",
     "AttitudeDerivatives",
     "AttitudeErrorModel",
+    "AttitudeErrors",
     "AttitudeEstimate",
     "CompensationResult",
     "DeterminationRule",
