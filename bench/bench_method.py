@@ -111,8 +111,9 @@ def main() -> None:
         ok = "yes" if seconds < target else "NO"
         print(f"{name:<27}{seconds:>9.3f}{rate:>14,.0f}{peak:>10.1f}{target:>10.2f}  {ok}")
     print(
-        f"(regression result: ErrR={res.err_roll / ARCSEC:.2f}″ ErrP={res.err_pitch / ARCSEC:.2f}″ "
-        f"ErrH={res.err_heading / ARCSEC:.2f}″; true 15, -20, 50)"
+        f"(regression result: ErrR={res.errors.roll / ARCSEC:.2f}″ "
+        f"ErrP={res.errors.pitch / ARCSEC:.2f}″ "
+        f"ErrH={res.errors.heading / ARCSEC:.2f}″; true 15, -20, 50)"
     )
 
 

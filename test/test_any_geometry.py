@@ -78,7 +78,7 @@ def check_calibration(pre: ScenarioInputs, mission: ScenarioInputs) -> str:
     """Regress `pre` by auto and hold the result and the compensated mission to the truth."""
     outcome = regress(pre.observations(), pre.settings, pre.gps_epochs())
     r = outcome.result
-    dev = (np.array([r.err_roll, r.err_pitch, r.err_heading]) - pre.true_mean_error()) / ARCSEC
+    dev = (r.errors.as_array() - pre.true_mean_error()) / ARCSEC
     assert np.all(np.abs(dev) <= RECOVERY_ARCSEC), (r.estimator, dev)
     model = AttitudeErrorModel.from_estimate(r, "test")
     got = mission.rms_after_arcsec(mission.compensate(model))
@@ -166,10 +166,10 @@ def test_planned_layout_keeps_the_papers_numbers() -> None:
         fusion_pitch=weights.fusion_pitch if weights else 0.5,
         fusion_roll=weights.fusion_roll if weights else 0.5,
     )
-    expected = (today.err_roll, today.err_pitch, today.err_heading)
+    expected = today.errors.as_tuple()
     assert auto.estimator == paper.estimator == "segmented"
-    assert (auto.err_roll, auto.err_pitch, auto.err_heading) == expected
-    assert (paper.err_roll, paper.err_pitch, paper.err_heading) == expected
+    assert auto.errors.as_tuple() == expected
+    assert paper.errors.as_tuple() == expected
 
 
 def test_stated_standard_errors_are_honest() -> None:
@@ -178,7 +178,7 @@ def test_stated_standard_errors_are_honest() -> None:
     for seed in range(40):
         pre = coastal(100 + seed, 3, power_on_s=14400.0)
         r = regress(pre.observations(), pre.settings, pre.gps_epochs()).result
-        devs.append(np.array([r.err_roll, r.err_pitch, r.err_heading]) - pre.true_mean_error())
+        devs.append(r.errors.as_array() - pre.true_mean_error())
         sigmas.append(np.array(r.sigmas))
     d, s = np.abs(np.array(devs)), np.array(sigmas)
     within_1 = float(np.mean(d <= s))

@@ -55,7 +55,7 @@ def test_live_calibration_matches_offline_regress(tmp_path: Path, rclpy_context:
         settings,
         paired_gps_epochs(data.gps1, data.gps2, data.attitude),
     ).result
-    offline_err = to_arcsec([offline.err_roll, offline.err_pitch, offline.err_heading])
+    offline_err = to_arcsec(list(offline.errors))
 
     url = f"sqlite:///{tmp_path / 'regression.db'}"
     node = CalibrationNode(

@@ -248,7 +248,7 @@ def test_extrapolate_from_the_database(db_url: str) -> None:
             db.store(make_record(f"s{i}", ks=ks, errors=(value, value, value)))
         fit = db.extrapolate(0.76, 3600.0)
         assert fit.roll.coefficients == pytest.approx(truth, abs=1e-9 * ARCSEC)
-        assert fit.estimate.err_heading == pytest.approx(
+        assert fit.estimate.errors.heading == pytest.approx(
             truth[0] * 0.76**2 + truth[1] * 0.76 + truth[2], abs=1e-9 * ARCSEC
         )
         with pytest.raises(EstimationError, match="distinct Ks"):

@@ -414,7 +414,7 @@ def test_premission_blends_when_no_attempt_agrees(demo: DemoResult, tmp_path: Pa
     wt = pre.extrapolations[-1].value
     assert wt is not None and pre.outcome is not None
     for axis in ("roll", "pitch", "heading"):
-        expected = 0.8 * getattr(fj, f"err_{axis}") + 0.2 * getattr(wt, f"err_{axis}")
+        expected = 0.8 * getattr(fj, f"err_{axis}") + 0.2 * getattr(wt.errors, axis)
         assert getattr(pre.outcome, f"err_{axis}") == pytest.approx(expected, abs=1e-12)
 
 

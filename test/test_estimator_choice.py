@@ -87,10 +87,10 @@ def test_full_layout_auto_is_the_papers_segmented_regression() -> None:
     segments = fit_segments(obs, SegmentOptions(min_samples=20))
     paper = fuse_segments(segments)  # ∂ = 0.5 without GPS weights
     assert auto.estimator == "segmented"
-    assert (auto.err_roll, auto.err_pitch, auto.err_heading) == (
-        paper.err_roll,
-        paper.err_pitch,
-        paper.err_heading,
+    assert auto.errors.as_tuple() == (
+        paper.errors.roll,
+        paper.errors.pitch,
+        paper.errors.heading,
     )
     assert auto.fusion_roll == auto.fusion_pitch == 0.5
 
@@ -106,9 +106,7 @@ def test_no_segment_filled_gives_the_joint_fit_and_the_truth() -> None:
     assert est.estimator == "joint" and est.method == "joint"
     assert est.joint is not None and est.segmented is None
     assert math.isnan(est.fusion_roll) and math.isnan(est.fusion_pitch)
-    for got, sigma, true in zip(
-        (est.err_roll, est.err_pitch, est.err_heading), est.sigmas, TRUE, strict=True
-    ):
+    for got, sigma, true in zip(est.errors.as_tuple(), est.sigmas, TRUE, strict=True):
         assert abs(got - true) < 4 * sigma, (got / ARCSEC, sigma / ARCSEC)
         assert sigma < 0.5 * ARCSEC
     assert any("joint robust fit" in n for n in est.notes)
@@ -129,8 +127,8 @@ def test_one_segment_short_fuses_one_sided_and_says_so() -> None:
     assert est.estimator == "roll=segmented pitch=one-sided:E heading=segmented"
     assert est.fusion_pitch == 0.0
     assert est.survey is not None
-    assert est.err_pitch == est.survey.fits["ErrP_E"].value  # ∂P = 0: ErrP_E alone
-    assert abs(est.err_pitch - TRUE[1]) < 4 * est.err_pitch_stddev
+    assert est.errors.pitch == est.survey.fits["ErrP_E"].value  # ∂P = 0: ErrP_E alone
+    assert abs(est.errors.pitch - TRUE[1]) < 4 * est.stddev.pitch
     assert any("one-sided" in n for n in est.notes)
 
 
@@ -210,7 +208,7 @@ def test_exact_model_recovers_noise_free_errors_to_the_microarcsecond() -> None:
     big = (24 * ARCSEC, -24 * ARCSEC, 72 * ARCSEC)  # the paper's bounds: second order matters
     obs = observations_at(A, E, errors=big, noise=0.0, seed=7)
     fit = joint_robust_fit(obs, RobustFitOptions(loss="linear"))
-    got = np.array([fit.err_roll, fit.err_pitch, fit.err_heading])
+    got = fit.errors.as_array()
     assert np.max(np.abs(got - np.array(big))) < 1e-6 * ARCSEC
 
 
@@ -253,7 +251,7 @@ def test_blocked_errors_grow_with_correlated_noise() -> None:
     blocked = joint_robust_fit(
         shifted, RobustFitOptions(loss="linear"), blocks=np.arange(3000) // 30
     )
-    assert blocked.err_heading_stddev > 3 * per_sample.err_heading_stddev
+    assert blocked.stddev.heading > 3 * per_sample.stddev.heading
     assert blocked.n_blocks == 100
 
 

@@ -185,9 +185,7 @@ def test_fit_extrapolation_recovers_three_quadratics_from_records() -> None:
     assert "r104" in extrapolation.calibration_ids
     estimate = extrapolation.estimate
     assert estimate.ks == 0.76
-    assert (estimate.err_roll, estimate.err_pitch, estimate.err_heading) == pytest.approx(
-        truth_at(0.76), abs=1e-9 * ARCSEC
-    )
+    assert estimate.errors.as_tuple() == pytest.approx(truth_at(0.76), abs=1e-9 * ARCSEC)
     assert not estimate.outside_range
     assert extrapolation.at(9.0).outside_range
 

@@ -105,7 +105,7 @@ def test_recovers_weights_within_three_sigma() -> None:
     assert fw.rms_disagreement_after < fw.rms_disagreement_before
     assert fw.heading_source == "eq9"
     # The fused errors are Eq. 9 with the estimated weights.
-    assert math.isclose(fw.err_pitch, fw.fusion_pitch * P_A + (1 - fw.fusion_pitch) * P_E)
+    assert math.isclose(fw.errors.pitch, fw.fusion_pitch * P_A + (1 - fw.fusion_pitch) * P_E)
 
 
 def test_fixed_heading_is_used() -> None:
@@ -120,7 +120,7 @@ def test_fixed_heading_is_used() -> None:
         err_heading=TRUE[2],
     )
     assert fw.heading_source == "given"
-    assert fw.err_heading == TRUE[2]
+    assert fw.errors.heading == TRUE[2]
     assert not fw.fallback, fw.reason
     assert abs(fw.fusion_pitch - WP) < 3 * fw.fusion_pitch_stddev
     assert abs(fw.fusion_roll - WR) < 3 * fw.fusion_roll_stddev
@@ -198,6 +198,6 @@ def test_kept_results_change_no_bit(monkeypatch: pytest.MonkeyPatch, noise_m: fl
         "fusion_roll",
         "fusion_pitch_stddev",
         "fusion_roll_stddev",
-        "err_heading",
     ):
         assert getattr(kept, field).hex() == getattr(computed, field).hex(), field
+    assert [v.hex() for v in kept.errors] == [v.hex() for v in computed.errors]

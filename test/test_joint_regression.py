@@ -27,9 +27,9 @@ def check_within_three_sigma(
     res: ReferenceFitResult, true: tuple[float, float, float] = TRUE
 ) -> None:
     for est, sig, t in (
-        (res.err_roll, res.err_roll_stddev, true[0]),
-        (res.err_pitch, res.err_pitch_stddev, true[1]),
-        (res.err_heading, res.err_heading_stddev, true[2]),
+        (res.errors.roll, res.stddev.roll, true[0]),
+        (res.errors.pitch, res.stddev.pitch, true[1]),
+        (res.errors.heading, res.stddev.heading, true[2]),
     ):
         assert abs(est - t) < 3 * sig, (est / ARCSEC, sig / ARCSEC, t / ARCSEC)
         assert sig < 0.5 * ARCSEC
@@ -62,7 +62,7 @@ def test_conventional_matches_numpy_lstsq_by_hand() -> None:
     r = y - x @ beta
     cov = (r @ r) / (100 - 3) * np.linalg.inv(x.T @ x)
     res = conventional_regression(obs)
-    assert np.allclose([res.err_roll, res.err_pitch, res.err_heading], beta, atol=1e-15)
+    assert np.allclose(list(res.errors), beta, atol=1e-15)
     assert np.allclose(res.covariance, cov, rtol=1e-9)
     assert np.array_equal(design_matrix(obs), x)
     assert res.method == "conventional"
@@ -79,14 +79,14 @@ def test_robust_fit_resists_outliers() -> None:
     check_within_three_sigma(robust)
     plain = conventional_regression(dirty)
     # OLS is dragged by the outliers: its errors are much larger.
-    assert plain.err_heading_stddev > 3 * robust.err_heading_stddev
+    assert plain.stddev.heading > 3 * robust.stddev.heading
 
 
 def test_bounds_are_enforced_and_reported() -> None:
     big = (15 * ARCSEC, -20 * ARCSEC, 100 * ARCSEC)  # ErrH beyond the paper's 72″
     res = joint_robust_fit(eq6_observations(2000, big, seed=5), RobustFitOptions(bound_factor=1.0))
     assert res.at_bound == (False, False, True)
-    assert math.isclose(res.err_heading, 72 * ARCSEC, rel_tol=1e-9)
+    assert math.isclose(res.errors.heading, 72 * ARCSEC, rel_tol=1e-9)
     res = joint_robust_fit(eq6_observations(2000, big, seed=5))  # default widening x3
     assert res.at_bound == (False, False, False)
 

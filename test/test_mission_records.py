@@ -22,6 +22,7 @@ from test_database import db_url, make_record  # noqa: F401 (the fixture)
 from theodolite_comp.database import SCHEMA_VERSION, RegressionDatabase, migrations
 from theodolite_comp.errors import DatabaseError, EstimationError, InputError
 from theodolite_comp.method.angles import ARCSEC
+from theodolite_comp.method.attitude_errors import AttitudeErrors
 from theodolite_comp.method.covariance import ParameterCovariance
 from theodolite_comp.method.extrapolation import ExtrapolatedErrors
 from theodolite_comp.method.motion_terms import MotionModel
@@ -102,8 +103,8 @@ def test_eq14_takes_a_missions_terms_but_not_its_constants() -> None:
     with_mission = fit_extrapolation([*calibrations, mission], 2.0)
     without = fit_extrapolation(calibrations, 2.0)
     at = with_mission.at(2.0)
-    assert at.err_roll == pytest.approx(without.at(2.0).err_roll, rel=1e-12)
-    assert at.err_heading == pytest.approx(without.at(2.0).err_heading, rel=1e-12)
+    assert at.errors.roll == pytest.approx(without.at(2.0).errors.roll, rel=1e-12)
+    assert at.errors.heading == pytest.approx(without.at(2.0).errors.heading, rel=1e-12)
     assert with_mission.motion is not None and "mission-1" in with_mission.motion.calibration_ids
 
 
@@ -208,9 +209,7 @@ def _estimate(c: float) -> RegressionEstimate:
         ("err_roll", "err_pitch", "err_heading", TERM), np.diag([ARCSEC**2] * 3 + [1e-10])
     )
     return RegressionEstimate(
-        err_roll=10 * ARCSEC,
-        err_pitch=-8 * ARCSEC,
-        err_heading=40 * ARCSEC,
+        errors=AttitudeErrors(10 * ARCSEC, -8 * ARCSEC, 40 * ARCSEC),
         samples=500,
         fusion_roll=0.5,
         fusion_pitch=0.5,

@@ -186,9 +186,11 @@ def test_a_campaign_carries_the_terms_to_another_sea_state(
     wt = fit_extrapolation(records, ks, 1800.0).estimate
     assert wt.motion is not None
     model = AttitudeErrorModel(
-        wt.err_roll, wt.err_pitch, wt.err_heading, calibration_id="wt", motion=wt.motion
+        wt.errors.roll, wt.errors.pitch, wt.errors.heading, calibration_id="wt", motion=wt.motion
     )
-    constants = AttitudeErrorModel(wt.err_roll, wt.err_pitch, wt.err_heading, calibration_id="c")
+    constants = AttitudeErrorModel(
+        wt.errors.roll, wt.errors.pitch, wt.errors.heading, calibration_id="c"
+    )
     after = mission.rms_after_arcsec(mission.compensate(model))
     without = mission.rms_after_arcsec(mission.compensate(constants))
     floor = mission.floor_rms_arcsec()

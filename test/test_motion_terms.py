@@ -146,7 +146,7 @@ def test_selection_keeps_the_true_terms_and_recovers_them(truth: dict[str, float
         k = result.motion_terms.index(name)
         got, sigma = result.motion.coefficients[k], result.motion_sigmas[k]
         assert abs(got - c) <= 4 * sigma + 0.02 * abs(c), (name, got, c, sigma)
-    dev = np.array([result.err_roll, result.err_pitch, result.err_heading]) - CONSTANTS
+    dev = result.errors.as_array() - CONSTANTS
     assert np.all(np.abs(dev) < 1.0 * ARCSEC), dev / ARCSEC
     kept = [v for v in result.motion_selection.verdicts if v.kept]  # type: ignore[union-attr]
     assert all("held-out RMS -" in v.reason for v in kept)
@@ -198,7 +198,7 @@ def test_compensation_with_the_terms_reaches_the_noise() -> None:
         time_offset = 0.0
 
         def __init__(self, r: object) -> None:
-            self.err_roll, self.err_pitch, self.err_heading = r.err_roll, r.err_pitch, r.err_heading  # type: ignore[attr-defined]
+            self.err_roll, self.err_pitch, self.err_heading = r.errors  # type: ignore[attr-defined]
             self.motion = getattr(r, "motion", None)
             self.covariance = ParameterCovariance.of(r.parameters, r.covariance)  # type: ignore[attr-defined]
 

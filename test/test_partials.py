@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 
 from theodolite_comp.errors import InputError
 from theodolite_comp.method.angles import ARCSEC
+from theodolite_comp.method.attitude_errors import AttitudeErrors
 from theodolite_comp.method.frames import deck_to_station
 from theodolite_comp.method.partials import angle_errors, attitude_partials
 
@@ -90,7 +91,7 @@ def test_zenith_stays_finite() -> None:
 
 def test_eq6_at_test_vector() -> None:
     er, ep, eh = 24 * ARCSEC, -24 * ARCSEC, 72 * ARCSEC
-    ea, ee = angle_errors(A0, E0, R0, P0, err_roll=er, err_pitch=ep, err_heading=eh)
+    ea, ee = angle_errors(A0, E0, R0, P0, AttitudeErrors(er, ep, eh))
     tol = 3e-6 * ARCSEC  # 5e-8 of printed-digit error times 48″
     assert abs(float(ea) - (0.0303843 * er + 0.1307495 * ep + eh)) < tol
     assert abs(float(ee) - (-0.9848088 * er - 0.1657949 * ep)) < tol
@@ -100,11 +101,11 @@ def test_eq6_is_first_order_of_the_exact_transform() -> None:
     er, ep, eh = 24 * ARCSEC, -24 * ARCSEC, 72 * ARCSEC
     ca, ce = deck_to_station(A0, E0, R0, P0, H0)
     ca_t, ce_t = deck_to_station(A0, E0, R0 - er, P0 - ep, H0 - eh)
-    ea, ee = angle_errors(A0, E0, R0, P0, err_roll=er, err_pitch=ep, err_heading=eh)
+    ea, ee = angle_errors(A0, E0, R0, P0, AttitudeErrors(er, ep, eh))
     assert abs(float(ca - ca_t) - float(ea)) < 0.01 * ARCSEC
     assert abs(float(ce - ce_t) - float(ee)) < 0.01 * ARCSEC
 
 
 def test_bad_error_value() -> None:
-    with pytest.raises(InputError, match="err_pitch"):
-        angle_errors(A0, E0, R0, P0, err_roll=0.0, err_pitch=math.nan, err_heading=0.0)
+    with pytest.raises(InputError, match=r"errors\.pitch"):
+        angle_errors(A0, E0, R0, P0, AttitudeErrors(0.0, math.nan, 0.0))

@@ -13,6 +13,7 @@ import pytest
 
 from theodolite_comp.database import RegressionDatabase
 from theodolite_comp.errors import DatabaseError, EstimationError, InputError, TransitionError
+from theodolite_comp.method.attitude_errors import AttitudeErrors
 from theodolite_comp.method.extrapolation import ExtrapolatedErrors
 from theodolite_comp.method.sea_state import SeaState, estimate_sea_state
 from theodolite_comp.procedure.attempt_records import RegressionEstimate
@@ -57,9 +58,7 @@ def estimate(
     roll: float, pitch: float, heading: float, *, se: float | None = None
 ) -> RegressionEstimate:
     return RegressionEstimate(
-        err_roll=roll * ARCSEC,
-        err_pitch=pitch * ARCSEC,
-        err_heading=heading * ARCSEC,
+        errors=AttitudeErrors(roll * ARCSEC, pitch * ARCSEC, heading * ARCSEC),
         samples=MIN_SAMPLES,
         fusion_roll=0.6,
         fusion_pitch=0.5,
@@ -78,12 +77,8 @@ def estimate(
 def wt(roll: float, pitch: float, heading: float, ks: float = 0.76) -> ExtrapolatedErrors:
     return ExtrapolatedErrors(
         ks=ks,
-        err_roll=roll * ARCSEC,
-        err_pitch=pitch * ARCSEC,
-        err_heading=heading * ARCSEC,
-        err_roll_stddev=2 * ARCSEC,
-        err_pitch_stddev=2 * ARCSEC,
-        err_heading_stddev=3 * ARCSEC,
+        errors=AttitudeErrors(roll * ARCSEC, pitch * ARCSEC, heading * ARCSEC),
+        stddev=AttitudeErrors(2 * ARCSEC, 2 * ARCSEC, 3 * ARCSEC),
         outside_range=False,
         points=6,
     )
@@ -141,9 +136,9 @@ class Fakes:
         self.stored.append(record)
 
     def rescore(
-        self, batches: Sequence[Batch], r: float, p: float, h: float, /, motion: object = None
+        self, batches: Sequence[Batch], errors: AttitudeErrors, /, motion: object = None
     ) -> tuple[float, float]:
-        self.rescored.append((r, p, h))
+        self.rescored.append(errors.as_tuple())
         return (7 * ARCSEC, 3 * ARCSEC)
 
 
@@ -313,10 +308,14 @@ def test_exhausted_attempts_blend_by_eq_15() -> None:
     assert pm.outcome == blended
     last = fj[-1]
     # Eq. 15, by hand: 0.8·fj + 0.2·wt with fj the latest observation.
-    assert blended.err_roll == pytest.approx(0.8 * last.err_roll + 0.2 * extrapolated.err_roll)
-    assert blended.err_pitch == pytest.approx(0.8 * last.err_pitch + 0.2 * extrapolated.err_pitch)
+    assert blended.err_roll == pytest.approx(
+        0.8 * last.errors.roll + 0.2 * extrapolated.errors.roll
+    )
+    assert blended.err_pitch == pytest.approx(
+        0.8 * last.errors.pitch + 0.2 * extrapolated.errors.pitch
+    )
     assert blended.err_heading == pytest.approx(
-        0.8 * last.err_heading + 0.2 * extrapolated.err_heading
+        0.8 * last.errors.heading + 0.2 * extrapolated.errors.heading
     )
     assert blended.err_roll == pytest.approx((0.8 * 29 + 0.2 * 12) * ARCSEC, rel=1e-12)
     assert blended.err_heading_stddev == pytest.approx(math.hypot(0.8 * 1.0, 0.2 * 3 * ARCSEC))
@@ -643,8 +642,8 @@ def test_config_validation(overrides: dict[str, object], field: str) -> None:
 
 
 def test_regression_estimate_must_be_finite() -> None:
-    with pytest.raises(InputError, match="err_pitch"):
-        RegressionEstimate(err_roll=0.0, err_pitch=math.nan, err_heading=0.0, samples=1)
+    with pytest.raises(InputError, match=r"errors\.pitch"):
+        RegressionEstimate(errors=AttitudeErrors(0.0, math.nan, 0.0), samples=1)
 
 
 # -- wired to the real sea state, database and extrapolation ----------------------------
@@ -704,7 +703,7 @@ def test_wired_to_the_real_modules(tmp_path: Path) -> None:
         close = on_curve(expected_ks) + 1.0 * ARCSEC  # within the 5″ tolerance
 
         def regress(batches: Sequence[AttitudeBatch]) -> RegressionEstimate:
-            return RegressionEstimate(err_roll=close, err_pitch=close, err_heading=close, samples=1)
+            return RegressionEstimate(errors=AttitudeErrors(close, close, close), samples=1)
 
         clock = FakeClock()
         pm: PreMission[AttitudeBatch] = PreMission(

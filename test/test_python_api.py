@@ -104,9 +104,9 @@ def test_fit_gives_the_production_calibrations_numbers(example: dict[str, Any]) 
     outcome = regress(batch, load_settings(REPO / "config" / "theodolite_comp.yaml"))
     record = outcome.estimate()
     assert (model.err_roll, model.err_pitch, model.err_heading) == (
-        record.err_roll,
-        record.err_pitch,
-        record.err_heading,
+        record.errors.roll,
+        record.errors.pitch,
+        record.errors.heading,
     )
     assert model.covariance == record.covariance
     assert (

@@ -73,12 +73,10 @@ def test_hand_computed_case() -> None:
         assert math.isclose(fit.value, b, rel_tol=1e-12, abs_tol=1e-18)
         assert math.isclose(fit.stddev, se, rel_tol=1e-9)
     assert math.isclose(s.err_heading_initial, h0, rel_tol=1e-12)
-    assert math.isclose(res.err_pitch, err_p, rel_tol=1e-12)
-    assert math.isclose(res.err_roll, err_r, rel_tol=1e-12)
-    assert math.isclose(res.err_heading, err_h, rel_tol=1e-12)
-    assert math.isclose(
-        res.err_pitch_stddev, math.hypot(wp * p_a[1], (1 - wp) * p_e[1]), rel_tol=1e-12
-    )
+    assert math.isclose(res.errors.pitch, err_p, rel_tol=1e-12)
+    assert math.isclose(res.errors.roll, err_r, rel_tol=1e-12)
+    assert math.isclose(res.errors.heading, err_h, rel_tol=1e-12)
+    assert math.isclose(res.stddev.pitch, math.hypot(wp * p_a[1], (1 - wp) * p_e[1]), rel_tol=1e-12)
     assert res.heading_estimator == "mean"
     assert res.method == "segmented"
 
@@ -96,8 +94,8 @@ def test_heading_eq9_function() -> None:
     obs = hand_observations()
     res = segmented_regression(obs, options=SegmentOptions(min_samples=3))
     assert math.isclose(
-        heading_error_eq9(obs, err_pitch=res.err_pitch, err_roll=res.err_roll),
-        res.err_heading,
+        heading_error_eq9(obs, err_pitch=res.errors.pitch, err_roll=res.errors.roll),
+        res.errors.heading,
         rel_tol=1e-12,
     )
 
@@ -109,9 +107,9 @@ def test_recovers_known_errors_within_three_sigma(
 ) -> None:
     res = segmented_regression(builder(20000, TRUE, seed=seed))
     for est, sig, true in (
-        (res.err_roll, res.err_roll_stddev, TRUE[0]),
-        (res.err_pitch, res.err_pitch_stddev, TRUE[1]),
-        (res.err_heading, res.err_heading_stddev, TRUE[2]),
+        (res.errors.roll, res.stddev.roll, TRUE[0]),
+        (res.errors.pitch, res.stddev.pitch, TRUE[1]),
+        (res.errors.heading, res.stddev.heading, TRUE[2]),
     ):
         assert abs(est - true) < 3 * sig
         assert sig < 1.0 * ARCSEC  # and the sigma is not inflated into meaninglessness
@@ -122,8 +120,8 @@ def test_standard_errors_are_honest() -> None:
     est, sig = [], []
     for seed in range(40):
         r = segmented_regression(eq6_observations(4000, TRUE, seed=100 + seed))
-        est.append((r.err_roll, r.err_pitch, r.err_heading))
-        sig.append((r.err_roll_stddev, r.err_pitch_stddev, r.err_heading_stddev))
+        est.append(r.errors.as_tuple())
+        sig.append(r.stddev.as_tuple())
     ratio = np.std(est, axis=0, ddof=1) / np.mean(sig, axis=0)
     assert np.all(ratio > 0.6), ratio
     assert np.all(ratio < 1.6), ratio
@@ -133,8 +131,8 @@ def test_fusion_weights_change_the_result() -> None:
     seg = fit_segments(eq6_observations(5000, TRUE, seed=9))
     a = fuse_segments(seg, fusion_pitch=1.0, fusion_roll=1.0)
     e = fuse_segments(seg, fusion_pitch=0.0, fusion_roll=0.0)
-    assert a.err_pitch == seg.pitch_a.value
-    assert e.err_roll == seg.roll_e.value
+    assert a.errors.pitch == seg.pitch_a.value
+    assert e.errors.roll == seg.roll_e.value
     with pytest.raises(InputError, match="fusion_pitch: expected a value in \\[0, 1\\]"):
         fuse_segments(seg, fusion_pitch=1.5)
 

@@ -32,7 +32,7 @@ def test_segmented_regression_recovers_injected_biases(kind: str, sea_state: int
         ce_true=th.ce_true,
     )
     result = segmented_regression.segmented_regression(obs)
-    estimate = np.array([result.err_roll, result.err_pitch, result.err_heading])
+    estimate = result.errors.as_array()
     injected = np.array(s.truth.constant_bias)
     assert np.abs(injected).min() > 5.0 * ARCSEC  # something to find
     np.testing.assert_allclose(estimate, injected, atol=2.0 * ARCSEC)

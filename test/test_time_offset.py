@@ -25,6 +25,7 @@ from theodolite_comp.database import RegressionDatabase
 from theodolite_comp.method.angles import ARCSEC
 from theodolite_comp.method.attitude import attitude_derivatives
 from theodolite_comp.method.attitude_error import AttitudeErrorModel
+from theodolite_comp.method.attitude_errors import AttitudeErrors
 from theodolite_comp.method.error_terms import TIME_OFFSET, ErrorTerms
 from theodolite_comp.method.frames import deck_to_station
 from theodolite_comp.method.joint_regression import RobustFitOptions, joint_robust_fit
@@ -121,9 +122,9 @@ def test_joint_fit_recovers_the_offset_and_the_errors_exactly_without_noise() ->
     fit = joint_robust_fit(obs, RobustFitOptions(loss="linear"), terms=ErrorTerms(time_offset=True))
     assert fit.parameters == ("err_roll", "err_pitch", "err_heading", TIME_OFFSET)
     assert abs(fit.value(TIME_OFFSET) - tau) < 1e-8
-    assert max(abs(fit.err_roll - er), abs(fit.err_pitch - ep), abs(fit.err_heading - eh)) < (
-        1e-4 * ARCSEC
-    )
+    assert max(
+        abs(fit.errors.roll - er), abs(fit.errors.pitch - ep), abs(fit.errors.heading - eh)
+    ) < (1e-4 * ARCSEC)
     with pytest.raises(Exception, match="no attitude rates"):
         joint_robust_fit(
             Observations(A=A, E=E, R=R, P=P, H=H, err_a=obs.err_a, err_e=obs.err_e),
@@ -207,10 +208,8 @@ def test_no_offset_changes_nothing_and_is_found_within_its_sigma() -> None:
         within.append(abs(r.time_offset_estimate) <= r.time_offset_stddev)
         assert abs(r.time_offset_estimate) <= 3 * r.time_offset_stddev
         assert with_tau.time_offset == 0.0 and r.time_offset_status == "not significant"
-        a = np.array([r.err_roll, r.err_pitch, r.err_heading])
-        b = np.array(
-            [without.result.err_roll, without.result.err_pitch, without.result.err_heading]
-        )
+        a = r.errors.as_array()
+        b = np.array(list(without.result.errors))
         relative.append(float(np.max(np.abs(a - b) / np.abs(b))))
         got = mission.rms_after_arcsec(mission.compensate(calibrated(pre)))
         before = mission.rms_after_arcsec(mission.compensate(calibrated(pre, estimate=False)))
@@ -268,9 +267,7 @@ def test_a_jump_of_the_offset_between_attempts_is_reported() -> None:
     def fake_regress(batches: object, /) -> RegressionEstimate:
         tau, sigma = next(offsets)
         return RegressionEstimate(
-            err_roll=1e-5,
-            err_pitch=1e-5,
-            err_heading=1e-4,
+            errors=AttitudeErrors(1e-5, 1e-5, 1e-4),
             samples=10,
             time_offset=tau,
             time_offset_stddev=sigma,

@@ -119,7 +119,7 @@ class ResultRow(Base):
     message: Mapped[str] = mapped_column(Text)
     samples: Mapped[int] = mapped_column(Integer)
     heading_estimator: Mapped[str] = mapped_column(String(8))
-    # CalibrationResult's floats: NULL is NaN.
+    # CalibrationResult's floats: NULL is NaN (one column each, not one AttitudeErrors).
     err_roll: Mapped[float | None] = mapped_column(Double)
     err_pitch: Mapped[float | None] = mapped_column(Double)
     err_heading: Mapped[float | None] = mapped_column(Double)

@@ -192,7 +192,7 @@ def run_coastal(
             mission,
             AttitudeErrorModel.from_estimate(ols, "conventional"),
             "",
-            (ols.err_roll_stddev, ols.err_pitch_stddev, ols.err_heading_stddev),
+            ols.stddev.as_tuple(),
         )
     results["floor"] = _result(mission, floor_model(mission), "", _NAN3)
     truth = floor_model(run)

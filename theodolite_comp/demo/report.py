@@ -353,7 +353,7 @@ def premission_lines(pre: PreMissionResult) -> list[str]:
         call = calls.get(round(record.sea_state_ks, 12))
         wt = call.value if call is not None else None
         wt_text = (
-            f"{_arcsec3((wt.err_roll, wt.err_pitch, wt.err_heading))} {wt.points:>6}"
+            f"{_arcsec3(wt.errors.as_tuple())} {wt.points:>6}"
             if wt is not None
             else f"{'none':>23}"
         )

@@ -76,14 +76,8 @@ def _extrapolation_json(call: Any) -> dict[str, Any]:
         "power_on_s": call.power_on_s,
         "error": call.error,
         "points": value.points if value else None,
-        "err_arcsec": (
-            _arcsec_list((value.err_roll, value.err_pitch, value.err_heading)) if value else None
-        ),
-        "se_arcsec": (
-            _arcsec_list((value.err_roll_stddev, value.err_pitch_stddev, value.err_heading_stddev))
-            if value
-            else None
-        ),
+        "err_arcsec": (_arcsec_list(value.errors.as_tuple()) if value else None),
+        "se_arcsec": (_arcsec_list(value.stddev.as_tuple()) if value else None),
     }
 
 

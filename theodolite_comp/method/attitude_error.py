@@ -42,6 +42,7 @@ from numpy.typing import ArrayLike
 from theodolite_comp.errors import InputError
 from theodolite_comp.method.angles import ARCSEC, wrap_pi
 from theodolite_comp.method.attitude import AttitudeDerivatives
+from theodolite_comp.method.attitude_errors import AttitudeErrors
 from theodolite_comp.method.compensation import (
     CompensationResult,
     MeasurementNoise,
@@ -76,17 +77,9 @@ class ErrorEstimate(Protocol):
     """What every estimator's result offers (segmented, conventional, joint)."""
 
     @property
-    def err_roll(self) -> float: ...
+    def errors(self) -> AttitudeErrors: ...
     @property
-    def err_pitch(self) -> float: ...
-    @property
-    def err_heading(self) -> float: ...
-    @property
-    def err_roll_stddev(self) -> float: ...
-    @property
-    def err_pitch_stddev(self) -> float: ...
-    @property
-    def err_heading_stddev(self) -> float: ...
+    def stddev(self) -> AttitudeErrors: ...
     @property
     def method(self) -> str: ...
 
@@ -171,6 +164,7 @@ class AttitudeErrorModel:
     read from the covariance (None without one).
     """
 
+    # Three fields, not one AttitudeErrors: the public, katpoint-like API mirrors the record.
     err_roll: float = 0.0
     err_pitch: float = 0.0
     err_heading: float = 0.0
@@ -254,6 +248,11 @@ class AttitudeErrorModel:
         object.__setattr__(self, "covariance", _one_covariance(sigmas, covariance))
 
     @property
+    def errors(self) -> AttitudeErrors:
+        """(ErrR, ErrP, ErrH) as one value, rad."""
+        return AttitudeErrors(self.err_roll, self.err_pitch, self.err_heading)
+
+    @property
     def err_roll_stddev(self) -> float | None:
         """Standard error of ErrR, rad, from the covariance (None: unknown)."""
         return self._sigma("err_roll")
@@ -313,9 +312,7 @@ class AttitudeErrorModel:
             E,
             R,
             P,
-            err_roll=self.err_roll,
-            err_pitch=self.err_pitch,
-            err_heading=self.err_heading,
+            self.errors,
         )
 
     def apply(
@@ -447,11 +444,7 @@ class AttitudeErrorModel:
         """
         estimate = estimate_attitude_errors(observations, estimator=estimator, **options)
         after = residual_rms_after(
-            observations.shifted(estimate.time_offset),
-            estimate.err_roll,
-            estimate.err_pitch,
-            estimate.err_heading,
-            estimate.motion,
+            observations.shifted(estimate.time_offset), estimate.errors, estimate.motion
         )
         return replace(
             cls.from_estimate(estimate, calibration_id),
@@ -478,12 +471,12 @@ class AttitudeErrorModel:
         motion = getattr(estimate, "motion", None)
         alone = matrix is None  # the standard errors alone: a diagonal covariance
         return cls(
-            estimate.err_roll,
-            estimate.err_pitch,
-            estimate.err_heading,
-            err_roll_stddev=estimate.err_roll_stddev if alone else None,
-            err_pitch_stddev=estimate.err_pitch_stddev if alone else None,
-            err_heading_stddev=estimate.err_heading_stddev if alone else None,
+            estimate.errors.roll,
+            estimate.errors.pitch,
+            estimate.errors.heading,
+            err_roll_stddev=estimate.stddev.roll if alone else None,
+            err_pitch_stddev=estimate.stddev.pitch if alone else None,
+            err_heading_stddev=estimate.stddev.heading if alone else None,
             calibration_id=calibration_id,
             method=estimate.method,
             covariance=None if matrix is None else ParameterCovariance.of(names, matrix),
@@ -636,14 +629,12 @@ class AttitudeErrorModel:
 
 def residual_rms_after(
     obs: Observations,
-    err_roll: float,
-    err_pitch: float,
-    err_heading: float,
+    errors: AttitudeErrors,
     motion: MotionModel | None = None,
 ) -> tuple[float, float]:
     """RMS of ErrA, ErrE left after removing Eq. 6's error for the given attitude errors
     (the constants, plus the motion terms (M1) at each sample when given)."""
-    delta = np.tile(np.array([err_roll, err_pitch, err_heading]), (obs.n_samples, 1))
+    delta = np.tile(errors.as_array(), (obs.n_samples, 1))
     if motion is not None:
         delta = delta + motion.error(obs)
     model = _angle_errors(obs.partials, delta[:, 0], delta[:, 1], delta[:, 2])

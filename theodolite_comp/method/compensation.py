@@ -323,6 +323,7 @@ def angle_uncertainty(
 class CalibrationConstants:
     """A calibration's constants and clock offset, without its motion terms (a Calibration)."""
 
+    # Three fields, not one AttitudeErrors: it is a Calibration, read as a record is.
     err_roll: float
     err_pitch: float
     err_heading: float

@@ -63,6 +63,7 @@ from numpy.typing import ArrayLike
 
 from theodolite_comp.errors import EstimationError
 from theodolite_comp.method.angles import ARCSEC
+from theodolite_comp.method.attitude_errors import AttitudeErrors
 from theodolite_comp.method.covariance import (
     ATTITUDE_PARAMETERS,
     correlation_matrix,
@@ -221,9 +222,7 @@ class AttitudeEstimate:
     """(ErrR, ErrP, ErrH) with their covariance and the estimator behind each.
 
     Attributes:
-        err_roll: ErrR, rad.
-        err_pitch: ErrP, rad.
-        err_heading: ErrH, rad.
+        errors: ErrR, ErrP, ErrH, rad.
         covariance: 3x3 covariance of (ErrR, ErrP, ErrH), rad², read-only.
         sources: Per parameter (roll, pitch, heading): "segmented",
             "one-sided:A", "one-sided:E" or "joint".
@@ -253,9 +252,7 @@ class AttitudeEstimate:
             no selection was made).
     """
 
-    err_roll: float
-    err_pitch: float
-    err_heading: float
+    errors: AttitudeErrors
     covariance: FloatArray
     sources: tuple[str, str, str]
     fusion_roll: float
@@ -310,19 +307,9 @@ class AttitudeEstimate:
         return (float(s[0]), float(s[1]), float(s[2]))
 
     @property
-    def err_roll_stddev(self) -> float:
-        """Standard error of ErrR, rad."""
-        return self.sigmas[0]
-
-    @property
-    def err_pitch_stddev(self) -> float:
-        """Standard error of ErrP, rad."""
-        return self.sigmas[1]
-
-    @property
-    def err_heading_stddev(self) -> float:
-        """Standard error of ErrH, rad."""
-        return self.sigmas[2]
+    def stddev(self) -> AttitudeErrors:
+        """Standard errors of (ErrR, ErrP, ErrH), rad (:attr:`sigmas`)."""
+        return AttitudeErrors(*self.sigmas)
 
     @property
     def correlation(self) -> FloatArray:
@@ -410,9 +397,9 @@ def segmented_covariance(result: SegmentedRegressionResult) -> FloatArray:
     ErrP and ErrR through the two means; ErrR and ErrP come from disjoint fits.
     """
     var_r, var_p, var_h = (
-        result.err_roll_stddev**2,
-        result.err_pitch_stddev**2,
-        result.err_heading_stddev**2,
+        result.stddev.roll**2,
+        result.stddev.pitch**2,
+        result.stddev.heading**2,
     )
     seg = result.segments
     c_hr, c_hp = -seg.mean_dar * var_r, -seg.mean_dap * var_p
@@ -518,7 +505,7 @@ def _joint_estimate(
     what: str,
 ) -> AttitudeEstimate:
     """A joint fit as the estimate, refused when it does not determine a constant."""
-    sig = (fit.err_roll_stddev, fit.err_pitch_stddev, fit.err_heading_stddev)
+    sig = fit.stddev.as_tuple()
     names, values = _undetermined(sig, rule.max_sigma)
     if names:
         detail = rule.advise(survey, names)
@@ -526,9 +513,7 @@ def _joint_estimate(
             names, values, f"Limit {rule.max_sigma / ARCSEC:.1f}″ ({what}). {detail}"
         )
     return AttitudeEstimate(
-        err_roll=fit.err_roll,
-        err_pitch=fit.err_pitch,
-        err_heading=fit.err_heading,
+        errors=fit.errors,
         covariance=_readonly(np.array(fit.covariance)),
         sources=("joint", "joint", "joint"),
         fusion_roll=math.nan,
@@ -575,9 +560,7 @@ def _fused(
         notes.append(f"Err{p[0].upper()} one-sided (Eq. 9 with ∂{p[0].upper()} = {w:g})")
     result = fuse_segments(segments, fusion_pitch=w_p, fusion_roll=w_r)
     return AttitudeEstimate(
-        err_roll=result.err_roll,
-        err_pitch=result.err_pitch,
-        err_heading=result.err_heading,
+        errors=result.errors,
         covariance=_readonly(segmented_covariance(result)),
         sources=(sources["roll"], sources["pitch"], "segmented"),
         fusion_roll=w_r,
@@ -688,9 +671,7 @@ def _constant_model(
         # The joint result is the four-parameter fit itself (one fit, one covariance).
         result = replace(
             result,
-            err_roll=tau_fit.err_roll,
-            err_pitch=tau_fit.err_pitch,
-            err_heading=tau_fit.err_heading,
+            errors=tau_fit.errors,
             covariance=_readonly(np.array(tau_fit.covariance[:3, :3])),
             joint=tau_fit,
         )

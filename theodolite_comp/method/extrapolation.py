@@ -42,6 +42,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from theodolite_comp.errors import EstimationError, InputError
+from theodolite_comp.method.attitude_errors import AttitudeErrors
 from theodolite_comp.method.motion_terms import MotionModel
 
 MIN_DISTINCT_KS: Final = 3
@@ -345,22 +346,17 @@ class ExtrapolatedErrors:
 
     Attributes:
         ks: the Ks evaluated at.
-        err_roll, err_pitch, err_heading: the extrapolated errors (rad).
-        err_roll_stddev, err_pitch_stddev, err_heading_stddev: prediction standard errors
-            of an observation under the reference conditions (rad; NaN when a
-            fit has no degree of freedom).
+        errors: the extrapolated ErrR, ErrP, ErrH (rad).
+        stddev: their prediction standard errors of an observation under the reference
+            conditions (rad; NaN when a fit has no degree of freedom).
         outside_range: True when ks lies outside the Ks range of the data.
         points: the number of stored results fitted.
         motion: the motion terms at ks (:class:`MotionTrend`), None: constants only.
     """
 
     ks: float
-    err_roll: float
-    err_pitch: float
-    err_heading: float
-    err_roll_stddev: float
-    err_pitch_stddev: float
-    err_heading_stddev: float
+    errors: AttitudeErrors
+    stddev: AttitudeErrors
     outside_range: bool
     points: int
     motion: MotionModel | None = None
@@ -395,12 +391,8 @@ class Extrapolation:
         fits = (self.roll, self.pitch, self.heading)
         return ExtrapolatedErrors(
             ks=ks,
-            err_roll=self.roll.value(ks),
-            err_pitch=self.pitch.value(ks),
-            err_heading=self.heading.value(ks),
-            err_roll_stddev=self.roll.prediction_standard_error(ks),
-            err_pitch_stddev=self.pitch.prediction_standard_error(ks),
-            err_heading_stddev=self.heading.prediction_standard_error(ks),
+            errors=AttitudeErrors(*(f.value(ks) for f in fits)),
+            stddev=AttitudeErrors(*(f.prediction_standard_error(ks) for f in fits)),
             outside_range=not self.roll.ks_min <= ks <= self.roll.ks_max,
             points=min(f.points for f in fits),
             motion=self.motion.at(ks) if self.motion is not None else None,

@@ -31,6 +31,7 @@ from numpy.typing import ArrayLike
 
 from theodolite_comp.errors import EstimationError
 from theodolite_comp.method.attitude import Attitude
+from theodolite_comp.method.attitude_errors import AttitudeErrors
 from theodolite_comp.method.covariance import rank_deficient
 from theodolite_comp.method.frames import _attitude_matrices
 from theodolite_comp.method.geodesy import Geodetic, enu_to_ecef_rotation, geodetic_to_ecef
@@ -95,9 +96,8 @@ class FusionWeights:
         pitch_fallback: ∂P is the fallback value, not an estimate.
         roll_fallback: ∂R is the fallback value.
         reason: Why a weight fell back ("" when neither did).
-        err_roll: ErrR of Eq. 9 with these weights, rad.
-        err_pitch: ErrP, rad.
-        err_heading: ErrH, rad (Eq. 9 or the given value).
+        errors: ErrR, ErrP of Eq. 9 with these weights and ErrH (Eq. 9 or the given
+            value), rad.
         heading_source: "eq9" or "given".
         n_epochs: Epochs used.
         rms_disagreement_before: RMS |RX_1 - RX_2| with the measured attitude, m.
@@ -111,9 +111,7 @@ class FusionWeights:
     pitch_fallback: bool
     roll_fallback: bool
     reason: str
-    err_roll: float
-    err_pitch: float
-    err_heading: float
+    errors: AttitudeErrors
     heading_source: str
     n_epochs: int
     rms_disagreement_before: float
@@ -340,9 +338,7 @@ def estimate_fusion_weights(
         pitch_fallback=0 not in free,
         roll_fallback=1 not in free,
         reason="; ".join(reasons + ([f"fallback weight {rule.weight:g}"] if reasons else [])),
-        err_roll=err[0],
-        err_pitch=err[1],
-        err_heading=err[2],
+        errors=AttitudeErrors(*err),
         heading_source="eq9" if fixed_h is None else "given",
         n_epochs=n,
         rms_disagreement_before=rms_before,

@@ -33,6 +33,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from theodolite_comp.errors import EstimationError, InputError
 from theodolite_comp.method.angles import ARCSEC, wrap_pi
+from theodolite_comp.method.attitude_errors import AttitudeErrors
 from theodolite_comp.method.covariance import (
     ATTITUDE_PARAMETERS,
     correlation_matrix,
@@ -77,12 +78,8 @@ class ReferenceFitResult:
     """(ErrR, ErrP, ErrH) from a reference estimator.
 
     Attributes:
-        err_roll: ErrR, rad.
-        err_pitch: ErrP, rad.
-        err_heading: ErrH, rad.
-        err_roll_stddev: Standard error of ErrR, rad.
-        err_pitch_stddev: Standard error of ErrP, rad.
-        err_heading_stddev: Standard error of ErrH, rad.
+        errors: ErrR, ErrP, ErrH, rad.
+        stddev: Their standard errors, rad.
         covariance: 3x3 parameter covariance (order R, P, H), rad², read-only.
         n_samples: Observations used (each gives an A and an E row).
         rms_residual_azimuth: RMS of the A rows after the fit, rad.
@@ -99,12 +96,8 @@ class ReferenceFitResult:
         values: Their values (rad, s), in that order.
     """
 
-    err_roll: float
-    err_pitch: float
-    err_heading: float
-    err_roll_stddev: float
-    err_pitch_stddev: float
-    err_heading_stddev: float
+    errors: AttitudeErrors
+    stddev: AttitudeErrors
     covariance: FloatArray
     n_samples: int
     rms_residual_azimuth: float
@@ -185,12 +178,8 @@ def _result(
     n = obs.n_samples
     sig = np.sqrt(np.maximum(np.diag(cov), 0.0))
     return ReferenceFitResult(
-        err_roll=float(x[0]),
-        err_pitch=float(x[1]),
-        err_heading=float(x[2]),
-        err_roll_stddev=float(sig[0]),
-        err_pitch_stddev=float(sig[1]),
-        err_heading_stddev=float(sig[2]),
+        errors=AttitudeErrors(float(x[0]), float(x[1]), float(x[2])),
+        stddev=AttitudeErrors(float(sig[0]), float(sig[1]), float(sig[2])),
         covariance=_readonly(cov),
         n_samples=n,
         rms_residual_azimuth=float(np.sqrt(np.mean(r[:n] ** 2))),

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+from theodolite_comp.method.attitude_errors import AttitudeErrors
 from theodolite_comp.method.frames import (
     AnglePair,
     Vector3,
@@ -154,10 +155,7 @@ def angle_errors(
     E: ArrayLike,
     R: ArrayLike,
     P: ArrayLike,
-    *,
-    err_roll: float,
-    err_pitch: float,
-    err_heading: float,
+    errors: AttitudeErrors,
 ) -> AnglePair:
     """Station-angle errors caused by attitude errors, Eq. 6 (first order).
 
@@ -169,9 +167,7 @@ def angle_errors(
         E: Deck elevation, rad.
         R: Roll (measured), rad.
         P: Pitch (measured), rad.
-        err_roll: ErrR, rad.
-        err_pitch: ErrP, rad.
-        err_heading: ErrH, rad.
+        errors: ErrR, ErrP, ErrH, rad.
 
     Returns:
         ``(ErrA, ErrE)``, rad: what the measured attitude adds to (CA, CE).
@@ -181,9 +177,9 @@ def angle_errors(
     """
     return _angle_errors(
         attitude_partials(A, E, R, P),
-        finite_scalar("err_roll", err_roll),
-        finite_scalar("err_pitch", err_pitch),
-        finite_scalar("err_heading", err_heading),
+        finite_scalar("errors.roll", errors.roll),
+        finite_scalar("errors.pitch", errors.pitch),
+        finite_scalar("errors.heading", errors.heading),
     )
 
 

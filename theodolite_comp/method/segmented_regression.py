@@ -38,6 +38,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from theodolite_comp.errors import InputError, SegmentShortfallError
 from theodolite_comp.method.angles import ARCSEC
+from theodolite_comp.method.attitude_errors import AttitudeErrors
 from theodolite_comp.method.covariance import cr1_correction
 from theodolite_comp.method.residuals import Observations
 from theodolite_comp.method.target_sectors import SEGMENTS, plan_target_sectors
@@ -166,12 +167,8 @@ class SegmentedRegressionResult:
     """Outcome of the segmented dual regression.
 
     Attributes:
-        err_roll: ErrR, rad (measured minus true roll).
-        err_pitch: ErrP, rad.
-        err_heading: ErrH of Eq. 9, rad.
-        err_roll_stddev: Standard error of ErrR, rad.
-        err_pitch_stddev: Standard error of ErrP, rad.
-        err_heading_stddev: Standard error of ErrH, rad.
+        errors: ErrR (measured minus true roll), ErrP, ErrH of Eq. 9, rad.
+        stddev: Their standard errors, rad.
         fusion_pitch: ∂P used.
         fusion_roll: ∂R used.
         heading_estimator: Stage-1 estimator used ("mean" or "rms").
@@ -180,12 +177,8 @@ class SegmentedRegressionResult:
         method: "segmented".
     """
 
-    err_roll: float
-    err_pitch: float
-    err_heading: float
-    err_roll_stddev: float
-    err_pitch_stddev: float
-    err_heading_stddev: float
+    errors: AttitudeErrors
+    stddev: AttitudeErrors
     fusion_pitch: float
     fusion_roll: float
     heading_estimator: str
@@ -498,12 +491,8 @@ def fuse_segments(
     var_q = max(float(g @ c @ g), 0.0)
     var_h = var_q / segments.n_samples + segments.mean_dap**2 * var_p + segments.mean_dar**2 * var_r
     return SegmentedRegressionResult(
-        err_roll=err_roll,
-        err_pitch=err_pitch,
-        err_heading=err_heading,
-        err_roll_stddev=math.sqrt(var_r),
-        err_pitch_stddev=math.sqrt(var_p),
-        err_heading_stddev=math.sqrt(var_h),
+        errors=AttitudeErrors(err_roll, err_pitch, err_heading),
+        stddev=AttitudeErrors(math.sqrt(var_r), math.sqrt(var_p), math.sqrt(var_h)),
         fusion_pitch=wp,
         fusion_roll=wr,
         heading_estimator=segments.heading_estimator,

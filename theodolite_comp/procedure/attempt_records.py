@@ -16,6 +16,7 @@ from typing import Any, Generic, TypeVar
 import numpy as np
 
 from theodolite_comp.errors import InputError
+from theodolite_comp.method.attitude_errors import AttitudeErrors
 from theodolite_comp.method.covariance import ATTITUDE_PARAMETERS, ParameterCovariance
 from theodolite_comp.method.extrapolation import ExtrapolatedErrors
 from theodolite_comp.method.motion_terms import MotionModel
@@ -34,13 +35,12 @@ B = TypeVar("B", bound=Sized)
 class RegressionEstimate(EstimateDetails):
     """What the segmented dual regression (Eq. 7-9) returns for one attempt (rad).
 
-    Only the three errors and the sample count are required; the rest fills
-    the stored record when known.
+    Only the errors (ErrR, ErrP, ErrH) and the sample count are required; the rest
+    fills the stored record when known (their standard errors among the details,
+    the record's fields).
     """
 
-    err_roll: float
-    err_pitch: float
-    err_heading: float
+    errors: AttitudeErrors
     samples: int
     fusion_roll: float = math.nan
     fusion_pitch: float = math.nan
@@ -50,9 +50,9 @@ class RegressionEstimate(EstimateDetails):
     rms_elevation_after: float = math.nan
 
     def __post_init__(self) -> None:
-        for name in ("err_roll", "err_pitch", "err_heading"):
-            if not math.isfinite(getattr(self, name)):
-                raise InputError(f"RegressionEstimate.{name}: must be finite")
+        for name, value in zip(("roll", "pitch", "heading"), self.errors, strict=True):
+            if not math.isfinite(value):
+                raise InputError(f"RegressionEstimate.errors.{name}: must be finite")
 
 
 @dataclass
@@ -78,14 +78,15 @@ class DecidedErrors:
 
     Attributes:
         values: (ErrR, ErrP, ErrH) decided, rad.
-        se: Their standard errors (None where unknown); None: fj's.
+        se: Their standard errors (None where unknown); None: fj's (a tuple, not an
+            AttitudeErrors: each may be unknown).
         rms_after: Residual RMS (azimuth, elevation) after ``values``; None: fj's.
         covariance: Their covariance; None with ``se``: the diagonal of the ``se``
             (correlations unknown).
         motion: Their motion terms; None: fj's.
     """
 
-    values: tuple[float, float, float]
+    values: AttitudeErrors
     se: tuple[float | None, float | None, float | None] | None = None
     rms_after: tuple[float, float] | None = None
     covariance: ParameterCovariance | None = None
@@ -143,9 +144,9 @@ class AttemptRecords:
                 (NaN for a failure without a regression).
         """
         if decided is not None:
-            values = decided.values
+            values = decided.values.as_tuple()
         elif fj is not None:
-            values = (fj.err_roll, fj.err_pitch, fj.err_heading)
+            values = fj.errors.as_tuple()
         else:
             values = (math.nan, math.nan, math.nan)
         details: dict[str, Any] = dict.fromkeys(_MEASURED_DETAILS, math.nan)

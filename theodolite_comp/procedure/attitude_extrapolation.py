@@ -77,6 +77,7 @@ class ExtrapolatedAttitude:
     heading: FloatArray
     valid: NDArray[np.bool_]
     horizon_s: FloatArray
+    # Arrays over the epochs, not one AttitudeErrors (a value of three floats).
     err_roll_stddev: FloatArray
     err_pitch_stddev: FloatArray
     err_heading_stddev: FloatArray

@@ -167,9 +167,7 @@ class RegressionOutcome:
             return fits[name].value if name in fits else None
 
         return RegressionEstimate(
-            err_roll=r.err_roll,
-            err_pitch=r.err_pitch,
-            err_heading=r.err_heading,
+            errors=r.errors,
             samples=r.n_samples,
             fusion_roll=r.fusion_roll,
             fusion_pitch=r.fusion_pitch,
@@ -178,9 +176,9 @@ class RegressionOutcome:
             rms_azimuth_after=self.rms_azimuth_after,
             rms_elevation_after=self.rms_elevation_after,
             heading_estimator="rms" if r.heading_estimator == "rms" else "mean",
-            err_roll_stddev=r.err_roll_stddev,
-            err_pitch_stddev=r.err_pitch_stddev,
-            err_heading_stddev=r.err_heading_stddev,
+            err_roll_stddev=r.stddev.roll,
+            err_pitch_stddev=r.stddev.pitch,
+            err_heading_stddev=r.stddev.heading,
             fusion_roll_stddev=_finite_or_none(w.fusion_roll_stddev)
             if w and not w.roll_fallback
             else None,
@@ -207,8 +205,12 @@ class RegressionOutcome:
 
 
 def _shallow_fields(estimate: RegressionEstimate) -> dict[str, Any]:
-    """The estimate's fields by name (not converted recursively, unlike dataclasses.asdict)."""
-    return {f.name: getattr(estimate, f.name) for f in dataclasses.fields(estimate)}
+    """The estimate's fields by name (not converted recursively, unlike dataclasses.asdict),
+    its errors under the record's three names."""
+    out = {f.name: getattr(estimate, f.name) for f in dataclasses.fields(estimate)}
+    errors = out.pop("errors")
+    out.update(err_roll=errors.roll, err_pitch=errors.pitch, err_heading=errors.heading)
+    return out
 
 
 def _finite_or_none(x: float) -> float | None:
@@ -289,9 +291,7 @@ def regress(
     )
     weights, note = found[-1] if found and result.segmented is not None else (None, "")
     aligned = obs.shifted(result.time_offset)
-    after = residual_rms_after(
-        aligned, result.err_roll, result.err_pitch, result.err_heading, result.motion
-    )
+    after = residual_rms_after(aligned, result.errors, result.motion)
     return RegressionOutcome(
         result,
         weights,
@@ -435,7 +435,8 @@ def record_from_outcome(
     message: str = "",
 ) -> CalibrationRecord:
     """The database/CONTRACT record of an outcome."""
-    # Every field of the estimate is a field of the record, under the same name.
+    # Every field of the estimate is a field of the record, under the same name (the errors
+    # under the three names of theirs).
     return CalibrationRecord(
         calibration_id=calibration_id or new_calibration_id(),
         decision=decision,

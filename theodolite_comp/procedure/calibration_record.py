@@ -267,6 +267,7 @@ class EstimateDetails:
     """
 
     heading_estimator: HeadingEstimator = "mean"
+    # Three fields, not one AttitudeErrors: the record's (CONTRACT.md) names, each may be unknown.
     err_roll_stddev: float | None = None
     err_pitch_stddev: float | None = None
     err_heading_stddev: float | None = None
@@ -321,6 +322,8 @@ class CalibrationRecord(EstimateDetails):
 
     calibration_id: str
     decision: Decision
+    # Three fields, not one AttitudeErrors: CONTRACT.md's CalibrationResult names, serialised
+    # field by field.
     err_roll: float
     err_pitch: float
     err_heading: float

@@ -63,6 +63,7 @@ from theodolite_comp.errors import (
     TransitionError,
 )
 from theodolite_comp.method.angles import ARCSEC
+from theodolite_comp.method.attitude_errors import AttitudeErrors
 from theodolite_comp.method.covariance import ATTITUDE_PARAMETERS, ParameterCovariance
 from theodolite_comp.method.extrapolation import ExtrapolatedErrors
 from theodolite_comp.method.motion_terms import MotionModel
@@ -190,9 +191,7 @@ class Rescorer(Protocol[B_contra]):
     def __call__(
         self,
         batches: Sequence[B_contra],
-        err_roll: float,
-        err_pitch: float,
-        err_heading: float,
+        errors: AttitudeErrors,
         /,
         motion: MotionModel | None = None,
     ) -> tuple[float, float]: ...
@@ -666,8 +665,8 @@ class PreMission(Generic[B]):
         )
         note = f"extrapolated only (Eq. 14 at Ks {ks:.3g}): {why}"
         decided = DecidedErrors(
-            (wt.err_roll, wt.err_pitch, wt.err_heading),
-            se=(wt.err_roll_stddev, wt.err_pitch_stddev, wt.err_heading_stddev),
+            wt.errors,
+            se=wt.stddev.as_tuple(),
             motion=wt.motion,
         )
         record = self._records.record("extrapolated", attempt, note, None, decided)
@@ -679,20 +678,20 @@ class PreMission(Generic[B]):
     ) -> tuple[State, str]:
         """Eq. 15: ``ErrRPH = 0.8·fj + 0.2·wt`` (weights from the config)."""
         k = self.config.fj_weight
-        values = (
-            k * fj.err_roll + (1.0 - k) * wt.err_roll,
-            k * fj.err_pitch + (1.0 - k) * wt.err_pitch,
-            k * fj.err_heading + (1.0 - k) * wt.err_heading,
+        values = AttitudeErrors(
+            k * fj.errors.roll + (1.0 - k) * wt.errors.roll,
+            k * fj.errors.pitch + (1.0 - k) * wt.errors.pitch,
+            k * fj.errors.heading + (1.0 - k) * wt.errors.heading,
         )
         se = (
-            _blend_se(k, fj.err_roll_stddev, wt.err_roll_stddev),
-            _blend_se(k, fj.err_pitch_stddev, wt.err_pitch_stddev),
-            _blend_se(k, fj.err_heading_stddev, wt.err_heading_stddev),
+            _blend_se(k, fj.err_roll_stddev, wt.stddev.roll),
+            _blend_se(k, fj.err_pitch_stddev, wt.stddev.pitch),
+            _blend_se(k, fj.err_heading_stddev, wt.stddev.heading),
         )
         motion = _blend_motion(k, fj.motion, wt.motion)
         after = (math.nan, math.nan)
         if self._rescore is not None:
-            after = self._rescore(attempt.batches, *values, motion=motion)
+            after = self._rescore(attempt.batches, values, motion=motion)
         note = (
             f"blended (Eq. 15: {k:g}·attempt {attempt.number} + {1.0 - k:g}·extrapolation "
             f"at Ks {wt.ks:.3g}): {why}"
@@ -748,9 +747,9 @@ def _time_offset_jump(previous: Attempt[Any] | None, attempt: Attempt[Any]) -> s
 
 def _differences(fj: RegressionEstimate, wt: ExtrapolatedErrors) -> tuple[float, float, float]:
     return (
-        abs(fj.err_roll - wt.err_roll),
-        abs(fj.err_pitch - wt.err_pitch),
-        abs(fj.err_heading - wt.err_heading),
+        abs(fj.errors.roll - wt.errors.roll),
+        abs(fj.errors.pitch - wt.errors.pitch),
+        abs(fj.errors.heading - wt.errors.heading),
     )
 
 
@@ -777,7 +776,7 @@ def _blend_covariance(
     Over the constants and fj's motion terms (whose blended part, like τ's, keeps fj's
     covariance scaled by k²: the extrapolation gives them no standard error).
     """
-    wt_se = (wt.err_roll_stddev, wt.err_pitch_stddev, wt.err_heading_stddev)
+    wt_se = wt.stddev.as_tuple()
     if fj.covariance is None or not all(math.isfinite(v) for v in wt_se):
         return None
     names = (*ATTITUDE_PARAMETERS, *(fj.motion.terms if fj.motion is not None else ()))

@@ -18,6 +18,7 @@ from theodolite_comp.config import Settings
 from theodolite_comp.method.angles import ARCSEC
 from theodolite_comp.method.attitude import Attitude
 from theodolite_comp.method.attitude_error import residual_rms_after
+from theodolite_comp.method.attitude_errors import AttitudeErrors
 from theodolite_comp.method.geodesy import Geodetic
 from theodolite_comp.method.motion_terms import MotionModel
 from theodolite_comp.method.sea_state import SeaState
@@ -119,21 +120,13 @@ def sea_state_of_batches(batches: Sequence[ObservationBatch], /) -> SeaState:
 
 def rescore_batches(
     batches: Sequence[ObservationBatch],
-    err_roll: float,
-    err_pitch: float,
-    err_heading: float,
+    errors: AttitudeErrors,
     /,
     motion: MotionModel | None = None,
 ) -> tuple[float, float]:
     """Residual RMS (azimuth, elevation) after correcting by the given errors (rad) and
     motion terms."""
-    return residual_rms_after(
-        merge_observations([b.observations for b in batches]),
-        err_roll,
-        err_pitch,
-        err_heading,
-        motion,
-    )
+    return residual_rms_after(merge_observations([b.observations for b in batches]), errors, motion)
 
 
 #: Observation windows an attempt may overrun before it fails ("no observation possible").

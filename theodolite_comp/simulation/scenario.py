@@ -324,6 +324,7 @@ class AttitudeData:
     true_roll: FloatArray
     true_pitch: FloatArray
     true_heading: FloatArray
+    # Arrays over the samples, not one AttitudeErrors (a value of three floats).
     err_roll: FloatArray
     err_pitch: FloatArray
     err_heading: FloatArray
@@ -400,6 +401,7 @@ class TheodoliteData:
     true_roll: FloatArray
     true_pitch: FloatArray
     true_heading: FloatArray
+    # Arrays over the samples, not one AttitudeErrors (a value of three floats).
     err_roll: FloatArray
     err_pitch: FloatArray
     err_heading: FloatArray
