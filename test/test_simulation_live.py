@@ -129,3 +129,23 @@ def test_simulate_live_command_publishes(tmp_path: Path, rclpy_context: Any) -> 
     assert proc.returncode == 0, err
     assert "published: " in out
     assert len(got) == 51  # 5 s at the default 10 Hz, both ends included
+
+
+def test_the_replay_publisher_offers_no_parameter_services(rclpy_context: Any) -> None:
+    """It is never spun: a parameter service of its would leave `ros2 param list` hanging."""
+    from rclpy.node import Node
+
+    scenario = simulate(duration_s=1.0, rates=Rates(attitude=10.0, gps=1.0, theodolite=5.0))
+    publisher = ScenarioPublisher(scenario, context=rclpy_context)
+    probe = Node("service_probe", context=rclpy_context)
+    try:
+        deadline = time.monotonic() + 10.0
+        names: set[str] = set()
+        while time.monotonic() < deadline and "/service_probe/list_parameters" not in names:
+            names = {n for n, _ in probe.get_service_names_and_types()}
+            time.sleep(0.1)
+        assert "/service_probe/list_parameters" in names  # services are seen at all
+        assert not [n for n in names if n.startswith("/scenario_publisher/")], sorted(names)
+    finally:
+        probe.destroy_node()
+        publisher.close()

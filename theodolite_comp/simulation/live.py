@@ -28,6 +28,7 @@ from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Quaternion
 from rclpy.context import Context
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.utilities import ok, try_shutdown
 from sensor_msgs.msg import Imu, NavSatFix, NavSatStatus
@@ -174,7 +175,15 @@ class ScenarioPublisher:
             scenario, names=options.names, attitude=options.attitude, imu=options.imu
         )
         self._order = wire.merged_order(self._streams)
-        self.node = Node(options.node_name, namespace=options.namespace, context=context)
+        # The publisher is not spun (it publishes from its own loop): services
+        # nobody answers would hang `ros2 param list` (and type queries) during a replay.
+        self.node = Node(
+            options.node_name,
+            namespace=options.namespace,
+            context=context,
+            start_parameter_services=False,
+            parameter_overrides=[Parameter("start_type_description_service", value=False)],
+        )
         qos = QoSProfile(
             history=HistoryPolicy.KEEP_LAST,
             depth=options.depth,
