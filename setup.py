@@ -28,6 +28,10 @@ setup(
             f"share/{PACKAGE}/config",
             sorted(str(p.relative_to(HERE)) for p in (HERE / "config").glob("*.yaml")),
         ),
+        (
+            f"share/{PACKAGE}/launch",
+            sorted(str(p.relative_to(HERE)) for p in (HERE / "launch").glob("*.launch.*")),
+        ),
     ],
     install_requires=["setuptools"],
     zip_safe=True,

@@ -109,7 +109,7 @@ else
 fi
 
 # --- the venv as an ament prefix, laid out as `colcon build --symlink-install` ---
-# would: the ament index marker, share/theodolite_comp/{package.xml,config/} and
+# would: the ament index marker, share/theodolite_comp/{package.xml,config/,launch/} and
 # lib/theodolite_comp/<executable>, so `ros2 run theodolite_comp <executable>`
 # and `ros2 pkg prefix theodolite_comp` find the package. The links point into
 # the checkout and at the editable install's scripts: edits take effect at once.
@@ -121,10 +121,11 @@ index="$venv/share/ament_index/resource_index/packages"
 share="$venv/share/theodolite_comp"
 libexec="$venv/lib/theodolite_comp"
 rm -rf "$share" "$libexec"
-mkdir -p "$index" "$share/config" "$libexec"
+mkdir -p "$index" "$share/config" "$share/launch" "$libexec"
 cp "$here/resource/theodolite_comp" "$index/theodolite_comp"
 ln -s "$here/package.xml" "$share/package.xml"
 for config in "$here"/config/*.yaml; do ln -s "$config" "$share/config/"; done
+for file in "$here"/launch/*.launch.*; do ln -s "$file" "$share/launch/"; done
 for script in $scripts; do
   [ -x "$venv/bin/$script" ] || die "console script $venv/bin/$script is missing"
   ln -s "../../bin/$script" "$libexec/$script"

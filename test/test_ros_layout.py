@@ -21,7 +21,7 @@ from typing import Any
 from conftest import REPO
 
 
-def _console_scripts() -> list[str]:
+def console_scripts() -> list[str]:
     tree = ast.parse((REPO / "setup.py").read_text())
     for node in ast.walk(tree):
         if isinstance(node, ast.Assign) and any(
@@ -89,7 +89,7 @@ def test_colcon_install_layout(tmp_path: Path) -> None:
     for config in (REPO / "config").glob("*.yaml"):
         assert (prefix / "share/theodolite_comp/config" / config.name).is_file()
 
-    scripts = _console_scripts()
+    scripts = console_scripts()
     assert "theodolite-comp" in scripts
     libexec = prefix / "lib" / "theodolite_comp"
     for script in scripts:
@@ -164,7 +164,7 @@ def test_venv_is_an_ament_prefix(tmp_path: Path, rclpy_context: Any) -> None:
     assert configs and sorted(p.name for p in (share / "config").iterdir()) == configs
     for name in configs:
         assert (share / "config" / name).resolve() == (REPO / "config" / name).resolve()
-    scripts = set(_console_scripts())
+    scripts = set(console_scripts())
     assert _ros2_run_executables(prefix, "theodolite_comp") == scripts
     libexec = prefix / "lib" / "theodolite_comp"
 
