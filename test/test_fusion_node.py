@@ -148,3 +148,33 @@ def test_bad_attitude_inputs_are_marked(rclpy_context: Any) -> None:
     assert "not after the previous one" in answers[3].status_message
     assert "attitude not usable" in answers[4].status_message
     assert node._counts["out_of_order_attitude"] == 2 and node._counts["invalid_attitude"] == 1
+
+
+def test_each_batch_is_logged_at_debug(
+    rclpy_context: Any, capfd: pytest.CaptureFixture[str]
+) -> None:
+    """`--log-level fusion_node:=debug` shows every batch taken; nothing at INFO."""
+    from rclpy.impl.logging_severity import LoggingSeverity
+
+    from theodolite_comp_msgs.msg import ShipAttitude
+
+    node = FusionNode(context=rclpy_context, parameter_overrides=_overrides())
+    helper = rclpy.create_node("debug_inputs", context=rclpy_context)
+    pub = helper.create_publisher(ShipAttitude, "attitude", 100)
+    executor = SingleThreadedExecutor(context=rclpy_context)
+    executor.add_node(node)
+    executor.add_node(helper)
+    spin_for(executor, 0.5)
+    capfd.readouterr()
+    for debug_on in (False, True):
+        node.get_logger().set_level(LoggingSeverity.DEBUG if debug_on else LoggingSeverity.INFO)
+        msg = ShipAttitude(roll=0.01, pitch=0.0, heading=1.0)
+        msg.header.stamp.sec = 20 + int(debug_on)
+        pub.publish(msg)
+        spin_for(executor, 0.3)
+        logged = capfd.readouterr().err
+        assert ("sample(s) taken, ship_state published" in logged) == debug_on, logged
+    node.get_logger().set_level(LoggingSeverity.INFO)
+    executor.shutdown()
+    node.destroy_node()
+    helper.destroy_node()

@@ -53,6 +53,7 @@ from theodolite_comp.nodes.ros_support import (
     ParameterSpec,
     RateMeter,
     batch_subscription,
+    debug,
     import_in_background,
     input_values,
     node_specs,
@@ -213,6 +214,7 @@ class CompensationNode(Node):
                     f"before stamp {t * 1e-9:.3f}; measurements in it are INVALID"
                 )
         self._live.trim()
+        debug(self, lambda: f"ship_state: {len(states)} state(s) taken")
         self._flush()
         if self.params["mission_record_interval_s"] > 0.0 and time.monotonic() >= self._record_due:
             self._store_mission_record()
@@ -237,6 +239,13 @@ class CompensationNode(Node):
         result = self._live.compensate(theodolite_series(batch)).result
         for out in compensated_angles(batch, result, self.params["station_frame_id"]):
             self._pub.publish(out)
+        debug(
+            self,
+            lambda: (
+                f"answered {len(batch)} measurement(s)"
+                + (" (some after waiting max_wait_s)" if expire_before is not None else "")
+            ),
+        )
 
     # --- diagnostics ---------------------------------------------------------
     def _report(self) -> tuple[bytes, str, dict[str, Any]]:

@@ -33,6 +33,7 @@ from theodolite_comp.nodes.ros_support import (
     ParameterSpec,
     RateMeter,
     batch_subscription,
+    debug,
     import_in_background,
     input_values,
     node_specs,
@@ -161,6 +162,7 @@ class FusionNode(Node):
         self._meters["attitude"].note_batch(len(batch))
         for msg in batch:
             self._on_attitude(msg)
+        debug(self, lambda: f"attitude: {len(batch)} sample(s) taken, ship_state published")
 
     def _on_attitude(self, msg: ShipAttitude) -> None:
         now = self._now()
@@ -191,6 +193,7 @@ class FusionNode(Node):
         self._meters[f"gps{antenna}"].note_batch(len(batch))
         for msg in batch:
             self._on_fix(antenna, msg)
+        debug(self, lambda: f"gps{antenna}: {len(batch)} fix(es) taken")
 
     def _on_fix(self, antenna: int, msg: NavSatFix) -> None:
         self._meters[f"gps{antenna}"].tick(self._now())

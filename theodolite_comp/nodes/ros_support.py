@@ -35,6 +35,7 @@ from rclpy.exceptions import (
     ParameterUninitializedException,
 )
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.impl.logging_severity import LoggingSeverity
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
@@ -143,6 +144,14 @@ def batch_subscription(
 
     subscription = node.create_subscription(msg_type, topic, on_message, qos)
     return subscription
+
+
+def debug(node: Node, text: Callable[[], str]) -> None:
+    """Log ``text()`` at DEBUG; built only when DEBUG is on (``--log-level <node>:=debug``):
+    the nodes call this once per batch, at kHz rates."""
+    logger = node.get_logger()
+    if logger.is_enabled_for(LoggingSeverity.DEBUG):
+        logger.debug(text())
 
 
 def import_in_background(module: str) -> Future[ModuleType]:
