@@ -108,6 +108,9 @@ class ParameterEntry:
     length: int | None = None
     non_empty: bool = False  # strings, and each string of a list
     section: str = SHARED_SECTION
+    #: Read when the node starts only (a subscription's type or depth, a timer, a
+    #: start-up action): a node declares it read-only, so `param set` is refused.
+    read_only: bool = False
 
     @property
     def required(self) -> bool:
@@ -468,6 +471,7 @@ CALIBRATION_NODE: tuple[ParameterEntry, ...] = _of(
         "attitude",
         "Attitude input: 'attitude' (ShipAttitude) or 'imu' (REP-103 sensor_msgs/Imu).",
         choices=ATTITUDE_SOURCES,
+        read_only=True,
     ),
     ParameterEntry(
         "warm_up_s",
@@ -536,6 +540,7 @@ CALIBRATION_NODE: tuple[ParameterEntry, ...] = _of(
         1.0,
         "Period of the procedure's clock ticks, s.",
         bounds=closed(0.01, 60.0),
+        read_only=True,
     ),
 )
 
@@ -592,12 +597,14 @@ COMPENSATION_NODE: tuple[ParameterEntry, ...] = _of(
         "Depth of the best-effort theodolite input "
         "queue (sensor-data QoS with a deeper history for kHz rates).",
         bounds=closed(1, 100000),
+        read_only=True,
     ),
     ParameterEntry(
         "load_calibration_from_database",
         "bool",
         True,
         "At start-up, use the database's result in force until calibration/result brings one.",
+        read_only=True,
     ),
     ParameterEntry(
         "store_mission_terms",

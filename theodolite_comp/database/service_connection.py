@@ -29,14 +29,19 @@ class ServiceConnection:
         self._url = url
         self._report = report
         self._db: RegressionDatabase | None = None
+        self._db_url = ""
         self.problem = ""
 
     def connect(self) -> bool:
-        """Connect if not connected; False (``problem`` says why) when it cannot."""
-        if self._db is not None:
+        """Connect if not connected, or connected to another URL than the one now given;
+        False (``problem`` says why) when it cannot."""
+        url = self._url()
+        if self._db is not None and url == self._db_url:
             return True
+        self.close()  # (a changed database_url: the next use connects to the new one)
         try:
-            self._db = RegressionDatabase(self._url()).__enter__()
+            self._db = RegressionDatabase(url).__enter__()
+            self._db_url = url
         except DatabaseError as err:
             self.problem = str(err)
             self._report(f"regression database unreachable: {err}")
@@ -52,7 +57,7 @@ class ServiceConnection:
 
     def latest_in_force(self) -> CalibrationRecord | None:
         """The result in force, if connected (a failure is kept in ``problem``)."""
-        if self._db is None:
+        if self._db is None or not self.connect():
             return None
         try:
             return self._db.latest_in_force()

@@ -49,6 +49,7 @@ from theodolite_comp.nodes.ros_support import (
     ParameterSpec,
     RateMeter,
     batch_subscription,
+    changes_settings,
     input_values,
     node_specs,
     node_usage,
@@ -86,7 +87,7 @@ class CalibrationNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
-        self.params = NodeParameters(self, SPECS)
+        self.params = NodeParameters(self, SPECS, on_change=self._parameters_changed)
         self.settings = shared_settings(self.params)
         # The session reads the parameters' current values when a calibration starts.
         self._db = ServiceConnection(lambda: self.params["database_url"], self.get_logger().error)
@@ -142,6 +143,13 @@ class CalibrationNode(Node):
     def machine(self) -> BatchPreMission | None:
         """The procedure of the calibration started last (None before any)."""
         return self.session.machine
+
+    def _parameters_changed(self, names: list[str]) -> None:
+        # The session reads its options when a calibration starts; a running one keeps
+        # the settings it started with.
+        # (database_url: the connection follows it at its next use.)
+        if changes_settings(names):
+            self.settings = shared_settings(self.params)
 
     # --- database -----------------------------------------------------------
     def _republish_in_force(self) -> None:

@@ -53,6 +53,7 @@ from theodolite_comp.nodes.ros_support import (
     ParameterSpec,
     RateMeter,
     batch_subscription,
+    changes_settings,
     debug,
     import_in_background,
     input_values,
@@ -90,7 +91,7 @@ class CompensationNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
-        self.params = NodeParameters(self, SPECS)
+        self.params = NodeParameters(self, SPECS, on_change=self._parameters_changed)
         self.settings = shared_settings(self.params)
         # The outputs' stddev under a calibration with a covariance needs the attitude
         # rates (a Savitzky-Golay fit): scipy.signal, imported now rather than in the
@@ -199,6 +200,12 @@ class CompensationNode(Node):
             return
         self._put_in_force(model, "calibration/result")
         self.get_logger().info(f"calibration {model.calibration_id} in force ({msg.decision})")
+
+    def _parameters_changed(self, names: list[str]) -> None:
+        # The others are read at each use; the in-mission settings apply from the
+        # next calibration in force (the running estimate keeps its own).
+        if changes_settings(names):
+            self.settings = self._live.settings = shared_settings(self.params)
 
     # --- inputs -------------------------------------------------------------
     def _on_states(self, states: list[ShipState]) -> None:

@@ -26,13 +26,13 @@ from theodolite_comp.nodes.qos import ATTITUDE_DEPTH, GPS_DEPTH, output_qos, sen
 from theodolite_comp.nodes.ros_support import (
     ERROR,
     OK,
-    SHARED_SPECS,
     WARN,
     Diagnostics,
     NodeParameters,
     ParameterSpec,
     RateMeter,
     batch_subscription,
+    changes_settings,
     debug,
     import_in_background,
     input_values,
@@ -136,9 +136,9 @@ class FusionNode(Node):
     def _parameters_changed(self, names: list[str]) -> None:
         if "attitude_source" in names:
             self._subscribe_attitude()
-        if any(
+        if changes_settings(names) or any(
             n in names for n in ("acceleration_sigma", "default_fix_sigma", "gps_timeout")
-        ) or any(n in names for n in (s.name for s in SHARED_SPECS)):
+        ):
             self.settings = shared_settings(self.params)
             self._make_filter()
         if "attitude_timeout" in names:

@@ -216,8 +216,10 @@ class ParameterSpec:
         d = ParameterDescriptor(
             name=entry.name,
             type=self.parameter_type(),
-            description=entry.description,
+            description=entry.description
+            + (" Read at start-up: restart the node to change it." if entry.read_only else ""),
             additional_constraints=constraints(entry),
+            read_only=entry.read_only,
         )
         if bounds is not None and bounds.low is not None and bounds.high is not None:
             # ROS ranges are closed: an open end is refused by check() on set.
@@ -309,11 +311,27 @@ class NodeParameters:
                 continue
             reason = spec.check(param.value)
             if reason is not None:
-                self.node.get_logger().warning(
-                    f"refused: {reason}; keeping {self.values[param.name]!r}"
-                )
-                return SetParametersResult(successful=False, reason=reason)
+                return self._refuse(reason, param.name)
+        reason = self._settings_problem(params)
+        if reason is not None:
+            return self._refuse(reason, params[0].name)
         return SetParametersResult(successful=True)
+
+    def _refuse(self, reason: str, name: str) -> SetParametersResult:
+        self.node.get_logger().warning(f"refused: {reason}; keeping {self.values[name]!r}")
+        return SetParametersResult(successful=False, reason=reason)
+
+    def _settings_problem(self, params: list[Parameter]) -> str | None:
+        """Why the shared settings would become unusable with ``params`` (checked together:
+        a set of several, as ``ros2 param load`` makes, may change the target arrays at once).
+
+        Only usable settings are guarded: while they are not, each value is taken, so
+        that they can be completed one at a time."""
+        if not any(p.name in _SHARED_NAMES for p in params):
+            return None
+        if _settings_error(self.values) is not None:
+            return None
+        return _settings_error({**self.values, **{p.name: p.value for p in params}})
 
     def _applied(self, params: list[Parameter]) -> None:
         changed = []
@@ -328,20 +346,42 @@ class NodeParameters:
         return self.values[name]
 
 
-def shared_settings(params: NodeParameters) -> Settings | None:
-    """Validated shared settings from a node's parameters; None (and a problem) if unusable."""
-    values = {
+_SHARED_NAMES = frozenset(e.name for e in SHARED)
+
+
+def _plain(values: Mapping[str, Any]) -> dict[str, Any]:
+    """Parameter values as the command line's validation takes them (lists, not arrays)."""
+    return {
         k: (list(v) if isinstance(v, Sequence) and not isinstance(v, str) else v)
-        for k, v in params.values.items()
+        for k, v in values.items()
         if v is not None
     }
+
+
+def _settings_error(values: Mapping[str, Any]) -> str | None:
     try:
-        return settings_from_parameters(values, source=f"node {params.node.get_name()} parameters")
+        settings_from_parameters(_plain(values), source="parameters")
+    except ConfigError as err:
+        return str(err)
+    return None
+
+
+def shared_settings(params: NodeParameters) -> Settings | None:
+    """Validated shared settings from a node's parameters; None (and a problem) if unusable."""
+    try:
+        return settings_from_parameters(
+            _plain(params.values), source=f"node {params.node.get_name()} parameters"
+        )
     except ConfigError as err:
         params._report(
             f"{err} (start the node with --ros-args --params-file config/theodolite_comp.yaml)"
         )
         return None
+
+
+def changes_settings(names: Sequence[str]) -> bool:
+    """Whether a change of these parameters changes the shared settings."""
+    return any(name in _SHARED_NAMES for name in names)
 
 
 def status_name(fully_qualified_name: str) -> str:
