@@ -272,26 +272,26 @@ def test_two_nodes_of_one_name_are_reported(tmp_path: Path, rclpy_context: Any) 
     ]
     try:
         node = rclpy.create_node("namesake_probe", context=rclpy_context)
-        errors: list[str] = []
+        errors: dict[str, str] = {}  # pid → message
 
         def on_diag(msg: DiagnosticArray) -> None:
-            errors.extend(
-                s.message
-                for s in msg.status
-                if s.name == "theodolite_comp: compensation_node" and s.level == s.ERROR
-            )
+            for status in msg.status:
+                if (
+                    status.name == "theodolite_comp: compensation_node"
+                    and status.level == status.ERROR
+                ):
+                    pid = {kv.key: kv.value for kv in status.values}.get("pid", "?")
+                    errors[pid] = status.message
 
         node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 50)
         executor = SingleThreadedExecutor(context=rclpy_context)
         executor.add_node(node)
-        ok = spin_until(
-            executor,
-            lambda: any("another node named /compensation_node" in m for m in errors),
-            30.0,
-        )
+        pids = {str(p.pid) for p in procs}
+        ok = spin_until(executor, lambda: pids <= set(errors), 60.0)
         executor.shutdown()
         node.destroy_node()
-        assert ok, errors
+        assert ok, errors  # both said so on /diagnostics
+        assert all("another node named /compensation_node" in m for m in errors.values())
     finally:
         for proc in procs:
             proc.send_signal(signal.SIGINT)

@@ -12,6 +12,7 @@ from __future__ import annotations
 import array
 import importlib
 import math
+import os
 import sys
 from collections import deque
 from collections.abc import Callable, Mapping, Sequence
@@ -434,7 +435,8 @@ class Diagnostics:
             level = ERROR
             name = self._node.get_fully_qualified_name()
             message = f"another node named {name} is running; {message}"
-            values = {**values, "nodes of the same name": self._namesakes + 1}
+            # The process id tells the namesakes apart (their statuses share one name).
+            values = {**values, "nodes of the same name": self._namesakes + 1, "pid": os.getpid()}
         status = DiagnosticStatus(
             level=level,
             name=f"theodolite_comp: {status_name(self._node.get_fully_qualified_name())}",
