@@ -179,3 +179,18 @@ def test_the_report_values_of_the_result_in_force() -> None:
     values = calibration_values(None, record, 160.0)
     assert values["result in force"] == "cal-1" and values["calibration age (s)"] == 60.0
     assert math.isclose(values["time offset (ms)"], 2.0) and values["motion terms"] == "none"
+
+
+def test_a_window_in_which_nothing_came_fails_the_attempt_at_its_end() -> None:
+    """No data flowing: the 10 s window asked for is the answer, not 30 s of slack."""
+    h = _Harness()
+    s = h.session
+    started = s.start(load_settings(PARAMS), [], observation_s=10.0, warm_up_s=0.0, max_attempts=1)
+    assert started.done
+    h.tick_and_wait()  # warm-up of 0 s: observe
+    h.tick_and_wait()  # the window opens now
+    h.now += 10.0
+    h.tick_and_wait()  # closed, nothing in it
+    assert s.machine is not None and _state(s.machine) == "failed"
+    assert "nothing received in the 10 s window" in s.machine.message, s.machine.message
+    assert any("nothing received" in line for line in h.log.lines)

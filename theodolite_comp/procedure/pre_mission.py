@@ -12,6 +12,7 @@ raises `TransitionError`.
     idle ──Start──▶ warm_up ──Tick, powered on ≥ warm_up_s──▶ observe
     observe ──Observation, samples ≥ min_samples──▶ regress
     observe ──Tick, observe_timeout_s passed──▶ (attempt failed)
+    observe ──Observation, nothing received in the window──▶ (attempt failed)
     regress ──Tick: sea state + regression──▶ check      (or attempt failed)
     check ──Tick: |fj - wt| ≤ tolerance on every axis──▶ accepted
     check ──Tick: disagrees──▶ (attempt failed)
@@ -489,6 +490,15 @@ class PreMission(Generic[B]):
 
     def _on_observation(self, event: Observation[B], now: float) -> tuple[State, str]:
         attempt = self._current()
+        received = getattr(event.batch, "received", len(event.batch))
+        if attempt.samples == 0 and received == 0:
+            # A whole window in which nothing came: waiting the slack windows out would
+            # not help; the window asked for is the answer.
+            reason = (
+                f"nothing received in the {now - attempt.started:.0f} s window: no "
+                "theodolite measurement and no attitude (are they publishing?)"
+            )
+            return self._attempt_failed(now, reason, attempt)
         attempt.batches.append(event.batch)
         attempt.samples += len(event.batch)
         if attempt.samples >= self.config.min_samples:

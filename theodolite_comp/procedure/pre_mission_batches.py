@@ -60,6 +60,13 @@ class ObservationBatch:
     def __len__(self) -> int:
         return len(self.observations)
 
+    @property
+    def received(self) -> int:
+        """Theodolite measurements and attitude samples that came in the window, used or
+        not: 0 when nothing flows (what `PreMission` fails an attempt at once for)."""
+        measurements = len(self.observations) + sum(self.observations.excluded.values())
+        return measurements + int(self.attitude.stamp_ns.size) + len(self.attitude.excluded)
+
 
 BatchPreMission = PreMission[ObservationBatch]
 """The pre-mission procedure over observation batches (what `batch_pre_mission` makes)."""
