@@ -50,6 +50,7 @@ from theodolite_comp.nodes.ros_support import (
     RateMeter,
     batch_subscription,
     changes_settings,
+    debug,
     input_values,
     node_specs,
     node_usage,
@@ -169,6 +170,13 @@ class CalibrationNode(Node):
     # --- inputs ----------------------------------------------------------------
     def _on_theodolite(self, measurements: list[TheodoliteAngles]) -> None:
         self._meters["theodolite"].took(self._now(), len(measurements))
+        debug(
+            self,
+            lambda: (
+                f"theodolite: {len(measurements)} measurement(s) taken"
+                + (" into the window" if self.session.collecting else " (no calibration running)")
+            ),
+        )
         if not self.session.collecting:
             return
         kept = self.session.window.theodolite
@@ -188,6 +196,7 @@ class CalibrationNode(Node):
         self._meters["attitude"].note_batch(len(batch))
         for msg in batch:
             self._on_attitude(msg.header.stamp, (msg.roll, msg.pitch, msg.heading))
+        debug(self, lambda: f"attitude: {len(batch)} sample(s) taken")
 
     def _on_attitude(self, stamp: Any, angles: tuple[float, float, float], fault: str = "") -> None:
         self._meters["attitude"].tick(self._now())
