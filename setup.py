@@ -28,6 +28,7 @@ setup(
             f"share/{PACKAGE}/config",
             sorted(str(p.relative_to(HERE)) for p in (HERE / "config").glob("*.yaml")),
         ),
+        (f"share/{PACKAGE}/systemd", ["config/systemd/theodolite-comp.service"]),
         (
             f"share/{PACKAGE}/launch",
             sorted(str(p.relative_to(HERE)) for p in (HERE / "launch").glob("*.launch.*")),
