@@ -150,10 +150,13 @@ class RegressionOutcome:
     @property
     def message(self) -> str:
         """How the result was obtained: the estimator's notes and the weights' note."""
-        return "; ".join((*self.result.notes, *(n for n in (self.weights_note,) if n)))
+        notes = (self.weights_note, self.blocks_note)
+        return "; ".join((*self.result.notes, *(n for n in notes if n)))
 
     #: "topic: reason" → samples not used (sample_validation, observations).
     excluded: dict[str, int] = dataclasses.field(default_factory=dict)
+    #: How the standard errors' blocks were made when not of ``error_block_s`` ("" else).
+    blocks_note: str = ""
 
     def estimate(self) -> RegressionEstimate:
         """The pre-mission state machine's view of this outcome."""
@@ -270,6 +273,7 @@ def regress(
             settings, station, float(np.median(obs.R)), float(np.median(obs.P)), parameters
         )
 
+    block_s, blocks_note = error_block_length(obs, settings)
     result = estimate_attitude_errors(
         obs,
         estimator=estimator or settings.estimator,
@@ -280,7 +284,7 @@ def regress(
             min_samples=settings.min_segment_samples,
         ),
         determination=DeterminationRule(settings.max_estimate_sigma_arcsec * ARCSEC, advice),
-        blocks=time_blocks(obs, settings.error_block_s),
+        blocks=time_blocks(obs, block_s),
         weights=weights_for,
         time_offset=TimeOffsetOptions(
             estimate=settings.estimate_time_offset,
@@ -301,6 +305,31 @@ def regress(
         *after,
         known_time_offset=settings.time_offset_s,
         excluded=merged_exclusions(batches),
+        blocks_note=blocks_note,
+    )
+
+
+#: Fewest blocks the standard errors are made over, beyond the fit's motion terms: the
+#: blocked sandwich over G blocks has rank at most G - 1, so with fewer blocks than
+#: parameters some standard errors come out as 0 (a window shorter than two blocks
+#: stated "± 0.00″").
+MIN_ERROR_BLOCKS = 8
+
+
+def error_block_length(obs: Observations, settings: Settings) -> tuple[float, str]:
+    """The blocks' length for the standard errors and, when it is not ``error_block_s``,
+    why: enough blocks for every parameter a fit may have (three constants, τ, up to
+    ``motion_max_terms`` terms), shortened to fit data shorter than that many blocks."""
+    least = MIN_ERROR_BLOCKS + settings.motion_max_terms
+    span = float(np.ptp(obs.t)) if obs.t is not None and obs.t.size else 0.0
+    if span <= 0.0 or span >= least * settings.error_block_s:
+        return settings.error_block_s, ""
+    # (the last block ends at the last sample: ``least`` whole blocks over the span)
+    block = span / (least - 0.5)
+    return block, (
+        f"standard errors over {least} blocks of {block:.3g} s: the {span:.0f} s of data "
+        f"hold fewer than {least} blocks of error_block_s ({settings.error_block_s:g} s), "
+        "so residuals correlated over longer times are not accounted for"
     )
 
 
