@@ -367,3 +367,43 @@ def test_extrapolation_is_to_the_clock_offset_epoch_and_keeps_the_sample_rule(
     assert values["outputs compensated"] == 5 and values["outputs invalid"] == 3
     assert values["not used: ship_state: roll not finite"] == 1
     assert values["not used: ship_state: no attitude epoch (a stale state, not a sample)"] == 1
+
+
+def test_attitude_waiting_in_the_queue_is_taken_before_a_measurement_expires(
+    rclpy_context: Any,
+) -> None:
+    """A starved process runs its expiry timer before its ship_state callback: the attitude
+    already in the queue covers the measurement, which must not be answered INVALID.
+    The expiry (the node's 10 ms timer) is called directly, with the states sent over DDS
+    but not yet taken."""
+    import time
+
+    params_file = Path(__file__).resolve().parents[1] / "config" / "theodolite_comp.yaml"
+    node = CompensationNode(
+        context=rclpy_context,
+        parameter_overrides=_overrides(
+            params_file, load_calibration_from_database=False, deck_frame_id="", max_wait_s=0.05
+        ),
+    )
+    helper = rclpy.create_node("late_states", context=rclpy_context)
+    pub = helper.create_publisher(ShipState, "ship_state", 100)
+    ms = 1_000_000
+    t0 = 1_700_000_000 * 10**9
+    try:
+        node._on_result(_result_msg())
+        node._on_states([_ship_state(t0 + k * 5 * ms, 0.001 * k) for k in range(20)])
+        node._on_measurements([_measurement(t0 + 97 * ms)])  # after the latest state: waits
+        assert len(node._pending) == 1
+        executor = SingleThreadedExecutor(context=rclpy_context)
+        executor.add_node(helper)
+        spin_until(executor, lambda: pub.get_subscription_count() > 0, 10.0)
+        for k in range(20, 24):  # the states after it, in the node's queue, not taken
+            pub.publish(_ship_state(t0 + k * 5 * ms, 0.001 * k))
+        time.sleep(0.5)  # delivered by DDS; and past max_wait_s
+        node._flush_expired()
+        assert not node._pending
+        assert node._status["compensated"] == 1 and node._status["invalid"] == 0, node._status
+        executor.shutdown()
+    finally:
+        helper.destroy_node()
+        node.destroy_node()

@@ -62,6 +62,7 @@ from theodolite_comp.nodes.ros_support import (
     run_node,
     shared_settings,
     stamp_ns,
+    take_waiting,
 )
 from theodolite_comp.procedure.attitude_buffer import placed_position
 from theodolite_comp.procedure.attitude_buffer import station_track as _station_track
@@ -116,7 +117,7 @@ class CompensationNode(Node):
         )
         # Reliable: ship_state is our own, and a lost sample is a gap in the attitude
         # (best effort loses samples in transport when this process is short of CPU).
-        batch_subscription(
+        self._states = batch_subscription(
             self, ShipState, "ship_state", self._on_states, output_qos(ATTITUDE_DEPTH)
         )
         self.create_subscription(
@@ -235,6 +236,9 @@ class CompensationNode(Node):
         self._flush()
 
     def _flush_expired(self) -> None:
+        # Late is not missing: the attitude a starved process has not run to take yet
+        # is taken first, so a measurement waits out max_wait_s only when none came.
+        take_waiting(self._states, self._on_states, ATTITUDE_DEPTH)
         self._flush(expire_before=time.monotonic() - self.params["max_wait_s"])
 
     # --- outputs -----------------------------------------------------------------

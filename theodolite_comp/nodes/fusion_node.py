@@ -41,6 +41,7 @@ from theodolite_comp.nodes.ros_support import (
     run_node,
     shared_settings,
     stamp_seconds,
+    take_waiting,
 )
 from theodolite_comp.procedure import sample_validation as sample_rule
 from theodolite_comp.procedure.series import orientation_angles
@@ -157,6 +158,10 @@ class FusionNode(Node):
         out = ShipAttitude(header=msg.header)
         out.roll, out.pitch, out.heading = angles
         self._on_attitude(out)
+
+    def _on_imus(self, batch: list[Imu]) -> None:
+        for msg in batch:
+            self._on_imu(msg)
 
     def _on_attitudes(self, batch: list[ShipAttitude]) -> None:
         self._meters["attitude"].note_batch(len(batch))
@@ -276,8 +281,14 @@ class FusionNode(Node):
         self._pub.publish(state)
 
     def _check_stale(self) -> None:
-        now = self._now()
-        age = self._meters["attitude"].age(now)
+        age = self._meters["attitude"].age(self._now())
+        if age > self.params["attitude_timeout"] and self._att_sub is not None:
+            # Late is not stale: what a starved process has not run to take is taken first.
+            if self.params["attitude_source"] == "imu":
+                take_waiting(self._att_sub, self._on_imus, ATTITUDE_DEPTH)
+            else:
+                take_waiting(self._att_sub, self._on_attitudes, ATTITUDE_DEPTH)
+            age = self._meters["attitude"].age(self._now())
         if age > self.params["attitude_timeout"]:
             header = ShipAttitude().header
             header.stamp = self.get_clock().now().to_msg()

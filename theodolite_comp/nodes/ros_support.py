@@ -134,17 +134,34 @@ def batch_subscription(
 
     def on_message(msg: Any) -> None:
         assert subscription is not None
-        batch = [msg]
-        with subscription.handle:
-            while len(batch) <= qos.depth:
-                item = subscription.handle.take_message(subscription.msg_type, subscription.raw)
-                if item is None:
-                    break
-                batch.append(item[0])
-        on_batch(batch)
+        on_batch([msg, *_waiting(subscription, qos.depth)])
 
     subscription = node.create_subscription(msg_type, topic, on_message, qos)
     return subscription
+
+
+def _waiting(subscription: Subscription, most: int) -> list[Any]:
+    """The messages waiting in a subscription's queue, oldest first (at most ``most``)."""
+    batch: list[Any] = []
+    with subscription.handle:
+        while len(batch) < most:
+            item = subscription.handle.take_message(subscription.msg_type, subscription.raw)
+            if item is None:
+                break
+            batch.append(item[0])
+    return batch
+
+
+def take_waiting(
+    subscription: Subscription, on_batch: Callable[[list[Any]], None], most: int
+) -> int:
+    """Hand what waits in a subscription's queue to ``on_batch`` now, outside its callback;
+    the number taken. For a decision that must not be made on a backlog not yet taken
+    (a starved process's queues hold what it has not run to take)."""
+    batch = _waiting(subscription, most)
+    if batch:
+        on_batch(batch)
+    return len(batch)
 
 
 def debug(node: Node, text: Callable[[], str]) -> None:
