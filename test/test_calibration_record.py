@@ -342,3 +342,16 @@ def test_an_export_with_the_earlier_field_names_reads_the_same() -> None:
     back = CalibrationRecord.from_text_row(text)
     assert back.err_roll_stddev == record.err_roll_stddev
     assert back.fusion_pitch_stddev == record.fusion_pitch_stddev
+
+
+def test_a_csv_export_with_a_long_excluded_field_imports(tmp_path: Any) -> None:
+    """760 distinct unknown target ids made an `excluded` field over csv's 128 KB limit."""
+    from theodolite_comp.database.exchange import StoredResult, read_csv, write_csv
+
+    excluded = {f"theodolite: unknown target id {'T' * 160}{i:04d}": 1 for i in range(760)}
+    record = make_record(excluded=excluded)
+    path = tmp_path / "x.csv"
+    write_csv([StoredResult(record=record, campaign="c", run="r")], path)
+    assert max(len(line) for line in path.read_text(encoding="utf-8").splitlines()) > 131072
+    (back,) = read_csv(path, default_campaign="d", default_run="d")
+    assert back.record == record and back.record.excluded == excluded

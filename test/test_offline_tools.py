@@ -16,6 +16,7 @@ import math
 import os
 import subprocess
 import sys
+import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -643,6 +644,24 @@ def test_unreachable_database_exits_1_without_credentials(bags: Bags, tmp_path: 
         assert "surveyor:***@127.0.0.1:1" in done.stderr
         assert "Traceback" not in done.stderr
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("option", ["--run", "--campaign"])
+def test_a_bad_run_or_campaign_name_is_refused_before_the_work(
+    bags: Bags, tmp_path: Path, option: str
+) -> None:
+    """`regress ... --run ""` read and fitted the whole bag, then exited 2 with nothing kept."""
+    url = f"sqlite:///{tmp_path / 'r.db'}"
+    argv = ["regress", str(bags.pre), "--config", str(bags.pre_config), "--database-url", url]
+    started = time.monotonic()
+    done = subprocess.run(
+        [str(SCRIPT), *argv, option, ""], capture_output=True, text=True, timeout=120, check=False
+    )
+    assert done.returncode == EXIT_BAD_INPUT, done.stderr
+    assert f"{option}: expected a name of 1-" in done.stderr, done.stderr
+    assert "reading bag" not in done.stderr, done.stderr  # refused before reading
+    assert time.monotonic() - started < 60.0
+    assert not (tmp_path / "r.db").exists()  # nor was the database opened
 
 
 def test_existing_out_is_refused(bags: Bags, tmp_path: Path) -> None:

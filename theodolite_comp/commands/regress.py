@@ -28,6 +28,7 @@ from theodolite_comp.commands.common import (
 )
 from theodolite_comp.config import with_motion_terms
 from theodolite_comp.database import RegressionDatabase, mask_url
+from theodolite_comp.database.exchange import check_name
 from theodolite_comp.database.store_retry import (
     DEFAULT_STORE_TIMEOUT_S,
     busy_timeout_for,
@@ -129,17 +130,25 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     p.set_defaults(handler=run)
 
 
-def run(args: argparse.Namespace) -> int:
-    settings = settings_of(args)
-    if args.motion_terms is not None:
-        settings = with_motion_terms(settings, args.motion_terms)
-    check_json_target(args)
+def _check_options(args: argparse.Namespace) -> None:
+    """The options' values, before any work (a bad name found at the store cost the
+    whole regression)."""
     if args.power_on is not None and not (math.isfinite(args.power_on) and args.power_on >= 0):
         msg = f"--power-on: expected a duration >= 0 s, got {args.power_on}"
         raise ValueError(msg)
     if not (math.isfinite(args.store_timeout) and args.store_timeout >= 0):
         msg = f"--store-timeout: expected a duration >= 0 s, got {args.store_timeout}"
         raise ValueError(msg)
+    check_name("--campaign", args.campaign)
+    check_name("--run", args.run)
+
+
+def run(args: argparse.Namespace) -> int:
+    settings = settings_of(args)
+    if args.motion_terms is not None:
+        settings = with_motion_terms(settings, args.motion_terms)
+    check_json_target(args)
+    _check_options(args)
     out = human_stream(args)
     url = database_url_of(args)
     with ExitStack() as stack:

@@ -41,6 +41,8 @@ from theodolite_comp.procedure.calibration_record import (
 EXPORT_FORMAT: Final = "theodolite_comp.regression_database"
 EXPORT_FORMAT_VERSION: Final = 1
 CSV_COLUMNS: Final[tuple[str, ...]] = ("campaign", "run", *FLAT_FIELDS)
+#: The longest CSV field read, characters.
+CSV_FIELD_LIMIT: Final = 1 << 30
 
 PathOrFile = str | os.PathLike[str] | TextIO
 """A file name, or an open text file."""
@@ -156,6 +158,9 @@ def read_csv(source: PathOrFile, *, default_campaign: str, default_run: str) -> 
         InputError: a column is missing, or naming the row and field of the
             first bad value.
     """
+    # A field may be long (``excluded`` names every unknown target: 760 of them made
+    # 128 KB, csv's default limit): the limit is what one row of a 1 GB file could hold.
+    csv.field_size_limit(max(csv.field_size_limit(), CSV_FIELD_LIMIT))
     with _open(source, "r") as handle:
         reader = csv.DictReader(handle)
         header = reader.fieldnames or []
