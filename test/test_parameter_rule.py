@@ -33,7 +33,6 @@ READ_ONLY = {
 OTHER = {
     "motion_terms": "none",
     "in_mission_terms": "heading:roll",
-    "target_ids": None,  # below: the first id renamed
     "heading_estimator": "rms",
     "estimator": "segmented",
 }

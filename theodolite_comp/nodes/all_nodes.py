@@ -27,6 +27,8 @@ import time
 from collections.abc import Sequence
 from types import FrameType
 
+from theodolite_comp.nodes.node_arguments import wants_help
+
 #: The node modules, in start order.
 NODE_MODULES: tuple[str, ...] = (
     "theodolite_comp.nodes.fusion_node",
@@ -128,9 +130,9 @@ class Supervisor:
 
 def main(args: Sequence[str] | None = None) -> int:
     """Run the three nodes, one process each, until they stop."""
-    argv = list(sys.argv if args is None else args)[1:]
-    own = argv[: argv.index("--ros-args")] if "--ros-args" in argv else argv
-    if "-h" in own or "--help" in own:
+    full = list(sys.argv if args is None else args)
+    argv = full[1:]
+    if wants_help(full):
         sys.stdout.write(
             "usage: ros2 run theodolite_comp theodolite_comp_nodes [--ros-args ...]\n"
             "       theodolite-comp node all [--ros-args ...]\n\n" + (__doc__ or "")

@@ -15,7 +15,7 @@ import functools
 import math
 import sys
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -125,7 +125,9 @@ class FusionNode(Node):
             self._att_sub = self.create_subscription(
                 Imu, "imu", self._on_imu, sensor_qos(ATTITUDE_DEPTH)
             )
+            self._att_batch: Callable[[list[Any]], None] = self._on_imus
         else:
+            self._att_batch = self._on_attitudes
             self._att_sub = batch_subscription(
                 self,
                 ShipAttitude,
@@ -284,10 +286,7 @@ class FusionNode(Node):
         age = self._meters["attitude"].age(self._now())
         if age > self.params["attitude_timeout"] and self._att_sub is not None:
             # Late is not stale: what a starved process has not run to take is taken first.
-            if self.params["attitude_source"] == "imu":
-                take_waiting(self._att_sub, self._on_imus, ATTITUDE_DEPTH)
-            else:
-                take_waiting(self._att_sub, self._on_attitudes, ATTITUDE_DEPTH)
+            take_waiting(self._att_sub, self._att_batch, ATTITUDE_DEPTH)
             age = self._meters["attitude"].age(self._now())
         if age > self.params["attitude_timeout"]:
             header = ShipAttitude().header

@@ -45,20 +45,13 @@ from rclpy.utilities import try_shutdown
 
 from theodolite_comp.config import Settings, settings_from_parameters
 from theodolite_comp.errors import ConfigError
+from theodolite_comp.nodes.node_arguments import wants_help
 from theodolite_comp.parameters import NODES, SHARED, ParameterEntry
 
 # Diagnostic levels (bytes in rclpy's DiagnosticStatus).
 OK: bytes = DiagnosticStatus.OK
 WARN: bytes = DiagnosticStatus.WARN
 ERROR: bytes = DiagnosticStatus.ERROR
-
-
-def wants_help(args: Sequence[str]) -> bool:
-    """``-h``/``--help`` among the program's own arguments (those before ``--ros-args``)."""
-    own = list(args)[1:]
-    if "--ros-args" in own:
-        own = own[: own.index("--ros-args")]
-    return "-h" in own or "--help" in own
 
 
 def node_usage(node_name: str, about: str, specs: Sequence[ParameterSpec]) -> str:
