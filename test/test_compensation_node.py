@@ -13,6 +13,7 @@ import rclpy
 from in_mission_scenarios import flexure_errors
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
+from rclpy.serialization import serialize_message
 from ros_replay import spin_for, spin_until
 
 from theodolite_comp.config import load_parameters, load_settings
@@ -312,10 +313,11 @@ def _ship_state(t_ns: int, roll: float) -> ShipState:
     return state
 
 
-def _measurement(t_ns: int) -> TheodoliteAngles:
+def _measurement(t_ns: int) -> bytes:
+    """A TheodoliteAngles as the node's raw subscription hands it over: serialized."""
     m = TheodoliteAngles(target_id="", azimuth=1.0, elevation=0.2)
     m.header.stamp.sec, m.header.stamp.nanosec = divmod(t_ns, 10**9)
-    return m
+    return serialize_message(m)
 
 
 def test_extrapolation_is_to_the_clock_offset_epoch_and_keeps_the_sample_rule(

@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 from rclpy.parameter import Parameter
+from rclpy.serialization import serialize_message
 
 from theodolite_comp.config import load_parameters
 from theodolite_comp.nodes.calibration_node import _attitude_series
@@ -60,7 +61,10 @@ def test_compensation_node_excludes_bad_ship_states_as_offline(rclpy_context: An
         times = (T0 + 5 * STEP, T0 + 4 * STEP + STEP // 2, T0 + 12 * STEP, T0 + 15 * STEP)
         # All covered by the attitude: answered in the callback.
         node._on_measurements(
-            [_stamp(TheodoliteAngles(target_id="", azimuth=1.0), t) for t in times]
+            [
+                serialize_message(_stamp(TheodoliteAngles(target_id="", azimuth=1.0), t))
+                for t in times
+            ]
         )
         assert not node._pending
         _, _, values = node._report()

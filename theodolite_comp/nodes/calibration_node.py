@@ -58,6 +58,7 @@ from theodolite_comp.nodes.ros_support import (
     shared_settings,
     stamp_ns,
 )
+from theodolite_comp.nodes.serialized import measurement_rows
 from theodolite_comp.procedure.calibration_record import CalibrationRecord
 from theodolite_comp.procedure.calibration_session import (
     CalibrationSession,
@@ -114,6 +115,7 @@ class CalibrationNode(Node):
             "theodolite/angles",
             self._on_theodolite,
             sensor_qos(THEODOLITE_DEPTH),
+            raw=True,
         )
         if self.params["attitude_source"] == "imu":
             self.create_subscription(Imu, "imu", self._on_imu, sensor_qos(ATTITUDE_DEPTH))
@@ -168,29 +170,18 @@ class CalibrationNode(Node):
         return str(self.params["run"] or self.session.session_id)
 
     # --- inputs ----------------------------------------------------------------
-    def _on_theodolite(self, measurements: list[TheodoliteAngles]) -> None:
-        self._meters["theodolite"].took(self._now(), len(measurements))
+    def _on_theodolite(self, records: list[bytes]) -> None:
+        self._meters["theodolite"].took(self._now(), len(records))
         debug(
             self,
             lambda: (
-                f"theodolite: {len(measurements)} measurement(s) taken"
+                f"theodolite: {len(records)} measurement(s) taken"
                 + (" into the window" if self.session.collecting else " (no calibration running)")
             ),
         )
         if not self.session.collecting:
             return
-        kept = self.session.window.theodolite
-        for m in measurements:
-            if m.target_id:
-                kept.append(
-                    (
-                        stamp_ns(m.header.stamp),
-                        m.target_id,
-                        m.azimuth,
-                        m.elevation,
-                        m.header.frame_id,
-                    )
-                )
+        self.session.window.theodolite.extend(m for m in measurement_rows(records) if m[1])
 
     def _on_attitudes(self, batch: list[ShipAttitude]) -> None:
         self._meters["attitude"].note_batch(len(batch))

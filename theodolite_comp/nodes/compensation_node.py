@@ -32,12 +32,7 @@ from rclpy.node import Node
 from theodolite_comp.database import RegressionDatabase
 from theodolite_comp.errors import DatabaseError
 from theodolite_comp.method.attitude_error import AttitudeErrorModel
-from theodolite_comp.nodes.messages import (
-    compensated_angles,
-    model_of_record,
-    result_in_force,
-    theodolite_series,
-)
+from theodolite_comp.nodes.messages import model_of_record, result_in_force
 from theodolite_comp.nodes.qos import (
     ATTITUDE_DEPTH,
     RESULT_QOS,
@@ -64,8 +59,10 @@ from theodolite_comp.nodes.ros_support import (
     stamp_ns,
     take_waiting,
 )
+from theodolite_comp.nodes.serialized import compensated_records, measurement_rows
 from theodolite_comp.procedure.attitude_buffer import placed_position
 from theodolite_comp.procedure.attitude_buffer import station_track as _station_track
+from theodolite_comp.procedure.calibration_window import Measurement, theodolite_series
 from theodolite_comp.procedure.in_mission import InMissionStream
 from theodolite_comp.procedure.live_compensation import LiveCompensation
 from theodolite_comp.procedure.mission_record import MISSION_CAMPAIGN
@@ -99,7 +96,7 @@ class CompensationNode(Node):
         # first callback under such a calibration, which would hold the outputs ~1 s.
         self._rates_import = import_in_background(RATES_MODULE)
         # The stream reads the parameters' current values at each use.
-        self._live = LiveCompensation[TheodoliteAngles](self.settings, self.params.values)
+        self._live = LiveCompensation[Measurement](self.settings, self.params.values)
         self._record_due = time.monotonic() + self.params["mission_record_interval_s"]
         self._meters = {"theodolite": RateMeter(), "ship_state": RateMeter()}
         self._db_problem = ""
@@ -114,6 +111,7 @@ class CompensationNode(Node):
             "theodolite/angles",
             self._on_measurements,
             sensor_qos(self.params["input_queue_depth"]),
+            raw=True,
         )
         # Reliable: ship_state is our own, and a lost sample is a gap in the attitude
         # (best effort loses samples in transport when this process is short of CPU).
@@ -227,10 +225,10 @@ class CompensationNode(Node):
         if self.params["mission_record_interval_s"] > 0.0 and time.monotonic() >= self._record_due:
             self._store_mission_record()
 
-    def _on_measurements(self, measurements: list[TheodoliteAngles]) -> None:
+    def _on_measurements(self, records: list[bytes]) -> None:
         now = time.monotonic()
-        self._meters["theodolite"].took(now, len(measurements))
-        self._live.pending.add(now, ((stamp_ns(m.header.stamp), m) for m in measurements))
+        self._meters["theodolite"].took(now, len(records))
+        self._live.pending.add(now, ((m[0], m) for m in measurement_rows(records)))
         # Answered in batches: what the attitude already covers (all of it when
         # extrapolating), the rest on the next attitude sample or the 10 ms timer.
         self._flush()
@@ -247,9 +245,10 @@ class CompensationNode(Node):
         batch = self._live.take_ready(expire_before)
         if not batch:
             return
-        result = self._live.compensate(theodolite_series(batch)).result
-        for out in compensated_angles(batch, result, self.params["station_frame_id"]):
-            self._pub.publish(out)
+        series = theodolite_series(batch)
+        compensated = self._live.compensate(series)
+        for record in compensated_records(series, compensated, self.params["station_frame_id"]):
+            self._pub.publish(record)
         debug(
             self,
             lambda: (

@@ -35,7 +35,8 @@ from rclpy.exceptions import (
     InvalidParameterValueException,
     ParameterUninitializedException,
 )
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.impl.logging_severity import LoggingSeverity
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -71,6 +72,29 @@ def node_usage(node_name: str, about: str, specs: Sequence[ParameterSpec]) -> st
     return "\n".join(lines) + "\n"
 
 
+#: The environment variable that picks a node's executor, and its values.
+EXECUTOR_VARIABLE = "THEODOLITE_COMP_EXECUTOR"
+EXECUTORS = ("events", "single_threaded")
+
+
+def node_executor() -> Callable[[], Executor]:
+    """The executor a node process spins (``THEODOLITE_COMP_EXECUTOR``, default ``events``).
+
+    rclpy's EventsExecutor (rclpy.experimental, C++) costs about 80 µs of CPU per
+    message where the SingleThreadedExecutor, which rebuilds its wait set in Python
+    at every wake, costs about 250 µs (docs/nodes.md, "Executor"); the stock one stays
+    selectable for an rclpy where the experimental one misbehaves.
+
+    Raises:
+        ConfigError: Another value of the variable (named, with those it takes).
+    """
+    choice = os.environ.get(EXECUTOR_VARIABLE, "events") or "events"
+    if choice not in EXECUTORS:
+        msg = f"{EXECUTOR_VARIABLE}={choice!r}: expected one of {', '.join(EXECUTORS)}"
+        raise ConfigError(msg)
+    return EventsExecutor if choice == "events" else SingleThreadedExecutor
+
+
 def run_node(
     factory: Callable[[], Node], args: Sequence[str] | None = None, *, usage: str = ""
 ) -> int:
@@ -86,15 +110,24 @@ def run_node(
     if usage and wants_help(sys.argv if args is None else args):
         sys.stdout.write(usage)
         return 0
+    try:
+        executor_class = node_executor()
+    except ConfigError as err:
+        sys.stderr.write(f"error: {err}\n")
+        return 2
     rclpy.init(args=list(args) if args is not None else None)
     node: Node | None = None
     try:
         # The executor before the node: a signal right after the node says
         # "ready" must not interrupt an executor half built (its __del__ then
         # prints a traceback on the way out).
-        executor = SingleThreadedExecutor()
+        executor = executor_class()
         node = factory()
-        rclpy.spin(node, executor)
+        executor.add_node(node)
+        # spin_once in a loop: the EventsExecutor's spin() of rclpy 7.1 runs no timer
+        # and does not return on SIGINT.
+        while node.context.ok():
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:
@@ -113,8 +146,11 @@ def batch_subscription(
     topic: str,
     on_batch: Callable[[list[Any]], None],
     qos: QoSProfile,
+    *,
+    raw: bool = False,
 ) -> Subscription:
-    """A subscription whose callback gets every message waiting, oldest first.
+    """A subscription whose callback gets every message waiting, oldest first
+    (``raw``: their CDR bytes, for a batch decoded at once: :mod:`.serialized`).
 
     rclpy's executors take one message per subscription per wait and rebuild
     the wait set in Python each time: a node whose loop takes longer than the
@@ -129,7 +165,7 @@ def batch_subscription(
         assert subscription is not None
         on_batch([msg, *_waiting(subscription, qos.depth)])
 
-    subscription = node.create_subscription(msg_type, topic, on_message, qos)
+    subscription = node.create_subscription(msg_type, topic, on_message, qos, raw=raw)
     return subscription
 
 
