@@ -45,6 +45,7 @@ from theodolite_comp.procedure.calibration import (
     record_from_outcome,
     regress,
     sea_state_of,
+    with_sea_state_spikes,
 )
 from theodolite_comp.procedure.calibration_record import CalibrationRecord
 from theodolite_comp.procedure.observations import observe_targets, station_track
@@ -199,6 +200,7 @@ def run(args: argparse.Namespace) -> int:
         else:
             record = record_from_outcome(outcome, decision="accepted", conditions=conditions)
             status = 0
+        record = with_sea_state_spikes(record, sea, data.attitude.source_topic)
         stored = None
         if db is not None:
             json_file = None if args.json in (None, "-") else Path(args.json)

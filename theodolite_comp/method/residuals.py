@@ -209,6 +209,37 @@ class Observations:
             accelerations=cat3("accelerations"),
         )
 
+    def select(self, keep: NDArray[np.bool_]) -> Observations:
+        """The observations where ``keep`` is true, with their epochs and rates.
+
+        Raises:
+            InputError: ``keep`` is not one flag per observation, or keeps none.
+        """
+        mask = np.asarray(keep, dtype=bool)
+        if mask.shape != self.A.shape or not mask.any():
+            raise InputError(
+                f"observations: expected one flag per observation ({self.n_samples}) keeping "
+                f"at least one, got shape {mask.shape} keeping {int(np.count_nonzero(mask))}"
+            )
+
+        def part(
+            value: tuple[FloatArray, FloatArray, FloatArray] | None,
+        ) -> tuple[FloatArray, FloatArray, FloatArray] | None:
+            return None if value is None else (value[0][mask], value[1][mask], value[2][mask])
+
+        return Observations(
+            A=self.A[mask],
+            E=self.E[mask],
+            R=self.R[mask],
+            P=self.P[mask],
+            H=self.H[mask],
+            err_a=self.err_a[mask],
+            err_e=self.err_e[mask],
+            t=None if self.t is None else self.t[mask],
+            rates=part(self.rates),
+            accelerations=part(self.accelerations),
+        )
+
     def shifted(self, time_offset: float) -> Observations:
         """The observations with the attitude taken at ``t + time_offset`` (METHOD.md §9).
 

@@ -34,6 +34,12 @@ Definitions used here (METHOD.md §6 leaves them to us):
   compares them on simulated and recorded motion; they differ by 1e-12 or
   less in practice).
 
+A sample out of line with its neighbours on one axis (a glitch in range: one
+10° roll sample doubled Ks, :func:`theodolite_comp.method.outliers.spikes`)
+takes no part in that axis' swing or spectrum: it is replaced by the line
+through its neighbours (the time grid stays even), and counted
+(`SeaState.spikes_roll`, `SeaState.spikes_pitch`).
+
 Input angles are radians (REP-103), times seconds; S_R, S_P and Ks are in
 degrees, as in the paper (which reports Ks = 0.76 at sea state 1).
 """
@@ -48,6 +54,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from theodolite_comp.errors import EstimationError, InputError
+from theodolite_comp.method.outliers import repaired, spikes
 
 MIN_SAMPLES: Final = 16
 """Fewest samples a segment may have."""
@@ -76,6 +83,8 @@ class SeaState:
         pitch_period_s: period of the pitch spectrum's peak alone (NaN if flat).
         method: "periodogram" or "lombscargle".
         samples: number of samples used.
+        spikes_roll: roll samples out of line with their neighbours, left out.
+        spikes_pitch: pitch samples likewise.
     """
 
     ks: float
@@ -86,6 +95,25 @@ class SeaState:
     pitch_period_s: float
     method: str
     samples: int
+    spikes_roll: int = 0
+    spikes_pitch: int = 0
+
+    def exclusions(self, topic: str) -> dict[str, int]:
+        """The spikes left out, "topic: reason" → count (none: empty)."""
+        counts = {f"{topic}: {axis} {SPIKE_REASON}": n for axis, n in self._spikes()}
+        return {k: v for k, v in counts.items() if v}
+
+    def note(self) -> str:
+        """What a result says of the spikes ("" without)."""
+        parts = [f"{n} {axis}" for axis, n in self._spikes() if n]
+        return f"Ks without {' and '.join(parts)} sample(s): {SPIKE_REASON}" if parts else ""
+
+    def _spikes(self) -> tuple[tuple[str, int], tuple[str, int]]:
+        return (("roll", self.spikes_roll), ("pitch", self.spikes_pitch))
+
+
+#: How a spike is counted (docs/offline_tools.md, "Bad samples").
+SPIKE_REASON: Final = "out of line with its neighbours (spike), not used for Ks"
 
 
 def sea_state_ks(swing_roll_deg: float, swing_pitch_deg: float, period_s: float) -> float:
@@ -175,6 +203,9 @@ def estimate_sea_state(
             f"swing periods from {min_period_s:g} s (needs at least two swings of the period)"
         )
 
+    roll_spikes, pitch_spikes = spikes(t, roll), spikes(t, pitch)
+    roll = repaired(t, roll, roll_spikes)
+    pitch = repaired(t, pitch, pitch_spikes)
     roll_d = roll - np.mean(roll)
     pitch_d = pitch - np.mean(pitch)
     s_r = _amplitude_deg(roll_d)
@@ -204,6 +235,8 @@ def estimate_sea_state(
         pitch_period_s=pitch_period,
         method="periodogram" if even else "lombscargle",
         samples=int(t.size),
+        spikes_roll=int(np.count_nonzero(roll_spikes)),
+        spikes_pitch=int(np.count_nonzero(pitch_spikes)),
     )
 
 

@@ -37,6 +37,7 @@ from theodolite_comp.method.fusion_weights import FusionWeights, estimate_fusion
 from theodolite_comp.method.geodesy import Geodetic
 from theodolite_comp.method.motion_selection import SelectionOptions
 from theodolite_comp.method.motion_terms import CANDIDATES
+from theodolite_comp.method.outliers import OUTLIER_REASON, measurement_outliers
 from theodolite_comp.method.residuals import Observations, rms, time_blocks
 from theodolite_comp.method.sea_state import SeaState, estimate_sea_state
 from theodolite_comp.method.segmented_regression import SegmentEstimates, SegmentOptions
@@ -149,14 +150,17 @@ class RegressionOutcome:
 
     @property
     def message(self) -> str:
-        """How the result was obtained: the estimator's notes and the weights' note."""
-        notes = (self.weights_note, self.blocks_note)
+        """How the result was obtained: the estimator's notes, the weights' note, the
+        outliers left out."""
+        notes = (self.weights_note, self.blocks_note, self.outliers_note)
         return "; ".join((*self.result.notes, *(n for n in notes if n)))
 
-    #: "topic: reason" → samples not used (sample_validation, observations).
+    #: "topic: reason" → samples not used (sample_validation, observations, outliers).
     excluded: dict[str, int] = dataclasses.field(default_factory=dict)
     #: How the standard errors' blocks were made when not of ``error_block_s`` ("" else).
     blocks_note: str = ""
+    #: The outlying measurements left out (method.outliers; "" without).
+    outliers_note: str = ""
 
     def estimate(self) -> RegressionEstimate:
         """The pre-mission state machine's view of this outcome."""
@@ -259,6 +263,14 @@ def regress(
     """
     batches = [observations] if isinstance(observations, ObservationSet) else list(observations)
     obs = merge_observations(batches)
+    excluded = merged_exclusions(batches)
+    outliers = measurement_outliers(
+        obs, np.concatenate([b.target_id for b in batches if b.observations is not None])
+    )
+    if outliers.count:
+        obs = obs.select(~outliers.outlier)
+        key = f"{batches[0].topic}: {OUTLIER_REASON}"
+        excluded[key] = excluded.get(key, 0) + outliers.count
     found: list[tuple[FusionWeights | None, str]] = []
 
     def weights_for(segments: SegmentEstimates) -> tuple[FusionWeights | None, str]:
@@ -304,8 +316,9 @@ def regress(
         rms(obs.err_e),
         *after,
         known_time_offset=settings.time_offset_s,
-        excluded=merged_exclusions(batches),
+        excluded=excluded,
         blocks_note=blocks_note,
+        outliers_note=outliers.note(),
     )
 
 
@@ -394,6 +407,20 @@ def sea_state_of(attitude: AttitudeSeries) -> SeaState:
     """Ks and the swing (Eq. 13) of an attitude record."""
     t = seconds(attitude.stamp_ns, int(attitude.stamp_ns[0])) if len(attitude) else np.empty(0)
     return estimate_sea_state(t, attitude.roll, attitude.pitch)
+
+
+def with_sea_state_spikes(
+    record: CalibrationRecord, sea: SeaState, topic: str
+) -> CalibrationRecord:
+    """The record with the attitude spikes its Ks left out counted (``topic``) and said."""
+    note = sea.note()
+    if not note:
+        return record
+    return dataclasses.replace(
+        record,
+        excluded={**record.excluded, **sea.exclusions(topic)},
+        message="; ".join(m for m in (record.message, note) if m),
+    )
 
 
 def new_calibration_id(prefix: str = "cal") -> str:

@@ -526,6 +526,8 @@ class PreMission(Generic[B]):
             attempt.sea = self._sea_state(attempt.batches)
             attempt.ks = attempt.sea.ks
             self._last_ks = attempt.ks
+            if attempt.sea.note():
+                attempt.ks_note = f"; {attempt.sea.note()}"
         except (EstimationError, InputError) as exc:
             attempt.ks = self.config.expected_ks
             attempt.ks_note = f"; Ks not measured ({exc})"

@@ -1,0 +1,250 @@
+"""Single outliers, found before the estimators and before Ks, leaving genuine data alone.
+
+The estimators of Eq. 7-9 are least squares, and Ks (Eq. 13) takes the
+extremes of the swing: one wrong sample in range moves them (one measurement
+at 80° elevation moved ErrH by 14 σ, one 10° roll glitch doubled Ks). Two
+rules, one per kind of sample:
+
+* **Measurements** (:func:`measurement_outliers`): the residuals of a robust
+  preliminary fit of the exact model (Eq. 1-3 with the three constants and, when
+  the observations carry the attitude rates, the clock offset: Gauss-Newton,
+  Huber weights) are judged per target and per axis: a residual further than
+  ``OUTLIER_SIGMA`` robust σ (MAD) of its target's and axis' residuals from their
+  median is an outlier, and the whole observation goes. The fit is repeated
+  without the outliers until none is added (an outlier that pulled one fit shows
+  in the next). Per target, so that a target far off the deck plane (its azimuth
+  residuals amplified by 1/cos E near the zenith) or with a surveying offset is
+  judged by its own scatter; the fit first, so that a large but consistent
+  attitude error (Eq. 6 turns it into residuals that follow the partials) or a
+  clock offset at sea state 5 is explained, not rejected. A target with fewer
+  than ``MIN_TARGET_SAMPLES`` samples, and any σ below all the data's, take all
+  the data's σ (a target too clean or too small for a scale of its own).
+* **Attitude** (:func:`spikes`): a sample out of line with its neighbours, per
+  axis: its deviation from the line through the samples either side of it (at
+  the ends, through the third and fourth) beyond ``SPIKE_SIGMA`` robust σ of all the
+  deviations (σ at least ``STEP_FRACTION`` of the median step between samples),
+  and beyond ``SPIKE_FLOOR``; and the largest of its neighbourhood
+  (the neighbours of a spike deviate by half of it). Ship motion is smooth at the
+  attitude rates (the deviation is half the acceleration times the step squared,
+  some 0.001° at sea state 5 and 100 Hz), so a glitch of a fraction of a degree
+  stands out by orders of magnitude. Samples next to a gap of more than
+  ``GAP_STEPS`` median steps are not judged: a line across a gap predicts nothing.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Final
+
+import numpy as np
+from numpy.typing import NDArray
+
+from theodolite_comp.method.angles import ARCSEC
+from theodolite_comp.method.error_terms import ErrorTerms
+from theodolite_comp.method.joint_regression import (
+    MAD_SCALE,
+    exact_jacobian,
+    exact_residuals,
+    true_directions,
+)
+from theodolite_comp.method.residuals import Observations
+from theodolite_comp.method.validation import FloatArray
+
+#: A residual this many robust σ of its target and axis from their median is an outlier.
+OUTLIER_SIGMA: Final = 10.0
+#: Fewest samples a target needs for a median and σ of its own.
+MIN_TARGET_SAMPLES: Final = 10
+#: Huber's inlier scale of the preliminary fit, in σ.
+HUBER_SCALE: Final = 2.0
+#: Most Gauss-Newton steps of the preliminary fit (it is near-linear: a few suffice).
+MAX_STEPS: Final = 20
+#: The fit has converged when no parameter moves by more than this, rad (or s).
+STEP_TOLERANCE: Final = 1e-3 * ARCSEC
+#: Smallest σ a residual scale takes (noise-free synthetic data would give 0), rad.
+SIGMA_FLOOR: Final = 1e-3 * ARCSEC
+
+#: A deviation from the neighbours' line this many robust σ of all deviations is a spike.
+SPIKE_SIGMA: Final = 12.0
+#: ... the σ taken as at least this fraction of the median step between samples: the motion
+#: itself bends the line by up to a step or two where it turns (a record resampled by linear
+#: interpolation deviates from the line only at its original samples: the σ of its
+#: deviations is 0, the bends at those samples are what is left).
+STEP_FRACTION: Final = 1.0
+#: ... and at least this large, rad (the attitude systems' resolution: below it, no swing
+#: of interest is changed).
+SPIKE_FLOOR: Final = 1.0 * ARCSEC
+#: Neighbours further away than this many median steps are not a line to judge by.
+GAP_STEPS: Final = 3.0
+#: Rounds of spike search (spikes next to each other show once the first is replaced).
+SPIKE_ROUNDS: Final = 4
+
+#: How an outlying measurement is counted (docs/offline_tools.md, "Bad samples").
+OUTLIER_REASON: Final = (
+    f"residual beyond {OUTLIER_SIGMA:g} σ of its target's after a robust fit (outlier)"
+)
+
+
+@dataclass(frozen=True)
+class MeasurementOutliers:
+    """The outliers among some observations.
+
+    Attributes:
+        outlier: Per observation, whether it is one.
+        largest_sigma: The largest outlier's distance from its target's median, in its σ
+            (0 without outliers).
+    """
+
+    outlier: NDArray[np.bool_]
+    largest_sigma: float
+
+    @property
+    def count(self) -> int:
+        """Outliers found."""
+        return int(np.count_nonzero(self.outlier))
+
+    def note(self) -> str:
+        """What a result says of them ("" without)."""
+        if not self.count:
+            return ""
+        return (
+            f"{self.count} measurement(s) not used: {OUTLIER_REASON}, "
+            f"the largest {self.largest_sigma:.3g} σ"
+        )
+
+
+def measurement_outliers(obs: Observations, target_id: NDArray[np.str_]) -> MeasurementOutliers:
+    """The observations whose residual is an outlier for its target (module docstring).
+
+    Args:
+        obs: Target observations with residuals.
+        target_id: The target of each observation.
+
+    Returns:
+        The outliers.
+    """
+    _, groups = np.unique(np.asarray(target_id), return_inverse=True)
+    groups = groups.reshape(-1)
+    terms = ErrorTerms(time_offset=obs.rates is not None and obs.accelerations is not None)
+    truth = true_directions(obs)
+    n = obs.n_samples
+    theta = np.zeros(len(terms.parameters))
+    outlier = np.zeros(n, dtype=bool)
+    z = np.zeros(2 * n)
+    for _ in range(MAX_STEPS):
+        r = exact_residuals(obs, theta, truth, terms)
+        keep = np.concatenate((~outlier, ~outlier))
+        z, scale = _standardized(r, np.concatenate((groups, groups)), keep, n)
+        found = (np.abs(z[:n]) > OUTLIER_SIGMA) | (np.abs(z[n:]) > OUTLIER_SIGMA)
+        u = r / scale
+        # Huber weights of the uncentred residuals (the fit explains the partials' pattern).
+        w = np.where(keep, np.minimum(1.0, HUBER_SCALE / np.maximum(np.abs(u), 1e-300)), 0.0)
+        root = np.sqrt(w) / scale
+        jac = exact_jacobian(obs, theta, terms)
+        step = np.linalg.lstsq(jac * root[:, None], -r * root, rcond=None)[0]
+        theta = theta + step
+        settled = bool(np.all(np.abs(step) <= STEP_TOLERANCE))
+        if settled and np.array_equal(found, outlier):
+            break
+        outlier = found
+    largest = (
+        float(np.max(np.maximum(np.abs(z[:n]), np.abs(z[n:]))[outlier])) if outlier.any() else 0.0
+    )
+    return MeasurementOutliers(outlier, largest)
+
+
+def _standardized(
+    r: FloatArray, groups: NDArray[np.intp], keep: NDArray[np.bool_], n: int
+) -> tuple[FloatArray, FloatArray]:
+    """Each residual row's distance from its target's and axis' median in their robust σ,
+    and that σ (the medians and σ over the kept rows)."""
+    z = np.zeros_like(r)
+    scale = np.ones_like(r)
+    for rows in (slice(0, n), slice(n, 2 * n)):
+        axis_r, axis_g, axis_keep = r[rows], groups[rows], keep[rows]
+        centre_all, sigma_all = _median_and_sigma(axis_r[axis_keep])
+        centre = np.full(n, centre_all)
+        sigma = np.full(n, sigma_all)
+        for g in np.unique(axis_g):
+            members = axis_g == g
+            kept = axis_r[members & axis_keep]
+            if kept.size >= MIN_TARGET_SAMPLES:
+                c, s = _median_and_sigma(kept)
+                centre[members] = c
+                sigma[members] = max(s, sigma_all)
+        z[rows] = (axis_r - centre) / sigma
+        scale[rows] = sigma
+    return z, scale
+
+
+def _median_and_sigma(x: FloatArray) -> tuple[float, float]:
+    """Median and MAD σ (floored) of some residuals."""
+    if x.size == 0:
+        return 0.0, SIGMA_FLOOR
+    centre = float(np.median(x))
+    return centre, max(MAD_SCALE * float(np.median(np.abs(x - centre))), SIGMA_FLOOR)
+
+
+def spikes(t: FloatArray, x: FloatArray) -> NDArray[np.bool_]:
+    """The samples of one axis out of line with their neighbours (module docstring).
+
+    Args:
+        t: Sample times, s, strictly increasing.
+        x: The axis' values, rad.
+
+    Returns:
+        Per sample, whether it is a spike.
+    """
+    found = np.zeros(x.size, dtype=bool)
+    if x.size < 5:
+        return found
+    judged = _judged(t)
+    if not judged.any():
+        return found
+    values = x.copy()
+    for _ in range(SPIKE_ROUNDS):
+        d = _deviation(t, values)
+        mad = MAD_SCALE * float(np.median(np.abs(d[judged] - np.median(d[judged]))))
+        step = float(np.median(np.abs(np.diff(values))))
+        limit = max(SPIKE_SIGMA * max(mad, STEP_FRACTION * step), SPIKE_FLOOR)
+        a = np.abs(d)
+        neighbourhood = np.maximum(np.r_[a[1:], 0.0], np.r_[0.0, a[:-1]])
+        new = judged & ~found & (a > limit) & (a >= neighbourhood)
+        if not new.any():
+            break
+        found |= new
+        values = repaired(t, x, found)
+    return found
+
+
+def repaired(t: FloatArray, x: FloatArray, bad: NDArray[np.bool_]) -> FloatArray:
+    """``x`` with the ``bad`` samples replaced by the line through their good neighbours
+    (the ends by the nearest good value): the even time grid kept for the spectra."""
+    if not bad.any() or bad.all():
+        return x.copy()
+    good = ~bad
+    out = x.copy()
+    out[bad] = np.interp(t[bad], t[good], x[good])
+    return out
+
+
+def _deviation(t: FloatArray, x: FloatArray) -> FloatArray:
+    """Each sample minus the line through its two neighbours; at the ends, through the
+    third and fourth samples (not the second: a spike there would be the end's too)."""
+    d = np.empty_like(x)
+    t0, t1, t2 = t[:-2], t[1:-1], t[2:]
+    w = (t1 - t0) / (t2 - t0)
+    d[1:-1] = x[1:-1] - (x[:-2] + w * (x[2:] - x[:-2]))
+    for end, a, b in ((0, 2, 3), (-1, -3, -4)):
+        d[end] = x[end] - (x[a] + (x[a] - x[b]) * (t[end] - t[a]) / (t[a] - t[b]))
+    return d
+
+
+def _judged(t: FloatArray) -> NDArray[np.bool_]:
+    """The samples whose neighbours used by `_deviation` are within ``GAP_STEPS`` steps."""
+    steps = np.diff(t)
+    close = steps <= GAP_STEPS * float(np.median(steps))
+    ok = np.zeros(t.size, dtype=bool)
+    ok[1:-1] = close[:-1] & close[1:]
+    ok[0] = bool(close[:3].all())
+    ok[-1] = bool(close[-3:].all())
+    return ok
