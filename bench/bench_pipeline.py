@@ -13,13 +13,21 @@ measurements on ``bench/echo``.
 Printed: the inputs published and the inputs each node took (its /diagnostics
 ``received`` counts), so every loss is located; the outputs per status; the
 latency of each output (its DDS reception at the probe minus the publication
-of the input it answers) p50/p99/max; CPU per process; ``uptime`` before and
-after. Exit status 1 if a requirement of issue 10 is not met (a drop, an
+of the input it answers) p50/p99/max; CPU per process from the first message
+until every output is in, as % of a core and as µs per input message (the
+theodolite, attitude and GPS messages the process takes; the echo's: per
+measurement), the three nodes' sum against the budget of half a core; ``uptime``
+before and after. ``--load N ...``: a run each beside N busy processes
+(:mod:`theodolite_comp.simulation.busy_load`), the feeder and probe raised 5
+nice levels above the nodes (when the user may: root or CAP_SYS_NICE) so that
+what is short is the nodes'. Exit status 1 if a requirement of issues 10 and 23
+is not met (a drop, an
 input without exactly one output, an INVALID output, compensation p99 more than
 2 ms above the echo's in the answering mode (``max_extrapolation_s`` > 0; the
 waiting mode waits for the attitude sample after each measurement, and under a
 calibration with motion terms in rates for the rates' window: its latency is
-printed, per calibration in force), a calibration not accepted).
+printed, per calibration in force), a calibration not accepted, the three
+nodes over half a core, a node's CPU per input message above the echo's).
 
 Deployments (``--deployment``, several allowed, each its own run beside its own echo):
 
@@ -31,7 +39,7 @@ Deployments (``--deployment``, several allowed, each its own run beside its own 
                    (bench/pipeline_executors.py; what `node all` was chosen from)
 
 Usage: ``python bench/bench_pipeline.py [--seconds S] [--deployment D ...]
-[--compensation-extrapolation S ...]``
+[--compensation-extrapolation S ...] [--load N ...]``
 """
 
 from __future__ import annotations
@@ -51,6 +59,7 @@ from typing import Any
 import numpy as np
 
 from theodolite_comp.dds_isolation import isolate_dds
+from theodolite_comp.simulation.busy_load import busy_processes
 
 BENCH = Path(__file__).resolve().parent
 ECHO_TOPIC = "bench/echo"
@@ -158,6 +167,7 @@ class Options:
     observation: float
     extrapolation: float
     seed: int
+    load: int = 0
 
 
 def _commands(deployment: str) -> Any:
@@ -190,19 +200,22 @@ def run(deployment: str, opts: Options, workdir: Path) -> dict[str, Any]:
     parameters = []
     if opts.extrapolation > 0:
         parameters.append(f"compensation_node:max_extrapolation_s:={opts.extrapolation}")
-    rundir = workdir / deployment
+    rundir = workdir / f"{deployment}-x{opts.extrapolation:g}-load{opts.load}"
     rundir.mkdir(parents=True, exist_ok=True)
     cpu0: dict[int, float] = {}
     labels: dict[int, str] = {}
-    with LoadRun(
-        scenario,
-        rundir,
-        _commands(deployment),
-        parameters=parameters,
-        extra_commands=[[sys.executable, __file__, "--serve-echo"]],
-        compensated_topics=(COMPENSATED, ECHO_TOPIC),
-        in_force_id="bench-in-force",
-    ) as load:
+    with (
+        busy_processes(opts.load),
+        LoadRun(
+            scenario,
+            rundir,
+            _commands(deployment),
+            parameters=parameters,
+            extra_commands=[[sys.executable, __file__, "--serve-echo"]],
+            compensated_topics=(COMPENSATED, ECHO_TOPIC),
+            in_force_id="bench-in-force",
+        ) as load,
+    ):
         echo_pid = load.processes[-1].pid
         pids = [p for proc in load.processes for p in process_tree(proc.pid)] + [os.getpid()]
         labels = {p: process_label(p) for p in pids}
@@ -219,8 +232,9 @@ def run(deployment: str, opts: Options, workdir: Path) -> dict[str, Any]:
             calibration=(0.0, opts.observation, 1),
             on_start=sample_cpu,
         )
+        # Until every output is in (the feed's settling): a node's backlog costs it too.
         elapsed = time.monotonic() - cpu0[0]
-        cpu = [(labels[p], p, 100.0 * (cpu_seconds(p) - cpu0[p]) / elapsed) for p in pids]
+        cpu = [(labels[p], p, cpu_seconds(p) - cpu0[p]) for p in pids]
         load_after = uptime()
         result = load.calibration_result(30.0)
         inputs = load.inputs()
@@ -287,6 +301,8 @@ def run(deployment: str, opts: Options, workdir: Path) -> dict[str, Any]:
         "extrapolated": comp_status.get("outputs extrapolated", "0"),
         "load_before": load_before,
         "load_after": load_after,
+        "cpu_elapsed_s": elapsed,
+        "harness_raised": load.harness_raised,
         "in_force": load.in_force_id,
         "latency_by_calibration": by_calibration,
         "calibration": {
@@ -333,6 +349,7 @@ def report(r: dict[str, Any], opts: Options) -> list[str]:
         f"{opts.theodolite_rate:g} Hz theodolite, 2 x {opts.gps_rate:g} Hz GPS for "
         f"{r['feed_s']:.1f} s (nodes ready {r['ready_s']:.1f} s after launch)"
     )
+    print(f"busy processes beside the nodes: {opts.load}")
     print(f"load before: {r['load_before']}")
     print(f"load after:  {r['load_after']}")
     print(
@@ -373,9 +390,7 @@ def report(r: dict[str, Any], opts: Options) -> list[str]:
         misses.append(f"compensation: {comp['statuses']['compensated']} of {theo} COMPENSATED")
     misses += _latency(r, opts, comp["latency"][1] - echo["latency"][1])
     print(f"compensation outputs with the attitude extrapolated: {r['extrapolated']}")
-    print(f"{'process':<36}{'pid':>8}{'CPU %':>8}")
-    for label, pid, pct in r["cpu"]:
-        print(f"{label:<36}{pid:>8}{pct:>8.1f}")
+    misses += _cpu(r)
     c = r["calibration"]
     outcome = "none"
     if c["result"] is not None:
@@ -412,6 +427,58 @@ def _latency(r: dict[str, Any], opts: Options, gap: float) -> list[str]:
     return []
 
 
+#: The inputs each process takes (theodolite, attitude, GPS): its CPU per message divides by them.
+NODE_INPUT_TOPICS = {
+    "fusion_node": ("attitude", "gps1/fix", "gps2/fix"),
+    "calibration_node": (THEODOLITE, "attitude", "gps1/fix", "gps2/fix"),
+    "compensation_node": (THEODOLITE, "attitude"),  # ship_state: one per attitude sample
+    "rclpy echo node": (THEODOLITE,),
+}
+#: The issue's CPU budget for the three nodes together at a ship's rates, % of a core.
+NODES_CPU_BUDGET = 50.0
+
+
+def _node_of(label: str) -> str:
+    for node in NODE_INPUT_TOPICS:
+        if node.split("_")[0] in label:
+            return node
+    return label
+
+
+def _cpu(r: dict[str, Any]) -> list[str]:
+    """Print CPU per process (% of a core, µs per input message); the budget's misses."""
+    sent, elapsed = r["sent"], r["cpu_elapsed_s"]
+    print(
+        f"{'process':<36}{'pid':>8}{'CPU %':>8}{'inputs':>9}{'µs/input':>10}"
+        f"   (CPU from the first message until every output was in, {elapsed:.1f} s)"
+    )
+    per_message: dict[str, float] = {}
+    nodes_total = 0.0
+    for label, pid, seconds in r["cpu"]:
+        node = _node_of(label)
+        topics = NODE_INPUT_TOPICS.get(node, ())
+        inputs = sum(sent.get(t, 0) for t in topics)
+        us = 1e6 * seconds / inputs if inputs else math.nan
+        if inputs:
+            per_message[node] = us
+        if node in NODE_INPUT_TOPICS and node != "rclpy echo node":
+            nodes_total += seconds
+        shown = f"{inputs:>9}{us:>10.1f}" if inputs else f"{'':>9}{'':>10}"
+        print(f"{label:<36}{pid:>8}{100.0 * seconds / elapsed:>8.1f}{shown}")
+    total_pct = 100.0 * nodes_total / elapsed
+    print(f"the three nodes together: {total_pct:.1f} % of a core (budget {NODES_CPU_BUDGET:g} %)")
+    misses = []
+    if total_pct > NODES_CPU_BUDGET:
+        misses.append(f"the three nodes take {total_pct:.1f} % of a core (> {NODES_CPU_BUDGET:g})")
+    echo = per_message.get("rclpy echo node", math.nan)
+    for node, us in per_message.items():
+        if node != "rclpy echo node" and us > echo:
+            misses.append(f"{node}: {us:.1f} µs per input message, the echo's {echo:.1f}")
+    if not r["harness_raised"]:
+        print("(the feeder and probe could not rise above the nodes' priority: no CAP_SYS_NICE)")
+    return misses
+
+
 def _exit_codes(r: dict[str, Any]) -> list[str]:
     """Every process must stop cleanly on SIGINT; the end of the log of any that did not."""
     if all(code == 0 for code in r["exit_codes"]):
@@ -445,6 +512,15 @@ def main() -> int:
     )
     parser.add_argument("--seed", type=int, default=5)
     parser.add_argument(
+        "--load",
+        type=int,
+        nargs="+",
+        default=[0],
+        metavar="N",
+        help="busy processes beside the nodes, one run each (the feeder and probe rise "
+        "above the nodes' priority)",
+    )
+    parser.add_argument(
         "--workdir", type=Path, help="keep the parameter files, databases and node logs here"
     )
     parser.add_argument(
@@ -470,13 +546,18 @@ def main() -> int:
     with tempfile.TemporaryDirectory(prefix="bench_pipeline_") as tmp:
         workdir = args.workdir or Path(tmp)
         workdir.mkdir(parents=True, exist_ok=True)
-        for deployment in args.deployment or ["node-all"]:
-            for extrapolation in args.compensation_extrapolation:
-                these = dataclasses.replace(opts, extrapolation=extrapolation)
-                misses = report(run(deployment, these, workdir), these)
-                for m in misses:
-                    print(f"NOT MET: {m}")
-                failed = failed or bool(misses)
+        runs = [
+            (deployment, extrapolation, load)
+            for load in args.load
+            for deployment in args.deployment or ["node-all"]
+            for extrapolation in args.compensation_extrapolation
+        ]
+        for deployment, extrapolation, load in runs:
+            these = dataclasses.replace(opts, extrapolation=extrapolation, load=load)
+            misses = report(run(deployment, these, workdir), these)
+            for m in misses:
+                print(f"NOT MET: {m}")
+            failed = failed or bool(misses)
     return 1 if failed else 0
 
 

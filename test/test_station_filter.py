@@ -99,3 +99,22 @@ def test_no_fix_is_invalid() -> None:
     late = filt.estimate(10.0)
     assert (late.valid, late.antennas_in_use) == (False, 0)
     assert "no GPS fix within 1 s" in late.message
+
+
+@pytest.mark.parametrize("ahead_s", [0.002, 0.05, 1.0])
+def test_prediction_between_fixes_is_pymap3d_s_geodetic(ahead_s: float) -> None:
+    """The estimate between fixes converts the filter's predicted ENU position as
+    pymap3d's enu2geodetic does, to 0.1 mm up to 1 s (10 m) past the last fix."""
+    filt = StationFilter(ARM1, ARM2)
+    _run(filt, 3.0, sigma=0.02)
+    t_last = 0.1 * 29 + 0.002  # the last fix of antenna 2
+    est = filt.estimate(t_last + ahead_s)
+    kf = filt._kf
+    predicted = kf.x[:3] + kf.x[3:] * (t_last + ahead_s - filt._time)
+    origin = filt._origin
+    assert origin is not None
+    lat, lon, h = pymap3d.enu2geodetic(*predicted, *origin)
+    # Back to metres about the truth: the two positions' distance.
+    e, n, u = pymap3d.geodetic2enu(est.latitude, est.longitude, est.height, lat, lon, h)
+    assert math.hypot(e, n, u) < 1e-4, (e, n, u)
+    assert math.hypot(*(kf.x[3:] * ahead_s)) > 0.9 * 5.0 * ahead_s  # it moved (5 m/s)

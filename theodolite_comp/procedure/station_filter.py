@@ -30,6 +30,34 @@ from theodolite_comp.method.validation import FloatArray, lever_arm, positive_sc
 #: NavSatFix.position_covariance_type: 0 unknown (use the default sigma).
 COVARIANCE_TYPE_UNKNOWN = 0
 
+#: Step of the finite differences behind the local ENU → geodetic Jacobian, m.
+JACOBIAN_STEP_M = 1.0
+
+
+@dataclass(frozen=True)
+class _Anchor:
+    """The filter's T after its last update, in geodetic coordinates, and the local
+    Jacobian d(lat, lon, h)/d(e, n, u) there: what the predictions between fixes
+    (at most some metres away) are converted with."""
+
+    geodetic: FloatArray  # lat, lon (deg), h (m)
+    jacobian: FloatArray  # (3, 3): deg/m, deg/m, m/m
+
+
+def _anchor(enu: FloatArray, origin: tuple[float, float, float]) -> _Anchor:
+    """T at ``enu`` (about ``origin``) and its Jacobian, from one vectorized pymap3d call.
+
+    pymap3d's enu2geodetic costs some 0.3 ms per call on a scalar; at 200 Hz of
+    attitude (one estimate each) that was a third of the fusion node's CPU. Between
+    two fixes the prediction moves T by the velocity times at most the fix period
+    (under a metre at 20 Hz and 10 m/s): linear through the Jacobian, the error is
+    of second order, below 1e-6 m for 1 m (curvature radius over 6e6 m).
+    """
+    points = enu[:, None] + np.hstack([np.zeros((3, 1)), np.eye(3) * JACOBIAN_STEP_M])
+    lat, lon, h = pymap3d.enu2geodetic(points[0], points[1], points[2], *origin)
+    values = np.vstack([lat, lon, h])
+    return _Anchor(values[:, 0].copy(), (values[:, 1:] - values[:, :1]) / JACOBIAN_STEP_M)
+
 
 @dataclass(frozen=True)
 class StationEstimate:
@@ -84,6 +112,7 @@ class StationFilter:
         self._kf = KalmanFilter(dim_x=6, dim_z=3)  # state: e, n, u, ve, vn, vu
         self._kf.H = np.hstack([np.eye(3), np.zeros((3, 3))])
         self._time: float | None = None
+        self._anchored: _Anchor | None = None  # of the state after the last update
 
     def _predict_to(self, t: float) -> None:
         assert self._time is not None
@@ -146,6 +175,7 @@ class StationFilter:
         enu = np.array(pymap3d.ecef2enu(*ecef, *self._origin), dtype=np.float64)
         self._predict_to(t)
         self._kf.update(enu, R=self._fix_covariance(covariance, covariance_type))
+        self._anchored = None
         state.last_time = t
         state.last_enu = enu
 
@@ -174,7 +204,9 @@ class StationFilter:
             dim=2, dt=max(dt, 1e-9), var=self._accel_var, block_size=3, order_by_dim=False
         )
         cov = (f @ self._kf.P @ f.T + q)[:3, :3]
-        lat, lon, h = pymap3d.enu2geodetic(*position, *self._origin)
+        if self._anchored is None:
+            self._anchored = _anchor(x[:3].copy(), self._origin)
+        lat, lon, h = self._anchored.geodetic + self._anchored.jacobian @ (position - x[:3])
         disagreement = math.nan
         a1, a2 = self._antennas
         if in_use == 2 and a1.last_enu is not None and a2.last_enu is not None:

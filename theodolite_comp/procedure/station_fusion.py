@@ -10,6 +10,7 @@ cannot grow the queue). Fixes are fused in stamp order.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections import deque
 from collections.abc import Callable
@@ -72,7 +73,16 @@ class StationFusion:
         (fewer than two samples, outside them or in a gap longer than ``max_gap``)."""
         if len(self.attitude) < 2:
             return None
-        buf = np.array(self.attitude)
+        # Only the samples from the one before the earliest time on: the fixes are recent,
+        # and converting the whole buffer (seconds of 200 Hz) cost more than the fusion.
+        start = len(self.attitude)
+        earliest = min(times)
+        while start > 0 and self.attitude[start - 1][0] > earliest:
+            start -= 1
+        start = max(start - 1, 0)
+        buf = np.array(list(itertools.islice(self.attitude, start, None)))
+        if len(buf) < 2:
+            return None
         interp = interpolate_attitude(
             np.array(times), buf[:, 0], buf[:, 1], buf[:, 2], buf[:, 3], max_gap=max_gap
         )

@@ -24,6 +24,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable, Sequence
+from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
@@ -37,6 +38,7 @@ from theodolite_comp.database import RegressionDatabase
 from theodolite_comp.method.angles import ARCSEC
 from theodolite_comp.procedure.calibration_record import CalibrationRecord, Conditions
 from theodolite_comp.simulation.bag_output import write_parameters
+from theodolite_comp.simulation.busy_load import raised_priority
 from theodolite_comp.simulation.live import PublishOptions, ScenarioPublisher
 from theodolite_comp.simulation.pipeline_probe import (
     NODE_NAMES,
@@ -156,6 +158,9 @@ class LoadRun:
         compensated_topics: CompensatedAngles topics the probe logs.
         in_force_id: Id of the calibration stored in force before the start.
         ready_timeout_s: How long the nodes may take to come up.
+        harness_priority: Nice levels the feeder and probe (this process) rise above the
+            nodes once they are started (:func:`.busy_load.raised_priority`; 0: none), so
+            that on a busy machine what is measured is the nodes' shortfall.
     """
 
     def __init__(
@@ -169,6 +174,7 @@ class LoadRun:
         compensated_topics: tuple[str, ...] = ("theodolite/compensated",),
         in_force_id: str = "load-run-in-force",
         ready_timeout_s: float = 60.0,
+        harness_priority: int = 5,
     ) -> None:
         self.scenario = scenario
         self.workdir = workdir
@@ -190,6 +196,9 @@ class LoadRun:
         self._logs: list[IO[bytes]] = []
         self.timeline = FeedTimeline()
         self.ready_s = float("nan")
+        self._harness_priority = harness_priority
+        self._priority = ExitStack()
+        self.harness_raised = False
 
     # --- set-up and tear-down ------------------------------------------------------------
     def __enter__(self) -> LoadRun:
@@ -210,6 +219,10 @@ class LoadRun:
             self.processes.append(
                 subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, cwd=self.workdir)
             )
+        # The nodes keep the priority they were started with; the harness rises above it.
+        self.harness_raised = self._priority.enter_context(
+            raised_priority(self._harness_priority)
+        )
         self._wait_ready()
         self.ready_s = time.monotonic() - launched
         return self
@@ -246,6 +259,7 @@ class LoadRun:
         try_shutdown(context=self.context)
         for log in self._logs:
             log.close()
+        self._priority.close()
 
     def stop(self, timeout_s: float = 30.0) -> list[int]:
         """SIGINT to every process (once), then their exit statuses (killed after the timeout)."""
