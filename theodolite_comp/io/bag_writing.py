@@ -87,7 +87,9 @@ def write_compensated(
     """
     layout = compensated_layout()
     columns = compensated_columns(layout, measurements, batch, station_frame_id)
-    stamps = measurements.stamp_ns
+    # A bag's log time is uint64 ns: a measurement stamped before 1970 is logged at 0, its
+    # header keeping its own stamp (and INVALID: stamp_range.STAMP_FAR).
+    stamps = np.maximum(measurements.stamp_ns, 0)
     total = len(measurements)
     writer.add_topic(topic, COMPENSATED_TYPE)
     for start in range(0, total, CHUNK_MESSAGES):

@@ -19,7 +19,12 @@ Definitions used here (METHOD.md §6 leaves them to us):
   swing weighs more, as it does in S_R + S_P. The spectra are
   periodograms (Hann window, zero-padded 8x: `scipy.signal.periodogram`'s)
   for even sampling, `scipy.signal.lombscargle` for uneven sampling (time
-  steps differing by more than 1 % of the median step). The peak is refined
+  steps differing by more than 1 % of the median step). Even sampling with a
+  few samples missing (steps of whole median steps, within 1 %; at most
+  `MAX_MISSING_FRACTION` of the grid) is even sampling: the missing samples
+  are filled by linear interpolation. (One excluded sample sent a 300 s
+  record at 50 Hz to Lomb-Scargle: 1 GB and three times the time; its
+  periods agree with the filled periodogram's.) The peak is refined
   by a parabola through the three highest bins. Only periods from
   `min_period_s` up to `max_period_s` and to half the segment length (two
   full swings at least) are searched. The per-axis periods are reported too.
@@ -54,6 +59,9 @@ MIN_SAMPLES: Final = 16
 
 EVEN_SAMPLING_TOLERANCE: Final = 0.01
 """Steps within this fraction of the median step count as even sampling."""
+
+MAX_MISSING_FRACTION: Final = 0.01
+"""An even record missing at most this fraction of its grid's samples is filled in."""
 
 PAD_FACTOR: Final = 8
 """Zero-padding of the periodogram (finer frequency grid for the peak search)."""
@@ -181,8 +189,12 @@ def estimate_sea_state(
     s_p = _amplitude_deg(pitch_d)
 
     even = bool(np.all(np.abs(steps - median_step) <= EVEN_SAMPLING_TOLERANCE * median_step))
+    filled = None if even else _filled_grid(steps, median_step, roll_d, pitch_d)
+    if filled is not None:
+        even = True
+    on_grid = filled or (roll_d, pitch_d)
     freqs, p_roll, p_pitch = (
-        _even_spectra(roll_d, pitch_d, median_step, 1.0 / longest, 1.0 / shortest)
+        _even_spectra(on_grid[0], on_grid[1], median_step, 1.0 / longest, 1.0 / shortest)
         if even
         else _uneven_spectra(t, roll_d, pitch_d, 1.0 / longest, 1.0 / shortest)
     )
@@ -227,6 +239,25 @@ def _as_series(name: str, values: ArrayLike) -> NDArray[np.float64]:
 
 def _amplitude_deg(x: NDArray[np.float64]) -> float:
     return math.degrees(float(np.max(x) - np.min(x)) / 2.0)
+
+
+def _filled_grid(
+    steps: NDArray[np.float64],
+    step: float,
+    roll: NDArray[np.float64],
+    pitch: NDArray[np.float64],
+) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+    """Roll and pitch on their even grid of `step`, missing samples linearly interpolated;
+    None unless every step is a whole number of `step`s and few samples are missing."""
+    whole = np.rint(steps / step)
+    if np.any(whole < 1) or np.any(np.abs(steps - whole * step) > EVEN_SAMPLING_TOLERANCE * step):
+        return None
+    at = np.concatenate([[0.0], np.cumsum(whole)])  # grid index of each sample
+    n = int(at[-1]) + 1
+    if n - roll.size > MAX_MISSING_FRACTION * n:
+        return None
+    grid = np.arange(n, dtype=np.float64)
+    return np.interp(grid, at, roll), np.interp(grid, at, pitch)
 
 
 def _even_spectra(

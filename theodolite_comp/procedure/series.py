@@ -29,6 +29,7 @@ from theodolite_comp.errors import InputError
 from theodolite_comp.method.attitude import quaternion_to_attitude
 from theodolite_comp.procedure import sample_validation as rule
 from theodolite_comp.procedure.sample_validation import Tally, Verdicts, no_verdicts
+from theodolite_comp.procedure.stamp_range import STAMP_FAR, far_stamps
 
 IntArray = NDArray[np.int64]
 FloatArray = NDArray[np.float64]
@@ -49,14 +50,26 @@ class TheodoliteSeries:
         return int(self.stamp_ns.size)
 
     def verdicts(self) -> Verdicts:
-        """Which measurements the rule excludes, and why (sample_validation.THEODOLITE)."""
-        return rule.verdicts(rule.THEODOLITE, (self.azimuth, self.elevation))
+        """Which measurements the rule excludes, and why (sample_validation.THEODOLITE, and
+        stamps far from the others: :mod:`.stamp_range`)."""
+        return _with_far_stamps(
+            self.stamp_ns, rule.verdicts(rule.THEODOLITE, (self.azimuth, self.elevation))
+        )
 
     @property
     def wrong_unit(self) -> tuple[str, ...]:
         """Messages for values out of range in most measurements (a wrong unit)."""
         columns = (self.azimuth, self.elevation)
-        return tuple(rule.wrong_units(self.source_topic, rule.THEODOLITE, columns, self.verdicts()))
+        found = rule.verdicts(rule.THEODOLITE, columns)
+        return tuple(rule.wrong_units(self.source_topic, rule.THEODOLITE, columns, found))
+
+
+def _with_far_stamps(stamp_ns: IntArray, found: Verdicts) -> Verdicts:
+    """`found`, with the samples stamped far from the others excluded for that first."""
+    tally = Tally(stamp_ns.size)
+    tally.add(STAMP_FAR, far_stamps(stamp_ns))
+    tally.add_verdicts(found)
+    return tally.verdicts()
 
 
 #: Why samples sharing a stamp with different values are excluded.
@@ -219,6 +232,7 @@ def sorted_attitude_series(
         shared = stamps[1:] == stamps[:-1]
         conflict = np.concatenate([shared, [False]]) | np.concatenate([[False], shared])
     tally = Tally(stamps.size)
+    tally.add(STAMP_FAR, far_stamps(stamps))
     tally.add(CONFLICTING_STAMP, conflict)
     if found is not None:
         tally.add_verdicts(Verdicts(pre, found.reasons))
@@ -277,8 +291,11 @@ def sorted_fix_series(
     status: NDArray[np.int8],
     topic: str = "",
 ) -> FixSeries:
-    """GPS fixes sorted by stamp; fixes failing sample_validation.FIX dropped and counted."""
-    found = rule.verdicts(rule.FIX, (latitude, longitude, altitude))
+    """GPS fixes sorted by stamp; fixes failing sample_validation.FIX, or stamped far from the
+    others (:mod:`.stamp_range`), dropped and counted."""
+    position = (latitude, longitude, altitude)
+    values = rule.verdicts(rule.FIX, position)
+    found = _with_far_stamps(stamps, values)
     good = found.usable
     order = np.flatnonzero(good)[np.argsort(stamps[good], kind="stable")]
     return FixSeries(
@@ -290,7 +307,7 @@ def sorted_fix_series(
         status=status[order],
         source_topic=topic,
         excluded=found.counts(),
-        wrong_unit=tuple(rule.wrong_units(topic, rule.FIX, (latitude, longitude, altitude), found)),
+        wrong_unit=tuple(rule.wrong_units(topic, rule.FIX, position, values)),
     )
 
 
