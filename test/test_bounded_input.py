@@ -1,7 +1,9 @@
-"""One message never sets the cost of a run (issue 24, items 5 and 8).
+"""One message never sets the cost of a run (issue 24, items 5-8 and 14).
 
 Copies of simulated bags with one message damaged: a stamp far from the
-others (attitude, theodolite, GPS). Each run is compared with the clean bag's run in the
+others (attitude, theodolite, GPS), a 1 MB or non-UTF-8 string, a metadata
+message count of 10^12, a sqlite3 `data` that is TEXT, a storage file that
+is a copy of another. Each run is compared with the clean bag's run in the
 same test: values, counts, and (in a process of its own, its address space
 limited) peak memory and CPU time.
 """
@@ -13,6 +15,9 @@ import json
 import math
 import os
 import resource
+import shutil
+import sqlite3
+import struct
 import subprocess
 import sys
 from collections.abc import Callable
@@ -22,13 +27,17 @@ from typing import Any
 
 import numpy as np
 import pytest
+import yaml
 from cli_runs import run_cli
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from theodolite_comp.cli import EXIT_OK
+from theodolite_comp.cli import EXIT_BAD_INPUT, EXIT_OK
 from theodolite_comp.io.bag_files import BagReader, BagWriter
 from theodolite_comp.io.bag_writing import COMPENSATED_TOPIC
+from theodolite_comp.io.cdr_decoding import BAG_TEXT, decode_records, replaced_note
+from theodolite_comp.io.cdr_layout import cdr_layout
+from theodolite_comp.io.interfaces import typestore
 from theodolite_comp.method.compensation import INVALID
 from theodolite_comp.procedure.stamp_range import STAMP_FAR, far_stamps
 from theodolite_comp.simulation.bag_output import PARAMETERS_FILE, TRUTH_DIR, write_scenario_bag
@@ -356,3 +365,186 @@ def test_a_far_theodolite_or_gps_stamp_is_counted_by_regress(
     assert result["excluded"] == {f"{topic}: {STAMP_FAR}": 1}
     expected_samples = world.good["samples"] - (topic == THEO)
     assert result["samples"] == expected_samples
+
+
+# -- strings (items 6, 7) -----------------------------------------------------------------
+
+
+def _cdr_string(text: bytes, pos: int) -> tuple[bytes, int]:
+    """A CDR string at body offset `pos` (aligned to 4): padding, length, bytes, NUL."""
+    pad = (-pos) % 4
+    out = b"\x00" * pad + struct.pack("<I", len(text) + 1) + text + b"\x00"
+    return out, pos + len(out)
+
+
+def _theodolite_record(frame_id: bytes, target_id: bytes, azimuth: float) -> bytes:
+    """TheodoliteAngles in CDR little endian, written from the CDR rules, not the package."""
+    body = struct.pack("<iI", 7, 9)
+    frame, pos = _cdr_string(frame_id, len(body))
+    target, _ = _cdr_string(target_id, pos)
+    body += frame + target
+    body += b"\x00" * ((-len(body)) % 8) + struct.pack("<dd", azimuth, 0.5)
+    return b"\x00\x01\x00\x00" + body
+
+
+def _expected(raw: bytes) -> tuple[str, bool, bool]:
+    text = raw.decode("utf-8", errors="replace")
+    try:
+        raw.decode("utf-8")
+        replaced = False
+    except UnicodeDecodeError:
+        replaced = True
+    return text[:256], len(text) > 256, replaced
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    texts=st.lists(
+        st.tuples(
+            st.binary(max_size=700).filter(lambda b: not b.endswith(b"\x00")),
+            st.text(max_size=400).map(str.encode).filter(lambda b: not b.endswith(b"\x00")),
+        ),
+        min_size=1,
+        max_size=6,
+    )
+)
+def test_strings_are_cut_and_undecodable_bytes_replaced_and_counted(
+    texts: list[tuple[bytes, bytes]],
+) -> None:
+    store = typestore()
+    layout = cdr_layout(store, THEODOLITE_TYPE)
+    records = [_theodolite_record(f, t, 0.25 * i) for i, (t, f) in enumerate(texts)]
+    paths = ["header.frame_id", "target_id", "azimuth"]
+
+    def rosbags(raw: Any) -> Any:
+        return store.deserialize_cdr(bytes(raw), THEODOLITE_TYPE)
+
+    decoded = decode_records(records, layout, paths, rosbags, BAG_TEXT)
+    expected_counts: dict[str, int] = {}
+    for path, column in (("target_id", 0), ("header.frame_id", 1)):
+        got = decoded.columns[path].tolist()
+        want = [_expected(pair[column]) for pair in texts]
+        assert got == [w[0] for w in want]
+        cut = sum(w[1] for w in want)
+        replaced = sum(w[2] for w in want)
+        if cut:
+            expected_counts[BAG_TEXT.cut_note(path)] = cut
+        if replaced:
+            expected_counts[replaced_note(path)] = replaced
+    assert decoded.altered == expected_counts
+    assert decoded.columns["azimuth"].tolist() == [0.25 * i for i in range(len(texts))]
+
+
+def test_a_megabyte_target_id_and_frame_id_are_cut_and_cost_nothing(
+    world: World, clean_regress: Cost, tmp_path: Path
+) -> None:
+    huge = "X" * 1_000_000
+    one = with_message(
+        world.pre, tmp_path / "one", THEO, 100, lambda m: dataclasses.replace(m, target_id=huge)
+    )
+
+    def frame(m: Any) -> Any:
+        return dataclasses.replace(m, header=dataclasses.replace(m.header, frame_id=huge))
+
+    bag = with_message(one, tmp_path / "bag", THEO, 200, frame)
+    cost = regress_cost(world, bag, tmp_path / "r.json")
+    assert cost.status == EXIT_OK, cost.stderr
+    assert_within(cost, clean_regress)
+    assert f"1 {THEO} message(s): {BAG_TEXT.cut_note('target_id')}" in cost.stderr
+    assert f"1 {THEO} message(s): {BAG_TEXT.cut_note('header.frame_id')}" in cost.stderr
+    result = json.loads((tmp_path / "r.json").read_text())
+    # regress reads no frame_id; the target id, cut, is no configured target.
+    assert result["samples"] == world.good["samples"] - 1
+    assert result["excluded"] == {f"{THEO}: unknown target id '{'X' * 256}'": 1}
+
+
+def test_a_target_id_that_is_not_utf8_is_replaced_not_a_rejected_bag(
+    world: World, capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    with BagReader(world.pre) as reader:
+        ids = [m.target_id for _, m in reader.topic_messages([THEO])]
+    k = next(i for i, t in enumerate(ids) if len(t) >= 2)
+    name = ids[k].encode()
+    # Same length: only the bytes of the string change, its CDR length stays right.
+    garbled = b"\xff" + name[1:]
+    bag = with_raw(world.pre, tmp_path / "bag", THEO, k, name + b"\x00", garbled + b"\x00")
+    out = tmp_path / "out"
+    status, stdout, err = run_cli(
+        capsys, "compensate", bag, "--config", world.config, "--calibration", world.calibration,
+        "--out", out, "--quiet", "--json", "-",
+    )  # fmt: skip
+    assert status == EXIT_OK, err
+    assert json.loads(stdout)["read"] == {f"{THEO}: {replaced_note('target_id')}": 1}
+    got = [m.target_id for _, m in outputs(out)]
+    assert got[k] == garbled.decode(errors="replace") == "\ufffd" + ids[k][1:]
+    assert got[:k] + got[k + 1 :] == ids[:k] + ids[k + 1 :]
+
+
+# -- counts, storage, copies (item 14) ----------------------------------------------------
+
+
+def _metadata(bag: Path) -> tuple[Path, dict[str, Any]]:
+    path = bag / "metadata.yaml"
+    return path, yaml.safe_load(path.read_text())
+
+
+def test_a_metadata_count_of_10_to_the_12_is_refused_in_one_line(
+    world: World, tmp_path: Path
+) -> None:
+    bag = tmp_path / "bag"
+    shutil.copytree(world.pre, bag)
+    path, document = _metadata(bag)
+    for topic in document["rosbag2_bagfile_information"]["topics_with_message_count"]:
+        if topic["topic_metadata"]["name"] == ATT:
+            topic["message_count"] = 10**12
+    path.write_text(yaml.safe_dump(document))
+    cost = regress_cost(world, bag, tmp_path / "r.json")
+    assert cost.status == EXIT_BAD_INPUT, cost.stderr
+    lines = cost.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in cost.stderr
+    assert f"read only {ATT} (" in lines[0] and "of 1000000000000 messages" in lines[0]
+
+
+def test_text_in_a_sqlite3_data_column_is_one_message_left_out(
+    world: World, capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    bag = tmp_path / "bag"
+    with BagReader(world.pre) as reader, BagWriter(bag, storage="sqlite3") as writer:
+        for t, msgtype, log_time, raw in reader.raw_messages():
+            writer.write_raw(t, msgtype, log_time, raw)
+    (db3,) = bag.glob("*.db3")
+    with sqlite3.connect(db3) as db:
+        (topic_id,) = db.execute("SELECT id FROM topics WHERE name = ?", (THEO,)).fetchone()
+        (row,) = db.execute(
+            "SELECT id FROM messages WHERE topic_id = ? ORDER BY timestamp LIMIT 1 OFFSET 50",
+            (topic_id,),
+        ).fetchone()
+        db.execute("UPDATE messages SET data = 'not a message' WHERE id = ?", (row,))
+    status, result, err = _regress(capsys, world, bag)
+    assert status == EXIT_OK, err
+    assert "Traceback" not in err
+    assert f"1 {THEO} message(s): left out: data not bytes" in err
+    assert result["samples"] == world.good["samples"] - 1
+
+
+def test_a_storage_file_copied_twice_counts_each_message_once(
+    world: World, capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    bag = tmp_path / "bag"
+    shutil.copytree(world.pre, bag)
+    (first,) = bag.glob("*.mcap")
+    shutil.copy(first, bag / "copy_1.mcap")
+    path, document = _metadata(bag)
+    info = document["rosbag2_bagfile_information"]
+    info["relative_file_paths"].append("copy_1.mcap")
+    info["files"].append({**info["files"][0], "path": "copy_1.mcap"})
+    path.write_text(yaml.safe_dump(document))
+    status, result, err = _regress(capsys, world, bag)
+    assert status == EXIT_OK, err
+    with BagReader(world.pre) as reader:
+        counts = {t: n for t, (_, n) in reader.topics().items()}
+    for topic in (THEO, ATT, GPS1):
+        assert f"{counts[topic]} {topic} message(s): left out: copies of messages" in err
+    assert result["samples"] == world.good["samples"]
+    for name in ("err_roll", "err_pitch", "err_heading", "sea_state_ks"):
+        assert result[name] == pytest.approx(world.good[name], rel=1e-9, abs=1e-6 * ARCSEC)

@@ -123,6 +123,14 @@ def report_sample_exclusions(command: str, counts: Mapping[str, int]) -> None:
         print(f"{command}: {count} {topic} sample(s) not used: {reason}", file=sys.stderr)
 
 
+def report_reading(command: str, altered: Mapping[str, int]) -> None:
+    """One stderr line per "topic: what" count of messages read bounded or left out
+    (`BagData.altered`)."""
+    for key, count in altered.items():
+        topic, _, what = key.partition(": ")
+        print(f"{command}: {count} {topic} message(s): {what}", file=sys.stderr)
+
+
 def report_exclusions(command: str, observations: ObservationSet, attitude: AttitudeSeries) -> None:
     """The measurements not used by reason, the samples not used by topic and reason, on stderr.
 

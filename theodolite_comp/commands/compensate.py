@@ -18,6 +18,7 @@ from theodolite_comp.commands.common import (
     human_stream,
     record_summary,
     report_out_of_order,
+    report_reading,
     report_sample_exclusions,
     settings_of,
     topics_of,
@@ -185,6 +186,7 @@ def run(args: argparse.Namespace) -> int:
         data = read_bag_data(
             args.bag, topics_of(args), read_gps=stream is not None, progress=reading
         )
+    report_reading("compensate", data.altered)
     require_plausible_units(data.theodolite, data.attitude)
     station = None
     if stream is not None and (len(data.gps1 or ()) or len(data.gps2 or ())):
@@ -255,6 +257,7 @@ def run(args: argparse.Namespace) -> int:
                 "status": counts,
                 "invalid_reasons": batch.counts,
                 "excluded": excluded,
+                "read": data.altered,
                 "calibration_id": calibration.calibration_id if calibration else "",
                 "method": args.method,
                 "in_mission": mission,

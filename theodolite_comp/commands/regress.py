@@ -22,6 +22,7 @@ from theodolite_comp.commands.common import (
     human_stream,
     record_summary,
     report_exclusions,
+    report_reading,
     settings_of,
     topics_of,
     write_json,
@@ -166,6 +167,7 @@ def run(args: argparse.Namespace) -> int:
             need_gps=True,
             progress=stack.enter_context(ProgressLine("regress: reading bag", not args.quiet)),
         )
+        report_reading("regress", data.altered)
         require_plausible_units(data.theodolite, data.attitude, data.gps1, data.gps2)
         track = station_track(data.gps1, data.gps2, data.attitude, settings)
         observations = observe_targets(data.theodolite, data.attitude, track, settings)

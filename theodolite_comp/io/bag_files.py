@@ -11,6 +11,7 @@ mcap library); topic names are matched with or without the leading slash.
 
 from __future__ import annotations
 
+import copy
 import os
 import shutil
 import sqlite3
@@ -26,6 +27,7 @@ from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.interfaces import Connection
 from rosbags.rosbag2 import Reader as Rosbag2Reader
 from rosbags.rosbag2 import ReaderError, StoragePlugin, WriterError
+from rosbags.rosbag2.reader import DirectoryReader
 from rosbags.serde import SerdeError
 from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
@@ -350,7 +352,43 @@ class BagReader:
         readers = self.reader.readers
         if not FAST_READING or not conns or len(readers) != 1 or not self.reader.is2:
             return None
+        if self.storage_files() > 1:
+            return None  # read with file_messages, which says where each one is from
         return mcap_batches(readers[0], conns, min_records)
+
+    def _directory(self) -> DirectoryReader | None:
+        """The rosbag2 directory reader of the bag (None: a bare storage file)."""
+        readers = self.reader.readers
+        storage = getattr(readers[0], "storage", None) if len(readers) == 1 else None
+        return storage if isinstance(storage, DirectoryReader) else None
+
+    def storage_files(self) -> int:
+        """How many storage files (.mcap, .db3) hold the bag's messages."""
+        directory = self._directory()
+        return len(directory.storages) if directory is not None else len(self.reader.readers)
+
+    def file_messages(
+        self, topics: Iterable[str] | None = None
+    ) -> Iterator[tuple[int, Connection, int, bytes]]:
+        """(storage file number, connection, timestamp_ns, CDR bytes): `connection_messages`
+        in the same order (file by file, as rosbags reads a directory), with the file
+        each message is in."""
+        directory = self._directory()
+        conns = self._connections(topics)
+        if directory is None or len(directory.storages) < 2 or not conns:
+            for conn, timestamp, raw in self._raw(topics):
+                yield 0, conn, timestamp, raw
+            return
+        for k, storage in enumerate(directory.storages):
+            # rosbags' own matching of connections to each file's channels, one file at a time.
+            one = copy.copy(directory)
+            one.storages = [storage]
+            try:
+                for conn, timestamp, raw in one.messages(conns):
+                    yield k, conn, timestamp, raw
+            except READ_ERRORS as err:
+                msg = f"bag {self.path} is corrupt or truncated: {err}"
+                raise BagError(msg) from err
 
     def _connections(self, topics: Iterable[str] | None) -> list[Connection]:
         """The connections of `topics` (names with or without the leading slash), or all."""

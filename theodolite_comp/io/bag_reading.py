@@ -8,9 +8,15 @@ measurements keep their order, since each one must lead to one output.
 The raw records are read in one pass and decoded CHUNK_RECORDS per topic at a
 time by :func:`theodolite_comp.io.cdr_decoding.decode_records` with the
 bag's own message definitions (rosbags for any record it does not take), into
-columns allocated once for the count the bag declares. An indexed MCAP bag is
-read a chunk at a time (:mod:`theodolite_comp.io.mcap_chunks`), any other
-with rosbags' reader, record by record: the same records in the same order.
+columns that grow with the records read (never allocated for the count the
+bag declares alone). Strings are bounded (:data:`BAG_TEXT`: cut to 256
+characters, undecodable bytes replaced), counted in `BagData.altered`. An
+indexed MCAP bag is read a chunk at a time
+(:mod:`theodolite_comp.io.mcap_chunks`), any other with rosbags' reader,
+record by record: the same records in the same order. Of a bag in several
+storage files, a message repeated in a later file (same topic, log time and
+bytes) is a copy, left out and counted; a sqlite3 `data` that is not a BLOB
+is no record, left out and counted.
 """
 
 from __future__ import annotations
@@ -23,7 +29,14 @@ import numpy as np
 
 from theodolite_comp.errors import BagError
 from theodolite_comp.io.bag_files import READ_ERRORS, BagReader
-from theodolite_comp.io.cdr_decoding import Column, Fallback, Record, Records, decode_records
+from theodolite_comp.io.cdr_decoding import (
+    BAG_TEXT,
+    Column,
+    Fallback,
+    Record,
+    Records,
+    decode_records,
+)
 from theodolite_comp.procedure.series import (
     AttitudeSeries,
     FixSeries,
@@ -56,6 +69,9 @@ class BagData:
     gps1: FixSeries | None = None
     gps2: FixSeries | None = None
     topics: dict[str, tuple[str, int]] = field(default_factory=dict)
+    #: Messages read with something bounded or left out, "topic: what" -> count (strings cut
+    #: or not UTF-8: :data:`BAG_TEXT`; records that are not bytes).
+    altered: dict[str, int] = field(default_factory=dict)
 
 
 Progress = Callable[[int, int], None]
@@ -66,6 +82,14 @@ _PROGRESS_EVERY = 20000
 #: Records of one topic decoded at once (at least; fewer than 20000 more): bounds the
 #: raw bytes held while reading.
 CHUNK_RECORDS = 65536
+
+#: Why a record of a sqlite3 bag is left out when its `data` is not a BLOB.
+NOT_BYTES = "left out: data not bytes (a sqlite3 data column of another type)"
+
+#: Why a message of a bag in several storage files is left out when an earlier file has it.
+COPY_IN_ANOTHER_FILE = (
+    "left out: copies of messages of an earlier storage file of the bag (same time and bytes)"
+)
 
 _STAMP = ("header.stamp.sec", "header.stamp.nanosec")
 #: The fields read from each kind of message (leaf paths of its definition).
@@ -82,23 +106,31 @@ FIX_FIELDS = (
 )
 
 
-def _with_room(column: Column, needed: int, like: Column) -> Column:
-    """`column`, grown to hold `needed` rows and promoted to hold `like`'s values."""
+def _with_room(column: Column, needed: int, like: Column, declared: int) -> Column:
+    """`column`, grown to hold `needed` rows and promoted to hold `like`'s values.
+
+    It doubles, but not past the `declared` count when that is enough: an honest count
+    gives a column of exactly its size, a false one costs at most twice what was read.
+    """
     dtype = np.promote_types(column.dtype, like.dtype)  # e.g. a longer string than so far
     if dtype != column.dtype:
         column = column.astype(dtype)
     if needed > len(column):
-        more = np.empty((max(needed, 2 * len(column)) - len(column), *column.shape[1:]), dtype)
-        column = np.concatenate([column, more])
+        size = max(needed, 2 * len(column))
+        if declared >= needed:
+            size = min(size, declared)
+        column = np.concatenate([column, np.empty((size - len(column), *column.shape[1:]), dtype)])
     return column
 
 
 class _TopicColumns:
     """One topic's raw records, decoded CHUNK_RECORDS at a time into its field columns.
 
-    The columns are allocated once for the message count the bag declares and
-    filled chunk by chunk; the header stamp becomes one int64 ``stamp_ns``
-    column. No message object and no raw record outlives its chunk.
+    The columns grow with the records read, doubling up to the message count
+    the bag declares (never allocated for the count alone: metadata claiming
+    10^12 messages asked for terabytes), and are filled chunk by chunk; the
+    header stamp becomes one int64 ``stamp_ns`` column. No message object and
+    no raw record outlives its chunk.
     """
 
     def __init__(self, reader: BagReader, topic: str, paths: tuple[str, ...]) -> None:
@@ -120,6 +152,8 @@ class _TopicColumns:
         self.filled: dict[str, Column] = {}
         self.read = 0
         self.fallback_count = 0
+        self.altered: dict[str, int] = {}
+        self.skipped = 0
 
     def flush(self) -> None:
         """Decode the pending records (READ_ERRORS: a record not even rosbags can decode)."""
@@ -129,7 +163,7 @@ class _TopicColumns:
     def add(self, records: Records) -> None:
         """Decode `records`, the next ones of the topic, into the columns."""
         try:
-            decoded = decode_records(records, self.layout, self.paths, self.fallback)
+            decoded = decode_records(records, self.layout, self.paths, self.fallback, BAG_TEXT)
         except AttributeError as err:  # a type without a layout, lacking a field
             msg = f"bag {self.path}: topic {self.topic} ({self.msgtype}) cannot be read: {err}"
             raise BagError(msg) from err
@@ -148,12 +182,24 @@ class _TopicColumns:
         for name, part in columns.items():
             column = self.filled.get(name)
             if column is None:
-                column = np.empty((max(self.declared, stop), *part.shape[1:]), part.dtype)
-            column = _with_room(column, stop, part)
+                column = np.empty((0, *part.shape[1:]), part.dtype)
+            column = _with_room(column, stop, part, self.declared)
             column[start:stop] = part
             self.filled[name] = column
         self.read = stop
         self.fallback_count += decoded.fallback_count
+        for note, count in decoded.altered.items():
+            self.note(note, count)
+
+    def skip(self, why: str) -> None:
+        """Leave one record out, counted (it is not a message of the topic)."""
+        self.skipped += 1
+        self.note(why)
+
+    def note(self, what: str, count: int = 1) -> None:
+        """Count messages read with something bounded or left out."""
+        key = f"{self.topic}: {what}"
+        self.altered[key] = self.altered.get(key, 0) + count
 
     def columns(self) -> dict[str, Column]:
         """Every column, in bag order."""
@@ -167,8 +213,9 @@ def _read_topics(
     topics: dict[str, tuple[str, ...]],
     progress: Progress | None = None,
     total: int = 0,
-) -> dict[str, dict[str, Column]]:
-    """The columns of every topic (name -> its fields), in one pass over the bag.
+) -> tuple[dict[str, dict[str, Column]], dict[str, int]]:
+    """The columns of every topic (name -> its fields), in one pass over the bag, and the
+    messages read with something bounded or left out ("topic: what" -> count).
 
     Raises:
         BagError: The bag is damaged, including when it yields fewer messages
@@ -195,12 +242,12 @@ def _read_topics(
     short = [
         f"{t} ({c.read} of {declared[t][1]} messages)"
         for t, c in readers.items()
-        if c.read < declared[t][1]
+        if c.read + c.skipped < declared[t][1]
     ]
     if short:
         msg = f"bag {reader.path} is corrupt or truncated: read only {', '.join(short)}"
         raise BagError(msg)
-    return out
+    return out, {k: v for c in readers.values() for k, v in c.altered.items()}
 
 
 def _read_one_by_one(
@@ -215,8 +262,23 @@ def _read_one_by_one(
     # messages, full chunks are decoded and progress is reported.
     step = min(CHUNK_RECORDS, _PROGRESS_EVERY)
     check = step
-    for done, (conn, _, raw) in enumerate(reader.connection_messages(list(readers)), start=1):
-        appends[conn.topic](raw)
+    # Of a bag in several files: (topic, time, size, hash of the bytes) -> the first file
+    # holding such a message; the same message in a later file is a copy.
+    first_file: dict[tuple[str, int, int, int], int] | None = (
+        {} if reader.storage_files() > 1 else None
+    )
+    messages = reader.file_messages(list(readers))
+    for done, (file, conn, timestamp, data) in enumerate(messages, start=1):
+        raw: object = data  # typed bytes by rosbags; sqlite3 returns what the column holds
+        if not isinstance(raw, bytes | memoryview):
+            # A sqlite3 `data` of another type (TEXT, a number, NULL): no CDR record.
+            readers[conn.topic].skip(NOT_BYTES)
+        elif first_file is not None and (
+            first_file.setdefault((conn.topic, timestamp, len(raw), hash(bytes(raw))), file) != file
+        ):
+            readers[conn.topic].skip(COPY_IN_ANOTHER_FILE)
+        else:
+            appends[conn.topic](raw)
         if done == check:
             check += step
             for columns in readers.values():
@@ -282,10 +344,10 @@ def read_attitude(reader: BagReader, names: TopicNames | None = None) -> Attitud
     present = reader.topics()
     att = _resolve(present, names.attitude)
     if att is not None:
-        return _attitude_series(_read_topics(reader, {att: ATTITUDE_FIELDS})[att], att)
+        return _attitude_series(_read_topics(reader, {att: ATTITUDE_FIELDS})[0][att], att)
     imu = _resolve(present, names.imu)
     if imu is not None:
-        return _imu_series(_read_topics(reader, {imu: IMU_FIELDS})[imu], imu)
+        return _imu_series(_read_topics(reader, {imu: IMU_FIELDS})[0][imu], imu)
     msg = (
         f"bag {reader.path} lacks topic(s) {names.attitude} (or {names.imu}); it has: "
         f"{', '.join(sorted(present)) or 'none'}"
@@ -351,7 +413,7 @@ def read_bag_data(
         fields.update({g: FIX_FIELDS for g in gps if g is not None})
         total = sum(present[t][1] for t in fields)
         # One pass over the bag for every topic (the storage decodes each chunk once).
-        columns = _read_topics(reader, fields, progress, total)
+        columns, altered = _read_topics(reader, fields, progress, total)
         attitude = (
             _attitude_series(columns[att_topic], att_topic)
             if att is not None
@@ -364,6 +426,7 @@ def read_bag_data(
             gps1=_fix_series(columns[gps[0]], gps[0]) if gps[0] else None,
             gps2=_fix_series(columns[gps[1]], gps[1]) if gps[1] else None,
             topics=present,
+            altered=altered,
         )
         if progress is not None:
             progress(total, total)

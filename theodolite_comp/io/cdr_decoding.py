@@ -15,7 +15,13 @@ never give different values.
 
 Strings come out as numpy ``str_`` arrays, or, when a value ends in a NUL
 character (which a str_ array would drop), as an object array of the exact
-Python strings.
+Python strings. Given a :class:`TextLimit` (the bag readers give
+:data:`BAG_TEXT`), strings are bounded instead of exact: a string that is not
+UTF-8 is decoded with replacement characters (U+FFFD) on the fast path, not
+sent to rosbags, which refuses it; one longer than the limit is cut to it;
+both counted per field (`DecodedColumns.altered`). A str_ column is as wide as
+its longest value, so one 1 MB target id widened every row of its chunk to
+4 MB.
 """
 
 from __future__ import annotations
@@ -47,12 +53,35 @@ _BYTE_ORDERS: tuple[tuple[int, ByteOrder], ...] = ((1, "<"), (0, ">"))
 
 
 @dataclass(frozen=True)
+class TextLimit:
+    """Bounded strings: at most `max_chars` characters, undecodable bytes replaced."""
+
+    max_chars: int
+
+    def cut_note(self, path: str) -> str:
+        """How a string cut to the limit is counted."""
+        return f"{path} cut to {self.max_chars} characters (longer)"
+
+
+#: The bag readers' limit: longer than any frame or target id in use, short enough that a
+#: column of them stays small (256 characters are 1 KiB per row in a str_ array).
+BAG_TEXT = TextLimit(256)
+
+
+def replaced_note(path: str) -> str:
+    """How a string that is not UTF-8, decoded with replacement characters, is counted."""
+    return f"{path} not UTF-8: undecodable bytes replaced by U+FFFD"
+
+
+@dataclass(frozen=True)
 class DecodedColumns:
     """The wanted fields of every record, in record order."""
 
     columns: dict[str, Column]  # path -> (n,) or, for a fixed array, (n, count)
     count: int
     fallback_count: int  # records decoded one by one by the fallback
+    #: What was done to bounded strings (TextLimit), "field note" -> records.
+    altered: dict[str, int] = field(default_factory=dict)
 
 
 @dataclass
@@ -83,8 +112,28 @@ def _read(grid: NDArray[np.uint8], rows: Rows, start: int, f: CdrField, order: B
     return values.reshape(rows.size, f.count) if f.count else values.reshape(rows.size)
 
 
-def _texts(grid: NDArray[np.uint8], rows: Rows, start: int, size: int) -> tuple[Column, Rows]:
-    """The UTF-8 strings of `size` bytes at column `start`, and the rows that are not UTF-8."""
+@dataclass
+class _TextCounts:
+    """Records whose strings were bounded, by note."""
+
+    counts: dict[str, int] = field(default_factory=dict)
+
+    def add(self, note: str, n: int) -> None:
+        if n:
+            self.counts[note] = self.counts.get(note, 0) + n
+
+
+def _texts(
+    grid: NDArray[np.uint8],
+    rows: Rows,
+    start: int,
+    size: int,
+    limit: TextLimit | None,
+    path: str,
+    altered: _TextCounts,
+) -> tuple[Column, Rows]:
+    """The UTF-8 strings of `size` bytes at column `start`, and the rows that are not UTF-8
+    (none under a `limit`: those are decoded with replacement, and long ones cut, counted)."""
     if size == 0:
         return np.full(rows.size, "", dtype="<U1"), rows[:0]
     block = _block(grid, rows, start, size)
@@ -98,14 +147,37 @@ def _texts(grid: NDArray[np.uint8], rows: Rows, start: int, size: int) -> tuple[
         uniques = [k.tobytes() for k in keys]
     texts: list[str] = []
     undecodable: list[int] = []
+    replaced: list[int] = []
+    cut: list[int] = []
     for j, raw in enumerate(uniques):
         try:
-            texts.append(raw.decode())
+            text = raw.decode()
         except UnicodeDecodeError:
-            texts.append("")
-            undecodable.append(j)
+            if limit is None:
+                texts.append("")
+                undecodable.append(j)
+                continue
+            text = raw.decode(errors="replace")
+            replaced.append(j)
+        if limit is not None and len(text) > limit.max_chars:
+            text = text[: limit.max_chars]
+            cut.append(j)
+        texts.append(text)
+    if limit is not None:
+        altered.add(replaced_note(path), int(np.isin(inverse, replaced).sum()) if replaced else 0)
+        altered.add(limit.cut_note(path), int(np.isin(inverse, cut).sum()) if cut else 0)
     bad = rows[np.isin(inverse, undecodable)] if undecodable else rows[:0]
     return text_column(texts)[inverse], bad
+
+
+def _bounded(texts: list[str], limit: TextLimit | None, path: str, altered: _TextCounts) -> Column:
+    """Strings decoded by the fallback (valid UTF-8) as a column, cut to `limit` (counted)."""
+    if limit is not None:
+        long = [i for i, t in enumerate(texts) if len(t) > limit.max_chars]
+        for i in long:
+            texts[i] = texts[i][: limit.max_chars]
+        altered.add(limit.cut_note(path), len(long))
+    return text_column(texts)
 
 
 def text_column(texts: list[str]) -> Column:
@@ -198,7 +270,12 @@ class _Columns:
 
 
 def _decode_part(
-    grid: NDArray[np.uint8], part: _Part, fields: list[CdrField], order: ByteOrder
+    grid: NDArray[np.uint8],
+    part: _Part,
+    fields: list[CdrField],
+    order: ByteOrder,
+    limit: TextLimit | None,
+    altered: _TextCounts,
 ) -> tuple[dict[str, Column], Rows]:
     """The wanted columns of one part, and its rows whose strings are not UTF-8."""
     values: dict[str, Column] = {}
@@ -206,7 +283,13 @@ def _decode_part(
     for f in fields:
         if f.is_string:
             values[f.path], undecodable = _texts(
-                grid, part.rows, part.start[f.path], part.text_bytes[f.path]
+                grid,
+                part.rows,
+                part.start[f.path],
+                part.text_bytes[f.path],
+                limit,
+                f.path,
+                altered,
             )
             bad.append(undecodable)
         else:
@@ -258,6 +341,7 @@ def decode_records(
     layout: CdrLayout | None,
     paths: Sequence[str],
     fallback: Fallback,
+    limit: TextLimit | None = None,
 ) -> DecodedColumns:
     """The fields `paths` (e.g. ``header.stamp.sec``) of every record.
 
@@ -268,6 +352,7 @@ def decode_records(
             records were written with); None: every record by `fallback`.
         paths: Leaf fields wanted.
         fallback: rosbags' deserializer for the records' type.
+        limit: Bound the strings (module docstring); None: exact, as rosbags.
 
     Returns:
         The columns, in record order: numeric ones in the field's dtype
@@ -279,13 +364,14 @@ def decode_records(
         (rosbags: SerdeError), or AttributeError for a field its message lacks.
     """
     n = len(records)
+    altered = _TextCounts()
     if layout is None:
         everything = _fallback_columns(records, np.arange(n), paths, fallback)
         columns = {
-            p: text_column(v) if v and isinstance(v[0], str) else np.array(v)
+            p: _bounded(v, limit, p, altered) if v and isinstance(v[0], str) else np.array(v)
             for p, v in zip(paths, everything, strict=True)
         }
-        return DecodedColumns(columns, n, n)
+        return DecodedColumns(columns, n, n, altered.counts)
     fields = [layout.field(p) for p in paths]
     wanted = set(paths)
     out = _Columns(fields, n)
@@ -304,7 +390,7 @@ def decode_records(
             parts, refused = _parts(grid, local, layout, wanted, order)
             rejected.extend(rows[r] for r in refused)
             for part in parts:
-                values, undecodable = _decode_part(grid, part, fields, order)
+                values, undecodable = _decode_part(grid, part, fields, order, limit, altered)
                 keep = ~np.isin(part.rows, undecodable) if undecodable.size else None
                 rejected.append(rows[undecodable])
                 for path, column in values.items():
@@ -317,6 +403,10 @@ def decode_records(
     if fallback_rows.size:
         by_rosbags = _fallback_columns(records, fallback_rows, paths, fallback)
         for f, items in zip(fields, by_rosbags, strict=True):
-            column = text_column(items) if f.is_string else np.array(items, dtype=f.dtype)
+            column = (
+                _bounded(items, limit, f.path, altered)
+                if f.is_string
+                else np.array(items, dtype=f.dtype)
+            )
             out.put(f.path, fallback_rows, column.reshape(fallback_rows.size, *column.shape[1:]))
-    return DecodedColumns(out.finish(), n, int(fallback_rows.size))
+    return DecodedColumns(out.finish(), n, int(fallback_rows.size), altered.counts)
