@@ -109,10 +109,9 @@ def test_prediction_between_fixes_is_pymap3d_s_geodetic(ahead_s: float) -> None:
     _run(filt, 3.0, sigma=0.02)
     t_last = 0.1 * 29 + 0.002  # the last fix of antenna 2
     est = filt.estimate(t_last + ahead_s)
-    kf = filt._kf
-    predicted = kf.x[:3] + kf.x[3:] * (t_last + ahead_s - filt._time)
-    origin = filt._origin
-    assert origin is not None
+    kf, origin, t_filter = filt._kf, filt._origin, filt._time
+    assert origin is not None and t_filter is not None
+    predicted = kf.x[:3] + kf.x[3:] * (t_last + ahead_s - t_filter)
     lat, lon, h = pymap3d.enu2geodetic(*predicted, *origin)
     # Back to metres about the truth: the two positions' distance.
     e, n, u = pymap3d.geodetic2enu(est.latitude, est.longitude, est.height, lat, lon, h)

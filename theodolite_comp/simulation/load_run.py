@@ -220,9 +220,7 @@ class LoadRun:
                 subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, cwd=self.workdir)
             )
         # The nodes keep the priority they were started with; the harness rises above it.
-        self.harness_raised = self._priority.enter_context(
-            raised_priority(self._harness_priority)
-        )
+        self.harness_raised = self._priority.enter_context(raised_priority(self._harness_priority))
         self._wait_ready()
         self.ready_s = time.monotonic() - launched
         return self
