@@ -60,3 +60,5 @@ def test_answers_keep_the_arrival_order_and_expire() -> None:
     assert pending.take_ready(rule, expire_before=0.5) == []
     assert pending.take_ready(rule, expire_before=1.0) == ["b", "c"]
     assert len(pending) == 0
+    # Counted: "b" went because it waited out max_wait_s; "a" and "c" were ready.
+    assert pending.waited_out == 1

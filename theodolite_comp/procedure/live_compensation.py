@@ -173,6 +173,7 @@ class LiveCompensation(Generic[Item]):
         values: dict[str, Any] = {
             "ship_state attitude samples": buffer.samples,
             "ship_state attitude gaps": buffer.gaps,
+            "outputs after waiting max_wait_s": self.pending.waited_out,
         }
         values.update({f"outputs {k}": v for k, v in self.status.items()})
         values.update({f"invalid: {k}": v for k, v in self.invalid.items()})

@@ -79,6 +79,9 @@ class PendingMeasurements(Generic[Item]):
 
     def __init__(self) -> None:
         self._queue: deque[tuple[float, int, Item]] = deque()
+        #: Measurements answered because they waited ``max_wait_s``, not because they
+        #: were ready: late attitude (or none), counted for /diagnostics.
+        self.waited_out = 0
 
     def __len__(self) -> int:
         return len(self._queue)
@@ -94,8 +97,10 @@ class PendingMeasurements(Generic[Item]):
         while queue:
             arrived, stamp, item = queue[0]
             expired = expire_before is not None and arrived <= expire_before
-            if not (expired or rule.ready(stamp)):
+            ready = rule.ready(stamp)
+            if not (expired or ready):
                 break
             queue.popleft()
             taken.append(item)
+            self.waited_out += not ready
         return taken
