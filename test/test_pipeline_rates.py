@@ -8,6 +8,8 @@ regresses and stores while the measurements keep coming. Counted: every input
 at every node (none lost), every output by status (one per measurement, all
 COMPENSATED: the attitude stream is complete), the switch of the outputs from
 the stored calibration to the new one, and the values against the offline path.
+Once more beside four busy processes (judged by the same counts: a starved node
+answers late, never wrongly, never not at all).
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from theodolite_comp.nodes.messages import result_in_force
 from theodolite_comp.procedure.compensation_options import CompensationOptions
 from theodolite_comp.procedure.series import AttitudeSeries, TheodoliteSeries
 from theodolite_comp.procedure.stream_compensation import compensate_measurements
+from theodolite_comp.simulation.busy_load import busy_processes
 from theodolite_comp.simulation.load_run import (
     LoadRun,
     calibration_in_force,
@@ -32,16 +35,27 @@ from theodolite_comp.simulation.load_run import (
 
 STATUSES = {COMPENSATED: "compensated", UNCOMPENSATED: "uncompensated", INVALID: "invalid"}
 FEED_S = 16.0
+#: Busy processes beside the nodes in the loaded case (a ship's computer running other
+#: programs; the feeder and probe rise above the nodes' priority), and its longer feed.
+BUSY = 4
+BUSY_EXTRA_S = 8.0
 
 
-@pytest.mark.parametrize(("deployment", "extrapolation_s"), [("node-all", 0.0), ("separate", 0.01)])
+@pytest.mark.parametrize(
+    ("deployment", "extrapolation_s", "busy"),
+    [("node-all", 0.0, 0), ("separate", 0.01, 0), ("separate", 0.0, BUSY)],
+    ids=["node-all", "separate-0.01", f"separate-beside-{BUSY}-busy"],
+)
 def test_nodes_keep_up_at_ship_rates(
-    tmp_path: Path, deployment: str, extrapolation_s: float
+    tmp_path: Path, deployment: str, extrapolation_s: float, busy: int
 ) -> None:
     # All six targets within 6 s. Extrapolating, the sensors' noise is off: the values are
     # then checked to 1″ (with 1-2″ of attitude noise, extrapolating 10 ms multiplies it by
     # up to 3.6, which test_attitude_extrapolation covers).
-    scenario = load_scenario(FEED_S, dwell_s=1.0, noise=not extrapolation_s)
+    # Beside busy processes the regression takes longer: a longer feed sees its result.
+    scenario = load_scenario(
+        FEED_S + (BUSY_EXTRA_S if busy else 0.0), dwell_s=1.0, noise=not extrapolation_s
+    )
     parameters = (
         [f"compensation_node:max_extrapolation_s:={extrapolation_s}"] if extrapolation_s else []
     )
@@ -49,7 +63,10 @@ def test_nodes_keep_up_at_ship_rates(
     # is shorter than the in-mission estimate's first windows (test_compensation_node and
     # test_in_mission_* cover that path).
     parameters = [*parameters, "in_mission:=false"]
-    with LoadRun(scenario, tmp_path, node_commands(deployment), parameters=parameters) as run:
+    with (
+        busy_processes(busy),
+        LoadRun(scenario, tmp_path, node_commands(deployment), parameters=parameters) as run,
+    ):
         timeline = run.feed(calibrate_at_s=1.0, calibration=(0.0, 6.0, 1))
         result = run.calibration_result(60.0)
         inputs = run.inputs()

@@ -74,3 +74,19 @@ def test_waiting_is_bounded_and_dropped_without_a_filter() -> None:
     assert len(fusion.waiting) == MAX_WAITING_FIXES
     assert fusion.waiting[0].t == T0 + 6.0  # the newest kept
     assert fusion.fuse(lambda: None, max_gap=0.5) == 0 and not fusion.waiting
+
+
+def test_a_fix_on_an_attitude_sample_gets_that_sample() -> None:
+    """A fix stamped at the latest sample, at the first or at one between: that sample's
+    attitude (the fix is covered: its stamp is not after the latest)."""
+    times = T0 + 0.1 * np.arange(20)
+    heading = 1.0 + 0.05 * np.arange(20)
+    fusion = _fusion(times, heading)
+    for k in (19, 0, 7):
+        fusion.waiting.append(_fix(1, float(times[k])))
+    station = _Filter()
+    assert fusion.fuse(lambda: station, max_gap=0.5) == 0
+    assert [t for _, t, _ in station.fused] == sorted(float(times[k]) for k in (19, 0, 7))
+    for _, t, att in station.fused:
+        k = int(np.flatnonzero(times == t)[0])
+        assert math.isclose(float(att.heading), float(heading[k]), abs_tol=1e-12)

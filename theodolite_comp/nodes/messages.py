@@ -3,45 +3,26 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
 from builtin_interfaces.msg import Time
 
 from theodolite_comp.errors import InputError
 from theodolite_comp.method.attitude_error import AttitudeErrorModel
-from theodolite_comp.method.compensation import CompensationResult
 from theodolite_comp.method.covariance import ParameterCovariance
 from theodolite_comp.method.motion_terms import MotionModel
-from theodolite_comp.nodes.ros_support import stamp_ns
 from theodolite_comp.procedure.calibration_record import (
     IN_FORCE_DECISIONS,
     RECORD_FIELD_KINDS,
     CalibrationRecord,
 )
-from theodolite_comp.procedure.series import TheodoliteSeries
 from theodolite_comp_msgs.msg import (
     CalibrationResult,
     CalibrationState,
-    CompensatedAngles,
-    TheodoliteAngles,
 )
 
 if TYPE_CHECKING:  # (the calibration node's procedure: the other nodes need not import it)
     from theodolite_comp.procedure.pre_mission_batches import BatchPreMission
-
-#: CompensatedAngles fields copied from the CompensationResult arrays of the same name.
-RESULT_FIELDS = (
-    "azimuth",
-    "elevation",
-    "raw_azimuth",
-    "raw_elevation",
-    "correction_azimuth",
-    "correction_elevation",
-    "azimuth_stddev",
-    "elevation_stddev",
-)
 
 
 def time_from_ns(stamp_ns: int) -> Time:
@@ -160,38 +141,6 @@ def model_of_record(record: CalibrationRecord) -> AttitudeErrorModel:
         rms_azimuth_after=record.rms_azimuth_after,
         rms_elevation_after=record.rms_elevation_after,
     )
-
-
-def theodolite_series(measurements: Sequence[TheodoliteAngles]) -> TheodoliteSeries:
-    """TheodoliteAngles messages as the series the compensation takes (their order kept)."""
-    n = len(measurements)
-    return TheodoliteSeries(
-        stamp_ns=np.fromiter((stamp_ns(m.header.stamp) for m in measurements), np.int64, n),
-        target_id=np.array([m.target_id for m in measurements], dtype=np.str_),
-        azimuth=np.fromiter((m.azimuth for m in measurements), np.float64, n),
-        elevation=np.fromiter((m.elevation for m in measurements), np.float64, n),
-        frame_id=np.array([m.header.frame_id for m in measurements], dtype=np.str_),
-    )
-
-
-def compensated_angles(
-    measurements: Sequence[TheodoliteAngles], result: CompensationResult, frame_id: str
-) -> list[CompensatedAngles]:
-    """One CompensatedAngles per measurement, in order, from the result of their batch."""
-    columns = [getattr(result, name).tolist() for name in RESULT_FIELDS]
-    outputs = []
-    for i, m in enumerate(measurements):
-        out = CompensatedAngles(
-            target_id=m.target_id,
-            calibration_id=result.calibration_id,
-            status=int(result.status[i]),
-        )
-        out.header.stamp = m.header.stamp
-        out.header.frame_id = frame_id
-        for name, column in zip(RESULT_FIELDS, columns, strict=True):
-            setattr(out, name, column[i])
-        outputs.append(out)
-    return outputs
 
 
 def calibration_state(machine: BatchPreMission | None, calibration_id: str) -> CalibrationState:

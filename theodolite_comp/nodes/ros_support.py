@@ -13,6 +13,7 @@ import array
 import importlib
 import math
 import os
+import signal
 import sys
 from collections import deque
 from collections.abc import Callable, Mapping, Sequence
@@ -41,6 +42,7 @@ from rclpy.impl.logging_severity import LoggingSeverity
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
+from rclpy.signals import SignalHandlerOptions
 from rclpy.subscription import Subscription
 from rclpy.utilities import try_shutdown
 
@@ -95,6 +97,16 @@ def node_executor() -> Callable[[], Executor]:
     return EventsExecutor if choice == "events" else SingleThreadedExecutor
 
 
+class StopRequest:
+    """A signal handler that only notes the signal: the spin loop ends at its next turn."""
+
+    def __init__(self) -> None:
+        self.signal = 0
+
+    def __call__(self, signum: int, _frame: object) -> None:
+        self.signal = signum
+
+
 def run_node(
     factory: Callable[[], Node], args: Sequence[str] | None = None, *, usage: str = ""
 ) -> int:
@@ -102,10 +114,12 @@ def run_node(
 
     ``--help`` (before any ``--ros-args``) prints ``usage`` and starts nothing.
 
-    SIGINT or SIGTERM shuts rclpy's context down at once, also in the middle of
-    a callback: what that callback or the executor calls next then fails
-    (RCLError "context is invalid"). That is the shutdown, not an error: the
-    node exits with 0. Any error while the context is still up is raised.
+    SIGINT or SIGTERM ends the spin after the callback that is running (rclpy's
+    own handlers, which shut the context down at once, in the middle of a callback,
+    are not installed: the callback then failed on its next publish, and the
+    EventsExecutor logged that as FATAL); the node is then destroyed with its
+    context still up (the compensation node stores its in-mission terms) and the
+    process exits with 0. Any error while the context is still up is raised.
     """
     if usage and wants_help(sys.argv if args is None else args):
         sys.stdout.write(usage)
@@ -115,7 +129,13 @@ def run_node(
     except ConfigError as err:
         sys.stderr.write(f"error: {err}\n")
         return 2
-    rclpy.init(args=list(args) if args is not None else None)
+    rclpy.init(
+        args=list(args) if args is not None else None,
+        signal_handler_options=SignalHandlerOptions.NO,
+    )
+    stop = StopRequest()
+    signal.signal(signal.SIGINT, stop)
+    signal.signal(signal.SIGTERM, stop)
     node: Node | None = None
     try:
         # The executor before the node: a signal right after the node says
@@ -126,7 +146,7 @@ def run_node(
         executor.add_node(node)
         # spin_once in a loop: the EventsExecutor's spin() of rclpy 7.1 runs no timer
         # and does not return on SIGINT.
-        while node.context.ok():
+        while node.context.ok() and not stop.signal:
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

@@ -79,10 +79,9 @@ class StationFusion:
         earliest = min(times)
         while start > 0 and self.attitude[start - 1][0] > earliest:
             start -= 1
-        start = max(start - 1, 0)
+        # The sample at or before it, and one more when that is the last (a fix at it).
+        start = max(min(start - 1, len(self.attitude) - 2), 0)
         buf = np.array(list(itertools.islice(self.attitude, start, None)))
-        if len(buf) < 2:
-            return None
         interp = interpolate_attitude(
             np.array(times), buf[:, 0], buf[:, 1], buf[:, 2], buf[:, 3], max_gap=max_gap
         )
