@@ -7,8 +7,8 @@ shared by every node and the command line (CONTRACT.md, "Configuration"); the
 others belong to one node's section. ``config/theodolite_comp.yaml`` documents
 each of them.
 
-A leaf: it imports nothing of the package, and no ROS, so that the method,
-the configuration and the nodes can all read it.
+A leaf: it imports nothing of the package but the text rule (`stored_text`),
+and no ROS, so that the method, the configuration and the nodes can all read it.
 """
 
 from __future__ import annotations
@@ -16,6 +16,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 from typing import Literal
+
+from theodolite_comp.stored_text import NAME_LENGTH, text_problem
 
 #: The parameter file's section of the keys every node and the command line share.
 SHARED_SECTION = "/**"
@@ -107,6 +109,8 @@ class ParameterEntry:
     choices: tuple[str, ...] = ()
     length: int | None = None
     non_empty: bool = False  # strings, and each string of a list
+    #: A string the records carry into the database: the text rule both backends share.
+    stored: bool = False
     section: str = SHARED_SECTION
     #: Read when the node starts only (a subscription's type or depth, a timer, a
     #: start-up action): a node declares it read-only, so `param set` is refused.
@@ -170,6 +174,8 @@ class ParameterEntry:
             return f"{self.name} must be {expected}, got {value!r}"
         if self.non_empty and not value:
             return f"{self.name} must be a non-empty string, got {value!r}"
+        if self.stored and (problem := text_problem(value, NAME_LENGTH)) is not None:
+            return f"{self.name} must be text the database can store: {problem}"
         return None
 
 
@@ -530,10 +536,25 @@ CALIBRATION_NODE: tuple[ParameterEntry, ...] = _of(
         "ROS time (s) of the mission start: the procedure finalizes by then (0 = no deadline).",
         bounds=closed(0.0, 1e10),
     ),
-    ParameterEntry("campaign", "string", "pre_mission", "Database campaign of the records."),
-    ParameterEntry("run", "string", "", "Database run of the records ('' = the calibration id)."),
-    ParameterEntry("ship_id", "string", "", "Ship id stored with the records."),
-    ParameterEntry("device_id", "string", "", "Theodolite id stored with the records."),
+    ParameterEntry(
+        "campaign",
+        "string",
+        "pre_mission",
+        "Database campaign of the records.",
+        non_empty=True,
+        stored=True,
+    ),
+    ParameterEntry(
+        "run",
+        "string",
+        "",
+        "Database run of the records ('' = the calibration id).",
+        stored=True,
+    ),
+    ParameterEntry("ship_id", "string", "", "Ship id stored with the records.", stored=True),
+    ParameterEntry(
+        "device_id", "string", "", "Theodolite id stored with the records.", stored=True
+    ),
     ParameterEntry(
         "tick_period_s",
         "double",

@@ -8,11 +8,12 @@ import math
 import re
 import sys
 from collections import Counter
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any, TextIO
 
 from theodolite_comp.config import Settings, load_settings
+from theodolite_comp.database import UnreadableRow
 from theodolite_comp.errors import BagError, InputError
 from theodolite_comp.io.bag_files import check_new_path
 from theodolite_comp.io.bag_reading import TopicNames
@@ -152,6 +153,14 @@ def report_out_of_order(command: str, attitude: AttitudeSeries) -> None:
             "before their predecessor (sorted by stamp)",
             file=sys.stderr,
         )
+
+
+def report_unreadable_rows(command: str, rows: Iterable[UnreadableRow]) -> int:
+    """Name on stderr each stored row a read skipped (and why); return how many."""
+    shown = list(rows)
+    for row in shown:
+        print(f"{command}: skipped {row.describe()}", file=sys.stderr)
+    return len(shown)
 
 
 def human_stream(args: argparse.Namespace) -> TextIO:

@@ -20,6 +20,7 @@ from theodolite_comp.commands.common import (
     report_out_of_order,
     report_reading,
     report_sample_exclusions,
+    report_unreadable_rows,
     settings_of,
     topics_of,
     write_json,
@@ -122,7 +123,10 @@ def calibration_in_force(args: argparse.Namespace) -> CalibrationRecord | None:
         except OSError as err:
             msg = f"--calibration {args.calibration}: {err.strerror}"
             raise InputError(msg) from err
-        except json.JSONDecodeError as err:
+        except RecursionError:
+            msg = f"--calibration {args.calibration}: JSON nested too deeply to read"
+            raise InputError(msg) from None
+        except ValueError as err:  # JSONDecodeError, or an integer of over 4300 digits
             msg = f"--calibration {args.calibration}: not JSON ({err})"
             raise InputError(msg) from err
         record = CalibrationRecord.from_json_dict(document)
@@ -136,6 +140,8 @@ def calibration_in_force(args: argparse.Namespace) -> CalibrationRecord | None:
     url = database_url_of(args)
     with RegressionDatabase(url) as db:
         in_force = db.latest_in_force()
+        # A newer row no record can be made of is passed over for the newest good one.
+        report_unreadable_rows("compensate", db.unreadable_rows)
     if in_force is None:
         print(
             f"compensate: no calibration in force in {mask_url(url)}: measurements are "

@@ -5,11 +5,18 @@ The database comes from ``--database-url URL`` or the ``database_url`` of
 angles in arcseconds; ``--json`` writes one JSON document on stdout, angles in
 radians under the CONTRACT names (CalibrationResult fields), NaN as null.
 
+A stored row that cannot be read back as a result (edited by hand or by
+another tool) is skipped by ``list``, ``fit`` and ``export``, each named on
+stderr with the reason (``--json``: under ``unreadable``); ``show`` of its id
+says what is wrong with it.
+
 Exit status: 0 success; 2 bad usage or bad input (an unknown id, an
 unreadable or invalid import file, an existing export file, a SQLite file
-that does not exist for a reading subcommand); 1 anything else (an
-unreachable database, a database of a newer or foreign schema, an import
-that conflicts with stored ids, fewer than three distinct Ks for ``fit``).
+that does not exist or is empty (0 bytes) for a reading subcommand); 1
+anything else (an unreachable database, a database of a newer or foreign
+schema, an import that conflicts with stored ids, fewer than three distinct
+Ks for ``fit``, ``show`` of a row that cannot be read, an ``export`` that
+skipped rows that cannot be read: the file holds every other one).
 """
 
 from __future__ import annotations
@@ -28,7 +35,12 @@ from typing import Any, Literal, TextIO
 from sqlalchemy.engine import make_url
 from sqlalchemy.exc import ArgumentError
 
-from theodolite_comp.commands.common import arcsec_text, database_url_of, record_summary
+from theodolite_comp.commands.common import (
+    arcsec_text,
+    database_url_of,
+    record_summary,
+    report_unreadable_rows,
+)
 from theodolite_comp.commands.common import write_json as write_json_document
 from theodolite_comp.database import RegressionDatabase, StoredResult, mask_url
 from theodolite_comp.errors import EstimationError, InputError
@@ -172,8 +184,9 @@ def open_database(args: argparse.Namespace, *, must_exist: bool = True) -> Regre
 
     Args:
         args: The parsed command line.
-        must_exist: Refuse a SQLite file that does not exist (rather than
-            create an empty database for a command that only reads).
+        must_exist: Refuse a SQLite file that does not exist or is empty
+            (rather than make an empty database for a command that only reads;
+            a writer initialises an empty file as it creates a missing one).
 
     Raises:
         InputError: No database given, or (must_exist) no such SQLite file.
@@ -181,9 +194,13 @@ def open_database(args: argparse.Namespace, *, must_exist: bool = True) -> Regre
     """
     url = database_url_of(args)
     path = _sqlite_file(url)
-    if must_exist and path is not None and not path.exists():
-        msg = f"no regression database at {mask_url(url)}: {path} does not exist"
-        raise InputError(msg)
+    if must_exist and path is not None:
+        if not path.exists():
+            msg = f"no regression database at {mask_url(url)}: {path} does not exist"
+            raise InputError(msg)
+        if path.is_file() and path.stat().st_size == 0:
+            msg = f"{path} is not a theodolite_comp database (0 bytes)"
+            raise InputError(msg)
     return RegressionDatabase(url)
 
 
@@ -232,12 +249,20 @@ def run_list(args: argparse.Namespace) -> int:
             limit=args.limit,
         )
         where = db.url
+        unreadable = db.unreadable_rows
+    report_unreadable_rows("db list", unreadable)
     if args.json:
         _emit_json(
-            {"database": where, "count": len(found), "results": [_entry_json(e) for e in found]}
+            {
+                "database": where,
+                "count": len(found),
+                "results": [_entry_json(e) for e in found],
+                "unreadable": [row.to_json_dict() for row in unreadable],
+            }
         )
         return 0
-    print(f"{len(found)} result(s) in {where}, newest first (angles in arcseconds)")
+    skipped = f"; {len(unreadable)} unreadable row(s) skipped" if unreadable else ""
+    print(f"{len(found)} result(s) in {where}, newest first (angles in arcseconds){skipped}")
     if not found:
         return 0
     header = (
@@ -286,14 +311,14 @@ def _details(entry: StoredResult) -> str:
 def run_show(args: argparse.Namespace) -> int:
     """Handler of ``db show``."""
     with open_database(args) as db:
-        found = db.entries(calibration_id=args.calibration_id)
+        found = db.entry(args.calibration_id)
         where = db.url
-    if not found:
+    if found is None:
         raise InputError(f"no result {args.calibration_id!r} in {where}")
     if args.json:
-        _emit_json(_entry_json(found[0]))
+        _emit_json(_entry_json(found))
     else:
-        print(_details(found[0]))
+        print(_details(found))
     return 0
 
 
@@ -434,6 +459,8 @@ def run_fit(args: argparse.Namespace) -> int:
         except EstimationError as err:
             msg = f"cannot fit Eq. 14: {err}"
             raise EstimationError(msg) from None
+        finally:
+            report_unreadable_rows("db fit", db.unreadable_rows)
     if args.json:
         _emit_json(_fit_document(ext, where, origin))
     else:
@@ -487,13 +514,24 @@ def run_export(args: argparse.Namespace) -> int:
         else:
             with _atomic_text(path) as handle:
                 count = export(handle, **filters)
-    summary = {"database": where, "file": args.file, "format": fmt, "exported": count}
+        unreadable = db.unreadable_rows
+    summary = {
+        "database": where,
+        "file": args.file,
+        "format": fmt,
+        "exported": count,
+        "unreadable": [row.to_json_dict() for row in unreadable],
+    }
+    skipped = f"; skipped {len(unreadable)} row(s) that cannot be read" if unreadable else ""
     if args.json and not to_stdout:
         _emit_json(summary)
     elif not to_stdout:
-        print(f"exported {count} result(s) from {where} to {path} ({fmt})")
+        print(f"exported {count} result(s) from {where} to {path} ({fmt}){skipped}")
     else:
-        print(f"exported {count} result(s) from {where} ({fmt})", file=sys.stderr)
+        print(f"exported {count} result(s) from {where} ({fmt}){skipped}", file=sys.stderr)
+    if report_unreadable_rows("db export", unreadable):
+        # The file is the backup of every readable row; the status says it is not all.
+        return 1
     return 0
 
 

@@ -52,6 +52,7 @@ from theodolite_comp.procedure.calibration_record import CalibrationRecord
 from theodolite_comp.procedure.observations import observe_targets, station_track
 from theodolite_comp.procedure.series import require_plausible_units
 from theodolite_comp.progress import ProgressLine
+from theodolite_comp.stored_text import NAME_LENGTH, check_text
 
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -143,6 +144,8 @@ def _check_options(args: argparse.Namespace) -> None:
         raise ValueError(msg)
     check_name("--campaign", args.campaign)
     check_name("--run", args.run)
+    check_text("--ship-id", args.ship_id, NAME_LENGTH)
+    check_text("--device-id", args.device_id, NAME_LENGTH)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -14,6 +14,7 @@ from theodolite_comp.database.core import (
 from theodolite_comp.database.engines import mask_url
 from theodolite_comp.database.exchange import StoredResult
 from theodolite_comp.database.migrations import SCHEMA_VERSION
+from theodolite_comp.database.rows import UnreadableRow
 from theodolite_comp.procedure.regression_history import WeightedRecord
 
 __all__ = [
@@ -22,6 +23,7 @@ __all__ = [
     "ImportSummary",
     "RegressionDatabase",
     "StoredResult",
+    "UnreadableRow",
     "WeightedRecord",
     "mask_url",
 ]

@@ -12,9 +12,12 @@ Backends:
   ``?options=-csearch_path%3Dmyschema`` to use a schema other than public.
 
 Every write is one transaction: a store or an import either lands entirely
-or not at all. Errors are `DatabaseError` (backend trouble, schema) or
-`InputError` (bad records or files); no message carries a password (URLs
-are shown masked, see `mask_url`).
+or not at all. A stored row that cannot be read back as a record (edited by
+hand or by another tool) never blocks the others: every read of many rows
+skips it and keeps it in `RegressionDatabase.unreadable_rows` for the caller
+to report; `get` of its id says what is wrong with it. Errors are
+`DatabaseError` (backend trouble, schema) or `InputError` (bad records or
+files); no message carries a password (URLs are shown masked, see `mask_url`).
 """
 
 from __future__ import annotations
@@ -29,6 +32,7 @@ from typing import Any, Final, Literal, Unpack
 from sqlalchemy import func, select
 from sqlalchemy.exc import DBAPIError, IntegrityError, SQLAlchemyError
 from sqlalchemy.orm import Session
+from sqlalchemy.sql import Select
 
 from theodolite_comp.database import exchange, migrations
 from theodolite_comp.database.engines import (
@@ -40,9 +44,10 @@ from theodolite_comp.database.engines import (
     url_secrets,
 )
 from theodolite_comp.database.exchange import PathOrFile, StoredResult, check_name
-from theodolite_comp.database.models import ResultRow
+from theodolite_comp.database.models import CampaignRow, ConditionsRow, ResultRow, RunRow
 from theodolite_comp.database.rows import (
     ResultFilters,
+    UnreadableRow,
     record_of_row,
     results_query,
     write_entries,
@@ -112,6 +117,7 @@ class RegressionDatabase:
     ) -> None:
         self._masked = mask_url(url)
         self._closed = False
+        self._unreadable: dict[int, UnreadableRow] = {}
         parsed = parse_url(url, self._masked)
         self._secrets = url_secrets(url)
         if isinstance(parsed.password, str) and parsed.password not in self._secrets:
@@ -154,6 +160,11 @@ class RegressionDatabase:
     def backend(self) -> str:
         """``"sqlite"`` or ``"postgresql"``."""
         return self._engine.dialect.name
+
+    @property
+    def unreadable_rows(self) -> tuple[UnreadableRow, ...]:
+        """The rows the reads so far skipped because no record can be made of them, by row."""
+        return tuple(self._unreadable[key] for key in sorted(self._unreadable))
 
     @property
     def schema_version(self) -> int:
@@ -231,12 +242,28 @@ class RegressionDatabase:
         """The result with this id.
 
         Raises:
-            DatabaseError: no result has this id.
+            DatabaseError: no result has this id, or its row cannot be read.
+        """
+        found = self.entry(calibration_id)
+        if found is None:
+            raise DatabaseError(f"no result {calibration_id!r} in {self._masked}")
+        return found.record
+
+    def entry(self, calibration_id: str) -> StoredResult | None:
+        """The result with this id with its campaign and run (None when there is none).
+
+        Raises:
+            DatabaseError: its row cannot be read back as a record (saying why).
         """
         found = self.entries(calibration_id=calibration_id)
-        if not found:
-            raise DatabaseError(f"no result {calibration_id!r} in {self._masked}")
-        return found[0].record
+        if found:
+            return found[0]
+        bad = next(
+            (r for r in self._unreadable.values() if r.calibration_id == calibration_id), None
+        )
+        if bad is not None:
+            raise DatabaseError(f"{self._masked}: {bad.describe()}")
+        return None
 
     def list(self, **filters: Unpack[ResultFilters]) -> builtins.list[CalibrationRecord]:
         """Results matching every filter given, by stamp (newest first by default).
@@ -247,13 +274,68 @@ class RegressionDatabase:
         return [e.record for e in self.entries(**filters)]
 
     def entries(self, **filters: Unpack[ResultFilters]) -> builtins.list[StoredResult]:
-        """As `list`, with each result's campaign and run."""
-        query = results_query(filters)
+        """As `list`, with each result's campaign and run.
+
+        A row no record can be made of is skipped (kept in `unreadable_rows`);
+        ``limit`` counts the results returned, so a bad newest row never hides
+        the next one.
+        """
+        limit = filters.get("limit")
+        query = results_query({**filters, "limit": None})
+        if limit is not None and limit < 0:
+            raise InputError(f"limit: must be >= 0, got {limit}")
+        found: builtins.list[StoredResult] = []
         with self._guard("read results"), Session(self._engine) as session:
-            return [
-                record_of_row(result, conditions, run_row, campaign_row)
-                for result, conditions, run_row, campaign_row in session.execute(query)
-            ]
+            if limit is None:
+                self._keep_readable(self._fetch(session, query), found)
+                return found
+            offset = 0
+            while len(found) < limit:
+                wanted = limit - len(found)
+                rows = self._fetch(session, query.limit(wanted).offset(offset))
+                self._keep_readable(rows, found)
+                offset += len(rows)
+                if len(rows) < wanted:
+                    break
+        return found
+
+    def _fetch(
+        self, session: Session, query: Select[ResultRow, ConditionsRow, RunRow, CampaignRow]
+    ) -> builtins.list[Any]:
+        """The rows of ``query``; when the driver cannot fetch them all (SQLite text that
+        is not UTF-8), one at a time, each it cannot fetch an `UnreadableRow`."""
+        try:
+            return builtins.list(session.execute(query).all())
+        except DBAPIError as exc:
+            if exc.connection_invalidated or is_connect_failure(exc) or is_lock_timeout(exc):
+                raise
+            session.rollback()
+        rows: builtins.list[Any] = []
+        for (key,) in session.execute(query.with_only_columns(ResultRow.id)).all():
+            try:
+                one = query.limit(None).offset(None).where(ResultRow.id == key)
+                rows.append(session.execute(one).one())
+            except DBAPIError as exc:
+                session.rollback()
+                rows.append(UnreadableRow(key, self._stored_id(session, key), self._reason(exc)))
+        return rows
+
+    def _stored_id(self, session: Session, key: int) -> str:
+        try:
+            found = session.scalar(select(ResultRow.calibration_id).where(ResultRow.id == key))
+        except DBAPIError:
+            session.rollback()
+            return f"<row {key}>"
+        return str(found)
+
+    def _keep_readable(self, rows: Sequence[Any], found: builtins.list[StoredResult]) -> None:
+        """Append the results of ``rows`` to ``found``; remember the rows that are none."""
+        for row in rows:
+            decoded = row if isinstance(row, UnreadableRow) else record_of_row(*row)
+            if isinstance(decoded, UnreadableRow):
+                self._unreadable[decoded.row_id] = decoded
+            else:
+                found.append(decoded)
 
     def count(self) -> int:
         """Number of stored results."""

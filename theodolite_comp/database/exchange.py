@@ -7,7 +7,8 @@ level, NaN as ``null``) plus ``campaign`` and ``run``. On import a bare list
 of results, or a single result object (what ``regress --json`` writes), is
 accepted too; a result without ``campaign``/``run`` gets the defaults given.
 
-CSV: a header row, then one row per result: ``campaign``, ``run``, then
+CSV (RFC 4180: CRLF line ends, a field holding a line end quoted): a header
+row, then one row per result: ``campaign``, ``run``, then
 `calibration_record.FLAT_FIELDS` (conditions as ``conditions.<name>``).
 An empty cell is None in an optional field and NaN in a plain float field;
 floats are written with ``repr`` and read back bit-exact.
@@ -29,7 +30,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Final, TextIO, cast
 
-from theodolite_comp.database.models import NAME_LENGTH
 from theodolite_comp.errors import InputError
 from theodolite_comp.procedure.calibration_record import (
     FLAT_FIELDS,
@@ -37,6 +37,7 @@ from theodolite_comp.procedure.calibration_record import (
     CalibrationRecord,
     current_names,
 )
+from theodolite_comp.stored_text import NAME_LENGTH, check_text
 
 EXPORT_FORMAT: Final = "theodolite_comp.regression_database"
 EXPORT_FORMAT_VERSION: Final = 1
@@ -64,10 +65,12 @@ class StoredResult:
 
 
 def check_name(label: str, value: object) -> str:
-    """A campaign or run name: a non-empty string of at most `NAME_LENGTH` characters."""
+    """A campaign or run name: a non-empty string of at most `NAME_LENGTH` characters that
+    both backends store (`stored_text`)."""
     if not isinstance(value, str) or not value.strip() or len(value) > NAME_LENGTH:
-        raise InputError(f"{label}: expected a name of 1-{NAME_LENGTH} characters, got {value!r}")
-    return value
+        shown = repr(value) if not isinstance(value, str) or len(value) <= 200 else len(value)
+        raise InputError(f"{label}: expected a name of 1-{NAME_LENGTH} characters, got {shown}")
+    return check_text(label, value)
 
 
 def to_json_document(entries: Sequence[StoredResult], schema_version: int) -> dict[str, object]:
@@ -133,7 +136,9 @@ def read_json(source: PathOrFile, *, default_campaign: str, default_run: str) ->
     with _open(source, "r") as handle:
         try:
             document = json.load(handle)
-        except json.JSONDecodeError as exc:
+        except RecursionError:
+            raise InputError(f"{_name(source)}: JSON nested too deeply to read") from None
+        except ValueError as exc:  # JSONDecodeError, or an integer of over 4300 digits
             raise InputError(f"{_name(source)}: not JSON ({exc})") from None
     return parse_json_document(document, default_campaign=default_campaign, default_run=default_run)
 
@@ -141,7 +146,9 @@ def read_json(source: PathOrFile, *, default_campaign: str, default_run: str) ->
 def write_csv(entries: Sequence[StoredResult], target: PathOrFile) -> None:
     """Write ``entries`` as CSV (header `CSV_COLUMNS`)."""
     with _open(target, "w") as handle:
-        writer = csv.writer(handle, lineterminator="\n")
+        # RFC 4180's CRLF: csv quotes a field holding any character of the line end, so a
+        # lone "\r" in a text (not quoted with "\n" alone) cannot split the row on reading.
+        writer = csv.writer(handle, lineterminator="\r\n")
         writer.writerow(CSV_COLUMNS)
         for entry in entries:
             flat = entry.record.to_flat_dict()

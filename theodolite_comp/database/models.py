@@ -23,8 +23,7 @@ from sqlalchemy import (
 )
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
-NAME_LENGTH = 128
-"""Longest campaign, run, ship, device and calibration id."""
+from theodolite_comp.stored_text import NAME_LENGTH
 
 
 class Base(DeclarativeBase):

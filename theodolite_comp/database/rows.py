@@ -1,4 +1,11 @@
-"""Rows of the regression database and records: the mapping both ways, and the result query."""
+"""Rows of the regression database and records: the mapping both ways, and the result query.
+
+A row is read back through the record's own validation. One that fails it
+(edited by hand, written by another tool: a covariance of the wrong shape,
+text in a float column, NULL estimates for an accepted result) becomes an
+`UnreadableRow` naming it and why, so that the reads of many rows skip it
+instead of failing on it.
+"""
 
 from __future__ import annotations
 
@@ -6,6 +13,7 @@ import json
 import math
 import time
 from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
 from typing import Any, Final, TypedDict
 
 from sqlalchemy import select
@@ -129,13 +137,64 @@ def insert_record(session: Session, record: CalibrationRecord, run_id: int) -> N
     session.flush()
 
 
-def _nan_if_null(value: float | None) -> float:
-    return math.nan if value is None else float(value)
+def _nan_if_null(column: str, value: object) -> float:
+    """A plain float column's value: NULL is NaN; anything but a number names the column."""
+    if value is None:
+        return math.nan
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise InputError(f"column {column}: expected a number, got {_shown(value)}")
+    return float(value)
+
+
+def _json_column(column: str, value: object) -> Any:
+    """The JSON a text column holds (its reader checks the shape), or InputError naming it."""
+    if not isinstance(value, str):
+        raise InputError(f"column {column}: expected JSON text, got {_shown(value)}")
+    try:
+        return json.loads(value)
+    except json.JSONDecodeError as exc:
+        raise InputError(f"column {column}: not JSON ({exc.msg})") from None
+    except RecursionError:
+        raise InputError(f"column {column}: JSON nested too deeply") from None
+
+
+def _shown(value: object) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else f"{text[:57]}..."
+
+
+#: What reading a row back can raise on values no record can hold (json's ValueError for
+#: text that is not JSON, TypeError for a value of another type, RecursionError for JSON
+#: nested too deep).
+_ROW_ERRORS: Final = (InputError, ValueError, TypeError, OverflowError, RecursionError)
+
+
+@dataclass(frozen=True)
+class UnreadableRow:
+    """A stored row no record can be made of.
+
+    Attributes:
+        row_id: the row's primary key in ``results``.
+        calibration_id: its calibration_id as stored.
+        reason: what is wrong with it.
+    """
+
+    row_id: int
+    calibration_id: str
+    reason: str
+
+    def describe(self) -> str:
+        """``result 'cal-1' (row 7) cannot be read: ...``."""
+        return f"result {self.calibration_id!r} (row {self.row_id}) cannot be read: {self.reason}"
+
+    def to_json_dict(self) -> dict[str, object]:
+        return {"row_id": self.row_id, "calibration_id": self.calibration_id, "reason": self.reason}
 
 
 def record_of_row(
     result: ResultRow, cond: ConditionsRow, run: RunRow, campaign: CampaignRow
-) -> StoredResult:
+) -> StoredResult | UnreadableRow:
+    """The stored result of a row, or why it cannot be one."""
     try:
         conditions = Conditions(
             ks=cond.ks,
@@ -151,7 +210,7 @@ def record_of_row(
             speed_mps=cond.speed_mps,
         )
         values: dict[str, Any] = {
-            name: _nan_if_null(getattr(result, name)) for name in _PLAIN_FLOATS
+            name: _nan_if_null(name, getattr(result, name)) for name in _PLAIN_FLOATS
         }
         values.update({name: getattr(result, name) for name in (*_OPTIONAL_FLOATS, *_INTS)})
         values["estimator"] = result.estimator
@@ -159,10 +218,12 @@ def record_of_row(
         values["covariance"] = (
             None
             if result.covariance is None
-            else ParameterCovariance.from_json_dict(json.loads(result.covariance))
+            else ParameterCovariance.from_json_dict(_json_column("covariance", result.covariance))
         )
         values["motion"] = (
-            None if not result.motion else MotionModel.from_json_dict(json.loads(result.motion))
+            None
+            if not result.motion
+            else MotionModel.from_json_dict(_json_column("motion", result.motion))
         )
         values["motion_selection"] = result.motion_selection or ""
         record = CalibrationRecord(
@@ -171,13 +232,12 @@ def record_of_row(
             message=result.message,
             heading_estimator=result.heading_estimator,  # type: ignore[arg-type]
             conditions=conditions,
-            excluded=json.loads(result.excluded or "{}"),
+            excluded=_json_column("excluded", result.excluded or "{}"),
             **values,
         )
-    except (InputError, json.JSONDecodeError) as exc:
-        raise DatabaseError(
-            f"stored result {result.calibration_id!r} is inconsistent: {exc}"
-        ) from None
+    except _ROW_ERRORS as exc:
+        reason = " ".join(str(exc).split())[:300] or type(exc).__name__
+        return UnreadableRow(result.id, str(result.calibration_id), reason)
     return StoredResult(record=record, campaign=campaign.name, run=run.name)
 
 

@@ -156,12 +156,15 @@ class CompensationNode(Node):
         try:
             with RegressionDatabase(url) as db:
                 record = db.latest_in_force()
+                unreadable = db.unreadable_rows
         except DatabaseError as err:
             self._db_problem = str(err)
             self.get_logger().error(
                 f"database unreachable at start-up: {err}; waiting for calibration/result"
             )
             return
+        for row in unreadable:  # passed over for the newest readable calibration
+            self.get_logger().warning(f"skipped {row.describe()}")
         if record is not None and self.calibration is None:
             self._put_in_force(model_of_record(record), "database")
             self.get_logger().info(f"calibration {record.calibration_id} in force (database)")

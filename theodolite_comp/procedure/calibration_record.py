@@ -33,6 +33,7 @@ from typing import Final, Literal, TypeVar, cast, get_args, get_type_hints
 from theodolite_comp.errors import InputError
 from theodolite_comp.method.covariance import ParameterCovariance
 from theodolite_comp.method.motion_terms import MotionModel
+from theodolite_comp.stored_text import NAME_LENGTH, text_problem
 
 T = TypeVar("T")
 
@@ -60,7 +61,9 @@ SEGMENTS: Final[tuple[str, ...]] = (
 )
 """The four single-parameter regressions of Eq. 8, as field-name suffixes."""
 
-_MAX_ID_LENGTH: Final = 128
+#: Largest count and stamp the database's columns hold (PostgreSQL INTEGER and BIGINT).
+_INT_LIMITS: Final[dict[str, int]] = {"stamp_ns": 2**63 - 1}
+_COUNT_LIMIT: Final = 2**31 - 1
 
 # Field kinds drive validation, JSON and CSV parsing alike.
 _Kind = Literal[
@@ -98,7 +101,10 @@ def _check_float(owner: str, name: str, value: object) -> float:
     """A real number (int or float, not bool) as float, else InputError."""
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise InputError(f"{owner}.{name}: expected a number, got {value!r}")
-    result = float(value)
+    try:
+        result = float(value)
+    except OverflowError:
+        raise InputError(f"{owner}.{name}: must be a finite number, got a larger one") from None
     if math.isinf(result):
         raise InputError(f"{owner}.{name}: must not be infinite, got {result}")
     return result
@@ -110,9 +116,13 @@ def _check_int(owner: str, name: str, value: object) -> int:
     return int(value)
 
 
-def _check_str(owner: str, name: str, value: object) -> str:
+def _check_str(owner: str, name: str, value: object, max_length: int | None = None) -> str:
+    """A string both database backends can store (`stored_text`), else InputError."""
     if not isinstance(value, str):
         raise InputError(f"{owner}.{name}: expected a string, got {value!r}")
+    problem = text_problem(value, max_length)
+    if problem is not None:
+        raise InputError(f"{owner}.{name}: {problem}")
     return value
 
 
@@ -133,6 +143,7 @@ def _check_counts(owner: str, name: str, value: object) -> dict[str, int]:
     for key, count in value.items():
         if not isinstance(key, str):
             raise InputError(f"{owner}.{name}: expected text keys, got {key!r}")
+        _check_str(owner, f"{name} key {key!r}", key)
         number = _check_int(owner, f"{name}[{key!r}]", count)
         if number < 0:
             raise InputError(f"{owner}.{name}[{key!r}]: must be >= 0, got {number}")
@@ -183,8 +194,8 @@ class Conditions:
             raise InputError(
                 f"Conditions.source: expected one of {', '.join(SOURCES)}, got {self.source!r}"
             )
-        _check_str("Conditions", "ship_id", self.ship_id)
-        _check_str("Conditions", "device_id", self.device_id)
+        _check_str("Conditions", "ship_id", self.ship_id, NAME_LENGTH)
+        _check_str("Conditions", "device_id", self.device_id, NAME_LENGTH)
         if self.sea_state is not None:
             level = _check_int("Conditions", "sea_state", self.sea_state)
             if not 1 <= level <= 5:
@@ -347,10 +358,10 @@ class CalibrationRecord(EstimateDetails):
 
     def _validate_identity(self) -> None:
         owner = "CalibrationRecord"
-        cid = _check_str(owner, "calibration_id", self.calibration_id)
-        if not cid.strip() or len(cid) > _MAX_ID_LENGTH:
+        cid = _check_str(owner, "calibration_id", self.calibration_id, NAME_LENGTH)
+        if not cid.strip():
             raise InputError(
-                f"{owner}.calibration_id: expected 1-{_MAX_ID_LENGTH} characters, got {cid!r}"
+                f"{owner}.calibration_id: expected 1-{NAME_LENGTH} characters, got {cid!r}"
             )
         if self.decision not in DECISIONS:
             raise InputError(
@@ -419,9 +430,7 @@ class CalibrationRecord(EstimateDetails):
         for segment in SEGMENTS:
             self._set_optional_float(f"err_{segment}", nonnegative=False)
             self._set_count(f"samples_{segment}")
-        _check_str(owner, "estimator", self.estimator)
-        if len(self.estimator) > _MAX_ID_LENGTH:
-            raise InputError(f"{owner}.estimator: at most {_MAX_ID_LENGTH} characters")
+        _check_str(owner, "estimator", self.estimator, NAME_LENGTH)
         self._set_optional_float("condition_number", nonnegative=True)
         if not math.isfinite(self._set_float("time_offset")):
             raise InputError(f"{owner}.time_offset: must be finite (0 when unknown)")
@@ -457,8 +466,10 @@ class CalibrationRecord(EstimateDetails):
 
     def _set_count(self, name: str) -> None:
         value = _check_int("CalibrationRecord", name, getattr(self, name))
-        if value < 0:
-            raise InputError(f"CalibrationRecord.{name}: must be >= 0, got {value}")
+        largest = _INT_LIMITS.get(name, _COUNT_LIMIT)
+        if not 0 <= value <= largest:
+            shown = value if abs(value) < 10**30 else f"an integer of {len(str(abs(value)))} digits"
+            raise InputError(f"CalibrationRecord.{name}: must be in [0, {largest}], got {shown}")
         object.__setattr__(self, name, value)
 
     def _key(self) -> tuple[object, ...]:
@@ -672,7 +683,10 @@ def _typed_number(label: str, value: object, *, integer: bool) -> object:
         return value
     if not isinstance(value, int | float):
         raise InputError(f"field '{label}': expected a number, got {value!r}")
-    return float(value)
+    try:
+        return float(value)
+    except OverflowError:
+        raise InputError(f"field '{label}': expected a finite number, got a larger one") from None
 
 
 def _parse_json_object(
