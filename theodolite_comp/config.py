@@ -14,10 +14,15 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-import yaml
-
+from theodolite_comp.bounded_yaml import load_bounded_yaml
 from theodolite_comp.errors import ConfigError
-from theodolite_comp.parameters import MOTION_AXES, MOTION_REGRESSORS, SHARED, SHARED_SECTION
+from theodolite_comp.parameters import (
+    MOTION_AXES,
+    MOTION_REGRESSORS,
+    SHARED,
+    SHARED_SECTION,
+    shown,
+)
 
 __all__ = [
     "MOTION_AXES",
@@ -111,17 +116,11 @@ def load_parameters(path: Path | str, node_name: str | None = None) -> dict[str,
     """The ``/**`` parameters of a ROS 2 parameter file, overlaid by `node_name`'s own.
 
     Raises:
-        ConfigError: Unreadable file, not a parameter file, or no such section.
+        ConfigError: Unreadable file (or not a regular one, too large, expanding
+            too far: `bounded_yaml`), not a parameter file, or no such section.
     """
     path = Path(path)
-    try:
-        document = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except OSError as err:
-        msg = f"cannot read parameter file {path}: {err.strerror}"
-        raise ConfigError(msg) from err
-    except yaml.YAMLError as err:
-        msg = f"{path} is not valid YAML: {err}"
-        raise ConfigError(msg) from err
+    document = load_bounded_yaml(path, "parameter file")
     if not isinstance(document, dict):
         msg = f"{path}: expected a ROS 2 parameter file (node_name: ros__parameters: ...)"
         raise ConfigError(msg)
@@ -163,7 +162,7 @@ def with_motion_terms(settings: Settings, value: str, source: str = "--motion-te
 def _motion_terms(source: str, value: Any, key: str = "motion_terms") -> str:
     words = "'auto', 'none'" if key == "motion_terms" else "'auto'"
     if not isinstance(value, str) or not value.strip():
-        msg = f"{source}: {key} must be {words} or a list of terms, got {value!r}"
+        msg = f"{source}: {key} must be {words} or a list of terms, got {shown(value)}"
         raise ConfigError(msg)
     if value.strip() == "auto" or (key == "motion_terms" and value.strip() == "none"):
         return value.strip()

@@ -14,10 +14,23 @@ and no ROS, so that the method, the configuration and the nodes can all read it.
 from __future__ import annotations
 
 import math
+import reprlib
 from dataclasses import dataclass, replace
 from typing import Literal
 
 from theodolite_comp.stored_text import NAME_LENGTH, text_problem
+
+#: How much of a bad value a message shows: a file may hold a list of a million lists.
+_SHOWN = reprlib.Repr()
+_SHOWN.maxlevel = 3
+_SHOWN.maxlist = _SHOWN.maxtuple = _SHOWN.maxdict = 10
+_SHOWN.maxstring = _SHOWN.maxother = 80
+
+
+def shown(value: object) -> str:
+    """``repr(value)`` cut to a line's worth (nested and long values abridged with ``...``)."""
+    return _SHOWN.repr(value)
+
 
 #: The parameter file's section of the keys every node and the command line share.
 SHARED_SECTION = "/**"
@@ -130,7 +143,7 @@ class ParameterEntry:
             return (
                 None
                 if isinstance(value, bool)
-                else f"{self.name} must be true or false, got {value!r}"
+                else f"{self.name} must be true or false, got {shown(value)}"
             )
         if self.kind == "string":
             return self._string_problem(value)
@@ -138,14 +151,14 @@ class ParameterEntry:
 
     def _integer_problem(self, value: object) -> str | None:
         if isinstance(value, bool) or not isinstance(value, int):
-            return f"{self.name} must be an integer, got {value!r}"
+            return f"{self.name} must be an integer, got {shown(value)}"
         if self.bounds is not None and not self.bounds.contains(value):
-            return f"{self.name} must be an integer {self.bounds}, got {value!r}"
+            return f"{self.name} must be an integer {self.bounds}, got {shown(value)}"
         return None
 
     def _list_problem(self, value: object) -> str | None:
         if not isinstance(value, list | tuple):
-            return f"{self.name} must be a list of {self._elements()}, got {value!r}"
+            return f"{self.name} must be a list of {self._elements()}, got {shown(value)}"
         if self.length is not None and len(value) != self.length:
             return f"{self.name} must have {self.length} elements, got {len(value)}"
         if self.kind == "string_list":
@@ -153,7 +166,7 @@ class ParameterEntry:
             return (
                 None
                 if valid
-                else f"{self.name} must be a list of {self._elements()}, got {list(value)!r}"
+                else f"{self.name} must be a list of {self._elements()}, got {shown(list(value))}"
             )
         reasons = (
             _double_problem(f"{self.name}[{i}]", v, self.bounds) for i, v in enumerate(value)
@@ -167,13 +180,13 @@ class ParameterEntry:
 
     def _string_problem(self, value: object) -> str | None:
         if not isinstance(value, str):
-            return f"{self.name} must be a string, got {value!r}"
+            return f"{self.name} must be a string, got {shown(value)}"
         if self.choices and value not in self.choices:
             names = [repr(c) for c in self.choices]
             expected = " or ".join(names) if len(names) == 2 else f"one of {', '.join(names)}"
-            return f"{self.name} must be {expected}, got {value!r}"
+            return f"{self.name} must be {expected}, got {shown(value)}"
         if self.non_empty and not value:
-            return f"{self.name} must be a non-empty string, got {value!r}"
+            return f"{self.name} must be a non-empty string, got {shown(value)}"
         if self.stored and (problem := text_problem(value, NAME_LENGTH)) is not None:
             return f"{self.name} must be text the database can store: {problem}"
         return None
@@ -185,11 +198,11 @@ def _double_problem(name: str, value: object, bounds: Bounds | None) -> str | No
         hint = (
             f" (write {value}.0)" if isinstance(value, int) and not isinstance(value, bool) else ""
         )
-        return f"{name} must be a double, got {value!r}{hint}"
+        return f"{name} must be a double, got {shown(value)}{hint}"
     if not math.isfinite(value):
-        return f"{name} must be finite, got {value!r}"
+        return f"{name} must be finite, got {shown(value)}"
     if bounds is not None and not bounds.contains(value):
-        return f"{name} must be {bounds}, got {value!r}"
+        return f"{name} must be {bounds}, got {shown(value)}"
     return None
 
 
