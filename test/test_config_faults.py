@@ -1,14 +1,17 @@
-"""A parameter file that would hang or eat memory is refused at once (issue 24, item 13).
+"""Configuration and options that would hang, eat memory or crash are refused in one line.
 
-The real console script in a child process, bounded in time and address space
-so that the old behaviour (hours, gigabytes) fails the test instead of the
-machine: a YAML alias bomb in ``target_ids``, in ``motion_terms`` and under an
-unknown key; a recursive alias; a FIFO, a directory and ``/dev/zero`` as
-``--config``.
+Issue 24, item 13: the real console script in a child process, bounded in
+time and address space so that the old behaviour (hours, gigabytes) fails the
+test instead of the machine: a YAML alias bomb in ``target_ids``, in
+``motion_terms`` and under an unknown key; a recursive alias; a FIFO, a
+directory and ``/dev/zero`` as ``--config``. Item 14, in part: a topic option
+naming a topic of another type (a KeyError traceback), and a ``--params-file``
+the node executables cannot use (an RCLError traceback).
 """
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import resource
@@ -18,10 +21,14 @@ import time
 from pathlib import Path
 
 import pytest
+from cli_runs import run_cli
+from test_database import make_record
 
 from theodolite_comp.bounded_yaml import MAX_EXPANDED_NODES, load_bounded_yaml
 from theodolite_comp.cli import EXIT_BAD_INPUT
 from theodolite_comp.errors import ConfigError
+from theodolite_comp.simulation.bag_output import PARAMETERS_FILE, TRUTH_DIR, write_scenario_bag
+from theodolite_comp.simulation.scenario import simulate
 
 SCRIPT = Path(sys.executable).with_name("theodolite-comp")
 CONFIG = Path(__file__).parents[1] / "config" / "theodolite_comp.yaml"
@@ -114,3 +121,95 @@ def test_a_config_that_is_not_a_regular_file_is_refused_at_once(tmp_path: Path) 
         assert f"parameter file {config} is {kind}" in err or kind in err, err
         assert "not a regular file" in err and err.count("\n") == 1, err
         assert seconds < TIME_LIMIT_S
+
+
+# -- topic options naming a topic of another type ----------------------------------------------
+
+ATTITUDE = "theodolite_comp_msgs/msg/ShipAttitude"
+FIX = "sensor_msgs/msg/NavSatFix"
+
+
+@pytest.fixture(scope="module")
+def bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("topics") / "pre"
+    write_scenario_bag(simulate(kind="pre_mission", duration_s=20.0, sea_state=2, seed=4), path)
+    return path
+
+
+@pytest.mark.parametrize(
+    ("options", "expected"),
+    [
+        (
+            ("--attitude-topic", "/gps1/fix"),
+            f"topic /gps1/fix ({FIX}) is named both as the attitude topic (expected {ATTITUDE}) "
+            f"and as the gps1 topic (expected {FIX})",
+        ),
+        (
+            ("--attitude-topic", "/gps1/fix", "--gps1-topic", "/elsewhere"),
+            f"topic /gps1/fix cannot be read: {FIX} has no field 'roll'",
+        ),
+        (
+            ("--theodolite-topic", "/attitude"),
+            f"topic /attitude ({ATTITUDE}) is named both as the theodolite topic (expected "
+            "theodolite_comp_msgs/msg/TheodoliteAngles) and as the attitude topic",
+        ),
+    ],
+)
+def test_a_topic_of_another_type_is_refused_naming_its_type_and_the_one_expected(
+    bag: Path,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    options: tuple[str, ...],
+    expected: str,
+) -> None:
+    config = bag / TRUTH_DIR / PARAMETERS_FILE
+    calibration = tmp_path / "calibration.json"  # in force: compensate reads the GPS topics too
+    calibration.write_text(json.dumps(make_record("cal").to_json_dict()), encoding="utf-8")
+    for command, extra in (
+        ("regress", ("--no-store",)),
+        ("compensate", ("--out", str(tmp_path / "out"), "--calibration", str(calibration))),
+    ):
+        status, _out, err = run_cli(capsys, command, bag, "--config", config, *options, *extra)
+        assert status == EXIT_BAD_INPUT, (command, err)
+        assert expected in err and err.count("\n") == 1, (command, err)
+        if "cannot be read" in expected:
+            assert err.endswith(f"(read as the attitude topic: expected {ATTITUDE})\n"), err
+        assert not (tmp_path / "out").exists()
+
+
+# -- a --params-file the node executables cannot use --------------------------------------------
+
+
+def node_start(*ros_args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [str(SCRIPT.with_name("fusion_node")), "--ros-args", *ros_args],
+        capture_output=True,
+        text=True,
+        timeout=TIME_LIMIT_S,
+        preexec_fn=limited,
+        check=False,
+    )
+
+
+def test_a_params_file_the_nodes_cannot_use_is_refused_in_one_line(tmp_path: Path) -> None:
+    broken = tmp_path / "broken.yaml"
+    broken.write_text("/**:\n  ros__parameters:\n    lever_arm_gps1: [1.0, 2.0\n")
+    fifo = tmp_path / "fifo.yaml"
+    os.mkfifo(fifo)
+    cases = (
+        (broken, f"{broken} is not valid YAML: while parsing a flow sequence; expected ','"),
+        (tmp_path / "none.yaml", f"cannot read parameter file {tmp_path / 'none.yaml'}: No such"),
+        (fifo, f"parameter file {fifo} is a FIFO, not a regular file"),
+    )
+    for path, expected in cases:
+        done = node_start("--params-file", str(path))
+        assert done.returncode == EXIT_BAD_INPUT, done.stderr
+        assert done.stderr == f"fusion_node: cannot start: {done.stderr.split(': ', 2)[2]}"
+        assert expected in done.stderr and done.stderr.count("\n") == 1, done.stderr
+    # What only rcl refuses (a remap rule it cannot parse): its own log line, then ours.
+    done = node_start("-r", "not a rule")
+    assert done.returncode == EXIT_BAD_INPUT and "Traceback" not in done.stderr, done.stderr
+    assert "fusion_node: cannot start: failed to initialize rcl: Couldn't parse remap rule" in (
+        done.stderr
+    )
+    assert ", at /" not in done.stderr  # rcl's C source locations left out

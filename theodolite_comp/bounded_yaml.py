@@ -76,7 +76,7 @@ def load_bounded_yaml(path: Path, what: str) -> Any:
             raise ConfigError(msg)
         return loader.construct_document(node)
     except yaml.YAMLError as err:
-        msg = f"{path} is not valid YAML: {err}"
+        msg = f"{path} is not valid YAML: {_one_line(err)}"
         raise ConfigError(msg) from None
     except RecursionError:
         msg = f"{what} {path} is nested too deeply to read"
@@ -123,6 +123,16 @@ def _expanded_size(root: yaml.Node, where: str) -> int:
         return total
 
     return size(root)
+
+
+def _one_line(err: yaml.YAMLError) -> str:
+    """PyYAML's message (several lines quoting the text) as one: what, and where."""
+    if not isinstance(err, yaml.MarkedYAMLError):
+        return " ".join(str(err).split())
+    what = "; ".join(str(part) for part in (err.context, err.problem) if part)
+    mark = err.problem_mark or err.context_mark
+    where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+    return f"{what or 'not YAML'}{where}"
 
 
 def _kind(mode: int) -> str:

@@ -104,6 +104,15 @@ FIX_FIELDS = (
     "status.status",
     "position_covariance",
 )
+#: The type each topic of `TopicNames` is read as, for the message when a topic lacks its
+#: fields (a topic of another type is read if it has them: the bag's definitions decide).
+EXPECTED_TYPES: dict[str, str] = {
+    "theodolite": "theodolite_comp_msgs/msg/TheodoliteAngles",
+    "attitude": "theodolite_comp_msgs/msg/ShipAttitude",
+    "imu": "sensor_msgs/msg/Imu",
+    "gps1": "sensor_msgs/msg/NavSatFix",
+    "gps2": "sensor_msgs/msg/NavSatFix",
+}
 
 
 def _with_room(column: Column, needed: int, like: Column, declared: int) -> Column:
@@ -133,7 +142,9 @@ class _TopicColumns:
     no raw record outlives its chunk.
     """
 
-    def __init__(self, reader: BagReader, topic: str, paths: tuple[str, ...]) -> None:
+    def __init__(
+        self, reader: BagReader, topic: str, paths: tuple[str, ...], role: str | None = None
+    ) -> None:
         self.path = reader.path
         self.topic = topic
         self.msgtype, self.declared = reader.topics()[topic]
@@ -144,7 +155,12 @@ class _TopicColumns:
                 for p in paths:
                     self.layout.field(p)
             except KeyError as err:
-                msg = f"bag {self.path}: topic {topic} cannot be read: {err.args[0]}"
+                read_as = (
+                    f" (read as the {role} topic: expected {EXPECTED_TYPES[role]})"
+                    if role in EXPECTED_TYPES
+                    else ""
+                )
+                msg = f"bag {self.path}: topic {topic} cannot be read: {err.args[0]}{read_as}"
                 raise BagError(msg) from None
         deserialize, msgtype = reader.deserializer(), self.msgtype
         self.fallback: Fallback = lambda raw: deserialize(bytes(raw), msgtype)
@@ -213,15 +229,19 @@ def _read_topics(
     topics: dict[str, tuple[str, ...]],
     progress: Progress | None = None,
     total: int = 0,
+    roles: dict[str, str] | None = None,
 ) -> tuple[dict[str, dict[str, Column]], dict[str, int]]:
     """The columns of every topic (name -> its fields), in one pass over the bag, and the
     messages read with something bounded or left out ("topic: what" -> count).
+
+    ``roles`` names what each topic is read as (a key of `EXPECTED_TYPES`), for messages.
 
     Raises:
         BagError: The bag is damaged, including when it yields fewer messages
             of a topic than its index declares (damage the storage did not flag).
     """
-    readers = {t: _TopicColumns(reader, t, paths) for t, paths in topics.items()}
+    roles = roles or {}
+    readers = {t: _TopicColumns(reader, t, paths, roles.get(t)) for t, paths in topics.items()}
     try:
         batches = reader.record_batches(list(topics), CHUNK_RECORDS)
         if batches is not None:
@@ -338,6 +358,30 @@ def _fix_series(cols: dict[str, Column], topic: str) -> FixSeries:
     )
 
 
+def _roles(reader: BagReader, **topics: str | None) -> dict[str, str]:
+    """What each topic is read as; one topic named for two (``--attitude-topic /gps1/fix``
+    beside the default GPS topic) is refused, naming its type and each one expected.
+
+    Raises:
+        BagError: A topic named for two roles.
+    """
+    roles: dict[str, str] = {}
+    for role, topic in topics.items():
+        if topic is None:
+            continue
+        if topic in roles:
+            first = roles[topic]
+            msg = (
+                f"bag {reader.path}: topic {topic} ({reader.topics()[topic][0]}) is named both "
+                f"as the {first} topic "
+                f"(expected {EXPECTED_TYPES[first]}) and as the {role} topic (expected "
+                f"{EXPECTED_TYPES[role]}); name each with its own topic option"
+            )
+            raise BagError(msg)
+        roles[topic] = role
+    return roles
+
+
 def read_attitude(reader: BagReader, names: TopicNames | None = None) -> AttitudeSeries:
     """Attitude from the ShipAttitude topic, or else from the Imu topic (REP-103)."""
     names = names or TopicNames()
@@ -406,6 +450,14 @@ def read_bag_data(
             gps = [None, None]
         att_topic = att if att is not None else imu
         assert att_topic is not None
+        roles = _roles(
+            reader,
+            theodolite=theo,
+            attitude=att,
+            imu=None if att is not None else imu,
+            gps1=gps[0],
+            gps2=gps[1],
+        )
         fields: dict[str, tuple[str, ...]] = {
             theo: THEODOLITE_FIELDS,
             att_topic: ATTITUDE_FIELDS if att else IMU_FIELDS,
@@ -413,7 +465,7 @@ def read_bag_data(
         fields.update({g: FIX_FIELDS for g in gps if g is not None})
         total = sum(present[t][1] for t in fields)
         # One pass over the bag for every topic (the storage decodes each chunk once).
-        columns, altered = _read_topics(reader, fields, progress, total)
+        columns, altered = _read_topics(reader, fields, progress, total, roles)
         attitude = (
             _attitude_series(columns[att_topic], att_topic)
             if att is not None

@@ -13,11 +13,13 @@ import array
 import importlib
 import math
 import os
+import re
 import sys
 from collections import deque
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
+from pathlib import Path
 from types import ModuleType
 from typing import Any
 
@@ -37,6 +39,7 @@ from rclpy.exceptions import (
 )
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.experimental.events_executor import EventsExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.impl.logging_severity import LoggingSeverity
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -44,9 +47,10 @@ from rclpy.qos import QoSProfile
 from rclpy.subscription import Subscription
 from rclpy.utilities import try_shutdown
 
+from theodolite_comp.bounded_yaml import load_bounded_yaml
 from theodolite_comp.config import Settings, settings_from_parameters
 from theodolite_comp.errors import ConfigError
-from theodolite_comp.nodes.node_arguments import wants_help
+from theodolite_comp.nodes.node_arguments import params_files, wants_help
 from theodolite_comp.parameters import NODES, SHARED, ParameterEntry
 
 # Diagnostic levels (bytes in rclpy's DiagnosticStatus).
@@ -95,27 +99,48 @@ def node_executor() -> Callable[[], Executor]:
     return EventsExecutor if choice == "events" else SingleThreadedExecutor
 
 
+#: The exit status of a node whose ROS arguments rcl refuses (the command line's for bad usage).
+EXIT_BAD_USAGE = 2
+
+
+def rcl_reason(err: Exception) -> str:
+    """rcl's message on one line, without the C source locations it appends (``, at x.c:7``)."""
+    text = " ".join(str(err).split())
+    return re.sub(r", at \S+:\d+", "", text)
+
+
 def run_node(
     factory: Callable[[], Node], args: Sequence[str] | None = None, *, usage: str = ""
 ) -> int:
     """Init, spin one node until shutdown, clean up (the ros2/demos main pattern).
 
     ``--help`` (before any ``--ros-args``) prints ``usage`` and starts nothing.
+    ROS arguments rcl refuses (a ``--params-file`` it cannot parse or open) are
+    said in one line on stderr, and the status is 2.
 
     SIGINT or SIGTERM shuts rclpy's context down at once, also in the middle of
     a callback: what that callback or the executor calls next then fails
     (RCLError "context is invalid"). That is the shutdown, not an error: the
     node exits with 0. Any error while the context is still up is raised.
     """
-    if usage and wants_help(sys.argv if args is None else args):
+    argv = sys.argv if args is None else args
+    if usage and wants_help(argv):
         sys.stdout.write(usage)
         return 0
+    program = Path(argv[0]).name if argv else "node"
     try:
         executor_class = node_executor()
+        # Read first as the command line reads --config (bounded, one line for any fault):
+        # rcl would log its own error line, then raise a traceback.
+        for path in params_files(argv):
+            load_bounded_yaml(Path(path), "parameter file")
+        rclpy.init(args=list(args) if args is not None else None)
     except ConfigError as err:
-        sys.stderr.write(f"error: {err}\n")
-        return 2
-    rclpy.init(args=list(args) if args is not None else None)
+        sys.stderr.write(f"{program}: cannot start: {err}\n")
+        return EXIT_BAD_USAGE
+    except _rclpy.RCLError as err:  # rcl refused its arguments otherwise (a bad remap, ...)
+        sys.stderr.write(f"{program}: cannot start: {rcl_reason(err)}\n")
+        return EXIT_BAD_USAGE
     node: Node | None = None
     try:
         # The executor before the node: a signal right after the node says
