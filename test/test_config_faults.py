@@ -62,17 +62,22 @@ def limited() -> None:
     resource.setrlimit(resource.RLIMIT_AS, (ADDRESS_SPACE, ADDRESS_SPACE))
 
 
-def regress_with(config: Path, tmp_path: Path) -> tuple[int, str, float]:
-    """``regress`` of a bag that does not exist with ``--config config``: status, stderr, s."""
-    start = time.monotonic()
-    done = subprocess.run(
-        [str(SCRIPT), "regress", str(tmp_path / "no-bag"), "--config", str(config)],
+def bounded_run(*argv: str) -> subprocess.CompletedProcess[str]:
+    """A child bounded in time and address space (TimeoutExpired past `TIME_LIMIT_S`)."""
+    return subprocess.run(
+        list(argv),
         capture_output=True,
         text=True,
         timeout=TIME_LIMIT_S,
         preexec_fn=limited,
         check=False,
     )
+
+
+def regress_with(config: Path, tmp_path: Path) -> tuple[int, str, float]:
+    """``regress`` of a bag that does not exist with ``--config config``: status, stderr, s."""
+    start = time.monotonic()
+    done = bounded_run(str(SCRIPT), "regress", str(tmp_path / "no-bag"), "--config", str(config))
     return done.returncode, done.stderr, time.monotonic() - start
 
 
@@ -181,14 +186,7 @@ def test_a_topic_of_another_type_is_refused_naming_its_type_and_the_one_expected
 
 
 def node_start(*ros_args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [str(SCRIPT.with_name("fusion_node")), "--ros-args", *ros_args],
-        capture_output=True,
-        text=True,
-        timeout=TIME_LIMIT_S,
-        preexec_fn=limited,
-        check=False,
-    )
+    return bounded_run(str(SCRIPT.with_name("fusion_node")), "--ros-args", *ros_args)
 
 
 def test_a_params_file_the_nodes_cannot_use_is_refused_in_one_line(tmp_path: Path) -> None:

@@ -77,15 +77,18 @@ def store_good_and_one_bad(url: str, set_clause: str) -> tuple[list[str], str]:
         for i, (cid, ks) in enumerate(zip(good, GOOD_KS, strict=True)):
             db.store(make_record(cid, ks=ks, stamp_ns=BASE_NS + i))
         db.store(make_record("bad-newest", ks=3.0, stamp_ns=BASE_NS + 100))
+    execute(url, f"UPDATE results SET {set_clause} WHERE calibration_id = 'bad-newest'")
+    return good, "bad-newest"
+
+
+def execute(url: str, statement: str) -> None:
+    """One SQL statement on the database itself, as a hand edit or another tool would."""
     engine = create_engine(url)
     try:
         with engine.begin() as conn:
-            conn.execute(
-                text(f"UPDATE results SET {set_clause} WHERE calibration_id = 'bad-newest'")
-            )
+            conn.execute(text(statement))
     finally:
         engine.dispose()
-    return good, "bad-newest"
 
 
 def fault_cases(url: str) -> list[tuple[str, str, str]]:
@@ -150,12 +153,7 @@ def test_the_newest_good_calibration_is_in_force_when_the_newest_row_is_bad(db_u
                 db.get(bad)
             with pytest.raises(DatabaseError, match="no result 'nowhere'"):
                 db.get("nowhere")
-        engine = create_engine(db_url)
-        try:
-            with engine.begin() as conn:
-                conn.execute(text("DELETE FROM results"))
-        finally:
-            engine.dispose()
+        execute(db_url, "DELETE FROM results")
 
 
 @pytest.fixture(scope="module")
