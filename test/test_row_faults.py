@@ -15,6 +15,7 @@ import dataclasses
 import itertools
 import json
 import math
+import re
 from pathlib import Path
 from typing import Any
 
@@ -315,6 +316,15 @@ def test_regress_refuses_a_bad_ship_or_device_id_before_reading_the_bag(
             capsys, "regress", tmp_path / "no-such-bag", "--config", config, option, value
         )
         assert status == EXIT_BAD_INPUT and expected in err, err  # not "cannot read bag"
+    # A configured target id reaches the messages of failed results as it is.
+    text = config.read_text(encoding="utf-8")
+    ids = re.search(r"^    target_ids: \[(.*)\]$", text, flags=re.M)
+    assert ids is not None
+    nul = tmp_path / "nul.yaml"
+    nul.write_text(text.replace(ids.group(0), '    target_ids: ["M1", "M\\0", "G1"]'))
+    status, _out, err = run_cli(capsys, "regress", tmp_path / "no-such-bag", "--config", nul)
+    assert status == EXIT_BAD_INPUT, err
+    assert "target_ids[1] must be text the database can store: expected no NUL character" in err
 
 
 def test_the_calibration_node_refuses_ship_and_campaign_names_no_backend_can_store() -> None:

@@ -122,7 +122,8 @@ class ParameterEntry:
     choices: tuple[str, ...] = ()
     length: int | None = None
     non_empty: bool = False  # strings, and each string of a list
-    #: A string the records carry into the database: the text rule both backends share.
+    #: Text the records carry into the database (a name, or a target id quoted in a
+    #: message): the text rule both backends share, `NAME_LENGTH` for a string.
     stored: bool = False
     section: str = SHARED_SECTION
     #: Read when the node starts only (a subscription's type or depth, a timer, a
@@ -163,10 +164,16 @@ class ParameterEntry:
             return f"{self.name} must have {self.length} elements, got {len(value)}"
         if self.kind == "string_list":
             valid = all(isinstance(v, str) and (v or not self.non_empty) for v in value)
-            return (
-                None
-                if valid
-                else f"{self.name} must be a list of {self._elements()}, got {shown(list(value))}"
+            if not valid:
+                return f"{self.name} must be a list of {self._elements()}, got {shown(list(value))}"
+            problems = (text_problem(v) if self.stored else None for v in value)
+            return next(
+                (
+                    f"{self.name}[{i}] must be text the database can store: {p}"
+                    for i, p in enumerate(problems)
+                    if p is not None
+                ),
+                None,
             )
         reasons = (
             _double_problem(f"{self.name}[{i}]", v, self.bounds) for i, v in enumerate(value)
@@ -234,6 +241,7 @@ SHARED: tuple[ParameterEntry, ...] = (
         None,
         "Cooperative target ids (parallel arrays).",
         non_empty=True,
+        stored=True,
     ),
     ParameterEntry(
         "target_latitudes",
