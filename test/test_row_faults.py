@@ -11,6 +11,7 @@ one line.
 
 from __future__ import annotations
 
+import csv
 import dataclasses
 import itertools
 import json
@@ -371,6 +372,27 @@ def test_integers_the_columns_cannot_hold_and_deep_json_are_refused_in_one_line(
         stored = db.get("one")
     assert (stored.stamp_ns, stored.samples) == (2**63 - 1, 2**31 - 1)
     assert math.isclose(stored.err_roll, good["err_roll"])
+
+
+def test_json_nested_too_deeply_in_a_csv_cell_is_refused_in_one_line(
+    db_url: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    with RegressionDatabase(f"sqlite:///{tmp_path / 'scratch.db'}") as scratch:
+        scratch.store(make_record("one"))
+        scratch.export_csv(tmp_path / "one.csv")
+    with (tmp_path / "one.csv").open(newline="", encoding="utf-8") as handle:
+        (row,) = csv.DictReader(handle)
+    for column in ("covariance", "excluded", "motion"):
+        path = tmp_path / f"deep-{column}.csv"
+        with path.open("w", newline="", encoding="utf-8") as handle:
+            writer = csv.DictWriter(handle, fieldnames=list(row))
+            writer.writeheader()
+            writer.writerow({**row, column: "[" * 100_000 + "]" * 100_000})
+        status, _out, err = run_cli(capsys, "db", "import", path, "--database-url", db_url)
+        assert status == EXIT_BAD_INPUT, (column, err)
+        assert err.endswith(f"row 1: field '{column}': JSON nested too deeply to read\n"), err
+        with RegressionDatabase(db_url) as db:
+            assert db.count() == 0
 
 
 # -- an empty database file ----------------------------------------------------------------

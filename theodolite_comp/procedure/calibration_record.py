@@ -696,16 +696,25 @@ def _parse_json_object(
     if value is None or value == "":
         return None
     if isinstance(value, str):
-        try:
-            value = json.loads(value)
-        except json.JSONDecodeError as exc:
-            raise InputError(f"field '{label}': not JSON ({exc.msg})") from None
+        value = _loads(label, value)
     if not isinstance(value, Mapping):
         raise InputError(f"field '{label}': expected an object, got {value!r}")
     try:
         return of(value)
     except InputError as exc:
         raise InputError(f"field '{label}': {exc}") from None
+
+
+def _loads(label: str, text: str) -> object:
+    """The JSON a text cell holds, or InputError naming the field (nesting included)."""
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise InputError(f"field '{label}': not JSON ({exc.msg})") from None
+    except RecursionError:
+        raise InputError(f"field '{label}': JSON nested too deeply to read") from None
+    except ValueError as exc:  # an integer of over 4300 digits
+        raise InputError(f"field '{label}': not JSON ({exc})") from None
 
 
 def _parse_covariance(label: str, value: object) -> ParameterCovariance | None:
@@ -728,10 +737,7 @@ def _parse_counts(label: str, value: object) -> dict[str, int]:
 def _parse_text(label: str, kind: _Kind, row: Mapping[str, str | None]) -> object:
     if kind == "counts":
         cell = (row.get(label) or "").strip()
-        try:
-            return _parse_counts(label, json.loads(cell) if cell else {})
-        except json.JSONDecodeError:
-            raise InputError(f"field '{label}': expected a JSON object, got {cell!r}") from None
+        return _parse_counts(label, _loads(label, cell) if cell else {})
     if label not in row and label in LATER_FIELDS:
         return LATER_FIELDS[label]
     if kind == "covariance":
