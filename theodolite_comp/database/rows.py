@@ -27,12 +27,14 @@ from theodolite_comp.database.models import CampaignRow, ConditionsRow, ResultRo
 from theodolite_comp.errors import DatabaseError, InputError
 from theodolite_comp.method.covariance import ParameterCovariance
 from theodolite_comp.method.motion_terms import MotionModel
+from theodolite_comp.parameters import shown
 from theodolite_comp.procedure.calibration_record import (
     SEGMENTS,
     CalibrationRecord,
     Conditions,
     Decision,
     Source,
+    json_text,
 )
 
 _PLAIN_FLOATS: Final[tuple[str, ...]] = (
@@ -142,25 +144,15 @@ def _nan_if_null(column: str, value: object) -> float:
     if value is None:
         return math.nan
     if isinstance(value, bool) or not isinstance(value, int | float):
-        raise InputError(f"column {column}: expected a number, got {_shown(value)}")
+        raise InputError(f"column {column}: expected a number, got {shown(value)}")
     return float(value)
 
 
 def _json_column(column: str, value: object) -> Any:
     """The JSON a text column holds (its reader checks the shape), or InputError naming it."""
     if not isinstance(value, str):
-        raise InputError(f"column {column}: expected JSON text, got {_shown(value)}")
-    try:
-        return json.loads(value)
-    except json.JSONDecodeError as exc:
-        raise InputError(f"column {column}: not JSON ({exc.msg})") from None
-    except RecursionError:
-        raise InputError(f"column {column}: JSON nested too deeply") from None
-
-
-def _shown(value: object) -> str:
-    text = repr(value)
-    return text if len(text) <= 60 else f"{text[:57]}..."
+        raise InputError(f"column {column}: expected JSON text, got {shown(value)}")
+    return json_text(f"column {column}", value)
 
 
 #: What reading a row back can raise on values no record can hold (json's ValueError for

@@ -28,7 +28,7 @@ import math
 import numbers
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, fields
-from typing import Final, Literal, TypeVar, cast, get_args, get_type_hints
+from typing import Any, Final, Literal, TypeVar, cast, get_args, get_type_hints
 
 from theodolite_comp.errors import InputError
 from theodolite_comp.method.covariance import ParameterCovariance
@@ -696,7 +696,7 @@ def _parse_json_object(
     if value is None or value == "":
         return None
     if isinstance(value, str):
-        value = _loads(label, value)
+        value = json_text(f"field '{label}'", value)
     if not isinstance(value, Mapping):
         raise InputError(f"field '{label}': expected an object, got {value!r}")
     try:
@@ -705,16 +705,17 @@ def _parse_json_object(
         raise InputError(f"field '{label}': {exc}") from None
 
 
-def _loads(label: str, text: str) -> object:
-    """The JSON a text cell holds, or InputError naming the field (nesting included)."""
+def json_text(where: str, text: str) -> Any:
+    """The JSON of a text cell or column, or InputError starting with ``where`` (JSON nested
+    too deeply and integers of over 4300 digits included, which json raises otherwise)."""
     try:
         return json.loads(text)
     except json.JSONDecodeError as exc:
-        raise InputError(f"field '{label}': not JSON ({exc.msg})") from None
+        raise InputError(f"{where}: not JSON ({exc.msg})") from None
     except RecursionError:
-        raise InputError(f"field '{label}': JSON nested too deeply to read") from None
-    except ValueError as exc:  # an integer of over 4300 digits
-        raise InputError(f"field '{label}': not JSON ({exc})") from None
+        raise InputError(f"{where}: JSON nested too deeply to read") from None
+    except ValueError as exc:
+        raise InputError(f"{where}: not JSON ({exc})") from None
 
 
 def _parse_covariance(label: str, value: object) -> ParameterCovariance | None:
@@ -737,7 +738,7 @@ def _parse_counts(label: str, value: object) -> dict[str, int]:
 def _parse_text(label: str, kind: _Kind, row: Mapping[str, str | None]) -> object:
     if kind == "counts":
         cell = (row.get(label) or "").strip()
-        return _parse_counts(label, _loads(label, cell) if cell else {})
+        return _parse_counts(label, json_text(f"field '{label}'", cell) if cell else {})
     if label not in row and label in LATER_FIELDS:
         return LATER_FIELDS[label]
     if kind == "covariance":
