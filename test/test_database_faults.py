@@ -19,7 +19,7 @@ from test_database import db_url, make_record
 
 from theodolite_comp.database import RegressionDatabase, mask_url, migrations
 from theodolite_comp.database.engines import url_secrets
-from theodolite_comp.database.store_retry import keep_dir_of, keep_unstored, store_or_keep
+from theodolite_comp.database.store_retry import keep_dirs_of, keep_unstored, store_or_keep
 from theodolite_comp.errors import DatabaseConfigError, DatabaseUnavailableError, InputError
 from theodolite_comp.procedure.calibration_record import CalibrationRecord
 
@@ -170,7 +170,7 @@ def test_a_lock_held_past_the_busy_timeout_is_unavailable_then_kept(tmp_path: Pa
                 make_record("a"),
                 campaign="c",
                 run="r",
-                keep_dir=tmp_path / "kept",
+                keep_dirs=[tmp_path / "kept"],
                 timeout_s=3.0,
                 clock=lambda: float(next(ticks)),
                 sleep=lambda s: None,
@@ -187,19 +187,32 @@ def test_a_lock_held_past_the_busy_timeout_is_unavailable_then_kept(tmp_path: Pa
 def test_a_refused_record_is_kept_at_once_and_never_overwrites(tmp_path: Path) -> None:
     with RegressionDatabase(f"sqlite:///{tmp_path / 'r.db'}") as db:
         db.store(make_record("dup"))
-        first = store_or_keep(db, make_record("dup"), campaign="c", run="r", keep_dir=tmp_path)
-        second = store_or_keep(db, make_record("dup"), campaign="c", run="r", keep_dir=tmp_path)
+        first = store_or_keep(db, make_record("dup"), campaign="c", run="r", keep_dirs=[tmp_path])
+        second = store_or_keep(db, make_record("dup"), campaign="c", run="r", keep_dirs=[tmp_path])
     assert first.attempts == second.attempts == 1 and "already stored" in first.error
     assert first.kept_in is not None and second.kept_in is not None
     assert [first.kept_in.name, second.kept_in.name] == ["dup.unstored.json", "dup.1.unstored.json"]
 
 
-def test_where_unstored_results_go(tmp_path: Path) -> None:
-    assert keep_dir_of(f"sqlite:///{tmp_path / 'db' / 'r.db'}") == tmp_path / "db"
-    assert keep_dir_of("postgresql+psycopg://u@h/d") == Path()
-    assert keep_dir_of("sqlite://", beside=tmp_path / "out" / "r.json") == tmp_path / "out"
+def test_where_unstored_results_go(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    state = tmp_path / "state"
+    monkeypatch.setenv("XDG_STATE_HOME", str(state))
+    assert keep_dirs_of(f"sqlite:///{tmp_path / 'db' / 'r.db'}") == (
+        tmp_path / "db",
+        Path.cwd(),
+        state / "theodolite_comp",
+    )
+    assert keep_dirs_of("postgresql+psycopg://u@h/d") == (Path.cwd(), state / "theodolite_comp")
+    assert keep_dirs_of("sqlite://", beside=tmp_path / "out" / "r.json") == (
+        tmp_path / "out",
+        Path.cwd(),
+        state / "theodolite_comp",
+    )
+    monkeypatch.setenv("XDG_STATE_HOME", "relative/ignored")
+    assert keep_dirs_of("sqlite://")[-1] == Path.home() / ".local" / "state" / "theodolite_comp"
     record = make_record("k")
-    kept = keep_unstored(record, campaign="c", run="r", directory=tmp_path / "new")
+    kept, refused = keep_unstored(record, campaign="c", run="r", directories=[tmp_path / "new"])
+    assert refused == ()
     assert json.loads(kept.read_text())["results"][0]["calibration_id"] == "k"
 
 
@@ -216,7 +229,7 @@ def test_a_lock_released_in_time_stores_on_a_later_attempt(tmp_path: Path) -> No
         release = threading.Timer(0.6, unlock)
         release.start()
         outcome = store_or_keep(
-            db, make_record("late"), campaign="c", run="r", keep_dir=tmp_path, timeout_s=10.0
+            db, make_record("late"), campaign="c", run="r", keep_dirs=[tmp_path], timeout_s=10.0
         )
         release.join()
         assert outcome.stored and outcome.attempts >= 2

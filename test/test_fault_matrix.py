@@ -792,7 +792,7 @@ def test_a_write_lock_released_within_the_bound_is_waited_for(world: World, tmp_
         timer.start()
         try:
             outcome = store_or_keep(
-                db, record, campaign="c", run="r", keep_dir=tmp_path, timeout_s=20.0
+                db, record, campaign="c", run="r", keep_dirs=[tmp_path], timeout_s=20.0
             )
         finally:
             release.set()

@@ -2,15 +2,21 @@
 
 Exit status: 0 success, 2 bad usage, bad input or bad configuration (one-line
 reason on stderr; every ValueError, among them ConfigError, InputError and
-DatabaseConfigError, and BagError), 1 anything else (docs/offline_tools.md).
+DatabaseConfigError, and BagError), 1 anything else (docs/offline_tools.md);
+128 + the signal's number when interrupted by SIGINT (130) or SIGTERM (143),
+after the command's clean-up (a half-written output removed).
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
-from collections.abc import Sequence
+import threading
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from types import FrameType
 
 from theodolite_comp import __version__
 from theodolite_comp.commands import register_all
@@ -19,6 +25,16 @@ from theodolite_comp.errors import BagError, TheodoliteCompError
 EXIT_OK = 0
 EXIT_FAILURE = 1
 EXIT_BAD_INPUT = 2
+#: Commands that run ROS 2 nodes: rclpy handles their signals.
+_ROS_COMMANDS = frozenset({"node", "calibrate"})
+
+
+class Interrupted(KeyboardInterrupt):
+    """SIGTERM, raised like Ctrl-C's KeyboardInterrupt so that every clean-up runs."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
 
 
 def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
@@ -44,8 +60,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_BAD_INPUT
     # "db list", "db show", ...: the subcommand named in messages too.
     name = " ".join(str(n) for n in (args.command, getattr(args, "db_command", None)) if n)
+    with _terminate_as_interrupt(args.command not in _ROS_COMMANDS):
+        return _status_of(handler, args, name)
+
+
+def _status_of(
+    handler: Callable[[argparse.Namespace], int], args: argparse.Namespace, name: str
+) -> int:
+    """The handler's exit status; an exception it raises said in one line, as its status."""
     try:
         return int(handler(args))
+    except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM: cleaned up on the way here
+        print(f"theodolite-comp {name}: interrupted", file=sys.stderr)
+        return 128 + getattr(exc, "signum", signal.SIGINT)
     except (ValueError, BagError, FileNotFoundError, FileExistsError) as exc:
         print(f"theodolite-comp {name}: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -58,6 +85,25 @@ def main(argv: Sequence[str] | None = None) -> int:
     except OSError as exc:  # a disk full, a permission refused: say so, without a traceback
         print(f"theodolite-comp {name}: {exc}", file=sys.stderr)
         return EXIT_FAILURE
+
+
+@contextmanager
+def _terminate_as_interrupt(wanted: bool) -> Iterator[None]:
+    """While the command runs, SIGTERM raises `Interrupted` (its default ends the process at
+    once, leaving a staging directory behind)."""
+    if not wanted or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupt(signum: int, _frame: FrameType | None) -> None:
+        signal.signal(signum, signal.SIG_IGN)  # a second one must not cut the clean-up short
+        raise Interrupted(signum)
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def _silence_stdout() -> None:

@@ -47,6 +47,11 @@ class BagError(TheodoliteCompError):
     """A rosbag2 is missing, truncated, corrupt or lacks the topics needed."""
 
 
+class OutputError(TheodoliteCompError):
+    """An output could not be written (a disk full, an I/O error): the machine's fault, not
+    the input's (the command line exits 1 for it); nothing half-written is left."""
+
+
 class SegmentShortfallError(EmptySegmentError):
     """One or more segments of Eq. 8 cannot give their parameter.
 

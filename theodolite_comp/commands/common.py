@@ -5,8 +5,10 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import re
 import sys
+import tempfile
 from collections import Counter
 from collections.abc import Mapping
 from pathlib import Path
@@ -155,12 +157,25 @@ def human_stream(args: argparse.Namespace) -> TextIO:
 
 
 def write_json(document: Any, target: str | Path) -> None:
-    """JSON to a file ("-" = stdout); NaN written as null."""
+    """JSON to a file ("-" = stdout); NaN written as null.
+
+    The file is written whole or not at all (a full disk leaves no empty file):
+    to a temporary file beside it, then renamed over it.
+    """
     text = json.dumps(_nan_to_none(document), indent=2, sort_keys=False) + "\n"
     if str(target) == "-":
         sys.stdout.write(text)
-    else:
-        Path(target).write_text(text, encoding="utf-8")
+        return
+    path = Path(os.path.realpath(target))  # a link to the file: the file is replaced
+    mode = path.stat().st_mode & 0o777 if path.is_file() else 0o644
+    fd, temporary = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as handle:
+            handle.write(text)
+        os.chmod(temporary, mode)
+        os.replace(temporary, path)
+    finally:
+        Path(temporary).unlink(missing_ok=True)
 
 
 def _nan_to_none(value: Any) -> Any:

@@ -24,7 +24,13 @@ from theodolite_comp.commands.common import (
     write_json,
 )
 from theodolite_comp.database import RegressionDatabase, mask_url
-from theodolite_comp.database.store_retry import keep_unstored, store_or_keep
+from theodolite_comp.database.store_retry import (
+    KeepError,
+    StoreOutcome,
+    keep_dirs_of,
+    keep_unstored,
+    store_or_keep,
+)
 from theodolite_comp.errors import DatabaseError, InputError
 from theodolite_comp.io.bag_files import BagWriter, check_new_path
 from theodolite_comp.io.bag_reading import read_bag_data
@@ -287,6 +293,7 @@ def _store_mission(
     )
     summary["record_id"] = record_id
     url = database_url_of(args)
+    places = keep_dirs_of(url, args.out)
     try:
         with RegressionDatabase(url) as db:
             if db.list(calibration_id=record_id):
@@ -294,19 +301,30 @@ def _store_mission(
                 print(f"mission terms {record_id} already stored in {mask_url(url)}", file=out)
                 return 0
             stored = store_or_keep(
-                db, record, campaign=MISSION_CAMPAIGN, run=record_id, keep_dir=Path.cwd()
+                db, record, campaign=MISSION_CAMPAIGN, run=record_id, keep_dirs=places
             )
-        error, kept = stored.error, stored.kept_in
     except DatabaseError as err:
-        stored, error = None, str(err)
-        kept = keep_unstored(record, campaign=MISSION_CAMPAIGN, run=record_id, directory=Path.cwd())
-    summary["stored"] = stored is not None and stored.stored
-    if stored is not None and stored.stored:
+        try:
+            kept, refusals = keep_unstored(
+                record, campaign=MISSION_CAMPAIGN, run=record_id, directories=places
+            )
+        except KeepError as keep_error:
+            kept, refusals = None, keep_error.refusals
+        stored = StoreOutcome(False, 0, str(err), kept, refusals)
+    summary["stored"] = stored.stored
+    if stored.stored:
         print(f"mission terms stored in {mask_url(url)} as {record_id}", file=out)
         return 0
+    for refusal in stored.refusals:
+        print(f"compensate: not kept in {refusal}", file=sys.stderr)
+    where = (
+        f"kept in {stored.kept_in} (store it later with: theodolite-comp db import "
+        f"{stored.kept_in})"
+        if stored.kept_in is not None
+        else "nor kept in a file (no place took it)"
+    )
     print(
-        f"compensate: mission terms not stored in {mask_url(url)}: {error}; kept in "
-        f"{kept} (store it later with: theodolite-comp db import {kept})",
+        f"compensate: mission terms not stored in {mask_url(url)}: {stored.error}; {where}",
         file=sys.stderr,
     )
     return 1

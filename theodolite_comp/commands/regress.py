@@ -31,8 +31,9 @@ from theodolite_comp.database import RegressionDatabase, mask_url
 from theodolite_comp.database.exchange import check_name
 from theodolite_comp.database.store_retry import (
     DEFAULT_STORE_TIMEOUT_S,
+    StoreOutcome,
     busy_timeout_for,
-    keep_dir_of,
+    keep_dirs_of,
     store_or_keep,
 )
 from theodolite_comp.errors import EstimationError
@@ -199,31 +200,56 @@ def run(args: argparse.Namespace) -> int:
         else:
             record = record_from_outcome(outcome, decision="accepted", conditions=conditions)
             status = 0
-        stored = None
-        if db is not None:
-            json_file = None if args.json in (None, "-") else Path(args.json)
-            stored = store_or_keep(
-                db,
-                record,
-                campaign=args.campaign,
-                run=args.run,
-                keep_dir=keep_dir_of(url, json_file),
-                timeout_s=args.store_timeout,
-            )
-    print(record_summary(record), file=out)
-    if stored is not None and stored.stored:
+        # The estimates first: nothing the store does can lose them.
+        print(record_summary(record), file=out)
+        if status:
+            print(f"regress: {record.message}", file=sys.stderr)
+        if args.json and not _json_written(record, args.json):
+            status = 1
+        if db is None:
+            return status
+        json_file = None if args.json in (None, "-") else Path(args.json)
+        stored = store_or_keep(
+            db,
+            record,
+            campaign=args.campaign,
+            run=args.run,
+            keep_dirs=keep_dirs_of(url, json_file),
+            timeout_s=args.store_timeout,
+        )
+    if stored.stored:
         print(f"stored in {mask_url(url)}", file=out)
-    if args.json:
-        write_json(record.to_json_dict(), args.json)
-    if status:
-        print(f"regress: {record.message}", file=sys.stderr)
-    if stored is not None and not stored.stored:
+        return status
+    _report_unstored(url, stored)
+    return 1
+
+
+def _json_written(record: CalibrationRecord, target: str) -> bool:
+    """Write ``--json``; a failure is said, and does not stop the store (nor lose the result)."""
+    try:
+        write_json(record.to_json_dict(), target)
+    except OSError as err:
+        print(f"regress: --json {target} not written: {err.strerror or err}", file=sys.stderr)
+        return False
+    return True
+
+
+def _report_unstored(url: str, stored: StoreOutcome) -> None:
+    """Why the result is not in the database, and where it is kept (each place refused)."""
+    for refusal in stored.refusals:
+        print(f"regress: not kept in {refusal}", file=sys.stderr)
+    head = (
+        f"regress: not stored in {mask_url(url)} after {stored.attempts} attempt(s): {stored.error}"
+    )
+    if stored.kept_in is None:
         print(
-            f"regress: not stored in {mask_url(url)} after {stored.attempts} attempt(s): "
-            f"{stored.error}; the result is kept in {stored.kept_in} "
-            f"(store it later with: theodolite-comp db import {stored.kept_in} "
-            "--database-url URL)",
+            f"{head}; nor kept in a file (no place took it): the estimates printed above "
+            "are all that is left of it",
             file=sys.stderr,
         )
-        status = 1
-    return status
+        return
+    print(
+        f"{head}; the result is kept in {stored.kept_in} (store it later with: "
+        f"theodolite-comp db import {stored.kept_in} --database-url URL)",
+        file=sys.stderr,
+    )

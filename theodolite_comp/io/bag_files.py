@@ -30,7 +30,7 @@ from rosbags.serde import SerdeError
 from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
 
-from theodolite_comp.errors import BagError
+from theodolite_comp.errors import BagError, OutputError
 from theodolite_comp.io.cdr_layout import CdrLayout, cdr_layout
 from theodolite_comp.io.interfaces import typestore
 from theodolite_comp.io.mcap_chunks import mcap_batches
@@ -121,10 +121,18 @@ class BagWriter:
     def __enter__(self) -> BagWriter:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._tmpdir = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.", dir=self.path.parent))
-        self._writer = Rosbag2Writer(
-            self._tmpdir / self.path.name, version=9, storage_plugin=_PLUGINS[self.storage]
-        )
-        self._writer.open()
+        try:
+            self._writer = Rosbag2Writer(
+                self._tmpdir / self.path.name, version=9, storage_plugin=_PLUGINS[self.storage]
+            )
+            self._writer.open()
+        except (OSError, sqlite3.Error) as err:  # a disk full: no fault of the input
+            shutil.rmtree(self._tmpdir, ignore_errors=True)
+            msg = f"could not start writing {self.path}: {err}"
+            raise OutputError(msg) from err
+        except BaseException:  # Ctrl-C, SIGTERM: __exit__ will not run, so clean up here
+            shutil.rmtree(self._tmpdir, ignore_errors=True)
+            raise
         return self
 
     @property
@@ -209,11 +217,17 @@ class BagWriter:
             if exc_type is None:
                 self._writer.close()
                 (self._tmpdir / self.path.name).rename(self.path)
-        except (OSError, WriterError) as err:
+        except (OSError, sqlite3.Error) as err:  # a disk full: no fault of the input
+            msg = f"could not finish writing {self.path}: {err}"
+            raise OutputError(msg) from err
+        except WriterError as err:
             msg = f"could not finish writing {self.path}: {err}"
             raise BagError(msg) from err
         finally:
             shutil.rmtree(self._tmpdir, ignore_errors=True)
+        if isinstance(exc, sqlite3.Error):  # (the sqlite3 storage's writes, a disk full)
+            msg = f"could not write {self.path}: {exc}"
+            raise OutputError(msg) from exc
 
 
 class _Rosbag2Directory(AnyReader):

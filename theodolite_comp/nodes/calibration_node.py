@@ -31,7 +31,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import Imu, NavSatFix
 
 from theodolite_comp.database.service_connection import ServiceConnection
-from theodolite_comp.database.store_retry import keep_dir_of, keep_unstored
+from theodolite_comp.database.store_retry import keep_dirs_of, keep_unstored
 from theodolite_comp.nodes.messages import calibration_state, record_to_result
 from theodolite_comp.nodes.qos import (
     ATTITUDE_DEPTH,
@@ -253,18 +253,21 @@ class CalibrationNode(Node):
             self._keep(record)
 
     def _keep(self, record: CalibrationRecord) -> None:
-        """An unstored record goes to a file beside the database (`db import` stores it later)."""
+        """An unstored record goes to a file (beside the database, else the working or the user's
+        state directory: `db import` stores it later)."""
         url = self.params["database_url"]
         try:
-            path = keep_unstored(
+            path, refusals = keep_unstored(
                 record,
                 campaign=self.params["campaign"],
                 run=self._run(),
-                directory=keep_dir_of(url),
+                directories=keep_dirs_of(url),
             )
         except OSError as err:
-            self.get_logger().error(f"record {record.calibration_id} lost: cannot keep it: {err}")
+            self.get_logger().error(f"record {record.calibration_id} lost: {err}")
             return
+        for refusal in refusals:
+            self.get_logger().warning(f"record {record.calibration_id} not kept in {refusal}")
         self.get_logger().warning(
             f"record {record.calibration_id} kept in {path}: "
             f"theodolite-comp db import {path} --database-url URL stores it"
