@@ -217,7 +217,8 @@ def run(args: argparse.Namespace) -> int:
             station_frame_id=str(settings.parameters.get("station_frame_id", "station")),
             progress=writing,
         )
-        attach_provenance(writer, compensation_provenance(args, calibration))
+        known_urls = (settings.database_url, args.database_url or "")
+        attach_provenance(writer, compensation_provenance(args, calibration), known_urls)
     counts = batch.status_counts
     out = human_stream(args)
     if calibration is not None:

@@ -17,6 +17,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from theodolite_comp.credentials import mask_url
 from theodolite_comp.errors import InputError
 from theodolite_comp.method.angles import ARCSEC
 from theodolite_comp.progress import ProgressLine
@@ -329,6 +330,11 @@ def run(args: argparse.Namespace) -> int:
         print(f"injected motion-correlated error: {motion.text()}{period}")
     print(f"truth: {summary.truth_dir}")
     print(f"parameters: {summary.parameters_file}")
+    if mask_url(args.database_url) != args.database_url:
+        print(
+            "  its database_url has the password masked (***): give the URL again with "
+            "--database-url to the commands that store or read results"
+        )
     if args.live:
         publish_live(scenario, args)
     return 0

@@ -1,100 +1,27 @@
-"""Database URLs and engines: which backends, how passwords are masked, how SQLite is set up."""
+"""Database URLs and engines: which backends, how SQLite is set up (masking: credentials.py)."""
 
 from __future__ import annotations
 
 import math
-import re
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
-from urllib.parse import unquote
 
 from sqlalchemy import Engine, create_engine, event
 from sqlalchemy.engine import URL, make_url
 from sqlalchemy.exc import ArgumentError, DBAPIError
 from sqlalchemy.pool import StaticPool
 
+from theodolite_comp.credentials import MASK, has_masked_password, mask_url, url_secrets
 from theodolite_comp.errors import DatabaseConfigError
 
-#: Query parameters whose value is a credential (libpq: password, sslpassword; and the like).
-_SECRET_QUERY_KEY = re.compile(r"pass|pwd|secret|token|key", re.IGNORECASE)
-
-
-@dataclass(frozen=True)
-class _UrlParts:
-    """A URL cut where credentials can hide, without trusting it to be well formed.
-
-    ``scheme`` ends with ``://`` (empty when there is none); ``userinfo`` is
-    everything before the last ``@`` of the part before ``?`` (None without an
-    ``@``, or without an authority: ``sqlite:///path``), so that an unencoded
-    ``@`` or ``/`` in a password stays inside it.
-    """
-
-    scheme: str
-    userinfo: str | None
-    rest: str
-    query: str | None
-
-    @classmethod
-    def of(cls, url: str) -> _UrlParts:
-        scheme, sep, tail = url.partition("://")
-        if not sep:
-            scheme, tail = "", url
-        else:
-            scheme += sep
-        base, qmark, query = tail.partition("?")
-        userinfo = None
-        at = base.rfind("@")
-        if at >= 0 and not base.startswith("/"):
-            userinfo, base = base[:at], base[at:]
-        return cls(scheme, userinfo, base, query if qmark else None)
-
-    @property
-    def password(self) -> str | None:
-        if self.userinfo is None or ":" not in self.userinfo:
-            return None
-        return self.userinfo.partition(":")[2]
-
-    def query_secrets(self) -> list[str]:
-        pairs = (item.partition("=") for item in (self.query or "").split("&"))
-        return [value for key, _, value in pairs if value and _SECRET_QUERY_KEY.search(key)]
-
-    def masked(self) -> str:
-        text = self.scheme
-        if self.userinfo is not None:
-            user, colon, _ = self.userinfo.partition(":")
-            text += f"{user}:***" if colon else user
-        text += self.rest
-        if self.query is not None:
-            items = []
-            for item in self.query.split("&"):
-                key, eq, value = item.partition("=")
-                secret = eq and value and _SECRET_QUERY_KEY.search(key)
-                items.append(f"{key}=***" if secret else item)
-            text += "?" + "&".join(items)
-        return text
-
-
-def mask_url(url: str | URL) -> str:
-    """The URL with every credential replaced by ``***``, also for malformed URLs.
-
-    The password of the user information (even one holding an unencoded
-    ``@`` or ``/``) and the value of any query parameter named like a
-    credential (``?password=...``, ``sslpassword``, ``token`` ...) are masked.
-    """
-    text = url.render_as_string(hide_password=False) if isinstance(url, URL) else str(url)
-    return _UrlParts.of(text).masked()
-
-
-def url_secrets(url: str) -> list[str]:
-    """Every credential in a URL, as written and percent-decoded, longest first.
-
-    For scrubbing the drivers' messages, which may quote them.
-    """
-    parts = _UrlParts.of(str(url))
-    found = [*parts.query_secrets(), *([parts.password] if parts.password else [])]
-    secrets = {s for value in found for s in (value, unquote(value)) if s}
-    return sorted(secrets, key=len, reverse=True)
+__all__ = [
+    "is_connect_failure",
+    "is_lock_timeout",
+    "make_engines",
+    "mask_url",
+    "parse_url",
+    "url_secrets",
+]
 
 
 def parse_url(url: str, masked: str) -> URL:
@@ -107,6 +34,12 @@ def parse_url(url: str, masked: str) -> URL:
     """
     if not isinstance(url, str) or not url.strip():
         raise DatabaseConfigError(f"database_url: expected a URL, got {url!r}")
+    if has_masked_password(url):
+        raise DatabaseConfigError(
+            f"database_url {masked or mask_url(url)!r}: the password is masked ({MASK}), as "
+            "theodolite-comp writes a URL into its outputs; give the real one with "
+            "--database-url URL (or in the parameter file)"
+        )
     try:
         parsed = make_url(url)
     except (ArgumentError, ValueError) as err:

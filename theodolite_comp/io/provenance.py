@@ -17,6 +17,12 @@ command's other options. Where it is kept:
 - sqlite3, which has no attachments: each document under the ``custom_data``
   key ``theodolite_comp.provenance.<document name>``.
 
+No credential is kept: every URL in the summary and the documents (a
+parameter file's ``database_url``, an input bag's own provenance) is masked
+(:mod:`theodolite_comp.credentials`) when written and again when read (a bag
+written before this rule), and the parameter file's SHA-256 is that of the
+text kept.
+
 :func:`read_provenance` reads it back from either storage.
 """
 
@@ -24,6 +30,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
 from pathlib import Path
@@ -34,6 +41,7 @@ from mcap.exceptions import McapError
 from mcap.reader import make_reader
 
 from theodolite_comp import __version__
+from theodolite_comp.credentials import mask_credentials
 from theodolite_comp.errors import BagError
 from theodolite_comp.io.bag_files import BagWriter
 from theodolite_comp.io.mcap_storage import Attachment
@@ -136,6 +144,28 @@ class Provenance:
             self, calibration_id=calibration_id, calibration_source=source, documents=documents
         )
 
+    def masked(self, urls: Iterable[str] = ()) -> Provenance:
+        """This provenance with every credential masked (``urls``: ones known to be in it)."""
+        known = tuple(urls)
+
+        def mask(text: str) -> str:
+            return mask_credentials(text, known)
+
+        documents = {name: mask(text) for name, text in self.documents.items()}
+        configuration = documents.get(CONFIGURATION_DOCUMENT)
+        digest = self.configuration_sha256
+        if configuration is not None and configuration != self.documents[CONFIGURATION_DOCUMENT]:
+            digest = hashlib.sha256(configuration.encode()).hexdigest()
+        return replace(
+            self,
+            input_bag=_masked_json(self.input_bag, mask),
+            configuration_path=mask(self.configuration_path),
+            configuration_sha256=digest,
+            calibration_source=mask(self.calibration_source),
+            options=_masked_json(self.options, mask) or {},
+            documents=documents,
+        )
+
     def summary(self) -> dict[str, str]:
         """The string pairs of the MCAP metadata record (and of the custom_data JSON)."""
         return {
@@ -191,12 +221,21 @@ class Provenance:
         return out
 
 
+def _masked_json(value: dict[str, Any] | None, mask: Callable[[str], str]) -> dict[str, Any] | None:
+    """A JSON object with its strings masked (through its text: every string, at any depth)."""
+    if value is None:
+        return None
+    return dict(json.loads(mask(json.dumps(value))))
+
+
 def _file_entry(path: Path) -> dict[str, Any]:
     return {"name": path.name, "size": path.stat().st_size, "sha256": sha256_of(path)}
 
 
-def attach_provenance(writer: BagWriter, provenance: Provenance) -> None:
-    """Put `provenance` into the bag being written (module docstring: where)."""
+def attach_provenance(writer: BagWriter, provenance: Provenance, urls: Iterable[str] = ()) -> None:
+    """Put `provenance`, credentials masked, into the bag being written (module docstring:
+    where); ``urls``: database URLs known to be in it (the parameter file's)."""
+    provenance = provenance.masked(urls)
     summary = provenance.summary()
     writer.set_custom_data(PROVENANCE_KEY, json.dumps(summary, sort_keys=True))
     if writer.storage == "mcap":
@@ -236,7 +275,7 @@ def read_provenance(path: Path | str) -> Provenance | None:
         raise BagError(msg) from err
     prefix = f"{PROVENANCE_KEY}."
     documents = {k[len(prefix) :]: v for k, v in custom.items() if k.startswith(prefix)}
-    return Provenance.from_summary(summary, documents)
+    return Provenance.from_summary(summary, documents).masked()
 
 
 def _from_mcap(path: Path) -> Provenance | None:
@@ -259,4 +298,4 @@ def _from_mcap(path: Path) -> Provenance | None:
     except (OSError, McapError, UnicodeDecodeError, ValueError) as err:
         msg = f"cannot read the provenance of {path}: {err}"
         raise BagError(msg) from err
-    return Provenance.from_summary(summary, documents)
+    return Provenance.from_summary(summary, documents).masked()

@@ -44,6 +44,7 @@ from rclpy.subscription import Subscription
 from rclpy.utilities import try_shutdown
 
 from theodolite_comp.config import Settings, settings_from_parameters
+from theodolite_comp.credentials import mask_credentials
 from theodolite_comp.errors import ConfigError
 from theodolite_comp.nodes.node_arguments import wants_help
 from theodolite_comp.parameters import NODES, SHARED, ParameterEntry
@@ -312,6 +313,7 @@ class NodeParameters:
         return current
 
     def _report(self, problem: str) -> None:
+        problem = mask_credentials(problem)  # a database_url's value may be quoted
         self.problems.append(problem)
         self.node.get_logger().error(problem)
 
@@ -329,7 +331,9 @@ class NodeParameters:
         return SetParametersResult(successful=True)
 
     def _refuse(self, reason: str, name: str) -> SetParametersResult:
-        self.node.get_logger().warning(f"refused: {reason}; keeping {self.values[name]!r}")
+        self.node.get_logger().warning(
+            mask_credentials(f"refused: {reason}; keeping {self.values[name]!r}")
+        )
         return SetParametersResult(successful=False, reason=reason)
 
     def _settings_problem(self, params: list[Parameter]) -> str | None:

@@ -13,6 +13,11 @@ Layout of ``OUT_BAG/`` (one directory to move around)::
                               targets, database_url, thresholds): pass it as
                               ``theodolite-comp regress OUT_BAG --config ...``
 
+No database password is written anywhere (truth, parameter file, provenance):
+it is masked as ``***``, and a masked URL is refused when used, so a
+``--database-url`` with a password is given again to the commands reading
+the bag.
+
 rosbag2 readers (rosbags, ``ros2 bag``) open only the files ``metadata.yaml``
 lists, so the ``simulation/`` subdirectory is invisible to them.
 
@@ -37,7 +42,8 @@ import numpy as np
 import yaml
 
 from theodolite_comp.config import SHARED_SECTION, Settings
-from theodolite_comp.errors import BagError, InputError
+from theodolite_comp.credentials import mask_url
+from theodolite_comp.errors import BagError, InputError, OutputError
 from theodolite_comp.io.bag_files import BagWriter, Storage
 from theodolite_comp.io.bag_reading import TopicNames
 from theodolite_comp.io.interfaces import typestore
@@ -113,7 +119,8 @@ def scenario_parameters(scenario: Scenario) -> dict[str, Any]:
         "target_latitudes": [float(t.latitude_deg) for t in scenario.targets],
         "target_longitudes": [float(t.longitude_deg) for t in scenario.targets],
         "target_heights": [float(t.height_m) for t in scenario.targets],
-        "database_url": cfg.database_url,
+        # Never the password: the file goes wherever the bag goes (--database-url gives it).
+        "database_url": mask_url(cfg.database_url),
     }
     for key in ("epsilon_roll", "epsilon_pitch", "min_segment_samples", "heading_estimator"):
         params[key] = defaults[key]
@@ -175,9 +182,11 @@ def truth_document(scenario: Scenario, counts: dict[str, int] | None = None) -> 
     def arcsec(v: tuple[float, float, float]) -> list[float]:
         return [x / ARCSEC for x in v]
 
+    config = asdict(scenario.config)
+    config["database_url"] = mask_url(scenario.config.database_url)
     doc = {
         "format": TRUTH_FORMAT,
-        "config": asdict(scenario.config),
+        "config": config,
         "targets": [asdict(t) for t in scenario.targets],
         "motion": asdict(scenario.spec),
         "truth": {
@@ -343,7 +352,8 @@ def write_scenario_bag(
 
     Raises:
         InputError: the path exists, its parent is missing, or the storage is unknown.
-        BagError: writing failed (nothing is left under ``path``).
+        BagError: the finished bag could not be moved into place.
+        OutputError: writing failed (a disk full; nothing is left under ``path``).
     """
     out = check_output_path(path)
     if storage not in ("mcap", "sqlite3"):
@@ -371,7 +381,9 @@ def write_scenario_bag(
                 writer.write(topics[k], msgtypes[k], stamp, builder.build(keys[k], i))
                 if progress is not None and n % step == 0:
                     progress(n, total)
-            attach_provenance(writer, simulation_provenance(scenario))
+            attach_provenance(
+                writer, simulation_provenance(scenario), [scenario.config.database_url]
+            )
             counts = dict(writer.counts)
         write_truth(scenario, staged / TRUTH_DIR, counts)
         try:
@@ -380,8 +392,9 @@ def write_scenario_bag(
             raise BagError(f"could not move the finished bag to {out}: {err.strerror}") from err
         if progress is not None:
             progress(total, total)
-    except OSError as err:
-        raise BagError(f"could not write {out}: {err}") from err
+    except (OSError, OutputError) as err:  # a disk full: no fault of the input
+        cause = err.__cause__ if isinstance(err, OutputError) and err.__cause__ else err
+        raise OutputError(f"could not write {out}: {cause}") from err
     finally:
         shutil.rmtree(staging, ignore_errors=True)
     truth_dir = out / TRUTH_DIR
