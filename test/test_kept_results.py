@@ -362,6 +362,22 @@ def test_compensate_on_a_full_disk_exits_1_and_leaves_nothing(
     assert "disk" in line or "No space left on device" in line, line
 
 
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+def test_simulate_on_a_full_disk_exits_1_and_leaves_nothing(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], storage: str
+) -> None:
+    with full_disk(tmp_path / "full") as full:
+        status, _, err = run(
+            capsys, "simulate", full / "sim", "--duration", "30", "--storage", storage, "--quiet"
+        )
+        left = sorted(p.name for p in full.iterdir())
+    assert status == EXIT_FAILURE, err
+    assert left == ["filler"]
+    (line,) = err.strip().splitlines()
+    assert line.startswith(f"theodolite-comp simulate: could not write {full / 'sim'}: "), line
+    assert ".simulate-" not in line  # the bag named, not its staging directory
+
+
 def _interrupted(argv: list[str], tmp_path: Path, signum: int, ready: Callable[[], bool]) -> Any:
     """Run ``argv``, send ``signum`` once ``ready()``; (exit status, stderr). Retried when
     the command was done before the signal came."""

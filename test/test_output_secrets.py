@@ -14,11 +14,14 @@ from __future__ import annotations
 import hashlib
 import json
 from pathlib import Path
+from typing import Any
 
 import pytest
 import yaml
+from rclpy.parameter import Parameter
 
 from theodolite_comp.cli import EXIT_BAD_INPUT, EXIT_OK, main
+from theodolite_comp.config import load_parameters
 from theodolite_comp.credentials import mask_credentials
 from theodolite_comp.io.bag_files import BagWriter
 from theodolite_comp.io.mcap_storage import Attachment
@@ -27,7 +30,10 @@ from theodolite_comp.io.provenance import (
     PROVENANCE_KEY,
     Provenance,
 )
+from theodolite_comp.nodes.fusion_node import FusionNode
 from theodolite_comp.simulation.bag_output import PARAMETERS_FILE, TRUTH_DIR, TRUTH_JSON
+
+from conftest import REPO
 
 #: A password as written in the URL (an '@' percent-encoded) and as the server reads it.
 WRITTEN, DECODED = "Tr0ub4dor%40x", "Tr0ub4dor@x"
@@ -168,3 +174,24 @@ def test_provenance_masks_a_bag_written_before_the_rule(
 )
 def test_every_url_in_a_text_is_masked(text: str, urls: tuple[str, ...], expected: str) -> None:
     assert mask_credentials(text, urls) == expected
+
+
+def test_a_refused_parameter_logs_no_password(
+    rclpy_context: Any, capfd: pytest.CaptureFixture[str]
+) -> None:
+    """The parameter table's warning quotes the value it keeps: database_url's, masked."""
+    params = load_parameters(REPO / "config" / "theodolite_comp.yaml", "/**/fusion_node")
+    params["database_url"] = URL
+    node = FusionNode(
+        context=rclpy_context,
+        parameter_overrides=[Parameter(k, value=v) for k, v in params.items()],
+    )
+    try:
+        capfd.readouterr()
+        refused = node.set_parameters([Parameter("database_url", value="")])[0]
+        assert not refused.successful
+    finally:
+        node.destroy_node()
+    err = capfd.readouterr().err
+    assert "refused" in err and MASKED in err, err
+    assert WRITTEN not in err and DECODED not in err
