@@ -40,6 +40,8 @@ from theodolite_comp.procedure.calibration_record import CalibrationRecord
 from theodolite_comp.simulation.bag_output import PARAMETERS_FILE, TRUTH_DIR, write_scenario_bag
 from theodolite_comp.simulation.scenario import simulate
 
+from conftest import new_pg_schema
+
 SCRIPT = Path(sys.executable).with_name("theodolite-comp")
 
 
@@ -273,7 +275,7 @@ def test_a_server_gone_mid_run_keeps_the_result_in_the_state_directory(
     monkeypatch: pytest.MonkeyPatch,
     capsys: pytest.CaptureFixture[str],
 ) -> None:
-    pg_url = pg_database
+    pg_url = new_pg_schema(pg_database)  # a schema of its own
     state = tmp_path / "state"
     monkeypatch.setenv("XDG_STATE_HOME", str(state))
     with read_only(tmp_path / "cwd") as cwd:
@@ -300,7 +302,7 @@ def test_a_result_no_place_takes_is_still_printed(
     monkeypatch: pytest.MonkeyPatch,
     capsys: pytest.CaptureFixture[str],
 ) -> None:
-    pg_url = pg_database
+    pg_url = new_pg_schema(pg_database)  # a schema of its own
     with read_only(tmp_path / "cwd") as cwd, read_only(tmp_path / "state") as state:
         monkeypatch.setenv("XDG_STATE_HOME", str(state))
         monkeypatch.chdir(cwd)
