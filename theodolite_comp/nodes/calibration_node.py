@@ -43,6 +43,7 @@ from theodolite_comp.nodes.qos import (
 from theodolite_comp.nodes.ros_support import (
     ERROR,
     OK,
+    RATES_MODULE,
     WARN,
     Diagnostics,
     NodeParameters,
@@ -51,6 +52,7 @@ from theodolite_comp.nodes.ros_support import (
     batch_subscription,
     changes_settings,
     debug,
+    import_in_background,
     input_values,
     node_specs,
     node_usage,
@@ -91,6 +93,7 @@ class CalibrationNode(Node):
         super().__init__(NODE_NAME, **kwargs)
         self.params = NodeParameters(self, SPECS, on_change=self._parameters_changed)
         self.settings = shared_settings(self.params)
+        self._rates_import = import_in_background(RATES_MODULE)
         # The session reads the parameters' current values when a calibration starts.
         self._db = ServiceConnection(lambda: self.params["database_url"], self.get_logger().error)
         self.session = CalibrationSession(

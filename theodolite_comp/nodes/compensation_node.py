@@ -42,6 +42,7 @@ from theodolite_comp.nodes.qos import (
 from theodolite_comp.nodes.ros_support import (
     ERROR,
     OK,
+    RATES_MODULE,
     WARN,
     Diagnostics,
     NodeParameters,
@@ -77,9 +78,6 @@ from theodolite_comp_msgs.msg import (
 __all__ = ["CompensationNode", "_station_track", "main"]
 
 NODE_NAME = "compensation_node"
-
-#: What `attitude_derivatives` imports to compute the rates (`stream_compensation`).
-RATES_MODULE = "scipy.signal"
 
 SPECS: tuple[ParameterSpec, ...] = node_specs(NODE_NAME)
 

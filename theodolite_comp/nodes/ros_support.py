@@ -247,6 +247,13 @@ def debug(node: Node, text: Callable[[], str]) -> None:
         logger.debug(text())
 
 
+#: What `attitude_derivatives` imports to compute the attitude rates: the compensation
+#: node (outputs' σ, terms in rates) and the calibration node (every window's regression)
+#: import it in the background at start-up, not in their first batch (0.3-1 s, and
+#: seconds on a busy machine: a calibration's first result came 7 s after its window).
+RATES_MODULE = "scipy.signal"
+
+
 def import_in_background(module: str) -> Future[ModuleType]:
     """Import a module on a thread of its own, so that a node comes up meanwhile.
 
