@@ -14,6 +14,13 @@ repeated with other values (both excluded), out of stamp order (sorted).
 Wrong units (most samples out of range: degrees passed as radians?) refused.
 A run left with too little valid data fails and says what was excluded.
 
+Values in range but wrong (one message each): a measurement rewritten to
+89.5° or 80° elevation or its azimuth turned by 180°, an attitude sample
+10° or 90° off in roll (between measurements, or at one: the measurement
+that takes its roll is an outlier too). Each is left out and counted with
+its reason (the outlier rule of the docs), the result accepted, and the
+estimates and Ks where the good bag's run put them (within 0.3 of its σ, 3 %).
+
 Around them: the gap edge (a measurement on the first attitude sample after a
 gap is compensated like one on the last before it), credentials in URLs,
 exit codes of bad configuration, `--out` checked before any work, a SQLite
@@ -560,6 +567,110 @@ def test_headings_in_degrees_are_refused_naming_the_attitude_topic(
         assert f"{ATT}: " in err and "heading outside [-2π, 2π] rad" in err
         assert "degrees passed as radians?" in err
     assert not (tmp_path / "out").exists()
+
+
+# -- values in range but wrong: one outlier ----------------------------------------------
+
+#: The docs' bounds ("Bad samples"): one outlier moves no estimate by more than 0.3 of the
+#: clean run's σ, nor Ks by more than 3 %.
+MAX_SHIFT_SIGMA = 0.3
+MAX_KS_CHANGE = 0.03
+OUTLIER = "residual beyond 10 σ of its target's after a robust fit (outlier)"
+SPIKE = "out of line with its neighbours (spike), not used for Ks"
+
+
+def _assert_as_clean(result: dict[str, Any], good: dict[str, Any], case: str) -> None:
+    """Accepted, the estimates and Ks where the clean bag's run put them."""
+    assert result["decision"] == "accepted", f"{case}: {result['message']}"
+    for axis in ("roll", "pitch", "heading"):
+        value, clean, sigma = (
+            result[f"err_{axis}"],
+            good[f"err_{axis}"],
+            good[f"err_{axis}_stddev"],
+        )
+        assert value is not None, f"{case}: err_{axis} not estimated"
+        shift = abs(value - clean) / sigma
+        assert shift <= MAX_SHIFT_SIGMA, f"{case}: err_{axis} moved by {shift:.2f} σ"
+    assert result["sea_state_ks"] == pytest.approx(good["sea_state_ks"], rel=MAX_KS_CHANGE), case
+
+
+def _middle_cooperative(bag: Path) -> int:
+    """The bag-order index of the middle measurement of a cooperative target."""
+    _, z = read_truth(bag)
+    known = [k for k, i in enumerate(z["theodolite.target_id"].tolist()) if i]
+    return known[len(known) // 2]
+
+
+def _turned_half_way(m: Any) -> list[Any]:
+    return [dataclasses.replace(m, azimuth=(m.azimuth + math.pi) % TWO_PI)]
+
+
+@pytest.mark.parametrize(
+    ("case", "edit"),
+    [
+        ("89.5° elevation", replace(elevation=math.radians(89.5))),
+        ("80° elevation", replace(elevation=math.radians(80.0))),
+        ("azimuth turned by 180°", _turned_half_way),
+    ],
+    ids=["elevation_89.5", "elevation_80", "azimuth_180"],
+)
+def test_one_wrong_measurement_in_range_is_left_out_and_moves_nothing(
+    world: World, tmp_path: Path, capsys: pytest.CaptureFixture[str], case: str, edit: Edit
+) -> None:
+    bag = with_faults(world.pre, tmp_path / "bag", THEO, {_middle_cooperative(world.pre): edit})
+    status, result, err = regress_json(capsys, bag, world)
+    assert status == EXIT_OK, err
+    _assert_as_clean(result, world.good, case)
+    assert result["samples"] == world.good["samples"] - 1, case
+    assert result["excluded"] == {f"{THEO}: {OUTLIER}": 1}, case
+    assert f"1 measurement(s) not used: {OUTLIER}" in result["message"], case
+
+
+def _between_measurements(world: World, bag: Path) -> int:
+    """An attitude sample in the middle of the record no measurement is interpolated from."""
+    samples = world.stamps(bag, "attitude")
+    epochs = world.stamps(bag, "theodolite")
+    for i in range(len(samples) // 2, len(samples)):
+        if not any(affected(samples, {samples[i]}, epochs)):
+            return i
+    raise AssertionError("every attitude sample is used by a measurement")
+
+
+@pytest.mark.parametrize("roll_deg", [10.0, 90.0])
+@pytest.mark.parametrize("at_a_measurement", [False, True], ids=["between", "at_a_measurement"])
+def test_one_roll_glitch_is_left_out_of_ks_and_moves_nothing(
+    world: World,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    roll_deg: float,
+    at_a_measurement: bool,
+) -> None:
+    glitch = (
+        on_measurements(world, world.pre, 1)[0]
+        if at_a_measurement
+        else _between_measurements(world, world.pre)
+    )
+    bag = with_faults(
+        world.pre,
+        tmp_path / "bag",
+        ATT,
+        {glitch: lambda m: [dataclasses.replace(m, roll=m.roll + math.radians(roll_deg))]},
+    )
+    status, result, err = regress_json(capsys, bag, world)
+    assert status == EXIT_OK, err
+    case = f"{roll_deg:g}° roll {'at' if at_a_measurement else 'between'} measurements"
+    _assert_as_clean(result, world.good, case)
+    spike = {f"{ATT}: roll {SPIKE}": 1}
+    assert f"Ks without 1 roll sample(s): {SPIKE}" in result["message"], case
+    if not at_a_measurement:
+        assert result["excluded"] == spike, case
+        assert result["samples"] == world.good["samples"], case  # no measurement uses it
+        return
+    # The measurement stamped at the sample takes its roll: degrees off, an outlier by the
+    # residual rule (a neighbour whose motion terms the glitch reaches may be one too).
+    lost = world.good["samples"] - result["samples"]
+    assert result["excluded"] == {**spike, f"{THEO}: {OUTLIER}": lost}, case
+    assert lost >= 1, case
 
 
 # -- GPS fixes ---------------------------------------------------------------------------
