@@ -11,8 +11,12 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from theodolite_comp.errors import InputError
+from theodolite_comp.method.angles import ARCSEC
 from theodolite_comp.method.attitude import (
+    AttitudeDerivatives,
+    attitude_derivatives,
     attitude_to_quaternion,
+    causal_attitude_derivatives,
     interpolate_attitude,
     quaternion_to_attitude,
     station_angles_from_quaternion,
@@ -182,3 +186,88 @@ def test_savgol_derivative_equals_scipys_filter(n: int, length: int) -> None:
         expected = savgol_filter(x, length, 3, deriv=deriv, delta=0.005, mode="interp")
         got = savgol_derivative(x, length, 3, deriv, 0.005)
         np.testing.assert_allclose(got, expected, rtol=0, atol=1e-9 * np.max(np.abs(expected)))
+
+
+def _swing(t: FloatArray) -> tuple[list[FloatArray], list[FloatArray], list[FloatArray]]:
+    """Roll, pitch and heading (across north) of a two-period swing and a slow turn, with
+    their exact rates and accelerations."""
+    w1, w2, w3 = 2 * np.pi / 8.0, 2 * np.pi / 11.0, 2 * np.pi / 6.3
+    a, b, c = D(5.0), D(2.0), D(1.0)
+    values = [
+        a * np.sin(w1 * t) + 0.4 * a * np.sin(w2 * t + 1.0),
+        b * np.cos(w3 * t),
+        np.mod(D(359.0) + 0.002 * t + c * np.sin(w2 * t), 2 * np.pi),
+    ]
+    rates = [
+        a * w1 * np.cos(w1 * t) + 0.4 * a * w2 * np.cos(w2 * t + 1.0),
+        -b * w3 * np.sin(w3 * t),
+        0.002 + c * w2 * np.cos(w2 * t),
+    ]
+    accels = [
+        -a * w1**2 * np.sin(w1 * t) - 0.4 * a * w2**2 * np.sin(w2 * t + 1.0),
+        -b * w3**2 * np.cos(w3 * t),
+        -c * w2**2 * np.sin(w2 * t),
+    ]
+    return values, rates, accels
+
+
+def _relative_rms(got: FloatArray, want: FloatArray) -> float:
+    return float(np.sqrt(np.mean((got - want) ** 2)) / np.sqrt(np.mean(want**2)))
+
+
+def test_causal_rates_follow_an_analytic_swing_and_the_centred_fit() -> None:
+    """50 Hz attitude with the simulator's noise (1″, 1″, 2″): the one-sided fit within the
+    bounds docs/method.md states (here 0.12 % and 0.24 % of the roll and pitch rates, 2 %
+    and 3 % of their accelerations). A fit lagged by one sample (1.6 % and 1.9 % of the
+    rates) or the bracket's backward difference (0.8 %, 1.5 %) is outside them."""
+    t = np.arange(0.0, 60.0, 0.02)
+    values, _, _ = _swing(t)
+    rng = np.random.default_rng(7)
+    noisy = [
+        v + rng.normal(0.0, s * ARCSEC, t.size) for v, s in zip(values, (1, 1, 2), strict=True)
+    ]
+    tq = np.sort(rng.uniform(1.0, 59.0, 2000))
+    _, rates, accels = _swing(tq)
+    causal = causal_attitude_derivatives(tq, t, *noisy)
+    centred = attitude_derivatives(tq, t, *noisy)
+    for axis in range(2):
+        assert _relative_rms(causal.rate[axis], rates[axis]) < 5e-3, axis
+        assert _relative_rms(causal.rate[axis], centred.rate[axis]) < 5e-3, axis
+        assert _relative_rms(causal.acceleration[axis], accels[axis]) < 5e-2, axis
+        assert _relative_rms(causal.acceleration[axis], centred.acceleration[axis]) < 5e-2, axis
+    # The heading across north (unwrapped): its rate is small against its 2″ noise.
+    assert _relative_rms(causal.rate[2], rates[2]) < 3e-2
+    assert _relative_rms(causal.acceleration[2], accels[2]) < 0.5
+
+
+def test_causal_rates_take_no_attitude_after_the_bracket() -> None:
+    """Each epoch's causal rates from the record cut just after its bracket's later sample
+    (as a live buffer holds it) are the whole record's; the centred ones are not."""
+    t = np.arange(0.0, 20.0, 0.005)
+    values, _, _ = _swing(t)
+    rng = np.random.default_rng(3)
+    tq = np.concatenate([rng.uniform(2.0, 18.0, 12), t[[900, 1700]]])  # two on a sample
+    whole = causal_attitude_derivatives(tq, t, *values)
+    centred_whole = attitude_derivatives(tq, t, *values)
+    for i, epoch in enumerate(tq):
+        later = int(np.searchsorted(t, epoch, side="left"))
+        kept = slice(later - 300, later + 1)  # 1.5 s up to the later sample
+        cut = causal_attitude_derivatives([epoch], t[kept], *(v[kept] for v in values))
+        # Within rounding (the grid's float steps from another first sample).
+        for got, want, atol in (
+            (cut.rate, whole.rate, 1e-8),
+            (cut.acceleration, whole.acceleration, 1e-6),
+        ):
+            np.testing.assert_allclose([g[0] for g in got], [w[i] for w in want], atol=atol)
+        centred = attitude_derivatives([epoch], t[kept], *(v[kept] for v in values))
+        assert abs(centred.rate[0][0] - centred_whole.rate[0][i]) > 1e-6
+
+
+def test_causal_rates_outside_the_record_are_the_nearest_end_ones() -> None:
+    t = np.arange(0.0, 5.0, 0.02)
+    values, _, _ = _swing(t)
+    d = causal_attitude_derivatives([-1.0, t[0], t[-1], 6.0], t, *values)
+    assert isinstance(d, AttitudeDerivatives)
+    for axis in range(3):
+        assert d.rate[axis][0] == d.rate[axis][1] and d.rate[axis][2] == d.rate[axis][3]
+        assert d.acceleration[axis][2] == d.acceleration[axis][3]

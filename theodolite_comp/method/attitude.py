@@ -18,6 +18,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.polynomial import polynomial as npoly
 from numpy.typing import ArrayLike
 
 from theodolite_comp.errors import InputError
@@ -379,6 +380,53 @@ def savgol_derivative(x: FloatArray, length: int, order: int, deriv: int, dt: fl
     return out
 
 
+def _uniform_grid(ta: FloatArray) -> tuple[float, FloatArray]:
+    """The attitude's median step and the uniform grid from its first sample at that step."""
+    dt = float(np.median(np.diff(ta)))
+    # The tolerance keeps the last sample on the grid when rounding puts the span a hair short.
+    grid = ta[0] + dt * np.arange(int(np.floor((ta[-1] - ta[0]) / dt + 1e-6)) + 1)
+    return dt, grid
+
+
+def _window_length(window_s: float, dt: float, grid_size: int) -> int:
+    """Samples of a local fit of ``window_s`` on a grid of step ``dt`` (odd, at least 5)."""
+    # Half a window in samples, rounded half up: at 50 Hz a 0.5 s window is 12.5 samples, and
+    # a step read as 0.0199999999999996 s or 0.02 s must give the same window (round() would
+    # give 13 for one and 12 for the other: live slices and a whole record would differ).
+    half = math.floor(0.5 * positive_scalar("window_s", window_s) / dt + 0.5 + 1e-9)
+    return min(max(5, 2 * half + 1), grid_size - 1 + grid_size % 2)
+
+
+@dataclass(frozen=True)
+class _GriddedAttitude:
+    """The epochs and the attitude on the derivative fits' uniform grid."""
+
+    epochs: FloatArray
+    samples: FloatArray  # the attitude's epochs
+    dt: float  # the grid's step: the attitude's median one
+    grid: FloatArray
+    length: int  # samples of the fits' window
+    series: tuple[FloatArray, FloatArray, FloatArray]  # R, P, unwrapped H on the grid
+
+
+def _gridded(
+    t: ArrayLike, t_attitude: ArrayLike, R: ArrayLike, P: ArrayLike, H: ArrayLike, window_s: float
+) -> _GriddedAttitude:
+    """Checked epochs and attitude, resampled (linearly) onto the grid the fits take."""
+    tt, ta, r, p, h = _checked_series(t, t_attitude, R, P, H, least=3)
+    dt, grid = _uniform_grid(ta)
+    # A roll within ±π never jumps by 2π: no unwrap.
+    on_grid = tuple(np.interp(grid, ta, x) for x in (r, p, np.unwrap(h)))
+    return _GriddedAttitude(
+        tt,
+        ta,
+        dt,
+        grid,
+        _window_length(window_s, dt, grid.size),
+        (on_grid[0], on_grid[1], on_grid[2]),
+    )
+
+
 def attitude_derivatives(
     t: ArrayLike,
     t_attitude: ArrayLike,
@@ -388,13 +436,15 @@ def attitude_derivatives(
     *,
     window_s: float = DEFAULT_DERIVATIVE_WINDOW_S,
 ) -> AttitudeDerivatives:
-    """First and second time derivatives of the attitude, at other epochs.
+    """First and second time derivatives of the attitude, at other epochs (centred fit).
 
     The attitude is resampled onto a uniform grid at its median sample step,
-    differentiated by a Savitzky-Golay filter (scipy; a local quadratic fit of
+    differentiated by a Savitzky-Golay filter (scipy; a local cubic fit of
     ``window_s``, symmetric, so it adds no lag) and interpolated to ``t``.
     The heading is unwrapped first. Epochs outside the record get the nearest
-    end's value (they are not valid epochs for the attitude anyway).
+    end's value (they are not valid epochs for the attitude anyway). The fit
+    takes half a window of attitude after each epoch: a live answer waits for it
+    (:func:`causal_attitude_derivatives` does not).
 
     Args:
         t: Epochs to evaluate at, s.
@@ -410,20 +460,11 @@ def attitude_derivatives(
     Raises:
         InputError: bad or non-increasing epochs, mismatched lengths, bad angles.
     """
-    tt, ta, r, p, h = _checked_series(t, t_attitude, R, P, H, least=3)
-    dt = float(np.median(np.diff(ta)))
-    # The tolerance keeps the last sample on the grid when rounding puts the span a hair short.
-    grid = ta[0] + dt * np.arange(int(np.floor((ta[-1] - ta[0]) / dt + 1e-6)) + 1)
-    # Half a window in samples, rounded half up: at 50 Hz a 0.5 s window is 12.5 samples, and
-    # a step read as 0.0199999999999996 s or 0.02 s must give the same window (round() would
-    # give 13 for one and 12 for the other: live slices and a whole record would differ).
-    half = math.floor(0.5 * positive_scalar("window_s", window_s) / dt + 0.5 + 1e-9)
-    length = max(5, 2 * half + 1)
-    length = min(length, grid.size - 1 + grid.size % 2)
+    g = _gridded(t, t_attitude, R, P, H, window_s)
+    tt, dt, grid, length = g.epochs, g.dt, g.grid, g.length
     rates: list[FloatArray] = []
     accels: list[FloatArray] = []
-    for series in (r, p, np.unwrap(h)):  # a roll within ±π never jumps by 2π: no unwrap
-        on_grid = np.interp(grid, ta, series)
+    for on_grid in g.series:
         if grid.size < 5:
             slope = np.gradient(on_grid, dt) if grid.size > 1 else np.zeros(1)
             rates.append(np.interp(tt, grid, slope))
@@ -434,6 +475,101 @@ def attitude_derivatives(
         second = savgol_derivative(on_grid, length, order, 2, dt)
         rates.append(np.interp(tt, grid, first))
         accels.append(np.interp(tt, grid, second))
+    return AttitudeDerivatives(
+        rate=(rates[0], rates[1], rates[2]), acceleration=(accels[0], accels[1], accels[2])
+    )
+
+
+#: Polynomial order of the causal fit: a cubic, as the centred one's (see
+#: :func:`causal_attitude_derivatives` for the choice).
+CAUSAL_DERIVATIVE_ORDER: int = 3
+
+
+@functools.lru_cache(maxsize=32)
+def _end_fit_rows(length: int, order: int, deriv: int) -> FloatArray:
+    """Row m: the weights of a window's samples giving the m-th coefficient of the
+    ``deriv``-th derivative of their least-squares polynomial of ``order``, in the sample
+    index counted from the window's last sample (unit spacing)."""
+    from scipy.signal import savgol_coeffs  # noqa: PLC0415  (start-up cost: _savgol_rows)
+
+    # savgol_coeffs at the last sample gives the j-th derivative there: j! times coefficient j.
+    rows = [
+        savgol_coeffs(length, order, deriv=deriv + m, pos=length - 1, use="dot") / math.factorial(m)
+        for m in range(order + 1 - deriv)
+    ]
+    out = np.array(rows, dtype=np.float64)
+    out.setflags(write=False)
+    return out
+
+
+def causal_attitude_derivatives(
+    t: ArrayLike,
+    t_attitude: ArrayLike,
+    R: ArrayLike,
+    P: ArrayLike,
+    H: ArrayLike,
+    *,
+    window_s: float = DEFAULT_DERIVATIVE_WINDOW_S,
+) -> AttitudeDerivatives:
+    """First and second time derivatives of the attitude at other epochs, from the attitude
+    up to each epoch's interpolation bracket only (a one-sided fit: no waiting live).
+
+    The grid, its step, the window's length and the heading unwrap are those of
+    :func:`attitude_derivatives`. For an epoch, the window ends at the last grid
+    point not after the first attitude sample at or after the epoch (the later
+    sample of its interpolation bracket): a cubic least-squares fit over the
+    window's grid values, its derivatives evaluated at the epoch itself (between
+    the window's last two points, or up to a step past the last where the samples
+    jitter). So it takes no attitude that interpolating the epoch does not; a node
+    answers once the next sample is there. Epochs in the record's first window
+    take the first window's fit (as the centred filter does); epochs outside the
+    record get the nearest end's value.
+
+    Accuracy (``docs/method.md``, "Rates at the measurement"; the window and order
+    chosen for it): against a sinusoidal swing's exact derivatives with the
+    simulator's 1″ of white attitude noise, over periods 5-12 s, amplitudes 1-10°
+    and 20-200 Hz attitude, the RMS error of the rate is 0.05-0.9 % of the RMS
+    rate (at most 0.3 % from 5° up; the centred fit: 0.006-0.3 %) and of the
+    acceleration 1-19 % of the RMS acceleration (at most 4 % from 5° up; centred:
+    0.2-3.5 %): the attitude noise, which a fit ending at the epoch averages less
+    than a centred one, the larger figures at 1° and 12 s (0.005 rad/s²). The
+    0.5 s window is the centred fit's (so the attitude a node keeps around a
+    batch holds it): 0.4 s raises the acceleration's error by half, 0.3 s up to
+    threefold; 0.6-0.7 s gain 25-40 % on it at 20 Hz in sea state 3 but lose on
+    the recorded motion at 200 Hz; a quadratic errs by 3-4 % of the rate at a
+    5 s swing, a quartic triples the acceleration's error at 12 s.
+
+    Args, returns and errors: as :func:`attitude_derivatives`.
+    """
+    g = _gridded(t, t_attitude, R, P, H, window_s)
+    ta, dt, grid, length = g.samples, g.dt, g.grid, g.length
+    te = np.clip(g.epochs, ta[0], ta[-1])
+    later = ta[np.minimum(np.searchsorted(ta, te, side="left"), ta.size - 1)]
+    # The last grid point not after the later sample (the tolerance: one that rounding puts
+    # a hair past it is that sample).
+    end = np.clip(np.floor((later - ta[0]) / dt + 1e-6).astype(np.intp), 0, grid.size - 1)
+    rates: list[FloatArray] = []
+    accels: list[FloatArray] = []
+    if grid.size < 5:  # too short for a fit: the slope of the bracket itself
+        k = np.maximum(end, 1)
+        for on_grid in g.series:
+            rates.append((on_grid[k] - on_grid[k - 1]) / dt)
+            accels.append(np.zeros_like(te))
+    else:
+        order = min(CAUSAL_DERIVATIVE_ORDER, length - 1)
+        k = np.maximum(end, length - 1)  # the record's first window: its own fit
+        x = (te - grid[k]) / dt
+        # Only the windows of the epochs' ends are fitted (a live batch's few, not its slice).
+        first, last = int(k.min()) - (length - 1), int(k.max()) + 1
+        at = k - (first + length - 1)
+        for on_grid in g.series:
+            window = on_grid[first:last]
+            for deriv, out in ((1, rates), (2, accels)):
+                # c[m, i]: coefficient m of the derivative of the fit ending at grid point
+                # first + length - 1 + i.
+                rows = _end_fit_rows(length, order, deriv)
+                c = np.array([np.correlate(window, row, mode="valid") for row in rows])
+                out.append(npoly.polyval(x, c[:, at], tensor=False) / dt**deriv)
     return AttitudeDerivatives(
         rate=(rates[0], rates[1], rates[2]), acceleration=(accels[0], accels[1], accels[2])
     )
