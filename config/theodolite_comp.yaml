@@ -230,6 +230,15 @@
     # simulator's sea state 5, about 1″ for 10° of roll at an 8 s period) and
     # reported on /diagnostics.
     max_extrapolation_s: 0.0
+    # The attitude rates and accelerations that motion terms in them (the
+    # calibration's or the in-mission estimate's) take: "causal" (default), a
+    # one-sided cubic fit over the 0.5 s of attitude up to the sample after the
+    # measurement, so the waiting mode answers once that sample is there; or
+    # "centred", the symmetric fit `compensate` uses by default, which waits
+    # 0.3 s of attitude after each measurement. They differ by about 1 % of
+    # the rate and 5-20 % of the acceleration (docs/method.md, "Rates at the
+    # measurement"); `compensate --rate-filter causal` gives the node's answers.
+    rate_filter: "causal"
     # Longest attitude gap (s) interpolated across; measurements in a longer
     # gap are INVALID. Default 0.2. At 6°/s of roll rate 1 ms is 22″.
     max_attitude_gap: 0.2

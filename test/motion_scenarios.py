@@ -20,6 +20,7 @@ import numpy as np
 from scenario_series import ScenarioInputs, scenario_inputs
 
 from theodolite_comp.method.attitude_error import AttitudeErrorModel
+from theodolite_comp.method.motion_terms import MotionModel
 from theodolite_comp.procedure.calibration import regress
 from theodolite_comp.simulation.error_model import ErrorModel, MotionError
 from theodolite_comp.simulation.scenario import simulate
@@ -36,6 +37,20 @@ GAINS: dict[str, tuple[float, float, float]] = {
     "delayed": (3e-4, 3e-4, 2e-4),
 }
 DELAY_S = 0.5
+
+#: Terms in every rate and acceleration of roll and pitch (and the heading's roll-rate
+#: coupling), at the gains above: what the rate filters' choice moves (test_rate_filter).
+RATE_TERMS = MotionModel(
+    (
+        "roll:roll_rate",
+        "pitch:pitch_rate",
+        "heading:roll_rate",
+        "roll:roll_accel",
+        "pitch:pitch_accel",
+    ),
+    (*GAINS["rate"], GAINS["acceleration"][0], GAINS["acceleration"][1]),
+    (0.0,) * 5,
+)
 
 #: No motion-correlated part at all (the default model's periodic swing error off too).
 NO_MOTION = dataclasses.replace(ErrorModel(), periodic_scale=0.0, periodic_accel_s2=0.0)

@@ -114,15 +114,33 @@ def _result_msg(cal: AttitudeErrorModel = CAL) -> CalibrationResult:
 
 
 @pytest.mark.parametrize(
-    ("cal", "in_mission"),
-    [(CAL, False), (CAL_MOTION, False), (CAL, True), (CAL_MOTION, True)],
-    ids=["constants", "motion-terms", "constants-in-mission", "motion-terms-in-mission"],
+    ("cal", "in_mission", "rate_filter"),
+    [
+        (CAL, False, None),
+        (CAL_MOTION, False, None),
+        (CAL_MOTION, False, "centred"),
+        (CAL, True, None),
+        (CAL_MOTION, True, None),
+    ],
+    ids=[
+        "constants",
+        "motion-terms",
+        "motion-terms-centred",
+        "constants-in-mission",
+        "motion-terms-in-mission",
+    ],
 )
 def test_live_equals_offline(
-    tmp_path: Path, rclpy_context: Any, cal: AttitudeErrorModel, in_mission: bool
+    tmp_path: Path,
+    rclpy_context: Any,
+    cal: AttitudeErrorModel,
+    in_mission: bool,
+    rate_filter: str | None,
 ) -> None:
     """The node and the offline path on the same stream: the same numbers (0.01″), also
-    while the in-mission estimate moves the terms (a flexure error: issue 20)."""
+    while the in-mission estimate moves the terms (a flexure error: issue 20). The node on
+    its default rate filter (causal) against the offline path asked for it
+    (`compensate --rate-filter causal`), and both on the centred one."""
     errors = flexure_errors(4) if in_mission else ErrorModel()
     duration = 70.0 if in_mission else 30.0  # three trend windows close: the estimate moves
     scenario = simulate(kind="mission", sea_state=3, duration_s=duration, seed=21, errors=errors)
@@ -145,6 +163,7 @@ def test_live_equals_offline(
         in_mission=in_mission,
         mission_record_interval_s=0.0,
         database_url=f"sqlite:///{tmp_path / 'regression.db'}",
+        **({"rate_filter": rate_filter} if rate_filter else {}),
     )
     # The fusion node keeps the whole attitude too, and an antenna in use for 5 s: in this
     # busy process (every node in one executor, 6x real time) a fix comes up to a second
@@ -199,7 +218,7 @@ def test_live_equals_offline(
         data.theodolite,
         received,
         cal,
-        CompensationOptions(deck_frame_id="deck", noise=noise),
+        CompensationOptions(deck_frame_id="deck", noise=noise, rate_filter=rate_filter or "causal"),
         InMissionEstimation(stream, station, CAUSAL) if stream is not None else None,
     )
     if in_mission:

@@ -7,11 +7,13 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from theodolite_comp.config import load_settings
 from theodolite_comp.method.angles import ARCSEC
 from theodolite_comp.method.attitude import Attitude
 from theodolite_comp.method.attitude_error import AttitudeErrorModel
+from theodolite_comp.method.motion_terms import MotionModel
 from theodolite_comp.procedure.compensation_options import CompensationOptions, measurement_noise
 from theodolite_comp.procedure.extrapolation_summary import ExtrapolationSummary
 from theodolite_comp.procedure.live_compensation import LiveCompensation
@@ -27,9 +29,11 @@ OPTIONS = {
     "max_attitude_gap": 0.2,
     "deck_frame_id": "deck",
     "max_extrapolation_s": 0.0,
+    "rate_filter": "causal",
     "attitude_buffer_s": 10.0,
 }
 T0 = 1_700_000_000 * 10**9
+SERIES_FIELDS = ("stamp_ns", "target_id", "azimuth", "elevation", "frame_id")
 MS = 1_000_000
 NOWHERE = (math.nan, math.nan, math.nan)
 
@@ -111,6 +115,64 @@ def test_the_stream_answers_as_the_offline_compensation() -> None:
     assert values["ship_state attitude samples"] == 600
     assert values["outputs compensated"] == 298 and values["outputs invalid"] == 2
     assert live.take_mission_record() is None  # no in-mission estimate
+
+
+#: Terms in a rate and an acceleration (the node's test calibration's, issue 15).
+RATE_TERMS = MotionModel(("roll:roll_accel", "heading:roll_rate"), (-9e-4, 3e-4), (0.0, 0.0))
+
+
+@pytest.mark.parametrize(("rate_filter", "lead_ms"), [("causal", 0), ("centred", 300)])
+def test_with_terms_in_rates_the_wait_is_the_filters_lead(rate_filter: str, lead_ms: int) -> None:
+    """Attitude arriving sample by sample: under terms in rates a measurement is answered
+    once the attitude reaches its epoch plus the filter's lead (causal: the next sample;
+    centred: 0.3 s), after the stream's first 0.6 s; the answers are the offline ones with
+    the same filter, and the other filter's differ."""
+    settings = replace(load_settings(PARAMS), in_mission=False)
+    calibration = AttitudeErrorModel(
+        2e-4, -1e-4, 3e-4, calibration_id="c1", time_offset=0.003, motion=RATE_TERMS
+    )
+    live = LiveCompensation[int](settings, {**OPTIONS, "rate_filter": rate_filter})
+    live.put_in_force(calibration, "test")
+    attitude, theodolite = _data()
+    epochs = theodolite.stamp_ns + 3 * MS
+    live.pending.add(0.0, ((int(s), i) for i, s in enumerate(theodolite.stamp_ns)))
+    latest_when_answered = np.full(len(theodolite), -1, dtype=np.int64)
+    results: dict[int, float] = {}
+    for k in range(len(attitude)):
+        angles = (attitude.roll[k], attitude.pitch[k], attitude.heading[k])
+        live.take_state(int(attitude.stamp_ns[k]), angles, NOWHERE, valid=True)
+        rows = live.take_ready()
+        if rows:
+            idx = np.array(rows)
+            latest_when_answered[idx] = attitude.stamp_ns[k]
+            part = TheodoliteSeries(*(getattr(theodolite, f)[idx] for f in SERIES_FIELDS))
+            results.update(zip(rows, live.compensate(part).result.azimuth, strict=True))
+    answered = latest_when_answered >= 0
+    span_ns = T0 + 600 * MS
+    # The latest sample when answered: the first one at or after epoch + lead (or the
+    # stream's first 0.6 s, whichever is later); never later.
+    need = np.maximum(epochs + lead_ms * MS, span_ns)
+    first_after = attitude.stamp_ns[np.searchsorted(attitude.stamp_ns, need[answered])]
+    assert np.array_equal(latest_when_answered[answered], first_after)
+    last = int(attitude.stamp_ns[-1])
+    assert np.array_equal(answered, need <= last)  # the rest waits for attitude to come
+
+    idx = np.flatnonzero(answered)
+    live_az = np.array([results[int(i)] for i in idx])
+    for name in ("centred", "causal"):
+        offline = compensate_measurements(
+            theodolite,
+            attitude,
+            calibration,
+            CompensationOptions(deck_frame_id="deck", rate_filter=name),
+        ).result.azimuth[idx]
+        ok = np.isfinite(offline)
+        assert ok.mean() > 0.99
+        diff = np.max(np.abs(live_az[ok] - offline[ok]))
+        if name == rate_filter:
+            assert diff < 1e-12
+        else:
+            assert diff > 1e-3 * ARCSEC  # the two filters do differ
 
 
 def test_extrapolation_summary_counts_and_keeps_the_maxima_per_report() -> None:

@@ -44,10 +44,23 @@ def test_extrapolation_answers_up_to_the_horizon_with_three_samples() -> None:
 
 
 def test_the_rates_lead_waits_for_attitude_after_the_epoch_and_a_whole_window() -> None:
-    rule = Readiness(latest_ns=T0 + 1000 * MS, oldest_ns=T0, samples=201, lead_ns=300 * MS)
+    rule = Readiness(
+        latest_ns=T0 + 1000 * MS, oldest_ns=T0, samples=201, lead_ns=300 * MS, span_ns=600 * MS
+    )
     assert rule.ready(T0 + 699 * MS) and not rule.ready(T0 + 701 * MS)
-    short = Readiness(latest_ns=T0 + 500 * MS, oldest_ns=T0, samples=101, lead_ns=300 * MS)
+    short = Readiness(
+        latest_ns=T0 + 500 * MS, oldest_ns=T0, samples=101, lead_ns=300 * MS, span_ns=600 * MS
+    )
     assert not short.ready(T0)  # 0.5 s of attitude: less than the 0.6 s window
+
+
+def test_causal_rates_wait_only_for_the_next_sample_once_the_window_is_there() -> None:
+    """The causal fit (lead 0): the bracket alone, after the record's first window."""
+    causal = Readiness(latest_ns=T0 + 1000 * MS, oldest_ns=T0, samples=201, span_ns=600 * MS)
+    assert causal.ready(T0 + 999 * MS) and causal.ready(T0 + 1000 * MS)
+    assert not causal.ready(T0 + 1000 * MS + 1)
+    start = Readiness(latest_ns=T0 + 500 * MS, oldest_ns=T0, samples=101, span_ns=600 * MS)
+    assert not start.ready(T0)  # the first window is not in the buffer yet
 
 
 def test_answers_keep_the_arrival_order_and_expire() -> None:

@@ -32,6 +32,9 @@ ESTIMATORS: tuple[str, ...] = ("auto", "segmented", "joint")
 HEADING_ESTIMATORS: tuple[str, ...] = ("mean", "rms")
 #: The attitude inputs a node may subscribe to (key ``attitude_source``).
 ATTITUDE_SOURCES: tuple[str, ...] = ("attitude", "imu")
+#: The attitude rates' local fits (key ``rate_filter``, option ``--rate-filter``): one-sided,
+#: from the attitude up to the measurement's bracket, or centred on it.
+RATE_FILTERS: tuple[str, ...] = ("causal", "centred")
 
 #: Names a motion term may have: "<axis>:<regressor>" (theodolite_comp.method.motion_terms).
 MOTION_AXES: tuple[str, ...] = ("roll", "pitch", "heading")
@@ -568,6 +571,15 @@ COMPENSATION_NODE: tuple[ParameterEntry, ...] = _of(
         "Answer a measurement newer than the latest attitude at once, extrapolating the "
         "attitude up to this far (s; 0 = wait for the attitude sample after it).",
         bounds=closed(0.0, 0.1),
+    ),
+    ParameterEntry(
+        "rate_filter",
+        "string",
+        "causal",
+        "Attitude rates and accelerations for motion terms in them: 'causal' (a one-sided fit "
+        "up to the attitude sample after the measurement: no wait) or 'centred' (the offline "
+        "fit: waits 0.3 s of attitude after each measurement).",
+        choices=RATE_FILTERS,
     ),
     ParameterEntry(
         "max_attitude_gap",

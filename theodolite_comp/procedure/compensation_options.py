@@ -16,8 +16,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from theodolite_comp.config import Settings
+from theodolite_comp.errors import InputError
 from theodolite_comp.method.compensation import MeasurementNoise
 from theodolite_comp.method.validation import FloatArray
+from theodolite_comp.parameters import RATE_FILTERS
 from theodolite_comp.procedure.in_mission import CAUSAL, InMissionStream
 from theodolite_comp.procedure.observations import DEFAULT_MAX_ATTITUDE_GAP
 
@@ -35,6 +37,10 @@ class CompensationOptions:
             None: none.
         max_extrapolation_s: Longest extrapolation of the attitude past its latest
             sample, s (0: none, such measurements are INVALID).
+        rate_filter: The attitude rates' local fit (motion terms in them, and the
+            outputs' σ): "centred" (symmetric, the offline default) or "causal"
+            (one-sided, from the attitude up to the measurement's bracket: what a
+            node answering without waiting computes; the node's default).
     """
 
     method: str = "linearized"
@@ -42,6 +48,18 @@ class CompensationOptions:
     deck_frame_id: str = ""
     noise: MeasurementNoise | None = None
     max_extrapolation_s: float = 0.0
+    rate_filter: str = "centred"
+
+    def __post_init__(self) -> None:
+        """Refuse a rate filter there is none of.
+
+        Raises:
+            InputError: naming the value and the choices.
+        """
+        if self.rate_filter not in RATE_FILTERS:
+            choices = ", ".join(RATE_FILTERS)
+            msg = f"rate_filter: expected one of {choices}, got {self.rate_filter!r}"
+            raise InputError(msg)
 
     @classmethod
     def from_settings(cls, settings: Settings) -> CompensationOptions:

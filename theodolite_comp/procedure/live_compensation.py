@@ -10,7 +10,7 @@ reason, the unknown target ids by id.
 
 The options are read, at each use, from a mapping the caller keeps current
 (the node's parameter values): ``method``, ``max_attitude_gap``,
-``deck_frame_id``, ``max_extrapolation_s``, ``attitude_buffer_s``.
+``deck_frame_id``, ``max_extrapolation_s``, ``rate_filter``, ``attitude_buffer_s``.
 """
 
 from __future__ import annotations
@@ -46,6 +46,7 @@ from theodolite_comp.procedure.stream_compensation import (
     CompensatedBatch,
     compensate_measurements,
     derivative_lead_s,
+    derivative_span_s,
 )
 
 Item = TypeVar("Item")
@@ -132,7 +133,8 @@ class LiveCompensation(Generic[Item]):
             self.attitude,
             offset_s=self.calibration.time_offset if self.calibration else 0.0,
             max_extrapolation_s=self.options["max_extrapolation_s"],
-            lead_s=derivative_lead_s(self.calibration, self.stream),
+            lead_s=derivative_lead_s(self.calibration, self.stream, self.options["rate_filter"]),
+            span_s=derivative_span_s(self.calibration, self.stream),
         )
         return self.pending.take_ready(rule, expire_before)
 
@@ -152,6 +154,7 @@ class LiveCompensation(Generic[Item]):
             deck_frame_id=self.options["deck_frame_id"],
             noise=self.noise,
             max_extrapolation_s=max_extrapolation_s,
+            rate_filter=self.options["rate_filter"],
         )
         in_mission = None
         if self.stream is not None:

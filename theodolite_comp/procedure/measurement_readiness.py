@@ -6,10 +6,13 @@ it, or two samples with the last one at it), or, when extrapolating, when
 the epoch is at most the horizon past the latest sample (extrapolation needs
 three samples: two for the slope, one more for its error). Motion terms in
 rates need the attitude the rates' fit takes after the epoch (the lead,
-:func:`~theodolite_comp.procedure.stream_compensation.derivative_lead_s`), and
-at the record's start the fit's whole window. A measurement that waited
-``max_wait_s`` (wall clock) is answered with what there is. Answers keep the
-arrival order: the ready prefix of the queue goes, the rest waits.
+:func:`~theodolite_comp.procedure.stream_compensation.derivative_lead_s`: 0.3 s
+for the centred fit, none for the causal one), and at the record's start the
+fit's whole window (the span,
+:func:`~theodolite_comp.procedure.stream_compensation.derivative_span_s`). A
+measurement that waited ``max_wait_s`` (wall clock) is answered with what
+there is. Answers keep the arrival order: the ready prefix of the queue goes,
+the rest waits.
 """
 
 from __future__ import annotations
@@ -37,6 +40,7 @@ class Readiness:
     offset_ns: int = 0  # τ: a measurement needs the attitude stamped this later
     horizon_ns: int = 0  # extrapolation horizon (0: wait for the sample after the epoch)
     lead_ns: int = 0  # attitude the rates' fit needs after the epoch
+    span_ns: int = 0  # attitude the rates' fit needs in the buffer (its whole window)
 
     def ready(self, stamp_ns: int) -> bool:
         """Whether the measurement stamped ``stamp_ns`` can be answered now."""
@@ -49,19 +53,25 @@ class Readiness:
             or (epoch == latest and self.samples >= 2)
             or (self.horizon_ns > 0 and epoch <= latest + self.horizon_ns)
         )
-        if self.lead_ns and ready:
+        if self.span_ns and ready:
             # At the record's start, the rates' fit also needs its whole window in the buffer.
-            ready = latest - self.oldest_ns >= 2 * self.lead_ns
+            ready = latest - self.oldest_ns >= self.span_ns
         return ready
 
 
 def readiness(
-    buffer: AttitudeBuffer, *, offset_s: float, max_extrapolation_s: float, lead_s: float
+    buffer: AttitudeBuffer,
+    *,
+    offset_s: float,
+    max_extrapolation_s: float,
+    lead_s: float,
+    span_s: float = 0.0,
 ) -> Readiness:
-    """The rule over ``buffer``: clock offset τ, extrapolation horizon and rates' lead in s.
+    """The rule over ``buffer``: clock offset τ, extrapolation horizon, the rates' lead and
+    span, in s.
 
-    The lead counts only when waiting: an extrapolated answer comes at once, from
-    the fit's edge.
+    The lead and span count only when waiting: an extrapolated answer comes at
+    once, from the fit's edge.
     """
     horizon = int(max_extrapolation_s * 1e9) if len(buffer) >= EXTRAPOLATION_SAMPLES else 0
     return Readiness(
@@ -71,6 +81,7 @@ def readiness(
         offset_ns=round(offset_s * 1e9),
         horizon_ns=horizon,
         lead_ns=0 if horizon > 0 else round(lead_s * 1e9),
+        span_ns=0 if horizon > 0 else round(span_s * 1e9),
     )
 
 

@@ -24,6 +24,14 @@ measurement, the horizon and the standard deviation the extrapolation adds to
 the azimuth and elevation (:class:`ExtrapolationError`); the outputs' standard
 deviations include it, root-sum-square with those of the calibration and the
 measurement noise.
+
+The attitude's rates and accelerations (motion terms in them, the outputs'
+σ) come from the fit ``CompensationOptions.rate_filter`` names:
+"centred" (``attitude_derivatives``, symmetric: a live answer waits for
+:func:`derivative_lead_s` of attitude after the epoch) or "causal"
+(``causal_attitude_derivatives``, one-sided, up to the epoch's bracket: no
+wait). The node computes causal ones; ``compensate --rate-filter causal``
+gives its answers offline.
 """
 
 from __future__ import annotations
@@ -39,6 +47,7 @@ from theodolite_comp.method.attitude import (
     Attitude,
     AttitudeDerivatives,
     attitude_derivatives,
+    causal_attitude_derivatives,
 )
 from theodolite_comp.method.compensation import (
     COMPENSATED,
@@ -84,6 +93,9 @@ NO_ATTITUDE = "no attitude at the epoch (gap, stale, or outside the record)"
 #: Attitude after the rates' local fit's half window that a live answer waits for, s.
 LEAD_MARGIN_S = 0.05
 WRONG_FRAME = "frame_id is not the deck frame"
+
+#: The rates' local fits by ``rate_filter`` (``CompensationOptions``).
+RATE_FILTER_FITS = {"centred": attitude_derivatives, "causal": causal_attitude_derivatives}
 
 
 @dataclass(frozen=True)
@@ -176,7 +188,9 @@ def compensate_measurements(
     bad = ~found.usable
     a = np.where(bad, np.nan, measurements.azimuth.astype(np.float64))
     e = np.where(bad, np.nan, measurements.elevation.astype(np.float64))
-    derivatives = _attitude_rates(calibration, in_mission, attitude, epochs, origin)
+    derivatives = _attitude_rates(
+        calibration, in_mission, attitude, epochs, origin, options.rate_filter
+    )
     scatter = calibration_scatter(calibration)
     part = None
     if in_mission is not None:
@@ -236,19 +250,17 @@ def _attitude_rates(
     attitude: AttitudeSeries,
     epochs: NDArray[np.int64],
     origin: int,
+    rate_filter: str,
 ) -> AttitudeDerivatives | None:
-    """The attitude's rates and accelerations at the epochs, when the outputs' σ (a
-    covariance) or motion terms in them need them; else None."""
+    """The attitude's rates and accelerations at the epochs (by the ``rate_filter`` fit),
+    when the outputs' σ (a covariance) or motion terms in them need them; else None."""
     if calibration is None:
         return None
-    motion = getattr(calibration, "motion", None)
-    needs = (motion is not None and motion.needs_derivatives) or (
-        in_mission is not None and in_mission.stream.needs_derivatives
-    )
+    needs = needs_rates(calibration, in_mission.stream if in_mission is not None else None)
     if calibration.covariance is None and not needs:
         return None
     if len(attitude) >= 3:
-        return attitude_derivatives(
+        return RATE_FILTER_FITS[rate_filter](
             seconds(epochs, origin),
             seconds(attitude.stamp_ns, origin),
             attitude.roll,
@@ -262,24 +274,45 @@ def _attitude_rates(
     return AttitudeDerivatives((zero, zero, zero), (zero, zero, zero))
 
 
+def needs_rates(calibration: Calibration | None, in_mission: InMissionStream | None) -> bool:
+    """Whether motion terms in rates or accelerations (M1), the calibration's or those a
+    mission estimates, enter the outputs."""
+    if calibration is None:
+        return False
+    motion = getattr(calibration, "motion", None)
+    return (motion is not None and motion.needs_derivatives) or (
+        in_mission is not None and in_mission.needs_derivatives
+    )
+
+
 def derivative_lead_s(
-    calibration: Calibration | None, in_mission: InMissionStream | None = None
+    calibration: Calibration | None,
+    in_mission: InMissionStream | None = None,
+    rate_filter: str = "centred",
 ) -> float:
     """How much attitude after a measurement its compensation needs, s (beyond the bracket).
 
-    Motion terms in rates or accelerations (M1), the calibration's or those a
-    mission estimates, take them from a symmetric local fit of the attitude
-    (``attitude_derivatives``): half its window after the epoch, and one more
-    attitude period for the grid point after the epoch that the rate is interpolated
-    from (:data:`LEAD_MARGIN_S`: attitude at 20 Hz or more), for the value a whole
-    recording gives; 0 otherwise.
+    Motion terms in rates or accelerations (:func:`needs_rates`) by the centred
+    fit (``attitude_derivatives``) need half its window after the epoch, and one
+    more attitude period for the grid point after the epoch that the rate is
+    interpolated from (:data:`LEAD_MARGIN_S`: attitude at 20 Hz or more), for the
+    value a whole recording gives. The causal fit (``causal_attitude_derivatives``)
+    ends at the bracket's later sample: 0, as without such terms.
     """
-    if calibration is None:
+    if rate_filter == "causal" or not needs_rates(calibration, in_mission):
         return 0.0
-    motion = getattr(calibration, "motion", None)
-    needs = bool(motion and motion.needs_derivatives)
-    needs = needs or (in_mission is not None and in_mission.needs_derivatives)
-    return 0.5 * DEFAULT_DERIVATIVE_WINDOW_S + LEAD_MARGIN_S if needs else 0.0
+    return 0.5 * DEFAULT_DERIVATIVE_WINDOW_S + LEAD_MARGIN_S
+
+
+def derivative_span_s(
+    calibration: Calibration | None, in_mission: InMissionStream | None = None
+) -> float:
+    """How much attitude a live buffer must hold before motion terms in rates are computed
+    on it, s: the fits' whole window and a margin each side (at a record's start both fits
+    take the first window's), 0 without such terms."""
+    if not needs_rates(calibration, in_mission):
+        return 0.0
+    return DEFAULT_DERIVATIVE_WINDOW_S + 2 * LEAD_MARGIN_S
 
 
 def calibration_scatter(calibration: Calibration | None) -> ResidualScatter | None:
