@@ -26,6 +26,7 @@ import numpy as np
 import pytest
 import yaml
 from mcap.reader import make_reader
+from motion_scenarios import RATE_TERMS
 from numpy.typing import NDArray
 from sqlalchemy import create_engine, text
 
@@ -37,6 +38,9 @@ from theodolite_comp.io.bag_writing import COMPENSATED_TOPIC
 from theodolite_comp.method.angles import ARCSEC, wrap_pi
 from theodolite_comp.method.compensation import COMPENSATED, INVALID
 from theodolite_comp.method.frames import deck_to_station
+from theodolite_comp.procedure.calibration_record import CalibrationRecord
+from theodolite_comp.procedure.compensation_options import CompensationOptions
+from theodolite_comp.procedure.stream_compensation import compensate_measurements
 from theodolite_comp.simulation.bag_output import (
     PARAMETERS_FILE,
     TRUTH_DIR,
@@ -526,6 +530,53 @@ def test_attitude_gap_makes_those_epochs_invalid(
     invalid_az = np.array([m.azimuth for _, m in output])[expected]
     assert np.all(np.isnan(invalid_az))
     assert [t for t, _ in output] == stamps.tolist()
+
+
+def test_rate_filter_option_takes_the_fit_asked_for(
+    bags: Bags, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """`--rate-filter`: centred by default, causal on request (the node's), each the one path's
+    answers with that filter; a filter there is none of is refused before any work."""
+    result = tmp_path / "result.json"
+    regress = ("regress", bags.pre, "--config", bags.pre_config, "--no-store", "--quiet")
+    assert run(capsys, *regress, "--json", result)[0] == EXIT_OK
+    record = CalibrationRecord.from_json_dict(json.loads(result.read_text(encoding="utf-8")))
+    record = dataclasses.replace(record, motion=RATE_TERMS)  # terms in rates and accelerations
+    calibration = tmp_path / "terms.json"
+    calibration.write_text(json.dumps(record.to_json_dict()), encoding="utf-8")
+    base: tuple[str | Path, ...] = ("compensate", bags.mission, "--config", bags.mission_config)
+    base = (*base, "--calibration", calibration, "--in-mission", "off", "--json", "-", "--quiet")
+
+    data = read_bag_data(bags.mission)
+    answers: dict[str, NDArray[np.float64]] = {}
+    for chosen in (None, "causal"):
+        out_bag = tmp_path / f"out-{chosen}"
+        extra = ("--rate-filter", chosen) if chosen else ()
+        status, out, err = run(capsys, *base, "--out", out_bag, *extra)
+        assert status == EXIT_OK, err
+        name = chosen or "centred"
+        assert json.loads(out)["rate_filter"] == name
+        azimuth = np.array([m.azimuth for _, m in read_topic(out_bag, COMPENSATED_TOPIC)])
+        expected = compensate_measurements(
+            data.theodolite,
+            data.attitude,
+            record,
+            CompensationOptions(deck_frame_id="deck", rate_filter=name),
+        ).result.azimuth
+        ok = np.isfinite(expected)
+        assert ok.mean() > 0.9
+        np.testing.assert_allclose(azimuth[ok], expected[ok], rtol=0, atol=1e-12)
+        answers[name] = azimuth[ok]
+    assert np.max(np.abs(answers["causal"] - answers["centred"])) > 1e-3 * ARCSEC
+
+    refused = tmp_path / "refused"
+    with pytest.raises(SystemExit) as exited:  # argparse's usage error: one line, status 2
+        run(capsys, *base, "--out", refused, "--rate-filter", "backward")
+    assert exited.value.code == EXIT_BAD_INPUT
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert "argument --rate-filter: invalid choice: 'backward'" in err
+    assert "'causal', 'centred'" in err
+    assert not refused.exists()
 
 
 def _damage(bag: Path, how: str) -> None:

@@ -30,6 +30,7 @@ from theodolite_comp.io.bag_files import BagWriter, check_new_path
 from theodolite_comp.io.bag_reading import read_bag_data
 from theodolite_comp.io.bag_writing import COMPENSATED_TOPIC, write_compensated
 from theodolite_comp.io.provenance import Provenance, attach_provenance
+from theodolite_comp.parameters import RATE_FILTERS
 from theodolite_comp.procedure.calibration_record import CalibrationRecord
 from theodolite_comp.procedure.compensation_options import CompensationOptions, InMissionEstimation
 from theodolite_comp.procedure.in_mission import (
@@ -82,6 +83,14 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         choices=("linearized", "exact"),
         default="linearized",
         help="Eq. 6/16 linearized (default) or recomputed with the corrected attitude",
+    )
+    p.add_argument(
+        "--rate-filter",
+        choices=RATE_FILTERS,
+        default="centred",
+        help="the attitude rates' local fit for motion terms in them and the outputs' stddev: "
+        "'centred' (default: symmetric, the offline best) or 'causal' (one-sided up to the "
+        "attitude sample after each measurement: the compensation node's default, its answers)",
     )
     p.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
     p.add_argument(
@@ -156,6 +165,7 @@ def compensation_provenance(
     topics = topics_of(args)
     options = {
         "method": args.method,
+        "rate_filter": args.rate_filter,
         "in_mission": args.in_mission_mode,
         "max_attitude_gap_s": args.max_attitude_gap,
         "storage": args.storage,
@@ -197,6 +207,7 @@ def run(args: argparse.Namespace) -> int:
             CompensationOptions.from_settings(settings),
             method=args.method,
             max_attitude_gap=args.max_attitude_gap,
+            rate_filter=args.rate_filter,
         ),
         InMissionEstimation(stream, station, mode) if stream is not None else None,
     )
@@ -257,6 +268,7 @@ def run(args: argparse.Namespace) -> int:
                 "excluded": excluded,
                 "calibration_id": calibration.calibration_id if calibration else "",
                 "method": args.method,
+                "rate_filter": args.rate_filter,
                 "in_mission": mission,
             },
             args.json,
