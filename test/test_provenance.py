@@ -84,6 +84,7 @@ def test_both_storages_read_back_the_same_provenance(made: dict[str, Path]) -> N
     assert mcap.input_bag == sqlite.input_bag
     assert mcap.options["storage"] == "mcap" and sqlite.options["storage"] == "sqlite3"
     assert mcap.options["method"] == "linearized" and mcap.options["max_attitude_gap_s"] == 0.2
+    assert mcap.options["rate_filter"] == "centred"  # compensate's default
     assert mcap.calibration_source == f"--calibration {made['calibration'].absolute()}"
 
 
