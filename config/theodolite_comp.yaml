@@ -235,9 +235,11 @@
     # one-sided cubic fit over the 0.5 s of attitude up to the sample after the
     # measurement, so the waiting mode answers once that sample is there; or
     # "centred", the symmetric fit `compensate` uses by default, which waits
-    # 0.3 s of attitude after each measurement. They differ by about 1 % of
-    # the rate and 5-20 % of the acceleration (docs/method.md, "Rates at the
-    # measurement"); `compensate --rate-filter causal` gives the node's answers.
+    # 0.3 s of attitude after each measurement. They differ by up to 1 % of
+    # the rate and 12 % of the acceleration RMS (recorded motion: 2 %, 25 %),
+    # the answers by at most 0.2″ RMS under terms in rates and accelerations
+    # (docs/method.md, "Rates at the measurement"); `compensate --rate-filter
+    # causal` gives the node's answers.
     rate_filter: "causal"
     # Longest attitude gap (s) interpolated across; measurements in a longer
     # gap are INVALID. Default 0.2. At 6°/s of roll rate 1 ms is 22″.
