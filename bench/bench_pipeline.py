@@ -23,9 +23,10 @@ nice levels above the nodes (when the user may: root or CAP_SYS_NICE) so that
 what is short is the nodes'. Exit status 1 if a requirement of issues 10 and 23
 is not met (a drop, an
 input without exactly one output, an INVALID output, compensation p99 more than
-2 ms above the echo's in the answering mode (``max_extrapolation_s`` > 0; the
-waiting mode waits for the attitude sample after each measurement, and under a
-calibration with motion terms in rates for the rates' window: its latency is
+2 ms above the echo's in the answering mode (``max_extrapolation_s`` > 0), or
+in the waiting mode, after the stream's first second (where the rates' fit
+first waits for its window), more than 5 ms plus half an attitude period above
+it (the latency per calibration in force is
 printed, per calibration in force), a calibration not accepted, the three
 nodes over half a core, a node's CPU per input message above the echo's).
 
@@ -75,6 +76,8 @@ DEPLOYMENTS = (
 THEODOLITE = "theodolite/angles"
 COMPENSATED = "theodolite/compensated"
 CLK_TCK = os.sysconf("SC_CLK_TCK")
+#: The stream's start-up, reported apart: the rates' fit first waits for its window.
+STARTUP_NS = 1_000_000_000
 
 
 # --- the echo node (its own process) ------------------------------------------------------
@@ -279,12 +282,7 @@ def run(deployment: str, opts: Options, workdir: Path) -> dict[str, Any]:
     comp_status = probe.nodes["compensation_node"].values
     # The compensation latency per calibration: the one in force from the start (constants)
     # and the one made mid-stream (with whatever motion terms it kept).
-    comp_lat = comp.latencies_ms(sent_stamps, published) if len(comp) else np.zeros(0)
-    ids = np.array(comp.calibration_id)
-    by_calibration = {
-        "in force at the start": _percentiles(comp_lat[ids == load.in_force_id]),
-        "made mid-stream": _percentiles(comp_lat[(ids != load.in_force_id) & (ids != "")]),
-    }
+    by_calibration = _latency_by_calibration(comp, load.in_force_id, sent_stamps, published)
     return {
         "deployment": deployment,
         "ready_s": load.ready_s,
@@ -319,6 +317,26 @@ def run(deployment: str, opts: Options, workdir: Path) -> dict[str, Any]:
             if probe.states
             else None,
         },
+    }
+
+
+def _latency_by_calibration(
+    comp: Any, in_force: str, sent_stamps: np.ndarray, published: np.ndarray
+) -> dict[str, tuple[float, float, float]]:
+    """p50/p99/max under the calibration in force at the start (also without the stream's
+    first second, where the rates' fit waits for its window) and the one made mid-stream."""
+    lat = comp.latencies_ms(sent_stamps, published) if len(comp) else np.zeros(0)
+    ids = np.array(comp.calibration_id)
+    steady = np.zeros(len(comp), dtype=bool)
+    if len(comp) and sent_stamps.size:
+        steady = np.asarray(comp.stamp_ns) >= int(sent_stamps[0]) + STARTUP_NS
+    return {
+        "in force at the start": _percentiles(lat[ids == in_force]),
+        "in force at the start, after the first second": _percentiles(
+            lat[(ids == in_force) & steady]
+        ),
+        "made mid-stream": _percentiles(lat[(ids != in_force) & (ids != "")]),
+        "any, after the first second": _percentiles(lat[steady]),
     }
 
 
@@ -388,7 +406,7 @@ def report(r: dict[str, Any], opts: Options) -> list[str]:
         misses.append(f"compensation: {comp['statuses']['invalid']} INVALID outputs ({reasons})")
     if comp["statuses"]["compensated"] != theo:
         misses.append(f"compensation: {comp['statuses']['compensated']} of {theo} COMPENSATED")
-    misses += _latency(r, opts, comp["latency"][1] - echo["latency"][1])
+    misses += _latency(r, opts, comp["latency"][1] - echo["latency"][1], echo["latency"][1])
     print(f"compensation outputs with the attitude extrapolated: {r['extrapolated']}")
     misses += _cpu(r)
     c = r["calibration"]
@@ -408,23 +426,27 @@ def report(r: dict[str, Any], opts: Options) -> list[str]:
     return misses
 
 
-def _latency(r: dict[str, Any], opts: Options, gap: float) -> list[str]:
+def _latency(r: dict[str, Any], opts: Options, gap: float, echo_p99: float) -> list[str]:
     """Print the latency per calibration in force and against the echo; the requirement's miss."""
     for name, (p50, p99, pmax) in r["latency_by_calibration"].items():
         print(f"  compensation under the calibration {name}: p50/p99/max ", end="")
         print(f"{p50:.2f}/{p99:.2f}/{pmax:.2f} ms")
     terms = r["calibration"]["motion_terms"]
     print(f"  the calibration made mid-stream kept motion terms: {', '.join(terms) or 'none'}")
+    steady_gap = r["latency_by_calibration"]["any, after the first second"][1] - echo_p99
     if opts.extrapolation > 0.0:
         print(f"compensation p99 - echo p99: {gap:+.2f} ms (requirement: at most +2 ms)")
         return [] if gap <= 2.0 else [f"compensation p99 {gap:+.2f} ms from the echo's"]
-    # Waiting for the attitude after each measurement is this mode's choice (and, with terms
-    # in rates, a quarter of a second more): the 2 ms requirement is the answering mode's.
+    # Waiting for the attitude sample after each measurement: up to one attitude period.
+    allowed = 5.0 + 0.5 * 1000.0 / opts.attitude_rate
     print(
-        f"compensation p99 - echo p99: {gap:+.2f} ms (waiting for the attitude sample after "
-        "each measurement; the 2 ms requirement applies with max_extrapolation_s > 0)"
+        f"compensation p99 after the first second - echo p99: {steady_gap:+.2f} ms "
+        f"(requirement in the waiting mode: at most +{allowed:g} ms, 5 ms plus half an "
+        "attitude period)"
     )
-    return []
+    if steady_gap <= allowed:
+        return []
+    return [f"compensation p99 {steady_gap:+.2f} ms from the echo's (waiting mode)"]
 
 
 #: The inputs each process takes (theodolite, attitude, GPS): its CPU per message divides by them.
