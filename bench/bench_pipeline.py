@@ -26,8 +26,7 @@ input without exactly one output, an INVALID output, compensation p99 more than
 2 ms above the echo's in the answering mode (``max_extrapolation_s`` > 0), or
 in the waiting mode, after the stream's first second (where the rates' fit
 first waits for its window), more than 5 ms plus half an attitude period above
-it (the latency per calibration in force is
-printed, per calibration in force), a calibration not accepted, the three
+it (printed per calibration in force), a calibration not accepted, the three
 nodes over half a core, a node's CPU per input message above the echo's).
 
 Deployments (``--deployment``, several allowed, each its own run beside its own echo):
