@@ -384,7 +384,15 @@ def _interrupted(argv: list[str], tmp_path: Path, signum: int, ready: Callable[[
     """Run ``argv``, send ``signum`` once ``ready()``; (exit status, stderr). Retried when
     the command was done before the signal came."""
     for _ in range(8):
-        proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        # SIGINT as a terminal gives it: a shell's background job (a CI runner's) starts
+        # with SIGINT ignored, which the children inherit; a handler is reset at exec.
+        previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+        try:
+            proc = subprocess.Popen(
+                argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
+            )
+        finally:
+            signal.signal(signal.SIGINT, previous)
         deadline = time.monotonic() + 120
         while proc.poll() is None and not ready() and time.monotonic() < deadline:
             time.sleep(0.001)

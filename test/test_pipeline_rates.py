@@ -133,7 +133,10 @@ def test_nodes_keep_up_at_ship_rates(
             theo,
             attitude,
             calibration,
-            CompensationOptions(deck_frame_id="deck", max_extrapolation_s=extrapolation_s),
+            # The node's default rate filter: a one-sided fit up to the measurement's bracket.
+            CompensationOptions(
+                deck_frame_id="deck", max_extrapolation_s=extrapolation_s, rate_filter="causal"
+            ),
         )
         diff_a = np.abs(angle_difference(azimuth, offline.result.azimuth))[mine]
         diff_e = np.abs(elevation - offline.result.elevation)[mine]

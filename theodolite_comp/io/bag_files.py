@@ -14,6 +14,7 @@ from __future__ import annotations
 import copy
 import os
 import shutil
+import signal
 import sqlite3
 import struct
 import tempfile
@@ -59,6 +60,8 @@ READ_ERRORS: tuple[type[BaseException], ...] = (
 FAST_READING = True
 
 Storage = Literal["mcap", "sqlite3"]
+#: The signals a command is interrupted by (cli.py: both raise, so clean-ups run).
+_INTERRUPTS = frozenset({signal.SIGINT, signal.SIGTERM})
 _PLUGINS: dict[str, StoragePlugin] = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
 
 
@@ -122,8 +125,18 @@ class BagWriter:
 
     def __enter__(self) -> BagWriter:
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._tmpdir = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.", dir=self.path.parent))
+        # Ctrl-C or SIGTERM held until the staging directory is known to the clean-up below
+        # (a signal between its creation and the `try` left it behind).
+        held = signal.pthread_sigmask(signal.SIG_BLOCK, _INTERRUPTS)
         try:
+            self._tmpdir = Path(
+                tempfile.mkdtemp(prefix=f".{self.path.name}.", dir=self.path.parent)
+            )
+        except BaseException:
+            signal.pthread_sigmask(signal.SIG_SETMASK, held)
+            raise
+        try:
+            signal.pthread_sigmask(signal.SIG_SETMASK, held)  # one held is raised here
             self._writer = Rosbag2Writer(
                 self._tmpdir / self.path.name, version=9, storage_plugin=_PLUGINS[self.storage]
             )
