@@ -5,9 +5,12 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from dataclasses import replace
+from dataclasses import dataclass, replace
+from functools import partial
 from pathlib import Path
 from typing import TextIO
+
+import numpy as np
 
 from theodolite_comp.commands.common import (
     add_config_argument,
@@ -23,14 +26,18 @@ from theodolite_comp.commands.common import (
     topics_of,
     write_json,
 )
+from theodolite_comp.config import Settings
 from theodolite_comp.database import RegressionDatabase, mask_url
 from theodolite_comp.database.store_retry import keep_unstored, store_or_keep
 from theodolite_comp.errors import DatabaseError, InputError
-from theodolite_comp.io.bag_files import BagWriter, check_new_path
-from theodolite_comp.io.bag_reading import read_bag_data
-from theodolite_comp.io.bag_writing import COMPENSATED_TOPIC, write_compensated
+from theodolite_comp.io.bag_chunks import bag_chunks
+from theodolite_comp.io.bag_files import BagReader, BagWriter, check_new_path
+from theodolite_comp.io.bag_reading import chosen_topics, read_bag_data
+from theodolite_comp.io.bag_writing import COMPENSATED_TOPIC, COMPENSATED_TYPE, write_compensated
 from theodolite_comp.io.provenance import Provenance, attach_provenance
+from theodolite_comp.procedure.attitude_window import AttitudeWindow, NotStreamableError
 from theodolite_comp.procedure.calibration_record import CalibrationRecord
+from theodolite_comp.procedure.chunked_compensation import ChunkedCompensation
 from theodolite_comp.procedure.compensation_options import CompensationOptions, InMissionEstimation
 from theodolite_comp.procedure.in_mission import (
     MODES,
@@ -47,8 +54,8 @@ from theodolite_comp.procedure.mission_record import (
     mission_record_id,
 )
 from theodolite_comp.procedure.observations import station_track
-from theodolite_comp.procedure.series import TheodoliteSeries, require_plausible_units
-from theodolite_comp.procedure.stream_compensation import compensate_measurements
+from theodolite_comp.procedure.series import AttitudeSeries, require_plausible_units
+from theodolite_comp.procedure.stream_compensation import compensate_measurements, needs_rates
 from theodolite_comp.progress import ProgressLine
 
 
@@ -171,6 +178,21 @@ def compensation_provenance(
     )
 
 
+@dataclass(frozen=True)
+class _Compensated:
+    """What a run wrote and found, for its summary."""
+
+    measurements: int
+    written: int
+    status: dict[str, int]
+    invalid_reasons: dict[str, int]
+    excluded: dict[str, int]
+    stamps: tuple[int, int]  # the first and last measurement stamps, ns
+    stream: InMissionStream | None = None
+    station: bool = False
+    attitude: AttitudeSeries | None = None  # the whole record, when read whole
+
+
 def run(args: argparse.Namespace) -> int:
     settings = settings_of(args)
     check_json_target(args)
@@ -178,9 +200,183 @@ def run(args: argparse.Namespace) -> int:
     calibration = calibration_in_force(args)
     mode = args.in_mission or (SMOOTHED if settings.in_mission else "off")
     args.in_mission_mode = mode
-    stream = None
-    if mode != "off" and calibration is not None:
-        stream = settings_stream(calibration, replace(settings, in_mission=True), keep_windows=True)
+    options = replace(
+        CompensationOptions.from_settings(settings),
+        method=args.method,
+        max_attitude_gap=args.max_attitude_gap,
+    )
+    try:
+        done = _compensate_in_chunks(args, settings, calibration, options)
+    except NotStreamableError as err:
+        if not args.quiet:
+            print(
+                f"compensate: {err}: the bag is read whole (memory grows with its length)",
+                file=sys.stderr,
+            )
+        done = _compensate_whole(args, settings, calibration, options)
+    counts = done.status
+    out = human_stream(args)
+    if calibration is not None:
+        print(record_summary(calibration), file=out)
+    print(
+        f"wrote {args.out}: {done.written} {COMPENSATED_TOPIC} messages for {done.measurements} "
+        f"measurements ({counts['compensated']} compensated, {counts['uncompensated']} "
+        f"uncompensated, {counts['invalid']} invalid)",
+        file=out,
+    )
+    for reason, count in done.invalid_reasons.items():
+        print(f"  invalid: {count} × {reason}", file=out)
+    report_sample_exclusions("compensate", done.excluded)
+    if done.attitude is not None:
+        report_out_of_order("compensate", done.attitude)
+    mission: dict[str, object] = {"mode": mode}
+    status = 0
+    stream = done.stream
+    if stream is not None and calibration is not None:
+        report = stream.report(SMOOTHED)
+        for line in report.describe():
+            print(line, file=out)
+        if not done.station:
+            print(
+                "  no GPS fixes in the bag: without the station's position its heave cannot "
+                "be told from an attitude error, so no measurement entered (the "
+                "calibration's terms are applied)",
+                file=out,
+            )
+        mission.update(in_mission_json(report))
+        store = args.store_mission if args.store_mission is not None else args.calibration is None
+        if store and report.windows_used:
+            status = _store_mission(args, stream, report, calibration, done.stamps, mission, out)
+    if args.json:
+        write_json(
+            {
+                "out": str(args.out),
+                "measurements": done.measurements,
+                "written": done.written,
+                "status": counts,
+                "invalid_reasons": done.invalid_reasons,
+                "excluded": done.excluded,
+                "calibration_id": calibration.calibration_id if calibration else "",
+                "method": args.method,
+                "in_mission": mission,
+            },
+            args.json,
+        )
+    return status
+
+
+def _mission_stream(
+    settings: Settings, calibration: CalibrationRecord | None, mode: str
+) -> InMissionStream | None:
+    """The in-mission estimate to feed (None: off, or no calibration)."""
+    if mode == "off" or calibration is None:
+        return None
+    return settings_stream(calibration, replace(settings, in_mission=True), keep_windows=True)
+
+
+def _compensate_in_chunks(
+    args: argparse.Namespace,
+    settings: Settings,
+    calibration: CalibrationRecord | None,
+    options: CompensationOptions,
+) -> _Compensated:
+    """The record taken a chunk at a time (procedure/chunked_compensation.py), written as it
+    goes: the whole record's bytes in bounded memory.
+
+    Raises:
+        NotStreamableError: The record cannot be taken so (then nothing is written).
+    """
+    stream = _mission_stream(settings, calibration, args.in_mission_mode)
+    path = Path(args.bag)
+    with BagReader(path) as reader:
+        chosen = chosen_topics(reader, path, topics_of(args), read_gps=stream is not None)
+    grid = None
+    if calibration is not None and needs_rates(calibration, stream):
+        with ProgressLine("compensate: attitude", not args.quiet) as reading:
+            steps = AttitudeWindow(chosen.attitude, steps=True)
+            for chunk in bag_chunks(path, chosen, theodolite=False, gps=False, progress=reading):
+                if chunk.attitude is not None:
+                    steps.add(chunk.attitude)
+            steps.close()
+        grid = steps.summary().grid()
+        if grid is None:
+            msg = "too short an attitude record to take in parts"
+            raise NotStreamableError(msg)
+    estimation = None
+    if stream is not None:
+        estimation = InMissionEstimation(stream, None, args.in_mission_mode)
+    chunked = partial(
+        ChunkedCompensation,
+        calibration,
+        options,
+        estimation,
+        settings,
+        chosen.attitude,
+        grid,
+        antennas=(chosen.gps[0] is not None, chosen.gps[1] is not None),
+    )
+    station = False
+    if stream is not None:
+        first = chunked(feeding=True)
+        with ProgressLine("compensate: in-mission estimate", not args.quiet) as feeding:
+            for chunk in bag_chunks(path, chosen, progress=feeding):
+                first.add(chunk.theodolite, chunk.attitude, chunk.fixes)
+            first.close()
+        _refuse_wrong_units(first)
+        station = first.track is not None and first.track.fixes > 0
+        # Every window any measurement falls in, at once: the estimates the whole record's
+        # path makes (each the same whichever are asked for; made once).
+        window_ns = round(stream.options.window_s * 1e9)
+        stream.estimates_for(
+            np.array(sorted(first.windows), dtype=np.int64) * window_ns, args.in_mission_mode
+        )
+    work = chunked(station=station)
+    frame = str(settings.parameters.get("station_frame_id", "station"))
+    written = 0
+    with (
+        ProgressLine("compensate: compensating", not args.quiet) as progress,
+        BagWriter(args.out, storage=args.storage) as writer,
+    ):
+        writer.add_topic(COMPENSATED_TOPIC, COMPENSATED_TYPE)
+        for chunk in bag_chunks(path, chosen, gps=stream is not None, progress=progress):
+            for taken in work.add(chunk.theodolite, chunk.attitude, chunk.fixes):
+                written += write_compensated(
+                    writer, taken.measurements, taken.batch, station_frame_id=frame
+                )
+        for taken in work.close():
+            written += write_compensated(
+                writer, taken.measurements, taken.batch, station_frame_id=frame
+            )
+        _refuse_wrong_units(work)
+        attach_provenance(writer, compensation_provenance(args, calibration))
+    totals = work.totals
+    return _Compensated(
+        totals.measurements,
+        written,
+        {k: totals.status.get(k, 0) for k in ("compensated", "uncompensated", "invalid")},
+        dict(totals.invalid_reasons),
+        work.attitude.exclusion_counts(),
+        (totals.first_stamp_ns or 0, totals.last_stamp_ns or 0),
+        stream,
+        station,
+    )
+
+
+def _refuse_wrong_units(work: ChunkedCompensation) -> None:
+    """As `require_plausible_units` of the whole record."""
+    found = work.wrong_units()
+    if found:
+        raise InputError("; ".join(found))
+
+
+def _compensate_whole(
+    args: argparse.Namespace,
+    settings: Settings,
+    calibration: CalibrationRecord | None,
+    options: CompensationOptions,
+) -> _Compensated:
+    """The record read whole, compensated whole, then written (memory grows with it)."""
+    stream = _mission_stream(settings, calibration, args.in_mission_mode)
     with ProgressLine("compensate: reading bag", not args.quiet) as reading:
         data = read_bag_data(
             args.bag, topics_of(args), read_gps=stream is not None, progress=reading
@@ -193,12 +389,8 @@ def run(args: argparse.Namespace) -> int:
         data.theodolite,
         data.attitude,
         calibration,
-        replace(
-            CompensationOptions.from_settings(settings),
-            method=args.method,
-            max_attitude_gap=args.max_attitude_gap,
-        ),
-        InMissionEstimation(stream, station, mode) if stream is not None else None,
+        options,
+        InMissionEstimation(stream, station, args.in_mission_mode) if stream is not None else None,
     )
     with (
         ProgressLine("compensate: writing bag", not args.quiet) as writing,
@@ -212,56 +404,18 @@ def run(args: argparse.Namespace) -> int:
             progress=writing,
         )
         attach_provenance(writer, compensation_provenance(args, calibration))
-    counts = batch.status_counts
-    out = human_stream(args)
-    if calibration is not None:
-        print(record_summary(calibration), file=out)
-    print(
-        f"wrote {args.out}: {written} {COMPENSATED_TOPIC} messages for {len(data.theodolite)} "
-        f"measurements ({counts['compensated']} compensated, {counts['uncompensated']} "
-        f"uncompensated, {counts['invalid']} invalid)",
-        file=out,
+    stamps = data.theodolite.stamp_ns
+    return _Compensated(
+        len(data.theodolite),
+        written,
+        batch.status_counts,
+        batch.counts,
+        data.attitude.exclusion_counts(),
+        (int(stamps.min()), int(stamps.max())),
+        stream,
+        station is not None,
+        data.attitude,
     )
-    for reason, count in batch.counts.items():
-        print(f"  invalid: {count} × {reason}", file=out)
-    excluded = data.attitude.exclusion_counts()
-    report_sample_exclusions("compensate", excluded)
-    report_out_of_order("compensate", data.attitude)
-    mission: dict[str, object] = {"mode": mode}
-    status = 0
-    if stream is not None and calibration is not None:
-        report = stream.report(SMOOTHED)
-        for line in report.describe():
-            print(line, file=out)
-        if station is None:
-            print(
-                "  no GPS fixes in the bag: without the station's position its heave cannot "
-                "be told from an attitude error, so no measurement entered (the "
-                "calibration's terms are applied)",
-                file=out,
-            )
-        mission.update(in_mission_json(report))
-        store = args.store_mission if args.store_mission is not None else args.calibration is None
-        if store and report.windows_used:
-            status = _store_mission(
-                args, stream, report, calibration, data.theodolite, mission, out
-            )
-    if args.json:
-        write_json(
-            {
-                "out": str(args.out),
-                "measurements": len(data.theodolite),
-                "written": written,
-                "status": counts,
-                "invalid_reasons": batch.counts,
-                "excluded": excluded,
-                "calibration_id": calibration.calibration_id if calibration else "",
-                "method": args.method,
-                "in_mission": mission,
-            },
-            args.json,
-        )
-    return status
 
 
 def _store_mission(
@@ -269,21 +423,23 @@ def _store_mission(
     stream: InMissionStream,
     report: InMissionReport,
     calibration: CalibrationRecord,
-    measurements: TheodoliteSeries,
+    stamps: tuple[int, int],
     summary: dict[str, object],
     out: TextIO,
 ) -> int:
-    """Store the mission's own terms (an "in_mission" record); 1 when kept in a file instead."""
-    stamps = measurements.stamp_ns
-    record_id = mission_record_id(
-        calibration.calibration_id, int(stamps.min()), int(stamps.max()), report.samples_used
-    )
+    """Store the mission's own terms (an "in_mission" record); 1 when kept in a file instead.
+
+    Args:
+        stamps: The first and last measurement stamps, ns.
+    """
+    first, last = stamps
+    record_id = mission_record_id(calibration.calibration_id, first, last, report.samples_used)
     record = mission_record(
         report,
         calibration,
         mission_conditions(stream.log),
         calibration_id=record_id,
-        stamp_ns=int(stamps.max()),
+        stamp_ns=last,
     )
     summary["record_id"] = record_id
     url = database_url_of(args)

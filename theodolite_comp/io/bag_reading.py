@@ -126,8 +126,8 @@ class _TopicColumns:
         self.add(self.pending)
         self.pending.clear()  # the same list: the reading loop holds its append
 
-    def add(self, records: Records) -> None:
-        """Decode `records`, the next ones of the topic, into the columns."""
+    def decode(self, records: Records) -> dict[str, Column]:
+        """The columns of `records`, the next ones of the topic (counted as read)."""
         try:
             decoded = decode_records(records, self.layout, self.paths, self.fallback)
         except AttributeError as err:  # a type without a layout, lacking a field
@@ -144,7 +144,15 @@ class _TopicColumns:
                 raise BagError(msg)
         sec, nanosec = (columns.pop(p) for p in _STAMP)
         columns["stamp_ns"] = sec.astype(np.int64) * 1_000_000_000 + nanosec.astype(np.int64)
-        start, stop = self.read, self.read + decoded.count
+        self.read += decoded.count
+        self.fallback_count += decoded.fallback_count
+        return columns
+
+    def add(self, records: Records) -> None:
+        """Decode `records`, the next ones of the topic, into the columns."""
+        start = self.read
+        columns = self.decode(records)
+        stop = self.read
         for name, part in columns.items():
             column = self.filled.get(name)
             if column is None:
@@ -152,8 +160,6 @@ class _TopicColumns:
             column = _with_room(column, stop, part)
             column[start:stop] = part
             self.filled[name] = column
-        self.read = stop
-        self.fallback_count += decoded.fallback_count
 
     def columns(self) -> dict[str, Column]:
         """Every column, in bag order."""
@@ -191,6 +197,13 @@ def _read_topics(
     except READ_ERRORS as err:
         msg = f"bag {reader.path} is corrupt or truncated: {err}"
         raise BagError(msg) from err
+    refuse_short_topics(reader, readers)
+    return out
+
+
+def refuse_short_topics(reader: BagReader, readers: dict[str, _TopicColumns]) -> None:
+    """Raise BagError when a topic gave fewer messages than the bag's index declares
+    (damage the storage did not flag)."""
     declared = reader.topics()
     short = [
         f"{t} ({c.read} of {declared[t][1]} messages)"
@@ -200,7 +213,6 @@ def _read_topics(
     if short:
         msg = f"bag {reader.path} is corrupt or truncated: read only {', '.join(short)}"
         raise BagError(msg)
-    return out
 
 
 def _read_one_by_one(
@@ -293,6 +305,68 @@ def read_attitude(reader: BagReader, names: TopicNames | None = None) -> Attitud
     raise BagError(msg)
 
 
+@dataclass(frozen=True)
+class ChosenTopics:
+    """The topics of a bag the tools read: the theodolite's, the attitude's (ShipAttitude,
+    or else Imu) and the GPS fixes' (None: absent or not read)."""
+
+    theodolite: str
+    attitude: str
+    imu: bool
+    gps: tuple[str | None, str | None]
+
+    def fields(self) -> dict[str, tuple[str, ...]]:
+        """Topic → the fields read of it."""
+        fields: dict[str, tuple[str, ...]] = {
+            self.theodolite: THEODOLITE_FIELDS,
+            self.attitude: IMU_FIELDS if self.imu else ATTITUDE_FIELDS,
+        }
+        fields.update({g: FIX_FIELDS for g in self.gps if g is not None})
+        return fields
+
+
+def chosen_topics(
+    reader: BagReader,
+    path: Path,
+    topics: TopicNames | None = None,
+    *,
+    need_gps: bool = False,
+    read_gps: bool = True,
+) -> ChosenTopics:
+    """The topics `read_bag_data` reads (its arguments).
+
+    Raises:
+        BagError: The bag lacks a needed topic (named, with the topics it has).
+    """
+    names = topics or TopicNames()
+    present = reader.topics()
+    # Only topics with messages count: an empty one is missing for the tools.
+    usable = {t: v for t, v in present.items() if v[1] > 0}
+    theo = _resolve(usable, names.theodolite)
+    att = _resolve(usable, names.attitude)
+    imu = _resolve(usable, names.imu)
+    gps = (_resolve(usable, names.gps1), _resolve(usable, names.gps2))
+    missing = []
+    if theo is None:
+        missing.append(names.theodolite)
+    if att is None and imu is None:
+        missing.append(f"{names.attitude} (or {names.imu})")
+    if need_gps and gps[0] is None and gps[1] is None:
+        missing.append(f"{names.gps1} or {names.gps2}")
+    if missing:
+        empty = sorted(set(present) - set(usable))
+        msg = (
+            f"bag {path} lacks topic(s) {', '.join(missing)}; it has: "
+            f"{', '.join(sorted(usable)) or 'none'}"
+            + (f" (and, without messages: {', '.join(empty)})" if empty else "")
+        )
+        raise BagError(msg)
+    assert theo is not None
+    att_topic = att if att is not None else imu
+    assert att_topic is not None
+    return ChosenTopics(theo, att_topic, att is None, gps if read_gps else (None, None))
+
+
 def read_bag_data(
     path: Path | str,
     topics: TopicNames | None = None,
@@ -315,47 +389,18 @@ def read_bag_data(
             the topics it does have); a topic declared without any message
             counts as missing (said so).
     """
-    names = topics or TopicNames()
     with BagReader(path) as reader:
         present = reader.topics()
-        # Only topics with messages count: an empty one is missing for the tools.
-        usable = {t: v for t, v in present.items() if v[1] > 0}
-        theo = _resolve(usable, names.theodolite)
-        att = _resolve(usable, names.attitude)
-        imu = _resolve(usable, names.imu)
-        gps = [_resolve(usable, names.gps1), _resolve(usable, names.gps2)]
-        missing = []
-        if theo is None:
-            missing.append(names.theodolite)
-        if att is None and imu is None:
-            missing.append(f"{names.attitude} (or {names.imu})")
-        if need_gps and gps[0] is None and gps[1] is None:
-            missing.append(f"{names.gps1} or {names.gps2}")
-        if missing:
-            empty = sorted(set(present) - set(usable))
-            msg = (
-                f"bag {Path(path)} lacks topic(s) {', '.join(missing)}; it has: "
-                f"{', '.join(sorted(usable)) or 'none'}"
-                + (f" (and, without messages: {', '.join(empty)})" if empty else "")
-            )
-            raise BagError(msg)
-        assert theo is not None
-        if not read_gps:
-            gps = [None, None]
-        att_topic = att if att is not None else imu
-        assert att_topic is not None
-        fields: dict[str, tuple[str, ...]] = {
-            theo: THEODOLITE_FIELDS,
-            att_topic: ATTITUDE_FIELDS if att else IMU_FIELDS,
-        }
-        fields.update({g: FIX_FIELDS for g in gps if g is not None})
+        chosen = chosen_topics(reader, Path(path), topics, need_gps=need_gps, read_gps=read_gps)
+        theo, att_topic, gps = chosen.theodolite, chosen.attitude, chosen.gps
+        fields = chosen.fields()
         total = sum(present[t][1] for t in fields)
         # One pass over the bag for every topic (the storage decodes each chunk once).
         columns = _read_topics(reader, fields, progress, total)
         attitude = (
-            _attitude_series(columns[att_topic], att_topic)
-            if att is not None
-            else _imu_series(columns[att_topic], att_topic)
+            _imu_series(columns[att_topic], att_topic)
+            if chosen.imu
+            else _attitude_series(columns[att_topic], att_topic)
         )
         data = BagData(
             path=Path(path),

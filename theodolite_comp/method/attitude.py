@@ -279,6 +279,7 @@ def interpolate_attitude(
     H: ArrayLike,
     *,
     max_gap: float | None = None,
+    unwrapped: tuple[ArrayLike, ArrayLike] | None = None,
 ) -> InterpolatedAttitude:
     """Attitude at other epochs (theodolite epochs), linear, heading across 0/2π.
 
@@ -292,6 +293,8 @@ def interpolate_attitude(
         P: Pitch at ``t_attitude``, rad.
         H: Heading at ``t_attitude``, rad (any wrap; unwrapped here).
         max_gap: Longest attitude gap, s, to interpolate across; None = no limit.
+        unwrapped: R and H unwrapped over the whole record these samples are a
+            slice of (:class:`UnwrappedSlice`); None: unwrapped here.
 
     Returns:
         Interpolated attitude with a ``valid`` mask; epochs outside the attitude
@@ -306,14 +309,28 @@ def interpolate_attitude(
     if max_gap is not None:
         valid &= within_gap(ta, tt, positive_scalar("max_gap", max_gap))
     nan = np.full(tt.shape, np.nan)
-    heading = wrap_two_pi(np.interp(tt, ta, np.unwrap(h)))
+    # Roll unwrapped too: an INS mounted on its side reports rolls near ±π.
+    ru, hu = _unwrapped(r, h, unwrapped)
+    heading = wrap_two_pi(np.interp(tt, ta, hu))
     return InterpolatedAttitude(
-        # Roll unwrapped too: an INS mounted on its side reports rolls near ±π.
-        roll=np.where(valid, wrap_pi(np.interp(tt, ta, np.unwrap(r))), nan),
+        roll=np.where(valid, wrap_pi(np.interp(tt, ta, ru)), nan),
         pitch=np.where(valid, np.interp(tt, ta, p), nan),
         heading=np.where(valid, heading, nan),
         valid=valid,
     )
+
+
+def _unwrapped(
+    r: FloatArray, h: FloatArray, given: tuple[ArrayLike, ArrayLike] | None
+) -> tuple[FloatArray, FloatArray]:
+    """R and H unwrapped: here, or over the whole record when given (a slice of it)."""
+    if given is None:
+        return np.unwrap(r), np.unwrap(h)
+    ru, hu = (as_float_array(name, v) for name, v in zip(("R", "H"), given, strict=True))
+    if ru.shape != r.shape or hu.shape != h.shape:
+        msg = f"unwrapped: expected R and H of {r.size} samples, got {ru.size} and {hu.size}"
+        raise InputError(msg)
+    return ru, hu
 
 
 #: Window of the local polynomial fit behind the attitude rates, s: short against the
@@ -369,14 +386,94 @@ def savgol_derivative(x: FloatArray, length: int, order: int, deriv: int, dt: fl
     filter's own set-up (a least-squares solve per call and per edge) cost a node about
     0.4 ms per series for a batch of a few measurements.
     """
+    out, _ = _savgol_span(x, length, order, deriv, dt, (True, True))
+    return out
+
+
+def _savgol_span(
+    x: FloatArray, length: int, order: int, deriv: int, dt: float, ends: tuple[bool, bool]
+) -> tuple[FloatArray, int]:
+    """`savgol_derivative` of a stretch of a longer series: the values where the stretch
+    alone decides them (each end's first ``length // 2`` only where ``ends`` says it is
+    the series' own), and the index in ``x`` of the first. Each value is the same dot
+    product of the same samples wherever the stretch starts."""
     rows = _savgol_rows(length, order, deriv)
     half = length // 2
-    out = np.empty(x.size)
-    out[half : x.size - half] = np.correlate(x, rows[half], mode="valid")
-    out[:half] = rows[:half] @ x[:length]  # the first window's fit at its first samples
-    out[x.size - half :] = rows[half + 1 :] @ x[-length:]
+    first, last = ends
+    head, tail = (half if first else 0), (half if last else 0)
+    out = np.empty(x.size - 2 * half + head + tail)
+    out[head : out.size - tail] = np.correlate(x, rows[half], mode="valid")
+    if first:
+        out[:half] = rows[:half] @ x[:length]  # the first window's fit at its first samples
+    if last:
+        out[out.size - half :] = rows[half + 1 :] @ x[-length:]
     out /= dt**deriv
-    return out
+    return out, half - head
+
+
+@dataclass(frozen=True)
+class DerivativeGrid:
+    """The uniform grid a whole attitude record's rates are computed on (`attitude_derivatives`).
+
+    Attributes:
+        start: The record's first epoch, s.
+        step: Its median sample step, s.
+        size: Points of the grid over the record.
+        window_s: Length of the local fit, s.
+    """
+
+    start: float
+    end: float
+    step: float
+    size: int
+    window_s: float = DEFAULT_DERIVATIVE_WINDOW_S
+
+    @classmethod
+    def spanning(
+        cls, start: float, end: float, step: float, window_s: float = DEFAULT_DERIVATIVE_WINDOW_S
+    ) -> DerivativeGrid:
+        """The grid from `start` to `end` (the record's first and last epochs, s) at `step`."""
+        # The tolerance keeps the last sample on the grid when rounding puts the span a hair
+        # short.
+        size = int(np.floor((end - start) / step + 1e-6)) + 1
+        return cls(start, end, step, size, positive_scalar("window_s", window_s))
+
+    @classmethod
+    def of(
+        cls, t_attitude: FloatArray, window_s: float = DEFAULT_DERIVATIVE_WINDOW_S
+    ) -> DerivativeGrid:
+        """The grid of a whole record (epochs strictly increasing, s)."""
+        step = float(np.median(np.diff(t_attitude)))
+        return cls.spanning(float(t_attitude[0]), float(t_attitude[-1]), step, window_s)
+
+    @property
+    def length(self) -> int:
+        """The Savitzky-Golay window, points: odd, at least 5 (fewer on a shorter grid)."""
+        # Half a window in samples, rounded half up: at 50 Hz a 0.5 s window is 12.5 samples,
+        # and a step read as 0.0199999999999996 s or 0.02 s must give the same window
+        # (round() would give 13 for one and 12 for the other: live slices and a whole record
+        # would differ).
+        half = math.floor(0.5 * self.window_s / self.step + 0.5 + 1e-9)
+        return min(max(5, 2 * half + 1), self.size - 1 + self.size % 2)
+
+    def points(self, k0: int, k1: int) -> FloatArray:
+        """The grid's epochs of indices k0 to k1 - 1, s."""
+        out: FloatArray = self.start + self.step * np.arange(k0, k1, dtype=np.float64)
+        return out
+
+    def within(self, ta: FloatArray) -> tuple[int, int]:
+        """Indices [k0, k1) of the grid's points within a slice's span (to the grid's end
+        where the slice reaches the record's: its last point may pass it by a hair)."""
+        k0, k1 = 0, self.size
+        if ta[0] > self.start:
+            k0 = max(0, int(np.ceil((ta[0] - self.start) / self.step)) - 1)
+            while self.start + self.step * k0 < ta[0]:
+                k0 += 1
+        if ta[-1] < self.end:
+            k1 = min(self.size, int(np.floor((ta[-1] - self.start) / self.step)) + 2)
+            while k1 > k0 and self.start + self.step * (k1 - 1) > ta[-1]:
+                k1 -= 1
+        return k0, k1
 
 
 def attitude_derivatives(
@@ -387,6 +484,8 @@ def attitude_derivatives(
     H: ArrayLike,
     *,
     window_s: float = DEFAULT_DERIVATIVE_WINDOW_S,
+    grid: DerivativeGrid | None = None,
+    heading_unwrapped: ArrayLike | None = None,
 ) -> AttitudeDerivatives:
     """First and second time derivatives of the attitude, at other epochs.
 
@@ -403,6 +502,11 @@ def attitude_derivatives(
         P: Pitch, rad.
         H: Heading, rad (any wrap).
         window_s: Length of the local fit, s.
+        grid: The grid of the whole record when these samples are a slice of it
+            (with ``heading_unwrapped``, H unwrapped over that record): the
+            values are the whole record's at epochs more than half a window
+            (plus a step) inside the slice, or at its ends where they are the
+            record's. None: the record is these samples.
 
     Returns:
         The rates and accelerations at ``t``.
@@ -411,29 +515,27 @@ def attitude_derivatives(
         InputError: bad or non-increasing epochs, mismatched lengths, bad angles.
     """
     tt, ta, r, p, h = _checked_series(t, t_attitude, R, P, H, least=3)
-    dt = float(np.median(np.diff(ta)))
-    # The tolerance keeps the last sample on the grid when rounding puts the span a hair short.
-    grid = ta[0] + dt * np.arange(int(np.floor((ta[-1] - ta[0]) / dt + 1e-6)) + 1)
-    # Half a window in samples, rounded half up: at 50 Hz a 0.5 s window is 12.5 samples, and
-    # a step read as 0.0199999999999996 s or 0.02 s must give the same window (round() would
-    # give 13 for one and 12 for the other: live slices and a whole record would differ).
-    half = math.floor(0.5 * positive_scalar("window_s", window_s) / dt + 0.5 + 1e-9)
-    length = max(5, 2 * half + 1)
-    length = min(length, grid.size - 1 + grid.size % 2)
+    g = grid if grid is not None else DerivativeGrid.of(ta, window_s)
+    _, hu = _unwrapped(r, h, None if heading_unwrapped is None else (r, heading_unwrapped))
+    k0, k1 = g.within(ta) if grid is not None else (0, g.size)
+    points = g.points(k0, k1)
+    dt, length = g.step, g.length
+    ends = (k0 == 0, k1 == g.size)
     rates: list[FloatArray] = []
     accels: list[FloatArray] = []
-    for series in (r, p, np.unwrap(h)):  # a roll within ±π never jumps by 2π: no unwrap
-        on_grid = np.interp(grid, ta, series)
-        if grid.size < 5:
-            slope = np.gradient(on_grid, dt) if grid.size > 1 else np.zeros(1)
-            rates.append(np.interp(tt, grid, slope))
+    for series in (r, p, hu):  # a roll within ±π never jumps by 2π: no unwrap
+        on_grid = np.interp(points, ta, series)
+        if g.size < 5:
+            slope = np.gradient(on_grid, dt) if points.size > 1 else np.zeros(1)
+            rates.append(np.interp(tt, points, slope))
             accels.append(np.zeros_like(tt))
             continue
         order = min(3, length - 1)
-        first = savgol_derivative(on_grid, length, order, 1, dt)
-        second = savgol_derivative(on_grid, length, order, 2, dt)
-        rates.append(np.interp(tt, grid, first))
-        accels.append(np.interp(tt, grid, second))
+        first, at = _savgol_span(on_grid, length, order, 1, dt, ends)
+        second, _ = _savgol_span(on_grid, length, order, 2, dt, ends)
+        where = points[at : at + first.size]
+        rates.append(np.interp(tt, where, first))
+        accels.append(np.interp(tt, where, second))
     return AttitudeDerivatives(
         rate=(rates[0], rates[1], rates[2]), acceleration=(accels[0], accels[1], accels[2])
     )

@@ -72,11 +72,14 @@ class InMissionEstimation:
             error); None: no measurement enters the estimate.
         mode: "causal" (what a node knows when it answers) or "smoothed" (the whole
             record: the stream is finished first).
+        fed: The stream was fed these measurements before (and finished, smoothed):
+            only applied.
     """
 
     stream: InMissionStream
     station: StationPositions | None = None
     mode: str = CAUSAL
+    fed: bool = False
 
 
 def measurement_noise(settings: Settings) -> MeasurementNoise:

@@ -69,6 +69,7 @@ def attitude_at(
     if len(attitude) < 2:
         nan = np.full(n, np.nan)
         return Attitude(nan, nan.copy(), nan.copy()), np.zeros(n, dtype=bool)
+    record = attitude.record
     interp = interpolate_attitude(
         seconds(stamp_ns, origin_ns),
         seconds(attitude.stamp_ns, origin_ns),
@@ -76,6 +77,7 @@ def attitude_at(
         attitude.pitch,
         attitude.heading,
         max_gap=max_gap,
+        unwrapped=None if record is None else (record.roll_unwrapped, record.heading_unwrapped),
     )
     valid = interp.valid & attitude.excluded_near(stamp_ns).usable
     if valid.all():
@@ -139,7 +141,7 @@ def station_track(
     max_attitude_gap: float = DEFAULT_MAX_ATTITUDE_GAP,
 ) -> StationTrack:
     """T from each antenna's usable fixes (status ≥ 0) and the attitude at each fix."""
-    origin = int(attitude.stamp_ns[0]) if len(attitude) else 0
+    origin = attitude.origin_ns
     times: list[FloatArray] = []
     points: list[FloatArray] = []
     excluded: dict[str, int] = {}

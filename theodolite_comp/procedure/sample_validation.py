@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
@@ -214,18 +214,48 @@ def wrong_units(
     topic: str, bounds: Sequence[Bound], columns: Sequence[FloatArray], found: Verdicts
 ) -> list[str]:
     """One message per value of ``topic`` out of range in most samples (a unit, not glitches)."""
-    total = len(found)
-    counts = found.counts()
-    messages = []
-    for bound, column in zip(bounds, columns, strict=True):
-        n = counts.get(bound.out_of_range, 0)
-        if total == 0 or n <= WRONG_UNIT_FRACTION * total:
-            continue
-        first = int(np.flatnonzero(found.code == found.reasons.index(bound.out_of_range) + 1)[0])
-        hint = " - degrees passed as radians?" if bound.unit == "rad" else ""
-        messages.append(
-            f"{topic}: {n} of {total} samples have {bound.name} outside "
-            f"[{_number(bound.low)}, {_number(bound.high)}] {bound.unit} (first "
-            f"{float(column[first])!r} at sample {first}): a wrong unit, not glitches{hint}"
-        )
-    return messages
+    tally = WrongUnitTally(topic, tuple(bounds))
+    tally.add(columns, found)
+    return tally.messages()
+
+
+@dataclass
+class WrongUnitTally:
+    """`wrong_units` of a topic whose samples come in parts (in order): the counts summed,
+    each value's first sample out of range kept."""
+
+    topic: str
+    bounds: tuple[Bound, ...]
+    total: int = 0
+    out_of_range: dict[str, int] = field(default_factory=dict)
+    first: dict[str, tuple[int, float]] = field(default_factory=dict)
+
+    def add(self, columns: Sequence[FloatArray], found: Verdicts) -> None:
+        """The next samples' values and their verdicts (`verdicts` of ``bounds``)."""
+        counts = found.counts()
+        for bound, column in zip(self.bounds, columns, strict=True):
+            n = counts.get(bound.out_of_range, 0)
+            if not n:
+                continue
+            self.out_of_range[bound.name] = self.out_of_range.get(bound.name, 0) + n
+            if bound.name not in self.first:
+                code = found.reasons.index(bound.out_of_range) + 1
+                k = int(np.flatnonzero(found.code == code)[0])
+                self.first[bound.name] = (self.total + k, float(column[k]))
+        self.total += len(found)
+
+    def messages(self) -> list[str]:
+        """One message per value out of range in most samples so far."""
+        messages = []
+        for bound in self.bounds:
+            n = self.out_of_range.get(bound.name, 0)
+            if self.total == 0 or n <= WRONG_UNIT_FRACTION * self.total:
+                continue
+            first, value = self.first[bound.name]
+            hint = " - degrees passed as radians?" if bound.unit == "rad" else ""
+            messages.append(
+                f"{self.topic}: {n} of {self.total} samples have {bound.name} outside "
+                f"[{_number(bound.low)}, {_number(bound.high)}] {bound.unit} (first "
+                f"{value!r} at sample {first}): a wrong unit, not glitches{hint}"
+            )
+        return messages

@@ -26,7 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from theodolite_comp.errors import InputError
-from theodolite_comp.method.attitude import quaternion_to_attitude
+from theodolite_comp.method.attitude import DerivativeGrid, quaternion_to_attitude
 from theodolite_comp.procedure import sample_validation as rule
 from theodolite_comp.procedure.sample_validation import Tally, Verdicts, no_verdicts
 
@@ -81,6 +81,24 @@ def _no_samples() -> ExcludedSamples:
 
 
 @dataclass(frozen=True)
+class RecordPlace:
+    """Where a slice of an attitude record sits in the whole: what interpolating and
+    differentiating the slice need of the record to give the record's values.
+
+    Attributes:
+        origin_ns: The record's first usable stamp (the origin of its float seconds).
+        roll_unwrapped, heading_unwrapped: The slice's R and H as the whole record's
+            unwrap gives them, rad.
+        grid: The record's derivative grid, s from the origin (None: not needed).
+    """
+
+    origin_ns: int
+    roll_unwrapped: FloatArray
+    heading_unwrapped: FloatArray
+    grid: DerivativeGrid | None = None
+
+
+@dataclass(frozen=True)
 class AttitudeSeries:
     """Usable attitude samples sorted by stamp, one per stamp (see the module docstring).
 
@@ -90,6 +108,8 @@ class AttitudeSeries:
         out_of_order: Samples stamped before their predecessor (sorted).
         conflicts: Samples excluded for sharing a stamp with different values.
         wrong_unit: Messages for values out of range in most samples.
+        record: Where these samples sit in a longer record they are a slice of
+            (None: they are the record).
     """
 
     stamp_ns: IntArray
@@ -102,9 +122,17 @@ class AttitudeSeries:
     excluded: ExcludedSamples = field(default_factory=_no_samples)
     conflicts: int = 0
     wrong_unit: tuple[str, ...] = ()
+    record: RecordPlace | None = None
 
     def __len__(self) -> int:
         return int(self.stamp_ns.size)
+
+    @property
+    def origin_ns(self) -> int:
+        """The origin of the record's float seconds: its first usable stamp (0: none)."""
+        if self.record is not None:
+            return self.record.origin_ns
+        return int(self.stamp_ns[0]) if len(self) else 0
 
     def exclusion_counts(self) -> dict[str, int]:
         """Samples left out (excluded, or repeats dropped), "topic: reason" → count."""
@@ -182,6 +210,7 @@ def sorted_attitude_series(
     topic: str,
     *,
     found: Verdicts | None = None,
+    units: rule.WrongUnitTally | None = None,
 ) -> AttitudeSeries:
     """Attitude samples sorted by stamp, repeats dropped, the rule applied (all counted).
 
@@ -194,6 +223,8 @@ def sorted_attitude_series(
         found: Verdicts made before, one per sample (an Imu orientation that is
             no rotation); such samples are excluded with that reason whatever
             their angles.
+        units: Where the samples' values are also tallied for a wrong unit (a record
+            taken in parts; :class:`~theodolite_comp.procedure.attitude_window.AttitudeWindow`).
     """
     pre = found.code if found is not None else np.zeros(stamps.size, dtype=np.uint16)
     out_of_order = int(np.count_nonzero(np.diff(stamps) < 0)) if stamps.size > 1 else 0
@@ -223,6 +254,8 @@ def sorted_attitude_series(
     if found is not None:
         tally.add_verdicts(Verdicts(pre, found.reasons))
     values = rule.verdicts(rule.ATTITUDE, (r, p, h))
+    if units is not None:
+        units.add((r, p, h), values)
     tally.add_verdicts(values)
     verdict = tally.verdicts()
     good = verdict.usable
@@ -246,13 +279,21 @@ def attitude_series_from_quaternions(stamps: IntArray, q: FloatArray, topic: str
 
     An orientation that is not finite or not of unit norm is excluded with that reason.
     """
+    r, p, h, found = quaternion_angles(q)
+    return sorted_attitude_series(stamps, r, p, h, topic, found=found)
+
+
+def quaternion_angles(q: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, Verdicts]:
+    """R, P, H of REP-103 orientations ``(n, 4)`` (NaN where no rotation), and the verdicts
+    saying where and why."""
     found = rule.quaternion_verdicts(q)
     good = found.usable
-    r, p, h = (np.full(stamps.size, np.nan) for _ in range(3))
+    n = q.shape[0]
+    r, p, h = (np.full(n, np.nan) for _ in range(3))
     if np.any(good):
         att = quaternion_to_attitude(q[good])
         r[good], p[good], h[good] = att.roll, att.pitch, att.heading
-    return sorted_attitude_series(stamps, r, p, h, topic, found=found)
+    return r, p, h, found
 
 
 def orientation_angles(

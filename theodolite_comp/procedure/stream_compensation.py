@@ -165,10 +165,8 @@ def compensate_measurements(
     options = options or CompensationOptions()
     if calibration is None:
         in_mission = None
-    # The attitude valid at a measurement is the one stamped time_offset later (METHOD.md §9).
-    tau = float(getattr(calibration, "time_offset", 0.0)) if calibration is not None else 0.0
-    epochs = measurements.stamp_ns + round(tau * 1e9)
-    origin = int(attitude.stamp_ns[0]) if len(attitude) else 0
+    epochs = measurement_epochs(measurements, calibration)
+    origin = attitude.origin_ns
     att, ok, horizon, sigma = _attitude_at_epochs(
         attitude, epochs, origin, options.max_attitude_gap, options.max_extrapolation_s
     )
@@ -209,6 +207,47 @@ def compensate_measurements(
     return CompensatedBatch(result, found.code, found.reasons, extrapolation)
 
 
+def measurement_epochs(
+    measurements: TheodoliteSeries, calibration: Calibration | None
+) -> NDArray[np.int64]:
+    """The epoch of the attitude valid at each measurement, ns: the one stamped
+    time_offset later (METHOD.md §9)."""
+    tau = float(getattr(calibration, "time_offset", 0.0)) if calibration is not None else 0.0
+    epochs: NDArray[np.int64] = measurements.stamp_ns + round(tau * 1e9)
+    return epochs
+
+
+def in_mission_samples(
+    measurements: TheodoliteSeries,
+    attitude: AttitudeSeries,
+    calibration: Calibration,
+    options: CompensationOptions,
+    in_mission: InMissionEstimation,
+) -> MissionSamples:
+    """(M2)'s terms of the usable measurements among these, in their order: what
+    `compensate_measurements` feeds the stream (the first pass over a record read in
+    chunks; see :mod:`theodolite_comp.procedure.chunked_compensation`)."""
+    epochs = measurement_epochs(measurements, calibration)
+    origin = attitude.origin_ns
+    att, ok = attitude_at(attitude, epochs, origin, options.max_attitude_gap)
+    usable = _first_reasons(measurements, attitude, epochs, ok, options).usable
+    rows = np.flatnonzero(usable)
+    derivatives = _attitude_rates(calibration, in_mission, attitude, epochs[rows], origin)
+    assert derivatives is not None
+    m = MeasurementInputs(
+        epochs[rows],
+        measurements.target_id[rows],
+        measurements.azimuth[rows].astype(np.float64),
+        measurements.elevation[rows].astype(np.float64),
+        Attitude(att.roll[rows], att.pitch[rows], att.heading[rows]),
+        derivatives,
+        np.ones(rows.size, dtype=bool),
+        options.noise,
+    )
+    terms = chunk_terms(in_mission.stream, m)
+    return mission_samples(in_mission.stream, m, terms, calibration, in_mission.station)
+
+
 def _first_reasons(
     measurements: TheodoliteSeries,
     attitude: AttitudeSeries,
@@ -239,27 +278,40 @@ def _attitude_rates(
 ) -> AttitudeDerivatives | None:
     """The attitude's rates and accelerations at the epochs, when the outputs' σ (a
     covariance) or motion terms in them need them; else None."""
-    if calibration is None:
+    if calibration is None or not needs_rates(
+        calibration, in_mission.stream if in_mission is not None else None
+    ):
         return None
     motion = getattr(calibration, "motion", None)
     needs = (motion is not None and motion.needs_derivatives) or (
         in_mission is not None and in_mission.stream.needs_derivatives
     )
-    if calibration.covariance is None and not needs:
-        return None
     if len(attitude) >= 3:
+        record = attitude.record
         return attitude_derivatives(
             seconds(epochs, origin),
             seconds(attitude.stamp_ns, origin),
             attitude.roll,
             attitude.pitch,
             attitude.heading,
+            grid=None if record is None else record.grid,
+            heading_unwrapped=None if record is None else record.heading_unwrapped,
         )
     if not needs:
         return None
     # Too little attitude for a rate: such measurements have no attitude either.
     zero = np.zeros(epochs.size)
     return AttitudeDerivatives((zero, zero, zero), (zero, zero, zero))
+
+
+def needs_rates(calibration: Calibration, in_mission: InMissionStream | None = None) -> bool:
+    """Whether compensating with `calibration` takes the attitude's rates: for the outputs'
+    σ (a covariance) or for motion terms (the calibration's, or the mission's)."""
+    motion = getattr(calibration, "motion", None)
+    needs = (motion is not None and motion.needs_derivatives) or (
+        in_mission is not None and in_mission.needs_derivatives
+    )
+    return calibration.covariance is not None or needs
 
 
 def derivative_lead_s(
@@ -349,8 +401,9 @@ def _in_mission_part(
     calibration: Calibration,
     fallback: ResidualScatter | None,
 ) -> tuple[MotionPart, ResidualScatter | None]:
-    """Feed the batch to the stream (M2) in time order, then δ's motion part of the estimates
-    in force; both a chunk of measurements at a time (a node's batch is one chunk)."""
+    """Feed the batch to the stream (M2) in time order (unless it was fed them before), then
+    δ's motion part of the estimates in force; both a chunk of measurements at a time (a
+    node's batch is one chunk)."""
     stream, station, mode = in_mission.stream, in_mission.station, in_mission.mode
     n = m.epochs.size
     order = np.flatnonzero(m.usable)
@@ -358,12 +411,13 @@ def _in_mission_part(
         order = order[np.argsort(m.epochs[order], kind="stable")]
     chunks = [order[i : i + IN_MISSION_CHUNK] for i in range(0, order.size, IN_MISSION_CHUNK)]
     kept: ChunkTerms | None = None
-    for rows in chunks:
-        terms = chunk_terms(stream, m.take(rows))
-        stream.feed(mission_samples(stream, m.take(rows), terms, calibration, station))
-        kept = terms if len(chunks) == 1 else None
-    if mode == SMOOTHED:
-        stream.finish()
+    if not in_mission.fed:
+        for rows in chunks:
+            terms = chunk_terms(stream, m.take(rows))
+            stream.feed(mission_samples(stream, m.take(rows), terms, calibration, station))
+            kept = terms if len(chunks) == 1 else None
+        if mode == SMOOTHED:
+            stream.finish()
     which, estimates = stream.estimates_for(m.epochs, mode)
     delta, var_a, var_e = np.zeros((n, 3)), np.zeros(n), np.zeros(n)
     sa, se = np.full(n, math.nan), np.full(n, math.nan)

@@ -1,0 +1,157 @@
+"""A bag's topics a chunk at a time, in bag order: what `compensate` streams.
+
+The same records, decoded the same way, as :func:`~theodolite_comp.io.bag_reading.read_bag_data`
+reads (one pass, CHUNK_RECORDS or more per topic at a time), handed on as they come
+instead of gathered into whole series: the theodolite measurements of a chunk as a
+series in bag order, the attitude as its raw samples (what
+:func:`~theodolite_comp.procedure.series.sorted_attitude_series` takes), the GPS
+fixes of each antenna sorted within the chunk. Memory is a chunk's.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from theodolite_comp.errors import BagError
+from theodolite_comp.io.bag_files import READ_ERRORS, BagReader
+from theodolite_comp.io.bag_reading import (
+    CHUNK_RECORDS,
+    IMU_FIELDS,
+    ChosenTopics,
+    Progress,
+    _fix_series,
+    _floats,
+    _theodolite_series,
+    _TopicColumns,
+    refuse_short_topics,
+)
+from theodolite_comp.io.cdr_decoding import Column, Record, Records
+from theodolite_comp.procedure.attitude_window import AttitudePart
+from theodolite_comp.procedure.series import FixSeries, TheodoliteSeries, quaternion_angles
+
+
+@dataclass(frozen=True)
+class BagChunk:
+    """The next records of each topic read (None: none in this chunk, or not read)."""
+
+    theodolite: TheodoliteSeries | None = None
+    attitude: AttitudePart | None = None
+    fixes: tuple[FixSeries | None, FixSeries | None] = (None, None)
+
+
+def bag_chunks(
+    path: Path,
+    chosen: ChosenTopics,
+    *,
+    theodolite: bool = True,
+    gps: bool = True,
+    records: int | None = None,
+    progress: Progress | None = None,
+) -> Iterator[BagChunk]:
+    """The chosen topics' records (the attitude always; the theodolite's and the GPS' if
+    asked), `records` (CHUNK_RECORDS) or more of a topic at a time, in bag order.
+
+    Raises:
+        BagError: The bag is damaged, including when it yields fewer messages of a
+            topic than its index declares (as `read_bag_data`).
+    """
+    wanted = {chosen.attitude} | ({chosen.theodolite} if theodolite else set())
+    if gps:
+        wanted |= {g for g in chosen.gps if g is not None}
+    fields = {t: f for t, f in chosen.fields().items() if t in wanted}
+    with BagReader(path) as reader:
+        declared = reader.topics()
+        total = sum(declared[t][1] for t in fields)
+        columns = {t: _TopicColumns(reader, t, f) for t, f in fields.items()}
+        done = 0
+        try:
+            size = records if records is not None else CHUNK_RECORDS
+            for batch in _raw_batches(reader, list(fields), size):
+                decoded = {t: columns[t].decode(r) for t, r in batch.items() if len(r)}
+                done += sum(len(r) for r in batch.values())
+                for part in _pieces(decoded, size):
+                    yield _chunk(chosen, part)
+                if progress is not None:
+                    progress(done, total)
+        except READ_ERRORS as err:
+            msg = f"bag {reader.path} is corrupt or truncated: {err}"
+            raise BagError(msg) from err
+        refuse_short_topics(reader, columns)
+        if progress is not None:
+            progress(total, total)
+
+
+def _raw_batches(
+    reader: BagReader, topics: list[str], records: int
+) -> Iterator[Mapping[str, Records]]:
+    """The raw records of `topics`, `records` or more of a topic per batch: an indexed
+    MCAP's chunk by chunk, any other bag's record by record (the same records, in the
+    same order)."""
+    batches = reader.record_batches(topics, records)
+    if batches is not None:
+        yield from batches
+        return
+    pending: dict[str, list[Record]] = {t: [] for t in topics}
+    count = 0
+    for conn, _, raw in reader.connection_messages(topics):
+        pending[conn.topic].append(raw)
+        count += 1
+        if count >= records:
+            yield pending
+            pending, count = {t: [] for t in topics}, 0
+    if count:
+        yield pending
+
+
+def _pieces(
+    decoded: dict[str, dict[str, Column]], size: int
+) -> Iterator[dict[str, dict[str, Column]]]:
+    """A batch in pieces of about `size` records of its largest topic (an MCAP chunk may
+    hold many more), every topic cut at the same stamps: the pieces follow in time."""
+    counts = {t: len(c["stamp_ns"]) for t, c in decoded.items()}
+    if not counts or max(counts.values()) <= size:
+        yield decoded
+        return
+    largest = max(counts, key=lambda t: counts[t])
+    k = -(-counts[largest] // size)
+    # Monotone cuts, so that every record falls in exactly one piece.
+    stamps = np.maximum.accumulate(decoded[largest]["stamp_ns"])
+    cuts = stamps[[counts[largest] * i // k - 1 for i in range(1, k)]]
+    # Cut where each topic passes those stamps (stamps a little out of order stay whole).
+    rows = {
+        t: [0, *np.searchsorted(np.maximum.accumulate(c["stamp_ns"]), cuts, "right"), counts[t]]
+        for t, c in decoded.items()
+    }
+    for i in range(k):
+        yield {
+            t: {name: c[rows[t][i] : rows[t][i + 1]] for name, c in cols.items()}
+            for t, cols in decoded.items()
+        }
+
+
+def _chunk(chosen: ChosenTopics, decoded: dict[str, dict[str, Column]]) -> BagChunk:
+    theodolite = decoded.get(chosen.theodolite)
+    attitude = decoded.get(chosen.attitude)
+    fixes = tuple(
+        _fix_series(decoded[g], g) if g is not None and g in decoded else None for g in chosen.gps
+    )
+    return BagChunk(
+        _theodolite_series(theodolite, chosen.theodolite) if theodolite else None,
+        _attitude_part(attitude, chosen) if attitude else None,
+        (fixes[0], fixes[1]),
+    )
+
+
+def _attitude_part(cols: dict[str, Column], chosen: ChosenTopics) -> AttitudePart:
+    """A chunk's attitude samples as the bag has them (angles of Imu orientations)."""
+    if chosen.imu:
+        q = np.column_stack([_floats(cols[p]) for p in IMU_FIELDS[2:]]).reshape(-1, 4)
+        r, p, h, found = quaternion_angles(q)
+        return AttitudePart(cols["stamp_ns"], r, p, h, found)
+    return AttitudePart(
+        cols["stamp_ns"], _floats(cols["roll"]), _floats(cols["pitch"]), _floats(cols["heading"])
+    )
