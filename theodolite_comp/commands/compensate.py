@@ -286,15 +286,26 @@ def _compensate_in_chunks(
     Raises:
         NotStreamableError: The record cannot be taken so (then nothing is written).
     """
-    stream = _mission_stream(settings, calibration, args.in_mission_mode)
     path = Path(args.bag)
     with BagReader(path) as reader:
-        chosen = chosen_topics(reader, path, topics_of(args), read_gps=stream is not None)
+        return _compensate_bag(reader, args, settings, calibration, options)
+
+
+def _compensate_bag(
+    reader: BagReader,
+    args: argparse.Namespace,
+    settings: Settings,
+    calibration: CalibrationRecord | None,
+    options: CompensationOptions,
+) -> _Compensated:
+    """`_compensate_in_chunks` of an open bag (read once per pass)."""
+    stream = _mission_stream(settings, calibration, args.in_mission_mode)
+    chosen = chosen_topics(reader, Path(args.bag), topics_of(args), read_gps=stream is not None)
     grid = None
     if calibration is not None and needs_rates(calibration, stream):
         with ProgressLine("compensate: attitude", not args.quiet) as reading:
             steps = AttitudeWindow(chosen.attitude, steps=True)
-            for chunk in bag_chunks(path, chosen, theodolite=False, gps=False, progress=reading):
+            for chunk in bag_chunks(reader, chosen, theodolite=False, gps=False, progress=reading):
                 if chunk.attitude is not None:
                     steps.add(chunk.attitude)
             steps.close()
@@ -319,7 +330,7 @@ def _compensate_in_chunks(
     if stream is not None:
         first = chunked(feeding=True)
         with ProgressLine("compensate: in-mission estimate", not args.quiet) as feeding:
-            for chunk in bag_chunks(path, chosen, progress=feeding):
+            for chunk in bag_chunks(reader, chosen, progress=feeding):
                 first.add(chunk.theodolite, chunk.attitude, chunk.fixes)
             first.close()
         _refuse_wrong_units(first)
@@ -330,7 +341,7 @@ def _compensate_in_chunks(
         stream.estimates_for(
             np.array(sorted(first.windows), dtype=np.int64) * window_ns, args.in_mission_mode
         )
-    work = chunked(station=station)
+    work = chunked()
     frame = str(settings.parameters.get("station_frame_id", "station"))
     written = 0
     with (
@@ -338,7 +349,7 @@ def _compensate_in_chunks(
         BagWriter(args.out, storage=args.storage) as writer,
     ):
         writer.add_topic(COMPENSATED_TOPIC, COMPENSATED_TYPE)
-        for chunk in bag_chunks(path, chosen, gps=stream is not None, progress=progress):
+        for chunk in bag_chunks(reader, chosen, gps=False, progress=progress):
             for taken in work.add(chunk.theodolite, chunk.attitude, chunk.fixes):
                 written += write_compensated(
                     writer, taken.measurements, taken.batch, station_frame_id=frame

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
@@ -44,7 +43,7 @@ class BagChunk:
 
 
 def bag_chunks(
-    path: Path,
+    reader: BagReader,
     chosen: ChosenTopics,
     *,
     theodolite: bool = True,
@@ -52,8 +51,9 @@ def bag_chunks(
     records: int | None = None,
     progress: Progress | None = None,
 ) -> Iterator[BagChunk]:
-    """The chosen topics' records (the attitude always; the theodolite's and the GPS' if
-    asked), `records` (CHUNK_RECORDS) or more of a topic at a time, in bag order.
+    """The chosen topics' records of an open bag (the attitude always; the theodolite's
+    and the GPS' if asked), `records` (CHUNK_RECORDS) or more of a topic at a time, in bag
+    order; each call reads the bag again.
 
     Raises:
         BagError: The bag is damaged, including when it yields fewer messages of a
@@ -63,26 +63,25 @@ def bag_chunks(
     if gps:
         wanted |= {g for g in chosen.gps if g is not None}
     fields = {t: f for t, f in chosen.fields().items() if t in wanted}
-    with BagReader(path) as reader:
-        declared = reader.topics()
-        total = sum(declared[t][1] for t in fields)
-        columns = {t: _TopicColumns(reader, t, f) for t, f in fields.items()}
-        done = 0
-        try:
-            size = records if records is not None else CHUNK_RECORDS
-            for batch in _raw_batches(reader, list(fields), size):
-                decoded = {t: columns[t].decode(r) for t, r in batch.items() if len(r)}
-                done += sum(len(r) for r in batch.values())
-                for part in _pieces(decoded, size):
-                    yield _chunk(chosen, part)
-                if progress is not None:
-                    progress(done, total)
-        except READ_ERRORS as err:
-            msg = f"bag {reader.path} is corrupt or truncated: {err}"
-            raise BagError(msg) from err
-        refuse_short_topics(reader, columns)
-        if progress is not None:
-            progress(total, total)
+    declared = reader.topics()
+    total = sum(declared[t][1] for t in fields)
+    columns = {t: _TopicColumns(reader, t, f) for t, f in fields.items()}
+    done = 0
+    try:
+        size = records if records is not None else CHUNK_RECORDS
+        for batch in _raw_batches(reader, list(fields), size):
+            decoded = {t: columns[t].decode(r) for t, r in batch.items() if len(r)}
+            done += sum(len(r) for r in batch.values())
+            for part in _pieces(decoded, size):
+                yield _chunk(chosen, part)
+            if progress is not None:
+                progress(done, total)
+    except READ_ERRORS as err:
+        msg = f"bag {reader.path} is corrupt or truncated: {err}"
+        raise BagError(msg) from err
+    refuse_short_topics(reader, columns)
+    if progress is not None:
+        progress(total, total)
 
 
 def _raw_batches(

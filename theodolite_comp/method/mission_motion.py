@@ -586,26 +586,32 @@ def prior_estimate(prior: TermPrior, status: str, evidence: MissionEvidence) -> 
 
 
 def _freed_fit(
-    prior: TermPrior, evidence: MissionEvidence, free: Sequence[int]
+    prior: TermPrior, evidence: MissionEvidence, free: Sequence[int], at_prior: float | None = None
 ) -> tuple[FloatArray, float]:
     """(M5) with only ``free`` terms free, the others at c₀, and the fall of χ² from c₀:
-    the significance test of freeing them."""
+    the significance test of freeing them (``at_prior``: χ² at c₀, if known)."""
     c0 = prior.mean
     if not free:
         return c0.copy(), 0.0
     lam0 = 1.0 / prior.sigma**2
     s = np.asarray(free)
-    fixed = np.setdiff1d(np.arange(c0.size), s)
+    # The terms not freed, ascending (np.setdiff1d's, without its cost on a few terms).
+    held = np.ones(c0.size, dtype=bool)
+    held[s] = False
+    fixed = np.flatnonzero(held)
     info = evidence.information
-    a = info[np.ix_(s, s)] + np.diag(lam0[s])
-    b = lam0[s] * c0[s] + evidence.score[s] - info[np.ix_(s, fixed)] @ c0[fixed]
+    rows = info[s]
+    a = rows[:, s] + np.diag(lam0[s])
+    b = lam0[s] * c0[s] + evidence.score[s] - rows[:, fixed] @ c0[fixed]
     c = c0.copy()
     c[s] = np.linalg.solve(a, b)
+    start = _chi2(evidence, c0) if at_prior is None else at_prior
+    return c, start - _chi2(evidence, c)
 
-    def chi2(v: FloatArray) -> float:
-        return float(v @ info @ v - 2.0 * evidence.score @ v)
 
-    return c, chi2(c0) - chi2(c)
+def _chi2(evidence: MissionEvidence, v: FloatArray) -> float:
+    """M5's χ² at coefficients v, up to a constant."""
+    return float(v @ evidence.information @ v - 2.0 * evidence.score @ v)
 
 
 def _significant_terms(
@@ -616,8 +622,11 @@ def _significant_terms(
     k = len(prior.terms)
     free: list[int] = []
     gain = 0.0
+    at_prior = _chi2(data, prior.mean)
     while len(free) < min(options.max_terms, k):
-        trials = [(_freed_fit(prior, data, [*free, j])[1], j) for j in range(k) if j not in free]
+        trials = [
+            (_freed_fit(prior, data, [*free, j], at_prior)[1], j) for j in range(k) if j not in free
+        ]
         g, j = max(trials)
         if g - gain < options.significance**2:
             break

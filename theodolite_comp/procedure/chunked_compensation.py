@@ -292,8 +292,6 @@ class ChunkedCompensation:
         antennas: Which GPS topics the record has (their fixes decide T).
         feeding: The first pass of the in-mission estimate: its terms are fed, nothing
             is compensated.
-        station: The in-mission estimate takes the station track (the record had
-            usable fixes; a first pass finds out).
     """
 
     def __init__(
@@ -307,19 +305,14 @@ class ChunkedCompensation:
         *,
         antennas: tuple[bool, bool] = (False, False),
         feeding: bool = False,
-        station: bool = True,
     ) -> None:
         self.calibration = calibration
         self.options = options
         self.in_mission = in_mission if calibration is not None else None
         self.feeding = feeding and self.in_mission is not None
         self.attitude = AttitudeWindow(attitude_topic, grid)
-        self.track = (
-            TrackWindow(settings, antennas)
-            if self.in_mission is not None and any(antennas)
-            else None
-        )
-        self.station = station
+        # Only feeding takes the station's position (applying the estimate does not).
+        self.track = TrackWindow(settings, antennas) if self.feeding and any(antennas) else None
         self.totals = MeasurementTotals()
         self.theodolite_units: rule.WrongUnitTally | None = None
         self.windows: set[int] = set()
@@ -413,7 +406,7 @@ class ChunkedCompensation:
         estimation = self.in_mission
         if estimation is not None:
             station = None
-            if self.track is not None and self.station:
+            if self.track is not None:
                 station = self.track.slice(first, last)
             estimation = replace(estimation, station=station, fed=not self.feeding)
         if self.feeding:

@@ -254,7 +254,9 @@ class InMissionStream:
         self._total = MissionEvidence.none(k)
         self._last: int | None = None
         start = prior_estimate(prior, PRIOR_NOT_TRACKED, self._forward)
-        self._history: list[tuple[int, InMissionEstimate]] = [(-(2**62), start)]
+        # (first window, the causal estimate from then on, or the evidence it is made of
+        # when first asked for: the smoothed mode never asks).
+        self._history: list[tuple[int, InMissionEstimate | MissionEvidence]] = [(-(2**62), start)]
         self._windows: list[tuple[int, MissionEvidence]] = []
         self._smoothed: dict[int, InMissionEstimate] | None = None
         self._cut = Counter[str]()
@@ -364,8 +366,7 @@ class InMissionStream:
         self._forward = self._forward.scaled(f).plus(evidence)
         self._total = self._total.plus(evidence)
         self._last = index
-        estimate = self._estimate(self._forward)
-        self._history.append((index + 1, estimate))
+        self._history.append((index + 1, self._forward))
         if not self.keep_windows and len(self._history) > 4:
             del self._history[1:-3]
         if self.keep_windows:
@@ -374,7 +375,15 @@ class InMissionStream:
     # --- the estimates in force ----------------------------------------------------
     def in_force(self) -> InMissionEstimate:
         """The estimate a measurement of the open window gets (causal)."""
-        return self._history[-1][1]
+        return self._in_history(len(self._history) - 1)
+
+    def _in_history(self, i: int) -> InMissionEstimate:
+        """The causal estimate of history entry i (made once)."""
+        first, entry = self._history[i]
+        if isinstance(entry, MissionEvidence):
+            entry = self._estimate(entry)
+            self._history[i] = (first, entry)
+        return entry
 
     def estimates_for(
         self, stamp_ns: NDArray[np.int64], mode: str = CAUSAL
@@ -390,7 +399,9 @@ class InMissionStream:
         where = np.array([bisect.bisect_right(firsts, int(k)) - 1 for k in np.unique(index)])
         unique, inverse = np.unique(index, return_inverse=True)
         del unique
-        return where[inverse].astype(np.intp), [e for _, e in self._history]
+        return where[inverse].astype(np.intp), [
+            self._in_history(i) for i in range(len(self._history))
+        ]
 
     def _smoothed_estimates(self, wanted: NDArray[np.int64]) -> dict[int, InMissionEstimate]:
         """The two-sided estimate at every wanted window (and every window with evidence)."""
