@@ -1,7 +1,7 @@
 """Benchmark of `compensate` and `regress` against rosbags alone, side by side in one run.
 
     python bench/bench_offline_tools.py [--duration S] [--repeat N]
-        [--memory-duration S] [--cache DIR] [--profile]
+        [--memory-durations S,S...] [--cache DIR] [--profile] [--skip-speed]
 
 Simulates (once; ``--cache DIR`` keeps and reuses them) a mission bag of
 --duration s (default 7200: 50 Hz theodolite, 100 Hz attitude, 2 x 10 Hz GPS)
@@ -23,9 +23,12 @@ from other processes hits all alike, best of --repeat:
 Prints wall and CPU time (this process's) of each and the ratios tool/floor
 (goal <= 0.5, judged on CPU time, which other processes' load does not
 inflate) and tool/raw read. Peak memory: each tool once in a child process on
-the --duration bags and on bags of --memory-duration s (default 86400; 0
-skips), peak RSS from wait4, beside the RSS of a child that only imports.
-``--profile`` adds a cProfile of one run of each tool (top 20, cumulative).
+the --duration bags and on bags of each --memory-durations length (default
+21600,86400: 6 h and 24 h; empty skips), peak RSS (VmHWM) beside the RSS of a
+child that only imports, side by side per length, with the slope per hour
+(least squares over the lengths) and the ratio of the longest to the
+--duration figure, above the imports. ``--profile`` adds a cProfile of one run
+of each tool (top 20, cumulative); ``--skip-speed`` measures memory only.
 """
 
 from __future__ import annotations
@@ -373,10 +376,11 @@ def speed(directory: Path, scratch: Path, duration: float, repeat: int, profile:
 
 
 def memory(directory: Path, scratch: Path, durations: list[float]) -> None:
-    """Peak RSS of each tool in a child process, per bag length."""
+    """Peak RSS of each tool in a child process, per bag length, then side by side."""
     base = child_peak("from theodolite_comp import cli; cli.build_parser()")
     print(f"\npeak RSS (child processes; imports alone: {base.rss_mib:.0f} MiB)")
     print("  bag        tool         messages   peak MiB   above imports   wall s")
+    above: dict[str, list[tuple[float, float]]] = {"compensate": [], "regress": []}
     for duration in durations:
         mission = make_bag(directory, "mission", duration)
         pre_mission = make_bag(directory, "pre_mission", duration)
@@ -390,11 +394,52 @@ def memory(directory: Path, scratch: Path, durations: list[float]) -> None:
             n = sum(counts(bag).get(t, 0) for t in topics)
             peak = child_peak(cli_child(argv))
             shutil.rmtree(scratch / "out_mem", ignore_errors=True)
+            above[tool].append((duration / 3600.0, peak.rss_mib - base.rss_mib))
             print(
                 f"  {duration / 3600:4.0f} h     {tool:<12} {n:9d} {peak.rss_mib:10.0f} "
                 f"{peak.rss_mib - base.rss_mib:15.0f} {peak.wall_s:8.1f}",
                 flush=True,
             )
+    print_memory_table(above)
+
+
+def print_memory_table(above: dict[str, list[tuple[float, float]]]) -> None:
+    """Peak RSS above the imports per bag length side by side, the slope per hour and the
+    ratio of the longest bag's figure to the first's."""
+    hours = [h for h, _ in next(iter(above.values()))]
+    head = "".join(f"{h:>9.0f} h" for h in hours)
+    print(f"\npeak RSS above the imports, MiB\n  tool        {head}   MiB per hour   last / first")
+    for tool, points in above.items():
+        x = [h for h, _ in points]
+        y = [v for _, v in points]
+        slope = _slope(x, y)
+        ratio = y[-1] / y[0] if y[0] > 0 else math.nan
+        cells = "".join(f"{v:11.0f}" for v in y)
+        print(f"  {tool:<12}{cells} {slope:14.1f} {ratio:14.2f}")
+
+
+def _slope(x: list[float], y: list[float]) -> float:
+    """The least-squares slope of y on x (NaN for fewer than two distinct x)."""
+    n = len(x)
+    mx, my = sum(x) / n, sum(y) / n
+    sxx = sum((a - mx) ** 2 for a in x)
+    if sxx == 0.0:
+        return math.nan
+    return sum((a - mx) * (b - my) for a, b in zip(x, y, strict=True)) / sxx
+
+
+def _durations(text: str) -> list[float]:
+    """--memory-durations: seconds, comma-separated (empty: none)."""
+    try:
+        values = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected seconds separated by commas, got {text!r}"
+        ) from None
+    if not all(math.isfinite(v) and v > 0 for v in values):
+        msg = f"expected lengths > 0 s, got {text!r}"
+        raise argparse.ArgumentTypeError(msg)
+    return values
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -402,23 +447,25 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--duration", type=float, default=7200.0, help="bag length, s")
     parser.add_argument("--repeat", type=int, default=3, help="runs of each, best kept")
     parser.add_argument(
-        "--memory-duration",
-        type=float,
-        default=86400.0,
-        help="length of the long bags for peak memory, s (0: only the --duration bags)",
+        "--memory-durations",
+        type=_durations,
+        default=[21600.0, 86400.0],
+        metavar="S,S...",
+        help="lengths of the longer bags for peak memory, s (default 21600,86400; '': only "
+        "the --duration bags)",
     )
     parser.add_argument("--cache", type=Path, default=None, help="keep and reuse the bags here")
     parser.add_argument("--profile", action="store_true", help="cProfile one run of each tool")
+    parser.add_argument("--skip-speed", action="store_true", help="measure the memory only")
     args = parser.parse_args(argv)
     if not (math.isfinite(args.duration) and args.duration > 0) or args.repeat < 1:
         parser.error("--duration must be > 0 and --repeat >= 1")
-    if not (math.isfinite(args.memory_duration) and args.memory_duration >= 0):
-        parser.error("--memory-duration must be >= 0")
     with workspace(args.cache) as directory:
         scratch = Path(tempfile.mkdtemp(prefix="runs_", dir=directory))
         try:
-            speed(directory, scratch, args.duration, args.repeat, args.profile)
-            durations = [args.duration] + ([args.memory_duration] if args.memory_duration else [])
+            if not args.skip_speed:
+                speed(directory, scratch, args.duration, args.repeat, args.profile)
+            durations = sorted({args.duration, *args.memory_durations})
             memory(directory, scratch, durations)
         finally:
             shutil.rmtree(scratch, ignore_errors=True)
