@@ -40,6 +40,7 @@ from theodolite_comp.procedure.calibration_record import CalibrationRecord
 from theodolite_comp.procedure.chunked_compensation import ChunkedCompensation
 from theodolite_comp.procedure.compensation_options import CompensationOptions, InMissionEstimation
 from theodolite_comp.procedure.in_mission import (
+    CAUSAL,
     MODES,
     SMOOTHED,
     InMissionReport,
@@ -271,7 +272,13 @@ def _mission_stream(
     """The in-mission estimate to feed (None: off, or no calibration)."""
     if mode == "off" or calibration is None:
         return None
-    return settings_stream(calibration, replace(settings, in_mission=True), keep_windows=True)
+    # Each mode keeps what it asks for of every window: the evidence, or the causal estimate.
+    return settings_stream(
+        calibration,
+        replace(settings, in_mission=True),
+        keep_windows=mode == SMOOTHED,
+        keep_history=mode == CAUSAL,
+    )
 
 
 def _compensate_in_chunks(

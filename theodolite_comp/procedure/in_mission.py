@@ -228,6 +228,10 @@ class InMissionStream:
         options: The estimator's settings.
         keep_windows: Keep every window's evidence (needed for the smoothed mode;
             the node keeps none).
+        keep_history: Keep the causal estimate of every window (needed for the
+            causal estimates of a whole record; None: as ``keep_windows``). Either
+            grows with the record's windows, so a long one keeps only what its mode
+            asks for.
     """
 
     def __init__(
@@ -236,12 +240,14 @@ class InMissionStream:
         options: InMissionOptions,
         *,
         keep_windows: bool = False,
+        keep_history: bool | None = None,
         constants: Calibration | None = None,
         noise: MeasurementNoise | None = None,
     ) -> None:
         self.prior = prior
         self.options = options
         self.keep_windows = keep_windows
+        self.keep_history = keep_windows if keep_history is None else keep_history
         #: The calibration the estimate is applied over: its constants and clock offset.
         self.constants = constants
         #: One reading's random errors: what a window's noise is checked against (None: not).
@@ -367,7 +373,7 @@ class InMissionStream:
         self._total = self._total.plus(evidence)
         self._last = index
         self._history.append((index + 1, self._forward))
-        if not self.keep_windows and len(self._history) > 4:
+        if not self.keep_history and len(self._history) > 4:
             del self._history[1:-3]
         if self.keep_windows:
             self._windows.append((index, evidence))
@@ -499,6 +505,7 @@ def stream_for(
     candidates: Sequence[str] | None = None,
     *,
     keep_windows: bool = False,
+    keep_history: bool | None = None,
     noise: MeasurementNoise | None = None,
 ) -> InMissionStream:
     """The in-mission estimator of a calibration: its terms and ``candidates`` (None: the
@@ -510,6 +517,7 @@ def stream_for(
         prior,
         options,
         keep_windows=keep_windows,
+        keep_history=keep_history,
         constants=without_motion(calibration),
         noise=noise,
     )
@@ -532,7 +540,11 @@ def in_mission_candidates(settings: Settings) -> tuple[str, ...] | None:
 
 
 def settings_stream(
-    calibration: Calibration | None, settings: Settings, *, keep_windows: bool
+    calibration: Calibration | None,
+    settings: Settings,
+    *,
+    keep_windows: bool,
+    keep_history: bool | None = None,
 ) -> InMissionStream | None:
     """The in-mission estimator the settings ask for under a calibration (None: off, or no
     calibration in force)."""
@@ -543,6 +555,7 @@ def settings_stream(
         in_mission_options(settings),
         in_mission_candidates(settings),
         keep_windows=keep_windows,
+        keep_history=keep_history,
         noise=MeasurementNoise.from_arcsec(
             settings.theodolite_noise_arcsec, settings.attitude_noise_arcsec
         ),
