@@ -74,6 +74,9 @@ FIX_LAG_S = 30.0
 #: The record kept behind the last epoch taken, s (measurements stamped a little out of
 #: order find it).
 LOOKBACK_S = 10.0
+#: Attitude read past the last measurement taken before the record behind it is let go
+#: anyway, s (the measurements stopped; any that come later may lag this much).
+SILENCE_S = 60.0
 #: Measurements waiting at most (for attitude or fixes that have not come).
 MAX_WAITING = 8 * CHUNK_MEASUREMENTS
 
@@ -320,6 +323,7 @@ class ChunkedCompensation:
         self._feed: list[MissionSamples] = []
         self._fed_rows = 0
         self._last_fed_ns: int | None = None
+        self._last_taken_ns: int | None = None
 
     def add(
         self,
@@ -376,6 +380,7 @@ class ChunkedCompensation:
 
     def _take(self) -> list[Taken]:
         if not self._waiting:
+            self._let_go(None)
             return []
         waiting = _joined_measurements(self._waiting)
         epochs = measurement_epochs(waiting, self.calibration)
@@ -393,11 +398,27 @@ class ChunkedCompensation:
             if out is not None:
                 taken.append(out)
         if n:
-            behind = int(epochs[n - 1]) - round(LOOKBACK_S * _NS)
-            self.attitude.let_go(behind)
-            if self.track is not None:
-                self.track.let_go(behind)
+            self._last_taken_ns = int(epochs[n - 1])
+        self._let_go(int(epochs[n:].min()) if n < len(waiting) else None)
         return taken
+
+    def _let_go(self, earliest_waiting_ns: int | None) -> None:
+        """Keep what the measurements waiting, and those still to come, may need:
+        LOOKBACK_S behind the earliest waiting, and behind the last taken or, when none
+        has come for SILENCE_S of attitude, behind that (a measurement before what is
+        kept makes the window raise: not streamable)."""
+        newest = self.attitude.newest_ns()
+        if newest is None:
+            return
+        horizon = newest - round(SILENCE_S * _NS)
+        if self._last_taken_ns is not None:
+            horizon = max(horizon, self._last_taken_ns)
+        if earliest_waiting_ns is not None:
+            horizon = min(horizon, earliest_waiting_ns)
+        behind = horizon - round(LOOKBACK_S * _NS)
+        self.attitude.let_go(behind)
+        if self.track is not None:
+            self.track.let_go(behind)
 
     def _piece(self, m: TheodoliteSeries, epochs: IntArray) -> Taken | None:
         margin = round(MARGIN_S * _NS)
