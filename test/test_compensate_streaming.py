@@ -32,6 +32,7 @@ from theodolite_comp.config import load_settings
 from theodolite_comp.io.bag_files import BagReader, BagWriter
 from theodolite_comp.io.bag_reading import read_bag_data
 from theodolite_comp.io.bag_writing import COMPENSATED_TOPIC, write_compensated
+from theodolite_comp.io.cdr_decoding import BAG_TEXT
 from theodolite_comp.procedure.calibration_record import CalibrationRecord
 from theodolite_comp.procedure.compensation_options import (
     CompensationOptions,
@@ -39,6 +40,7 @@ from theodolite_comp.procedure.compensation_options import (
 )
 from theodolite_comp.procedure.in_mission import settings_stream
 from theodolite_comp.procedure.observations import station_track
+from theodolite_comp.procedure.stamp_range import STAMP_FAR
 from theodolite_comp.procedure.stream_compensation import compensate_measurements
 from theodolite_comp.simulation.bag_output import PARAMETERS_FILE, TRUTH_DIR, write_scenario_bag
 from theodolite_comp.simulation.scenario import simulate
@@ -117,7 +119,13 @@ def records(bag: Path) -> list[tuple[int, bytes]]:
 
 
 def whole_record_path(
-    bag: Path, config: Path, calibration: Path, mode: str, out: Path, storage: str = "mcap"
+    bag: Path,
+    config: Path,
+    calibration: Path,
+    mode: str,
+    out: Path,
+    storage: str = "mcap",
+    rate_filter: str = "centred",
 ) -> dict[str, Any]:
     """The outputs as the whole-series path writes them (the module docstring)."""
     settings = load_settings(config)
@@ -131,7 +139,9 @@ def whole_record_path(
     station = None
     if stream is not None and (len(data.gps1 or ()) or len(data.gps2 or ())):
         station = station_track(data.gps1, data.gps2, data.attitude, settings)
-    options = replace(CompensationOptions.from_settings(settings), max_attitude_gap=0.2)
+    options = replace(
+        CompensationOptions.from_settings(settings), max_attitude_gap=0.2, rate_filter=rate_filter
+    )
     batch = compensate_measurements(
         data.theodolite,
         data.attitude,
@@ -146,6 +156,7 @@ def whole_record_path(
         "status": batch.status_counts,
         "invalid_reasons": batch.counts,
         "excluded": data.attitude.exclusion_counts(),
+        "read": data.altered,
         "in_mission": stream.report("smoothed").samples_used if stream is not None else None,
     }
 
@@ -215,6 +226,37 @@ def with_gps_dropout(src: Path, dst: Path) -> Path:
     return dst
 
 
+def with_far_stamps(src: Path, dst: Path) -> Path:
+    """A copy whose first attitude sample and first GPS fix are stamped at 0 s (a clock not
+    yet set), whose last measurement is stamped ten days late (all in stamp order, so the
+    record can be streamed), and one of whose frame ids is too long (cut, counted)."""
+    with BagReader(src) as reader:
+        last = reader.topics()[THEO][1] - 1
+    k: dict[str, int] = {}
+
+    def stamped(message: Any, sec: int) -> Any:
+        header = dataclasses.replace(message.header, stamp=dataclasses.replace(
+            message.header.stamp, sec=sec, nanosec=0))  # fmt: skip
+        return dataclasses.replace(message, header=header)
+
+    with BagReader(src) as reader, BagWriter(dst) as writer:
+        deserialize = reader.deserializer()
+        for topic, msgtype, log_time, raw in reader.raw_messages():
+            i = k[topic] = k.get(topic, -1) + 1
+            message = deserialize(raw, msgtype)
+            if topic in (ATT, GPS1) and i == 0:
+                writer.write(topic, msgtype, log_time, stamped(message, 0))
+            elif topic == THEO and i == last:
+                late = message.header.stamp.sec + 10 * 86_400
+                writer.write(topic, msgtype, log_time, stamped(message, late))
+            elif topic == THEO and i == 300:
+                header = dataclasses.replace(message.header, frame_id="F" * 1000)
+                writer.write(topic, msgtype, log_time, dataclasses.replace(message, header=header))
+            else:
+                writer.write_raw(topic, msgtype, log_time, raw)
+    return dst
+
+
 def with_attitude_swapped(src: Path, dst: Path) -> Path:
     """A copy where two attitude samples trade places: stamps out of order in the bag."""
     with BagReader(src) as reader:
@@ -247,6 +289,8 @@ CASES = [
     ("bad samples causal sqlite3", "bad", "causal", "sqlite3"),
     ("gps dropout", "dropout", "smoothed", "mcap"),
     ("attitude out of order", "swapped", "smoothed", "mcap"),
+    ("far stamps", "far", "smoothed", "mcap"),
+    ("far stamps causal", "far", "causal", "mcap"),
 ]
 
 
@@ -268,6 +312,8 @@ def test_outputs_are_the_whole_record_paths_bytes(
         bag = with_attitude_swapped(world.mission, tmp_path / "swapped")
     elif which == "dropout":
         bag = with_gps_dropout(world.mission, tmp_path / "dropout")
+    elif which == "far":
+        bag = with_far_stamps(world.mission, tmp_path / "far")
     elif storage == "sqlite3":
         bag = copied(bags[which], tmp_path / "copy", storage)
     else:
@@ -288,10 +334,38 @@ def test_outputs_are_the_whole_record_paths_bytes(
     assert summary["status"] == expected["status"]
     assert summary["invalid_reasons"] == expected["invalid_reasons"]
     assert summary["excluded"] == expected["excluded"]
+    assert summary["read"] == expected["read"]
     if mode != "off":
         assert summary["in_mission"]["samples_used"] == expected["in_mission"] > 0
     if which == "bad":
         assert summary["status"]["invalid"] > 0 and len(summary["excluded"]) >= 3
+    if which == "far":
+        assert summary["excluded"][f"{ATT}: {STAMP_FAR}"] == 1
+        assert summary["invalid_reasons"][STAMP_FAR] == 1
+        assert summary["read"] == {f"{THEO}: {BAG_TEXT.cut_note('header.frame_id')}": 1}
+
+
+def test_the_causal_rate_filter_is_read_whole_with_its_own_answers(
+    world: World, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    expected = whole_record_path(
+        world.mission, world.config, world.calibration, "smoothed", tmp_path / "whole",
+        rate_filter="causal",
+    )  # fmt: skip
+    whole_record_path(
+        world.mission, world.config, world.calibration, "smoothed", tmp_path / "centred"
+    )
+    summary, err = compensate(
+        capsys, world.mission, world, tmp_path / "out", "--rate-filter", "causal"
+    )
+    assert "--rate-filter causal is not taken in parts" in err
+    assert "the bag is read whole" in err
+    assert summary["rate_filter"] == "causal"
+    want, got = records(tmp_path / "whole"), records(tmp_path / "out")
+    assert len(got) == len(want) == expected["measurements"]
+    assert got == want
+    # The filters' answers differ: the reference is the causal one's, not the centred.
+    assert records(tmp_path / "centred") != want
 
 
 def _traced_peak(capsys: pytest.CaptureFixture[str], bag: Path, world: World, out: Path) -> int:

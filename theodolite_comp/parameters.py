@@ -7,15 +7,30 @@ shared by every node and the command line (CONTRACT.md, "Configuration"); the
 others belong to one node's section. ``config/theodolite_comp.yaml`` documents
 each of them.
 
-A leaf: it imports nothing of the package, and no ROS, so that the method,
-the configuration and the nodes can all read it.
+A leaf: it imports nothing of the package but the text rule (`stored_text`),
+and no ROS, so that the method, the configuration and the nodes can all read it.
 """
 
 from __future__ import annotations
 
 import math
+import reprlib
 from dataclasses import dataclass, replace
 from typing import Literal
+
+from theodolite_comp.stored_text import NAME_LENGTH, text_problem
+
+#: How much of a bad value a message shows: a file may hold a list of a million lists.
+_SHOWN = reprlib.Repr()
+_SHOWN.maxlevel = 3
+_SHOWN.maxlist = _SHOWN.maxtuple = _SHOWN.maxdict = 10
+_SHOWN.maxstring = _SHOWN.maxother = 80
+
+
+def shown(value: object) -> str:
+    """``repr(value)`` cut to a line's worth (nested and long values abridged with ``...``)."""
+    return _SHOWN.repr(value)
+
 
 #: The parameter file's section of the keys every node and the command line share.
 SHARED_SECTION = "/**"
@@ -32,6 +47,9 @@ ESTIMATORS: tuple[str, ...] = ("auto", "segmented", "joint")
 HEADING_ESTIMATORS: tuple[str, ...] = ("mean", "rms")
 #: The attitude inputs a node may subscribe to (key ``attitude_source``).
 ATTITUDE_SOURCES: tuple[str, ...] = ("attitude", "imu")
+#: The attitude rates' local fits (key ``rate_filter``, option ``--rate-filter``): one-sided,
+#: from the attitude up to the measurement's bracket, or centred on it.
+RATE_FILTERS: tuple[str, ...] = ("causal", "centred")
 
 #: Names a motion term may have: "<axis>:<regressor>" (theodolite_comp.method.motion_terms).
 MOTION_AXES: tuple[str, ...] = ("roll", "pitch", "heading")
@@ -107,6 +125,9 @@ class ParameterEntry:
     choices: tuple[str, ...] = ()
     length: int | None = None
     non_empty: bool = False  # strings, and each string of a list
+    #: Text the records carry into the database (a name, or a target id quoted in a
+    #: message): the text rule both backends share, `NAME_LENGTH` for a string.
+    stored: bool = False
     section: str = SHARED_SECTION
     #: Read when the node starts only (a subscription's type or depth, a timer, a
     #: start-up action): a node declares it read-only, so `param set` is refused.
@@ -126,7 +147,7 @@ class ParameterEntry:
             return (
                 None
                 if isinstance(value, bool)
-                else f"{self.name} must be true or false, got {value!r}"
+                else f"{self.name} must be true or false, got {shown(value)}"
             )
         if self.kind == "string":
             return self._string_problem(value)
@@ -134,22 +155,28 @@ class ParameterEntry:
 
     def _integer_problem(self, value: object) -> str | None:
         if isinstance(value, bool) or not isinstance(value, int):
-            return f"{self.name} must be an integer, got {value!r}"
+            return f"{self.name} must be an integer, got {shown(value)}"
         if self.bounds is not None and not self.bounds.contains(value):
-            return f"{self.name} must be an integer {self.bounds}, got {value!r}"
+            return f"{self.name} must be an integer {self.bounds}, got {shown(value)}"
         return None
 
     def _list_problem(self, value: object) -> str | None:
         if not isinstance(value, list | tuple):
-            return f"{self.name} must be a list of {self._elements()}, got {value!r}"
+            return f"{self.name} must be a list of {self._elements()}, got {shown(value)}"
         if self.length is not None and len(value) != self.length:
             return f"{self.name} must have {self.length} elements, got {len(value)}"
         if self.kind == "string_list":
             valid = all(isinstance(v, str) and (v or not self.non_empty) for v in value)
-            return (
-                None
-                if valid
-                else f"{self.name} must be a list of {self._elements()}, got {list(value)!r}"
+            if not valid:
+                return f"{self.name} must be a list of {self._elements()}, got {shown(list(value))}"
+            problems = (text_problem(v) if self.stored else None for v in value)
+            return next(
+                (
+                    f"{self.name}[{i}] must be text the database can store: {p}"
+                    for i, p in enumerate(problems)
+                    if p is not None
+                ),
+                None,
             )
         reasons = (
             _double_problem(f"{self.name}[{i}]", v, self.bounds) for i, v in enumerate(value)
@@ -163,13 +190,15 @@ class ParameterEntry:
 
     def _string_problem(self, value: object) -> str | None:
         if not isinstance(value, str):
-            return f"{self.name} must be a string, got {value!r}"
+            return f"{self.name} must be a string, got {shown(value)}"
         if self.choices and value not in self.choices:
             names = [repr(c) for c in self.choices]
             expected = " or ".join(names) if len(names) == 2 else f"one of {', '.join(names)}"
-            return f"{self.name} must be {expected}, got {value!r}"
+            return f"{self.name} must be {expected}, got {shown(value)}"
         if self.non_empty and not value:
-            return f"{self.name} must be a non-empty string, got {value!r}"
+            return f"{self.name} must be a non-empty string, got {shown(value)}"
+        if self.stored and (problem := text_problem(value, NAME_LENGTH)) is not None:
+            return f"{self.name} must be text the database can store: {problem}"
         return None
 
 
@@ -179,11 +208,11 @@ def _double_problem(name: str, value: object, bounds: Bounds | None) -> str | No
         hint = (
             f" (write {value}.0)" if isinstance(value, int) and not isinstance(value, bool) else ""
         )
-        return f"{name} must be a double, got {value!r}{hint}"
+        return f"{name} must be a double, got {shown(value)}{hint}"
     if not math.isfinite(value):
-        return f"{name} must be finite, got {value!r}"
+        return f"{name} must be finite, got {shown(value)}"
     if bounds is not None and not bounds.contains(value):
-        return f"{name} must be {bounds}, got {value!r}"
+        return f"{name} must be {bounds}, got {shown(value)}"
     return None
 
 
@@ -215,6 +244,7 @@ SHARED: tuple[ParameterEntry, ...] = (
         None,
         "Cooperative target ids (parallel arrays).",
         non_empty=True,
+        stored=True,
     ),
     ParameterEntry(
         "target_latitudes",
@@ -530,10 +560,25 @@ CALIBRATION_NODE: tuple[ParameterEntry, ...] = _of(
         "ROS time (s) of the mission start: the procedure finalizes by then (0 = no deadline).",
         bounds=closed(0.0, 1e10),
     ),
-    ParameterEntry("campaign", "string", "pre_mission", "Database campaign of the records."),
-    ParameterEntry("run", "string", "", "Database run of the records ('' = the calibration id)."),
-    ParameterEntry("ship_id", "string", "", "Ship id stored with the records."),
-    ParameterEntry("device_id", "string", "", "Theodolite id stored with the records."),
+    ParameterEntry(
+        "campaign",
+        "string",
+        "pre_mission",
+        "Database campaign of the records.",
+        non_empty=True,
+        stored=True,
+    ),
+    ParameterEntry(
+        "run",
+        "string",
+        "",
+        "Database run of the records ('' = the calibration id).",
+        stored=True,
+    ),
+    ParameterEntry("ship_id", "string", "", "Ship id stored with the records.", stored=True),
+    ParameterEntry(
+        "device_id", "string", "", "Theodolite id stored with the records.", stored=True
+    ),
     ParameterEntry(
         "tick_period_s",
         "double",
@@ -568,6 +613,15 @@ COMPENSATION_NODE: tuple[ParameterEntry, ...] = _of(
         "Answer a measurement newer than the latest attitude at once, extrapolating the "
         "attitude up to this far (s; 0 = wait for the attitude sample after it).",
         bounds=closed(0.0, 0.1),
+    ),
+    ParameterEntry(
+        "rate_filter",
+        "string",
+        "causal",
+        "Attitude rates and accelerations for motion terms in them: 'causal' (a one-sided fit "
+        "up to the attitude sample after the measurement: no wait) or 'centred' (the offline "
+        "fit: waits 0.3 s of attitude after each measurement).",
+        choices=RATE_FILTERS,
     ),
     ParameterEntry(
         "max_attitude_gap",

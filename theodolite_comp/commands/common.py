@@ -5,14 +5,17 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import re
 import sys
+import tempfile
 from collections import Counter
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any, TextIO
 
 from theodolite_comp.config import Settings, load_settings
+from theodolite_comp.database import UnreadableRow
 from theodolite_comp.errors import BagError, InputError
 from theodolite_comp.io.bag_files import check_new_path
 from theodolite_comp.io.bag_reading import TopicNames
@@ -123,6 +126,14 @@ def report_sample_exclusions(command: str, counts: Mapping[str, int]) -> None:
         print(f"{command}: {count} {topic} sample(s) not used: {reason}", file=sys.stderr)
 
 
+def report_reading(command: str, altered: Mapping[str, int]) -> None:
+    """One stderr line per "topic: what" count of messages read bounded or left out
+    (`BagData.altered`)."""
+    for key, count in altered.items():
+        topic, _, what = key.partition(": ")
+        print(f"{command}: {count} {topic} message(s): {what}", file=sys.stderr)
+
+
 def report_exclusions(command: str, observations: ObservationSet, attitude: AttitudeSeries) -> None:
     """The measurements not used by reason, the samples not used by topic and reason, on stderr.
 
@@ -146,6 +157,14 @@ def report_out_of_order(command: str, attitude: AttitudeSeries) -> None:
         )
 
 
+def report_unreadable_rows(command: str, rows: Iterable[UnreadableRow]) -> int:
+    """Name on stderr each stored row a read skipped (and why); return how many."""
+    shown = list(rows)
+    for row in shown:
+        print(f"{command}: skipped {row.describe()}", file=sys.stderr)
+    return len(shown)
+
+
 def human_stream(args: argparse.Namespace) -> TextIO:
     """Where the human summary goes: stderr when --json writes to stdout ('-'), else stdout.
 
@@ -155,12 +174,25 @@ def human_stream(args: argparse.Namespace) -> TextIO:
 
 
 def write_json(document: Any, target: str | Path) -> None:
-    """JSON to a file ("-" = stdout); NaN written as null."""
+    """JSON to a file ("-" = stdout); NaN written as null.
+
+    The file is written whole or not at all (a full disk leaves no empty file):
+    to a temporary file beside it, then renamed over it.
+    """
     text = json.dumps(_nan_to_none(document), indent=2, sort_keys=False) + "\n"
     if str(target) == "-":
         sys.stdout.write(text)
-    else:
-        Path(target).write_text(text, encoding="utf-8")
+        return
+    path = Path(os.path.realpath(target))  # a link to the file: the file is replaced
+    mode = path.stat().st_mode & 0o777 if path.is_file() else 0o644
+    fd, temporary = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as handle:
+            handle.write(text)
+        os.chmod(temporary, mode)
+        os.replace(temporary, path)
+    finally:
+        Path(temporary).unlink(missing_ok=True)
 
 
 def _nan_to_none(value: Any) -> Any:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from functools import partial
 from pathlib import Path
 from typing import TextIO
@@ -21,20 +21,29 @@ from theodolite_comp.commands.common import (
     human_stream,
     record_summary,
     report_out_of_order,
+    report_reading,
     report_sample_exclusions,
+    report_unreadable_rows,
     settings_of,
     topics_of,
     write_json,
 )
 from theodolite_comp.config import Settings
 from theodolite_comp.database import RegressionDatabase, mask_url
-from theodolite_comp.database.store_retry import keep_unstored, store_or_keep
+from theodolite_comp.database.store_retry import (
+    KeepError,
+    StoreOutcome,
+    keep_dirs_of,
+    keep_unstored,
+    store_or_keep,
+)
 from theodolite_comp.errors import DatabaseError, InputError
 from theodolite_comp.io.bag_chunks import bag_chunks
 from theodolite_comp.io.bag_files import BagReader, BagWriter, check_new_path
-from theodolite_comp.io.bag_reading import chosen_topics, read_bag_data
+from theodolite_comp.io.bag_reading import ChosenTopics, Progress, chosen_topics, read_bag_data
 from theodolite_comp.io.bag_writing import COMPENSATED_TOPIC, COMPENSATED_TYPE, write_compensated
 from theodolite_comp.io.provenance import Provenance, attach_provenance
+from theodolite_comp.parameters import RATE_FILTERS
 from theodolite_comp.procedure.attitude_window import AttitudeWindow, NotStreamableError
 from theodolite_comp.procedure.calibration_record import CalibrationRecord
 from theodolite_comp.procedure.chunked_compensation import ChunkedCompensation
@@ -55,8 +64,9 @@ from theodolite_comp.procedure.mission_record import (
     mission_record_id,
 )
 from theodolite_comp.procedure.observations import station_track
-from theodolite_comp.procedure.series import AttitudeSeries, require_plausible_units
-from theodolite_comp.procedure.stream_compensation import compensate_measurements, needs_rates
+from theodolite_comp.procedure.series import AttitudeSeries, IntArray, require_plausible_units
+from theodolite_comp.procedure.stamp_range import EVERY_STAMP, StampRange, stamp_range
+from theodolite_comp.procedure.stream_compensation import compensate_measurements, takes_rates
 from theodolite_comp.progress import ProgressLine
 
 
@@ -90,6 +100,14 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         choices=("linearized", "exact"),
         default="linearized",
         help="Eq. 6/16 linearized (default) or recomputed with the corrected attitude",
+    )
+    p.add_argument(
+        "--rate-filter",
+        choices=RATE_FILTERS,
+        default="centred",
+        help="the attitude rates' local fit for motion terms in them and the outputs' stddev: "
+        "'centred' (default: symmetric, the offline best) or 'causal' (one-sided up to the "
+        "attitude sample after each measurement: the compensation node's default, its answers)",
     )
     p.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
     p.add_argument(
@@ -129,7 +147,10 @@ def calibration_in_force(args: argparse.Namespace) -> CalibrationRecord | None:
         except OSError as err:
             msg = f"--calibration {args.calibration}: {err.strerror}"
             raise InputError(msg) from err
-        except json.JSONDecodeError as err:
+        except RecursionError:
+            msg = f"--calibration {args.calibration}: JSON nested too deeply to read"
+            raise InputError(msg) from None
+        except ValueError as err:  # JSONDecodeError, or an integer of over 4300 digits
             msg = f"--calibration {args.calibration}: not JSON ({err})"
             raise InputError(msg) from err
         record = CalibrationRecord.from_json_dict(document)
@@ -143,6 +164,8 @@ def calibration_in_force(args: argparse.Namespace) -> CalibrationRecord | None:
     url = database_url_of(args)
     with RegressionDatabase(url) as db:
         in_force = db.latest_in_force()
+        # A newer row no record can be made of is passed over for the newest good one.
+        report_unreadable_rows("compensate", db.unreadable_rows)
     if in_force is None:
         print(
             f"compensate: no calibration in force in {mask_url(url)}: measurements are "
@@ -164,6 +187,7 @@ def compensation_provenance(
     topics = topics_of(args)
     options = {
         "method": args.method,
+        "rate_filter": args.rate_filter,
         "in_mission": args.in_mission_mode,
         "max_attitude_gap_s": args.max_attitude_gap,
         "storage": args.storage,
@@ -179,6 +203,11 @@ def compensation_provenance(
     )
 
 
+def _known_urls(settings: Settings, args: argparse.Namespace) -> tuple[str, str]:
+    """The database URLs the provenance may quote, to be masked in it."""
+    return (settings.database_url, args.database_url or "")
+
+
 @dataclass(frozen=True)
 class _Compensated:
     """What a run wrote and found, for its summary."""
@@ -192,6 +221,7 @@ class _Compensated:
     stream: InMissionStream | None = None
     station: bool = False
     attitude: AttitudeSeries | None = None  # the whole record, when read whole
+    read: dict[str, int] = field(default_factory=dict)  # "topic: what" -> messages altered
 
 
 def run(args: argparse.Namespace) -> int:
@@ -205,6 +235,7 @@ def run(args: argparse.Namespace) -> int:
         CompensationOptions.from_settings(settings),
         method=args.method,
         max_attitude_gap=args.max_attitude_gap,
+        rate_filter=args.rate_filter,
     )
     try:
         done = _compensate_in_chunks(args, settings, calibration, options)
@@ -257,8 +288,10 @@ def run(args: argparse.Namespace) -> int:
                 "status": counts,
                 "invalid_reasons": done.invalid_reasons,
                 "excluded": done.excluded,
+                "read": done.read,
                 "calibration_id": calibration.calibration_id if calibration else "",
                 "method": args.method,
+                "rate_filter": args.rate_filter,
                 "in_mission": mission,
             },
             args.json,
@@ -308,15 +341,27 @@ def _compensate_bag(
     """`_compensate_in_chunks` of an open bag (read once per pass)."""
     stream = _mission_stream(settings, calibration, args.in_mission_mode)
     chosen = chosen_topics(reader, Path(args.bag), topics_of(args), read_gps=stream is not None)
+    rates = takes_rates(calibration, stream)
+    if rates and options.rate_filter != "centred":
+        # The one-sided fit is not computed on the whole record's grid in parts.
+        msg = f"--rate-filter {options.rate_filter} is not taken in parts"
+        raise NotStreamableError(msg)
+    with ProgressLine("compensate: stamps", not args.quiet) as reading:
+        kept, altered, window, far = _stamp_ranges(reader, chosen, rates, reading)
+    report_reading("compensate", altered)
     grid = None
-    if calibration is not None and needs_rates(calibration, stream):
-        with ProgressLine("compensate: attitude", not args.quiet) as reading:
-            steps = AttitudeWindow(chosen.attitude, steps=True)
-            for chunk in bag_chunks(reader, chosen, theodolite=False, gps=False, progress=reading):
-                if chunk.attitude is not None:
-                    steps.add(chunk.attitude)
-            steps.close()
-        grid = steps.summary().grid()
+    if rates:
+        if far:
+            # The first pass took every stamp: its steps are the record's only if none is far.
+            with ProgressLine("compensate: attitude", not args.quiet) as reading:
+                window = AttitudeWindow(chosen.attitude, steps=True, kept=kept[chosen.attitude])
+                for chunk in bag_chunks(
+                    reader, chosen, theodolite=False, gps=False, progress=reading
+                ):
+                    if chunk.attitude is not None:
+                        window.add(chunk.attitude)
+                window.close()
+        grid = window.summary().grid()
         if grid is None:
             msg = "too short an attitude record to take in parts"
             raise NotStreamableError(msg)
@@ -331,13 +376,14 @@ def _compensate_bag(
         settings,
         chosen.attitude,
         grid,
+        kept=kept[chosen.attitude],
         antennas=(chosen.gps[0] is not None, chosen.gps[1] is not None),
     )
     station = False
     if stream is not None:
         first = chunked(feeding=True)
         with ProgressLine("compensate: in-mission estimate", not args.quiet) as feeding:
-            for chunk in bag_chunks(reader, chosen, progress=feeding):
+            for chunk in bag_chunks(reader, chosen, progress=feeding, kept=kept):
                 first.add(chunk.theodolite, chunk.attitude, chunk.fixes)
             first.close()
         _refuse_wrong_units(first)
@@ -356,7 +402,7 @@ def _compensate_bag(
         BagWriter(args.out, storage=args.storage) as writer,
     ):
         writer.add_topic(COMPENSATED_TOPIC, COMPENSATED_TYPE)
-        for chunk in bag_chunks(reader, chosen, gps=False, progress=progress):
+        for chunk in bag_chunks(reader, chosen, gps=False, progress=progress, kept=kept):
             for taken in work.add(chunk.theodolite, chunk.attitude, chunk.fixes):
                 written += write_compensated(
                     writer, taken.measurements, taken.batch, station_frame_id=frame
@@ -366,7 +412,8 @@ def _compensate_bag(
                 writer, taken.measurements, taken.batch, station_frame_id=frame
             )
         _refuse_wrong_units(work)
-        attach_provenance(writer, compensation_provenance(args, calibration))
+        provenance = compensation_provenance(args, calibration)
+        attach_provenance(writer, provenance, _known_urls(settings, args))
     totals = work.totals
     return _Compensated(
         totals.measurements,
@@ -377,7 +424,38 @@ def _compensate_bag(
         (totals.first_stamp_ns or 0, totals.last_stamp_ns or 0),
         stream,
         station,
+        read=altered,
     )
+
+
+def _stamp_ranges(
+    reader: BagReader, chosen: ChosenTopics, steps: bool, progress: Progress
+) -> tuple[dict[str, StampRange], dict[str, int], AttitudeWindow, bool]:
+    """A first pass over the topics the whole record's path reads: each one's stamp range
+    (the range of its stamps, as the whole series take it: :mod:`.stamp_range`), the
+    messages read with something bounded or left out, and the attitude's window of that
+    pass (its steps counted with ``steps``; no stamp excluded as far), and whether the
+    attitude's range leaves a sample out (then those steps are not the record's). Holds
+    the stamps, 8 bytes a message, until the ranges are taken."""
+    stamps: dict[str, list[IntArray]] = {}
+    altered: dict[str, int] = {}
+    window = AttitudeWindow(chosen.attitude, steps=steps, kept=EVERY_STAMP, stamps=True)
+    everything = dict.fromkeys(chosen.fields(), EVERY_STAMP)
+    for chunk in bag_chunks(
+        reader, chosen, progress=progress, altered=altered, kept=everything, stamps=stamps
+    ):
+        if chunk.attitude is not None:
+            window.add(chunk.attitude)
+    window.close()
+    kept = {
+        t: stamp_range(np.concatenate([np.empty(0, np.int64), *parts]))
+        for t, parts in stamps.items()
+        if t != chosen.attitude
+    }
+    kept[chosen.attitude], far = window.stamp_range()
+    for t in chosen.fields():
+        kept.setdefault(t, EVERY_STAMP)  # no message read
+    return kept, altered, window, far
 
 
 def _refuse_wrong_units(work: ChunkedCompensation) -> None:
@@ -399,6 +477,7 @@ def _compensate_whole(
         data = read_bag_data(
             args.bag, topics_of(args), read_gps=stream is not None, progress=reading
         )
+    report_reading("compensate", data.altered)
     require_plausible_units(data.theodolite, data.attitude)
     station = None
     if stream is not None and (len(data.gps1 or ()) or len(data.gps2 or ())):
@@ -421,7 +500,8 @@ def _compensate_whole(
             station_frame_id=str(settings.parameters.get("station_frame_id", "station")),
             progress=writing,
         )
-        attach_provenance(writer, compensation_provenance(args, calibration))
+        provenance = compensation_provenance(args, calibration)
+        attach_provenance(writer, provenance, _known_urls(settings, args))
     stamps = data.theodolite.stamp_ns
     return _Compensated(
         len(data.theodolite),
@@ -433,6 +513,7 @@ def _compensate_whole(
         stream,
         station is not None,
         data.attitude,
+        data.altered,
     )
 
 
@@ -461,6 +542,7 @@ def _store_mission(
     )
     summary["record_id"] = record_id
     url = database_url_of(args)
+    places = keep_dirs_of(url, args.out)
     try:
         with RegressionDatabase(url) as db:
             if db.list(calibration_id=record_id):
@@ -468,19 +550,30 @@ def _store_mission(
                 print(f"mission terms {record_id} already stored in {mask_url(url)}", file=out)
                 return 0
             stored = store_or_keep(
-                db, record, campaign=MISSION_CAMPAIGN, run=record_id, keep_dir=Path.cwd()
+                db, record, campaign=MISSION_CAMPAIGN, run=record_id, keep_dirs=places
             )
-        error, kept = stored.error, stored.kept_in
     except DatabaseError as err:
-        stored, error = None, str(err)
-        kept = keep_unstored(record, campaign=MISSION_CAMPAIGN, run=record_id, directory=Path.cwd())
-    summary["stored"] = stored is not None and stored.stored
-    if stored is not None and stored.stored:
+        try:
+            kept, refusals = keep_unstored(
+                record, campaign=MISSION_CAMPAIGN, run=record_id, directories=places
+            )
+        except KeepError as keep_error:
+            kept, refusals = None, keep_error.refusals
+        stored = StoreOutcome(False, 0, str(err), kept, refusals)
+    summary["stored"] = stored.stored
+    if stored.stored:
         print(f"mission terms stored in {mask_url(url)} as {record_id}", file=out)
         return 0
+    for refusal in stored.refusals:
+        print(f"compensate: not kept in {refusal}", file=sys.stderr)
+    where = (
+        f"kept in {stored.kept_in} (store it later with: theodolite-comp db import "
+        f"{stored.kept_in})"
+        if stored.kept_in is not None
+        else "nor kept in a file (no place took it)"
+    )
     print(
-        f"compensate: mission terms not stored in {mask_url(url)}: {error}; kept in "
-        f"{kept} (store it later with: theodolite-comp db import {kept})",
+        f"compensate: mission terms not stored in {mask_url(url)}: {stored.error}; {where}",
         file=sys.stderr,
     )
     return 1

@@ -22,6 +22,7 @@ from theodolite_comp.commands.common import (
     human_stream,
     record_summary,
     report_exclusions,
+    report_reading,
     settings_of,
     topics_of,
     write_json,
@@ -31,8 +32,9 @@ from theodolite_comp.database import RegressionDatabase, mask_url
 from theodolite_comp.database.exchange import check_name
 from theodolite_comp.database.store_retry import (
     DEFAULT_STORE_TIMEOUT_S,
+    StoreOutcome,
     busy_timeout_for,
-    keep_dir_of,
+    keep_dirs_of,
     store_or_keep,
 )
 from theodolite_comp.errors import EstimationError
@@ -45,11 +47,13 @@ from theodolite_comp.procedure.calibration import (
     record_from_outcome,
     regress,
     sea_state_of,
+    with_sea_state_spikes,
 )
 from theodolite_comp.procedure.calibration_record import CalibrationRecord
 from theodolite_comp.procedure.observations import observe_targets, station_track
 from theodolite_comp.procedure.series import require_plausible_units
 from theodolite_comp.progress import ProgressLine
+from theodolite_comp.stored_text import NAME_LENGTH, check_text
 
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -141,6 +145,8 @@ def _check_options(args: argparse.Namespace) -> None:
         raise ValueError(msg)
     check_name("--campaign", args.campaign)
     check_name("--run", args.run)
+    check_text("--ship-id", args.ship_id, NAME_LENGTH)
+    check_text("--device-id", args.device_id, NAME_LENGTH)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -166,6 +172,7 @@ def run(args: argparse.Namespace) -> int:
             need_gps=True,
             progress=stack.enter_context(ProgressLine("regress: reading bag", not args.quiet)),
         )
+        report_reading("regress", data.altered)
         require_plausible_units(data.theodolite, data.attitude, data.gps1, data.gps2)
         track = station_track(data.gps1, data.gps2, data.attitude, settings)
         observations = observe_targets(data.theodolite, data.attitude, track, settings)
@@ -199,31 +206,57 @@ def run(args: argparse.Namespace) -> int:
         else:
             record = record_from_outcome(outcome, decision="accepted", conditions=conditions)
             status = 0
-        stored = None
-        if db is not None:
-            json_file = None if args.json in (None, "-") else Path(args.json)
-            stored = store_or_keep(
-                db,
-                record,
-                campaign=args.campaign,
-                run=args.run,
-                keep_dir=keep_dir_of(url, json_file),
-                timeout_s=args.store_timeout,
-            )
-    print(record_summary(record), file=out)
-    if stored is not None and stored.stored:
+        record = with_sea_state_spikes(record, sea, data.attitude.source_topic)
+        # The estimates first: nothing the store does can lose them.
+        print(record_summary(record), file=out)
+        if status:
+            print(f"regress: {record.message}", file=sys.stderr)
+        if args.json and not _json_written(record, args.json):
+            status = 1
+        if db is None:
+            return status
+        json_file = None if args.json in (None, "-") else Path(args.json)
+        stored = store_or_keep(
+            db,
+            record,
+            campaign=args.campaign,
+            run=args.run,
+            keep_dirs=keep_dirs_of(url, json_file),
+            timeout_s=args.store_timeout,
+        )
+    if stored.stored:
         print(f"stored in {mask_url(url)}", file=out)
-    if args.json:
-        write_json(record.to_json_dict(), args.json)
-    if status:
-        print(f"regress: {record.message}", file=sys.stderr)
-    if stored is not None and not stored.stored:
+        return status
+    _report_unstored(url, stored)
+    return 1
+
+
+def _json_written(record: CalibrationRecord, target: str) -> bool:
+    """Write ``--json``; a failure is said, and does not stop the store (nor lose the result)."""
+    try:
+        write_json(record.to_json_dict(), target)
+    except OSError as err:
+        print(f"regress: --json {target} not written: {err.strerror or err}", file=sys.stderr)
+        return False
+    return True
+
+
+def _report_unstored(url: str, stored: StoreOutcome) -> None:
+    """Why the result is not in the database, and where it is kept (each place refused)."""
+    for refusal in stored.refusals:
+        print(f"regress: not kept in {refusal}", file=sys.stderr)
+    head = (
+        f"regress: not stored in {mask_url(url)} after {stored.attempts} attempt(s): {stored.error}"
+    )
+    if stored.kept_in is None:
         print(
-            f"regress: not stored in {mask_url(url)} after {stored.attempts} attempt(s): "
-            f"{stored.error}; the result is kept in {stored.kept_in} "
-            f"(store it later with: theodolite-comp db import {stored.kept_in} "
-            "--database-url URL)",
+            f"{head}; nor kept in a file (no place took it): the estimates printed above "
+            "are all that is left of it",
             file=sys.stderr,
         )
-        status = 1
-    return status
+        return
+    print(
+        f"{head}; the result is kept in {stored.kept_in} (store it later with: "
+        f"theodolite-comp db import {stored.kept_in} --database-url URL)",
+        file=sys.stderr,
+    )

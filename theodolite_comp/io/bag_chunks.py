@@ -26,11 +26,18 @@ from theodolite_comp.io.bag_reading import (
     _floats,
     _theodolite_series,
     _TopicColumns,
+    filed_records,
     refuse_short_topics,
 )
 from theodolite_comp.io.cdr_decoding import Column, Record, Records
 from theodolite_comp.procedure.attitude_window import AttitudePart
-from theodolite_comp.procedure.series import FixSeries, TheodoliteSeries, quaternion_angles
+from theodolite_comp.procedure.series import (
+    FixSeries,
+    IntArray,
+    TheodoliteSeries,
+    quaternion_angles,
+)
+from theodolite_comp.procedure.stamp_range import StampRange
 
 
 @dataclass(frozen=True)
@@ -50,10 +57,18 @@ def bag_chunks(
     gps: bool = True,
     records: int | None = None,
     progress: Progress | None = None,
+    altered: dict[str, int] | None = None,
+    kept: Mapping[str, StampRange] | None = None,
+    stamps: dict[str, list[IntArray]] | None = None,
 ) -> Iterator[BagChunk]:
     """The chosen topics' records of an open bag (the attitude always; the theodolite's
     and the GPS' if asked), `records` (CHUNK_RECORDS) or more of a topic at a time, in bag
-    order; each call reads the bag again.
+    order; each call reads the bag again. ``altered``, when given, gets the messages read
+    with something bounded or left out ("topic: what" -> count, as `read_bag_data`'s) once
+    the bag is read through. ``kept``: each topic's stamp range (:mod:`.stamp_range`, from
+    a first pass), applied to the theodolite's and GPS' parts (the attitude's window takes
+    its own). ``stamps``, when given, gets each topic's header stamps as read (a list of
+    arrays per topic, in bag order).
 
     Raises:
         BagError: The bag is damaged, including when it yields fewer messages of a
@@ -65,39 +80,47 @@ def bag_chunks(
     fields = {t: f for t, f in chosen.fields().items() if t in wanted}
     declared = reader.topics()
     total = sum(declared[t][1] for t in fields)
-    columns = {t: _TopicColumns(reader, t, f) for t, f in fields.items()}
+    columns = {t: _TopicColumns(reader, t, f, chosen.roles.get(t)) for t, f in fields.items()}
     done = 0
     try:
         size = records if records is not None else CHUNK_RECORDS
-        for batch in _raw_batches(reader, list(fields), size):
+        for batch in _raw_batches(reader, columns, size):
             decoded = {t: columns[t].decode(r) for t, r in batch.items() if len(r)}
+            if stamps is not None:
+                for t, cols in decoded.items():
+                    stamps.setdefault(t, []).append(cols["stamp_ns"])
             done += sum(len(r) for r in batch.values())
             for part in _pieces(decoded, size):
-                yield _chunk(chosen, part)
+                yield _chunk(chosen, part, kept or {})
             if progress is not None:
                 progress(done, total)
     except READ_ERRORS as err:
         msg = f"bag {reader.path} is corrupt or truncated: {err}"
         raise BagError(msg) from err
     refuse_short_topics(reader, columns)
+    if altered is not None:
+        altered.update({k: v for c in columns.values() for k, v in c.altered.items()})
     if progress is not None:
         progress(total, total)
 
 
 def _raw_batches(
-    reader: BagReader, topics: list[str], records: int
+    reader: BagReader, columns: dict[str, _TopicColumns], records: int
 ) -> Iterator[Mapping[str, Records]]:
-    """The raw records of `topics`, `records` or more of a topic per batch: an indexed
-    MCAP's chunk by chunk, any other bag's record by record (the same records, in the
-    same order)."""
+    """The raw records of the columns' topics, `records` or more of a topic per batch: an
+    indexed MCAP's chunk by chunk, any other bag's record by record (the same records, in
+    the same order, those `read_bag_data` leaves out left out and counted)."""
+    topics = list(columns)
     batches = reader.record_batches(topics, records)
     if batches is not None:
         yield from batches
         return
     pending: dict[str, list[Record]] = {t: [] for t in topics}
     count = 0
-    for conn, _, raw in reader.connection_messages(topics):
-        pending[conn.topic].append(raw)
+    for topic, raw in filed_records(reader, columns):
+        if raw is None:
+            continue
+        pending[topic].append(raw)
         count += 1
         if count >= records:
             yield pending
@@ -132,14 +155,19 @@ def _pieces(
         }
 
 
-def _chunk(chosen: ChosenTopics, decoded: dict[str, dict[str, Column]]) -> BagChunk:
+def _chunk(
+    chosen: ChosenTopics, decoded: dict[str, dict[str, Column]], kept: Mapping[str, StampRange]
+) -> BagChunk:
     theodolite = decoded.get(chosen.theodolite)
     attitude = decoded.get(chosen.attitude)
     fixes = tuple(
-        _fix_series(decoded[g], g) if g is not None and g in decoded else None for g in chosen.gps
+        _fix_series(decoded[g], g, kept.get(g)) if g is not None and g in decoded else None
+        for g in chosen.gps
     )
     return BagChunk(
-        _theodolite_series(theodolite, chosen.theodolite) if theodolite else None,
+        _theodolite_series(theodolite, chosen.theodolite, kept.get(chosen.theodolite))
+        if theodolite
+        else None,
         _attitude_part(attitude, chosen) if attitude else None,
         (fixes[0], fixes[1]),
     )

@@ -19,7 +19,12 @@ Definitions used here (METHOD.md §6 leaves them to us):
   swing weighs more, as it does in S_R + S_P. The spectra are
   periodograms (Hann window, zero-padded 8x: `scipy.signal.periodogram`'s)
   for even sampling, `scipy.signal.lombscargle` for uneven sampling (time
-  steps differing by more than 1 % of the median step). The peak is refined
+  steps differing by more than 1 % of the median step). Even sampling with a
+  few samples missing (steps of whole median steps, within 1 %; at most
+  `MAX_MISSING_FRACTION` of the grid) is even sampling: the missing samples
+  are filled by linear interpolation. (One excluded sample sent a 300 s
+  record at 50 Hz to Lomb-Scargle: 1 GB and three times the time; its
+  periods agree with the filled periodogram's.) The peak is refined
   by a parabola through the three highest bins. Only periods from
   `min_period_s` up to `max_period_s` and to half the segment length (two
   full swings at least) are searched. The per-axis periods are reported too.
@@ -33,6 +38,12 @@ Definitions used here (METHOD.md §6 leaves them to us):
   `scipy.signal.periodogram` to 1e-9 relative (test/test_sea_state.py
   compares them on simulated and recorded motion; they differ by 1e-12 or
   less in practice).
+
+A sample out of line with its neighbours on one axis (a glitch in range: one
+10° roll sample doubled Ks, :func:`theodolite_comp.method.outliers.spikes`)
+takes no part in that axis' swing or spectrum: it is replaced by the line
+through its neighbours (the time grid stays even), and counted
+(`SeaState.spikes_roll`, `SeaState.spikes_pitch`).
 
 Input angles are radians (REP-103), times seconds; S_R, S_P and Ks are in
 degrees, as in the paper (which reports Ks = 0.76 at sea state 1).
@@ -48,12 +59,16 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from theodolite_comp.errors import EstimationError, InputError
+from theodolite_comp.method.outliers import repaired, spikes
 
 MIN_SAMPLES: Final = 16
 """Fewest samples a segment may have."""
 
 EVEN_SAMPLING_TOLERANCE: Final = 0.01
 """Steps within this fraction of the median step count as even sampling."""
+
+MAX_MISSING_FRACTION: Final = 0.01
+"""An even record missing at most this fraction of its grid's samples is filled in."""
 
 PAD_FACTOR: Final = 8
 """Zero-padding of the periodogram (finer frequency grid for the peak search)."""
@@ -76,6 +91,8 @@ class SeaState:
         pitch_period_s: period of the pitch spectrum's peak alone (NaN if flat).
         method: "periodogram" or "lombscargle".
         samples: number of samples used.
+        spikes_roll: roll samples out of line with their neighbours, left out.
+        spikes_pitch: pitch samples likewise.
     """
 
     ks: float
@@ -86,6 +103,25 @@ class SeaState:
     pitch_period_s: float
     method: str
     samples: int
+    spikes_roll: int = 0
+    spikes_pitch: int = 0
+
+    def exclusions(self, topic: str) -> dict[str, int]:
+        """The spikes left out, "topic: reason" → count (none: empty)."""
+        counts = {f"{topic}: {axis} {SPIKE_REASON}": n for axis, n in self._spikes()}
+        return {k: v for k, v in counts.items() if v}
+
+    def note(self) -> str:
+        """What a result says of the spikes ("" without)."""
+        parts = [f"{n} {axis}" for axis, n in self._spikes() if n]
+        return f"Ks without {' and '.join(parts)} sample(s): {SPIKE_REASON}" if parts else ""
+
+    def _spikes(self) -> tuple[tuple[str, int], tuple[str, int]]:
+        return (("roll", self.spikes_roll), ("pitch", self.spikes_pitch))
+
+
+#: How a spike is counted (docs/offline_tools.md, "Bad samples").
+SPIKE_REASON: Final = "out of line with its neighbours (spike), not used for Ks"
 
 
 def sea_state_ks(swing_roll_deg: float, swing_pitch_deg: float, period_s: float) -> float:
@@ -175,14 +211,21 @@ def estimate_sea_state(
             f"swing periods from {min_period_s:g} s (needs at least two swings of the period)"
         )
 
+    roll_spikes, pitch_spikes = spikes(t, roll), spikes(t, pitch)
+    roll = repaired(t, roll, roll_spikes)
+    pitch = repaired(t, pitch, pitch_spikes)
     roll_d = roll - np.mean(roll)
     pitch_d = pitch - np.mean(pitch)
     s_r = _amplitude_deg(roll_d)
     s_p = _amplitude_deg(pitch_d)
 
     even = bool(np.all(np.abs(steps - median_step) <= EVEN_SAMPLING_TOLERANCE * median_step))
+    filled = None if even else _filled_grid(steps, median_step, roll_d, pitch_d)
+    if filled is not None:
+        even = True
+    on_grid = filled or (roll_d, pitch_d)
     freqs, p_roll, p_pitch = (
-        _even_spectra(roll_d, pitch_d, median_step, 1.0 / longest, 1.0 / shortest)
+        _even_spectra(on_grid[0], on_grid[1], median_step, 1.0 / longest, 1.0 / shortest)
         if even
         else _uneven_spectra(t, roll_d, pitch_d, 1.0 / longest, 1.0 / shortest)
     )
@@ -204,6 +247,8 @@ def estimate_sea_state(
         pitch_period_s=pitch_period,
         method="periodogram" if even else "lombscargle",
         samples=int(t.size),
+        spikes_roll=int(np.count_nonzero(roll_spikes)),
+        spikes_pitch=int(np.count_nonzero(pitch_spikes)),
     )
 
 
@@ -227,6 +272,25 @@ def _as_series(name: str, values: ArrayLike) -> NDArray[np.float64]:
 
 def _amplitude_deg(x: NDArray[np.float64]) -> float:
     return math.degrees(float(np.max(x) - np.min(x)) / 2.0)
+
+
+def _filled_grid(
+    steps: NDArray[np.float64],
+    step: float,
+    roll: NDArray[np.float64],
+    pitch: NDArray[np.float64],
+) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+    """Roll and pitch on their even grid of `step`, missing samples linearly interpolated;
+    None unless every step is a whole number of `step`s and few samples are missing."""
+    whole = np.rint(steps / step)
+    if np.any(whole < 1) or np.any(np.abs(steps - whole * step) > EVEN_SAMPLING_TOLERANCE * step):
+        return None
+    at = np.concatenate([[0.0], np.cumsum(whole)])  # grid index of each sample
+    n = int(at[-1]) + 1
+    if n - roll.size > MAX_MISSING_FRACTION * n:
+        return None
+    grid = np.arange(n, dtype=np.float64)
+    return np.interp(grid, at, roll), np.interp(grid, at, pitch)
 
 
 def _even_spectra(

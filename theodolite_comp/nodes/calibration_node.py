@@ -31,7 +31,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import Imu, NavSatFix
 
 from theodolite_comp.database.service_connection import ServiceConnection
-from theodolite_comp.database.store_retry import keep_dir_of, keep_unstored
+from theodolite_comp.database.store_retry import keep_dirs_of, keep_unstored
 from theodolite_comp.nodes.messages import calibration_state, record_to_result
 from theodolite_comp.nodes.qos import (
     ATTITUDE_DEPTH,
@@ -43,6 +43,7 @@ from theodolite_comp.nodes.qos import (
 from theodolite_comp.nodes.ros_support import (
     ERROR,
     OK,
+    RATES_MODULE,
     WARN,
     Diagnostics,
     NodeParameters,
@@ -51,6 +52,7 @@ from theodolite_comp.nodes.ros_support import (
     batch_subscription,
     changes_settings,
     debug,
+    import_in_background,
     input_values,
     node_specs,
     node_usage,
@@ -58,6 +60,7 @@ from theodolite_comp.nodes.ros_support import (
     shared_settings,
     stamp_ns,
 )
+from theodolite_comp.nodes.serialized import measurement_rows
 from theodolite_comp.procedure.calibration_record import CalibrationRecord
 from theodolite_comp.procedure.calibration_session import (
     CalibrationSession,
@@ -90,6 +93,7 @@ class CalibrationNode(Node):
         super().__init__(NODE_NAME, **kwargs)
         self.params = NodeParameters(self, SPECS, on_change=self._parameters_changed)
         self.settings = shared_settings(self.params)
+        self._rates_import = import_in_background(RATES_MODULE)
         # The session reads the parameters' current values when a calibration starts.
         self._db = ServiceConnection(lambda: self.params["database_url"], self.get_logger().error)
         self.session = CalibrationSession(
@@ -114,6 +118,7 @@ class CalibrationNode(Node):
             "theodolite/angles",
             self._on_theodolite,
             sensor_qos(THEODOLITE_DEPTH),
+            raw=True,
         )
         if self.params["attitude_source"] == "imu":
             self.create_subscription(Imu, "imu", self._on_imu, sensor_qos(ATTITUDE_DEPTH))
@@ -168,29 +173,18 @@ class CalibrationNode(Node):
         return str(self.params["run"] or self.session.session_id)
 
     # --- inputs ----------------------------------------------------------------
-    def _on_theodolite(self, measurements: list[TheodoliteAngles]) -> None:
-        self._meters["theodolite"].took(self._now(), len(measurements))
+    def _on_theodolite(self, records: list[bytes]) -> None:
+        self._meters["theodolite"].took(self._now(), len(records))
         debug(
             self,
             lambda: (
-                f"theodolite: {len(measurements)} measurement(s) taken"
+                f"theodolite: {len(records)} measurement(s) taken"
                 + (" into the window" if self.session.collecting else " (no calibration running)")
             ),
         )
         if not self.session.collecting:
             return
-        kept = self.session.window.theodolite
-        for m in measurements:
-            if m.target_id:
-                kept.append(
-                    (
-                        stamp_ns(m.header.stamp),
-                        m.target_id,
-                        m.azimuth,
-                        m.elevation,
-                        m.header.frame_id,
-                    )
-                )
+        self.session.window.theodolite.extend(m for m in measurement_rows(records) if m[1])
 
     def _on_attitudes(self, batch: list[ShipAttitude]) -> None:
         self._meters["attitude"].note_batch(len(batch))
@@ -253,18 +247,21 @@ class CalibrationNode(Node):
             self._keep(record)
 
     def _keep(self, record: CalibrationRecord) -> None:
-        """An unstored record goes to a file beside the database (`db import` stores it later)."""
+        """An unstored record goes to a file (beside the database, else the working or the user's
+        state directory: `db import` stores it later)."""
         url = self.params["database_url"]
         try:
-            path = keep_unstored(
+            path, refusals = keep_unstored(
                 record,
                 campaign=self.params["campaign"],
                 run=self._run(),
-                directory=keep_dir_of(url),
+                directories=keep_dirs_of(url),
             )
         except OSError as err:
-            self.get_logger().error(f"record {record.calibration_id} lost: cannot keep it: {err}")
+            self.get_logger().error(f"record {record.calibration_id} lost: {err}")
             return
+        for refusal in refusals:
+            self.get_logger().warning(f"record {record.calibration_id} not kept in {refusal}")
         self.get_logger().warning(
             f"record {record.calibration_id} kept in {path}: "
             f"theodolite-comp db import {path} --database-url URL stores it"

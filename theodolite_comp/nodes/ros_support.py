@@ -13,11 +13,14 @@ import array
 import importlib
 import math
 import os
+import re
+import signal
 import sys
 from collections import deque
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
+from pathlib import Path
 from types import ModuleType
 from typing import Any
 
@@ -35,17 +38,22 @@ from rclpy.exceptions import (
     InvalidParameterValueException,
     ParameterUninitializedException,
 )
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.experimental.events_executor import EventsExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.impl.logging_severity import LoggingSeverity
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
+from rclpy.signals import SignalHandlerOptions
 from rclpy.subscription import Subscription
 from rclpy.utilities import try_shutdown
 
+from theodolite_comp.bounded_yaml import load_bounded_yaml
 from theodolite_comp.config import Settings, settings_from_parameters
+from theodolite_comp.credentials import mask_credentials
 from theodolite_comp.errors import ConfigError
-from theodolite_comp.nodes.node_arguments import wants_help
+from theodolite_comp.nodes.node_arguments import params_files, wants_help
 from theodolite_comp.parameters import NODES, SHARED, ParameterEntry
 
 # Diagnostic levels (bytes in rclpy's DiagnosticStatus).
@@ -71,30 +79,101 @@ def node_usage(node_name: str, about: str, specs: Sequence[ParameterSpec]) -> st
     return "\n".join(lines) + "\n"
 
 
+#: The environment variable that picks a node's executor, and its values.
+EXECUTOR_VARIABLE = "THEODOLITE_COMP_EXECUTOR"
+EXECUTORS = ("events", "single_threaded")
+
+
+def node_executor() -> Callable[[], Executor]:
+    """The executor a node process spins (``THEODOLITE_COMP_EXECUTOR``, default ``events``).
+
+    rclpy's EventsExecutor (rclpy.experimental, C++) costs about 80 µs of CPU per
+    message where the SingleThreadedExecutor, which rebuilds its wait set in Python
+    at every wake, costs about 250 µs (docs/nodes.md, "Executor"); the stock one stays
+    selectable for an rclpy where the experimental one misbehaves.
+
+    Raises:
+        ConfigError: Another value of the variable (named, with those it takes).
+    """
+    choice = os.environ.get(EXECUTOR_VARIABLE, "events") or "events"
+    if choice not in EXECUTORS:
+        msg = f"{EXECUTOR_VARIABLE}={choice!r}: expected one of {', '.join(EXECUTORS)}"
+        raise ConfigError(msg)
+    return EventsExecutor if choice == "events" else SingleThreadedExecutor
+
+
+class StopRequest:
+    """A signal handler that only notes the signal: the spin loop ends at its next turn."""
+
+    def __init__(self) -> None:
+        self.signal = 0
+
+    def __call__(self, signum: int, _frame: object) -> None:
+        self.signal = signum
+
+
+#: The exit status of a node whose ROS arguments rcl refuses (the command line's for bad usage).
+EXIT_BAD_USAGE = 2
+
+
+def rcl_reason(err: Exception) -> str:
+    """rcl's message on one line, without the C source locations it appends (``, at x.c:7``)."""
+    text = " ".join(str(err).split())
+    return re.sub(r", at \S+:\d+", "", text)
+
+
 def run_node(
     factory: Callable[[], Node], args: Sequence[str] | None = None, *, usage: str = ""
 ) -> int:
     """Init, spin one node until shutdown, clean up (the ros2/demos main pattern).
 
     ``--help`` (before any ``--ros-args``) prints ``usage`` and starts nothing.
+    ROS arguments rcl refuses (a ``--params-file`` it cannot parse or open) are
+    said in one line on stderr, and the status is 2.
 
-    SIGINT or SIGTERM shuts rclpy's context down at once, also in the middle of
-    a callback: what that callback or the executor calls next then fails
-    (RCLError "context is invalid"). That is the shutdown, not an error: the
-    node exits with 0. Any error while the context is still up is raised.
+    SIGINT or SIGTERM ends the spin after the callback that is running (rclpy's
+    own handlers, which shut the context down at once, in the middle of a callback,
+    are not installed: the callback then failed on its next publish, and the
+    EventsExecutor logged that as FATAL); the node is then destroyed with its
+    context still up (the compensation node stores its in-mission terms) and the
+    process exits with 0. Any error while the context is still up is raised.
     """
-    if usage and wants_help(sys.argv if args is None else args):
+    argv = sys.argv if args is None else args
+    if usage and wants_help(argv):
         sys.stdout.write(usage)
         return 0
-    rclpy.init(args=list(args) if args is not None else None)
+    program = Path(argv[0]).name if argv else "node"
+    try:
+        executor_class = node_executor()
+        # Read first as the command line reads --config (bounded, one line for any fault):
+        # rcl would log its own error line, then raise a traceback.
+        for path in params_files(argv):
+            load_bounded_yaml(Path(path), "parameter file")
+        rclpy.init(
+            args=list(args) if args is not None else None,
+            signal_handler_options=SignalHandlerOptions.NO,
+        )
+    except ConfigError as err:
+        sys.stderr.write(f"{program}: cannot start: {err}\n")
+        return EXIT_BAD_USAGE
+    except _rclpy.RCLError as err:  # rcl refused its arguments otherwise (a bad remap, ...)
+        sys.stderr.write(f"{program}: cannot start: {rcl_reason(err)}\n")
+        return EXIT_BAD_USAGE
+    stop = StopRequest()
+    signal.signal(signal.SIGINT, stop)
+    signal.signal(signal.SIGTERM, stop)
     node: Node | None = None
     try:
         # The executor before the node: a signal right after the node says
         # "ready" must not interrupt an executor half built (its __del__ then
         # prints a traceback on the way out).
-        executor = SingleThreadedExecutor()
+        executor = executor_class()
         node = factory()
-        rclpy.spin(node, executor)
+        executor.add_node(node)
+        # spin_once in a loop: the EventsExecutor's spin() of rclpy 7.1 runs no timer
+        # and does not return on SIGINT.
+        while node.context.ok() and not stop.signal:
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:
@@ -113,8 +192,11 @@ def batch_subscription(
     topic: str,
     on_batch: Callable[[list[Any]], None],
     qos: QoSProfile,
+    *,
+    raw: bool = False,
 ) -> Subscription:
-    """A subscription whose callback gets every message waiting, oldest first.
+    """A subscription whose callback gets every message waiting, oldest first
+    (``raw``: their CDR bytes, for a batch decoded at once: :mod:`.serialized`).
 
     rclpy's executors take one message per subscription per wait and rebuild
     the wait set in Python each time: a node whose loop takes longer than the
@@ -129,7 +211,7 @@ def batch_subscription(
         assert subscription is not None
         on_batch([msg, *_waiting(subscription, qos.depth)])
 
-    subscription = node.create_subscription(msg_type, topic, on_message, qos)
+    subscription = node.create_subscription(msg_type, topic, on_message, qos, raw=raw)
     return subscription
 
 
@@ -163,6 +245,13 @@ def debug(node: Node, text: Callable[[], str]) -> None:
     logger = node.get_logger()
     if logger.is_enabled_for(LoggingSeverity.DEBUG):
         logger.debug(text())
+
+
+#: What `attitude_derivatives` imports to compute the attitude rates: the compensation
+#: node (outputs' σ, terms in rates) and the calibration node (every window's regression)
+#: import it in the background at start-up, not in their first batch (0.3-1 s, and
+#: seconds on a busy machine: a calibration's first result came 7 s after its window).
+RATES_MODULE = "scipy.signal"
 
 
 def import_in_background(module: str) -> Future[ModuleType]:
@@ -312,6 +401,7 @@ class NodeParameters:
         return current
 
     def _report(self, problem: str) -> None:
+        problem = mask_credentials(problem)  # a database_url's value may be quoted
         self.problems.append(problem)
         self.node.get_logger().error(problem)
 
@@ -329,7 +419,9 @@ class NodeParameters:
         return SetParametersResult(successful=True)
 
     def _refuse(self, reason: str, name: str) -> SetParametersResult:
-        self.node.get_logger().warning(f"refused: {reason}; keeping {self.values[name]!r}")
+        self.node.get_logger().warning(
+            mask_credentials(f"refused: {reason}; keeping {self.values[name]!r}")
+        )
         return SetParametersResult(successful=False, reason=reason)
 
     def _settings_problem(self, params: list[Parameter]) -> str | None:

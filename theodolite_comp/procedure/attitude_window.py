@@ -41,6 +41,7 @@ from theodolite_comp.procedure.series import (
     RecordPlace,
     sorted_attitude_series,
 )
+from theodolite_comp.procedure.stamp_range import StampRange, stamp_range
 
 NS = 1e-9
 #: Samples kept beyond each end of a slice's margin: the grid's interpolation and the
@@ -238,14 +239,26 @@ class AttitudeWindow:
         grid: The whole record's derivative grid (from a first pass), when the rates
             are needed.
         steps: Count the steps between usable samples (a first pass).
+        kept: The record's stamp range (:mod:`.stamp_range`, from a first pass over its
+            stamps); None: the range of each part's own stamps.
+        stamps: Keep every stamp the range is taken of (repeats dropped), for
+            :meth:`stamp_range` (a first pass: 8 bytes a sample; nothing is sliced).
     """
 
     def __init__(
-        self, topic: str, grid: DerivativeGrid | None = None, *, steps: bool = False
+        self,
+        topic: str,
+        grid: DerivativeGrid | None = None,
+        *,
+        steps: bool = False,
+        kept: StampRange | None = None,
+        stamps: bool = False,
     ) -> None:
         self.topic = topic
         self.grid = grid
         self.steps = StepCounts() if steps else None
+        self.kept = kept
+        self._stamps: list[IntArray] | None = [] if stamps else None
         self.units = rule.WrongUnitTally(topic, rule.ATTITUDE)
         self.duplicates = 0
         self.conflicts = 0
@@ -301,7 +314,10 @@ class AttitudeWindow:
             self.topic,
             found=part.found,
             units=self.units,
+            kept=self.kept,
         )
+        if self._stamps is not None:
+            self._stamps += [s.stamp_ns, s.excluded.stamp_ns]
         self.duplicates += s.duplicates_dropped
         self.conflicts += s.conflicts
         self.excluded_counts.update(s.excluded.verdicts.counts())
@@ -319,13 +335,21 @@ class AttitudeWindow:
                 self._reasons.append(reason)
         codes = _recoded(s.excluded.verdicts, tuple(self._reasons))
         ru, hu = self._roll_unwrap(s.roll), self._heading_unwrap(s.heading)
-        if self.steps is not None:
+        if self.steps is not None or self._stamps is not None:
             return  # a first pass: nothing to slice
         self._usable = self._usable.then(_Held(s.stamp_ns, s.roll, s.pitch, s.heading, ru, hu))
         self._excluded = (
             np.concatenate([self._excluded[0], s.excluded.stamp_ns]),
             np.concatenate([self._excluded[1], codes]),
         )
+
+    def stamp_range(self) -> tuple[StampRange, bool]:
+        """The range of the record's stamps, as the whole series takes it, and whether it
+        leaves any sample out (a first pass made with ``stamps``, closed)."""
+        assert self._stamps is not None and self.closed
+        stamps = np.concatenate([np.empty(0, np.int64), *self._stamps])
+        kept = stamp_range(stamps)
+        return kept, bool(kept.outside(stamps).any())
 
     # --- what it holds -------------------------------------------------------------
     def newest_ns(self) -> int | None:

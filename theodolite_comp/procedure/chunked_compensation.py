@@ -52,6 +52,7 @@ from theodolite_comp.procedure.observations import (
     station_track,
 )
 from theodolite_comp.procedure.series import FixSeries, IntArray, TheodoliteSeries
+from theodolite_comp.procedure.stamp_range import StampRange
 from theodolite_comp.procedure.stream_compensation import (
     IN_MISSION_CHUNK,
     CompensatedBatch,
@@ -234,24 +235,24 @@ def _joined(parts: list[FixSeries]) -> FixSeries:
 def _joined_measurements(parts: list[TheodoliteSeries]) -> TheodoliteSeries:
     if len(parts) == 1:
         return parts[0]
-    return TheodoliteSeries(
-        np.concatenate([p.stamp_ns for p in parts]),
-        np.concatenate([p.target_id for p in parts]),
-        np.concatenate([p.azimuth for p in parts]),
-        np.concatenate([p.elevation for p in parts]),
-        np.concatenate([p.frame_id for p in parts]),
-        parts[0].source_topic,
+    return replace(
+        parts[0],
+        stamp_ns=np.concatenate([p.stamp_ns for p in parts]),
+        target_id=np.concatenate([p.target_id for p in parts]),
+        azimuth=np.concatenate([p.azimuth for p in parts]),
+        elevation=np.concatenate([p.elevation for p in parts]),
+        frame_id=np.concatenate([p.frame_id for p in parts]),
     )
 
 
 def _measurement_rows(m: TheodoliteSeries, start: int, stop: int) -> TheodoliteSeries:
-    return TheodoliteSeries(
-        m.stamp_ns[start:stop],
-        m.target_id[start:stop],
-        m.azimuth[start:stop],
-        m.elevation[start:stop],
-        m.frame_id[start:stop],
-        m.source_topic,
+    return replace(
+        m,
+        stamp_ns=m.stamp_ns[start:stop],
+        target_id=m.target_id[start:stop],
+        azimuth=m.azimuth[start:stop],
+        elevation=m.elevation[start:stop],
+        frame_id=m.frame_id[start:stop],
     )
 
 
@@ -292,6 +293,7 @@ class ChunkedCompensation:
         attitude_topic: Named in the attitude's counts.
         grid: The attitude record's derivative grid (:func:`attitude_summary`),
             when the rates are needed.
+        kept: The attitude's stamp range (from a first pass over the record).
         antennas: Which GPS topics the record has (their fixes decide T).
         feeding: The first pass of the in-mission estimate: its terms are fed, nothing
             is compensated.
@@ -306,6 +308,7 @@ class ChunkedCompensation:
         attitude_topic: str,
         grid: DerivativeGrid | None = None,
         *,
+        kept: StampRange | None = None,
         antennas: tuple[bool, bool] = (False, False),
         feeding: bool = False,
     ) -> None:
@@ -313,7 +316,7 @@ class ChunkedCompensation:
         self.options = options
         self.in_mission = in_mission if calibration is not None else None
         self.feeding = feeding and self.in_mission is not None
-        self.attitude = AttitudeWindow(attitude_topic, grid)
+        self.attitude = AttitudeWindow(attitude_topic, grid, kept=kept)
         # Only feeding takes the station's position (applying the estimate does not).
         self.track = TrackWindow(settings, antennas) if self.feeding and any(antennas) else None
         self.totals = MeasurementTotals()

@@ -29,6 +29,7 @@ from theodolite_comp.errors import InputError
 from theodolite_comp.method.attitude import DerivativeGrid, quaternion_to_attitude
 from theodolite_comp.procedure import sample_validation as rule
 from theodolite_comp.procedure.sample_validation import Tally, Verdicts, no_verdicts
+from theodolite_comp.procedure.stamp_range import STAMP_FAR, StampRange, stamp_range
 
 IntArray = NDArray[np.int64]
 FloatArray = NDArray[np.float64]
@@ -44,19 +45,44 @@ class TheodoliteSeries:
     elevation: FloatArray
     frame_id: NDArray[np.str_]
     source_topic: str = "theodolite/angles"
+    #: The topic's stamp range when these are a part of the record (taken from a first
+    #: pass over its stamps); None: they are the record, the range is theirs.
+    kept: StampRange | None = None
 
     def __len__(self) -> int:
         return int(self.stamp_ns.size)
 
     def verdicts(self) -> Verdicts:
-        """Which measurements the rule excludes, and why (sample_validation.THEODOLITE)."""
-        return rule.verdicts(rule.THEODOLITE, (self.azimuth, self.elevation))
+        """Which measurements the rule excludes, and why (sample_validation.THEODOLITE, and
+        stamps far from the others: :mod:`.stamp_range`)."""
+        return _with_far_stamps(
+            self.stamp_ns,
+            rule.verdicts(rule.THEODOLITE, (self.azimuth, self.elevation)),
+            self.kept,
+        )
 
     @property
     def wrong_unit(self) -> tuple[str, ...]:
         """Messages for values out of range in most measurements (a wrong unit)."""
         columns = (self.azimuth, self.elevation)
-        return tuple(rule.wrong_units(self.source_topic, rule.THEODOLITE, columns, self.verdicts()))
+        found = rule.verdicts(rule.THEODOLITE, columns)
+        return tuple(rule.wrong_units(self.source_topic, rule.THEODOLITE, columns, found))
+
+
+def _with_far_stamps(
+    stamp_ns: IntArray, found: Verdicts, kept: StampRange | None = None
+) -> Verdicts:
+    """`found`, with the samples stamped far from the others excluded for that first
+    (outside `kept`, the whole record's range, when these are a part of it)."""
+    tally = Tally(stamp_ns.size)
+    tally.add(STAMP_FAR, _outside(stamp_ns, kept))
+    tally.add_verdicts(found)
+    return tally.verdicts()
+
+
+def _outside(stamp_ns: IntArray, kept: StampRange | None) -> NDArray[np.bool_]:
+    """Per stamp, whether it is outside `kept` (None: the range of these stamps)."""
+    return (kept if kept is not None else stamp_range(stamp_ns)).outside(stamp_ns)
 
 
 #: Why samples sharing a stamp with different values are excluded.
@@ -211,6 +237,7 @@ def sorted_attitude_series(
     *,
     found: Verdicts | None = None,
     units: rule.WrongUnitTally | None = None,
+    kept: StampRange | None = None,
 ) -> AttitudeSeries:
     """Attitude samples sorted by stamp, repeats dropped, the rule applied (all counted).
 
@@ -225,6 +252,8 @@ def sorted_attitude_series(
             their angles.
         units: Where the samples' values are also tallied for a wrong unit (a record
             taken in parts; :class:`~theodolite_comp.procedure.attitude_window.AttitudeWindow`).
+        kept: The record's stamp range, when these are a part of it (from a first pass
+            over its stamps, repeats dropped); None: the range of these stamps.
     """
     pre = found.code if found is not None else np.zeros(stamps.size, dtype=np.uint16)
     out_of_order = int(np.count_nonzero(np.diff(stamps) < 0)) if stamps.size > 1 else 0
@@ -250,6 +279,7 @@ def sorted_attitude_series(
         shared = stamps[1:] == stamps[:-1]
         conflict = np.concatenate([shared, [False]]) | np.concatenate([[False], shared])
     tally = Tally(stamps.size)
+    tally.add(STAMP_FAR, _outside(stamps, kept))
     tally.add(CONFLICTING_STAMP, conflict)
     if found is not None:
         tally.add_verdicts(Verdicts(pre, found.reasons))
@@ -317,9 +347,14 @@ def sorted_fix_series(
     covariance: FloatArray,
     status: NDArray[np.int8],
     topic: str = "",
+    kept: StampRange | None = None,
 ) -> FixSeries:
-    """GPS fixes sorted by stamp; fixes failing sample_validation.FIX dropped and counted."""
-    found = rule.verdicts(rule.FIX, (latitude, longitude, altitude))
+    """GPS fixes sorted by stamp; fixes failing sample_validation.FIX, or stamped far from the
+    others (:mod:`.stamp_range`; outside `kept`, the record's range, for a part of it),
+    dropped and counted."""
+    position = (latitude, longitude, altitude)
+    values = rule.verdicts(rule.FIX, position)
+    found = _with_far_stamps(stamps, values, kept)
     good = found.usable
     order = np.flatnonzero(good)[np.argsort(stamps[good], kind="stable")]
     return FixSeries(
@@ -331,7 +366,7 @@ def sorted_fix_series(
         status=status[order],
         source_topic=topic,
         excluded=found.counts(),
-        wrong_unit=tuple(rule.wrong_units(topic, rule.FIX, (latitude, longitude, altitude), found)),
+        wrong_unit=tuple(rule.wrong_units(topic, rule.FIX, position, values)),
     )
 
 
