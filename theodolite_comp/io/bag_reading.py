@@ -21,7 +21,7 @@ is no record, left out and counted.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -46,6 +46,7 @@ from theodolite_comp.procedure.series import (
     sorted_attitude_series,
     sorted_fix_series,
 )
+from theodolite_comp.procedure.stamp_range import StampRange
 
 
 @dataclass(frozen=True)
@@ -176,8 +177,8 @@ class _TopicColumns:
         self.add(self.pending)
         self.pending.clear()  # the same list: the reading loop holds its append
 
-    def add(self, records: Records) -> None:
-        """Decode `records`, the next ones of the topic, into the columns."""
+    def decode(self, records: Records) -> dict[str, Column]:
+        """The columns of `records`, the next ones of the topic (counted as read)."""
         try:
             decoded = decode_records(records, self.layout, self.paths, self.fallback, BAG_TEXT)
         except AttributeError as err:  # a type without a layout, lacking a field
@@ -194,7 +195,17 @@ class _TopicColumns:
                 raise BagError(msg)
         sec, nanosec = (columns.pop(p) for p in _STAMP)
         columns["stamp_ns"] = sec.astype(np.int64) * 1_000_000_000 + nanosec.astype(np.int64)
-        start, stop = self.read, self.read + decoded.count
+        self.read += decoded.count
+        self.fallback_count += decoded.fallback_count
+        for note, count in decoded.altered.items():
+            self.note(note, count)
+        return columns
+
+    def add(self, records: Records) -> None:
+        """Decode `records`, the next ones of the topic, into the columns."""
+        start = self.read
+        columns = self.decode(records)
+        stop = self.read
         for name, part in columns.items():
             column = self.filled.get(name)
             if column is None:
@@ -202,10 +213,6 @@ class _TopicColumns:
             column = _with_room(column, stop, part, self.declared)
             column[start:stop] = part
             self.filled[name] = column
-        self.read = stop
-        self.fallback_count += decoded.fallback_count
-        for note, count in decoded.altered.items():
-            self.note(note, count)
 
     def skip(self, why: str) -> None:
         """Leave one record out, counted (it is not a message of the topic)."""
@@ -258,6 +265,13 @@ def _read_topics(
     except READ_ERRORS as err:
         msg = f"bag {reader.path} is corrupt or truncated: {err}"
         raise BagError(msg) from err
+    refuse_short_topics(reader, readers)
+    return out, {k: v for c in readers.values() for k, v in c.altered.items()}
+
+
+def refuse_short_topics(reader: BagReader, readers: dict[str, _TopicColumns]) -> None:
+    """Raise BagError when a topic gave fewer messages than the bag's index declares
+    (damage the storage did not flag)."""
     declared = reader.topics()
     short = [
         f"{t} ({c.read} of {declared[t][1]} messages)"
@@ -267,7 +281,6 @@ def _read_topics(
     if short:
         msg = f"bag {reader.path} is corrupt or truncated: read only {', '.join(short)}"
         raise BagError(msg)
-    return out, {k: v for c in readers.values() for k, v in c.altered.items()}
 
 
 def _read_one_by_one(
@@ -282,23 +295,9 @@ def _read_one_by_one(
     # messages, full chunks are decoded and progress is reported.
     step = min(CHUNK_RECORDS, _PROGRESS_EVERY)
     check = step
-    # Of a bag in several files: (topic, time, size, hash of the bytes) -> the first file
-    # holding such a message; the same message in a later file is a copy.
-    first_file: dict[tuple[str, int, int, int], int] | None = (
-        {} if reader.storage_files() > 1 else None
-    )
-    messages = reader.file_messages(list(readers))
-    for done, (file, conn, timestamp, data) in enumerate(messages, start=1):
-        raw: object = data  # typed bytes by rosbags; sqlite3 returns what the column holds
-        if not isinstance(raw, bytes | memoryview):
-            # A sqlite3 `data` of another type (TEXT, a number, NULL): no CDR record.
-            readers[conn.topic].skip(NOT_BYTES)
-        elif first_file is not None and (
-            first_file.setdefault((conn.topic, timestamp, len(raw), hash(bytes(raw))), file) != file
-        ):
-            readers[conn.topic].skip(COPY_IN_ANOTHER_FILE)
-        else:
-            appends[conn.topic](raw)
+    for done, (topic, raw) in enumerate(filed_records(reader, readers), start=1):
+        if raw is not None:
+            appends[topic](raw)
         if done == check:
             check += step
             for columns in readers.values():
@@ -306,6 +305,32 @@ def _read_one_by_one(
                     columns.flush()
             if progress is not None:
                 progress(done, total)
+
+
+def filed_records(
+    reader: BagReader, readers: dict[str, _TopicColumns]
+) -> Iterator[tuple[str, Record | None]]:
+    """Each message of the readers' topics, one by one in bag order, as (topic, its CDR
+    record); None for one left out and counted (`_TopicColumns.skip`): no CDR record, or a
+    copy of a message of an earlier file of the bag."""
+    # Of a bag in several files: (topic, time, size, hash of the bytes) -> the first file
+    # holding such a message; the same message in a later file is a copy.
+    first_file: dict[tuple[str, int, int, int], int] | None = (
+        {} if reader.storage_files() > 1 else None
+    )
+    for file, conn, timestamp, data in reader.file_messages(list(readers)):
+        raw: object = data  # typed bytes by rosbags; sqlite3 returns what the column holds
+        if not isinstance(raw, bytes | memoryview):
+            # A sqlite3 `data` of another type (TEXT, a number, NULL): no CDR record.
+            readers[conn.topic].skip(NOT_BYTES)
+            yield conn.topic, None
+        elif first_file is not None and (
+            first_file.setdefault((conn.topic, timestamp, len(raw), hash(bytes(raw))), file) != file
+        ):
+            readers[conn.topic].skip(COPY_IN_ANOTHER_FILE)
+            yield conn.topic, None
+        else:
+            yield conn.topic, raw
 
 
 def _resolve(present: Iterable[str], name: str) -> str | None:
@@ -320,7 +345,9 @@ def _floats(column: Column) -> FloatArray:
     return column.astype(np.float64, copy=False)
 
 
-def _theodolite_series(cols: dict[str, Column], topic: str) -> TheodoliteSeries:
+def _theodolite_series(
+    cols: dict[str, Column], topic: str, kept: StampRange | None = None
+) -> TheodoliteSeries:
     return TheodoliteSeries(
         stamp_ns=cols["stamp_ns"],
         target_id=cols["target_id"].astype(np.str_, copy=False),
@@ -328,6 +355,7 @@ def _theodolite_series(cols: dict[str, Column], topic: str) -> TheodoliteSeries:
         elevation=_floats(cols["elevation"]),
         frame_id=cols["header.frame_id"].astype(np.str_, copy=False),
         source_topic=topic,
+        kept=kept,
     )
 
 
@@ -346,7 +374,7 @@ def _imu_series(cols: dict[str, Column], topic: str) -> AttitudeSeries:
     return attitude_series_from_quaternions(cols["stamp_ns"], q, topic)
 
 
-def _fix_series(cols: dict[str, Column], topic: str) -> FixSeries:
+def _fix_series(cols: dict[str, Column], topic: str, kept: StampRange | None = None) -> FixSeries:
     return sorted_fix_series(
         cols["stamp_ns"],
         _floats(cols["latitude"]),
@@ -355,6 +383,7 @@ def _fix_series(cols: dict[str, Column], topic: str) -> FixSeries:
         _floats(cols["position_covariance"]).reshape(-1, 9),
         cols["status.status"].astype(np.int8, copy=False),
         topic,
+        kept,
     )
 
 
@@ -399,6 +428,79 @@ def read_attitude(reader: BagReader, names: TopicNames | None = None) -> Attitud
     raise BagError(msg)
 
 
+@dataclass(frozen=True)
+class ChosenTopics:
+    """The topics of a bag the tools read: the theodolite's, the attitude's (ShipAttitude,
+    or else Imu) and the GPS fixes' (None: absent or not read)."""
+
+    theodolite: str
+    attitude: str
+    imu: bool
+    gps: tuple[str | None, str | None]
+    roles: dict[str, str]  # topic -> what it is read as (a key of EXPECTED_TYPES)
+
+    def fields(self) -> dict[str, tuple[str, ...]]:
+        """Topic → the fields read of it."""
+        fields: dict[str, tuple[str, ...]] = {
+            self.theodolite: THEODOLITE_FIELDS,
+            self.attitude: IMU_FIELDS if self.imu else ATTITUDE_FIELDS,
+        }
+        fields.update({g: FIX_FIELDS for g in self.gps if g is not None})
+        return fields
+
+
+def chosen_topics(
+    reader: BagReader,
+    path: Path,
+    topics: TopicNames | None = None,
+    *,
+    need_gps: bool = False,
+    read_gps: bool = True,
+) -> ChosenTopics:
+    """The topics `read_bag_data` reads (its arguments).
+
+    Raises:
+        BagError: The bag lacks a needed topic (named, with the topics it has).
+    """
+    names = topics or TopicNames()
+    present = reader.topics()
+    # Only topics with messages count: an empty one is missing for the tools.
+    usable = {t: v for t, v in present.items() if v[1] > 0}
+    theo = _resolve(usable, names.theodolite)
+    att = _resolve(usable, names.attitude)
+    imu = _resolve(usable, names.imu)
+    gps = (_resolve(usable, names.gps1), _resolve(usable, names.gps2))
+    missing = []
+    if theo is None:
+        missing.append(names.theodolite)
+    if att is None and imu is None:
+        missing.append(f"{names.attitude} (or {names.imu})")
+    if need_gps and gps[0] is None and gps[1] is None:
+        missing.append(f"{names.gps1} or {names.gps2}")
+    if missing:
+        empty = sorted(set(present) - set(usable))
+        msg = (
+            f"bag {path} lacks topic(s) {', '.join(missing)}; it has: "
+            f"{', '.join(sorted(usable)) or 'none'}"
+            + (f" (and, without messages: {', '.join(empty)})" if empty else "")
+        )
+        raise BagError(msg)
+    assert theo is not None
+    att_topic = att if att is not None else imu
+    assert att_topic is not None
+    if not read_gps:
+        gps = (None, None)
+    roles = _roles(
+        reader,
+        theodolite=theo,
+        attitude=att,
+        imu=None if att is not None else imu,
+        gps1=gps[0],
+        gps2=gps[1],
+    )
+    return ChosenTopics(theo, att_topic, att is None, gps, roles)
+
+
 def read_bag_data(
     path: Path | str,
     topics: TopicNames | None = None,
@@ -421,55 +523,18 @@ def read_bag_data(
             the topics it does have); a topic declared without any message
             counts as missing (said so).
     """
-    names = topics or TopicNames()
     with BagReader(path) as reader:
         present = reader.topics()
-        # Only topics with messages count: an empty one is missing for the tools.
-        usable = {t: v for t, v in present.items() if v[1] > 0}
-        theo = _resolve(usable, names.theodolite)
-        att = _resolve(usable, names.attitude)
-        imu = _resolve(usable, names.imu)
-        gps = [_resolve(usable, names.gps1), _resolve(usable, names.gps2)]
-        missing = []
-        if theo is None:
-            missing.append(names.theodolite)
-        if att is None and imu is None:
-            missing.append(f"{names.attitude} (or {names.imu})")
-        if need_gps and gps[0] is None and gps[1] is None:
-            missing.append(f"{names.gps1} or {names.gps2}")
-        if missing:
-            empty = sorted(set(present) - set(usable))
-            msg = (
-                f"bag {Path(path)} lacks topic(s) {', '.join(missing)}; it has: "
-                f"{', '.join(sorted(usable)) or 'none'}"
-                + (f" (and, without messages: {', '.join(empty)})" if empty else "")
-            )
-            raise BagError(msg)
-        assert theo is not None
-        if not read_gps:
-            gps = [None, None]
-        att_topic = att if att is not None else imu
-        assert att_topic is not None
-        roles = _roles(
-            reader,
-            theodolite=theo,
-            attitude=att,
-            imu=None if att is not None else imu,
-            gps1=gps[0],
-            gps2=gps[1],
-        )
-        fields: dict[str, tuple[str, ...]] = {
-            theo: THEODOLITE_FIELDS,
-            att_topic: ATTITUDE_FIELDS if att else IMU_FIELDS,
-        }
-        fields.update({g: FIX_FIELDS for g in gps if g is not None})
+        chosen = chosen_topics(reader, Path(path), topics, need_gps=need_gps, read_gps=read_gps)
+        theo, att_topic, gps = chosen.theodolite, chosen.attitude, chosen.gps
+        fields = chosen.fields()
         total = sum(present[t][1] for t in fields)
         # One pass over the bag for every topic (the storage decodes each chunk once).
-        columns, altered = _read_topics(reader, fields, progress, total, roles)
+        columns, altered = _read_topics(reader, fields, progress, total, chosen.roles)
         attitude = (
-            _attitude_series(columns[att_topic], att_topic)
-            if att is not None
-            else _imu_series(columns[att_topic], att_topic)
+            _imu_series(columns[att_topic], att_topic)
+            if chosen.imu
+            else _attitude_series(columns[att_topic], att_topic)
         )
         data = BagData(
             path=Path(path),

@@ -228,6 +228,10 @@ class InMissionStream:
         options: The estimator's settings.
         keep_windows: Keep every window's evidence (needed for the smoothed mode;
             the node keeps none).
+        keep_history: Keep the causal estimate of every window (needed for the
+            causal estimates of a whole record; None: as ``keep_windows``). Either
+            grows with the record's windows, so a long one keeps only what its mode
+            asks for.
     """
 
     def __init__(
@@ -236,12 +240,14 @@ class InMissionStream:
         options: InMissionOptions,
         *,
         keep_windows: bool = False,
+        keep_history: bool | None = None,
         constants: Calibration | None = None,
         noise: MeasurementNoise | None = None,
     ) -> None:
         self.prior = prior
         self.options = options
         self.keep_windows = keep_windows
+        self.keep_history = keep_windows if keep_history is None else keep_history
         #: The calibration the estimate is applied over: its constants and clock offset.
         self.constants = constants
         #: One reading's random errors: what a window's noise is checked against (None: not).
@@ -254,7 +260,9 @@ class InMissionStream:
         self._total = MissionEvidence.none(k)
         self._last: int | None = None
         start = prior_estimate(prior, PRIOR_NOT_TRACKED, self._forward)
-        self._history: list[tuple[int, InMissionEstimate]] = [(-(2**62), start)]
+        # (first window, the causal estimate from then on, or the evidence it is made of
+        # when first asked for: the smoothed mode never asks).
+        self._history: list[tuple[int, InMissionEstimate | MissionEvidence]] = [(-(2**62), start)]
         self._windows: list[tuple[int, MissionEvidence]] = []
         self._smoothed: dict[int, InMissionEstimate] | None = None
         self._cut = Counter[str]()
@@ -364,9 +372,8 @@ class InMissionStream:
         self._forward = self._forward.scaled(f).plus(evidence)
         self._total = self._total.plus(evidence)
         self._last = index
-        estimate = self._estimate(self._forward)
-        self._history.append((index + 1, estimate))
-        if not self.keep_windows and len(self._history) > 4:
+        self._history.append((index + 1, self._forward))
+        if not self.keep_history and len(self._history) > 4:
             del self._history[1:-3]
         if self.keep_windows:
             self._windows.append((index, evidence))
@@ -374,7 +381,15 @@ class InMissionStream:
     # --- the estimates in force ----------------------------------------------------
     def in_force(self) -> InMissionEstimate:
         """The estimate a measurement of the open window gets (causal)."""
-        return self._history[-1][1]
+        return self._in_history(len(self._history) - 1)
+
+    def _in_history(self, i: int) -> InMissionEstimate:
+        """The causal estimate of history entry i (made once)."""
+        first, entry = self._history[i]
+        if isinstance(entry, MissionEvidence):
+            entry = self._estimate(entry)
+            self._history[i] = (first, entry)
+        return entry
 
     def estimates_for(
         self, stamp_ns: NDArray[np.int64], mode: str = CAUSAL
@@ -390,7 +405,9 @@ class InMissionStream:
         where = np.array([bisect.bisect_right(firsts, int(k)) - 1 for k in np.unique(index)])
         unique, inverse = np.unique(index, return_inverse=True)
         del unique
-        return where[inverse].astype(np.intp), [e for _, e in self._history]
+        return where[inverse].astype(np.intp), [
+            self._in_history(i) for i in range(len(self._history))
+        ]
 
     def _smoothed_estimates(self, wanted: NDArray[np.int64]) -> dict[int, InMissionEstimate]:
         """The two-sided estimate at every wanted window (and every window with evidence)."""
@@ -488,6 +505,7 @@ def stream_for(
     candidates: Sequence[str] | None = None,
     *,
     keep_windows: bool = False,
+    keep_history: bool | None = None,
     noise: MeasurementNoise | None = None,
 ) -> InMissionStream:
     """The in-mission estimator of a calibration: its terms and ``candidates`` (None: the
@@ -499,6 +517,7 @@ def stream_for(
         prior,
         options,
         keep_windows=keep_windows,
+        keep_history=keep_history,
         constants=without_motion(calibration),
         noise=noise,
     )
@@ -521,7 +540,11 @@ def in_mission_candidates(settings: Settings) -> tuple[str, ...] | None:
 
 
 def settings_stream(
-    calibration: Calibration | None, settings: Settings, *, keep_windows: bool
+    calibration: Calibration | None,
+    settings: Settings,
+    *,
+    keep_windows: bool,
+    keep_history: bool | None = None,
 ) -> InMissionStream | None:
     """The in-mission estimator the settings ask for under a calibration (None: off, or no
     calibration in force)."""
@@ -532,6 +555,7 @@ def settings_stream(
         in_mission_options(settings),
         in_mission_candidates(settings),
         keep_windows=keep_windows,
+        keep_history=keep_history,
         noise=MeasurementNoise.from_arcsec(
             settings.theodolite_noise_arcsec, settings.attitude_noise_arcsec
         ),

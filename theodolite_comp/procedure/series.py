@@ -26,10 +26,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from theodolite_comp.errors import InputError
-from theodolite_comp.method.attitude import quaternion_to_attitude
+from theodolite_comp.method.attitude import DerivativeGrid, quaternion_to_attitude
 from theodolite_comp.procedure import sample_validation as rule
 from theodolite_comp.procedure.sample_validation import Tally, Verdicts, no_verdicts
-from theodolite_comp.procedure.stamp_range import STAMP_FAR, far_stamps
+from theodolite_comp.procedure.stamp_range import STAMP_FAR, StampRange, stamp_range
 
 IntArray = NDArray[np.int64]
 FloatArray = NDArray[np.float64]
@@ -45,6 +45,9 @@ class TheodoliteSeries:
     elevation: FloatArray
     frame_id: NDArray[np.str_]
     source_topic: str = "theodolite/angles"
+    #: The topic's stamp range when these are a part of the record (taken from a first
+    #: pass over its stamps); None: they are the record, the range is theirs.
+    kept: StampRange | None = None
 
     def __len__(self) -> int:
         return int(self.stamp_ns.size)
@@ -53,7 +56,9 @@ class TheodoliteSeries:
         """Which measurements the rule excludes, and why (sample_validation.THEODOLITE, and
         stamps far from the others: :mod:`.stamp_range`)."""
         return _with_far_stamps(
-            self.stamp_ns, rule.verdicts(rule.THEODOLITE, (self.azimuth, self.elevation))
+            self.stamp_ns,
+            rule.verdicts(rule.THEODOLITE, (self.azimuth, self.elevation)),
+            self.kept,
         )
 
     @property
@@ -64,12 +69,20 @@ class TheodoliteSeries:
         return tuple(rule.wrong_units(self.source_topic, rule.THEODOLITE, columns, found))
 
 
-def _with_far_stamps(stamp_ns: IntArray, found: Verdicts) -> Verdicts:
-    """`found`, with the samples stamped far from the others excluded for that first."""
+def _with_far_stamps(
+    stamp_ns: IntArray, found: Verdicts, kept: StampRange | None = None
+) -> Verdicts:
+    """`found`, with the samples stamped far from the others excluded for that first
+    (outside `kept`, the whole record's range, when these are a part of it)."""
     tally = Tally(stamp_ns.size)
-    tally.add(STAMP_FAR, far_stamps(stamp_ns))
+    tally.add(STAMP_FAR, _outside(stamp_ns, kept))
     tally.add_verdicts(found)
     return tally.verdicts()
+
+
+def _outside(stamp_ns: IntArray, kept: StampRange | None) -> NDArray[np.bool_]:
+    """Per stamp, whether it is outside `kept` (None: the range of these stamps)."""
+    return (kept if kept is not None else stamp_range(stamp_ns)).outside(stamp_ns)
 
 
 #: Why samples sharing a stamp with different values are excluded.
@@ -94,6 +107,24 @@ def _no_samples() -> ExcludedSamples:
 
 
 @dataclass(frozen=True)
+class RecordPlace:
+    """Where a slice of an attitude record sits in the whole: what interpolating and
+    differentiating the slice need of the record to give the record's values.
+
+    Attributes:
+        origin_ns: The record's first usable stamp (the origin of its float seconds).
+        roll_unwrapped, heading_unwrapped: The slice's R and H as the whole record's
+            unwrap gives them, rad.
+        grid: The record's derivative grid, s from the origin (None: not needed).
+    """
+
+    origin_ns: int
+    roll_unwrapped: FloatArray
+    heading_unwrapped: FloatArray
+    grid: DerivativeGrid | None = None
+
+
+@dataclass(frozen=True)
 class AttitudeSeries:
     """Usable attitude samples sorted by stamp, one per stamp (see the module docstring).
 
@@ -103,6 +134,8 @@ class AttitudeSeries:
         out_of_order: Samples stamped before their predecessor (sorted).
         conflicts: Samples excluded for sharing a stamp with different values.
         wrong_unit: Messages for values out of range in most samples.
+        record: Where these samples sit in a longer record they are a slice of
+            (None: they are the record).
     """
 
     stamp_ns: IntArray
@@ -115,9 +148,17 @@ class AttitudeSeries:
     excluded: ExcludedSamples = field(default_factory=_no_samples)
     conflicts: int = 0
     wrong_unit: tuple[str, ...] = ()
+    record: RecordPlace | None = None
 
     def __len__(self) -> int:
         return int(self.stamp_ns.size)
+
+    @property
+    def origin_ns(self) -> int:
+        """The origin of the record's float seconds: its first usable stamp (0: none)."""
+        if self.record is not None:
+            return self.record.origin_ns
+        return int(self.stamp_ns[0]) if len(self) else 0
 
     def exclusion_counts(self) -> dict[str, int]:
         """Samples left out (excluded, or repeats dropped), "topic: reason" → count."""
@@ -195,6 +236,8 @@ def sorted_attitude_series(
     topic: str,
     *,
     found: Verdicts | None = None,
+    units: rule.WrongUnitTally | None = None,
+    kept: StampRange | None = None,
 ) -> AttitudeSeries:
     """Attitude samples sorted by stamp, repeats dropped, the rule applied (all counted).
 
@@ -207,6 +250,10 @@ def sorted_attitude_series(
         found: Verdicts made before, one per sample (an Imu orientation that is
             no rotation); such samples are excluded with that reason whatever
             their angles.
+        units: Where the samples' values are also tallied for a wrong unit (a record
+            taken in parts; :class:`~theodolite_comp.procedure.attitude_window.AttitudeWindow`).
+        kept: The record's stamp range, when these are a part of it (from a first pass
+            over its stamps, repeats dropped); None: the range of these stamps.
     """
     pre = found.code if found is not None else np.zeros(stamps.size, dtype=np.uint16)
     out_of_order = int(np.count_nonzero(np.diff(stamps) < 0)) if stamps.size > 1 else 0
@@ -232,11 +279,13 @@ def sorted_attitude_series(
         shared = stamps[1:] == stamps[:-1]
         conflict = np.concatenate([shared, [False]]) | np.concatenate([[False], shared])
     tally = Tally(stamps.size)
-    tally.add(STAMP_FAR, far_stamps(stamps))
+    tally.add(STAMP_FAR, _outside(stamps, kept))
     tally.add(CONFLICTING_STAMP, conflict)
     if found is not None:
         tally.add_verdicts(Verdicts(pre, found.reasons))
     values = rule.verdicts(rule.ATTITUDE, (r, p, h))
+    if units is not None:
+        units.add((r, p, h), values)
     tally.add_verdicts(values)
     verdict = tally.verdicts()
     good = verdict.usable
@@ -260,13 +309,21 @@ def attitude_series_from_quaternions(stamps: IntArray, q: FloatArray, topic: str
 
     An orientation that is not finite or not of unit norm is excluded with that reason.
     """
+    r, p, h, found = quaternion_angles(q)
+    return sorted_attitude_series(stamps, r, p, h, topic, found=found)
+
+
+def quaternion_angles(q: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, Verdicts]:
+    """R, P, H of REP-103 orientations ``(n, 4)`` (NaN where no rotation), and the verdicts
+    saying where and why."""
     found = rule.quaternion_verdicts(q)
     good = found.usable
-    r, p, h = (np.full(stamps.size, np.nan) for _ in range(3))
+    n = q.shape[0]
+    r, p, h = (np.full(n, np.nan) for _ in range(3))
     if np.any(good):
         att = quaternion_to_attitude(q[good])
         r[good], p[good], h[good] = att.roll, att.pitch, att.heading
-    return sorted_attitude_series(stamps, r, p, h, topic, found=found)
+    return r, p, h, found
 
 
 def orientation_angles(
@@ -290,12 +347,14 @@ def sorted_fix_series(
     covariance: FloatArray,
     status: NDArray[np.int8],
     topic: str = "",
+    kept: StampRange | None = None,
 ) -> FixSeries:
     """GPS fixes sorted by stamp; fixes failing sample_validation.FIX, or stamped far from the
-    others (:mod:`.stamp_range`), dropped and counted."""
+    others (:mod:`.stamp_range`; outside `kept`, the record's range, for a part of it),
+    dropped and counted."""
     position = (latitude, longitude, altitude)
     values = rule.verdicts(rule.FIX, position)
-    found = _with_far_stamps(stamps, values)
+    found = _with_far_stamps(stamps, values, kept)
     good = found.usable
     order = np.flatnonzero(good)[np.argsort(stamps[good], kind="stable")]
     return FixSeries(
