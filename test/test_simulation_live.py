@@ -79,6 +79,10 @@ def test_bad_rate_factor_is_refused() -> None:
             PublishOptions(rate_factor=bad)
 
 
+#: 5 s of theodolite at the default 10 Hz, both ends included.
+EXPECTED_MEASUREMENTS = 51
+
+
 def test_simulate_live_command_publishes(tmp_path: Path, rclpy_context: Any) -> None:
     """`theodolite-comp simulate OUT --live` publishes the scenario for the nodes."""
     from rclpy.executors import SingleThreadedExecutor
@@ -121,14 +125,17 @@ def test_simulate_live_command_publishes(tmp_path: Path, rclpy_context: Any) -> 
     deadline = time.monotonic() + 60
     while proc.poll() is None and time.monotonic() < deadline:
         executor.spin_once(timeout_sec=0.05)
-    for _ in range(20):
+    # What is still on its way: taken until all came, or 10 s (a busy machine runs this
+    # process late; a count, not a time, decides).
+    drained = time.monotonic() + 10.0
+    while len(got) < EXPECTED_MEASUREMENTS and time.monotonic() < drained:
         executor.spin_once(timeout_sec=0.05)
     out, err = proc.communicate(timeout=10)
     executor.shutdown()
     node.destroy_node()
     assert proc.returncode == 0, err
     assert "published: " in out
-    assert len(got) == 51  # 5 s at the default 10 Hz, both ends included
+    assert len(got) == EXPECTED_MEASUREMENTS
 
 
 def test_the_replay_publisher_offers_no_parameter_services(rclpy_context: Any) -> None:
