@@ -28,6 +28,7 @@ from __future__ import annotations
 from collections import Counter
 from collections.abc import Iterable
 from dataclasses import dataclass, field, replace
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -150,10 +151,10 @@ class TrackWindow:
                 continue
             fixes = _joined(self._waiting[j])
             n = int(np.searchsorted(fixes.stamp_ns, until, side="right"))
-            self._waiting[j] = [_fix_rows(fixes, n, len(fixes))] if n < len(fixes) else []
+            self._waiting[j] = [_sample_rows(fixes, n, len(fixes))] if n < len(fixes) else []
             if not n:
                 continue
-            ready = _fix_rows(fixes, 0, n)
+            ready = _sample_rows(fixes, 0, n)
             first, last = int(ready.stamp_ns[0]), int(ready.stamp_ns[-1])
             around = attitude.slice(first, last)
             if j == 0:
@@ -206,43 +207,27 @@ class TrackWindow:
         return max(i0, 0), min(i1, t.size)
 
 
-def _fix_rows(f: FixSeries, start: int, stop: int) -> FixSeries:
-    return replace(
-        f,
-        stamp_ns=f.stamp_ns[start:stop],
-        latitude=f.latitude[start:stop],
-        longitude=f.longitude[start:stop],
-        altitude=f.altitude[start:stop],
-        covariance=f.covariance[start:stop],
-        status=f.status[start:stop],
-    )
+#: The per-sample arrays of the series the chunks carry (the rest is the whole series').
+_SAMPLE_FIELDS: dict[type, tuple[str, ...]] = {
+    FixSeries: ("stamp_ns", "latitude", "longitude", "altitude", "covariance", "status"),
+    TheodoliteSeries: ("stamp_ns", "target_id", "azimuth", "elevation", "frame_id"),
+}
+Samples = TypeVar("Samples", FixSeries, TheodoliteSeries)
 
 
-def _joined(parts: list[FixSeries]) -> FixSeries:
+def _sample_rows(series: Samples, start: int, stop: int) -> Samples:
+    """Samples `start` to `stop` of a series."""
+    names = _SAMPLE_FIELDS[type(series)]
+    return replace(series, **{n: getattr(series, n)[start:stop] for n in names})
+
+
+def _joined(parts: list[Samples]) -> Samples:
+    """The parts of a series, one after the other, as one."""
     if len(parts) == 1:
         return parts[0]
-    return replace(
-        parts[0],
-        stamp_ns=np.concatenate([p.stamp_ns for p in parts]),
-        latitude=np.concatenate([p.latitude for p in parts]),
-        longitude=np.concatenate([p.longitude for p in parts]),
-        altitude=np.concatenate([p.altitude for p in parts]),
-        covariance=np.concatenate([p.covariance for p in parts]),
-        status=np.concatenate([p.status for p in parts]),
-    )
-
-
-def _joined_measurements(parts: list[TheodoliteSeries]) -> TheodoliteSeries:
-    if len(parts) == 1:
-        return parts[0]
-    return replace(
-        parts[0],
-        stamp_ns=np.concatenate([p.stamp_ns for p in parts]),
-        target_id=np.concatenate([p.target_id for p in parts]),
-        azimuth=np.concatenate([p.azimuth for p in parts]),
-        elevation=np.concatenate([p.elevation for p in parts]),
-        frame_id=np.concatenate([p.frame_id for p in parts]),
-    )
+    names = _SAMPLE_FIELDS[type(parts[0])]
+    joined: dict[str, Any] = {n: np.concatenate([getattr(p, n) for p in parts]) for n in names}
+    return replace(parts[0], **joined)
 
 
 def _measurement_rows(m: TheodoliteSeries, start: int, stop: int) -> TheodoliteSeries:
@@ -385,7 +370,7 @@ class ChunkedCompensation:
         if not self._waiting:
             self._let_go(None)
             return []
-        waiting = _joined_measurements(self._waiting)
+        waiting = _joined(self._waiting)
         epochs = measurement_epochs(waiting, self.calibration)
         frontier = self._frontier_ns()
         late = np.flatnonzero(epochs > frontier) if frontier is not None else np.zeros(1, np.intp)
