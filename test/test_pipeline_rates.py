@@ -82,15 +82,26 @@ def test_nodes_keep_up_at_ship_rates(
     # One output per measurement, each stamp answered once, and all COMPENSATED.
     out = probe.outputs["theodolite/compensated"]
     sent = publisher.stamps_ns("theodolite/angles")
-    assert len(out) == sent.size and out.duplicates() == 0
+    # Short, the node's own count tells whose loss it is (the node's or the probe's).
+    assert len(out) == sent.size and out.duplicates() == 0, (
+        f"{len(out)} outputs came for {sent.size} measurements "
+        f"(the node counts {status.get('outputs compensated')} compensated, "
+        f"{status.get('pending measurements')} pending)"
+    )
     assert np.array_equal(np.sort(np.array(out.stamp_ns)), sent)
     counts = out.status_counts(STATUSES)
     why = {k: v for k, v in status.items() if k.startswith(("invalid: ", "not used: "))}
     assert counts == {"compensated": sent.size, "uncompensated": 0, "invalid": 0}, (counts, why)
     assert int(status["outputs compensated"]) == sent.size  # the node's own count agrees
     extrapolated = int(status["outputs extrapolated"])
+    waited_out = int(status["outputs after waiting max_wait_s"])
     if extrapolation_s:
-        assert extrapolated > sent.size // 2, f"only {extrapolated} answered at once"
+        # How many are answered past the latest sample depends on whether the next attitude
+        # sample came before the node ran (the machine's speed: 3 948 of 16 001 in a CI
+        # run), so the count only shows the mode in use; which measurement the rule answers
+        # at once is tested without DDS (test_compensation_node).
+        assert 0 < extrapolated <= sent.size, f"{extrapolated} answered past the attitude"
+        assert waited_out == 0, f"{waited_out} waited out max_wait_s though extrapolating"
     else:
         assert extrapolated == 0
 
