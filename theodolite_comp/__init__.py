@@ -16,3 +16,12 @@ __version__ = "0.1.0"
 # (importing this package first does), and changes no result: the number of threads and so
 # the split of every product stay the same. An OPENBLAS_THREAD_TIMEOUT already set is kept.
 _os.environ.setdefault("OPENBLAS_THREAD_TIMEOUT", "4")
+# One OpenBLAS thread unless the user chose a number: beside other work (a ship's computer,
+# a machine reprocessing several bags) each multithreaded product waits for a thread whose
+# core is busy. Beside other processes, `regress` on a 2 h bag took 27.4 s with two threads
+# and 13.4 s with one, 300 products of 4000 x 22 rows 38 s and 0.8 s; the products' split,
+# and so their rounding, may change by an ulp. OpenBLAS reads these three, in this order.
+if not any(
+    _os.environ.get(v) for v in ("OPENBLAS_NUM_THREADS", "GOTO_NUM_THREADS", "OMP_NUM_THREADS")
+):
+    _os.environ["OPENBLAS_NUM_THREADS"] = "1"
