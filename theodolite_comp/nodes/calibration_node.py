@@ -112,6 +112,8 @@ class CalibrationNode(Node):
             CalibrationResult, "calibration/result", RESULT_QOS
         )
         self._state_pub = self.create_publisher(CalibrationState, "calibration/state", 10)
+        # Inputs only once it is imported (the compensation node's reason).
+        self._rates_import.result()
         batch_subscription(
             self,
             TheodoliteAngles,

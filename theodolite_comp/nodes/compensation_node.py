@@ -103,6 +103,9 @@ class CompensationNode(Node):
             "theodolite/compensated",
             output_qos(self.params["input_queue_depth"]),
         )
+        # Inputs only once it is imported: an import running beside the stream holds the GIL
+        # in turns with the callbacks (on a busy machine for seconds, and inputs were lost).
+        self._rates_import.result()
         batch_subscription(
             self,
             TheodoliteAngles,

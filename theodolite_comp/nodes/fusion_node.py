@@ -54,7 +54,8 @@ from theodolite_comp_msgs.msg import ShipAttitude, ShipState
 NODE_NAME = "fusion_node"
 
 #: The station filter imports filterpy, and with it scipy: 0.6 s of start-up. It is
-#: imported in the background while the node comes up, the filter made at the first fix.
+#: imported in the background while the node sets up, before it subscribes; the filter
+#: is made at the first fix.
 STATION_FILTER_MODULE = "theodolite_comp.procedure.station_filter"
 
 SPECS: tuple[ParameterSpec, ...] = node_specs(NODE_NAME)
@@ -84,6 +85,9 @@ class FusionNode(Node):
         self._last_disagreement = math.nan
         self._pub = self.create_publisher(ShipState, "ship_state", output_qos(ATTITUDE_DEPTH))
         self._att_sub: Any = None
+        # Inputs only once it is imported (an import beside the stream holds the GIL in turns
+        # with the callbacks: on a busy machine for seconds).
+        self._filter_module.result()
         self._subscribe_attitude()
         # Each GPS callback takes its whole backlog too: a fix left waiting behind the attitude
         # batches is a fix the station track lacks.

@@ -250,16 +250,19 @@ def debug(node: Node, text: Callable[[], str]) -> None:
 #: What `attitude_derivatives` imports to compute the attitude rates: the compensation
 #: node (outputs' σ, terms in rates) and the calibration node (every window's regression)
 #: import it in the background at start-up, not in their first batch (0.3-1 s, and
-#: seconds on a busy machine: a calibration's first result came 7 s after its window).
+#: seconds on a busy machine: a calibration's first result came 7 s after its window),
+#: and wait for it before they subscribe (beside the stream it starved the callbacks).
 RATES_MODULE = "scipy.signal"
 
 
 def import_in_background(module: str) -> Future[ModuleType]:
-    """Import a module on a thread of its own, so that a node comes up meanwhile.
+    """Import a module on a thread of its own, so that a node sets up meanwhile.
 
-    For what a node needs only later (scipy costs 0.3-1 s to import): the
-    module is ready, or nearly, by the first callback that uses it; an import
-    there then waits for this one (Python's import lock) instead of starting over.
+    For what a node needs only later (scipy costs 0.3-1 s to import): the node
+    makes its parameters, database connection and publishers meanwhile, then
+    waits for the import (``result()``) before it subscribes, so that no import
+    shares the GIL with its callbacks (on a busy machine one took 14 s beside the
+    stream, and the compensation node lost 2 034 measurements to its queue).
     """
     loader = ThreadPoolExecutor(max_workers=1, thread_name_prefix=f"import-{module}")
     future = loader.submit(importlib.import_module, module)
