@@ -81,6 +81,7 @@ from dataclasses import dataclass, field, fields, replace
 from functools import cached_property
 
 import numpy as np
+from numpy.typing import NDArray
 
 from theodolite_comp.errors import InputError
 from theodolite_comp.method.angles import ARCSEC
@@ -585,28 +586,24 @@ def prior_estimate(prior: TermPrior, status: str, evidence: MissionEvidence) -> 
     )
 
 
-def _freed_fit(
-    prior: TermPrior, evidence: MissionEvidence, free: Sequence[int], at_prior: float | None = None
-) -> tuple[FloatArray, float]:
-    """(M5) with only ``free`` terms free, the others at c₀, and the fall of χ² from c₀:
-    the significance test of freeing them (``at_prior``: χ² at c₀, if known)."""
+def _freed_gains(
+    prior: TermPrior, evidence: MissionEvidence, free: NDArray[np.intp], at_prior: float
+) -> FloatArray:
+    """(M5) with only the terms of each row of ``free`` (t, m) free, the others at c₀: the
+    fall of χ² from c₀ (``at_prior``) of each, the significance test of freeing them; the
+    t fits in one batched solve."""
     c0 = prior.mean
-    if not free:
-        return c0.copy(), 0.0
     lam0 = 1.0 / prior.sigma**2
-    s = np.asarray(free)
-    # The terms not freed, ascending (np.setdiff1d's, without its cost on a few terms).
-    held = np.ones(c0.size, dtype=bool)
-    held[s] = False
-    fixed = np.flatnonzero(held)
-    info = evidence.information
-    rows = info[s]
-    a = rows[:, s] + np.diag(lam0[s])
-    b = lam0[s] * c0[s] + evidence.score[s] - rows[:, fixed] @ c0[fixed]
-    c = c0.copy()
-    c[s] = np.linalg.solve(a, b)
-    start = _chi2(evidence, c0) if at_prior is None else at_prior
-    return c, start - _chi2(evidence, c)
+    info, score = evidence.information, evidence.score
+    trial = np.arange(free.shape[0])[:, None]
+    held = np.tile(c0, (free.shape[0], 1))
+    held[trial, free] = 0.0  # c₀ of the terms held, 0 at the freed ones
+    a = info[free[:, :, None], free[:, None, :]] + lam0[free][:, :, None] * np.eye(free.shape[1])
+    b = lam0[free] * c0[free] + score[free] - np.einsum("tmk,tk->tm", info[free], held)
+    c = np.tile(c0, (free.shape[0], 1))
+    c[trial, free] = np.linalg.solve(a, b[..., None])[..., 0]
+    gains: FloatArray = at_prior - (np.einsum("tk,kl,tl->t", c, info, c) - 2.0 * c @ score)
+    return gains
 
 
 def _chi2(evidence: MissionEvidence, v: FloatArray) -> float:
@@ -624,14 +621,14 @@ def _significant_terms(
     gain = 0.0
     at_prior = _chi2(data, prior.mean)
     while len(free) < min(options.max_terms, k):
-        trials = [
-            (_freed_fit(prior, data, [*free, j], at_prior)[1], j) for j in range(k) if j not in free
-        ]
-        g, j = max(trials)
-        if g - gain < options.significance**2:
+        others = [j for j in range(k) if j not in free]
+        gains = _freed_gains(prior, data, np.array([[*free, j] for j in others]), at_prior)
+        # The largest fall; of equal ones the last term's.
+        best = len(others) - 1 - int(np.argmax(gains[::-1]))
+        if gains[best] - gain < options.significance**2:
             break
-        free.append(j)
-        gain = g
+        free.append(others[best])
+        gain = float(gains[best])
     return free
 
 
