@@ -39,7 +39,7 @@ from theodolite_comp.io.cdr_decoding import BAG_TEXT, decode_records, replaced_n
 from theodolite_comp.io.cdr_layout import cdr_layout
 from theodolite_comp.io.interfaces import typestore
 from theodolite_comp.method.compensation import INVALID
-from theodolite_comp.procedure.stamp_range import STAMP_FAR, far_stamps
+from theodolite_comp.procedure.stamp_range import STAMP_FAR, StampCounts, far_stamps, stamp_range
 from theodolite_comp.simulation.bag_output import PARAMETERS_FILE, TRUTH_DIR, write_scenario_bag
 from theodolite_comp.simulation.scenario import simulate
 
@@ -266,6 +266,40 @@ def test_a_resumed_recording_is_a_session_not_a_glitch(
     assert not far[: a.size].any()
     if later >= max(8, math.ceil(0.01 * stamps.size)):
         assert not far[a.size : -1].any()
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    seconds=st.lists(
+        st.one_of(st.integers(0, 3600), st.integers(-(2**33), 2**33)), min_size=0, max_size=400
+    ),
+    jitter=st.integers(0, 999_999_999),
+    cuts=st.lists(st.integers(0, 400), max_size=6),
+)
+def test_stamps_counted_in_parts_give_the_range_of_the_whole(
+    seconds: list[int], jitter: int, cuts: list[int]
+) -> None:
+    """A first pass counts each part's stamps (a reader's chunks): the range and whether it
+    leaves a stamp out are those of the whole series' stamps, however they are cut."""
+    stamps = np.array(seconds, dtype=np.int64) * 1_000_000_000 + jitter
+    counts = StampCounts()
+    for part in np.split(stamps, sorted({min(c, stamps.size) for c in cuts})):
+        counts.add(part)
+    kept = stamp_range(stamps)
+    assert counts.range() == kept and counts.total == stamps.size
+    assert counts.any_outside(kept) == bool(kept.outside(stamps).any())
+
+
+def test_a_first_pass_holds_a_count_per_second_not_per_message() -> None:
+    """An hour at 1 kHz (3.6 M stamps, 29 MB as int64) is 3 600 seconds' counts."""
+    start = 1_704_067_200 * 1_000_000_000 + 123_456
+    counts = StampCounts()
+    for part in range(36):  # chunks of 100 s
+        counts.add(start + 1_000_000 * np.arange(part * 100_000, (part + 1) * 100_000))
+    held = sum(a.nbytes for a in (counts.seconds, counts.counts, counts.first_ns, counts.last_ns))
+    assert counts.seconds.size in (3600, 3601) and held <= 4 * 8 * 3601
+    assert counts.total == 3_600_000
+    assert not counts.any_outside(counts.range())
 
 
 # -- stamps far from the others (items 5, 8) ---------------------------------------------

@@ -64,8 +64,8 @@ from theodolite_comp.procedure.mission_record import (
     mission_record_id,
 )
 from theodolite_comp.procedure.observations import station_track
-from theodolite_comp.procedure.series import AttitudeSeries, IntArray, require_plausible_units
-from theodolite_comp.procedure.stamp_range import EVERY_STAMP, StampRange, stamp_range
+from theodolite_comp.procedure.series import AttitudeSeries, require_plausible_units
+from theodolite_comp.procedure.stamp_range import EVERY_STAMP, StampCounts, StampRange
 from theodolite_comp.procedure.stream_compensation import compensate_measurements, takes_rates
 from theodolite_comp.progress import ProgressLine
 
@@ -436,8 +436,8 @@ def _stamp_ranges(
     messages read with something bounded or left out, and the attitude's window of that
     pass (its steps counted with ``steps``; no stamp excluded as far), and whether the
     attitude's range leaves a sample out (then those steps are not the record's). Holds
-    the stamps, 8 bytes a message, until the ranges are taken."""
-    stamps: dict[str, list[IntArray]] = {}
+    each topic's stamps counted per second until the ranges are taken."""
+    stamps: dict[str, StampCounts] = {}
     altered: dict[str, int] = {}
     window = AttitudeWindow(chosen.attitude, steps=steps, kept=EVERY_STAMP, stamps=True)
     everything = dict.fromkeys(chosen.fields(), EVERY_STAMP)
@@ -447,11 +447,7 @@ def _stamp_ranges(
         if chunk.attitude is not None:
             window.add(chunk.attitude)
     window.close()
-    kept = {
-        t: stamp_range(np.concatenate([np.empty(0, np.int64), *parts]))
-        for t, parts in stamps.items()
-        if t != chosen.attitude
-    }
+    kept = {t: counts.range() for t, counts in stamps.items() if t != chosen.attitude}
     kept[chosen.attitude], far = window.stamp_range()
     for t in chosen.fields():
         kept.setdefault(t, EVERY_STAMP)  # no message read

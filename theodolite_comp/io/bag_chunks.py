@@ -33,11 +33,10 @@ from theodolite_comp.io.cdr_decoding import Column, Record, Records
 from theodolite_comp.procedure.attitude_window import AttitudePart
 from theodolite_comp.procedure.series import (
     FixSeries,
-    IntArray,
     TheodoliteSeries,
     quaternion_angles,
 )
-from theodolite_comp.procedure.stamp_range import StampRange
+from theodolite_comp.procedure.stamp_range import StampCounts, StampRange
 
 
 @dataclass(frozen=True)
@@ -59,7 +58,7 @@ def bag_chunks(
     progress: Progress | None = None,
     altered: dict[str, int] | None = None,
     kept: Mapping[str, StampRange] | None = None,
-    stamps: dict[str, list[IntArray]] | None = None,
+    stamps: dict[str, StampCounts] | None = None,
 ) -> Iterator[BagChunk]:
     """The chosen topics' records of an open bag (the attitude always; the theodolite's
     and the GPS' if asked), `records` (CHUNK_RECORDS) or more of a topic at a time, in bag
@@ -67,8 +66,8 @@ def bag_chunks(
     with something bounded or left out ("topic: what" -> count, as `read_bag_data`'s) once
     the bag is read through. ``kept``: each topic's stamp range (:mod:`.stamp_range`, from
     a first pass), applied to the theodolite's and GPS' parts (the attitude's window takes
-    its own). ``stamps``, when given, gets each topic's header stamps as read (a list of
-    arrays per topic, in bag order).
+    its own). ``stamps``, when given, gets each topic's header stamps as read, counted per
+    second (what the stamp range takes).
 
     Raises:
         BagError: The bag is damaged, including when it yields fewer messages of a
@@ -88,7 +87,7 @@ def bag_chunks(
             decoded = {t: columns[t].decode(r) for t, r in batch.items() if len(r)}
             if stamps is not None:
                 for t, cols in decoded.items():
-                    stamps.setdefault(t, []).append(cols["stamp_ns"])
+                    stamps.setdefault(t, StampCounts()).add(cols["stamp_ns"])
             done += sum(len(r) for r in batch.values())
             for part in _pieces(decoded, size):
                 yield _chunk(chosen, part, kept or {})

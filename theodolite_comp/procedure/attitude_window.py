@@ -41,7 +41,7 @@ from theodolite_comp.procedure.series import (
     RecordPlace,
     sorted_attitude_series,
 )
-from theodolite_comp.procedure.stamp_range import StampRange, stamp_range
+from theodolite_comp.procedure.stamp_range import StampCounts, StampRange
 
 NS = 1e-9
 #: Samples kept beyond each end of a slice's margin: the grid's interpolation and the
@@ -258,7 +258,7 @@ class AttitudeWindow:
         self.grid = grid
         self.steps = StepCounts() if steps else None
         self.kept = kept
-        self._stamps: list[IntArray] | None = [] if stamps else None
+        self._stamps = StampCounts() if stamps else None
         self.units = rule.WrongUnitTally(topic, rule.ATTITUDE)
         self.duplicates = 0
         self.conflicts = 0
@@ -317,7 +317,8 @@ class AttitudeWindow:
             kept=self.kept,
         )
         if self._stamps is not None:
-            self._stamps += [s.stamp_ns, s.excluded.stamp_ns]
+            self._stamps.add(s.stamp_ns)
+            self._stamps.add(s.excluded.stamp_ns)
         self.duplicates += s.duplicates_dropped
         self.conflicts += s.conflicts
         self.excluded_counts.update(s.excluded.verdicts.counts())
@@ -347,9 +348,8 @@ class AttitudeWindow:
         """The range of the record's stamps, as the whole series takes it, and whether it
         leaves any sample out (a first pass made with ``stamps``, closed)."""
         assert self._stamps is not None and self.closed
-        stamps = np.concatenate([np.empty(0, np.int64), *self._stamps])
-        kept = stamp_range(stamps)
-        return kept, bool(kept.outside(stamps).any())
+        kept = self._stamps.range()
+        return kept, self._stamps.any_outside(kept)
 
     # --- what it holds -------------------------------------------------------------
     def newest_ns(self) -> int | None:

@@ -23,7 +23,11 @@ spans the sessions' time, whatever a few messages claim.
 
 The range is a function of the stamps only (:func:`stamp_range`), so a
 reader can take it from a first pass over the stamps and apply it
-(:meth:`StampRange.outside`) to the samples as they come.
+(:meth:`StampRange.outside`) to the samples as they come. The rule reads the
+stamps counted per second (:class:`StampCounts`: quartiles and fences in whole
+seconds, a session from its first stamp to its last): such a pass holds a count
+(and the first and last stamp) per second of the record, not 8 bytes a
+message, and the whole series' path takes the same counts of the same stamps.
 """
 
 from __future__ import annotations
@@ -66,27 +70,85 @@ class StampRange:
 EVERY_STAMP = StampRange(int(np.iinfo(np.int64).min), int(np.iinfo(np.int64).max))
 
 
+#: The resolution of the rule, ns: stamps are counted per second.
+QUANTUM_NS = 1_000_000_000
+
+
+class StampCounts:
+    """A topic's stamps counted per second (:data:`QUANTUM_NS`), with each second's first
+    and last, added a part at a time: what the rule takes (:meth:`range`)."""
+
+    def __init__(self) -> None:
+        self.seconds = np.zeros(0, dtype=np.int64)  # sorted, distinct
+        self.counts = np.zeros(0, dtype=np.int64)
+        self.first_ns = np.zeros(0, dtype=np.int64)
+        self.last_ns = np.zeros(0, dtype=np.int64)
+
+    @classmethod
+    def of(cls, stamp_ns: NDArray[np.int64]) -> StampCounts:
+        """The counts of these stamps."""
+        counts = cls()
+        counts.add(stamp_ns)
+        return counts
+
+    @property
+    def total(self) -> int:
+        """Stamps counted."""
+        return int(self.counts.sum())
+
+    def add(self, stamp_ns: NDArray[np.int64]) -> None:
+        """Count more stamps."""
+        if stamp_ns.size == 0:
+            return
+        seconds = np.floor_divide(stamp_ns, QUANTUM_NS)
+        merged, where = np.unique(np.concatenate([self.seconds, seconds]), return_inverse=True)
+        old = self.seconds.size
+        counts = np.zeros(merged.size, dtype=np.int64)
+        counts[where[:old]] = self.counts
+        np.add.at(counts, where[old:], 1)
+        first = np.full(merged.size, np.iinfo(np.int64).max)
+        last = np.full(merged.size, np.iinfo(np.int64).min)
+        first[where[:old]], last[where[:old]] = self.first_ns, self.last_ns
+        np.minimum.at(first, where[old:], stamp_ns)
+        np.maximum.at(last, where[old:], stamp_ns)
+        self.seconds, self.counts, self.first_ns, self.last_ns = merged, counts, first, last
+
+    def range(self) -> StampRange:
+        """The robust time range of the stamps counted (the rule of the module docstring)."""
+        n = self.total
+        if n < MIN_SAMPLES:
+            return EVERY_STAMP
+        cumulative = np.cumsum(self.counts)
+
+        def second(k: int) -> int:  # the second holding the k-th stamp in time order
+            return int(self.seconds[int(np.searchsorted(cumulative, k, side="right"))])
+
+        q1, q3 = second((n - 1) // 4), second((3 * (n - 1)) // 4)
+        margin = int(FENCE_IQRS * max(q3 - q1, MIN_SPREAD_NS // QUANTUM_NS))
+        # In whole seconds; then ns as Python integers (no int64 overflow).
+        low, high = (q1 - margin) * QUANTUM_NS, (q3 + margin + 1) * QUANTUM_NS - 1
+        outside = (self.seconds < q1 - margin) | (self.seconds > q3 + margin)
+        least = max(MIN_SAMPLES, math.ceil(SESSION_FRACTION * n))
+        if int(self.counts[outside].sum()) >= least:
+            far, held = self.seconds[outside], self.counts[outside]
+            first, last = self.first_ns[outside], self.last_ns[outside]
+            # In float64: steps between far seconds may exceed int64 (no matter here).
+            gaps = np.flatnonzero(np.diff(far.astype(np.float64)) > margin) + 1
+            runs = zip(*(np.split(v, gaps) for v in (held, first, last)), strict=True)
+            for size, starts, ends in runs:
+                if int(size.sum()) >= least and ends[-1] > starts[0]:
+                    low, high = min(low, int(starts[0])), max(high, int(ends[-1]))
+        # Clipped to int64: numpy compares int64 stamps only with int64 bounds.
+        return StampRange(max(low, EVERY_STAMP.low_ns), min(high, EVERY_STAMP.high_ns))
+
+    def any_outside(self, kept: StampRange) -> bool:
+        """Whether a stamp counted is outside ``kept``."""
+        return bool(np.any((self.first_ns < kept.low_ns) | (self.last_ns > kept.high_ns)))
+
+
 def stamp_range(stamp_ns: NDArray[np.int64]) -> StampRange:
     """The robust time range of a topic's stamps (the rule of the module docstring)."""
-    if stamp_ns.size < MIN_SAMPLES:
-        return EVERY_STAMP
-    # Quartiles by order statistics, in integers: float64 would blur ns stamps of 2^62.
-    ordered = np.partition(stamp_ns, ((stamp_ns.size - 1) // 4, (3 * (stamp_ns.size - 1)) // 4))
-    q1 = int(ordered[(stamp_ns.size - 1) // 4])
-    q3 = int(ordered[(3 * (stamp_ns.size - 1)) // 4])
-    margin = int(FENCE_IQRS * max(q3 - q1, MIN_SPREAD_NS))
-    # Clipped to int64: numpy compares int64 stamps only with int64 bounds.
-    low = max(q1 - margin, EVERY_STAMP.low_ns)
-    high = min(q3 + margin, EVERY_STAMP.high_ns)
-    outside = np.sort(stamp_ns[(stamp_ns < low) | (stamp_ns > high)])
-    least = max(MIN_SAMPLES, math.ceil(SESSION_FRACTION * stamp_ns.size))
-    if outside.size >= least:
-        # In float64: steps between far stamps may exceed int64 (ns of error are nothing here).
-        gaps = np.flatnonzero(np.diff(outside.astype(np.float64)) > margin) + 1
-        for run in np.split(outside, gaps):
-            if run.size >= least and run[-1] > run[0]:
-                low, high = min(low, int(run[0])), max(high, int(run[-1]))
-    return StampRange(low, high)
+    return StampCounts.of(stamp_ns).range()
 
 
 def far_stamps(stamp_ns: NDArray[np.int64]) -> NDArray[np.bool_]:
