@@ -388,10 +388,10 @@ def _compensate_bag(
             first.close()
         _refuse_wrong_units(first)
         station = first.track is not None and first.track.fixes > 0
-        # Every window any measurement falls in, at once: the estimates the whole record's
-        # path makes (each the same whichever are asked for; made once).
+        # Every window any measurement falls in, at once: the sums the whole record's path
+        # takes (each estimate the same whichever are asked for).
         window_ns = round(stream.options.window_s * 1e9)
-        stream.estimates_for(
+        stream.prepare(
             np.array(sorted(first.windows), dtype=np.int64) * window_ns, args.in_mission_mode
         )
     work = chunked()

@@ -280,6 +280,36 @@ class MissionEvidence:
             *(getattr(self, f.name) + getattr(other, f.name) for f in fields(MissionEvidence))
         )
 
+    def packed(self) -> FloatArray:
+        """Every sum in one row (:meth:`unpacked` takes it back): a window kept compactly."""
+        return np.concatenate([np.ravel(getattr(self, f.name)) for f in fields(MissionEvidence)])
+
+    @classmethod
+    def unpacked(cls, row: FloatArray, k: int) -> MissionEvidence:
+        """The evidence of a :meth:`packed` row over k terms (sums of rows are the sums')."""
+        shapes = ((k, k), (k,), (2, k, k), (2, k), (2,), (2,), (k,))
+        parts: list[FloatArray] = []
+        at = 0
+        for shape in shapes:
+            size = math.prod(shape)
+            parts.append(row[at : at + size].reshape(shape).copy())
+            at += size
+        samples, windows, consistency, ranks = (float(v) for v in row[at : at + 4])
+        information, score, gram, cross, energy, dof, x_sum = parts
+        return cls(
+            information,
+            score,
+            gram,
+            cross,
+            energy,
+            dof,
+            x_sum,
+            samples,
+            windows,
+            consistency,
+            ranks,
+        )
+
     def dispersion(self, coefficients: FloatArray) -> float:
         """(M6): the windows' own fits about ``coefficients``, in their own σ, per degree of
         freedom: ``Σ_w (c_w - c)ᵀ·Λ_w·(c_w - c) / (Σ rank Λ_w - K)``, at least 1.

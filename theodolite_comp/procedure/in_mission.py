@@ -30,7 +30,6 @@ import bisect
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Protocol, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -56,15 +55,6 @@ from theodolite_comp.method.mission_motion import (
 )
 from theodolite_comp.method.motion_terms import REGRESSORS
 from theodolite_comp.method.validation import FloatArray
-
-
-class _Summable(Protocol):
-    def scaled(self: S, weight: float) -> S: ...
-    def plus(self: S, other: S) -> S: ...
-
-
-S = TypeVar("S", bound="_Summable")
-T = TypeVar("T", bound=_Summable)
 
 #: Modes of the estimate in force.
 CAUSAL = "causal"
@@ -263,8 +253,12 @@ class InMissionStream:
         # (first window, the causal estimate from then on, or the evidence it is made of
         # when first asked for: the smoothed mode never asks).
         self._history: list[tuple[int, InMissionEstimate | MissionEvidence]] = [(-(2**62), start)]
-        self._windows: list[tuple[int, MissionEvidence]] = []
-        self._smoothed: dict[int, InMissionEstimate] | None = None
+        # Each window's evidence packed in a row (MissionEvidence.packed): 2 KB, not 8.
+        self._windows: list[tuple[int, FloatArray]] = []
+        # The two-sided sums at the windows asked for (ascending) and those with evidence,
+        # packed; the smoothed estimates of the windows last asked for.
+        self._smoothed: tuple[NDArray[np.int64], FloatArray] | None = None
+        self._estimates: dict[int, InMissionEstimate] = {}
         self._cut = Counter[str]()
         self._not_used = Counter[str]()
         self._used = 0
@@ -376,7 +370,7 @@ class InMissionStream:
         if not self.keep_history and len(self._history) > 4:
             del self._history[1:-3]
         if self.keep_windows:
-            self._windows.append((index, evidence))
+            self._windows.append((index, evidence.packed()))
 
     # --- the estimates in force ----------------------------------------------------
     def in_force(self) -> InMissionEstimate:
@@ -409,16 +403,50 @@ class InMissionStream:
             self._in_history(i) for i in range(len(self._history))
         ]
 
-    def _smoothed_estimates(self, wanted: NDArray[np.int64]) -> dict[int, InMissionEstimate]:
-        """The two-sided estimate at every wanted window (and every window with evidence)."""
-        if self._smoothed is not None and all(int(k) in self._smoothed for k in wanted):
-            return self._smoothed
+    def prepare(self, stamp_ns: NDArray[np.int64], mode: str = CAUSAL) -> None:
+        """Make at once what `estimates_for` takes for these epochs: the two-sided sums at
+        their windows (smoothed; each estimate is then made when asked for) or the causal
+        estimates (made once each)."""
+        if mode == SMOOTHED:
+            self._smoothed_sums(np.unique(np.asarray(stamp_ns, dtype=np.int64) // self._window_ns))
+        else:
+            self.estimates_for(stamp_ns, CAUSAL)
+
+    def _smoothed_sums(self, wanted: NDArray[np.int64]) -> tuple[NDArray[np.int64], FloatArray]:
+        """The two-sided sums (packed) at every wanted window and every window with evidence,
+        and those windows, ascending (made again only for a window not among them)."""
+        known = self._smoothed
+        if known is not None and np.isin(wanted, known[0]).all():
+            return known
         at = [w for w, _ in self._windows]
         queries = sorted({int(k) for k in wanted} | set(at))
-        none = MissionEvidence.none(len(self.prior.terms))
-        evidence = _two_sided([e for _, e in self._windows], at, queries, self.options, none)
-        self._smoothed = {q: self._estimate(evidence[i]) for i, q in enumerate(queries)}
+        k = len(self.prior.terms)
+        rows = (
+            np.stack([r for _, r in self._windows])
+            if self._windows
+            else np.zeros((0, MissionEvidence.none(k).packed().size))
+        )
+        self._smoothed = (
+            np.array(queries, dtype=np.int64),
+            _two_sided(rows, at, queries, self.options),
+        )
+        self._estimates = {}
         return self._smoothed
+
+    def _smoothed_estimates(self, wanted: NDArray[np.int64]) -> dict[int, InMissionEstimate]:
+        """The two-sided estimate at every wanted window (those of the last call kept: a
+        record's chunks ask for their windows in turn)."""
+        queries, sums = self._smoothed_sums(wanted)
+        k = len(self.prior.terms)
+        made = {}
+        for w in (int(v) for v in wanted):
+            found = self._estimates.get(w)
+            if found is None:
+                row = sums[int(np.searchsorted(queries, w))]
+                found = self._estimate(MissionEvidence.unpacked(row, k))
+            made[w] = found
+        self._estimates = made
+        return made
 
     def overall(self) -> InMissionEstimate:
         """The estimate of every window weighted alike (a mission record's)."""
@@ -463,39 +491,36 @@ def _rms(rss: FloatArray, dof: FloatArray) -> FloatArray | None:
 
 
 def _two_sided(
-    values: list[T], at: list[int], queries: list[int], options: InMissionOptions, zero: T
-) -> list[T]:
-    """Σ_w e^{-|q - w|·W/T}·value_w at each query window (``at``, ``queries`` ascending)."""
-    forward = _one_sided(values, at, queries, options, zero, inclusive=True)
+    values: FloatArray, at: list[int], queries: list[int], options: InMissionOptions
+) -> FloatArray:
+    """Σ_w e^{-|q - w|·W/T}·value_w at each query window (rows of ``values`` at windows
+    ``at``; ``at``, ``queries`` ascending), a row per query."""
+    forward = _one_sided(values, at, queries, options, inclusive=True)
     backward = _one_sided(
-        values[::-1],
-        [-w for w in at[::-1]],
-        [-q for q in queries[::-1]],
-        options,
-        zero,
-        inclusive=False,
+        values[::-1], [-w for w in at[::-1]], [-q for q in queries[::-1]], options, inclusive=False
     )[::-1]
-    return [f.plus(b) for f, b in zip(forward, backward, strict=True)]
+    out: FloatArray = forward + backward
+    return out
 
 
 def _one_sided(
-    values: list[T],
+    values: FloatArray,
     at: list[int],
     queries: list[int],
     options: InMissionOptions,
-    zero: T,
     *,
     inclusive: bool,
-) -> list[T]:
-    """Σ over windows w ≤ q (or < q) of e^{-(q - w)·W/T}·value_w, inputs ascending."""
-    acc, pos, i = zero, None, 0
-    out = []
-    for q in queries:
+) -> FloatArray:
+    """Σ over windows w ≤ q (or < q) of e^{-(q - w)·W/T}·value_w, inputs ascending (a loop
+    over the windows, each step a row's sums)."""
+    acc, pos, i = np.zeros(values.shape[1]), None, 0
+    out = np.empty((len(queries), values.shape[1]))
+    for row, q in enumerate(queries):
         while i < len(at) and (at[i] <= q if inclusive else at[i] < q):
             if pos is not None:
-                acc = acc.scaled(forgetting_weight(at[i] - pos, options))
-            acc, pos, i = acc.plus(values[i]), at[i], i + 1
-        out.append(acc if pos is None else acc.scaled(forgetting_weight(q - pos, options)))
+                acc = acc * forgetting_weight(at[i] - pos, options)
+            acc, pos, i = acc + values[i], at[i], i + 1
+        out[row] = acc if pos is None else acc * forgetting_weight(q - pos, options)
     return out
 
 
