@@ -11,7 +11,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
 from rclpy.serialization import deserialize_message
-from ros_replay import replay, spin_for
+from ros_replay import replay, spin_for, spin_until
 from sensor_msgs.msg import Imu, NavSatFix
 
 from theodolite_comp.config import load_parameters
@@ -74,7 +74,8 @@ def test_real_recording_one_antenna(rclpy_context: Any) -> None:
         {"imu": qos_profile_sensor_data, "gps1/fix": qos_profile_sensor_data},
         speed=8.0,
     )
-    spin_for(executor, 0.5)
+    # What is on its way reaches the listener (beside other work it came seconds late).
+    spin_until(executor, lambda: len(states) >= node._published["of an attitude"], 10.0)
     executor.shutdown()
     for n in (node, player, listener):
         n.destroy_node()
