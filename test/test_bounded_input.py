@@ -273,7 +273,7 @@ def test_a_resumed_recording_is_a_session_not_a_glitch(
     seconds=st.lists(
         st.one_of(st.integers(0, 3600), st.integers(-(2**33), 2**33)), min_size=0, max_size=400
     ),
-    jitter=st.integers(0, 999_999_999),
+    jitter=st.integers(0, 9_999_999_999),
     cuts=st.lists(st.integers(0, 400), max_size=6),
 )
 def test_stamps_counted_in_parts_give_the_range_of_the_whole(
@@ -290,14 +290,14 @@ def test_stamps_counted_in_parts_give_the_range_of_the_whole(
     assert counts.any_outside(kept) == bool(kept.outside(stamps).any())
 
 
-def test_a_first_pass_holds_a_count_per_second_not_per_message() -> None:
-    """An hour at 1 kHz (3.6 M stamps, 29 MB as int64) is 3 600 seconds' counts."""
+def test_a_first_pass_holds_a_count_per_10_s_not_per_message() -> None:
+    """An hour at 1 kHz (3.6 M stamps, 29 MB as int64) is 360 counts of 10 s."""
     start = 1_704_067_200 * 1_000_000_000 + 123_456
     counts = StampCounts()
     for part in range(36):  # chunks of 100 s
         counts.add(start + 1_000_000 * np.arange(part * 100_000, (part + 1) * 100_000))
-    held = sum(a.nbytes for a in (counts.seconds, counts.counts, counts.first_ns, counts.last_ns))
-    assert counts.seconds.size in (3600, 3601) and held <= 4 * 8 * 3601
+    held = sum(a.nbytes for a in (counts.quanta, counts.counts, counts.first_ns, counts.last_ns))
+    assert counts.quanta.size in (360, 361) and held <= 4 * 8 * 361
     assert counts.total == 3_600_000
     assert not counts.any_outside(counts.range())
 

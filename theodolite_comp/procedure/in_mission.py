@@ -420,15 +420,11 @@ class InMissionStream:
             return known
         at = [w for w, _ in self._windows]
         queries = sorted({int(k) for k in wanted} | set(at))
-        k = len(self.prior.terms)
-        rows = (
-            np.stack([r for _, r in self._windows])
-            if self._windows
-            else np.zeros((0, MissionEvidence.none(k).packed().size))
-        )
+        rows = [r for _, r in self._windows]
+        width = MissionEvidence.none(len(self.prior.terms)).packed().size
         self._smoothed = (
             np.array(queries, dtype=np.int64),
-            _two_sided(rows, at, queries, self.options),
+            _two_sided(rows, at, queries, self.options, width),
         )
         self._estimates = {}
         return self._smoothed
@@ -491,37 +487,51 @@ def _rms(rss: FloatArray, dof: FloatArray) -> FloatArray | None:
 
 
 def _two_sided(
-    values: FloatArray, at: list[int], queries: list[int], options: InMissionOptions
+    values: Sequence[FloatArray],
+    at: list[int],
+    queries: list[int],
+    options: InMissionOptions,
+    width: int,
 ) -> FloatArray:
-    """Σ_w e^{-|q - w|·W/T}·value_w at each query window (rows of ``values`` at windows
-    ``at``; ``at``, ``queries`` ascending), a row per query."""
-    forward = _one_sided(values, at, queries, options, inclusive=True)
-    backward = _one_sided(
-        values[::-1], [-w for w in at[::-1]], [-q for q in queries[::-1]], options, inclusive=False
-    )[::-1]
-    out: FloatArray = forward + backward
+    """Σ_w e^{-|q - w|·W/T}·value_w at each query window (rows ``values`` of ``width`` at
+    windows ``at``; ``at``, ``queries`` ascending), a row per query: the sum over w ≤ q,
+    then that over w > q added in place (one array of the queries' rows; the windows'
+    rows read as they are kept)."""
+    out = np.zeros((len(queries), width))
+    _add_one_sided(out, values, at, queries, options, inclusive=True)
+    _add_one_sided(
+        out[::-1],
+        values[::-1],
+        [-w for w in at[::-1]],
+        [-q for q in queries[::-1]],
+        options,
+        inclusive=False,
+    )
     return out
 
 
-def _one_sided(
-    values: FloatArray,
+def _add_one_sided(
+    out: FloatArray,
+    values: Sequence[FloatArray],
     at: list[int],
     queries: list[int],
     options: InMissionOptions,
     *,
     inclusive: bool,
-) -> FloatArray:
-    """Σ over windows w ≤ q (or < q) of e^{-(q - w)·W/T}·value_w, inputs ascending (a loop
-    over the windows, each step a row's sums)."""
-    acc, pos, i = np.zeros(values.shape[1]), None, 0
-    out = np.empty((len(queries), values.shape[1]))
+) -> None:
+    """Add to row r of ``out`` the Σ over windows w ≤ q_r (or < q_r) of e^{-(q_r - w)·W/T}
+    ·value_w, inputs ascending (a loop over the windows, each step a row's sums)."""
+    acc: FloatArray | None = None
+    pos, i = 0, 0
     for row, q in enumerate(queries):
         while i < len(at) and (at[i] <= q if inclusive else at[i] < q):
-            if pos is not None:
-                acc = acc * forgetting_weight(at[i] - pos, options)
-            acc, pos, i = acc + values[i], at[i], i + 1
-        out[row] = acc if pos is None else acc * forgetting_weight(q - pos, options)
-    return out
+            if acc is None:
+                acc = values[i].copy()
+            else:
+                acc = acc * forgetting_weight(at[i] - pos, options) + values[i]
+            pos, i = at[i], i + 1
+        if acc is not None:
+            out[row] += acc * forgetting_weight(q - pos, options)
 
 
 def stream_for(

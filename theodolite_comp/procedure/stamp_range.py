@@ -24,10 +24,12 @@ spans the sessions' time, whatever a few messages claim.
 The range is a function of the stamps only (:func:`stamp_range`), so a
 reader can take it from a first pass over the stamps and apply it
 (:meth:`StampRange.outside`) to the samples as they come. The rule reads the
-stamps counted per second (:class:`StampCounts`: quartiles and fences in whole
-seconds, a session from its first stamp to its last): such a pass holds a count
-(and the first and last stamp) per second of the record, not 8 bytes a
-message, and the whole series' path takes the same counts of the same stamps.
+stamps counted per 10 s (:class:`StampCounts`: quartiles and fences in whole
+quanta of 10 s, a session from its first stamp to its last): such a pass holds
+a count, and the first and last stamp, per 10 s of the record (3 B/s), not 8
+bytes a message, and the whole series' path takes the same counts of the same
+stamps. The fences are 30 s from the quartiles at least: 10 s of resolution
+moves them by less than their least distance.
 """
 
 from __future__ import annotations
@@ -70,16 +72,16 @@ class StampRange:
 EVERY_STAMP = StampRange(int(np.iinfo(np.int64).min), int(np.iinfo(np.int64).max))
 
 
-#: The resolution of the rule, ns: stamps are counted per second.
-QUANTUM_NS = 1_000_000_000
+#: The resolution of the rule, ns: stamps are counted per 10 s.
+QUANTUM_NS = 10_000_000_000
 
 
 class StampCounts:
-    """A topic's stamps counted per second (:data:`QUANTUM_NS`), with each second's first
+    """A topic's stamps counted per quantum (:data:`QUANTUM_NS`), with each quantum's first
     and last, added a part at a time: what the rule takes (:meth:`range`)."""
 
     def __init__(self) -> None:
-        self.seconds = np.zeros(0, dtype=np.int64)  # sorted, distinct
+        self.quanta = np.zeros(0, dtype=np.int64)  # sorted, distinct
         self.counts = np.zeros(0, dtype=np.int64)
         self.first_ns = np.zeros(0, dtype=np.int64)
         self.last_ns = np.zeros(0, dtype=np.int64)
@@ -100,9 +102,9 @@ class StampCounts:
         """Count more stamps."""
         if stamp_ns.size == 0:
             return
-        seconds = np.floor_divide(stamp_ns, QUANTUM_NS)
-        merged, where = np.unique(np.concatenate([self.seconds, seconds]), return_inverse=True)
-        old = self.seconds.size
+        quanta = np.floor_divide(stamp_ns, QUANTUM_NS)
+        merged, where = np.unique(np.concatenate([self.quanta, quanta]), return_inverse=True)
+        old = self.quanta.size
         counts = np.zeros(merged.size, dtype=np.int64)
         counts[where[:old]] = self.counts
         np.add.at(counts, where[old:], 1)
@@ -111,7 +113,7 @@ class StampCounts:
         first[where[:old]], last[where[:old]] = self.first_ns, self.last_ns
         np.minimum.at(first, where[old:], stamp_ns)
         np.maximum.at(last, where[old:], stamp_ns)
-        self.seconds, self.counts, self.first_ns, self.last_ns = merged, counts, first, last
+        self.quanta, self.counts, self.first_ns, self.last_ns = merged, counts, first, last
 
     def range(self) -> StampRange:
         """The robust time range of the stamps counted (the rule of the module docstring)."""
@@ -120,19 +122,19 @@ class StampCounts:
             return EVERY_STAMP
         cumulative = np.cumsum(self.counts)
 
-        def second(k: int) -> int:  # the second holding the k-th stamp in time order
-            return int(self.seconds[int(np.searchsorted(cumulative, k, side="right"))])
+        def quantum(k: int) -> int:  # the quantum holding the k-th stamp in time order
+            return int(self.quanta[int(np.searchsorted(cumulative, k, side="right"))])
 
-        q1, q3 = second((n - 1) // 4), second((3 * (n - 1)) // 4)
+        q1, q3 = quantum((n - 1) // 4), quantum((3 * (n - 1)) // 4)
         margin = int(FENCE_IQRS * max(q3 - q1, MIN_SPREAD_NS // QUANTUM_NS))
-        # In whole seconds; then ns as Python integers (no int64 overflow).
+        # In whole quanta; then ns as Python integers (no int64 overflow).
         low, high = (q1 - margin) * QUANTUM_NS, (q3 + margin + 1) * QUANTUM_NS - 1
-        outside = (self.seconds < q1 - margin) | (self.seconds > q3 + margin)
+        outside = (self.quanta < q1 - margin) | (self.quanta > q3 + margin)
         least = max(MIN_SAMPLES, math.ceil(SESSION_FRACTION * n))
         if int(self.counts[outside].sum()) >= least:
-            far, held = self.seconds[outside], self.counts[outside]
+            far, held = self.quanta[outside], self.counts[outside]
             first, last = self.first_ns[outside], self.last_ns[outside]
-            # In float64: steps between far seconds may exceed int64 (no matter here).
+            # In float64: steps between far quanta may exceed int64 (no matter here).
             gaps = np.flatnonzero(np.diff(far.astype(np.float64)) > margin) + 1
             runs = zip(*(np.split(v, gaps) for v in (held, first, last)), strict=True)
             for size, starts, ends in runs:
