@@ -81,6 +81,39 @@ def null_direction(matrix: ArrayLike) -> FloatArray | None:
     return out
 
 
+class StackedFactor:
+    """The triangular factor ``R`` of rows stacked a block at a time (QR updates).
+
+    ``XᵀX = RᵀR`` without forming ``XᵀX`` (which squares the condition number): the
+    singular values, the null direction and the least squares of the whole stack come
+    from the few rows of ``R`` as from ``X`` itself, to rounding, with only one block of
+    ``X`` held at a time. With the right-hand side as a last column (``[X | y]``),
+    :meth:`solve` is the least squares of ``X β = y``.
+    """
+
+    def __init__(self, columns: int) -> None:
+        """An empty stack of rows of ``columns`` entries."""
+        self._r: FloatArray = np.zeros((0, columns))
+
+    def add(self, rows: ArrayLike) -> None:
+        """Stack some rows (m, columns)."""
+        stacked = np.vstack((self._r, np.asarray(rows, dtype=np.float64)))
+        self._r = np.asarray(np.linalg.qr(stacked, mode="r"), dtype=np.float64)
+
+    @property
+    def r(self) -> FloatArray:
+        """The factor (at most ``columns`` rows; fewer while fewer rows were stacked)."""
+        return self._r
+
+    def solve(self) -> FloatArray:
+        """The least squares ``β`` of the stack ``[X | y]`` (the last column the right-hand
+        side), as ``np.linalg.lstsq(X, y)`` gives it."""
+        r = self._r
+        p = r.shape[1] - 1
+        beta = np.linalg.lstsq(r[:p, :p], r[:p, p], rcond=None)[0]
+        return np.asarray(beta, dtype=np.float64)
+
+
 def cr1_correction(rows: int, parameters: int, clusters: int | None) -> float:
     """The small-sample factor (CR1) of a sandwich covariance: ``(m-1)/(m-p)``, times
     ``G/(G-1)`` over G clusters (None: every row its own, no cluster factor).

@@ -20,6 +20,7 @@ The corrected attitude of the exact model is ``measured - δ``.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -85,14 +86,24 @@ class ErrorTerms:
         """Whether δ needs the attitude's rates and accelerations at the samples."""
         return self.time_offset or (self.motion is not None and self.motion.needs_derivatives)
 
-    def scales(self, samples: MotionSamples | None = None) -> FloatArray:
+    def scales(
+        self, samples: MotionSamples | None = None, chunks: Sequence[MotionSamples] | None = None
+    ) -> FloatArray:
         """The solver's unit of each parameter: 1″, 1 ms, and for a motion term the
-        coefficient that moves δ by 1″ RMS over ``samples``."""
+        coefficient that moves δ by 1″ RMS over ``samples`` (taken a chunk at a time when
+        ``chunks``, its consecutive parts, are given)."""
         units = [ANGLE_SCALE] * 3 + ([TIME_SCALE] if self.time_offset else [])
         if self.motion is not None and self.motion.terms:
             if samples is None:
                 raise InputError("error terms: the motion terms' scales need the samples")
-            spread = np.sqrt(np.mean(np.sum(self._motion_columns(samples) ** 2, axis=1), axis=0))
+            if chunks is None:
+                columns = self._motion_columns(samples)
+                spread = np.sqrt(np.mean(np.sum(columns**2, axis=1), axis=0))
+            else:
+                squares = np.zeros(len(self.motion.terms))
+                for part in chunks:
+                    squares += np.sum(self.motion.columns(part) ** 2, axis=(0, 1))
+                spread = np.sqrt(squares / int(np.asarray(samples.R).size))
             units.extend(ANGLE_SCALE / np.maximum(spread, 1e-12))
         return np.array(units, dtype=np.float64)
 

@@ -25,7 +25,7 @@ residuals correlated, so per-sample standard errors would be too small.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -36,6 +36,7 @@ from theodolite_comp.method.angles import ARCSEC, wrap_pi
 from theodolite_comp.method.attitude_errors import AttitudeErrors
 from theodolite_comp.method.covariance import (
     ATTITUDE_PARAMETERS,
+    StackedFactor,
     correlation_matrix,
     cr1_correction,
     negligible,
@@ -52,7 +53,7 @@ from theodolite_comp.method.frames import (
     levelled_to_station,
 )
 from theodolite_comp.method.partials import _from_levelled, _partials, eq6_rows
-from theodolite_comp.method.residuals import Observations
+from theodolite_comp.method.residuals import Observations, chunk_bounds
 from theodolite_comp.method.validation import FloatArray, choice, positive_scalar
 
 #: The paper's attitude-error bounds |ErrR|, |ErrP|, |ErrH| (rad).
@@ -94,6 +95,8 @@ class ReferenceFitResult:
             errors first; ``time_offset`` when the fit estimated it; then the motion
             terms, ``"<axis>:<regressor>"``).
         values: Their values (rad, s), in that order.
+        whole_series: Why the joint robust fit held the whole series at once rather than
+            going through it in chunks ("" when it went in chunks, or for another method).
     """
 
     errors: AttitudeErrors
@@ -110,6 +113,7 @@ class ReferenceFitResult:
     n_blocks: int = 0
     parameters: tuple[str, ...] = ATTITUDE_PARAMETERS
     values: tuple[float, ...] = ()
+    whole_series: str = ""
 
     @property
     def correlation(self) -> FloatArray:
@@ -157,6 +161,7 @@ class _FitReport:
     at_bound: tuple[bool, bool, bool]
     message: str
     n_blocks: int
+    whole_series: str = ""
 
 
 def _result(
@@ -191,13 +196,18 @@ def _result(
         message=report.message,
         n_blocks=report.n_blocks,
         parameters=parameters,
+        whole_series=report.whole_series,
         values=tuple(float(v) for v in x),
     )
 
 
 def _require_rank(x: FloatArray, what: str) -> float:
     """The design's condition number; refused when it is rank-deficient (covariance.RANK_RTOL)."""
-    s = singular_values(x)
+    return _require_rank_of(singular_values(x), what)
+
+
+def _require_rank_of(s: FloatArray, what: str) -> float:
+    """:func:`_require_rank` of the design's singular values ``s`` (largest first)."""
     if negligible(s)[-1]:
         raise EstimationError(
             f"{what}: the design [dAR, dAP, 1; dER, dEP, 0] is rank-deficient "
@@ -254,6 +264,18 @@ def _psi(loss: str, u: FloatArray, c: float) -> tuple[FloatArray, FloatArray]:
     return u, np.ones_like(u)
 
 
+def _cost(loss: str, u: FloatArray, c: float) -> float:
+    """``Σ ½·ρ((u/c)²)·c²``, the objective whose gradient is ``Σ ψ(u)·∂u`` (:func:`_psi`)."""
+    z = (u / c) ** 2
+    if loss == "soft_l1":
+        rho = 2.0 * (np.sqrt(1.0 + z) - 1.0)
+    elif loss == "huber":
+        rho = np.where(z <= 1.0, z, 2.0 * np.sqrt(z) - 1.0)
+    else:
+        rho = z
+    return 0.5 * c * c * float(np.sum(rho))
+
+
 def sandwich_covariance(
     jac: FloatArray, u: FloatArray, *, loss: str, f_scale: float, blocks: ArrayLike | None
 ) -> tuple[FloatArray, int]:
@@ -274,7 +296,6 @@ def sandwich_covariance(
     """
     m, p = jac.shape
     psi, dpsi = _psi(loss, u, f_scale)
-    bread = np.linalg.inv((jac * dpsi[:, None]).T @ jac)
     scores = jac * psi[:, None]
     if blocks is None:
         n_blocks = m
@@ -284,11 +305,22 @@ def sandwich_covariance(
         n_blocks = int(ids.size)
         summed = np.zeros((n_blocks, p))
         np.add.at(summed, index, scores)
-    meat = summed.T @ summed
-    cov: FloatArray = cr1_correction(m, p, None if blocks is None else n_blocks) * (
-        bread @ meat @ bread
+    cov = _sandwich(
+        (jac * dpsi[:, None]).T @ jac, summed.T @ summed, m, None if blocks is None else n_blocks
     )
     return cov, n_blocks
+
+
+def _sandwich(hessian: FloatArray, meat: FloatArray, m: int, clusters: int | None) -> FloatArray:
+    """``H⁻¹ S H⁻¹`` with the CR1 factor, of ``H = Σ ψ'·JᵀJ`` and the outer product ``S`` of
+    the (block-summed) scores over ``m`` rows (``clusters`` blocks, None: every row its own).
+
+    Raises:
+        np.linalg.LinAlgError: singular H.
+    """
+    bread = np.linalg.inv(hessian)
+    cov: FloatArray = cr1_correction(m, hessian.shape[0], clusters) * (bread @ meat @ bread)
+    return cov
 
 
 def exact_residuals(
@@ -408,6 +440,7 @@ def joint_robust_fit(
     *,
     blocks: ArrayLike | None = None,
     terms: ErrorTerms | None = None,
+    whole_series: bool = False,
 ) -> ReferenceFitResult:
     """Bounded, weighted, robust least squares of the attitude errors on the exact model.
 
@@ -418,12 +451,24 @@ def joint_robust_fit(
     the first-order columns of τ and the terms). Covariance: the (blocked) sandwich
     of the module docstring.
 
+    The observations are gone through in chunks (:data:`CHUNK_SAMPLES`): the OLS start
+    and the design's rank by QR updates, the minimum by Gauss-Newton steps each made of
+    the chunks' sums (``Σ ψ'·JᵀJ``, ``Σ Jᵀψ``: the loss' exact gradient, its Hessian to
+    first order in the residuals' curvature), and the covariance from the same sums at
+    the minimum, so that no more than a chunk's Jacobian is held at a time. Where that
+    cannot apply (the minimum on or beyond a bound of the search, no convergence), and
+    with ``whole_series``, scipy's ``least_squares`` (trf) takes the whole series at once,
+    as before the chunks; the result says why (``whole_series``). The two agree to the
+    solvers' convergence (test_joint_regression: within 1e-4 of a standard error on the
+    estimates, 1e-6 relative on the covariance).
+
     Args:
         obs: Observations (at least 2).
         options: Loss, inlier scale, bounds and row σ (None: the defaults).
         blocks: Block id of each observation (e.g. a time window), for the
             covariance; None = every observation its own block.
         terms: What to estimate beyond the constants (default: nothing).
+        whole_series: Solve on the whole series at once (scipy's trf), not in chunks.
 
     Returns:
         Estimates with standard errors, and which sit on a bound.
@@ -438,13 +483,51 @@ def joint_robust_fit(
     model = terms or ErrorTerms()
     model.check(obs)
     choice("loss", o.loss, ROBUST_LOSSES)
-    fs = positive_scalar("f_scale", o.f_scale)
+    o = replace(o, f_scale=positive_scalar("f_scale", o.f_scale))
     factor = positive_scalar("bound_factor", o.bound_factor)
     half3 = np.array([positive_scalar(f"bounds[{i}]", b) for i, b in enumerate(o.bounds)]) * factor
     n = obs.n_samples
     if n < 2:
         raise EstimationError(f"joint robust fit: {n} observation(s), at least 2 needed")
     block_rows = _block_rows(blocks, n)
+    if whole_series:
+        return _whole_series_fit(obs, o, model, half3, block_rows, "asked for")
+    chunked = _ChunkedFit(obs, o, model, block_rows)
+    half = _search_half_widths(model, half3, chunked.scale)
+    solved = chunked.solve(np.clip(chunked.beta0, -half, half), half)
+    if isinstance(solved, str):
+        return _whole_series_fit(obs, o, model, half3, block_rows, solved)
+    est, point, steps = solved
+    try:
+        cov = point.covariance()
+    except np.linalg.LinAlgError as exc:
+        raise EstimationError(
+            "joint robust fit: singular Jacobian at the solution (every row an outlier?)"
+        ) from exc
+    report = _FitReport(
+        "joint_robust",
+        o.loss,
+        chunked.condition_number,
+        (False, False, False),
+        f"chunked Gauss-Newton: {steps} step(s) over {len(chunked.chunks)} chunk(s)",
+        point.n_blocks,
+    )
+    return _result(
+        est, cov, obs, report, residuals=point.u / chunked.w, parameters=model.parameters
+    )
+
+
+def _whole_series_fit(
+    obs: Observations,
+    o: RobustFitOptions,
+    model: ErrorTerms,
+    half3: FloatArray,
+    block_rows: NDArray[Any] | None,
+    why: str,
+) -> ReferenceFitResult:
+    """:func:`joint_robust_fit` on the whole series at once (scipy's trf; ``why``: the reason
+    said in the result)."""
+    fs = float(o.f_scale)
     exact = _ExactModel(obs, model)
     p = len(model.parameters)
     # The first-order design: Eq. 6, with the columns of τ and of the motion terms (M1).
@@ -476,8 +559,157 @@ def joint_robust_fit(
         (at_bound[0], at_bound[1], at_bound[2]),
         str(sol.message),
         n_blocks,
+        f"the whole series at once: {why}",
     )
     return _result(est, cov, obs, report, residuals=u / w, parameters=model.parameters)
+
+
+#: Most Gauss-Newton steps of the chunked joint fit before it leaves the fit to the whole
+#: series (near-linear: a handful suffice).
+CHUNKED_MAX_STEPS: int = 50
+#: The chunked fit has converged when no parameter moves by more than this, in the
+#: solver's units (1″, 1 ms, 1″ of motion effect: :meth:`ErrorTerms.scales`).
+CHUNKED_STEP_TOLERANCE: float = 1e-9
+
+
+@dataclass(frozen=True)
+class _ChunkSums:
+    """One pass of the chunked joint fit at a point: the objective, its gradient and
+    Gauss-Newton Hessian, the block-summed scores, the standardized residuals."""
+
+    cost: float
+    gradient: FloatArray  # Σ Jᵀψ (SI parameter units)
+    hessian: FloatArray  # Σ ψ'·JᵀJ
+    meat: FloatArray  # outer product of the (block-summed) scores
+    u: FloatArray  # (2n,) standardized residuals, the A rows then the E rows
+    n_blocks: int
+    clusters: int | None
+
+    def covariance(self) -> FloatArray:
+        """The sandwich at this point (:func:`sandwich_covariance`'s, from the sums)."""
+        return _sandwich(self.hessian, self.meat, self.u.size, self.clusters)
+
+
+class _ChunkedFit:
+    """:func:`joint_robust_fit` a chunk of observations at a time (its docstring)."""
+
+    def __init__(
+        self,
+        obs: Observations,
+        options: RobustFitOptions,
+        model: ErrorTerms,
+        block_rows: NDArray[Any] | None,
+    ) -> None:
+        self.obs, self.options, self.model = obs, options, model
+        self.chunks = obs.chunks()
+        n = obs.n_samples
+        self.bounds = chunk_bounds(n)
+        self.index: NDArray[np.intp] | None = None
+        self.n_blocks = 2 * n
+        if block_rows is not None:
+            ids, index = np.unique(block_rows[:n], return_inverse=True)
+            self.index, self.n_blocks = index.reshape(-1), int(ids.size)
+        p = len(model.parameters)
+        stack = StackedFactor(p + 1)
+        for c in self.chunks:
+            stack.add(np.column_stack((self._first_order(c), _stacked(c))))
+        _require_rank_of(singular_values(stack.r[:p, :p]), "joint robust fit")
+        self.beta0 = stack.solve()
+        first = [_stacked(c) - self._first_order(c) @ self.beta0 for c in self.chunks]
+        sa, se = _row_sigmas(
+            np.concatenate([r[: r.size // 2] for r in first]),
+            np.concatenate([r[r.size // 2 :] for r in first]),
+            options,
+        )
+        del first
+        self.sigmas = (sa, se)
+        self.w = np.concatenate((np.full(n, 1.0 / sa), np.full(n, 1.0 / se)))
+        weighted = StackedFactor(3)
+        for c in self.chunks:
+            top, bottom = eq6_rows(c.partials)
+            weighted.add(np.vstack((top / sa, bottom / se)))
+        s = singular_values(weighted.r)
+        self.condition_number = float(s[0] / s[-1]) if s[-1] > 0 else math.inf
+        self.truths = [true_directions(c) for c in self.chunks]
+        self.scale = model.scales(obs, self.chunks)
+
+    def _first_order(self, chunk: Observations) -> FloatArray:
+        """The first-order design of a chunk: Eq. 6, with the columns of τ and the terms."""
+        p = len(self.model.parameters)
+        if p == 3:
+            return design_matrix(chunk)
+        return -_ExactModel(chunk, self.model).jacobian(np.zeros(p))
+
+    def sums(self, theta: FloatArray) -> _ChunkSums:
+        """One pass over the chunks at ``theta`` (SI units)."""
+        p = len(self.model.parameters)
+        loss, c = self.options.loss, float(self.options.f_scale)
+        sa, se = self.sigmas
+        n = self.obs.n_samples
+        u = np.empty(2 * n)
+        cost = 0.0
+        gradient, hessian, meat = np.zeros(p), np.zeros((p, p)), np.zeros((p, p))
+        summed = np.zeros((self.n_blocks, p)) if self.index is not None else None
+        for chunk, truth, (a, b) in zip(self.chunks, self.truths, self.bounds, strict=True):
+            exact = _ExactModel(chunk, self.model)
+            m = b - a
+            w = np.concatenate((np.full(m, 1.0 / sa), np.full(m, 1.0 / se)))
+            f = exact.residuals(theta, truth) * w
+            jac = exact.jacobian(theta) * w[:, None]
+            psi, dpsi = _psi(loss, f, c)
+            cost += _cost(loss, f, c)
+            scores = jac * psi[:, None]
+            gradient += scores.sum(axis=0)
+            hessian += (jac * dpsi[:, None]).T @ jac
+            if summed is None:
+                meat += scores.T @ scores
+            else:
+                assert self.index is not None
+                rows = np.concatenate((self.index[a:b], self.index[a:b]))
+                for j in range(p):  # per parameter (a few), not per sample
+                    summed[:, j] += np.bincount(rows, scores[:, j], self.n_blocks)
+            u[a:b], u[n + a : n + b] = f[:m], f[m:]
+        if summed is not None:
+            meat = summed.T @ summed
+        clusters = None if summed is None else self.n_blocks
+        return _ChunkSums(cost, gradient, hessian, meat, u, self.n_blocks, clusters)
+
+    def solve(
+        self, start: FloatArray, half: FloatArray
+    ) -> tuple[FloatArray, _ChunkSums, int] | str:
+        """Gauss-Newton steps from ``start`` (SI units) within ±``half``, halved until the
+        objective does not rise: the minimum, the sums there and the steps taken; or why
+        the whole series must be solved instead."""
+        scale = self.scale
+        q = start / scale
+        limit = half / scale
+        point = self.sums(q * scale)
+        for step_no in range(1, CHUNKED_MAX_STEPS + 1):
+            hessian = point.hessian * scale[:, None] * scale[None, :]
+            try:
+                step = -np.linalg.solve(hessian, point.gradient * scale)
+            except np.linalg.LinAlgError:
+                return "a singular Gauss-Newton step"
+            trial, fraction = point, 1.0
+            for _ in range(30):
+                moved = q + fraction * step
+                if np.any(np.abs(moved) >= limit):
+                    return "the minimum is at or beyond a bound of the search"
+                trial = self.sums(moved * scale)
+                if trial.cost <= point.cost:
+                    break
+                fraction *= 0.5
+            if trial.cost > point.cost:  # no lower point along the step: at the minimum
+                return q * scale, point, step_no
+            q, point = moved, trial
+            if float(np.max(np.abs(fraction * step))) <= CHUNKED_STEP_TOLERANCE:
+                return q * scale, point, step_no
+        return f"no convergence in {CHUNKED_MAX_STEPS} Gauss-Newton steps"
+
+
+def _stacked(obs: Observations) -> FloatArray:
+    """``[ErrA; ErrE]`` of some observations."""
+    return np.concatenate((obs.err_a, obs.err_e))
 
 
 def _block_rows(blocks: ArrayLike | None, n: int) -> NDArray[Any] | None:
@@ -500,20 +732,27 @@ def _row_weights(
     n = y.size // 2
     beta0, *_ = np.linalg.lstsq(x, y, rcond=None)
     r0 = y - x @ beta0
+    sa, se = _row_sigmas(r0[:n], r0[n:], options)
+    weights = np.concatenate((np.full(n, 1.0 / sa), np.full(n, 1.0 / se)))
+    return np.asarray(beta0, dtype=np.float64), weights
+
+
+def _row_sigmas(
+    r_azimuth: FloatArray, r_elevation: FloatArray, options: RobustFitOptions
+) -> tuple[float, float]:
+    """σ_A, σ_E: the given ones, else robust (MAD) estimates from the first pass' residuals."""
     sa = (
         positive_scalar("sigma_azimuth", options.sigma_azimuth)
         if options.sigma_azimuth is not None
-        else robust_sigma(r0[:n])
+        else robust_sigma(r_azimuth)
     )
     se = (
         positive_scalar("sigma_elevation", options.sigma_elevation)
         if options.sigma_elevation is not None
-        else robust_sigma(r0[n:])
+        else robust_sigma(r_elevation)
     )
     floor = 1e-3 * ARCSEC  # noise-free synthetic data would otherwise give σ = 0
-    sa, se = max(sa, floor), max(se, floor)
-    weights = np.concatenate((np.full(n, 1.0 / sa), np.full(n, 1.0 / se)))
-    return np.asarray(beta0, dtype=np.float64), weights
+    return max(sa, floor), max(se, floor)
 
 
 def _search_half_widths(model: ErrorTerms, half3: FloatArray, scale: FloatArray) -> FloatArray:

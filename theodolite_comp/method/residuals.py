@@ -240,6 +240,29 @@ class Observations:
             accelerations=part(self.accelerations),
         )
 
+    def rows(self, start: int, stop: int) -> Observations:
+        """The observations ``start:stop`` as views (no copy, no check: they are this one's),
+        for the estimators that go through a long record a chunk at a time
+        (:func:`chunk_bounds`)."""
+        out = object.__new__(Observations)
+        part = slice(start, stop)
+        for name in ("A", "E", "R", "P", "H", "err_a", "err_e"):
+            object.__setattr__(out, name, getattr(self, name)[part])
+        object.__setattr__(out, "t", None if self.t is None else self.t[part])
+        for name in ("rates", "accelerations"):
+            value = getattr(self, name)
+            object.__setattr__(out, name, None if value is None else tuple(v[part] for v in value))
+        p = self.partials
+        object.__setattr__(
+            out, "partials", Partials(p.dar[part], p.dap[part], p.der[part], p.dep[part])
+        )
+        return out
+
+    def chunks(self, size: int | None = None) -> list[Observations]:
+        """The observations in consecutive chunks of at most ``size`` (default
+        :data:`CHUNK_SAMPLES`), as views (:meth:`rows`)."""
+        return [self.rows(a, b) for a, b in chunk_bounds(self.n_samples, size)]
+
     def shifted(self, time_offset: float) -> Observations:
         """The observations with the attitude taken at ``t + time_offset`` (METHOD.md §9).
 
@@ -339,6 +362,21 @@ class Observations:
             rates=rates,
             accelerations=accelerations,
         )
+
+
+#: Observations an estimator takes at a time when it goes through a long record in chunks:
+#: the temporaries of one chunk (a Jacobian of some ten columns, the levelled vectors) are a
+#: few tens of MB whatever the record's length, and numpy's per-call overhead is negligible.
+CHUNK_SAMPLES: int = 65536
+
+
+def chunk_bounds(n: int, size: int | None = None) -> list[tuple[int, int]]:
+    """``(start, stop)`` of consecutive chunks of at most ``size`` of ``n`` items (one empty
+    chunk when ``n`` is 0)."""
+    step = CHUNK_SAMPLES if size is None else int(size)
+    if step < 1:
+        raise InputError(f"chunk size: expected an integer >= 1, got {size!r}")
+    return [(a, min(a + step, n)) for a in range(0, max(n, 1), step)]
 
 
 #: Default length of a block of possibly correlated residuals, s: several swing
