@@ -40,6 +40,7 @@ from theodolite_comp.errors import InputError
 from theodolite_comp.method.angles import ARCSEC
 from theodolite_comp.method.covariance import (
     ATTITUDE_PARAMETERS,
+    StackedFactor,
     correlation_matrix,
     cr1_correction,
     rank_deficient,
@@ -59,7 +60,7 @@ from theodolite_comp.method.motion_terms import (
     regressor_values,
 )
 from theodolite_comp.method.partials import eq6_rows
-from theodolite_comp.method.residuals import Observations
+from theodolite_comp.method.residuals import Observations, chunk_bounds
 from theodolite_comp.method.validation import FloatArray, positive_scalar
 
 #: A working motion per regressor, for the "determined" test: what a coefficient must
@@ -182,13 +183,13 @@ class MotionSelection:
 class _Design:
     """The weighted first-order design of every column, with its per-fold sums."""
 
-    x: FloatArray  # (2n, m): the base columns, then every candidate's
-    y: FloatArray  # (2n,)
+    x: FloatArray | None  # (2n, m): the base columns, then every candidate's (None: blocked)
+    y: FloatArray | None  # (2n,) (None: blocked)
     fold_gram: FloatArray  # (K, m, m)
     fold_xy: FloatArray  # (K, m)
     fold_yy: FloatArray  # (K,)
     n_base: int
-    rows_blocks: FloatArray | None
+    rows: int  # 2n
     spreads: dict[str, float]  # RMS of each candidate's centred regressor
     block_gram: FloatArray | None  # (B, m, m): the Gram matrix of each block's rows
     block_xy: FloatArray | None  # (B, m)
@@ -225,7 +226,7 @@ def _cv_rms(d: _Design, cols: list[int]) -> float:
         if beta is None:
             return math.inf
         sse += float(d.fold_yy[f] - 2.0 * beta @ b_f + beta @ g_f @ beta)
-    return math.sqrt(max(sse, 0.0) / d.y.size)
+    return math.sqrt(max(sse, 0.0) / d.rows)
 
 
 def _fit(d: _Design, cols: list[int]) -> tuple[FloatArray, FloatArray] | None:
@@ -240,6 +241,7 @@ def _fit(d: _Design, cols: list[int]) -> tuple[FloatArray, FloatArray] | None:
     if beta is None:
         return None
     if d.block_gram is None or d.block_xy is None:
+        assert d.x is not None and d.y is not None  # held when not blocked
         xs = d.x[:, idx]
         try:
             per_row, _ = sandwich_covariance(
@@ -253,7 +255,7 @@ def _fit(d: _Design, cols: list[int]) -> tuple[FloatArray, FloatArray] | None:
         bread = np.linalg.inv(g)
     except np.linalg.LinAlgError:
         return None
-    m, p, n_blocks = d.y.size, idx.size, d.block_xy.shape[0]
+    m, p, n_blocks = d.rows, idx.size, d.block_xy.shape[0]
     cov: FloatArray = cr1_correction(m, p, n_blocks) * (bread @ (scores.T @ scores) @ bread)
     return beta, cov
 
@@ -331,7 +333,112 @@ def _design(
     time_offset: bool,
     blocks: ArrayLike | None,
     folds: int,
+    whole_series: bool = False,
 ) -> tuple[_Design, MotionModel]:
+    """The weighted design's sums (:func:`_chunked_design`), or the whole design held (with
+    ``whole_series``, or without two blocks: the per-row covariance needs its rows)."""
+    if whole_series or blocks is None or np.unique(np.asarray(blocks)).size < 2:
+        return _whole_design(obs, candidates, time_offset=time_offset, blocks=blocks, folds=folds)
+    return _chunked_design(obs, candidates, time_offset=time_offset, blocks=blocks, folds=folds)
+
+
+def _chunked_design(
+    obs: Observations,
+    candidates: Sequence[MotionTerm],
+    *,
+    time_offset: bool,
+    blocks: ArrayLike,
+    folds: int,
+) -> tuple[_Design, MotionModel]:
+    """:func:`_whole_design`'s sums, a chunk of observations at a time (``CHUNK_SAMPLES``):
+    the regressors' centres and spreads from their sums, the constant model's first pass by
+    QR updates, its residuals (two floats a sample) for the robust scales and the Huber
+    weights, then each block's sums of the weighted design of every column; no more than a
+    chunk's design is held."""
+    n = obs.n_samples
+    reference = reference_of(obs)
+    chunks = obs.chunks()
+    k = len(candidates)
+    total = np.zeros(k)
+    for c in chunks:
+        total += regressor_values(c, candidates, reference).sum(axis=0)
+    centres = total / n
+    model = MotionModel(
+        tuple(t.name for t in candidates), (0.0,) * len(candidates), tuple(centres), reference
+    )
+    n_base = 3 + int(time_offset)
+    stack = StackedFactor(n_base + 1)
+    for c in chunks:
+        stack.add(np.column_stack((_base_columns(c, time_offset), _y(c))))
+    beta0 = stack.solve()
+    r0 = [_y(c) - _base_columns(c, time_offset) @ beta0 for c in chunks]
+    # Row scales: the robust noise of A and E rows, then Huber weights of the constant model.
+    sa, se = _row_scales(r0)
+    _, index = np.unique(np.asarray(blocks), return_inverse=True)
+    index = index.reshape(-1)
+    n_blocks = int(index.max()) + 1
+    m = n_base + k
+    block_gram, block_xy = np.zeros((n_blocks, m, m)), np.zeros((n_blocks, m))
+    block_yy = np.zeros(n_blocks)
+    squares = np.zeros(k)
+    for c, r, (a, b) in zip(chunks, r0, chunk_bounds(n), strict=True):
+        values = regressor_values(c, candidates, reference) - centres
+        squares += np.sum(values**2, axis=0)
+        x = _columns(c, candidates, values, time_offset)
+        scale = np.concatenate((np.full(b - a, sa), np.full(b - a, se)))
+        huber = np.minimum(1.0, HUBER_CUT / np.maximum(np.abs(r / scale), 1e-300))
+        w = np.sqrt(huber) / scale
+        x *= w[:, None]
+        gram, xy, yy, _ = _block_sums(x, _y(c) * w, index[a:b])
+        present = np.unique(index[a:b])
+        block_gram[present] += gram
+        block_xy[present] += xy
+        block_yy[present] += yy
+    spreads = {t.name: float(np.sqrt(squares[j] / n)) for j, t in enumerate(candidates)}
+    gram, xy, yy = _folds_of_blocks(block_gram, block_xy, block_yy, folds)
+    design = _Design(None, None, gram, xy, yy, n_base, 2 * n, spreads, block_gram, block_xy)
+    return design, model
+
+
+def _base_columns(obs: Observations, time_offset: bool) -> FloatArray:
+    """The first-order design of the base model (the constants, τ) alone."""
+    return _columns(obs, (), np.empty((obs.n_samples, 0)), time_offset)
+
+
+def _row_scales(r0: Sequence[FloatArray]) -> tuple[float, float]:
+    """The robust noise of the A and E rows of some chunks' residuals (each chunk's A rows,
+    then its E rows), floored."""
+    a = np.concatenate([r[: r.size // 2] for r in r0])
+    e = np.concatenate([r[r.size // 2 :] for r in r0])
+    return max(robust_sigma(a), 1e-3 * ARCSEC), max(robust_sigma(e), 1e-3 * ARCSEC)
+
+
+def _y(obs: Observations) -> FloatArray:
+    """``[ErrA; ErrE]``."""
+    return np.concatenate((obs.err_a, obs.err_e))
+
+
+def _folds_of_blocks(
+    block_gram: FloatArray, block_xy: FloatArray, block_yy: FloatArray, folds: int
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The folds' sums: contiguous runs of whole blocks (the ids grow with time)."""
+    k = min(folds, block_xy.shape[0])
+    fold = (np.arange(block_xy.shape[0]) * k) // block_xy.shape[0]
+    gram = np.stack([block_gram[fold == f].sum(axis=0) for f in range(k)])
+    xy = np.stack([block_xy[fold == f].sum(axis=0) for f in range(k)])
+    yy = np.array([block_yy[fold == f].sum() for f in range(k)])
+    return gram, xy, yy
+
+
+def _whole_design(
+    obs: Observations,
+    candidates: Sequence[MotionTerm],
+    *,
+    time_offset: bool,
+    blocks: ArrayLike | None,
+    folds: int,
+) -> tuple[_Design, MotionModel]:
+    """The weighted first-order design of every column, held whole, and its sums."""
     n = obs.n_samples
     reference = reference_of(obs)
     values = regressor_values(obs, candidates, reference)
@@ -356,19 +463,14 @@ def _design(
     x *= w[:, None]
     yw = y * w
     spreads = {t.name: float(np.sqrt(np.mean(values[:, k] ** 2))) for k, t in enumerate(candidates)}
-    block_gram = block_xy = rows_blocks = None
+    block_gram = block_xy = None
     if blocks is not None and np.unique(np.asarray(blocks)).size >= 2:
-        # The folds are contiguous runs of whole blocks (the ids grow with time).
-        block_gram, block_xy, block_yy, rows_blocks = _block_sums(x, yw, blocks)
-        k = min(folds, block_xy.shape[0])
-        fold = (np.arange(block_xy.shape[0]) * k) // block_xy.shape[0]
-        gram = np.stack([block_gram[fold == f].sum(axis=0) for f in range(k)])
-        xy = np.stack([block_xy[fold == f].sum(axis=0) for f in range(k)])
-        yy = np.array([block_yy[fold == f].sum() for f in range(k)])
+        block_gram, block_xy, block_yy, _ = _block_sums(x, yw, blocks)
+        gram, xy, yy = _folds_of_blocks(block_gram, block_xy, block_yy, folds)
     else:
         order = np.argsort(obs.t, kind="stable") if obs.t is not None else np.arange(n)
         gram, xy, yy = _fold_sums(x, yw, order, folds)
-    design = _Design(x, yw, gram, xy, yy, n_base, rows_blocks, spreads, block_gram, block_xy)
+    design = _Design(x, yw, gram, xy, yy, n_base, 2 * n, spreads, block_gram, block_xy)
     return design, model
 
 
@@ -378,6 +480,7 @@ def select_motion_terms(
     *,
     time_offset: bool = False,
     blocks: ArrayLike | None = None,
+    whole_series: bool = False,
 ) -> MotionSelection:
     """The motion terms the observations support (module docstring).
 
@@ -386,6 +489,9 @@ def select_motion_terms(
         options: The rule's thresholds and candidates (default :class:`SelectionOptions`).
         time_offset: The clock offset τ is part of the base model.
         blocks: Block id of each observation for the standard errors (time windows).
+        whole_series: Hold the whole weighted design (else, with two blocks or more, only
+            its per-block sums are made, a chunk of observations at a time; the same
+            sums to rounding).
 
     Returns:
         The kept terms (none: the constant model), and a verdict per candidate.
@@ -408,7 +514,9 @@ def select_motion_terms(
         verdicts = tuple(TermVerdict(t.name, False, reason) for t in all_terms)
         empty = MotionModel((), (), (), (0.0, 0.0))
         return MotionSelection((), empty, verdicts, math.nan, math.nan)
-    d, model = _design(obs, usable, time_offset=time_offset, blocks=blocks, folds=folds)
+    d, model = _design(
+        obs, usable, time_offset=time_offset, blocks=blocks, folds=folds, whole_series=whole_series
+    )
     base = list(range(d.n_base))
     column = {t.name: d.n_base + k for k, t in enumerate(usable)}
     kept: list[str] = []
