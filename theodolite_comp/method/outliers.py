@@ -40,6 +40,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from theodolite_comp.method.angles import ARCSEC
+from theodolite_comp.method.covariance import StackedFactor
 from theodolite_comp.method.error_terms import ErrorTerms
 from theodolite_comp.method.joint_regression import (
     MAD_SCALE,
@@ -47,7 +48,12 @@ from theodolite_comp.method.joint_regression import (
     exact_residuals,
     true_directions,
 )
-from theodolite_comp.method.residuals import Observations
+from theodolite_comp.method.residuals import (
+    Observations,
+    chunk_bounds,
+    chunk_rows,
+    joined_rows,
+)
 from theodolite_comp.method.validation import FloatArray
 
 #: A residual this many robust σ of its target and axis from their median is an outlier.
@@ -112,12 +118,16 @@ class MeasurementOutliers:
         )
 
 
-def measurement_outliers(obs: Observations, target_id: NDArray[np.str_]) -> MeasurementOutliers:
+def measurement_outliers(
+    obs: Observations, target_id: NDArray[np.str_], *, whole_series: bool = False
+) -> MeasurementOutliers:
     """The observations whose residual is an outlier for its target (module docstring).
 
     Args:
         obs: Target observations with residuals.
         target_id: The target of each observation.
+        whole_series: Take the fit's Jacobian of the whole series at once (else a chunk of
+            observations at a time, its steps by QR updates: the same to rounding).
 
     Returns:
         The outliers.
@@ -125,13 +135,19 @@ def measurement_outliers(obs: Observations, target_id: NDArray[np.str_]) -> Meas
     _, groups = np.unique(np.asarray(target_id), return_inverse=True)
     groups = groups.reshape(-1)
     terms = ErrorTerms(time_offset=obs.rates is not None and obs.accelerations is not None)
-    truth = true_directions(obs)
+    # A chunk of observations at a time (the model's temporaries and the Jacobian of one
+    # chunk); the residuals, two floats a sample, whole for the medians.
+    chunks = [obs] if whole_series else obs.chunks()
+    bounds = [(0, obs.n_samples)] if whole_series else chunk_bounds(obs.n_samples)
+    truths = [true_directions(c) for c in chunks]
     n = obs.n_samples
     theta = np.zeros(len(terms.parameters))
     outlier = np.zeros(n, dtype=bool)
     z = np.zeros(2 * n)
     for _ in range(MAX_STEPS):
-        r = exact_residuals(obs, theta, truth, terms)
+        r = joined_rows(
+            [exact_residuals(c, theta, t, terms) for c, t in zip(chunks, truths, strict=True)]
+        )
         keep = np.concatenate((~outlier, ~outlier))
         z, scale = _standardized(r, np.concatenate((groups, groups)), keep, n)
         found = (np.abs(z[:n]) > OUTLIER_SIGMA) | (np.abs(z[n:]) > OUTLIER_SIGMA)
@@ -139,8 +155,7 @@ def measurement_outliers(obs: Observations, target_id: NDArray[np.str_]) -> Meas
         # Huber weights of the uncentred residuals (the fit explains the partials' pattern).
         w = np.where(keep, np.minimum(1.0, HUBER_SCALE / np.maximum(np.abs(u), 1e-300)), 0.0)
         root = np.sqrt(w) / scale
-        jac = exact_jacobian(obs, theta, terms)
-        step = np.linalg.lstsq(jac * root[:, None], -r * root, rcond=None)[0]
+        step = _step(chunks, bounds, theta, terms, root, r, whole_series=whole_series)
         theta = theta + step
         settled = bool(np.all(np.abs(step) <= STEP_TOLERANCE))
         if settled and np.array_equal(found, outlier):
@@ -150,6 +165,31 @@ def measurement_outliers(obs: Observations, target_id: NDArray[np.str_]) -> Meas
         float(np.max(np.maximum(np.abs(z[:n]), np.abs(z[n:]))[outlier])) if outlier.any() else 0.0
     )
     return MeasurementOutliers(outlier, largest)
+
+
+def _step(
+    chunks: list[Observations],
+    bounds: list[tuple[int, int]],
+    theta: FloatArray,
+    terms: ErrorTerms,
+    root: FloatArray,
+    r: FloatArray,
+    *,
+    whole_series: bool,
+) -> FloatArray:
+    """The weighted Gauss-Newton step: the least squares of the Jacobian's rows times
+    ``root`` against ``-r·root``; by QR updates a chunk at a time (np.linalg.lstsq of the
+    whole stack with ``whole_series``, the same to rounding)."""
+    if whole_series:
+        jac = exact_jacobian(chunks[0], theta, terms)
+        whole = np.linalg.lstsq(jac * root[:, None], -r * root, rcond=None)[0]
+        return np.asarray(whole, dtype=np.float64)
+    stack = StackedFactor(theta.size + 1)
+    for c, (a, b) in zip(chunks, bounds, strict=True):
+        root_c = chunk_rows(root, a, b)
+        rows = exact_jacobian(c, theta, terms) * root_c[:, None]
+        stack.add(np.column_stack((rows, -chunk_rows(r, a, b) * root_c)))
+    return stack.solve()
 
 
 def _standardized(

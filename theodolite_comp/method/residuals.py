@@ -379,6 +379,23 @@ def chunk_bounds(n: int, size: int | None = None) -> list[tuple[int, int]]:
     return [(a, min(a + step, n)) for a in range(0, max(n, 1), step)]
 
 
+def chunk_rows(stacked: FloatArray, start: int, stop: int) -> FloatArray:
+    """The rows of observations ``start:stop`` of a stacked ``[A rows; E rows]`` array (2n
+    rows): their A rows, then their E rows."""
+    n = stacked.shape[0] // 2
+    out: FloatArray = np.concatenate((stacked[start:stop], stacked[n + start : n + stop]))
+    return out
+
+
+def joined_rows(parts: Sequence[FloatArray]) -> FloatArray:
+    """Consecutive chunks' stacked rows (each its A rows, then its E rows) as one stacked
+    ``[A rows; E rows]`` array (:func:`chunk_rows` undone)."""
+    a = [p[: p.shape[0] // 2] for p in parts]
+    e = [p[p.shape[0] // 2 :] for p in parts]
+    out: FloatArray = np.concatenate(a + e)
+    return out
+
+
 #: Default length of a block of possibly correlated residuals, s: several swing
 #: periods (5-12 s at sea states 1-5), so that the periodic error averages out
 #: within a block and neighbouring blocks are nearly independent.
