@@ -174,11 +174,15 @@ def run(args: argparse.Namespace) -> int:
         )
         report_reading("regress", data.altered)
         require_plausible_units(data.theodolite, data.attitude, data.gps1, data.gps2)
+        # What needs the attitude record first (Ks' periodogram, the GPS epochs' attitude),
+        # so that the fits hold the observations without the bag's series (issue 25).
+        sea = sea_state_of(data.attitude)
+        gps = paired_gps_epochs(data.gps1, data.gps2, data.attitude)
         track = station_track(data.gps1, data.gps2, data.attitude, settings)
         observations = observe_targets(data.theodolite, data.attitude, track, settings)
         report_exclusions("regress", observations, data.attitude)
-        sea = sea_state_of(data.attitude)
-        gps = paired_gps_epochs(data.gps1, data.gps2, data.attitude)
+        attitude_topic = data.attitude.source_topic
+        del data, track
         conditions = conditions_of(
             sea,
             source=args.source,
@@ -206,7 +210,11 @@ def run(args: argparse.Namespace) -> int:
         else:
             record = record_from_outcome(outcome, decision="accepted", conditions=conditions)
             status = 0
-        record = with_sea_state_spikes(record, sea, data.attitude.source_topic)
+            joint = outcome.result.joint
+            if joint is not None and joint.whole_series:
+                # As compensate says when it reads a bag whole: the memory is the series'.
+                print(f"regress: the joint robust fit took {joint.whole_series}", file=sys.stderr)
+        record = with_sea_state_spikes(record, sea, attitude_topic)
         # The estimates first: nothing the store does can lose them.
         print(record_summary(record), file=out)
         if status:

@@ -148,14 +148,9 @@ def measurement_outliers(
         r = joined_rows(
             [exact_residuals(c, theta, t, terms) for c, t in zip(chunks, truths, strict=True)]
         )
-        keep = np.concatenate((~outlier, ~outlier))
-        z, scale = _standardized(r, np.concatenate((groups, groups)), keep, n)
+        z, scale = _standardized(r, groups, ~outlier, n)
         found = (np.abs(z[:n]) > OUTLIER_SIGMA) | (np.abs(z[n:]) > OUTLIER_SIGMA)
-        u = r / scale
-        # Huber weights of the uncentred residuals (the fit explains the partials' pattern).
-        w = np.where(keep, np.minimum(1.0, HUBER_SCALE / np.maximum(np.abs(u), 1e-300)), 0.0)
-        root = np.sqrt(w) / scale
-        step = _step(chunks, bounds, theta, terms, root, r, whole_series=whole_series)
+        step = _step(chunks, bounds, theta, terms, (r, scale, ~outlier), whole_series)
         theta = theta + step
         settled = bool(np.all(np.abs(step) <= STEP_TOLERANCE))
         if settled and np.array_equal(found, outlier):
@@ -172,23 +167,27 @@ def _step(
     bounds: list[tuple[int, int]],
     theta: FloatArray,
     terms: ErrorTerms,
-    root: FloatArray,
-    r: FloatArray,
-    *,
+    residuals: tuple[FloatArray, FloatArray, NDArray[np.bool_]],
     whole_series: bool,
 ) -> FloatArray:
-    """The weighted Gauss-Newton step: the least squares of the Jacobian's rows times
-    ``root`` against ``-r·root``; by QR updates a chunk at a time (np.linalg.lstsq of the
-    whole stack with ``whole_series``, the same to rounding)."""
-    if whole_series:
-        jac = exact_jacobian(chunks[0], theta, terms)
-        whole = np.linalg.lstsq(jac * root[:, None], -r * root, rcond=None)[0]
-        return np.asarray(whole, dtype=np.float64)
+    """The Gauss-Newton step of Huber-weighted residuals: ``residuals`` are the stacked
+    residuals ``r``, their scale and which observations are kept; by QR updates a chunk at
+    a time (np.linalg.lstsq of the whole stack with ``whole_series``, the same to rounding).
+    """
+    r, scale, keep = residuals
     stack = StackedFactor(theta.size + 1)
     for c, (a, b) in zip(chunks, bounds, strict=True):
-        root_c = chunk_rows(root, a, b)
-        rows = exact_jacobian(c, theta, terms) * root_c[:, None]
-        stack.add(np.column_stack((rows, -chunk_rows(r, a, b) * root_c)))
+        r_c, s_c = chunk_rows(r, a, b), chunk_rows(scale, a, b)
+        kept = np.concatenate((keep[a:b], keep[a:b]))
+        # Huber weights of the uncentred residuals (the fit explains the partials' pattern).
+        u = r_c / s_c
+        w = np.where(kept, np.minimum(1.0, HUBER_SCALE / np.maximum(np.abs(u), 1e-300)), 0.0)
+        root = np.sqrt(w) / s_c
+        rows = exact_jacobian(c, theta, terms) * root[:, None]
+        if whole_series:
+            whole = np.linalg.lstsq(rows, -r_c * root, rcond=None)[0]
+            return np.asarray(whole, dtype=np.float64)
+        stack.add(np.column_stack((rows, -r_c * root)))
     return stack.solve()
 
 
@@ -196,11 +195,12 @@ def _standardized(
     r: FloatArray, groups: NDArray[np.intp], keep: NDArray[np.bool_], n: int
 ) -> tuple[FloatArray, FloatArray]:
     """Each residual row's distance from its target's and axis' median in their robust σ,
-    and that σ (the medians and σ over the kept rows)."""
+    and that σ (the medians and σ over the kept rows; ``groups`` and ``keep`` per
+    observation, for its A and its E row)."""
     z = np.zeros_like(r)
     scale = np.ones_like(r)
     for rows in (slice(0, n), slice(n, 2 * n)):
-        axis_r, axis_g, axis_keep = r[rows], groups[rows], keep[rows]
+        axis_r, axis_g, axis_keep = r[rows], groups, keep
         centre_all, sigma_all = _median_and_sigma(axis_r[axis_keep])
         centre = np.full(n, centre_all)
         sigma = np.full(n, sigma_all)
