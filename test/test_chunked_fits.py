@@ -219,3 +219,31 @@ def test_stacked_factor_gives_lstsq_and_the_singular_values(rank: int) -> None:
     if rank == 4:
         want = np.linalg.lstsq(x, y, rcond=None)[0]
         assert stack.solve() == pytest.approx(want, rel=1e-9)
+
+
+@pytest.mark.parametrize("name", ["clean", "clock offset"])
+def test_observations_made_in_chunks_are_the_whole_series_ones(
+    name: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    run = _run(name)
+    monkeypatch.setattr(residuals, "CHUNK_SAMPLES", 10**9)  # one chunk: the whole series
+    whole = run.observations()
+    monkeypatch.setattr(residuals, "CHUNK_SAMPLES", SMALL_CHUNK)
+    chunked = run.observations()
+    assert whole.observations is not None and chunked.observations is not None
+    assert chunked.observations.n_samples > 5 * SMALL_CHUNK
+    assert np.array_equal(chunked.index, whole.index)
+    assert chunked.excluded == whole.excluded
+    assert np.array_equal(chunked.target_id, whole.target_id)
+    w, c = whole.observations, chunked.observations
+    pairs = [(getattr(c, k), getattr(w, k)) for k in ("A", "E", "R", "P", "H", "err_a", "err_e")]
+    pairs += [(getattr(c.partials, k), getattr(w.partials, k)) for k in ("dar", "dap", "der")]
+    assert c.rates is not None and w.rates is not None
+    pairs += list(zip(c.rates, w.rates, strict=True))
+    assert c.t is not None and w.t is not None
+    pairs.append((c.t, w.t))
+    assert chunked.station is not None and whole.station is not None
+    pairs += [(np.asarray(chunked.station.lat), np.asarray(whole.station.lat))]
+    for got, want in pairs:
+        # elementwise: the same bits but for an ulp where numpy's vector loops round apart
+        np.testing.assert_allclose(got, want, rtol=1e-14, atol=1e-15)

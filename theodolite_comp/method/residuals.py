@@ -258,6 +258,44 @@ class Observations:
         )
         return out
 
+    @classmethod
+    def joined(cls, parts: Sequence[Observations]) -> Observations:
+        """Consecutive chunks of one set made apart (:meth:`chunks` undone): their arrays and
+        partials concatenated, not checked nor computed again (each part was). An optional
+        field only when every part has it.
+
+        Raises:
+            InputError: no part.
+        """
+        if not parts:
+            raise InputError("observations: nothing to join")
+        if len(parts) == 1:
+            return parts[0]
+        out = object.__new__(cls)
+        for name in ("A", "E", "R", "P", "H", "err_a", "err_e"):
+            object.__setattr__(out, name, np.concatenate([getattr(o, name) for o in parts]))
+        times = [o.t for o in parts if o.t is not None]
+        object.__setattr__(out, "t", np.concatenate(times) if len(times) == len(parts) else None)
+        for name in ("rates", "accelerations"):
+            values = [getattr(o, name) for o in parts]
+            joined = (
+                None
+                if any(v is None for v in values)
+                else tuple(np.concatenate([v[k] for v in values]) for k in range(3))
+            )
+            object.__setattr__(out, name, joined)
+        object.__setattr__(
+            out,
+            "partials",
+            Partials(
+                *(
+                    np.concatenate([getattr(o.partials, k) for o in parts])
+                    for k in ("dar", "dap", "der", "dep")
+                )
+            ),
+        )
+        return out
+
     def chunks(self, size: int | None = None) -> list[Observations]:
         """The observations in consecutive chunks of at most ``size`` (default
         :data:`CHUNK_SAMPLES`), as views (:meth:`rows`)."""

@@ -34,7 +34,7 @@ from theodolite_comp.method.geodesy import (
     station_position,
     target_direction,
 )
-from theodolite_comp.method.residuals import Observations
+from theodolite_comp.method.residuals import Observations, chunk_bounds
 from theodolite_comp.method.validation import FloatArray
 from theodolite_comp.procedure.sample_validation import Tally, Verdicts
 from theodolite_comp.procedure.series import AttitudeSeries, FixSeries, TheodoliteSeries
@@ -286,10 +286,6 @@ def observe_targets(
     if index.size == 0:
         return result(None)
 
-    t_geo = ecef_to_geodetic(t_ecef[index]) if isinstance(station, StationTrack) else station
-    truth = target_direction(
-        t_geo, _targets_of(ids[index], settings), refraction_k=settings.refraction_coefficient
-    )
     motion = (
         attitude_derivatives(
             seconds(attitude_epochs[index], origin),
@@ -301,23 +297,36 @@ def observe_targets(
         if len(attitude) >= 3
         else None
     )
-    try:
-        obs = Observations.from_targets(
-            theodolite.azimuth[index],
-            theodolite.elevation[index],
-            att.roll[index],
-            att.pitch[index],
-            att.heading[index],
-            ca_true=truth.azimuth,
-            ce_true=truth.elevation,
-            t=theodolite.stamp_ns[index] * NS,
-            rates=motion.rate if motion else None,
-            accelerations=motion.acceleration if motion else None,
+    # T, the true directions and the residuals a chunk of observations at a time (their
+    # temporaries are some ten times the observations': issue 25).
+    parts: list[Observations] = []
+    positions: list[Geodetic] = []
+    for a, b in chunk_bounds(index.size):
+        chosen = index[a:b]
+        t_geo = ecef_to_geodetic(t_ecef[chosen]) if isinstance(station, StationTrack) else station
+        truth = target_direction(
+            t_geo, _targets_of(ids[chosen], settings), refraction_k=settings.refraction_coefficient
         )
-    except InputError as err:
-        msg = f"theodolite measurements: {err}"
-        raise InputError(msg) from err
-    return result(obs, _per_observation(t_geo, index.size))
+        try:
+            parts.append(
+                Observations.from_targets(
+                    theodolite.azimuth[chosen],
+                    theodolite.elevation[chosen],
+                    att.roll[chosen],
+                    att.pitch[chosen],
+                    att.heading[chosen],
+                    ca_true=truth.azimuth,
+                    ce_true=truth.elevation,
+                    t=theodolite.stamp_ns[chosen] * NS,
+                    rates=_rows_of(motion.rate, a, b) if motion else None,
+                    accelerations=_rows_of(motion.acceleration, a, b) if motion else None,
+                )
+            )
+        except InputError as err:
+            msg = f"theodolite measurements: {err}"
+            raise InputError(msg) from err
+        positions.append(_per_observation(t_geo, chosen.size))
+    return result(Observations.joined(parts), _joined_positions(positions))
 
 
 def _target_exclusions(
@@ -359,6 +368,24 @@ def _targets_of(ids: NDArray[np.str_], settings: Settings) -> Geodetic:
         np.radians([t.latitude for t in chosen]),
         np.radians([t.longitude for t in chosen]),
         np.array([t.height for t in chosen]),
+    )
+
+
+def _rows_of(
+    triple: tuple[FloatArray, FloatArray, FloatArray], start: int, stop: int
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Rows ``start:stop`` of three series."""
+    return (triple[0][start:stop], triple[1][start:stop], triple[2][start:stop])
+
+
+def _joined_positions(parts: Sequence[Geodetic]) -> Geodetic:
+    """Consecutive chunks' positions (one per observation) as one."""
+    if len(parts) == 1:
+        return parts[0]
+    return Geodetic(
+        np.concatenate([np.asarray(p.lat) for p in parts]),
+        np.concatenate([np.asarray(p.lon) for p in parts]),
+        np.concatenate([np.asarray(p.h) for p in parts]),
     )
 
 
