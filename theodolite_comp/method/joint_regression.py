@@ -513,7 +513,7 @@ def joint_robust_fit(
         point.n_blocks,
     )
     return _result(
-        est, cov, obs, report, residuals=point.u / chunked.w, parameters=model.parameters
+        est, cov, obs, report, residuals=chunked.unweighted(point.u), parameters=model.parameters
     )
 
 
@@ -623,7 +623,6 @@ class _ChunkedFit:
         )
         del first
         self.sigmas = (sa, se)
-        self.w = np.concatenate((np.full(n, 1.0 / sa), np.full(n, 1.0 / se)))
         weighted = StackedFactor(3)
         for c in self.chunks:
             top, bottom = eq6_rows(c.partials)
@@ -632,6 +631,13 @@ class _ChunkedFit:
         self.condition_number = float(s[0] / s[-1]) if s[-1] > 0 else math.inf
         self.truths = [true_directions(c) for c in self.chunks]
         self.scale = model.scales(obs, self.chunks)
+
+    def unweighted(self, u: FloatArray) -> FloatArray:
+        """Standardized residuals ``u`` (2n) back in radians (``u / w``)."""
+        n = self.obs.n_samples
+        sa, se = self.sigmas
+        out: FloatArray = np.concatenate((u[:n] / (1.0 / sa), u[n:] / (1.0 / se)))
+        return out
 
     def _first_order(self, chunk: Observations) -> FloatArray:
         """The first-order design of a chunk: Eq. 6, with the columns of τ and the terms."""

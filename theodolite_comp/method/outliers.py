@@ -52,7 +52,6 @@ from theodolite_comp.method.residuals import (
     Observations,
     chunk_bounds,
     chunk_rows,
-    joined_rows,
 )
 from theodolite_comp.method.validation import FloatArray
 
@@ -136,30 +135,38 @@ def measurement_outliers(
     groups = groups.reshape(-1)
     terms = ErrorTerms(time_offset=obs.rates is not None and obs.accelerations is not None)
     # A chunk of observations at a time (the model's temporaries and the Jacobian of one
-    # chunk); the residuals, two floats a sample, whole for the medians.
+    # chunk); the residuals, two floats a sample, whole for the medians; each target's and
+    # axis' median and σ a table, not a value per row.
     chunks = [obs] if whole_series else obs.chunks()
     bounds = [(0, obs.n_samples)] if whole_series else chunk_bounds(obs.n_samples)
     truths = [true_directions(c) for c in chunks]
     n = obs.n_samples
     theta = np.zeros(len(terms.parameters))
     outlier = np.zeros(n, dtype=bool)
-    z = np.zeros(2 * n)
+    distance = np.zeros(n)
+    r = np.empty(2 * n)
     for _ in range(MAX_STEPS):
-        r = joined_rows(
-            [exact_residuals(c, theta, t, terms) for c, t in zip(chunks, truths, strict=True)]
+        for c, t, (a, b) in zip(chunks, truths, bounds, strict=True):
+            part = exact_residuals(c, theta, t, terms)
+            r[a:b], r[n + a : n + b] = part[: b - a], part[b - a :]
+        tables = _target_scales(r, groups, ~outlier, n)
+        # Each observation's larger distance from its target's median, A or E, in their σ.
+        distance = np.maximum(
+            *(np.abs(r[rows] - centre[groups]) / sigma[groups] for rows, (centre, sigma) in tables)
         )
-        z, scale = _standardized(r, groups, ~outlier, n)
-        found = (np.abs(z[:n]) > OUTLIER_SIGMA) | (np.abs(z[n:]) > OUTLIER_SIGMA)
-        step = _step(chunks, bounds, theta, terms, (r, scale, ~outlier), whole_series)
+        found = distance > OUTLIER_SIGMA
+        step = _step(chunks, bounds, theta, terms, (r, groups, tables, ~outlier), whole_series)
         theta = theta + step
         settled = bool(np.all(np.abs(step) <= STEP_TOLERANCE))
         if settled and np.array_equal(found, outlier):
             break
         outlier = found
-    largest = (
-        float(np.max(np.maximum(np.abs(z[:n]), np.abs(z[n:]))[outlier])) if outlier.any() else 0.0
-    )
+    largest = float(np.max(distance[outlier])) if outlier.any() else 0.0
     return MeasurementOutliers(outlier, largest)
+
+
+#: Per axis (its rows of the stacked residuals): each target's median and σ.
+_Tables = list[tuple[slice, tuple[FloatArray, FloatArray]]]
 
 
 def _step(
@@ -167,17 +174,20 @@ def _step(
     bounds: list[tuple[int, int]],
     theta: FloatArray,
     terms: ErrorTerms,
-    residuals: tuple[FloatArray, FloatArray, NDArray[np.bool_]],
+    residuals: tuple[FloatArray, NDArray[np.intp], _Tables, NDArray[np.bool_]],
     whole_series: bool,
 ) -> FloatArray:
     """The Gauss-Newton step of Huber-weighted residuals: ``residuals`` are the stacked
-    residuals ``r``, their scale and which observations are kept; by QR updates a chunk at
-    a time (np.linalg.lstsq of the whole stack with ``whole_series``, the same to rounding).
+    residuals ``r``, each observation's target, the targets' σ per axis and which
+    observations are kept; by QR updates a chunk at a time (np.linalg.lstsq of the whole
+    stack with ``whole_series``, the same to rounding).
     """
-    r, scale, keep = residuals
+    r, groups, tables, keep = residuals
+    (_, (_, sigma_a)), (_, (_, sigma_e)) = tables
     stack = StackedFactor(theta.size + 1)
     for c, (a, b) in zip(chunks, bounds, strict=True):
-        r_c, s_c = chunk_rows(r, a, b), chunk_rows(scale, a, b)
+        r_c = chunk_rows(r, a, b)
+        s_c = np.concatenate((sigma_a[groups[a:b]], sigma_e[groups[a:b]]))
         kept = np.concatenate((keep[a:b], keep[a:b]))
         # Huber weights of the uncentred residuals (the fit explains the partials' pattern).
         u = r_c / s_c
@@ -191,29 +201,27 @@ def _step(
     return stack.solve()
 
 
-def _standardized(
+def _target_scales(
     r: FloatArray, groups: NDArray[np.intp], keep: NDArray[np.bool_], n: int
-) -> tuple[FloatArray, FloatArray]:
-    """Each residual row's distance from its target's and axis' median in their robust σ,
-    and that σ (the medians and σ over the kept rows; ``groups`` and ``keep`` per
-    observation, for its A and its E row)."""
-    z = np.zeros_like(r)
-    scale = np.ones_like(r)
+) -> _Tables:
+    """Per axis, each target's median and robust σ of its kept residuals (a target with
+    fewer than ``MIN_TARGET_SAMPLES`` takes all the data's; no σ below all the data's);
+    ``groups`` (0 to the number of targets - 1) and ``keep`` per observation."""
+    targets = int(groups.max()) + 1 if groups.size else 0
+    out: _Tables = []
     for rows in (slice(0, n), slice(n, 2 * n)):
-        axis_r, axis_g, axis_keep = r[rows], groups, keep
-        centre_all, sigma_all = _median_and_sigma(axis_r[axis_keep])
-        centre = np.full(n, centre_all)
-        sigma = np.full(n, sigma_all)
-        for g in np.unique(axis_g):
-            members = axis_g == g
-            kept = axis_r[members & axis_keep]
+        axis_r = r[rows]
+        centre_all, sigma_all = _median_and_sigma(axis_r[keep])
+        centre = np.full(targets, centre_all)
+        sigma = np.full(targets, sigma_all)
+        for g in np.unique(groups):
+            kept = axis_r[(groups == g) & keep]
             if kept.size >= MIN_TARGET_SAMPLES:
                 c, s = _median_and_sigma(kept)
-                centre[members] = c
-                sigma[members] = max(s, sigma_all)
-        z[rows] = (axis_r - centre) / sigma
-        scale[rows] = sigma
-    return z, scale
+                centre[g] = c
+                sigma[g] = max(s, sigma_all)
+        out.append((rows, (centre, sigma)))
+    return out
 
 
 def _median_and_sigma(x: FloatArray) -> tuple[float, float]:

@@ -425,15 +425,6 @@ def chunk_rows(stacked: FloatArray, start: int, stop: int) -> FloatArray:
     return out
 
 
-def joined_rows(parts: Sequence[FloatArray]) -> FloatArray:
-    """Consecutive chunks' stacked rows (each its A rows, then its E rows) as one stacked
-    ``[A rows; E rows]`` array (:func:`chunk_rows` undone)."""
-    a = [p[: p.shape[0] // 2] for p in parts]
-    e = [p[p.shape[0] // 2 :] for p in parts]
-    out: FloatArray = np.concatenate(a + e)
-    return out
-
-
 #: Default length of a block of possibly correlated residuals, s: several swing
 #: periods (5-12 s at sea states 1-5), so that the periodic error averages out
 #: within a block and neighbouring blocks are nearly independent.
