@@ -147,16 +147,21 @@ def test_outliers_in_chunks_are_the_whole_series_ones(small_chunks: None) -> Non
     assert chunked.largest_sigma == pytest.approx(whole.largest_sigma, rel=1e-9)
 
 
+def _observations(name: str) -> tuple[ScenarioInputs, residuals.Observations, Any]:
+    """A scenario, its observations and their blocks of ``error_block_s``."""
+    run = _run(name)
+    obs = run.observations().observations
+    assert obs is not None
+    return run, obs, time_blocks(obs, run.settings.error_block_s)
+
+
 @pytest.mark.parametrize("tau", [True, False])
 def test_the_selection_in_chunks_gives_the_whole_designs_verdicts(
     tau: bool, small_chunks: None
 ) -> None:
-    run = _run("motion terms")
-    obs = run.observations().observations
-    assert obs is not None
+    run, obs, blocks = _observations("motion terms")
     options = motion_options(run.settings)
     assert options is not None
-    blocks = time_blocks(obs, run.settings.error_block_s)
     whole = select_motion_terms(obs, options, time_offset=tau, blocks=blocks, whole_series=True)
     chunked = select_motion_terms(obs, options, time_offset=tau, blocks=blocks)
     assert whole.terms and chunked.terms == whole.terms
@@ -169,12 +174,9 @@ def test_the_selection_in_chunks_gives_the_whole_designs_verdicts(
 
 
 def test_a_minimum_at_a_bound_is_left_to_the_whole_series_solver(small_chunks: None) -> None:
-    run = _run("clean")
-    obs = run.observations().observations
-    assert obs is not None
+    _, obs, blocks = _observations("clean")
     # Bounds far inside the true errors (some 10-40″): the minimum is on them.
     tight = RobustFitOptions(bounds=(0.5 * ARCSEC, 0.5 * ARCSEC, 0.5 * ARCSEC), bound_factor=1.0)
-    blocks = time_blocks(obs, run.settings.error_block_s)
     got = joint_robust_fit(obs, tight, blocks=blocks)
     want = joint_robust_fit(obs, tight, blocks=blocks, whole_series=True)
     assert "bound" in got.whole_series
@@ -187,10 +189,8 @@ def test_a_minimum_at_a_bound_is_left_to_the_whole_series_solver(small_chunks: N
 def test_the_joint_fit_in_chunks_equals_scipys_on_the_whole_series(
     terms: ErrorTerms, small_chunks: None
 ) -> None:
-    run = _run("clock offset")
-    obs = run.observations().observations
-    assert obs is not None
-    for blocks in (time_blocks(obs, run.settings.error_block_s), None):
+    _, obs, by_time = _observations("clock offset")
+    for blocks in (by_time, None):
         got = joint_robust_fit(obs, blocks=blocks, terms=terms)
         want = joint_robust_fit(obs, blocks=blocks, terms=terms, whole_series=True)
         sigma = np.sqrt(np.diag(want.covariance))
