@@ -12,7 +12,8 @@ are what the measured attitude's errors add to the station angles (Eq. 6).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import itertools
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -259,41 +260,49 @@ class Observations:
         return out
 
     @classmethod
-    def joined(cls, parts: Sequence[Observations]) -> Observations:
-        """Consecutive chunks of one set made apart (:meth:`chunks` undone): their arrays and
-        partials concatenated, not checked nor computed again (each part was). An optional
-        field only when every part has it.
+    def joined(cls, n: int, parts: Iterable[Observations]) -> Observations:
+        """The ``n`` observations of consecutive chunks made apart (:meth:`chunks` undone),
+        taken one at a time from ``parts`` (each part can go once copied), not checked nor
+        their partials computed again (each part was). An optional field only when every
+        part has it.
 
         Raises:
-            InputError: no part.
+            InputError: the parts do not hold ``n`` observations.
         """
-        if not parts:
-            raise InputError("observations: nothing to join")
-        if len(parts) == 1:
-            return parts[0]
+        chunks = iter(parts)
+        first = next(chunks, None)
+        second = next(chunks, None)
+        if first is not None and second is None and first.n_samples == n:
+            return first  # one chunk: the whole series, as it was made
+        arrays: dict[str, FloatArray | None] = {}
+        start = 0
+        for part in itertools.chain((first, second), chunks):
+            if part is None:
+                continue
+            fields = _flat_fields(part)
+            if not arrays:
+                arrays = {k: None if v is None else np.empty(n) for k, v in fields.items()}
+            stop = start + part.n_samples
+            if stop > n:
+                break
+            for k, v in fields.items():
+                target = arrays[k]
+                if v is None:
+                    arrays[k] = None
+                elif target is not None:
+                    target[start:stop] = v
+            start = stop
+        if start != n or not arrays:
+            raise InputError(f"observations: expected parts of {n} observations in all")
         out = object.__new__(cls)
-        for name in ("A", "E", "R", "P", "H", "err_a", "err_e"):
-            object.__setattr__(out, name, np.concatenate([getattr(o, name) for o in parts]))
-        times = [o.t for o in parts if o.t is not None]
-        object.__setattr__(out, "t", np.concatenate(times) if len(times) == len(parts) else None)
+        for name in ("A", "E", "R", "P", "H", "err_a", "err_e", "t"):
+            object.__setattr__(out, name, arrays[name])
         for name in ("rates", "accelerations"):
-            values = [getattr(o, name) for o in parts]
-            joined = (
-                None
-                if any(v is None for v in values)
-                else tuple(np.concatenate([v[k] for v in values]) for k in range(3))
-            )
-            object.__setattr__(out, name, joined)
-        object.__setattr__(
-            out,
-            "partials",
-            Partials(
-                *(
-                    np.concatenate([getattr(o.partials, k) for o in parts])
-                    for k in ("dar", "dap", "der", "dep")
-                )
-            ),
-        )
+            triple = [arrays[f"{name}{k}"] for k in range(3)]
+            object.__setattr__(out, name, None if any(v is None for v in triple) else tuple(triple))
+        dar, dap, der, dep = (arrays[k] for k in ("dar", "dap", "der", "dep"))
+        assert dar is not None and dap is not None and der is not None and dep is not None
+        object.__setattr__(out, "partials", Partials(dar, dap, der, dep))
         return out
 
     def chunks(self, size: int | None = None) -> list[Observations]:
@@ -400,6 +409,21 @@ class Observations:
             rates=rates,
             accelerations=accelerations,
         )
+
+
+def _flat_fields(obs: Observations) -> dict[str, FloatArray | None]:
+    """Every per-observation array of some observations by name (the rates' and the
+    accelerations' three apart, the partials by their names; None where not known)."""
+    out: dict[str, FloatArray | None] = {
+        name: getattr(obs, name) for name in ("A", "E", "R", "P", "H", "err_a", "err_e", "t")
+    }
+    for name in ("rates", "accelerations"):
+        value = getattr(obs, name)
+        for k in range(3):
+            out[f"{name}{k}"] = None if value is None else value[k]
+    for name in ("dar", "dap", "der", "dep"):
+        out[name] = getattr(obs.partials, name)
+    return out
 
 
 #: Observations an estimator takes at a time when it goes through a long record in chunks:

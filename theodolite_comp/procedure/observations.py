@@ -298,35 +298,36 @@ def observe_targets(
         else None
     )
     # T, the true directions and the residuals a chunk of observations at a time (their
-    # temporaries are some ten times the observations': issue 25).
-    parts: list[Observations] = []
+    # temporaries are some ten times the observations': issue 25), each chunk copied into
+    # the whole as it is made.
     positions: list[Geodetic] = []
-    for a, b in chunk_bounds(index.size):
+
+    def chunk(a: int, b: int) -> Observations:
         chosen = index[a:b]
         t_geo = ecef_to_geodetic(t_ecef[chosen]) if isinstance(station, StationTrack) else station
+        positions.append(_per_observation(t_geo, chosen.size))
         truth = target_direction(
             t_geo, _targets_of(ids[chosen], settings), refraction_k=settings.refraction_coefficient
         )
         try:
-            parts.append(
-                Observations.from_targets(
-                    theodolite.azimuth[chosen],
-                    theodolite.elevation[chosen],
-                    att.roll[chosen],
-                    att.pitch[chosen],
-                    att.heading[chosen],
-                    ca_true=truth.azimuth,
-                    ce_true=truth.elevation,
-                    t=theodolite.stamp_ns[chosen] * NS,
-                    rates=_rows_of(motion.rate, a, b) if motion else None,
-                    accelerations=_rows_of(motion.acceleration, a, b) if motion else None,
-                )
+            return Observations.from_targets(
+                theodolite.azimuth[chosen],
+                theodolite.elevation[chosen],
+                att.roll[chosen],
+                att.pitch[chosen],
+                att.heading[chosen],
+                ca_true=truth.azimuth,
+                ce_true=truth.elevation,
+                t=theodolite.stamp_ns[chosen] * NS,
+                rates=_rows_of(motion.rate, a, b) if motion else None,
+                accelerations=_rows_of(motion.acceleration, a, b) if motion else None,
             )
         except InputError as err:
             msg = f"theodolite measurements: {err}"
             raise InputError(msg) from err
-        positions.append(_per_observation(t_geo, chosen.size))
-    return result(Observations.joined(parts), _joined_positions(positions))
+
+    obs = Observations.joined(index.size, (chunk(a, b) for a, b in chunk_bounds(index.size)))
+    return result(obs, _joined_positions(positions))
 
 
 def _target_exclusions(
