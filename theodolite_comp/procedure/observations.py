@@ -25,6 +25,8 @@ from theodolite_comp.config import Settings
 from theodolite_comp.errors import InputError
 from theodolite_comp.method.attitude import (
     Attitude,
+    AttitudeDerivatives,
+    DerivativeGrid,
     attitude_derivatives,
     interpolate_attitude,
 )
@@ -287,13 +289,7 @@ def observe_targets(
         return result(None)
 
     motion = (
-        attitude_derivatives(
-            seconds(attitude_epochs[index], origin),
-            seconds(attitude.stamp_ns, origin),
-            attitude.roll,
-            attitude.pitch,
-            attitude.heading,
-        )
+        _derivatives_at(attitude, seconds(attitude_epochs[index], origin), origin)
         if len(attitude) >= 3
         else None
     )
@@ -328,6 +324,54 @@ def observe_targets(
 
     obs = Observations.joined(index.size, (chunk(a, b) for a, b in chunk_bounds(index.size)))
     return result(obs, _joined_positions(positions))
+
+
+#: Attitude taken about a chunk of epochs for their rates, s beyond each end (with
+#: ``DERIVATIVE_EXTRA_SAMPLES`` more): beyond the rates' window (0.5 s) and the grid step
+#: they are interpolated across, so that they are the whole record's.
+DERIVATIVE_MARGIN_S = 1.0
+#: Samples beyond that margin: the grid's interpolation and the filter's window reach
+#: across gaps.
+DERIVATIVE_EXTRA_SAMPLES = 64
+
+
+def _derivatives_at(
+    attitude: AttitudeSeries, epochs: FloatArray, origin: int
+) -> AttitudeDerivatives:
+    """The attitude's rates and accelerations at some epochs (s from ``origin``), as
+    :func:`attitude_derivatives` gives them on the whole record, a chunk of epochs at a time:
+    each from the slice of the record about it on the whole record's grid, with the heading
+    unwrapped over the whole record, so that only a chunk's filter temporaries are held."""
+    t_attitude = seconds(attitude.stamp_ns, origin)
+    grid = DerivativeGrid.of(t_attitude)
+    heading = np.unwrap(attitude.heading)
+    m = epochs.size
+    rate = (np.empty(m), np.empty(m), np.empty(m))
+    acceleration = (np.empty(m), np.empty(m), np.empty(m))
+    for a, b in chunk_bounds(m):
+        t = epochs[a:b]
+        if t.size == 0:
+            continue
+        lo = int(np.searchsorted(t_attitude, float(t.min()) - DERIVATIVE_MARGIN_S))
+        hi = int(np.searchsorted(t_attitude, float(t.max()) + DERIVATIVE_MARGIN_S, "right"))
+        lo = max(0, lo - DERIVATIVE_EXTRA_SAMPLES)
+        hi = min(t_attitude.size, hi + DERIVATIVE_EXTRA_SAMPLES)
+        if hi - lo < 3:
+            lo, hi = 0, t_attitude.size
+        part = attitude_derivatives(
+            t,
+            t_attitude[lo:hi],
+            attitude.roll[lo:hi],
+            attitude.pitch[lo:hi],
+            attitude.heading[lo:hi],
+            grid=grid,
+            heading_unwrapped=heading[lo:hi],
+        )
+        for whole, values in zip(
+            (*rate, *acceleration), (*part.rate, *part.acceleration), strict=True
+        ):
+            whole[a:b] = values
+    return AttitudeDerivatives(rate, acceleration)
 
 
 def _target_exclusions(
