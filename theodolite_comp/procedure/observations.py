@@ -288,11 +288,7 @@ def observe_targets(
     if index.size == 0:
         return result(None)
 
-    motion = (
-        _derivatives_at(attitude, seconds(attitude_epochs[index], origin), origin)
-        if len(attitude) >= 3
-        else None
-    )
+    derivatives = _RecordDerivatives(attitude, origin) if len(attitude) >= 3 else None
     # T, the true directions and the residuals a chunk of observations at a time (their
     # temporaries are some ten times the observations': issue 25), each chunk copied into
     # the whole as it is made.
@@ -300,6 +296,7 @@ def observe_targets(
 
     def chunk(a: int, b: int) -> Observations:
         chosen = index[a:b]
+        motion = derivatives.at(seconds(attitude_epochs[chosen], origin)) if derivatives else None
         t_geo = ecef_to_geodetic(t_ecef[chosen]) if isinstance(station, StationTrack) else station
         positions.append(_per_observation(t_geo, chosen.size))
         truth = target_direction(
@@ -315,8 +312,8 @@ def observe_targets(
                 ca_true=truth.azimuth,
                 ce_true=truth.elevation,
                 t=theodolite.stamp_ns[chosen] * NS,
-                rates=_rows_of(motion.rate, a, b) if motion else None,
-                accelerations=_rows_of(motion.acceleration, a, b) if motion else None,
+                rates=motion.rate if motion else None,
+                accelerations=motion.acceleration if motion else None,
             )
         except InputError as err:
             msg = f"theodolite measurements: {err}"
@@ -335,43 +332,38 @@ DERIVATIVE_MARGIN_S = 1.0
 DERIVATIVE_EXTRA_SAMPLES = 64
 
 
-def _derivatives_at(
-    attitude: AttitudeSeries, epochs: FloatArray, origin: int
-) -> AttitudeDerivatives:
-    """The attitude's rates and accelerations at some epochs (s from ``origin``), as
-    :func:`attitude_derivatives` gives them on the whole record, a chunk of epochs at a time:
-    each from the slice of the record about it on the whole record's grid, with the heading
-    unwrapped over the whole record, so that only a chunk's filter temporaries are held."""
-    t_attitude = seconds(attitude.stamp_ns, origin)
-    grid = DerivativeGrid.of(t_attitude)
-    heading = np.unwrap(attitude.heading)
-    m = epochs.size
-    rate = (np.empty(m), np.empty(m), np.empty(m))
-    acceleration = (np.empty(m), np.empty(m), np.empty(m))
-    for a, b in chunk_bounds(m):
-        t = epochs[a:b]
-        if t.size == 0:
-            continue
-        lo = int(np.searchsorted(t_attitude, float(t.min()) - DERIVATIVE_MARGIN_S))
-        hi = int(np.searchsorted(t_attitude, float(t.max()) + DERIVATIVE_MARGIN_S, "right"))
-        lo = max(0, lo - DERIVATIVE_EXTRA_SAMPLES)
-        hi = min(t_attitude.size, hi + DERIVATIVE_EXTRA_SAMPLES)
-        if hi - lo < 3:
-            lo, hi = 0, t_attitude.size
-        part = attitude_derivatives(
-            t,
-            t_attitude[lo:hi],
+class _RecordDerivatives:
+    """The attitude's rates and accelerations at some epochs as :func:`attitude_derivatives`
+    gives them on the whole record, from the slice of the record about the epochs on the
+    whole record's grid, with the heading unwrapped over the whole record: only a chunk's
+    filter temporaries are held."""
+
+    def __init__(self, attitude: AttitudeSeries, origin: int) -> None:
+        self.attitude = attitude
+        self.t = seconds(attitude.stamp_ns, origin)
+        self.grid = DerivativeGrid.of(self.t)
+        self.heading = np.unwrap(attitude.heading)
+
+    def at(self, epochs: FloatArray) -> AttitudeDerivatives:
+        """At ``epochs`` (s from the origin; a chunk of them)."""
+        t, attitude = self.t, self.attitude
+        lo, hi = 0, t.size
+        if epochs.size:
+            lo = int(np.searchsorted(t, float(epochs.min()) - DERIVATIVE_MARGIN_S))
+            hi = int(np.searchsorted(t, float(epochs.max()) + DERIVATIVE_MARGIN_S, "right"))
+            lo = max(0, lo - DERIVATIVE_EXTRA_SAMPLES)
+            hi = min(t.size, hi + DERIVATIVE_EXTRA_SAMPLES)
+            if hi - lo < 3:
+                lo, hi = 0, t.size
+        return attitude_derivatives(
+            epochs,
+            t[lo:hi],
             attitude.roll[lo:hi],
             attitude.pitch[lo:hi],
             attitude.heading[lo:hi],
-            grid=grid,
-            heading_unwrapped=heading[lo:hi],
+            grid=self.grid,
+            heading_unwrapped=self.heading[lo:hi],
         )
-        for whole, values in zip(
-            (*rate, *acceleration), (*part.rate, *part.acceleration), strict=True
-        ):
-            whole[a:b] = values
-    return AttitudeDerivatives(rate, acceleration)
 
 
 def _target_exclusions(
@@ -414,13 +406,6 @@ def _targets_of(ids: NDArray[np.str_], settings: Settings) -> Geodetic:
         np.radians([t.longitude for t in chosen]),
         np.array([t.height for t in chosen]),
     )
-
-
-def _rows_of(
-    triple: tuple[FloatArray, FloatArray, FloatArray], start: int, stop: int
-) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Rows ``start:stop`` of three series."""
-    return (triple[0][start:stop], triple[1][start:stop], triple[2][start:stop])
 
 
 def _joined_positions(parts: Sequence[Geodetic]) -> Geodetic:
