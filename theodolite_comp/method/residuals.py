@@ -12,7 +12,8 @@ are what the measured attitude's errors add to the station angles (Eq. 6).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import itertools
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -240,6 +241,75 @@ class Observations:
             accelerations=part(self.accelerations),
         )
 
+    def rows(self, start: int, stop: int) -> Observations:
+        """The observations ``start:stop`` as views (no copy, no check: they are this one's),
+        for the estimators that go through a long record a chunk at a time
+        (:func:`chunk_bounds`)."""
+        out = object.__new__(Observations)
+        part = slice(start, stop)
+        for name in ("A", "E", "R", "P", "H", "err_a", "err_e"):
+            object.__setattr__(out, name, getattr(self, name)[part])
+        object.__setattr__(out, "t", None if self.t is None else self.t[part])
+        for name in ("rates", "accelerations"):
+            value = getattr(self, name)
+            object.__setattr__(out, name, None if value is None else tuple(v[part] for v in value))
+        p = self.partials
+        object.__setattr__(
+            out, "partials", Partials(p.dar[part], p.dap[part], p.der[part], p.dep[part])
+        )
+        return out
+
+    @classmethod
+    def joined(cls, n: int, parts: Iterable[Observations]) -> Observations:
+        """The ``n`` observations of consecutive chunks made apart (:meth:`chunks` undone),
+        taken one at a time from ``parts`` (each part can go once copied), not checked nor
+        their partials computed again (each part was). An optional field only when every
+        part has it.
+
+        Raises:
+            InputError: the parts do not hold ``n`` observations.
+        """
+        chunks = iter(parts)
+        first = next(chunks, None)
+        second = next(chunks, None)
+        if first is not None and second is None and first.n_samples == n:
+            return first  # one chunk: the whole series, as it was made
+        arrays: dict[str, FloatArray | None] = {}
+        start = 0
+        for part in itertools.chain((first, second), chunks):
+            if part is None:
+                continue
+            fields = _flat_fields(part)
+            if not arrays:
+                arrays = {k: None if v is None else np.empty(n) for k, v in fields.items()}
+            stop = start + part.n_samples
+            if stop > n:
+                break
+            for k, v in fields.items():
+                target = arrays[k]
+                if v is None:
+                    arrays[k] = None
+                elif target is not None:
+                    target[start:stop] = v
+            start = stop
+        if start != n or not arrays:
+            raise InputError(f"observations: expected parts of {n} observations in all")
+        out = object.__new__(cls)
+        for name in ("A", "E", "R", "P", "H", "err_a", "err_e", "t"):
+            object.__setattr__(out, name, arrays[name])
+        for name in ("rates", "accelerations"):
+            triple = [arrays[f"{name}{k}"] for k in range(3)]
+            object.__setattr__(out, name, None if any(v is None for v in triple) else tuple(triple))
+        dar, dap, der, dep = (arrays[k] for k in ("dar", "dap", "der", "dep"))
+        assert dar is not None and dap is not None and der is not None and dep is not None
+        object.__setattr__(out, "partials", Partials(dar, dap, der, dep))
+        return out
+
+    def chunks(self, size: int | None = None) -> list[Observations]:
+        """The observations in consecutive chunks of at most ``size`` (default
+        :data:`CHUNK_SAMPLES`), as views (:meth:`rows`)."""
+        return [self.rows(a, b) for a, b in chunk_bounds(self.n_samples, size)]
+
     def shifted(self, time_offset: float) -> Observations:
         """The observations with the attitude taken at ``t + time_offset`` (METHOD.md §9).
 
@@ -339,6 +409,44 @@ class Observations:
             rates=rates,
             accelerations=accelerations,
         )
+
+
+def _flat_fields(obs: Observations) -> dict[str, FloatArray | None]:
+    """Every per-observation array of some observations by name (the rates' and the
+    accelerations' three apart, the partials by their names; None where not known)."""
+    out: dict[str, FloatArray | None] = {
+        name: getattr(obs, name) for name in ("A", "E", "R", "P", "H", "err_a", "err_e", "t")
+    }
+    for name in ("rates", "accelerations"):
+        value = getattr(obs, name)
+        for k in range(3):
+            out[f"{name}{k}"] = None if value is None else value[k]
+    for name in ("dar", "dap", "der", "dep"):
+        out[name] = getattr(obs.partials, name)
+    return out
+
+
+#: Observations an estimator takes at a time when it goes through a long record in chunks:
+#: the temporaries of one chunk (a Jacobian of some ten columns, the levelled vectors) are a
+#: few tens of MB whatever the record's length, and numpy's per-call overhead is negligible.
+CHUNK_SAMPLES: int = 65536
+
+
+def chunk_bounds(n: int, size: int | None = None) -> list[tuple[int, int]]:
+    """``(start, stop)`` of consecutive chunks of at most ``size`` of ``n`` items (one empty
+    chunk when ``n`` is 0)."""
+    step = CHUNK_SAMPLES if size is None else int(size)
+    if step < 1:
+        raise InputError(f"chunk size: expected an integer >= 1, got {size!r}")
+    return [(a, min(a + step, n)) for a in range(0, max(n, 1), step)]
+
+
+def chunk_rows(stacked: FloatArray, start: int, stop: int) -> FloatArray:
+    """The rows of observations ``start:stop`` of a stacked ``[A rows; E rows]`` array (2n
+    rows): their A rows, then their E rows."""
+    n = stacked.shape[0] // 2
+    out: FloatArray = np.concatenate((stacked[start:stop], stacked[n + start : n + stop]))
+    return out
 
 
 #: Default length of a block of possibly correlated residuals, s: several swing

@@ -25,6 +25,8 @@ from theodolite_comp.config import Settings
 from theodolite_comp.errors import InputError
 from theodolite_comp.method.attitude import (
     Attitude,
+    AttitudeDerivatives,
+    DerivativeGrid,
     attitude_derivatives,
     interpolate_attitude,
 )
@@ -34,7 +36,7 @@ from theodolite_comp.method.geodesy import (
     station_position,
     target_direction,
 )
-from theodolite_comp.method.residuals import Observations
+from theodolite_comp.method.residuals import Observations, chunk_bounds
 from theodolite_comp.method.validation import FloatArray
 from theodolite_comp.procedure.sample_validation import Tally, Verdicts
 from theodolite_comp.procedure.series import AttitudeSeries, FixSeries, TheodoliteSeries
@@ -286,38 +288,82 @@ def observe_targets(
     if index.size == 0:
         return result(None)
 
-    t_geo = ecef_to_geodetic(t_ecef[index]) if isinstance(station, StationTrack) else station
-    truth = target_direction(
-        t_geo, _targets_of(ids[index], settings), refraction_k=settings.refraction_coefficient
-    )
-    motion = (
-        attitude_derivatives(
-            seconds(attitude_epochs[index], origin),
-            seconds(attitude.stamp_ns, origin),
-            attitude.roll,
-            attitude.pitch,
-            attitude.heading,
+    derivatives = _RecordDerivatives(attitude, origin) if len(attitude) >= 3 else None
+    # T, the true directions and the residuals a chunk of observations at a time (their
+    # temporaries are some ten times the observations': issue 25), each chunk copied into
+    # the whole as it is made.
+    positions: list[Geodetic] = []
+
+    def chunk(a: int, b: int) -> Observations:
+        chosen = index[a:b]
+        motion = derivatives.at(seconds(attitude_epochs[chosen], origin)) if derivatives else None
+        t_geo = ecef_to_geodetic(t_ecef[chosen]) if isinstance(station, StationTrack) else station
+        positions.append(_per_observation(t_geo, chosen.size))
+        truth = target_direction(
+            t_geo, _targets_of(ids[chosen], settings), refraction_k=settings.refraction_coefficient
         )
-        if len(attitude) >= 3
-        else None
-    )
-    try:
-        obs = Observations.from_targets(
-            theodolite.azimuth[index],
-            theodolite.elevation[index],
-            att.roll[index],
-            att.pitch[index],
-            att.heading[index],
-            ca_true=truth.azimuth,
-            ce_true=truth.elevation,
-            t=theodolite.stamp_ns[index] * NS,
-            rates=motion.rate if motion else None,
-            accelerations=motion.acceleration if motion else None,
+        try:
+            return Observations.from_targets(
+                theodolite.azimuth[chosen],
+                theodolite.elevation[chosen],
+                att.roll[chosen],
+                att.pitch[chosen],
+                att.heading[chosen],
+                ca_true=truth.azimuth,
+                ce_true=truth.elevation,
+                t=theodolite.stamp_ns[chosen] * NS,
+                rates=motion.rate if motion else None,
+                accelerations=motion.acceleration if motion else None,
+            )
+        except InputError as err:
+            msg = f"theodolite measurements: {err}"
+            raise InputError(msg) from err
+
+    obs = Observations.joined(index.size, (chunk(a, b) for a, b in chunk_bounds(index.size)))
+    return result(obs, _joined_positions(positions))
+
+
+#: Attitude taken about a chunk of epochs for their rates, s beyond each end (with
+#: ``DERIVATIVE_EXTRA_SAMPLES`` more): beyond the rates' window (0.5 s) and the grid step
+#: they are interpolated across, so that they are the whole record's.
+DERIVATIVE_MARGIN_S = 1.0
+#: Samples beyond that margin: the grid's interpolation and the filter's window reach
+#: across gaps.
+DERIVATIVE_EXTRA_SAMPLES = 64
+
+
+class _RecordDerivatives:
+    """The attitude's rates and accelerations at some epochs as :func:`attitude_derivatives`
+    gives them on the whole record, from the slice of the record about the epochs on the
+    whole record's grid, with the heading unwrapped over the whole record: only a chunk's
+    filter temporaries are held."""
+
+    def __init__(self, attitude: AttitudeSeries, origin: int) -> None:
+        self.attitude = attitude
+        self.t = seconds(attitude.stamp_ns, origin)
+        self.grid = DerivativeGrid.of(self.t)
+        self.heading = np.unwrap(attitude.heading)
+
+    def at(self, epochs: FloatArray) -> AttitudeDerivatives:
+        """At ``epochs`` (s from the origin; a chunk of them)."""
+        t, attitude = self.t, self.attitude
+        lo, hi = 0, t.size
+        if epochs.size:
+            lo = int(np.searchsorted(t, float(epochs.min()) - DERIVATIVE_MARGIN_S))
+            hi = int(np.searchsorted(t, float(epochs.max()) + DERIVATIVE_MARGIN_S, "right"))
+            lo = max(0, lo - DERIVATIVE_EXTRA_SAMPLES)
+            hi = min(t.size, hi + DERIVATIVE_EXTRA_SAMPLES)
+            if hi - lo < 3:
+                lo, hi = 0, t.size
+        return attitude_derivatives(
+            epochs,
+            t[lo:hi],
+            attitude.roll[lo:hi],
+            attitude.pitch[lo:hi],
+            attitude.heading[lo:hi],
+            grid=self.grid,
+            heading_unwrapped=self.heading[lo:hi],
         )
-    except InputError as err:
-        msg = f"theodolite measurements: {err}"
-        raise InputError(msg) from err
-    return result(obs, _per_observation(t_geo, index.size))
 
 
 def _target_exclusions(
@@ -359,6 +405,17 @@ def _targets_of(ids: NDArray[np.str_], settings: Settings) -> Geodetic:
         np.radians([t.latitude for t in chosen]),
         np.radians([t.longitude for t in chosen]),
         np.array([t.height for t in chosen]),
+    )
+
+
+def _joined_positions(parts: Sequence[Geodetic]) -> Geodetic:
+    """Consecutive chunks' positions (one per observation) as one."""
+    if len(parts) == 1:
+        return parts[0]
+    return Geodetic(
+        np.concatenate([np.asarray(p.lat) for p in parts]),
+        np.concatenate([np.asarray(p.lon) for p in parts]),
+        np.concatenate([np.asarray(p.h) for p in parts]),
     )
 
 
