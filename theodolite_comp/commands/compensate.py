@@ -436,7 +436,7 @@ def _stamp_ranges(
     messages read with something bounded or left out, and the attitude's window of that
     pass (its steps counted with ``steps``; no stamp excluded as far), and whether the
     attitude's range leaves a sample out (then those steps are not the record's). Holds
-    each topic's stamps counted per second until the ranges are taken."""
+    each topic's stamps counted per 10 s until the ranges are taken."""
     stamps: dict[str, StampCounts] = {}
     altered: dict[str, int] = {}
     window = AttitudeWindow(chosen.attitude, steps=steps, kept=EVERY_STAMP, stamps=True)

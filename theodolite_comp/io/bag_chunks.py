@@ -67,7 +67,7 @@ def bag_chunks(
     the bag is read through. ``kept``: each topic's stamp range (:mod:`.stamp_range`, from
     a first pass), applied to the theodolite's and GPS' parts (the attitude's window takes
     its own). ``stamps``, when given, gets each topic's header stamps as read, counted per
-    second (what the stamp range takes).
+    10 s (what the stamp range takes).
 
     Raises:
         BagError: The bag is damaged, including when it yields fewer messages of a

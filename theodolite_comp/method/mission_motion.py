@@ -286,29 +286,17 @@ class MissionEvidence:
 
     @classmethod
     def unpacked(cls, row: FloatArray, k: int) -> MissionEvidence:
-        """The evidence of a :meth:`packed` row over k terms (sums of rows are the sums')."""
-        shapes = ((k, k), (k,), (2, k, k), (2, k), (2,), (2,), (k,))
-        parts: list[FloatArray] = []
+        """The evidence of a :meth:`packed` row over k terms (sums of rows are the sums'),
+        each field shaped as :meth:`none`'s."""
+        template = cls.none(k)
+        values: list[FloatArray | float] = []
         at = 0
-        for shape in shapes:
-            size = math.prod(shape)
-            parts.append(row[at : at + size].reshape(shape).copy())
-            at += size
-        samples, windows, consistency, ranks = (float(v) for v in row[at : at + 4])
-        information, score, gram, cross, energy, dof, x_sum = parts
-        return cls(
-            information,
-            score,
-            gram,
-            cross,
-            energy,
-            dof,
-            x_sum,
-            samples,
-            windows,
-            consistency,
-            ranks,
-        )
+        for f in fields(cls):
+            shape = np.shape(getattr(template, f.name))
+            part = row[at : at + math.prod(shape)]
+            values.append(part.reshape(shape).copy() if shape else float(part[0]))
+            at += part.size
+        return cls(*values)  # type: ignore[arg-type]
 
     def dispersion(self, coefficients: FloatArray) -> float:
         """(M6): the windows' own fits about ``coefficients``, in their own σ, per degree of

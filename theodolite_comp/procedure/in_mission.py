@@ -253,7 +253,7 @@ class InMissionStream:
         # (first window, the causal estimate from then on, or the evidence it is made of
         # when first asked for: the smoothed mode never asks).
         self._history: list[tuple[int, InMissionEstimate | MissionEvidence]] = [(-(2**62), start)]
-        # Each window's evidence packed in a row (MissionEvidence.packed): 2 KB, not 8.
+        # Each window's evidence packed in a row (MissionEvidence.packed; 1.9 KB at 8 terms).
         self._windows: list[tuple[int, FloatArray]] = []
         # The two-sided sums at the windows asked for (ascending) and those with evidence,
         # packed; the smoothed estimates of the windows last asked for.
