@@ -31,6 +31,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from file_systems import full_disk, read_only
 from sqlalchemy.engine import make_url
 
 from theodolite_comp.cli import EXIT_FAILURE, EXIT_OK, main
@@ -67,46 +68,6 @@ def bags(tmp_path_factory: pytest.TempPathFactory) -> Bags:
 
 
 # -- file systems that refuse ---------------------------------------------------------------
-
-
-def _mount(target: Path, *options: str) -> None:
-    target.mkdir(parents=True, exist_ok=True)
-    done = subprocess.run(
-        ["mount", "-t", "tmpfs", "-o", ",".join(("size=256k", *options)), "tmpfs", str(target)],
-        capture_output=True,
-        text=True,
-        check=False,
-    )
-    if done.returncode != 0:
-        pytest.skip(f"a tmpfs cannot be mounted here ({done.stderr.strip()}): needs root")
-
-
-@contextmanager
-def full_disk(target: Path) -> Iterator[Path]:
-    """A file system with no space left (a tmpfs filled up)."""
-    _mount(target)
-    try:
-        handle = (target / "filler").open("wb", buffering=0)
-        try:
-            while True:
-                handle.write(b"\0" * 4096)
-        except OSError:
-            pass
-        finally:
-            handle.close()
-        yield target
-    finally:
-        subprocess.run(["umount", "-l", str(target)], check=False)
-
-
-@contextmanager
-def read_only(target: Path) -> Iterator[Path]:
-    """A read-only file system (root's writes through mode bits do not pass either)."""
-    _mount(target, "ro")
-    try:
-        yield target
-    finally:
-        subprocess.run(["umount", "-l", str(target)], check=False)
 
 
 @contextmanager
