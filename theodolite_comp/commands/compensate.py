@@ -38,9 +38,9 @@ from theodolite_comp.database.store_retry import (
     store_or_keep,
 )
 from theodolite_comp.errors import DatabaseError, InputError
-from theodolite_comp.io.bag_chunks import bag_chunks
+from theodolite_comp.io.bag_chunks import SpooledBag
 from theodolite_comp.io.bag_files import BagReader, BagWriter, check_new_path
-from theodolite_comp.io.bag_reading import ChosenTopics, Progress, chosen_topics, read_bag_data
+from theodolite_comp.io.bag_reading import Progress, chosen_topics, read_bag_data
 from theodolite_comp.io.bag_writing import COMPENSATED_TOPIC, COMPENSATED_TYPE, write_compensated
 from theodolite_comp.io.provenance import Provenance, attach_provenance
 from theodolite_comp.parameters import RATE_FILTERS
@@ -338,7 +338,7 @@ def _compensate_bag(
     calibration: CalibrationRecord | None,
     options: CompensationOptions,
 ) -> _Compensated:
-    """`_compensate_in_chunks` of an open bag (read once per pass)."""
+    """`_compensate_in_chunks` of an open bag (read once; spooled for the other passes)."""
     stream = _mission_stream(settings, calibration, args.in_mission_mode)
     chosen = chosen_topics(reader, Path(args.bag), topics_of(args), read_gps=stream is not None)
     rates = takes_rates(calibration, stream)
@@ -346,8 +346,27 @@ def _compensate_bag(
         # The one-sided fit is not computed on the whole record's grid in parts.
         msg = f"--rate-filter {options.rate_filter} is not taken in parts"
         raise NotStreamableError(msg)
+    # Read once: the passes after the first read its decoded records from disk.
+    spooled = SpooledBag(reader, chosen, tool="compensate")
+    try:
+        return _compensate_spooled(spooled, args, settings, calibration, options, stream, rates)
+    finally:
+        spooled.close()
+
+
+def _compensate_spooled(
+    spooled: SpooledBag,
+    args: argparse.Namespace,
+    settings: Settings,
+    calibration: CalibrationRecord | None,
+    options: CompensationOptions,
+    stream: InMissionStream | None,
+    rates: bool,
+) -> _Compensated:
+    """`_compensate_bag`'s passes over the record."""
+    chosen = spooled.chosen
     with ProgressLine("compensate: stamps", not args.quiet) as reading:
-        kept, altered, window, far = _stamp_ranges(reader, chosen, rates, reading)
+        kept, altered, window, far = _stamp_ranges(spooled, rates, reading)
     report_reading("compensate", altered)
     grid = None
     if rates:
@@ -355,9 +374,7 @@ def _compensate_bag(
             # The first pass took every stamp: its steps are the record's only if none is far.
             with ProgressLine("compensate: attitude", not args.quiet) as reading:
                 window = AttitudeWindow(chosen.attitude, steps=True, kept=kept[chosen.attitude])
-                for chunk in bag_chunks(
-                    reader, chosen, theodolite=False, gps=False, progress=reading
-                ):
+                for chunk in spooled.chunks(theodolite=False, gps=False, progress=reading):
                     if chunk.attitude is not None:
                         window.add(chunk.attitude)
                 window.close()
@@ -383,7 +400,7 @@ def _compensate_bag(
     if stream is not None:
         first = chunked(feeding=True)
         with ProgressLine("compensate: in-mission estimate", not args.quiet) as feeding:
-            for chunk in bag_chunks(reader, chosen, progress=feeding, kept=kept):
+            for chunk in spooled.chunks(progress=feeding, kept=kept):
                 first.add(chunk.theodolite, chunk.attitude, chunk.fixes)
             first.close()
         _refuse_wrong_units(first)
@@ -402,7 +419,7 @@ def _compensate_bag(
         BagWriter(args.out, storage=args.storage) as writer,
     ):
         writer.add_topic(COMPENSATED_TOPIC, COMPENSATED_TYPE)
-        for chunk in bag_chunks(reader, chosen, gps=False, progress=progress, kept=kept):
+        for chunk in spooled.chunks(gps=False, progress=progress, kept=kept):
             for taken in work.add(chunk.theodolite, chunk.attitude, chunk.fixes):
                 written += write_compensated(
                     writer, taken.measurements, taken.batch, station_frame_id=frame
@@ -429,7 +446,7 @@ def _compensate_bag(
 
 
 def _stamp_ranges(
-    reader: BagReader, chosen: ChosenTopics, steps: bool, progress: Progress
+    spooled: SpooledBag, steps: bool, progress: Progress
 ) -> tuple[dict[str, StampRange], dict[str, int], AttitudeWindow, bool]:
     """A first pass over the topics the whole record's path reads: each one's stamp range
     (the range of its stamps, as the whole series take it: :mod:`.stamp_range`), the
@@ -437,13 +454,12 @@ def _stamp_ranges(
     pass (its steps counted with ``steps``; no stamp excluded as far), and whether the
     attitude's range leaves a sample out (then those steps are not the record's). Holds
     each topic's stamps counted per 10 s until the ranges are taken."""
+    chosen = spooled.chosen
     stamps: dict[str, StampCounts] = {}
     altered: dict[str, int] = {}
     window = AttitudeWindow(chosen.attitude, steps=steps, kept=EVERY_STAMP, stamps=True)
     everything = dict.fromkeys(chosen.fields(), EVERY_STAMP)
-    for chunk in bag_chunks(
-        reader, chosen, progress=progress, altered=altered, kept=everything, stamps=stamps
-    ):
+    for chunk in spooled.first(progress=progress, altered=altered, kept=everything, stamps=stamps):
         if chunk.attitude is not None:
             window.add(chunk.attitude)
     window.close()

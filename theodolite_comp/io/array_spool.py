@@ -17,7 +17,7 @@ from __future__ import annotations
 import os
 import pickle
 import tempfile
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
@@ -91,9 +91,14 @@ class ArraySpool:
         """Bytes written to the file."""
         return self._end
 
-    def batch(self, index: int) -> dict[str, NDArray[Any]]:
-        """The `index`-th batch appended, read from the file."""
-        return {p.name: self._read(p) for p in self._batches[index]}
+    def batch(
+        self, index: int, wanted: Callable[[str], bool] | None = None
+    ) -> dict[str, NDArray[Any]]:
+        """The `index`-th batch appended, read from the file (only the arrays whose names
+        `wanted` takes, if given)."""
+        return {
+            p.name: self._read(p) for p in self._batches[index] if wanted is None or wanted(p.name)
+        }
 
     def __iter__(self) -> Iterator[dict[str, NDArray[Any]]]:
         for i in range(len(self._batches)):

@@ -6,16 +6,24 @@ instead of gathered into whole series: the theodolite measurements of a chunk as
 series in bag order, the attitude as its raw samples (what
 :func:`~theodolite_comp.procedure.series.sorted_attitude_series` takes), the GPS
 fixes of each antenna sorted within the chunk. Memory is a chunk's.
+
+A tool that goes through the record more than once reads the bag once
+(:class:`SpooledBag`): the first pass keeps each decoded batch in an
+:class:`~theodolite_comp.io.array_spool.ArraySpool` on disk, and the later passes read the
+batches from there (the same columns: the same chunks), not the bag again.
 """
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from theodolite_comp.errors import BagError
+from theodolite_comp.io.array_spool import ArraySpool
 from theodolite_comp.io.bag_files import READ_ERRORS, BagReader
 from theodolite_comp.io.bag_reading import (
     CHUNK_RECORDS,
@@ -59,6 +67,7 @@ def bag_chunks(
     altered: dict[str, int] | None = None,
     kept: Mapping[str, StampRange] | None = None,
     stamps: dict[str, StampCounts] | None = None,
+    spool: SpooledBag | None = None,
 ) -> Iterator[BagChunk]:
     """The chosen topics' records of an open bag (the attitude always; the theodolite's
     and the GPS' if asked), `records` (CHUNK_RECORDS) or more of a topic at a time, in bag
@@ -67,15 +76,14 @@ def bag_chunks(
     the bag is read through. ``kept``: each topic's stamp range (:mod:`.stamp_range`, from
     a first pass), applied to the theodolite's and GPS' parts (the attitude's window takes
     its own). ``stamps``, when given, gets each topic's header stamps as read, counted per
-    10 s (what the stamp range takes).
+    10 s (what the stamp range takes). ``spool``: the decoded batches are kept in it as
+    they are read (:meth:`SpooledBag.chunks` reads them back).
 
     Raises:
         BagError: The bag is damaged, including when it yields fewer messages of a
             topic than its index declares (as `read_bag_data`).
     """
-    wanted = {chosen.attitude} | ({chosen.theodolite} if theodolite else set())
-    if gps:
-        wanted |= {g for g in chosen.gps if g is not None}
+    wanted = _wanted(chosen, theodolite, gps)
     fields = {t: f for t, f in chosen.fields().items() if t in wanted}
     declared = reader.topics()
     total = sum(declared[t][1] for t in fields)
@@ -85,6 +93,8 @@ def bag_chunks(
         size = records if records is not None else CHUNK_RECORDS
         for batch in _raw_batches(reader, columns, size):
             decoded = {t: columns[t].decode(r) for t, r in batch.items() if len(r)}
+            if spool is not None:
+                spool.keep(decoded)
             if stamps is not None:
                 for t, cols in decoded.items():
                     stamps.setdefault(t, StampCounts()).add(cols["stamp_ns"])
@@ -101,6 +111,127 @@ def bag_chunks(
         altered.update({k: v for c in columns.values() for k, v in c.altered.items()})
     if progress is not None:
         progress(total, total)
+
+
+def _wanted(chosen: ChosenTopics, theodolite: bool, gps: bool) -> set[str]:
+    """The topics a pass reads: the attitude always, the theodolite's and the GPS' if asked."""
+    wanted = {chosen.attitude} | ({chosen.theodolite} if theodolite else set())
+    if gps:
+        wanted |= {g for g in chosen.gps if g is not None}
+    return wanted
+
+
+class SpooledBag:
+    """An open bag read once, by :func:`bag_chunks` with ``spool=`` this, its decoded
+    batches kept on disk for the passes after (:meth:`chunks`).
+
+    If the spool cannot be written (a full disk), that is said on stderr once and the
+    later passes read the bag again: slower, the same chunks.
+
+    Args:
+        reader: The open bag.
+        chosen: Its topics, as the passes read them.
+        directory: Where the spool's (unlinked) file goes; None: ``$TMPDIR`` or ``/tmp``.
+        tool: The command's name, for the one line on stderr.
+    """
+
+    SEP = "\n"  # between a topic's name and its column's in the spool (no ROS name has it)
+
+    def __init__(
+        self,
+        reader: BagReader,
+        chosen: ChosenTopics,
+        directory: str | Path | None = None,
+        tool: str = "theodolite-comp",
+    ) -> None:
+        self.reader = reader
+        self.chosen = chosen
+        self.tool = tool
+        self._spool: ArraySpool | None = ArraySpool(directory)
+        self._complete = False
+
+    def keep(self, decoded: Mapping[str, Mapping[str, Column]]) -> None:
+        """Spool one decoded batch (what :func:`bag_chunks` does with ``spool=``)."""
+        if self._spool is None:
+            return
+        flat = {
+            f"{t}{self.SEP}{name}": c for t, cols in decoded.items() for name, c in cols.items()
+        }
+        try:
+            self._spool.append(flat)
+        except OSError as err:
+            print(
+                f"{self.tool}: the decoded records could not be kept on disk ({err}); "
+                "the bag is read again for each pass",
+                file=sys.stderr,
+            )
+            self.close()
+
+    def first(
+        self,
+        *,
+        records: int | None = None,
+        progress: Progress | None = None,
+        altered: dict[str, int] | None = None,
+        kept: Mapping[str, StampRange] | None = None,
+        stamps: dict[str, StampCounts] | None = None,
+    ) -> Iterator[BagChunk]:
+        """:func:`bag_chunks` of the bag with these options, every topic chosen read (the
+        later passes may ask for any) and spooled."""
+        yield from bag_chunks(
+            self.reader,
+            self.chosen,
+            records=records,
+            progress=progress,
+            altered=altered,
+            kept=kept,
+            stamps=stamps,
+            spool=self,
+        )
+        self._complete = self._spool is not None
+
+    def chunks(
+        self,
+        *,
+        theodolite: bool = True,
+        gps: bool = True,
+        records: int | None = None,
+        progress: Progress | None = None,
+        kept: Mapping[str, StampRange] | None = None,
+    ) -> Iterator[BagChunk]:
+        """What :func:`bag_chunks` with these options yields, from the spool once the first
+        pass went through it whole (from the bag otherwise)."""
+        if not self._complete or self._spool is None:
+            yield from bag_chunks(
+                self.reader,
+                self.chosen,
+                theodolite=theodolite,
+                gps=gps,
+                records=records,
+                progress=progress,
+                kept=kept,
+            )
+            return
+        wanted = _wanted(self.chosen, theodolite, gps)
+        size = records if records is not None else CHUNK_RECORDS
+        spool, total = self._spool, len(self._spool)
+        for i in range(total):
+            decoded: dict[str, dict[str, Column]] = {}
+            read = spool.batch(i, lambda key: key.split(self.SEP, 1)[0] in wanted)
+            for key, column in read.items():
+                topic, name = key.split(self.SEP, 1)
+                decoded.setdefault(topic, {})[name] = column
+            for part in _pieces(decoded, size):
+                yield _chunk(self.chosen, part, kept or {})
+            if progress is not None:
+                progress(i + 1, total)
+
+    def close(self) -> None:
+        """Let the spool go (its file is removed)."""
+        if self._spool is not None:
+            self._spool.close()
+            self._spool = None
+            self._complete = False
 
 
 def _raw_batches(
