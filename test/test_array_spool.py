@@ -1,4 +1,4 @@
-"""The compact on-disk store (io/array_spool.py): what is read back is what was appended.
+"""The compact on-disk store (array_spool.py): what is read back is what was appended.
 
 Each batch is compared with an independent copy taken before it was appended (dtype,
 shape and every value, NaN included), over hypothesis-drawn batches of the dtypes the
@@ -21,7 +21,7 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 from numpy.typing import NDArray
 
-from theodolite_comp.io.array_spool import ArraySpool
+from theodolite_comp.array_spool import ArraySpool
 
 DTYPES = st.sampled_from(
     [np.dtype(d) for d in ("<f8", "<f4", "<i8", "<u4", "<i4", "?", "<U7", "<U1", "u1")]

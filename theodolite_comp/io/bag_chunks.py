@@ -9,7 +9,7 @@ fixes of each antenna sorted within the chunk. Memory is a chunk's.
 
 A tool that goes through the record more than once reads the bag once
 (:class:`SpooledBag`): the first pass keeps each decoded batch in an
-:class:`~theodolite_comp.io.array_spool.ArraySpool` on disk, and the later passes read the
+:class:`~theodolite_comp.array_spool.ArraySpool` on disk, and the later passes read the
 batches from there (the same columns: the same chunks), not the bag again.
 """
 
@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from theodolite_comp.errors import BagError
-from theodolite_comp.io.array_spool import ArraySpool
+from theodolite_comp.array_spool import ArraySpool
 from theodolite_comp.io.bag_files import READ_ERRORS, BagReader
 from theodolite_comp.io.bag_reading import (
     CHUNK_RECORDS,
