@@ -131,10 +131,10 @@ def test_windows_sit_on_the_clocks_grid(
     window_ns = round(stream.options.window_s * 1e9)
     first = int(mission.theodolite.stamp_ns.min())
     # The measurements' windows, from the epoch: not from the first measurement.
-    assert {w for w, _ in stream._windows} <= set(
+    assert set(stream._windows.windows) <= set(
         np.unique(mission.theodolite.stamp_ns // window_ns).tolist()
     )
-    assert stream._windows[0][0] == first // window_ns
+    assert stream._windows.windows[0] == first // window_ns
 
 
 def test_the_causal_estimate_of_a_window_knows_only_the_windows_before(

@@ -22,8 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-from theodolite_comp.errors import BagError
 from theodolite_comp.array_spool import ArraySpool
+from theodolite_comp.errors import BagError
 from theodolite_comp.io.bag_files import READ_ERRORS, BagReader
 from theodolite_comp.io.bag_reading import (
     CHUNK_RECORDS,

@@ -30,6 +30,7 @@ import bisect
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 from numpy.typing import NDArray
@@ -55,6 +56,7 @@ from theodolite_comp.method.mission_motion import (
 )
 from theodolite_comp.method.motion_terms import REGRESSORS
 from theodolite_comp.method.validation import FloatArray
+from theodolite_comp.procedure.window_sums import TwoSidedSums, WindowRows
 
 #: Modes of the estimate in force.
 CAUSAL = "causal"
@@ -253,11 +255,12 @@ class InMissionStream:
         # (first window, the causal estimate from then on, or the evidence it is made of
         # when first asked for: the smoothed mode never asks).
         self._history: list[tuple[int, InMissionEstimate | MissionEvidence]] = [(-(2**62), start)]
-        # Each window's evidence packed in a row (MissionEvidence.packed; 1.9 KB at 8 terms).
-        self._windows: list[tuple[int, FloatArray]] = []
-        # The two-sided sums at the windows asked for (ascending) and those with evidence,
-        # packed; the smoothed estimates of the windows last asked for.
-        self._smoothed: tuple[NDArray[np.int64], FloatArray] | None = None
+        # Each window's evidence packed in a row (MissionEvidence.packed; 1.9 KB at 8 terms),
+        # kept on disk past a block (window_sums).
+        self._windows = WindowRows(MissionEvidence.none(k).packed().size)
+        # The two-sided sums at the windows asked for and those with evidence; the
+        # smoothed estimates of the windows last asked for.
+        self._smoothed: TwoSidedSums | None = None
         self._estimates: dict[int, InMissionEstimate] = {}
         self._cut = Counter[str]()
         self._not_used = Counter[str]()
@@ -285,7 +288,7 @@ class InMissionStream:
         """Take measurements (any order within the batch); close the windows they pass."""
         if not len(samples):
             return
-        self._smoothed = None
+        self._forget_smoothed()
         s = samples
         if np.any(np.diff(s.stamp_ns) < 0):
             s = s.take(np.argsort(s.stamp_ns, kind="stable"))
@@ -319,7 +322,7 @@ class InMissionStream:
         """Close the open window (the end of a recording)."""
         if self._open is not None and self._chunks:
             self._close()
-        self._smoothed = None
+        self._forget_smoothed()
 
     def _close(self) -> None:
         assert self._open is not None
@@ -370,7 +373,7 @@ class InMissionStream:
         if not self.keep_history and len(self._history) > 4:
             del self._history[1:-3]
         if self.keep_windows:
-            self._windows.append((index, evidence.packed()))
+            self._windows.append(index, evidence.packed())
 
     # --- the estimates in force ----------------------------------------------------
     def in_force(self) -> InMissionEstimate:
@@ -412,34 +415,38 @@ class InMissionStream:
         else:
             self.estimates_for(stamp_ns, CAUSAL)
 
-    def _smoothed_sums(self, wanted: NDArray[np.int64]) -> tuple[NDArray[np.int64], FloatArray]:
-        """The two-sided sums (packed) at every wanted window and every window with evidence,
-        and those windows, ascending (made again only for a window not among them)."""
+    def _smoothed_sums(self, wanted: NDArray[np.int64]) -> TwoSidedSums:
+        """The two-sided sums at every wanted window and every window with evidence (made
+        again only for a window not among them)."""
         known = self._smoothed
-        if known is not None and np.isin(wanted, known[0]).all():
+        if known is not None and np.isin(wanted, known.queries).all():
             return known
-        at = [w for w, _ in self._windows]
-        queries = sorted({int(k) for k in wanted} | set(at))
-        rows = [r for _, r in self._windows]
-        width = MissionEvidence.none(len(self.prior.terms)).packed().size
-        self._smoothed = (
+        self._forget_smoothed()
+        queries = sorted({int(k) for k in wanted} | set(self._windows.windows))
+        self._smoothed = TwoSidedSums(
+            self._windows,
             np.array(queries, dtype=np.int64),
-            _two_sided(rows, at, queries, self.options, width),
+            partial(forgetting_weight, options=self.options),
         )
-        self._estimates = {}
         return self._smoothed
+
+    def _forget_smoothed(self) -> None:
+        """New evidence: the two-sided sums and the smoothed estimates are made again."""
+        if self._smoothed is not None:
+            self._smoothed.close()
+        self._smoothed = None
+        self._estimates = {}
 
     def _smoothed_estimates(self, wanted: NDArray[np.int64]) -> dict[int, InMissionEstimate]:
         """The two-sided estimate at every wanted window (those of the last call kept: a
         record's chunks ask for their windows in turn)."""
-        queries, sums = self._smoothed_sums(wanted)
+        sums = self._smoothed_sums(wanted)
         k = len(self.prior.terms)
         made = {}
         for w in (int(v) for v in wanted):
             found = self._estimates.get(w)
             if found is None:
-                row = sums[int(np.searchsorted(queries, w))]
-                found = self._estimate(MissionEvidence.unpacked(row, k))
+                found = self._estimate(MissionEvidence.unpacked(sums.at(w), k))
             made[w] = found
         self._estimates = made
         return made
@@ -484,54 +491,6 @@ def _rms(rss: FloatArray, dof: FloatArray) -> FloatArray | None:
         return None
     out: FloatArray = np.sqrt(np.maximum(rss, 0.0) / dof)
     return out
-
-
-def _two_sided(
-    values: Sequence[FloatArray],
-    at: list[int],
-    queries: list[int],
-    options: InMissionOptions,
-    width: int,
-) -> FloatArray:
-    """Σ_w e^{-|q - w|·W/T}·value_w at each query window (rows ``values`` of ``width`` at
-    windows ``at``; ``at``, ``queries`` ascending), a row per query: the sum over w ≤ q,
-    then that over w > q added in place (one array of the queries' rows; the windows'
-    rows read as they are kept)."""
-    out = np.zeros((len(queries), width))
-    _add_one_sided(out, values, at, queries, options, inclusive=True)
-    _add_one_sided(
-        out[::-1],
-        values[::-1],
-        [-w for w in at[::-1]],
-        [-q for q in queries[::-1]],
-        options,
-        inclusive=False,
-    )
-    return out
-
-
-def _add_one_sided(
-    out: FloatArray,
-    values: Sequence[FloatArray],
-    at: list[int],
-    queries: list[int],
-    options: InMissionOptions,
-    *,
-    inclusive: bool,
-) -> None:
-    """Add to row r of ``out`` the Σ over windows w ≤ q_r (or < q_r) of e^{-(q_r - w)·W/T}
-    ·value_w, inputs ascending (a loop over the windows, each step a row's sums)."""
-    acc: FloatArray | None = None
-    pos, i = 0, 0
-    for row, q in enumerate(queries):
-        while i < len(at) and (at[i] <= q if inclusive else at[i] < q):
-            if acc is None:
-                acc = values[i].copy()
-            else:
-                acc = acc * forgetting_weight(at[i] - pos, options) + values[i]
-            pos, i = at[i], i + 1
-        if acc is not None:
-            out[row] += acc * forgetting_weight(q - pos, options)
 
 
 def stream_for(
