@@ -29,7 +29,7 @@ import numpy as np
 import pytest
 import yaml
 from cli_runs import run_cli
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from theodolite_comp.cli import EXIT_BAD_INPUT, EXIT_OK
@@ -251,6 +251,9 @@ def test_a_continuous_record_keeps_every_stamp_and_loses_only_one_far_away(
     pause_s=st.integers(60, 30 * DAY_S),
     glitch=st.sampled_from([0, -(2**40), 2**62]),
 )
+# Resumed 60 s after a 30 s stretch: its last 0.3 s lie past the fence (3 stamps, fewer than
+# a session's 8, but the tail of 101): they were excluded before (found by hypothesis).
+@example(first=303, later=101, pause_s=60, glitch=0)
 def test_a_resumed_recording_is_a_session_not_a_glitch(
     first: int, later: int, pause_s: int, glitch: int
 ) -> None:
@@ -288,6 +291,22 @@ def test_stamps_counted_in_parts_give_the_range_of_the_whole(
     kept = stamp_range(stamps)
     assert counts.range() == kept and counts.total == stamps.size
     assert counts.any_outside(kept) == bool(kept.outside(stamps).any())
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    offsets_ms=st.lists(
+        st.one_of(st.integers(0, 45_000), st.integers(-(2**40), 2**40)), min_size=1, max_size=40
+    ),
+    start=st.integers(-(2**61), 2**61),
+)
+def test_far_stamps_of_a_short_span_skip_the_counts_and_agree(
+    offsets_ms: list[int], start: int
+) -> None:
+    """A node's batch (a few stamps within seconds) is judged without counting its stamps:
+    the answer is the counted rule's, for spans either side of the narrowest fences."""
+    stamps = start + np.array(offsets_ms, dtype=np.int64) * 1_000_000
+    assert far_stamps(stamps).tolist() == stamp_range(stamps).outside(stamps).tolist()
 
 
 def test_a_first_pass_holds_a_count_per_10_s_not_per_message() -> None:

@@ -29,7 +29,7 @@ from theodolite_comp.errors import InputError
 from theodolite_comp.method.attitude import DerivativeGrid, quaternion_to_attitude
 from theodolite_comp.procedure import sample_validation as rule
 from theodolite_comp.procedure.sample_validation import Tally, Verdicts, no_verdicts
-from theodolite_comp.procedure.stamp_range import STAMP_FAR, StampRange, stamp_range
+from theodolite_comp.procedure.stamp_range import STAMP_FAR, StampRange, far_stamps
 
 IntArray = NDArray[np.int64]
 FloatArray = NDArray[np.float64]
@@ -82,7 +82,7 @@ def _with_far_stamps(
 
 def _outside(stamp_ns: IntArray, kept: StampRange | None) -> NDArray[np.bool_]:
     """Per stamp, whether it is outside `kept` (None: the range of these stamps)."""
-    return (kept if kept is not None else stamp_range(stamp_ns)).outside(stamp_ns)
+    return kept.outside(stamp_ns) if kept is not None else far_stamps(stamp_ns)
 
 
 #: Why samples sharing a stamp with different values are excluded.

@@ -17,7 +17,10 @@ MIN_SAMPLES stamps has no bulk to speak of: all its stamps are in range.
 A recording paused and resumed is not a glitch: the stamps outside the fences
 are split where consecutive ones (in time order) are more than the margin
 apart, and a run of at least SESSION_FRACTION of the stamps (and MIN_SAMPLES)
-spanning some time is a session of its own: the range is widened to hold it.
+spanning some time is a session of its own: the range is widened to hold it. A
+run's stamps include those of the unbroken 10 s quanta it continues inside the
+fences: a session resumed near a fence, mostly inside it, keeps its last
+seconds beyond it.
 One message, or a few stamped alike (a clock at 0), never is: what stays
 spans the sessions' time, whatever a few messages claim.
 
@@ -131,14 +134,19 @@ class StampCounts:
         low, high = (q1 - margin) * QUANTUM_NS, (q3 + margin + 1) * QUANTUM_NS - 1
         outside = (self.quanta < q1 - margin) | (self.quanta > q3 + margin)
         least = max(MIN_SAMPLES, math.ceil(SESSION_FRACTION * n))
-        if int(self.counts[outside].sum()) >= least:
-            far, held = self.quanta[outside], self.counts[outside]
+        if outside.any():
+            # A session counts the stamps of the unbroken quanta it continues inside the
+            # fences (one resumed near a fence lies partly on each side of it).
+            chain = np.concatenate(([0], np.cumsum(np.diff(self.quanta) != 1)))
+            in_chain = np.bincount(chain, weights=self.counts).astype(np.int64)
+            far, chains = self.quanta[outside], chain[outside]
             first, last = self.first_ns[outside], self.last_ns[outside]
             # In float64: steps between far quanta may exceed int64 (no matter here).
             gaps = np.flatnonzero(np.diff(far.astype(np.float64)) > margin) + 1
-            runs = zip(*(np.split(v, gaps) for v in (held, first, last)), strict=True)
-            for size, starts, ends in runs:
-                if int(size.sum()) >= least and ends[-1] > starts[0]:
+            runs = zip(*(np.split(v, gaps) for v in (chains, first, last)), strict=True)
+            for touched, starts, ends in runs:
+                size = int(in_chain[np.unique(touched)].sum())
+                if size >= least and ends[-1] > starts[0]:
                     low, high = min(low, int(starts[0])), max(high, int(ends[-1]))
         # Clipped to int64: numpy compares int64 stamps only with int64 bounds.
         return StampRange(max(low, EVERY_STAMP.low_ns), min(high, EVERY_STAMP.high_ns))
@@ -155,4 +163,15 @@ def stamp_range(stamp_ns: NDArray[np.int64]) -> StampRange:
 
 def far_stamps(stamp_ns: NDArray[np.int64]) -> NDArray[np.bool_]:
     """Per stamp, whether it is far from the topic's others (outside :func:`stamp_range`)."""
+    if stamp_ns.size < MIN_SAMPLES or _within_least_fences(stamp_ns):
+        return np.zeros(stamp_ns.size, dtype=bool)  # a node's batch: no counting needed
     return stamp_range(stamp_ns).outside(stamp_ns)
+
+
+def _within_least_fences(stamp_ns: NDArray[np.int64]) -> bool:
+    """Whether every stamp is within the narrowest fences of any quartiles among them:
+    their quanta span at most the least margin (``FENCE_IQRS`` times ``MIN_SPREAD_NS``),
+    so :func:`stamp_range` leaves none out."""
+    least = int(FENCE_IQRS * max(0, MIN_SPREAD_NS // QUANTUM_NS))
+    span = int(stamp_ns.max()) // QUANTUM_NS - int(stamp_ns.min()) // QUANTUM_NS
+    return span <= least
