@@ -326,7 +326,8 @@ class InMissionStream:
 
     def _close(self) -> None:
         assert self._open is not None
-        index, s = self._open, MissionSamples.concatenate(self._chunks)
+        parts = self._chunks
+        index, s = self._open, parts[0] if len(parts) == 1 else MissionSamples.concatenate(parts)
         self._chunks = []
         evidence = self._window(index, s)
         if evidence is not None:
@@ -341,7 +342,7 @@ class InMissionStream:
             rows = np.flatnonzero(s.track == track)
             breaks = np.flatnonzero(np.diff(s.stamp_ns[rows]) > gap) + 1
             for piece in np.split(rows, breaks):
-                w = s.take(piece)
+                w = s if piece.size == len(s) else s.take(piece)  # usually the whole window
                 y = w.y.copy()
                 y[:, 0] = np.unwrap(y[:, 0])
                 found = window_evidence(
