@@ -15,6 +15,7 @@ from theodolite_comp.errors import BagError
 from theodolite_comp.io import bag_reading
 from theodolite_comp.io.bag_files import BagReader, BagWriter
 from theodolite_comp.io.bag_reading import TopicNames, read_attitude, read_bag_data
+from theodolite_comp.io.cdr_decoding import final_nul_note
 from theodolite_comp.io.interfaces import typestore
 
 from conftest import data_path
@@ -199,8 +200,9 @@ def test_a_definition_without_a_needed_field_is_named(tmp_path: Path) -> None:
         read_bag_data(path)
 
 
-def test_text_ending_in_nul_is_refused_by_name(tmp_path: Path) -> None:
-    """A series of str_ cannot hold "M1\\x00" apart from "M1": the bag is refused, said where."""
+def test_text_ending_in_nul_is_replaced_and_counted_not_a_refused_bag(tmp_path: Path) -> None:
+    """A series of str_ cannot hold "M1\\x00" apart from "M1": its final NUL becomes U+FFFD
+    (not the target "M1"), counted; refusing it cost the whole bag (issue 24)."""
     store = typestore()
     path = tmp_path / "bag"
     with BagWriter(path) as w:
@@ -216,8 +218,6 @@ def test_text_ending_in_nul_is_refused_by_name(tmp_path: Path) -> None:
                 header=_header(store, 10**9 * (k + 1), "deck"), roll=0.0, pitch=0.0, heading=0.0
             )
             w.write("/attitude", ATT, k, att)
-    with pytest.raises(
-        BagError,
-        match=r"topic /theodolite/angles, message 2: target_id 'M1\\x00' ends in NUL characters",
-    ):
-        read_bag_data(path)
+    data = read_bag_data(path)
+    assert data.theodolite.target_id.tolist() == ["M1", "M1", "M1\ufffd"]
+    assert data.altered == {f"/theodolite/angles: {final_nul_note('target_id')}": 1}

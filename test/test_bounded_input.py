@@ -35,7 +35,12 @@ from hypothesis import strategies as st
 from theodolite_comp.cli import EXIT_BAD_INPUT, EXIT_OK
 from theodolite_comp.io.bag_files import BagReader, BagWriter
 from theodolite_comp.io.bag_writing import COMPENSATED_TOPIC
-from theodolite_comp.io.cdr_decoding import BAG_TEXT, decode_records, replaced_note
+from theodolite_comp.io.cdr_decoding import (
+    BAG_TEXT,
+    decode_records,
+    final_nul_note,
+    replaced_note,
+)
 from theodolite_comp.io.cdr_layout import cdr_layout
 from theodolite_comp.io.interfaces import typestore
 from theodolite_comp.method.compensation import INVALID
@@ -421,22 +426,25 @@ def _theodolite_record(frame_id: bytes, target_id: bytes, azimuth: float) -> byt
     return b"\x00\x01\x00\x00" + body
 
 
-def _expected(raw: bytes) -> tuple[str, bool, bool]:
+def _expected(raw: bytes) -> tuple[str, bool, bool, bool]:
+    """(text, cut, undecodable bytes replaced, final NULs replaced) of the bag readers' rule."""
     text = raw.decode("utf-8", errors="replace")
     try:
         raw.decode("utf-8")
         replaced = False
     except UnicodeDecodeError:
         replaced = True
-    return text[:256], len(text) > 256, replaced
+    kept = text[:256]
+    bare = kept.rstrip("\x00")
+    return bare + "\ufffd" * (len(kept) - len(bare)), len(text) > 256, replaced, bare != kept
 
 
 @settings(max_examples=150, deadline=None)
 @given(
     texts=st.lists(
         st.tuples(
-            st.binary(max_size=700).filter(lambda b: not b.endswith(b"\x00")),
-            st.text(max_size=400).map(str.encode).filter(lambda b: not b.endswith(b"\x00")),
+            st.binary(max_size=700),
+            st.text(max_size=400).map(str.encode),
         ),
         min_size=1,
         max_size=6,
@@ -461,10 +469,13 @@ def test_strings_are_cut_and_undecodable_bytes_replaced_and_counted(
         assert got == [w[0] for w in want]
         cut = sum(w[1] for w in want)
         replaced = sum(w[2] for w in want)
+        nul = sum(w[3] for w in want)
         if cut:
             expected_counts[BAG_TEXT.cut_note(path)] = cut
         if replaced:
             expected_counts[replaced_note(path)] = replaced
+        if nul:  # "M1\0" would be "M1" in a str_ column: refused, it cost the whole bag
+            expected_counts[final_nul_note(path)] = nul
     assert decoded.altered == expected_counts
     assert decoded.columns["azimuth"].tolist() == [0.25 * i for i in range(len(texts))]
 
@@ -512,6 +523,24 @@ def test_a_target_id_that_is_not_utf8_is_replaced_not_a_rejected_bag(
     got = [m.target_id for _, m in outputs(out)]
     assert got[k] == garbled.decode(errors="replace") == "\ufffd" + ids[k][1:]
     assert got[:k] + got[k + 1 :] == ids[:k] + ids[k + 1 :]
+
+
+def test_a_target_id_ending_in_nul_is_replaced_not_a_rejected_bag(
+    world: World, capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    """A target id "M1\\0" rejected the whole bag (exit 2): its final NUL becomes U+FFFD."""
+    with BagReader(world.pre) as reader:
+        ids = [m.target_id for _, m in reader.topic_messages([THEO])]
+    k = next(i for i, t in enumerate(ids) if t)
+    edit = lambda m: dataclasses.replace(m, target_id=m.target_id + "\x00")  # noqa: E731
+    bag = with_message(world.pre, tmp_path / "bag", THEO, k, edit)
+    status, result, err = _regress(capsys, world, bag)
+    assert status == EXIT_OK, err
+    assert f"1 {THEO} message(s): {final_nul_note('target_id')}" in err
+    assert "Traceback" not in err
+    # Not the target it would be without the NUL: one unknown target, the rest as before.
+    assert result["excluded"] == {f"{THEO}: unknown target id '{ids[k]}\ufffd'": 1}
+    assert result["samples"] == world.good["samples"] - 1
 
 
 # -- counts, storage, copies (item 14) ----------------------------------------------------

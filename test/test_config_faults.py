@@ -6,7 +6,9 @@ test instead of the machine: a YAML alias bomb in ``target_ids``, in
 ``motion_terms`` and under an unknown key; a recursive alias; a FIFO, a
 directory and ``/dev/zero`` as ``--config``. Item 14, in part: a topic option
 naming a topic of another type (a KeyError traceback), and a ``--params-file``
-the node executables cannot use (an RCLError traceback).
+the node executables cannot use (an RCLError traceback); a FIFO or /dev/zero
+as ``--calibration``, as an import file, or as a bag's metadata.yaml or
+storage file (a hang, 17 GB, a MemoryError traceback).
 """
 
 from __future__ import annotations
@@ -211,3 +213,63 @@ def test_a_params_file_the_nodes_cannot_use_is_refused_in_one_line(tmp_path: Pat
         done.stderr
     )
     assert ", at /" not in done.stderr  # rcl's C source locations left out
+
+
+# -- input files that would block or never end ---------------------------------------------------
+
+
+def _bag_with(bag: Path, target: Path, name: str, make: str) -> Path:
+    """A copy of `bag` whose file `name` is a FIFO (make 'fifo') or a link to /dev/zero."""
+    target.mkdir()
+    for f in bag.iterdir():
+        if f.is_file():
+            (target / f.name).write_bytes(f.read_bytes())
+    (target / name).unlink()
+    if make == "fifo":
+        os.mkfifo(target / name)
+    else:
+        (target / name).symlink_to("/dev/zero")
+    return target
+
+
+def test_input_files_that_are_not_regular_files_are_refused_at_once(
+    bag: Path, tmp_path: Path
+) -> None:
+    """A FIFO as `--calibration`, an import file or a bag's file blocked the command; one linked
+    to /dev/zero grew until it was killed (17 GB for `--calibration`) or raised MemoryError
+    (a bag's metadata.yaml): each is refused in one line (issue 24, items 13 and 14)."""
+    config = bag / TRUTH_DIR / PARAMETERS_FILE
+    fifo = tmp_path / "fifo.json"
+    os.mkfifo(fifo)  # no writer: opening it for reading blocks forever
+    storage = next(f.name for f in bag.iterdir() if f.suffix == ".mcap")
+    bags = {
+        f"{name} {make}": _bag_with(bag, tmp_path / f"{make}-{name}", name, make)
+        for name, make in (("metadata.yaml", "fifo"), ("metadata.yaml", "zero"), (storage, "fifo"))
+    }
+    url = f"sqlite:///{tmp_path / 'r.db'}"
+    out = str(tmp_path / "out")
+    calibration = tmp_path / "calibration.json"
+    calibration.write_text(json.dumps(make_record("cal").to_json_dict()), encoding="utf-8")
+    cases: list[tuple[tuple[str, ...], str]] = []
+    for path, kind in ((fifo, "a FIFO"), (Path("/dev/zero"), "a character device")):
+        compensate = ("compensate", str(bag), "--config", str(config), "--out", out)
+        cases.append(((*compensate, "--calibration", str(path)), f"--calibration {path} is {kind}"))
+        cases.append((("db", "import", str(path), "--database-url", url), f"file {path} is {kind}"))
+    for what, damaged in bags.items():
+        name = what.split()[0]
+        kind = "a FIFO" if what.endswith("fifo") else "a character device"
+        expected = f"bag {damaged}: {damaged / name} is {kind}, not a regular file"
+        with_config = (str(damaged), "--config", str(config))
+        cases.append((("regress", *with_config, "--no-store"), expected))
+        given = ("--calibration", str(calibration))
+        cases.append((("compensate", *with_config, "--out", out, *given), expected))
+        cases.append((("provenance", str(damaged)), expected))
+    for argv, expected in cases:
+        start = time.monotonic()
+        quiet = ("--quiet",) if argv[0] in ("regress", "compensate") else ()
+        done = bounded_run(str(SCRIPT), *argv, *quiet)
+        assert done.returncode == EXIT_BAD_INPUT, (argv, done.stderr)
+        assert expected in done.stderr and done.stderr.count("\n") == 1, (argv, done.stderr)
+        assert "not a regular file" in done.stderr, done.stderr
+        assert time.monotonic() - start < TIME_LIMIT_S
+        assert not Path(out).exists()

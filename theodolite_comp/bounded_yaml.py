@@ -27,6 +27,25 @@ MAX_BYTES: Final = 16 * 1024 * 1024
 MAX_EXPANDED_NODES: Final = 1_000_000
 
 
+def not_a_regular_file(path: Path, what: str, max_bytes: int | None = None) -> str | None:
+    """Why ``path`` must not be opened as ``what``, or None (also when it cannot be stat'ed:
+    opening it then says why).
+
+    A FIFO blocks the reader until someone writes, a device (``/dev/zero``)
+    never ends, a directory is no file; a regular file over ``max_bytes``
+    (None: any size) is refused by its size, before a byte is read.
+    """
+    try:
+        info = path.stat()
+    except OSError:
+        return None
+    if not stat.S_ISREG(info.st_mode):
+        return f"{what} {path} is {_kind(info.st_mode)}, not a regular file"
+    if max_bytes is not None and info.st_size > max_bytes:
+        return f"{what} {path} is larger than {max_bytes // (1024 * 1024)} MiB"
+    return None
+
+
 def read_bounded_text(path: Path, what: str) -> str:
     """The text of ``path``: a regular file of at most `MAX_BYTES`, UTF-8.
 
@@ -34,17 +53,16 @@ def read_bounded_text(path: Path, what: str) -> str:
         ConfigError: not a regular file (a FIFO, a device, a directory), too
             large, unreadable or not UTF-8, naming ``what`` and the path.
     """
+    refusal = not_a_regular_file(path, what, MAX_BYTES)
+    if refusal is not None:
+        raise ConfigError(refusal)
     try:
-        mode = path.stat().st_mode
-        if not stat.S_ISREG(mode):
-            msg = f"{what} {path} is {_kind(mode)}, not a regular file"
-            raise ConfigError(msg)
         with path.open("rb") as handle:
             data = handle.read(MAX_BYTES + 1)
     except OSError as err:
         msg = f"cannot read {what} {path}: {err.strerror or err}"
         raise ConfigError(msg) from None
-    if len(data) > MAX_BYTES:
+    if len(data) > MAX_BYTES:  # grown since it was measured
         msg = f"{what} {path} is larger than {MAX_BYTES // (1024 * 1024)} MiB"
         raise ConfigError(msg)
     try:

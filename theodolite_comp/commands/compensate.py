@@ -12,6 +12,7 @@ from typing import TextIO
 
 import numpy as np
 
+from theodolite_comp.bounded_yaml import read_bounded_text
 from theodolite_comp.commands.common import (
     add_config_argument,
     add_database_argument,
@@ -142,11 +143,10 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
 def calibration_in_force(args: argparse.Namespace) -> CalibrationRecord | None:
     """--calibration FILE.json, else the database's latest in-force result (or None)."""
     if args.calibration is not None:
+        # A regular file of bounded size: a FIFO blocked here, /dev/zero took 17 GB.
+        text = read_bounded_text(args.calibration, "--calibration")
         try:
-            document = json.loads(args.calibration.read_text(encoding="utf-8"))
-        except OSError as err:
-            msg = f"--calibration {args.calibration}: {err.strerror}"
-            raise InputError(msg) from err
+            document = json.loads(text)
         except RecursionError:
             msg = f"--calibration {args.calibration}: JSON nested too deeply to read"
             raise InputError(msg) from None

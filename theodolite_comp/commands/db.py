@@ -35,6 +35,7 @@ from typing import Any, Literal, TextIO
 from sqlalchemy.engine import make_url
 from sqlalchemy.exc import ArgumentError
 
+from theodolite_comp.bounded_yaml import not_a_regular_file
 from theodolite_comp.commands.common import (
     arcsec_text,
     database_url_of,
@@ -539,8 +540,13 @@ def run_import(args: argparse.Namespace) -> int:
     """Handler of ``db import``."""
     fmt = _format_of(args.file, args.format)
     source: str | TextIO = sys.stdin if args.file == "-" else args.file
-    if isinstance(source, str) and not Path(source).is_file():
-        raise InputError(f"{source}: no such file")
+    if isinstance(source, str):
+        # A FIFO would block the import, a device (/dev/zero) never end: said, not "no such file".
+        refusal = not_a_regular_file(Path(source), "import file")
+        if refusal is not None:
+            raise InputError(refusal)
+        if not Path(source).is_file():
+            raise InputError(f"{source}: no such file")
     with open_database(args, must_exist=False) as db:
         where = db.url
         read = db.import_csv if fmt == "csv" else db.import_json

@@ -33,6 +33,7 @@ from rosbags.serde import SerdeError
 from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
 
+from theodolite_comp.bounded_yaml import not_a_regular_file
 from theodolite_comp.errors import BagError, OutputError
 from theodolite_comp.io.cdr_layout import CdrLayout, cdr_layout
 from theodolite_comp.io.interfaces import typestore
@@ -276,6 +277,33 @@ class BagMessage:
     message: Any
 
 
+#: The largest metadata.yaml read (a bag of a thousand storage files and topics has ~1 MB).
+MAX_METADATA_BYTES = 16 * 1024 * 1024
+
+
+def check_bag_files(path: Path) -> None:
+    """Refuse a bag whose files would block or never end on reading, before one is opened.
+
+    A bag directory's metadata.yaml must be a regular file of at most
+    `MAX_METADATA_BYTES`, and every other entry a regular file or a directory
+    (a storage file that is a FIFO blocked the reader; metadata.yaml linked
+    to /dev/zero raised MemoryError); a bare storage file must be a regular file.
+
+    Raises:
+        BagError: naming the file and what it is.
+    """
+    if not path.is_dir():
+        refusal = not_a_regular_file(path, "bag")
+    else:
+        metadata = path / "metadata.yaml"
+        refusal = not_a_regular_file(metadata, f"bag {path}:", MAX_METADATA_BYTES)
+        for entry in sorted(path.iterdir()):
+            if refusal is None and not entry.is_dir():
+                refusal = not_a_regular_file(entry, f"bag {path}:")
+    if refusal is not None:
+        raise BagError(refusal)
+
+
 class BagReader:
     """Read a rosbag2 (MCAP or sqlite3) with this package's types; a context manager.
 
@@ -291,6 +319,7 @@ class BagReader:
         self._reader: AnyReader | None = None
 
     def __enter__(self) -> BagReader:
+        check_bag_files(self.path)
         try:
             if self.path.is_dir():
                 self._reader = _Rosbag2Directory(self.path, typestore())

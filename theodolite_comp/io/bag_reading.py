@@ -184,15 +184,7 @@ class _TopicColumns:
         except AttributeError as err:  # a type without a layout, lacking a field
             msg = f"bag {self.path}: topic {self.topic} ({self.msgtype}) cannot be read: {err}"
             raise BagError(msg) from err
-        columns = decoded.columns
-        for name, texts in columns.items():
-            if texts.dtype == object:  # text ending in NUL, which a str_ series cannot hold
-                k = next(i for i, t in enumerate(texts.tolist()) if str(t).endswith("\x00"))
-                msg = (
-                    f"bag {self.path}: topic {self.topic}, message {self.read + k}: {name} "
-                    f"{texts[k]!r} ends in NUL characters; expected text without them"
-                )
-                raise BagError(msg)
+        columns = decoded.columns  # text ending in NUL comes bounded (U+FFFD), counted
         sec, nanosec = (columns.pop(p) for p in _STAMP)
         columns["stamp_ns"] = sec.astype(np.int64) * 1_000_000_000 + nanosec.astype(np.int64)
         self.read += decoded.count

@@ -19,7 +19,9 @@ Python strings. Given a :class:`TextLimit` (the bag readers give
 :data:`BAG_TEXT`), strings are bounded instead of exact: a string that is not
 UTF-8 is decoded with replacement characters (U+FFFD) on the fast path, not
 sent to rosbags, which refuses it; one longer than the limit is cut to it;
-both counted per field (`DecodedColumns.altered`). A str_ column is as wide as
+one ending in NUL has each final NUL replaced by U+FFFD (a str_ column would
+drop them, making "M1\\0" the target "M1"; refusing it cost the whole bag);
+all counted per field (`DecodedColumns.altered`). A str_ column is as wide as
 its longest value, so one 1 MB target id widened every row of its chunk to
 4 MB.
 """
@@ -71,6 +73,16 @@ BAG_TEXT = TextLimit(256)
 def replaced_note(path: str) -> str:
     """How a string that is not UTF-8, decoded with replacement characters, is counted."""
     return f"{path} not UTF-8: undecodable bytes replaced by U+FFFD"
+
+
+def final_nul_note(path: str) -> str:
+    """How a string ending in NUL, its final NULs replaced, is counted."""
+    return f"{path} ended in NUL: final NUL characters replaced by U+FFFD"
+
+
+def _final_nuls_replaced(text: str) -> str:
+    kept = text.rstrip("\x00")
+    return kept + "\ufffd" * (len(text) - len(kept))
 
 
 @dataclass(frozen=True)
@@ -149,6 +161,7 @@ def _texts(
     undecodable: list[int] = []
     replaced: list[int] = []
     cut: list[int] = []
+    nul: list[int] = []
     for j, raw in enumerate(uniques):
         try:
             text = raw.decode()
@@ -162,10 +175,14 @@ def _texts(
         if limit is not None and len(text) > limit.max_chars:
             text = text[: limit.max_chars]
             cut.append(j)
+        if limit is not None and text.endswith("\x00"):
+            text = _final_nuls_replaced(text)
+            nul.append(j)
         texts.append(text)
     if limit is not None:
         altered.add(replaced_note(path), int(np.isin(inverse, replaced).sum()) if replaced else 0)
         altered.add(limit.cut_note(path), int(np.isin(inverse, cut).sum()) if cut else 0)
+        altered.add(final_nul_note(path), int(np.isin(inverse, nul).sum()) if nul else 0)
     bad = rows[np.isin(inverse, undecodable)] if undecodable else rows[:0]
     return text_column(texts)[inverse], bad
 
@@ -177,6 +194,10 @@ def _bounded(texts: list[str], limit: TextLimit | None, path: str, altered: _Tex
         for i in long:
             texts[i] = texts[i][: limit.max_chars]
         altered.add(limit.cut_note(path), len(long))
+        ending = [i for i, t in enumerate(texts) if t.endswith("\x00")]
+        for i in ending:
+            texts[i] = _final_nuls_replaced(texts[i])
+        altered.add(final_nul_note(path), len(ending))
     return text_column(texts)
 
 

@@ -43,7 +43,7 @@ from mcap.reader import make_reader
 from theodolite_comp import __version__
 from theodolite_comp.credentials import mask_credentials
 from theodolite_comp.errors import BagError
-from theodolite_comp.io.bag_files import BagWriter
+from theodolite_comp.io.bag_files import BagWriter, check_bag_files
 from theodolite_comp.io.mcap_storage import Attachment
 
 #: Format tag of the summary.
@@ -102,6 +102,7 @@ class Provenance:
     def with_input_bag(self, path: Path) -> Provenance:
         """This provenance with the input bag described (metadata, file sizes, SHA-256)."""
         path = Path(path)
+        check_bag_files(path)  # its files are read whole below (SHA-256)
         description: dict[str, Any] = {"path": str(path.absolute())}
         documents = dict(self.documents)
         if path.is_dir():
@@ -257,6 +258,7 @@ def read_provenance(path: Path | str) -> Provenance | None:
     if not path.exists():
         msg = f"bag {path} does not exist"
         raise BagError(msg)
+    check_bag_files(path)
     if path.is_file():
         return _from_mcap(path) if path.suffix == ".mcap" else None
     info = bag_metadata(path)
