@@ -316,6 +316,20 @@ def test_regress_db_compensate_recovers_errors_and_reaches_the_floor(
         assert g <= (1 + FLOOR_MARGIN) * f, f"{axis}: RMS {g:.2f}″ vs floor {f:.2f}″"
 
 
+def test_the_message_says_each_note_once(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A calm sea, where the fusion weights fall back: the fallback was said twice."""
+    bag = tmp_path / "calm"
+    write_scenario_bag(simulate(kind="pre_mission", duration_s=600.0, sea_state=2, seed=1), bag)
+    config = bag / TRUTH_DIR / PARAMETERS_FILE
+    status, out, err = run(capsys, "regress", bag, "--config", config, "--no-store", "--json", "-")
+    assert status == EXIT_OK, err
+    message = json.loads(out)["message"]
+    assert message.count("fusion weights fell back to 0.5") == 1, message
+    assert message.count("no motion term kept") == 1, message
+
+
 def test_compensate_keeps_target_ids_and_order_of_a_pre_mission_bag(
     bags: Bags, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

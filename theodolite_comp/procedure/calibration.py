@@ -153,7 +153,8 @@ class RegressionOutcome:
         """How the result was obtained: the estimator's notes, the weights' note, the
         outliers left out."""
         notes = (self.weights_note, self.blocks_note, self.outliers_note)
-        return "; ".join((*self.result.notes, *(n for n in notes if n)))
+        # Each once: the estimator's notes may hold the weights' note already.
+        return "; ".join(dict.fromkeys((*self.result.notes, *(n for n in notes if n))))
 
     #: "topic: reason" → samples not used (sample_validation, observations, outliers).
     excluded: dict[str, int] = dataclasses.field(default_factory=dict)
