@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from collections.abc import Iterable, Iterator
 from contextlib import ExitStack
 from pathlib import Path
 
@@ -38,7 +39,10 @@ from theodolite_comp.database.store_retry import (
     store_or_keep,
 )
 from theodolite_comp.errors import EstimationError
+from theodolite_comp.io.array_spool import ArraySpool
 from theodolite_comp.io.bag_reading import read_bag_data
+from theodolite_comp.method.geodesy import Geodetic
+from theodolite_comp.method.residuals import Observations
 from theodolite_comp.parameters import ESTIMATORS, HEADING_ESTIMATORS
 from theodolite_comp.procedure.calibration import (
     conditions_of,
@@ -50,7 +54,7 @@ from theodolite_comp.procedure.calibration import (
     with_sea_state_spikes,
 )
 from theodolite_comp.procedure.calibration_record import CalibrationRecord
-from theodolite_comp.procedure.observations import observe_targets, station_track
+from theodolite_comp.procedure.observations import observation_chunks, station_track
 from theodolite_comp.procedure.series import require_plausible_units
 from theodolite_comp.progress import ProgressLine
 from theodolite_comp.stored_text import NAME_LENGTH, check_text
@@ -174,15 +178,22 @@ def run(args: argparse.Namespace) -> int:
         )
         report_reading("regress", data.altered)
         require_plausible_units(data.theodolite, data.attitude, data.gps1, data.gps2)
-        # What needs the attitude record first (Ks' periodogram, the GPS epochs' attitude),
-        # so that the fits hold the observations without the bag's series (issue 25).
-        sea = sea_state_of(data.attitude)
+        # The observations are made a chunk at a time into a spool (a file, not the
+        # process' memory), the measurements and fixes let go, then Ks' periodogram of the
+        # attitude alone, then the attitude let go: the fits hold the observations without
+        # the bag's series, nor the series' temporaries (issue 25).
         gps = paired_gps_epochs(data.gps1, data.gps2, data.attitude)
         track = station_track(data.gps1, data.gps2, data.attitude, settings)
-        observations = observe_targets(data.theodolite, data.attitude, track, settings)
-        report_exclusions("regress", observations, data.attitude)
-        attitude_topic = data.attitude.source_topic
+        made = observation_chunks(data.theodolite, data.attitude, track, settings)
+        spooled = _spooled(made.chunks, stack.enter_context(ArraySpool()))
+        report_exclusions("regress", made.head, data.attitude)
+        attitude = data.attitude
+        attitude_topic = attitude.source_topic
         del data, track
+        sea = sea_state_of(attitude)
+        del attitude
+        observations = made.joined(spooled)
+        del made, spooled
         conditions = conditions_of(
             sea,
             source=args.source,
@@ -237,6 +248,25 @@ def run(args: argparse.Namespace) -> int:
         return status
     _report_unstored(url, stored)
     return 1
+
+
+def _spooled(
+    chunks: Iterable[tuple[Observations, Geodetic]] | None, spool: ArraySpool
+) -> Iterator[tuple[Observations, Geodetic]] | None:
+    """The observations' chunks written to `spool` as they are made (each let go once
+    written), and read back in order when iterated (None: no chunk)."""
+    if chunks is None:
+        return None
+    for obs, at in chunks:
+        fields = {k: v for k, v in obs.fields().items() if v is not None}
+        spool.append({**fields, "@lat": at.lat, "@lon": at.lon, "@h": at.h})
+
+    def parts() -> Iterator[tuple[Observations, Geodetic]]:
+        for batch in spool:
+            at = Geodetic(batch.pop("@lat"), batch.pop("@lon"), batch.pop("@h"))
+            yield Observations.of_fields(batch), at
+
+    return parts()
 
 
 def _json_written(record: CalibrationRecord, target: str) -> bool:

@@ -13,7 +13,7 @@ are what the measured attitude's errors add to the station angles (Eq. 6).
 from __future__ import annotations
 
 import itertools
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -294,13 +294,26 @@ class Observations:
             start = stop
         if start != n or not arrays:
             raise InputError(f"observations: expected parts of {n} observations in all")
+        return cls.of_fields(arrays)
+
+    def fields(self) -> dict[str, FloatArray | None]:
+        """Every per-observation array by name (the rates' and accelerations' three apart,
+        the partials by their names; None where not known): what :meth:`of_fields` takes
+        back, e.g. from a store kept outside the process' memory."""
+        return _flat_fields(self)
+
+    @classmethod
+    def of_fields(cls, fields: Mapping[str, FloatArray | None]) -> Observations:
+        """The observations of :meth:`fields` (the arrays taken as they are: not checked nor
+        their partials computed again; an optional field may be left out)."""
         out = object.__new__(cls)
-        for name in ("A", "E", "R", "P", "H", "err_a", "err_e", "t"):
-            object.__setattr__(out, name, arrays[name])
+        for name in ("A", "E", "R", "P", "H", "err_a", "err_e"):
+            object.__setattr__(out, name, fields[name])
+        object.__setattr__(out, "t", fields.get("t"))
         for name in ("rates", "accelerations"):
-            triple = [arrays[f"{name}{k}"] for k in range(3)]
+            triple = [fields.get(f"{name}{k}") for k in range(3)]
             object.__setattr__(out, name, None if any(v is None for v in triple) else tuple(triple))
-        dar, dap, der, dep = (arrays[k] for k in ("dar", "dap", "der", "dep"))
+        dar, dap, der, dep = (fields[k] for k in ("dar", "dap", "der", "dep"))
         assert dar is not None and dap is not None and der is not None and dep is not None
         object.__setattr__(out, "partials", Partials(dar, dap, der, dep))
         return out

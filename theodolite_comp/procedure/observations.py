@@ -15,8 +15,8 @@ and the ones interpolated from an excluded attitude sample.
 from __future__ import annotations
 
 from collections import Counter
-from collections.abc import Sequence
-from dataclasses import dataclass, field
+from collections.abc import Iterable, Iterator, Sequence
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -242,6 +242,8 @@ def observe_targets(
 ) -> ObservationSet:
     """Residuals of the cooperative-target measurements among `theodolite`.
 
+    :func:`observation_chunks` made whole: the same observations.
+
     The attitude of each measurement is the one stamped ``stamp + time_offset``
     (METHOD.md §9: the attitude stamped τ late is the one valid at the
     measurement), with its rates and accelerations there (for the time-offset
@@ -255,6 +257,63 @@ def observe_targets(
         max_attitude_gap: Longest attitude gap interpolated across, s.
         time_offset: τ, attitude stamp minus measurement epoch, s; None = the
             settings' known ``time_offset_s``.
+    """
+    made = observation_chunks(
+        theodolite,
+        attitude,
+        station,
+        settings,
+        max_attitude_gap=max_attitude_gap,
+        time_offset=time_offset,
+    )
+    return made.joined(made.chunks)
+
+
+@dataclass(frozen=True)
+class ObservationChunks:
+    """The observations of some measurements, to be made a chunk at a time.
+
+    Attributes:
+        head: Everything of the :class:`ObservationSet` but its observations and
+            station positions (which are None here).
+        chunks: Each chunk's observations and T at them (lat, lon rad; h m), in order;
+            iterated once. None when nothing is usable.
+    """
+
+    head: ObservationSet
+    chunks: Iterator[tuple[Observations, Geodetic]] | None
+
+    def joined(self, parts: Iterable[tuple[Observations, Geodetic]] | None) -> ObservationSet:
+        """The set of the chunks' observations (``chunks``, or the same read back from a
+        store: :meth:`Observations.joined` of them), each part let go once copied."""
+        if parts is None:
+            return self.head
+        positions: list[Geodetic] = []
+
+        def observations() -> Iterator[Observations]:
+            for obs, at in parts:
+                positions.append(at)
+                yield obs
+
+        obs = Observations.joined(len(self.head), observations())
+        return replace(self.head, observations=obs, station=_joined_positions(positions))
+
+
+def observation_chunks(
+    theodolite: TheodoliteSeries,
+    attitude: AttitudeSeries,
+    station: StationTrack | Geodetic,
+    settings: Settings,
+    *,
+    max_attitude_gap: float = DEFAULT_MAX_ATTITUDE_GAP,
+    time_offset: float | None = None,
+) -> ObservationChunks:
+    """:func:`observe_targets`' verdicts at once, its observations a chunk of
+    ``CHUNK_SAMPLES`` at a time (so that a caller may keep them out of memory, and let
+    the measurements and the attitude go before it holds them all: issue 25). The
+    chunks need `theodolite`, `attitude` and `station` until they are all made.
+
+    Args: as :func:`observe_targets`.
     """
     ids = theodolite.target_id
     known, excluded = _target_exclusions(ids, settings)
@@ -280,30 +339,26 @@ def observe_targets(
         samples.update(station.excluded)
     topic = theodolite.source_topic
 
-    def result(obs: Observations | None, at: Geodetic | None = None) -> ObservationSet:
-        return ObservationSet(
-            obs, index, theodolite.stamp_ns[index], ids[index], reasons, topic, samples, at
-        )
-
+    head = ObservationSet(
+        None, index, theodolite.stamp_ns[index], ids[index], reasons, topic, samples, None
+    )
     if index.size == 0:
-        return result(None)
+        return ObservationChunks(head, None)
 
     derivatives = _RecordDerivatives(attitude, origin) if len(attitude) >= 3 else None
     # T, the true directions and the residuals a chunk of observations at a time (their
     # temporaries are some ten times the observations': issue 25), each chunk copied into
-    # the whole as it is made.
-    positions: list[Geodetic] = []
+    # the whole as it is made (or kept elsewhere).
 
-    def chunk(a: int, b: int) -> Observations:
+    def chunk(a: int, b: int) -> tuple[Observations, Geodetic]:
         chosen = index[a:b]
         motion = derivatives.at(seconds(attitude_epochs[chosen], origin)) if derivatives else None
         t_geo = ecef_to_geodetic(t_ecef[chosen]) if isinstance(station, StationTrack) else station
-        positions.append(_per_observation(t_geo, chosen.size))
         truth = target_direction(
             t_geo, _targets_of(ids[chosen], settings), refraction_k=settings.refraction_coefficient
         )
         try:
-            return Observations.from_targets(
+            obs = Observations.from_targets(
                 theodolite.azimuth[chosen],
                 theodolite.elevation[chosen],
                 att.roll[chosen],
@@ -318,9 +373,9 @@ def observe_targets(
         except InputError as err:
             msg = f"theodolite measurements: {err}"
             raise InputError(msg) from err
+        return obs, _per_observation(t_geo, chosen.size)
 
-    obs = Observations.joined(index.size, (chunk(a, b) for a, b in chunk_bounds(index.size)))
-    return result(obs, _joined_positions(positions))
+    return ObservationChunks(head, (chunk(a, b) for a, b in chunk_bounds(index.size)))
 
 
 #: Attitude taken about a chunk of epochs for their rates, s beyond each end (with
