@@ -258,7 +258,7 @@ def test_periods_are_those_of_the_full_zero_padded_periodogram() -> None:
 
 
 def test_long_record_in_blocks_matches_the_full_periodogram() -> None:
-    """A record longer than one chirp FFT block (2²¹ points), several blocks summed."""
+    """A record longer than one chirp FFT block (2¹⁹ points), several blocks summed."""
     rng = np.random.default_rng(RNG_SEED + 8)
     t = np.arange(0.0, 36000.0, 0.01)[:2_500_000]  # 7 h at 100 Hz, cut to 2.5 M samples
     roll = swing(t, 2.0, 9.3, 0.4) + swing(t, 0.5, 13.0, 1.0) + rng.normal(0.0, 1e-3, t.size)

@@ -50,7 +50,7 @@ from theodolite_comp.procedure.calibration import (
     paired_gps_epochs,
     record_from_outcome,
     regress,
-    sea_state_of,
+    sea_state_of_samples,
     with_sea_state_spikes,
 )
 from theodolite_comp.procedure.calibration_record import CalibrationRecord
@@ -189,9 +189,10 @@ def run(args: argparse.Namespace) -> int:
         report_exclusions("regress", made.head, data.attitude)
         attitude = data.attitude
         attitude_topic = attitude.source_topic
-        del data, track
-        sea = sea_state_of(attitude)
-        del attitude
+        swing = (attitude.stamp_ns, attitude.roll, attitude.pitch)
+        del data, track, attitude
+        sea = sea_state_of_samples(*swing)
+        del swing
         observations = made.joined(spooled)
         del made, spooled
         conditions = conditions_of(

@@ -248,20 +248,38 @@ def spikes(t: FloatArray, x: FloatArray) -> NDArray[np.bool_]:
     judged = _judged(t)
     if not judged.any():
         return found
-    values = x.copy()
+    values = x
     for _ in range(SPIKE_ROUNDS):
         d = _deviation(t, values)
-        mad = MAD_SCALE * float(np.median(np.abs(d[judged] - np.median(d[judged]))))
-        step = float(np.median(np.abs(np.diff(values))))
-        limit = max(SPIKE_SIGMA * max(mad, STEP_FRACTION * step), SPIKE_FLOOR)
-        a = np.abs(d)
-        neighbourhood = np.maximum(np.r_[a[1:], 0.0], np.r_[0.0, a[:-1]])
-        new = judged & ~found & (a > limit) & (a >= neighbourhood)
+        mad = MAD_SCALE * _median_absolute_deviation(d[judged])
+        step = np.diff(values)
+        np.abs(step, out=step)
+        limit = max(SPIKE_SIGMA * max(mad, STEP_FRACTION * _median_of(step)), SPIKE_FLOOR)
+        del step
+        a = np.abs(d, out=d)
+        # At least each neighbour's (0 beyond the ends): the largest of the three.
+        new = judged & ~found & (a > limit)
+        new[:-1] &= a[:-1] >= a[1:]
+        new[1:] &= a[1:] >= a[:-1]
+        del a, d
         if not new.any():
             break
         found |= new
         values = repaired(t, x, found)
     return found
+
+
+def _median_of(x: FloatArray) -> float:
+    """``np.median(x)``, `x` (a temporary) reordered in place instead of copied."""
+    return float(np.median(x, overwrite_input=True))
+
+
+def _median_absolute_deviation(x: FloatArray) -> float:
+    """``np.median(np.abs(x - np.median(x)))`` (the same value: order does not change a
+    median), `x` (a temporary) reused in place (a long record's copies are its size)."""
+    x -= np.median(x, overwrite_input=True)
+    np.abs(x, out=x)
+    return _median_of(x)
 
 
 def repaired(t: FloatArray, x: FloatArray, bad: NDArray[np.bool_]) -> FloatArray:

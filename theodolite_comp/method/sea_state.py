@@ -31,7 +31,8 @@ Definitions used here (METHOD.md §6 leaves them to us):
 
   The periodogram is evaluated only on the bins of that band (about 1 % of
   them at 100 Hz), with Bluestein's chirp z-transform in blocks of at most
-  2²¹ points, rather than by an FFT of the whole 8x zero-padded record: the
+  2¹⁹ points (the band's bins in groups of at most 2¹⁸), rather than by an
+  FFT of the whole 8x zero-padded record: the
   same frequency grid and values (to about 1e-13 of the peak), in a
   fraction of the time and with memory bounded (an FFT of 8x a 24 h record
   at 100 Hz held 4.6 GB). The periods agree with those of
@@ -211,27 +212,30 @@ def estimate_sea_state(
             f"swing periods from {min_period_s:g} s (needs at least two swings of the period)"
         )
 
+    # A long record's whole-series vectors are each let go when done with (issue 25).
     roll_spikes, pitch_spikes = spikes(t, roll), spikes(t, pitch)
-    roll = repaired(t, roll, roll_spikes)
-    pitch = repaired(t, pitch, pitch_spikes)
-    roll_d = roll - np.mean(roll)
-    pitch_d = pitch - np.mean(pitch)
+    roll_d = _demeaned(repaired(t, roll, roll_spikes))
+    pitch_d = _demeaned(repaired(t, pitch, pitch_spikes))
+    del roll, pitch
     s_r = _amplitude_deg(roll_d)
     s_p = _amplitude_deg(pitch_d)
+    roll_swings = float(np.ptp(roll_d)) > _FLAT_RAD
+    pitch_swings = float(np.ptp(pitch_d)) > _FLAT_RAD
 
     even = bool(np.all(np.abs(steps - median_step) <= EVEN_SAMPLING_TOLERANCE * median_step))
     filled = None if even else _filled_grid(steps, median_step, roll_d, pitch_d)
+    del steps
     if filled is not None:
         even = True
-    on_grid = filled or (roll_d, pitch_d)
-    freqs, p_roll, p_pitch = (
-        _even_spectra(on_grid[0], on_grid[1], median_step, 1.0 / longest, 1.0 / shortest)
-        if even
-        else _uneven_spectra(t, roll_d, pitch_d, 1.0 / longest, 1.0 / shortest)
-    )
+    if even:
+        on_grid = filled or (roll_d, pitch_d)
+        del roll_d, pitch_d, filled
+        freqs, p_roll, p_pitch = _even_spectra(
+            on_grid, median_step, 1.0 / longest, 1.0 / shortest
+        )
+    else:
+        freqs, p_roll, p_pitch = _uneven_spectra(t, roll_d, pitch_d, 1.0 / longest, 1.0 / shortest)
     band = (freqs >= 1.0 / longest) & (freqs <= 1.0 / shortest)
-    roll_swings = float(np.ptp(roll_d)) > _FLAT_RAD
-    pitch_swings = float(np.ptp(pitch_d)) > _FLAT_RAD
     period = (
         _peak_period(freqs, p_roll + p_pitch, band) if roll_swings or pitch_swings else math.nan
     )
@@ -270,6 +274,12 @@ def _as_series(name: str, values: ArrayLike) -> NDArray[np.float64]:
     return x
 
 
+def _demeaned(x: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``x - np.mean(x)``, in place (`x` is a copy of the caller's)."""
+    x -= np.mean(x)
+    return x
+
+
 def _amplitude_deg(x: NDArray[np.float64]) -> float:
     return math.degrees(float(np.max(x) - np.min(x)) / 2.0)
 
@@ -294,8 +304,7 @@ def _filled_grid(
 
 
 def _even_spectra(
-    roll: NDArray[np.float64],
-    pitch: NDArray[np.float64],
+    signals: tuple[NDArray[np.float64], NDArray[np.float64]],
     step: float,
     f_low: float,
     f_high: float,
@@ -305,11 +314,13 @@ def _even_spectra(
     The bins and values of ``scipy.signal.periodogram(x, fs=1/step,
     window="hann", nfft=nfft, detrend=False)`` (nfft: 8x the samples, to a
     power of two), from one bin below `f_low` to one above `f_high` (the
-    peak's parabola needs its neighbours).
+    peak's parabola needs its neighbours). `signals` (roll, pitch) are the
+    caller's to give: they are windowed in place.
     """
     # Imported here: scipy.signal costs 0.3-1 s of start-up to every node importing this module.
     from scipy import signal  # noqa: PLC0415
 
+    roll, pitch = signals
     nfft = 1 << math.ceil(math.log2(PAD_FACTOR * roll.size))
     fs = 1.0 / step
     val = 1.0 / (nfft * (1 / fs))  # numpy's rfftfreq spacing, as periodogram computes it
@@ -318,8 +329,11 @@ def _even_spectra(
     last = min(math.ceil(f_high / val) + 2, last_bin)
     freqs = np.asarray(np.arange(first, last + 1) * val, dtype=np.float64)  # as rfftfreq does
     window = np.asarray(signal.get_window("hann", roll.size), dtype=np.float64)
-    roll_x, pitch_x = _dft_bins((roll * window, pitch * window), nfft, first, last + 1 - first)
     scale = 1.0 / (fs * float(np.sum(window * window)))
+    roll *= window
+    pitch *= window
+    del window
+    roll_x, pitch_x = _dft_bins((roll, pitch), nfft, first, last + 1 - first)
     bins = np.arange(first, last + 1)
     double = np.where((bins > 0) & (bins < last_bin), 2.0, 1.0)  # one-sided, as periodogram
     return (
@@ -329,9 +343,10 @@ def _even_spectra(
     )
 
 
-#: Largest FFT of the chirp z-transform (longer records are taken in blocks), unless the band
-#: itself needs more.
-_MAX_CHIRP_FFT: Final = 1 << 21
+#: Largest FFT of the chirp z-transform: longer records are taken in blocks, and a band of
+#: more than half as many bins in groups of bins (each FFT's temporaries some 10 × 8 MB;
+#: 2^21 points with the 24 h band whole held some 350 MB, issue 25).
+_MAX_CHIRP_FFT: Final = 1 << 19
 
 
 def _chirp(exponent: NDArray[np.int64], nfft: int, sign: float) -> NDArray[np.complex128]:
@@ -349,9 +364,24 @@ def _dft_bins(
     Bluestein's chirp z-transform (``k·n = (k² + n² - (k - n)²) / 2``), its
     phases reduced modulo 2·nfft in integers so that they stay exact for any
     record length, the convolution done by FFTs of at most `_MAX_CHIRP_FFT`
-    points over blocks of the record (overlap-save): memory and time grow with
-    the record, not with its 8x zero-padded length.
+    points over blocks of the record (overlap-save), the bins in groups of at
+    most half that: memory is bounded and time grows with the record, not with
+    its 8x zero-padded length.
     """
+    group = _MAX_CHIRP_FFT // 2
+    if count <= group:
+        return _dft_bin_group(signals, nfft, first, count)
+    parts = [
+        _dft_bin_group(signals, nfft, first + k0, min(group, count - k0))
+        for k0 in range(0, count, group)
+    ]
+    return [np.concatenate([p[i] for p in parts]) for i in range(len(signals))]
+
+
+def _dft_bin_group(
+    signals: tuple[NDArray[np.float64], ...], nfft: int, first: int, count: int
+) -> list[NDArray[np.complex128]]:
+    """:func:`_dft_bins` of at most ``_MAX_CHIRP_FFT // 2`` bins."""
     from scipy import fft  # noqa: PLC0415 (see _even_spectra)
 
     n_total = signals[0].size

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from theodolite_comp.config import Settings, motion_term_names
 from theodolite_comp.errors import EstimationError, InputError
@@ -54,7 +55,7 @@ from theodolite_comp.procedure.observations import (
     merged_exclusions,
     seconds,
 )
-from theodolite_comp.procedure.series import AttitudeSeries, FixSeries
+from theodolite_comp.procedure.series import AttitudeSeries, FixSeries, FloatArray
 from theodolite_comp.procedure.target_planning import refusal_advice
 
 #: The paper steps the GPS epochs of Eq. 12 by 200 ms (decorrelation from Eq. 8's samples).
@@ -405,8 +406,16 @@ def merge_observations(observations: ObservationSet | Sequence[ObservationSet]) 
 
 def sea_state_of(attitude: AttitudeSeries) -> SeaState:
     """Ks and the swing (Eq. 13) of an attitude record."""
-    t = seconds(attitude.stamp_ns, int(attitude.stamp_ns[0])) if len(attitude) else np.empty(0)
-    return estimate_sea_state(t, attitude.roll, attitude.pitch)
+    return sea_state_of_samples(attitude.stamp_ns, attitude.roll, attitude.pitch)
+
+
+def sea_state_of_samples(
+    stamp_ns: NDArray[np.int64], roll: FloatArray, pitch: FloatArray
+) -> SeaState:
+    """:func:`sea_state_of` of an attitude record's stamps, roll and pitch alone (what a
+    caller that lets the rest of the record go keeps)."""
+    t = seconds(stamp_ns, int(stamp_ns[0])) if stamp_ns.size else np.empty(0)
+    return estimate_sea_state(t, roll, pitch)
 
 
 def with_sea_state_spikes(
