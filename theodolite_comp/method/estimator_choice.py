@@ -66,8 +66,10 @@ from theodolite_comp.method.angles import ARCSEC
 from theodolite_comp.method.attitude_errors import AttitudeErrors
 from theodolite_comp.method.covariance import (
     ATTITUDE_PARAMETERS,
+    StackedFactor,
     correlation_matrix,
     null_direction,
+    singular_values,
 )
 from theodolite_comp.method.error_terms import TIME_OFFSET, ErrorTerms
 from theodolite_comp.method.fusion_weights import FusionWeights
@@ -406,8 +408,20 @@ def segmented_covariance(result: SegmentedRegressionResult) -> FloatArray:
     return np.array([[var_r, 0.0, c_hr], [0.0, var_p, c_hp], [c_hr, c_hp, var_h]])
 
 
+def _design_factor(obs: Observations) -> FloatArray:
+    """The triangular factor of the Eq. 6 design, its rows stacked a chunk at a time: its
+    singular values and null direction the design's to rounding, without the 2n × 3 design
+    (nor its SVD's 2n × 3 factor) of a long record (issue 25)."""
+    stack = StackedFactor(3)
+    for chunk in obs.chunks():
+        stack.add(design_matrix(chunk))
+    return stack.r
+
+
 def _condition_number(obs: Observations) -> float:
-    return float(np.linalg.cond(design_matrix(obs)))
+    """``np.linalg.cond`` of the Eq. 6 design (its 2-norm condition number), from its factor."""
+    s = singular_values(_design_factor(obs))
+    return float(s[0] / s[-1]) if s.size and s[-1] > 0 else math.inf
 
 
 def filled_segments(survey: SegmentSurvey) -> tuple[dict[str, str], list[str]]:
@@ -461,7 +475,7 @@ def _undetermined(sigmas: Sequence[float], max_sigma: float) -> tuple[list[str],
 
 def _rank_deficient(obs: Observations) -> tuple[list[str], list[float]] | None:
     """The parameters in the design's null space, when it is rank-deficient."""
-    null = null_direction(design_matrix(obs))
+    null = null_direction(_design_factor(obs))
     if null is None:
         return None
     involved = [p for p, v in zip(PARAMETERS, np.abs(null), strict=True) if v > 0.1]
