@@ -19,6 +19,7 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -26,6 +27,8 @@ import pytest
 from motion_scenarios import error_model
 from scenario_series import ScenarioInputs, scenario_inputs
 
+from theodolite_comp.commands import regress as regress_command
+from theodolite_comp.io.array_spool import ArraySpool
 from theodolite_comp.method import estimator_choice, residuals
 from theodolite_comp.method.angles import ARCSEC
 from theodolite_comp.method.covariance import StackedFactor, singular_values
@@ -36,6 +39,7 @@ from theodolite_comp.method.outliers import measurement_outliers
 from theodolite_comp.method.residuals import time_blocks
 from theodolite_comp.procedure import calibration
 from theodolite_comp.procedure.calibration import RegressionOutcome, motion_options, regress
+from theodolite_comp.procedure.observations import observation_chunks, station_track
 from theodolite_comp.simulation import simulate
 
 #: Largest difference of an estimate (constant, τ, motion coefficient), in its σ.
@@ -247,3 +251,30 @@ def test_observations_made_in_chunks_are_the_whole_series_ones(
     for got, want in pairs:
         # elementwise: the same bits but for an ulp where numpy's vector loops round apart
         np.testing.assert_allclose(got, want, rtol=1e-14, atol=1e-15)
+
+
+def test_observations_kept_in_a_spool_are_those_made_in_memory(
+    small_chunks: None, tmp_path: Path
+) -> None:
+    """`regress` spools the observations' chunks as they are made and reads them back
+    once the bag's series are let go (issue 25): every field, the same bits."""
+    run = _run("clock offset")
+    kept = run.observations()
+    track = station_track(run.gps1, run.gps2, run.attitude, run.settings)
+    made = observation_chunks(run.theodolite, run.attitude, track, run.settings)
+    with ArraySpool(tmp_path) as spool:
+        spooled = regress_command._spooled(made.chunks, spool)
+        assert len(spool) > 5  # every chunk written before any is read back
+        back = made.joined(spooled)
+    assert back.observations is not None and kept.observations is not None
+    assert back.excluded == kept.excluded and back.samples_excluded == kept.samples_excluded
+    assert np.array_equal(back.index, kept.index)
+    assert np.array_equal(back.target_id, kept.target_id)
+    got, want = back.observations.fields(), kept.observations.fields()
+    assert got.keys() == want.keys()
+    for name, value in want.items():
+        same = got[name]
+        assert value is not None and same is not None and np.array_equal(same, value), name
+    assert back.station is not None and kept.station is not None
+    for a, b in zip(back.station, kept.station, strict=True):
+        assert np.array_equal(np.asarray(a), np.asarray(b))

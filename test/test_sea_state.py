@@ -10,6 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from theodolite_comp.errors import EstimationError, InputError
+from theodolite_comp.method import sea_state as sea_state_module
 from theodolite_comp.method.sea_state import (
     estimate_sea_state,
     sea_state_ks,
@@ -267,3 +268,20 @@ def test_long_record_in_blocks_matches_the_full_periodogram() -> None:
     expected = _reference_periods(t, roll, pitch)
     got = (sea.period_s, sea.roll_period_s, sea.pitch_period_s)
     assert got == pytest.approx(expected, rel=REFERENCE_REL_TOL)
+
+
+def test_band_in_groups_of_bins_matches_the_direct_dft(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A band of more bins than half the largest chirp FFT is taken in groups of bins (the
+    24 h band of 2^19 points, issue 25), each bin the DFT's, whatever the group and block."""
+    rng = np.random.default_rng(RNG_SEED + 9)
+    x = (rng.normal(size=3000), rng.normal(size=3000))
+    nfft, first, count = 1 << 15, 37, 700
+    k = np.arange(first, first + count)[:, None]
+    n = np.arange(3000)[None, :]
+    expected = [np.exp(-2j * np.pi * ((k * n) % nfft) / nfft) @ s for s in x]
+    scale = max(float(np.max(np.abs(e))) for e in expected)
+    for largest in (1 << 8, 1 << 10, 1 << 19):  # groups of 128 and 512 bins; one group
+        monkeypatch.setattr(sea_state_module, "_MAX_CHIRP_FFT", largest)
+        got = sea_state_module._dft_bins(x, nfft, first, count)
+        for g, e in zip(got, expected, strict=True):
+            assert np.max(np.abs(g - e)) <= 1e-11 * scale

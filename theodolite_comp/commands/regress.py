@@ -13,6 +13,8 @@ from collections.abc import Iterable, Iterator
 from contextlib import ExitStack
 from pathlib import Path
 
+import numpy as np
+
 from theodolite_comp.commands.common import (
     add_config_argument,
     add_database_argument,
@@ -28,7 +30,7 @@ from theodolite_comp.commands.common import (
     topics_of,
     write_json,
 )
-from theodolite_comp.config import with_motion_terms
+from theodolite_comp.config import Settings, with_motion_terms
 from theodolite_comp.database import RegressionDatabase, mask_url
 from theodolite_comp.database.exchange import check_name
 from theodolite_comp.database.store_retry import (
@@ -43,8 +45,10 @@ from theodolite_comp.io.array_spool import ArraySpool
 from theodolite_comp.io.bag_reading import read_bag_data
 from theodolite_comp.method.geodesy import Geodetic
 from theodolite_comp.method.residuals import Observations
+from theodolite_comp.method.sea_state import SeaState
 from theodolite_comp.parameters import ESTIMATORS, HEADING_ESTIMATORS
 from theodolite_comp.procedure.calibration import (
+    GpsEpochs,
     conditions_of,
     failed_record,
     paired_gps_epochs,
@@ -54,7 +58,11 @@ from theodolite_comp.procedure.calibration import (
     with_sea_state_spikes,
 )
 from theodolite_comp.procedure.calibration_record import CalibrationRecord
-from theodolite_comp.procedure.observations import observation_chunks, station_track
+from theodolite_comp.procedure.observations import (
+    ObservationSet,
+    observation_chunks,
+    station_track,
+)
 from theodolite_comp.procedure.series import require_plausible_units
 from theodolite_comp.progress import ProgressLine
 from theodolite_comp.stored_text import NAME_LENGTH, check_text
@@ -170,31 +178,7 @@ def run(args: argparse.Namespace) -> int:
                 RegressionDatabase(url, busy_timeout_s=busy_timeout_for(args.store_timeout))
             )
         )
-        data = read_bag_data(
-            args.bag,
-            topics_of(args),
-            need_gps=True,
-            progress=stack.enter_context(ProgressLine("regress: reading bag", not args.quiet)),
-        )
-        report_reading("regress", data.altered)
-        require_plausible_units(data.theodolite, data.attitude, data.gps1, data.gps2)
-        # The observations are made a chunk at a time into a spool (a file, not the
-        # process' memory), the measurements and fixes let go, then Ks' periodogram of the
-        # attitude alone, then the attitude let go: the fits hold the observations without
-        # the bag's series, nor the series' temporaries (issue 25).
-        gps = paired_gps_epochs(data.gps1, data.gps2, data.attitude)
-        track = station_track(data.gps1, data.gps2, data.attitude, settings)
-        made = observation_chunks(data.theodolite, data.attitude, track, settings)
-        spooled = _spooled(made.chunks, stack.enter_context(ArraySpool()))
-        report_exclusions("regress", made.head, data.attitude)
-        attitude = data.attitude
-        attitude_topic = attitude.source_topic
-        swing = (attitude.stamp_ns, attitude.roll, attitude.pitch)
-        del data, track, attitude
-        sea = sea_state_of_samples(*swing)
-        del swing
-        observations = made.joined(spooled)
-        del made, spooled
+        observations, gps, sea, attitude_topic = _observed(args, settings, stack)
         conditions = conditions_of(
             sea,
             source=args.source,
@@ -251,6 +235,40 @@ def run(args: argparse.Namespace) -> int:
     return 1
 
 
+def _observed(
+    args: argparse.Namespace, settings: Settings, stack: ExitStack
+) -> tuple[ObservationSet, GpsEpochs | None, SeaState, str]:
+    """The bag's target observations, its two-antenna GPS epochs, Ks and the attitude's
+    topic.
+
+    The observations are made a chunk at a time into a spool (a file, not the process'
+    memory), the measurements and fixes let go, then Ks' periodogram of the attitude's
+    roll and pitch alone, then the attitude let go: the fits hold the observations without
+    the bag's series, nor the series' temporaries (issue 25). The spool is closed with
+    `stack`.
+    """
+    data = read_bag_data(
+        args.bag,
+        topics_of(args),
+        need_gps=True,
+        progress=stack.enter_context(ProgressLine("regress: reading bag", not args.quiet)),
+    )
+    report_reading("regress", data.altered)
+    require_plausible_units(data.theodolite, data.attitude, data.gps1, data.gps2)
+    gps = paired_gps_epochs(data.gps1, data.gps2, data.attitude)
+    track = station_track(data.gps1, data.gps2, data.attitude, settings)
+    made = observation_chunks(data.theodolite, data.attitude, track, settings)
+    spooled = _spooled(made.chunks, stack.enter_context(ArraySpool()))
+    report_exclusions("regress", made.head, data.attitude)
+    attitude = data.attitude
+    topic = attitude.source_topic
+    swing = (attitude.stamp_ns, attitude.roll, attitude.pitch)
+    del data, track, attitude
+    sea = sea_state_of_samples(*swing)
+    del swing
+    return made.joined(spooled), gps, sea, topic
+
+
 def _spooled(
     chunks: Iterable[tuple[Observations, Geodetic]] | None, spool: ArraySpool
 ) -> Iterator[tuple[Observations, Geodetic]] | None:
@@ -260,7 +278,8 @@ def _spooled(
         return None
     for obs, at in chunks:
         fields = {k: v for k, v in obs.fields().items() if v is not None}
-        spool.append({**fields, "@lat": at.lat, "@lon": at.lon, "@h": at.h})
+        place = {"@lat": at.lat, "@lon": at.lon, "@h": at.h}
+        spool.append({**fields, **{k: np.asarray(v) for k, v in place.items()}})
 
     def parts() -> Iterator[tuple[Observations, Geodetic]]:
         for batch in spool:

@@ -230,9 +230,7 @@ def estimate_sea_state(
     if even:
         on_grid = filled or (roll_d, pitch_d)
         del roll_d, pitch_d, filled
-        freqs, p_roll, p_pitch = _even_spectra(
-            on_grid, median_step, 1.0 / longest, 1.0 / shortest
-        )
+        freqs, p_roll, p_pitch = _even_spectra(on_grid, median_step, 1.0 / longest, 1.0 / shortest)
     else:
         freqs, p_roll, p_pitch = _uneven_spectra(t, roll_d, pitch_d, 1.0 / longest, 1.0 / shortest)
     band = (freqs >= 1.0 / longest) & (freqs <= 1.0 / shortest)
