@@ -106,7 +106,17 @@ class StationTrack:
     def at(
         self, stamp_ns: NDArray[np.int64], max_gap: float = DEFAULT_MAX_GPS_GAP
     ) -> tuple[FloatArray, NDArray[np.bool_]]:
-        """T at epochs: each antenna's track interpolated, the two averaged where both exist."""
+        """T at epochs: each antenna's track interpolated, the two averaged where both exist
+        (a chunk of epochs at a time: the temporaries are a chunk's, the values the same)."""
+        out = np.empty((stamp_ns.size, 3))
+        found = np.empty(stamp_ns.size, dtype=bool)
+        for a, b in chunk_bounds(stamp_ns.size):
+            out[a:b], found[a:b] = self._at(stamp_ns[a:b], max_gap)
+        return out, found
+
+    def _at(
+        self, stamp_ns: NDArray[np.int64], max_gap: float
+    ) -> tuple[FloatArray, NDArray[np.bool_]]:
         t = seconds(stamp_ns, self.origin_ns)
         total = np.zeros((t.size, 3))
         count = np.zeros(t.size)
@@ -165,7 +175,20 @@ def station_track(
             np.radians(fixes.latitude[ok]), np.radians(fixes.longitude[ok]), fixes.altitude[ok]
         )
         att_ok = Attitude(att.roll[ok], att.pitch[ok], att.heading[ok])
-        ecef = station_position(antenna, att_ok, arm) if np.any(ok) else np.empty((0, 3))
+        # A chunk of fixes at a time (each fix's T its own: the same values).
+        parts = [
+            np.asarray(
+                station_position(
+                    Geodetic(*(np.asarray(v)[a:b] for v in antenna)),
+                    Attitude(att_ok.roll[a:b], att_ok.pitch[a:b], att_ok.heading[a:b]),
+                    arm,
+                ),
+                dtype=np.float64,
+            ).reshape(-1, 3)
+            for a, b in chunk_bounds(int(np.count_nonzero(ok)))
+            if b > a
+        ]
+        ecef = np.concatenate(parts) if parts else np.empty((0, 3))
         times.append(seconds(fixes.stamp_ns[ok], origin))
         points.append(np.asarray(ecef, dtype=np.float64).reshape(-1, 3))
     return StationTrack(origin, (times[0], times[1]), (points[0], points[1]), excluded)
