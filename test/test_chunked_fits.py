@@ -27,8 +27,8 @@ import pytest
 from motion_scenarios import error_model
 from scenario_series import ScenarioInputs, scenario_inputs
 
+from theodolite_comp.array_spool import ArraySpool
 from theodolite_comp.commands import regress as regress_command
-from theodolite_comp.io.array_spool import ArraySpool
 from theodolite_comp.method import estimator_choice, residuals
 from theodolite_comp.method.angles import ARCSEC
 from theodolite_comp.method.covariance import StackedFactor, singular_values

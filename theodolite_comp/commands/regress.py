@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from theodolite_comp.array_spool import ArraySpool
 from theodolite_comp.commands.common import (
     add_config_argument,
     add_database_argument,
@@ -41,7 +42,6 @@ from theodolite_comp.database.store_retry import (
     store_or_keep,
 )
 from theodolite_comp.errors import EstimationError
-from theodolite_comp.io.array_spool import ArraySpool
 from theodolite_comp.io.bag_reading import read_bag_data
 from theodolite_comp.method.geodesy import Geodetic
 from theodolite_comp.method.residuals import Observations
