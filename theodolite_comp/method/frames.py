@@ -246,7 +246,7 @@ def attitude_matrix(R: ArrayLike, P: ArrayLike, H: ArrayLike) -> FloatArray:
             shapes do not broadcast.
     """
     r, p, h = broadcast(R=roll_array("R", R), P=elevation_array("P", P), H=azimuth_array("H", H))
-    return _attitude_matrices(r, p, h)[0]
+    return _matrix(_t(_ry(h)), _t(_rz(p)), _t(_rx(r)))
 
 
 def _rx(a: FloatArray, derivative: bool = False) -> FloatArray:
@@ -280,14 +280,19 @@ def _t(m: FloatArray) -> FloatArray:
     return np.swapaxes(m, -1, -2)
 
 
+def _matrix(ry: FloatArray, rz: FloatArray, rx: FloatArray) -> FloatArray:
+    """M of Eq. 3 from its three rotations (transposed), or a derivative of M with one
+    of them replaced by its derivative: ``(ry @ rz) @ rx``, left to right."""
+    return ry @ rz @ rx
+
+
 def _attitude_matrices(
     R: FloatArray, P: FloatArray, H: FloatArray
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     """M of Eq. 3 and its derivatives dM/dR, dM/dP, dM/dH (no input checks)."""
     rx, rz, ry = _t(_rx(R)), _t(_rz(P)), _t(_ry(H))
     drx, drz, dry = _t(_rx(R, True)), _t(_rz(P, True)), _t(_ry(H, True))
-    ry_rz = ry @ rz  # shared by M and dM/dR (the products are evaluated left to right)
-    return ry_rz @ rx, ry_rz @ drx, ry @ drz @ rx, dry @ rz @ rx
+    return _matrix(ry, rz, rx), _matrix(ry, rz, drx), _matrix(ry, drz, rx), _matrix(dry, rz, rx)
 
 
 def attitude_matrix_derivatives(

@@ -97,7 +97,11 @@ def geodetic_to_ecef(position: Geodetic) -> FloatArray:
     Raises:
         InputError: a coordinate is missing, not finite or out of range.
     """
-    lat, lon, h = _geodetic("position", position)
+    return _ecef_of(*_geodetic("position", position))
+
+
+def _ecef_of(lat: FloatArray, lon: FloatArray, h: FloatArray) -> FloatArray:
+    """:func:`geodetic_to_ecef` of checked coordinates."""
     x, y, z = pymap3d.geodetic2ecef(lat, lon, h, deg=False)
     return np.stack(np.broadcast_arrays(x, y, z), axis=-1).astype(np.float64)
 
@@ -182,7 +186,7 @@ def station_position(
     m = attitude_matrix(attitude.roll, attitude.pitch, attitude.heading)
     x_s = m @ c  # Eq. 10, station frame (N, U, E)
     try:
-        origin = geodetic_to_ecef(Geodetic(lat, lon, h))
+        origin = _ecef_of(lat, lon, h)  # checked above
         shape = np.broadcast_shapes(origin.shape, x_s.shape)
     except ValueError as exc:
         raise InputError(

@@ -43,6 +43,14 @@ from theodolite_comp.nodes.ros_support import (
     stamp_seconds,
     take_waiting,
 )
+from theodolite_comp.nodes.serialized_state import (
+    AttitudeSample,
+    FixSample,
+    attitude_sample,
+    attitude_samples,
+    fix_samples,
+    ship_state_records,
+)
 from theodolite_comp.procedure import sample_validation as sample_rule
 from theodolite_comp.procedure.series import orientation_angles
 from theodolite_comp.procedure.station_fusion import GpsFix, StationFusion
@@ -84,6 +92,7 @@ class FusionNode(Node):
         self._last_message = "waiting for attitude"
         self._last_disagreement = math.nan
         self._pub = self.create_publisher(ShipState, "ship_state", output_qos(ATTITUDE_DEPTH))
+        self._outbox: list[dict[str, Any]] = []  # the states of the batch being taken
         self._att_sub: Any = None
         # Inputs only once it is imported (an import beside the stream holds the GIL in turns
         # with the callbacks: on a busy machine for seconds).
@@ -91,14 +100,17 @@ class FusionNode(Node):
         self._subscribe_attitude()
         # Each GPS callback takes its whole backlog too: a fix left waiting behind the attitude
         # batches is a fix the station track lacks.
-        for antenna in (1, 2):
+        self._fix_subs = [
             batch_subscription(
                 self,
                 NavSatFix,
                 f"gps{antenna}/fix",
                 functools.partial(self._on_fixes, antenna),
                 sensor_qos(GPS_DEPTH),
+                raw=True,
             )
+            for antenna in (1, 2)
+        ]
         self._stale_reported_at = -math.inf
         self._watchdog = self.create_timer(self.params["attitude_timeout"], self._check_stale)
         self._diagnostics = Diagnostics(self, self._diagnostic_report)
@@ -138,6 +150,7 @@ class FusionNode(Node):
                 "attitude",
                 self._on_attitudes,
                 sensor_qos(ATTITUDE_DEPTH),
+                raw=True,
             )
 
     def _parameters_changed(self, names: list[str]) -> None:
@@ -154,75 +167,94 @@ class FusionNode(Node):
 
     # --- inputs -----------------------------------------------------------
     def _on_imu(self, msg: Imu) -> None:
+        self._take_imu(msg)
+        self._send()
+
+    def _take_imu(self, msg: Imu) -> None:
         o = msg.orientation
         angles, fault = orientation_angles(o.x, o.y, o.z, o.w)
         if fault:
             self._counts["invalid_attitude"] += 1
             self._excluded[f"imu: {fault}"] += 1
-            self._publish_invalid(msg.header, f"imu orientation unusable: {fault}")
+            stamp = msg.header.stamp
+            self._publish_invalid(
+                (stamp.sec, stamp.nanosec),
+                f"imu orientation unusable: {fault}",
+                (stamp.sec, stamp.nanosec, msg.header.frame_id, math.nan, math.nan, math.nan),
+            )
             return
-        out = ShipAttitude(header=msg.header)
-        out.roll, out.pitch, out.heading = angles
-        self._on_attitude(out)
+        self._meters["attitude"].took(self._now(), 1)
+        self._take_attitude(attitude_sample(ShipAttitude(header=msg.header), angles))
 
     def _on_imus(self, batch: list[Imu]) -> None:
         for msg in batch:
-            self._on_imu(msg)
+            self._take_imu(msg)
+        self._send()
 
-    def _on_attitudes(self, batch: list[ShipAttitude]) -> None:
-        self._meters["attitude"].note_batch(len(batch))
-        for msg in batch:
-            self._on_attitude(msg)
+    def _on_attitudes(self, batch: list[bytes]) -> None:
+        """A batch of serialized ShipAttitude: one ship_state each."""
+        self._meters["attitude"].took(self._now(), len(batch))
+        for sample in attitude_samples(batch):
+            self._take_attitude(sample)
+        self._send()
         debug(self, lambda: f"attitude: {len(batch)} sample(s) taken, ship_state published")
 
     def _on_attitude(self, msg: ShipAttitude) -> None:
-        now = self._now()
-        self._meters["attitude"].tick(now)
-        t = stamp_seconds(msg.header.stamp)
-        values = (msg.roll, msg.pitch, msg.heading)
+        """One attitude message as an rclpy object (the Imu input's, converted)."""
+        self._meters["attitude"].took(self._now(), 1)
+        self._take_attitude(attitude_sample(msg))
+        self._send()
+
+    def _take_attitude(self, sample: AttitudeSample) -> None:
+        sec, nanosec, _, roll, pitch, heading = sample
+        t = stamp_seconds(sec, nanosec)
+        values = (roll, pitch, heading)
         fault = sample_rule.fault(sample_rule.ATTITUDE, values)
         if fault:
             self._counts["invalid_attitude"] += 1
             self._excluded[f"attitude: {fault}"] += 1
             self._publish_invalid(
-                msg.header, f"attitude not usable ({fault}): roll, pitch, heading = {values}"
+                (sec, nanosec),
+                f"attitude not usable ({fault}): roll, pitch, heading = {values}",
+                (*sample[:3], math.nan, math.nan, math.nan),
             )
             return
         previous = self._fusion.latest
         if not self._fusion.add_attitude(t, values, self.params["attitude_buffer_s"]):
             self._counts["out_of_order_attitude"] += 1
             self._publish_invalid(
-                msg.header,
+                (sec, nanosec),
                 f"attitude stamp {t:.9f} not after the previous one ({previous:.9f})",
-                attitude=msg,
+                sample,
             )
             return
         self._fuse_waiting()
-        self._publish_state(msg, t)
+        self._publish_state(sample, t)
 
-    def _on_fixes(self, antenna: int, batch: list[NavSatFix]) -> None:
-        self._meters[f"gps{antenna}"].note_batch(len(batch))
-        for msg in batch:
-            self._on_fix(antenna, msg)
+    def _on_fixes(self, antenna: int, batch: list[bytes]) -> None:
+        """A batch of serialized NavSatFix of antenna 1 or 2."""
+        self._meters[f"gps{antenna}"].took(self._now(), len(batch))
+        for fix in fix_samples(batch):
+            self._take_fix(antenna, fix)
         debug(self, lambda: f"gps{antenna}: {len(batch)} fix(es) taken")
 
-    def _on_fix(self, antenna: int, msg: NavSatFix) -> None:
-        self._meters[f"gps{antenna}"].tick(self._now())
-        fault = sample_rule.fault(sample_rule.FIX, (msg.latitude, msg.longitude, msg.altitude))
+    def _take_fix(self, antenna: int, fix: FixSample) -> None:
+        sec, nanosec, status, latitude, longitude, altitude, covariance, covariance_type = fix
+        fault = sample_rule.fault(sample_rule.FIX, (latitude, longitude, altitude))
         if fault:
             self._excluded[f"gps{antenna}/fix: {fault}"] += 1
-        if msg.status.status < NavSatStatus.STATUS_FIX or fault:
+        if status < NavSatStatus.STATUS_FIX or fault:
             self._counts["fix_rejected"] += 1
             return
         self._fusion.waiting.append(
             GpsFix(
                 antenna,
-                stamp_seconds(msg.header.stamp),
-                msg.latitude,
-                msg.longitude,
-                msg.altitude,
-                np.array(msg.position_covariance),
-                msg.position_covariance_type,
+                stamp_seconds(sec, nanosec),
+                latitude,
+                longitude,
+                altitude,
+                np.array(covariance, dtype=np.float64),
+                covariance_type,
             )
         )
         self._fuse_waiting()
@@ -236,55 +268,68 @@ class FusionNode(Node):
     def _frame(self) -> str:
         return str(self.params["station_frame_id"])
 
-    def _publish_state(self, attitude: ShipAttitude, t: float) -> None:
-        state = ShipState(attitude=attitude)
-        state.header.stamp = attitude.header.stamp
-        state.header.frame_id = self._frame()
+    def _state(
+        self, stamp: tuple[int, int], attitude: AttitudeSample
+    ) -> dict[str, Any]:
+        """A ShipState's values by path: its header and attitude (the rest to be added)."""
+        a_sec, a_nanosec, a_frame, roll, pitch, heading = attitude
+        return {
+            "header.stamp.sec": stamp[0],
+            "header.stamp.nanosec": stamp[1],
+            "header.frame_id": self._frame(),
+            "attitude.header.stamp.sec": a_sec,
+            "attitude.header.stamp.nanosec": a_nanosec,
+            "attitude.header.frame_id": a_frame,
+            "attitude.roll": roll,
+            "attitude.pitch": pitch,
+            "attitude.heading": heading,
+        }
+
+    def _publish_state(self, attitude: AttitudeSample, t: float) -> None:
+        state = self._state((attitude[0], attitude[1]), attitude)
         if self.settings is None:
-            self._fill_invalid(state, "no usable lever arms/targets in the parameters")
+            state.update(_invalid("no usable lever arms/targets in the parameters"))
         elif self._filter is None:
-            self._fill_invalid(state, "no GPS fix yet")
+            state.update(_invalid("no GPS fix yet"))
         else:
             est = self._filter.estimate(t)
-            state.latitude, state.longitude, state.height = est.latitude, est.longitude, est.height
-            state.position_covariance = [float(v) for v in est.covariance_enu.ravel()]
-            state.antenna_disagreement = est.disagreement
-            state.antennas_in_use = est.antennas_in_use
-            state.gps1_ok, state.gps2_ok = est.gps_ok
-            state.valid = est.valid
-            state.status_message = est.message
+            state["latitude"] = est.latitude
+            state["longitude"] = est.longitude
+            state["height"] = est.height
+            state["position_covariance"] = est.covariance_enu.ravel().tolist()
+            state["antenna_disagreement"] = est.disagreement
+            state["antennas_in_use"] = est.antennas_in_use
+            state["gps1_ok"], state["gps2_ok"] = est.gps_ok
+            state["valid"] = est.valid
+            state["status_message"] = est.message
             self._last_disagreement = est.disagreement
-        self._last_state_valid = state.valid
-        self._last_message = state.status_message
+        self._last_state_valid = state["valid"]
+        self._last_message = state["status_message"]
         self._publish(state)
 
-    def _fill_invalid(self, state: ShipState, reason: str) -> None:
-        state.latitude = state.longitude = state.height = math.nan
-        state.position_covariance = [math.nan] * 9
-        state.antenna_disagreement = math.nan
-        state.valid = False
-        state.status_message = reason
-
     def _publish_invalid(
-        self, header: Any, reason: str, attitude: ShipAttitude | None = None
+        self, stamp: tuple[int, int], reason: str, attitude: AttitudeSample
     ) -> None:
-        state = ShipState()
-        state.header.stamp = header.stamp
-        state.header.frame_id = self._frame()
-        state.attitude = (
-            attitude
-            if attitude is not None
-            else ShipAttitude(header=header, roll=math.nan, pitch=math.nan, heading=math.nan)
-        )
-        self._fill_invalid(state, reason)
+        state = self._state(stamp, attitude)
+        state.update(_invalid(reason))
         self._last_state_valid = False
         self._last_message = reason
         self._publish(state)
 
-    def _publish(self, state: ShipState) -> None:
-        """Publish one ship state, counted (of an attitude sample, or a stale state)."""
-        self._published["stale" if not state.attitude.header.stamp.sec else "of an attitude"] += 1
-        self._pub.publish(state)
+    def _publish(self, state: dict[str, Any]) -> None:
+        """One ship state to publish, counted (of an attitude sample, or a stale state)."""
+        stale = not state["attitude.header.stamp.sec"]
+        self._published["stale" if stale else "of an attitude"] += 1
+        self._outbox.append(state)
+
+    def _send(self) -> None:
+        """Publish the states of the batch taken, serialized, in order."""
+        if not self._outbox:
+            return
+        records = ship_state_records(self._outbox)
+        self._outbox.clear()
+        for record in records:
+            self._pub.publish(record)
 
     def _check_stale(self) -> None:
         age = self._meters["attitude"].age(self._now())
@@ -293,8 +338,7 @@ class FusionNode(Node):
             take_waiting(self._att_sub, self._att_batch, ATTITUDE_DEPTH)
             age = self._meters["attitude"].age(self._now())
         if age > self.params["attitude_timeout"]:
-            header = ShipAttitude().header
-            header.stamp = self.get_clock().now().to_msg()
+            now = self.get_clock().now().to_msg()
             what = (
                 "no attitude received yet" if math.isinf(age) else f"attitude stale ({age:.2f} s)"
             )
@@ -302,9 +346,8 @@ class FusionNode(Node):
             # carries none (zero stamp), so the attitude record's users (the compensation
             # node) tell this state from an unusable attitude sample.
             nan = math.nan
-            self._publish_invalid(
-                header, what, attitude=ShipAttitude(roll=nan, pitch=nan, heading=nan)
-            )
+            self._publish_invalid((now.sec, now.nanosec), what, (0, 0, "", nan, nan, nan))
+            self._send()
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -323,6 +366,23 @@ class FusionNode(Node):
         if not self._last_state_valid:
             return WARN, self._last_message, values
         return (WARN if "lost" in self._last_message else OK), self._last_message, values
+
+
+def _invalid(reason: str) -> dict[str, Any]:
+    """A ShipState's values beyond its header and attitude when it is not valid."""
+    nan = math.nan
+    return {
+        "latitude": nan,
+        "longitude": nan,
+        "height": nan,
+        "position_covariance": (nan,) * 9,
+        "antenna_disagreement": nan,
+        "antennas_in_use": 0,
+        "gps1_ok": False,
+        "gps2_ok": False,
+        "valid": False,
+        "status_message": reason,
+    }
 
 
 def main(args: Sequence[str] | None = None) -> int:

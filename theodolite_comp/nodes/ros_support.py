@@ -270,9 +270,9 @@ def import_in_background(module: str) -> Future[ModuleType]:
     return future
 
 
-def stamp_seconds(stamp: Any) -> float:
-    """builtin_interfaces/Time as float seconds."""
-    return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
+def stamp_seconds(sec: int, nanosec: int) -> float:
+    """builtin_interfaces/Time's ``sec`` and ``nanosec`` as float seconds."""
+    return float(sec) + 1e-9 * float(nanosec)
 
 
 def stamp_ns(stamp: Any) -> int:

@@ -19,7 +19,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import pymap3d
-from filterpy.common import Q_discrete_white_noise
 from filterpy.kalman import KalmanFilter
 
 from theodolite_comp.errors import InputError
@@ -33,6 +32,8 @@ COVARIANCE_TYPE_UNKNOWN = 0
 #: Step of the finite differences behind the local ENU → geodetic Jacobian, m.
 JACOBIAN_STEP_M = 1.0
 
+_EYE3 = np.eye(3)
+
 
 @dataclass(frozen=True)
 class _Anchor:
@@ -42,6 +43,38 @@ class _Anchor:
 
     geodetic: FloatArray  # lat, lon (deg), h (m)
     jacobian: FloatArray  # (3, 3): deg/m, deg/m, m/m
+
+
+@dataclass(frozen=True)
+class _Prediction:
+    """What every estimate until the next fix is predicted from (made once per update:
+    the estimates, one per attitude sample, are ten times as many as the fixes).
+
+    T at ``dt`` after the update is ``geodetic + rate * dt`` (the velocity through the
+    anchor's Jacobian) and its ENU covariance the position block of ``F P Fᵀ + Q``,
+    with ``F = [[I, dt I], [0, I]]``: ``P_pp + dt (P_pv + P_vp) + dt² P_vv`` plus the
+    process noise's position block (:func:`_noise_blocks`).
+    """
+
+    geodetic: tuple[float, float, float]
+    rate: tuple[float, float, float]  # deg/s, deg/s, m/s
+    p_pp: FloatArray  # (3, 3) m²
+    p_cross: FloatArray  # P_pv + P_vp, m²/s
+    p_vv: FloatArray  # m²/s²
+    disagreement: float  # m; NaN unless both antennas have a fix
+
+
+def _noise_blocks(dt: float, var: float) -> tuple[float, float, float]:
+    """The process noise over ``dt`` (s) per axis, white acceleration of variance ``var``:
+    the position, position-velocity and velocity entries of filterpy's
+    ``Q_discrete_white_noise(dim=2, dt, var)`` (Bar-Shalom p. 274), the same floats."""
+    return 0.25 * dt**4 * var, 0.5 * dt**3 * var, dt**2 * var
+
+
+def _process_noise(dt: float, var: float) -> FloatArray:
+    """Q (6, 6) over ``dt`` for the state (e, n, u, ve, vn, vu): the blocks times I₃."""
+    pp, pv, vv = _noise_blocks(dt, var)
+    return np.kron(np.array([[pp, pv], [pv, vv]]), np.eye(3))
 
 
 def _anchor(enu: FloatArray, origin: tuple[float, float, float]) -> _Anchor:
@@ -112,7 +145,7 @@ class StationFilter:
         self._kf = KalmanFilter(dim_x=6, dim_z=3)  # state: e, n, u, ve, vn, vu
         self._kf.H = np.hstack([np.eye(3), np.zeros((3, 3))])
         self._time: float | None = None
-        self._anchored: _Anchor | None = None  # of the state after the last update
+        self._predicted: _Prediction | None = None  # from the state after the last update
 
     def _predict_to(self, t: float) -> None:
         assert self._time is not None
@@ -122,9 +155,7 @@ class StationFilter:
         f = np.eye(6)
         f[:3, 3:] = np.eye(3) * dt
         self._kf.F = f
-        self._kf.Q = Q_discrete_white_noise(
-            dim=2, dt=dt, var=self._accel_var, block_size=3, order_by_dim=False
-        )
+        self._kf.Q = _process_noise(dt, self._accel_var)
         self._kf.predict()
         self._time = t
 
@@ -175,14 +206,42 @@ class StationFilter:
         enu = np.array(pymap3d.ecef2enu(*ecef, *self._origin), dtype=np.float64)
         self._predict_to(t)
         self._kf.update(enu, R=self._fix_covariance(covariance, covariance_type))
-        self._anchored = None
+        self._predicted = None
         state.last_time = t
         state.last_enu = enu
 
+    def _prediction(self) -> _Prediction:
+        """The state after the last update, as the estimates use it (made on first use)."""
+        if self._predicted is None:
+            assert self._origin is not None
+            x, p = self._kf.x.reshape(6), self._kf.P
+            anchor = _anchor(x[:3].copy(), self._origin)
+            disagreement = math.nan
+            a1, a2 = self._antennas
+            if a1.last_enu is not None and a2.last_enu is not None:
+                older, newer = sorted((a1, a2), key=lambda a: a.last_time)
+                assert older.last_enu is not None and newer.last_enu is not None
+                carried = older.last_enu + x[3:] * (newer.last_time - older.last_time)
+                disagreement = float(np.linalg.norm(newer.last_enu - carried))
+            g = anchor.geodetic.tolist()
+            r = (anchor.jacobian @ x[3:]).tolist()
+            self._predicted = _Prediction(
+                (g[0], g[1], g[2]),
+                (r[0], r[1], r[2]),
+                p[:3, :3].copy(),
+                p[:3, 3:] + p[3:, :3],
+                p[3:, 3:].copy(),
+                disagreement,
+            )
+        return self._predicted
+
     def estimate(self, t: float) -> StationEstimate:
         """T at epoch `t`, s (predicted from the last fix; the filter itself is not advanced)."""
-        ok = tuple(t - a.last_time <= self.antenna_timeout for a in self._antennas)
-        in_use = int(sum(ok))
+        ok = (
+            t - self._antennas[0].last_time <= self.antenna_timeout,
+            t - self._antennas[1].last_time <= self.antenna_timeout,
+        )
+        in_use = int(ok[0]) + int(ok[1])
         if self._origin is None or self._time is None:
             return StationEstimate(
                 math.nan,
@@ -196,25 +255,11 @@ class StationFilter:
                 "no GPS fix yet",
             )
         dt = max(t - self._time, 0.0)
-        x = self._kf.x.reshape(6)
-        position = x[:3] + x[3:] * dt
-        f = np.eye(6)
-        f[:3, 3:] = np.eye(3) * dt
-        q = Q_discrete_white_noise(
-            dim=2, dt=max(dt, 1e-9), var=self._accel_var, block_size=3, order_by_dim=False
-        )
-        cov = (f @ self._kf.P @ f.T + q)[:3, :3]
-        if self._anchored is None:
-            self._anchored = _anchor(x[:3].copy(), self._origin)
-        lat, lon, h = self._anchored.geodetic + self._anchored.jacobian @ (position - x[:3])
-        disagreement = math.nan
-        a1, a2 = self._antennas
-        if in_use == 2 and a1.last_enu is not None and a2.last_enu is not None:
-            velocity = x[3:]
-            older, newer = sorted((a1, a2), key=lambda a: a.last_time)
-            assert older.last_enu is not None and newer.last_enu is not None
-            carried = older.last_enu + velocity * (newer.last_time - older.last_time)
-            disagreement = float(np.linalg.norm(newer.last_enu - carried))
+        pred = self._prediction()
+        pp, _, _ = _noise_blocks(max(dt, 1e-9), self._accel_var)
+        cov = pred.p_pp + dt * pred.p_cross + (dt * dt) * pred.p_vv + pp * _EYE3
+        (g0, g1, g2), (r0, r1, r2) = pred.geodetic, pred.rate
+        disagreement = pred.disagreement if in_use == 2 else math.nan
         if in_use == 0:
             message = f"no GPS fix within {self.antenna_timeout:g} s"
         elif in_use == 1:
@@ -223,12 +268,12 @@ class StationFilter:
         else:
             message = "both antennas in use"
         return StationEstimate(
-            float(lat),
-            float(lon),
-            float(h),
+            g0 + r0 * dt,
+            g1 + r1 * dt,
+            g2 + r2 * dt,
             cov,
             in_use,
-            (ok[0], ok[1]),
+            ok,
             disagreement,
             in_use > 0,
             message,
