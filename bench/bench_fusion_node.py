@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import cProfile
+import functools
 import pickle
 import pstats
 import sys
@@ -82,7 +83,7 @@ def _calls(node: Any, messages: list[tuple[str, Any]], batch: int) -> list[Calla
         antenna = 1 if key == "gps1" else 2
         fix_raw = bool(node._fix_subs[0].raw) if hasattr(node, "_fix_subs") else False
         item = serialize_message(msg) if fix_raw else msg
-        calls.append(lambda a=antenna, m=item: node._on_fixes(a, [m]))
+        calls.append(functools.partial(node._on_fixes, antenna, [item]))
     flush()
     return calls
 
@@ -96,7 +97,9 @@ class _Recorder:
     def publish(self, msg: Any) -> None:
         from rclpy.serialization import serialize_message
 
-        self.records.append(bytes(msg) if isinstance(msg, bytes | bytearray) else serialize_message(msg))
+        self.records.append(
+            bytes(msg) if isinstance(msg, bytes | bytearray) else serialize_message(msg)
+        )
 
 
 def _fields(record: bytes) -> dict[str, Any]:
@@ -111,8 +114,16 @@ def _fields(record: bytes) -> dict[str, Any]:
         "frame": s.header.frame_id,
         "attitude": (a.header.stamp.sec, a.header.stamp.nanosec, a.header.frame_id),
         "floats": np.array(
-            [a.roll, a.pitch, a.heading, s.latitude, s.longitude, s.height,
-             *s.position_covariance, s.antenna_disagreement]
+            [
+                a.roll,
+                a.pitch,
+                a.heading,
+                s.latitude,
+                s.longitude,
+                s.height,
+                *s.position_covariance,
+                s.antenna_disagreement,
+            ]
         ),
         "flags": (s.antennas_in_use, s.gps1_ok, s.gps2_ok, s.valid, s.status_message),
     }
@@ -141,6 +152,25 @@ def compare(kept: list[bytes], now: list[bytes], rtol: float) -> list[str]:
         problems.append(f"largest relative difference {worst:.3g} > {rtol:g}")
     print(f"compared {len(now)} states: largest relative difference {worst:.3g}")
     return problems[:20]
+
+
+def _kept(fresh: Callable[[], Any], messages: list[tuple[str, Any]], args: Any) -> bool:
+    """Run once more keeping the states; save them or compare them (True: they differ)."""
+    node = fresh()
+    recorder = _Recorder()
+    node._pub = recorder
+    for call in _calls(node, messages, args.batch):
+        call()
+    node.destroy_node()
+    if args.save:
+        args.save.write_bytes(pickle.dumps(recorder.records))
+        print(f"kept {len(recorder.records)} states in {args.save}")
+    if not args.compare:
+        return False
+    problems = compare(pickle.loads(args.compare.read_bytes()), recorder.records, args.rtol)
+    for p in problems:
+        print(f"DIFFERS: {p}")
+    return bool(problems)
 
 
 def main() -> int:
@@ -198,22 +228,7 @@ def main() -> int:
         node.destroy_node()
         pstats.Stats(profile).sort_stats("tottime").print_stats(25)
         pstats.Stats(profile).sort_stats("cumulative").print_stats(30)
-    failed = False
-    if args.save or args.compare:
-        node = fresh()
-        recorder = _Recorder()
-        node._pub = recorder
-        for call in _calls(node, messages, args.batch):
-            call()
-        node.destroy_node()
-        if args.save:
-            args.save.write_bytes(pickle.dumps(recorder.records))
-            print(f"kept {len(recorder.records)} states in {args.save}")
-        if args.compare:
-            problems = compare(pickle.loads(args.compare.read_bytes()), recorder.records, args.rtol)
-            for p in problems:
-                print(f"DIFFERS: {p}")
-            failed = bool(problems)
+    failed = bool((args.save or args.compare) and _kept(fresh, messages, args))
     rclpy.shutdown()
     return 1 if failed else 0
 

@@ -178,6 +178,24 @@ def _runs(layout: CdrLayout, order: str) -> tuple[_Run | None, ...]:
     return tuple(out)
 
 
+class _RefusedError(Exception):
+    """A record the fast path leaves to the fallback."""
+
+
+def _string(record: bytes, pos: int, end: int, order: str, out: list[Any]) -> int:
+    """The string whose length is at ``pos`` (after the header) appended; the next offset.
+
+    Raises:
+        _RefusedError: a length below 1 or past the record's ``end``, or no NUL at the end.
+    """
+    n: int = struct.unpack_from(order + "I", record, HEADER_SIZE + pos)[0]
+    start = HEADER_SIZE + pos + 4
+    if n < 1 or pos + 4 + n > end or record[start + n - 1] != 0:
+        raise _RefusedError
+    out.append(record[start : start + n - 1].decode())
+    return pos + 4 + n
+
+
 class RecordDecoder:
     """One message's values from its CDR record (``decode_records``' values for each).
 
@@ -208,20 +226,14 @@ class RecordDecoder:
         try:
             for run in self._runs[order]:
                 if run is None:
-                    pos = aligned(pos, 4)
-                    (n,) = struct.unpack_from(order + "I", record, HEADER_SIZE + pos)
-                    start = HEADER_SIZE + pos + 4
-                    if n < 1 or pos + 4 + n > end or record[start + n - 1] != 0:
-                        return None
-                    flat.append(record[start : start + n - 1].decode())
-                    pos += 4 + n
+                    pos = _string(record, aligned(pos, 4), end, order, flat)
                     continue
                 packer, span = run.structs[pos % _PHASES]
                 if pos + span > end:
                     return None
                 flat.extend(packer.unpack_from(record, HEADER_SIZE + pos))
                 pos += span
-        except (struct.error, UnicodeDecodeError):
+        except (struct.error, UnicodeDecodeError, _RefusedError):
             return None
         if end - pos > MAX_TRAILING:
             return None
@@ -246,5 +258,7 @@ def values_of(layout: CdrLayout, msg: Any) -> tuple[Any, ...]:
         value: Any = msg
         for name in f.path.split("."):
             value = getattr(value, name)
-        out.append(tuple(value.tolist() if hasattr(value, "tolist") else value) if f.count else value)
+        out.append(
+            tuple(value.tolist() if hasattr(value, "tolist") else value) if f.count else value
+        )
     return tuple(out)

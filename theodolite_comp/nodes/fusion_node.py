@@ -268,9 +268,7 @@ class FusionNode(Node):
     def _frame(self) -> str:
         return str(self.params["station_frame_id"])
 
-    def _state(
-        self, stamp: tuple[int, int], attitude: AttitudeSample
-    ) -> dict[str, Any]:
+    def _state(self, stamp: tuple[int, int], attitude: AttitudeSample) -> dict[str, Any]:
         """A ShipState's values by path: its header and attitude (the rest to be added)."""
         a_sec, a_nanosec, a_frame, roll, pitch, heading = attitude
         return {
