@@ -117,3 +117,43 @@ def test_prediction_between_fixes_is_pymap3d_s_geodetic(ahead_s: float) -> None:
     e, n, u = pymap3d.geodetic2enu(est.latitude, est.longitude, est.height, lat, lon, h)
     assert math.hypot(e, n, u) < 1e-4, (e, n, u)
     assert math.hypot(*(kf.x[3:] * ahead_s)) > 0.9 * 5.0 * ahead_s  # it moved (5 m/s)
+
+
+@pytest.mark.parametrize("ahead_s", [0.0, 0.002, 0.05, 1.0])
+def test_estimate_is_the_filters_prediction(ahead_s: float) -> None:
+    """The estimate's covariance is the position block of F P Fᵀ + Q (filterpy's Q), its
+    position x + v dt through the anchor, its disagreement the latest fixes' (the blocks
+    made once per update give the floats of the full matrices to 1e-12)."""
+    from filterpy.common import Q_discrete_white_noise
+
+    from theodolite_comp.procedure.station_filter import _anchor, _process_noise
+
+    filt = StationFilter(ARM1, ARM2, acceleration_sigma=0.7)
+    _run(filt, 3.0, sigma=0.02)
+    kf, t_filter = filt._kf, filt._time
+    assert t_filter is not None and filt._origin is not None
+    for dt in (0.013, 0.05, 0.1):
+        q = Q_discrete_white_noise(dim=2, dt=dt, var=0.49, block_size=3, order_by_dim=False)
+        assert np.array_equal(_process_noise(dt, 0.49), q)
+    est = filt.estimate(t_filter + ahead_s)
+    f = np.eye(6)
+    f[:3, 3:] = np.eye(3) * ahead_s
+    q = Q_discrete_white_noise(
+        dim=2, dt=max(ahead_s, 1e-9), var=0.49, block_size=3, order_by_dim=False
+    )
+    expected = (f @ kf.P @ f.T + q)[:3, :3]
+    np.testing.assert_allclose(est.covariance_enu, expected, rtol=1e-12, atol=0.0)
+    x = kf.x.reshape(6)
+    anchor = _anchor(x[:3].copy(), filt._origin)
+    position = anchor.geodetic + anchor.jacobian @ (x[3:] * ahead_s)
+    np.testing.assert_allclose(
+        [est.latitude, est.longitude, est.height], position, rtol=1e-12, atol=0.0
+    )
+    a1, a2 = filt._antennas
+    assert a1.last_enu is not None and a2.last_enu is not None
+    carried = a1.last_enu + x[3:] * (a2.last_time - a1.last_time)
+    if est.antennas_in_use < 2:  # 1 s on: antenna 1's fix is older than the timeout
+        assert math.isnan(est.disagreement) and ahead_s == 1.0
+    else:
+        disagreement = float(np.linalg.norm(a2.last_enu - carried))
+        assert est.disagreement == pytest.approx(disagreement, rel=1e-12)
