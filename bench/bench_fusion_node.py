@@ -88,6 +88,31 @@ def _calls(node: Any, messages: list[tuple[str, Any]], batch: int) -> list[Calla
     return calls
 
 
+def fixed_state() -> dict[str, Any]:
+    """A valid two-antenna ShipState's values (bench_fusion_dds's relay publishes it)."""
+    return {
+        "header.stamp.sec": 1_700_000_000,
+        "header.stamp.nanosec": 5_000_000,
+        "header.frame_id": "station",
+        "attitude.header.stamp.sec": 1_700_000_000,
+        "attitude.header.stamp.nanosec": 5_000_000,
+        "attitude.header.frame_id": "deck",
+        "attitude.roll": 0.01,
+        "attitude.pitch": -0.02,
+        "attitude.heading": 1.5,
+        "latitude": 30.0,
+        "longitude": 122.0,
+        "height": 10.0,
+        "position_covariance": [1e-4, 0.0, 0.0, 0.0, 1e-4, 0.0, 0.0, 0.0, 1e-4],
+        "antenna_disagreement": 0.02,
+        "antennas_in_use": 2,
+        "gps1_ok": True,
+        "gps2_ok": True,
+        "valid": True,
+        "status_message": "both antennas in use",
+    }
+
+
 class _Recorder:
     """Stands in for the publisher while outputs are kept: each as CDR bytes."""
 

@@ -49,6 +49,7 @@ from theodolite_comp.nodes.serialized_state import (
     attitude_sample,
     attitude_samples,
     fix_samples,
+    prepare_codecs,
     ship_state_records,
 )
 from theodolite_comp.procedure import sample_validation as sample_rule
@@ -96,6 +97,9 @@ class FusionNode(Node):
         self._att_sub: Any = None
         # Inputs only once it is imported (an import beside the stream holds the GIL in turns
         # with the callbacks: on a busy machine for seconds).
+        # The codecs read the message definitions (rosbags' typestore: 0.1 s) before the
+        # inputs come, as the filter's import; not in the first callback.
+        prepare_codecs()
         self._filter_module.result()
         self._subscribe_attitude()
         # Each GPS callback takes its whole backlog too: a fix left waiting behind the attitude

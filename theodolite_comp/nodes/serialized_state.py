@@ -89,6 +89,14 @@ def _encoder() -> RecordEncoder:
     return RecordEncoder(layout(SHIP_STATE_TYPE))
 
 
+def prepare_codecs() -> None:
+    """Make the node's decoders and encoder now (they read the message definitions)."""
+    for msgtype, paths in ((SHIP_ATTITUDE_TYPE, ATTITUDE_PATHS), (NAV_SAT_FIX_TYPE, FIX_PATHS)):
+        decoder(msgtype)
+        _picker(msgtype, paths)
+    _encoder()
+
+
 def ship_state_records(states: Sequence[Mapping[str, Any]]) -> list[bytes]:
     """One serialized ShipState per state (its values by path), in order."""
     if len(states) < VECTOR_STATES:
