@@ -32,7 +32,19 @@ from typing import Any
 BENCH = Path(__file__).resolve().parent
 sys.path.insert(0, str(BENCH))
 
-from bench_pipeline import cpu_seconds, uptime  # noqa: E402
+from bench_pipeline import CLK_TCK, cpu_seconds, uptime  # noqa: E402
+
+
+def thread_cpu(pid: int) -> dict[int, float]:
+    """User + system CPU of each thread of a process, s, by thread id."""
+    out: dict[int, float] = {}
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        try:
+            fields = (task / "stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        out[int(task.name)] = (int(fields[11]) + int(fields[12])) / CLK_TCK
+    return out
 
 
 def relay_main(argv: list[str]) -> int:
@@ -145,10 +157,12 @@ def run(name: str, args: Any, workdir: Path) -> None:
         time.sleep(3.0)  # the subject's import and discovery of the listeners
         before = uptime()
         cpu0, wall0 = cpu_seconds(subject.pid), time.monotonic()
+        threads0 = thread_cpu(subject.pid)
         publisher.start()
         publisher.wait()
         time.sleep(1.0)
         cpu, wall = cpu_seconds(subject.pid) - cpu0, time.monotonic() - wall0
+        threads = thread_cpu(subject.pid)
         after = uptime()
         sent = dict(publisher.counts)
     finally:
@@ -163,6 +177,11 @@ def run(name: str, args: Any, workdir: Path) -> None:
     print(
         f"{name:<7} inputs {inputs:>6}  states at listener 1: {got:>6}  "
         f"CPU {100 * cpu / wall:5.1f} % of a core, {1e6 * cpu / inputs:6.1f} µs per input"
+    )
+    main = threads.get(subject.pid, 0.0) - threads0.get(subject.pid, 0.0)
+    print(
+        f"        of which the main (Python) thread {1e6 * main / inputs:.1f} µs per input, "
+        f"the {len(threads) - 1} others (DDS) {1e6 * (cpu - main) / inputs:.1f}"
     )
     print(f"        before: {before}\n        after:  {after}")
 

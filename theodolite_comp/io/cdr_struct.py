@@ -66,7 +66,7 @@ class RecordEncoder:
         self._order = "<" if little_endian else ">"
         self._header = bytes([0, int(little_endian), 0, 0])
         self._fields = layout.fields
-        self._strings = tuple(k for k, f in enumerate(layout.fields) if f.is_string)
+        self._paths = layout.paths
         self._kinds = tuple(
             2 if f.is_string else (1 if f.count else 0) for f in layout.fields
         )  # 0 a number, 1 a fixed array, 2 a string
@@ -118,7 +118,7 @@ class RecordEncoder:
     def encode_mapping(self, values: Mapping[str, Any]) -> bytes:
         """:meth:`encode` of the values by path (a field without one is named)."""
         try:
-            ordered = [values[p] for p in self.layout.paths]
+            ordered = [values[p] for p in self._paths]
         except KeyError:
             missing = [p for p in self.layout.paths if p not in values]
             msg = f"{self.layout.msgtype}: no value for {', '.join(missing)}"
