@@ -7,6 +7,10 @@ antennas' disagreement and how many are in use. GPS fixes are fused with the
 attitude interpolated to each fix's own stamp; a fix newer than the latest
 attitude waits for it. Attitude stale → an invalid state is published each
 ``attitude_timeout`` so that nobody uses an old attitude unknowingly.
+
+``attitude`` and ``gpsN/fix`` are taken serialized and ``ship_state`` published
+serialized (:mod:`theodolite_comp.nodes.serialized_state`): rclpy's conversion of
+each message to and from a Python object cost more than the fusion.
 """
 
 from __future__ import annotations
@@ -188,7 +192,7 @@ class FusionNode(Node):
             )
             return
         self._meters["attitude"].took(self._now(), 1)
-        self._take_attitude(attitude_sample(ShipAttitude(header=msg.header), angles))
+        self._take_attitude(attitude_sample(msg.header, angles))
 
     def _on_imus(self, batch: list[Imu]) -> None:
         for msg in batch:
@@ -206,7 +210,7 @@ class FusionNode(Node):
     def _on_attitude(self, msg: ShipAttitude) -> None:
         """One attitude message as an rclpy object (the Imu input's, converted)."""
         self._meters["attitude"].took(self._now(), 1)
-        self._take_attitude(attitude_sample(msg))
+        self._take_attitude(attitude_sample(msg.header, (msg.roll, msg.pitch, msg.heading)))
         self._send()
 
     def _take_attitude(self, sample: AttitudeSample) -> None:

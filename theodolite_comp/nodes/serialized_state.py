@@ -119,13 +119,10 @@ def attitude_samples(records: Sequence[bytes]) -> list[AttitudeSample]:
     return [pick(decode(r)) for r in records]
 
 
-def attitude_sample(
-    msg: ShipAttitude, angles: tuple[float, float, float] | None = None
-) -> AttitudeSample:
-    """An rclpy ShipAttitude as an attitude sample (with other ``angles``: its header's)."""
-    roll, pitch, heading = angles if angles is not None else (msg.roll, msg.pitch, msg.heading)
-    stamp = msg.header.stamp
-    return (stamp.sec, stamp.nanosec, msg.header.frame_id, roll, pitch, heading)
+def attitude_sample(header: Any, angles: tuple[float, float, float]) -> AttitudeSample:
+    """An attitude sample of an rclpy message's header (ShipAttitude's, Imu's) and angles."""
+    stamp = header.stamp
+    return (stamp.sec, stamp.nanosec, header.frame_id, *angles)
 
 
 def fix_samples(records: Sequence[bytes]) -> list[FixSample]:
