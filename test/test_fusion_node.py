@@ -179,3 +179,67 @@ def test_each_batch_is_logged_at_debug(
     executor.shutdown()
     node.destroy_node()
     helper.destroy_node()
+
+
+def test_batches_publish_the_same_states(rclpy_context: Any) -> None:
+    """The node's handlers over a simulated stream, the attitude taken one sample at a time
+    and in batches of up to 300 (encoded column-wise from 128): the same ship_state
+    records, each decoding in rclpy to a state of the filter's (valid once a fix is in)."""
+    from rclpy.serialization import serialize_message
+
+    from theodolite_comp.nodes.serialized_state import VECTOR_STATES
+    from theodolite_comp.simulation import wire
+    from theodolite_comp.simulation.bag_output import scenario_parameters
+    from theodolite_comp.simulation.live import _RclpyMessages
+    from theodolite_comp.simulation.load_run import load_scenario
+    from theodolite_comp.simulation.scenario import Rates
+
+    scenario = load_scenario(4.0, rates=Rates(attitude=200.0, gps=0.5, theodolite=1.0), seed=3)
+    streams = [s for s in wire.streams(scenario) if s.key != "theodolite"]
+    which, index, _ = wire.merged_order(streams)
+    build = _RclpyMessages(scenario, 0).build
+    keys = [s.key for s in streams]
+    stream = [
+        (keys[k], serialize_message(build(keys[k], i)))
+        for k, i in zip(which.tolist(), index.tolist(), strict=True)
+    ]
+    params = scenario_parameters(scenario)["/**"]["ros__parameters"]
+    params["database_url"] = "sqlite:////nonexistent/never-opened.db"
+
+    def published(batch: int) -> list[bytes]:
+        node = FusionNode(
+            context=rclpy_context,
+            parameter_overrides=[Parameter(k, value=v) for k, v in params.items()],
+        )
+        records: list[bytes] = []
+        node._pub = type("Recorder", (), {"publish": staticmethod(records.append)})()
+        pending: list[bytes] = []
+        for key, raw in [*stream, ("end", b"")]:
+            if key == "attitude":
+                pending.append(raw)
+                if len(pending) < batch:
+                    continue
+            if pending:
+                node._on_attitudes(pending)
+                pending = []
+            if key in ("gps1", "gps2"):
+                node._on_fixes(1 if key == "gps1" else 2, [raw])
+        node.destroy_node()
+        return records
+
+    one, many = published(1), published(300)
+    attitude = sum(1 for key, _ in stream if key == "attitude")
+    assert len(one) == attitude and one == many
+    assert attitude > 2 * VECTOR_STATES  # some batches went column-wise
+    # A fix every 2 s (the first, at the first attitude sample, has none to interpolate),
+    # each in use for gps_timeout (1 s): 1 s of valid states at 200 Hz, the rest invalid.
+    states = [deserialize_message(r, ShipState) for r in one]
+    valid = [s for s in states if s.valid]
+    assert 195 <= len(valid) <= 205, len(valid)
+    assert all(s.antennas_in_use == 2 and s.status_message == "both antennas in use" for s in valid)
+    assert all(math.isfinite(s.latitude) and math.isfinite(s.antenna_disagreement) for s in valid)
+    for s in states:
+        assert (s.header.stamp.sec, s.header.stamp.nanosec) == (
+            s.attitude.header.stamp.sec,
+            s.attitude.header.stamp.nanosec,
+        )
