@@ -11,6 +11,7 @@ import math
 import sys
 from collections.abc import Iterable, Iterator
 from contextlib import ExitStack
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -51,6 +52,7 @@ from theodolite_comp.procedure.calibration import (
     GpsEpochs,
     conditions_of,
     failed_record,
+    median_station,
     paired_gps_epochs,
     record_from_outcome,
     regress,
@@ -62,6 +64,7 @@ from theodolite_comp.procedure.observations import (
     ObservationSet,
     observation_chunks,
     station_track,
+    with_unwrapped_record,
 )
 from theodolite_comp.procedure.series import require_plausible_units
 from theodolite_comp.progress import ProgressLine
@@ -255,18 +258,22 @@ def _observed(
     )
     report_reading("regress", data.altered)
     require_plausible_units(data.theodolite, data.attitude, data.gps1, data.gps2)
-    gps = paired_gps_epochs(data.gps1, data.gps2, data.attitude)
-    track = station_track(data.gps1, data.gps2, data.attitude, settings)
-    made = observation_chunks(data.theodolite, data.attitude, track, settings)
+    # The record's unwrapped roll and heading made once for every interpolation of it.
+    attitude = with_unwrapped_record(data.attitude)
+    gps = paired_gps_epochs(data.gps1, data.gps2, attitude)
+    track = station_track(data.gps1, data.gps2, attitude, settings)
+    made = observation_chunks(data.theodolite, attitude, track, settings)
     spooled = _spooled(made.chunks, stack.enter_context(ArraySpool()))
-    report_exclusions("regress", made.head, data.attitude)
-    attitude = data.attitude
+    report_exclusions("regress", made.head, attitude)
     topic = attitude.source_topic
     swing = (attitude.stamp_ns, attitude.roll, attitude.pitch)
     del data, track, attitude
     sea = sea_state_of_samples(*swing)
     del swing
-    return made.joined(spooled), gps, sea, topic
+    observed = made.joined(spooled)
+    # T at each observation serves the planning advice's median alone: kept as that (the
+    # same value), not 24 bytes an observation through the fits.
+    return replace(observed, station=median_station([observed])), gps, sea, topic
 
 
 def _spooled(

@@ -55,7 +55,7 @@ from theodolite_comp.method.frames import AnglePair, _station_to_deck
 from theodolite_comp.method.joint_regression import conventional_regression, joint_robust_fit
 from theodolite_comp.method.motion_terms import MotionModel
 from theodolite_comp.method.partials import _angle_errors, angle_errors
-from theodolite_comp.method.residuals import Observations, rms
+from theodolite_comp.method.residuals import Observations, chunk_bounds, rms
 from theodolite_comp.method.segmented_regression import segmented_regression
 from theodolite_comp.method.validation import (
     azimuth_array,
@@ -444,7 +444,7 @@ class AttitudeErrorModel:
         """
         estimate = estimate_attitude_errors(observations, estimator=estimator, **options)
         after = residual_rms_after(
-            observations.shifted(estimate.time_offset), estimate.errors, estimate.motion
+            observations, estimate.errors, estimate.motion, estimate.time_offset
         )
         return replace(
             cls.from_estimate(estimate, calibration_id),
@@ -631,11 +631,23 @@ def residual_rms_after(
     obs: Observations,
     errors: AttitudeErrors,
     motion: MotionModel | None = None,
+    time_offset: float = 0.0,
 ) -> tuple[float, float]:
     """RMS of ErrA, ErrE left after removing Eq. 6's error for the given attitude errors
-    (the constants, plus the motion terms (M1) at each sample when given)."""
-    delta = np.tile(errors.as_array(), (obs.n_samples, 1))
-    if motion is not None:
-        delta = delta + motion.error(obs)
-    model = _angle_errors(obs.partials, delta[:, 0], delta[:, 1], delta[:, 2])
-    return rms(wrap_pi(obs.err_a - model[0])), rms(obs.err_e - model[1])
+    (the constants, plus the motion terms (M1) at each sample when given), of the
+    observations with the attitude taken `time_offset` late (:meth:`Observations.shifted`).
+
+    The residuals are made a chunk of observations at a time (each its own value: the
+    temporaries a chunk's, issue 25), their RMS over all at once.
+    """
+    left = np.empty((2, obs.n_samples))
+    constants = errors.as_array()
+    for (a, b), part in zip(chunk_bounds(obs.n_samples), obs.chunks(), strict=True):
+        aligned = part.shifted(time_offset)
+        delta = np.tile(constants, (aligned.n_samples, 1))
+        if motion is not None:
+            delta = delta + motion.error(aligned)
+        model = _angle_errors(aligned.partials, delta[:, 0], delta[:, 1], delta[:, 2])
+        left[0, a:b] = wrap_pi(aligned.err_a - model[0])
+        left[1, a:b] = aligned.err_e - model[1]
+    return rms(left[0]), rms(left[1])

@@ -280,7 +280,7 @@ def regress(
         return found[-1]
 
     def advice(parameters: Sequence[str]) -> str:
-        station = _median_station(batches)
+        station = median_station(batches)
         if station is None or not settings.targets:
             return sector_advice(None, parameters)
         return refusal_advice(
@@ -308,8 +308,7 @@ def regress(
         motion=motion_options(settings),
     )
     weights, note = found[-1] if found and result.segmented is not None else (None, "")
-    aligned = obs.shifted(result.time_offset)
-    after = residual_rms_after(aligned, result.errors, result.motion)
+    after = residual_rms_after(obs, result.errors, result.motion, result.time_offset)
     return RegressionOutcome(
         result,
         weights,
@@ -375,7 +374,7 @@ def fusion_weights(
     )
 
 
-def _median_station(batches: Sequence[ObservationSet]) -> Geodetic | None:
+def median_station(batches: Sequence[ObservationSet]) -> Geodetic | None:
     """The median position of T over the observations (for planning advice)."""
     parts = [b.station for b in batches if b.station is not None]
     if not parts:

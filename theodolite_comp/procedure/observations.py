@@ -36,10 +36,15 @@ from theodolite_comp.method.geodesy import (
     station_position,
     target_direction,
 )
-from theodolite_comp.method.residuals import Observations, chunk_bounds
+from theodolite_comp.method.residuals import CHUNK_SAMPLES, Observations, chunk_bounds
 from theodolite_comp.method.validation import FloatArray
 from theodolite_comp.procedure.sample_validation import Tally, Verdicts
-from theodolite_comp.procedure.series import AttitudeSeries, FixSeries, TheodoliteSeries
+from theodolite_comp.procedure.series import (
+    AttitudeSeries,
+    FixSeries,
+    RecordPlace,
+    TheodoliteSeries,
+)
 
 NS = 1e-9
 
@@ -66,12 +71,71 @@ def attitude_at(
     or interpolated from an excluded sample (`AttitudeSeries.excluded_near`)
     are not valid (their angles NaN); so is everything when the record holds
     fewer than two samples.
+
+    On a long record the epochs are taken a chunk at a time, each from the slice of the
+    record about it (with the record's unwrapped roll and heading: made here unless
+    :func:`with_unwrapped_record` made them once): each epoch's value its own, the same
+    bits, the temporaries a chunk's (issue 25).
     """
     n = stamp_ns.size
     if len(attitude) < 2:
         nan = np.full(n, np.nan)
         return Attitude(nan, nan.copy(), nan.copy()), np.zeros(n, dtype=bool)
+    if n == 0 or len(attitude) <= CHUNK_SAMPLES:
+        return _attitude_at(attitude, attitude.record, stamp_ns, origin_ns, max_gap)
+    whole = with_unwrapped_record(attitude)
+    angles = np.empty((3, n))
+    valid = np.empty(n, dtype=bool)
+    for a, b in chunk_bounds(n):
+        part = stamp_ns[a:b]
+        near = _about(whole, int(part.min()), int(part.max()))
+        att, valid[a:b] = _attitude_at(near, near.record, part, origin_ns, max_gap, whole)
+        angles[:, a:b] = att.roll, att.pitch, att.heading
+    return Attitude(angles[0], angles[1], angles[2]), valid
+
+
+def with_unwrapped_record(attitude: AttitudeSeries) -> AttitudeSeries:
+    """`attitude` with its place in the record (the unwrapped roll and heading) when it is
+    the whole record (it then holds them: what each interpolation of it would make)."""
+    if attitude.record is not None:
+        return attitude
+    place = RecordPlace(attitude.origin_ns, np.unwrap(attitude.roll), np.unwrap(attitude.heading))
+    return replace(attitude, record=place)
+
+
+def _about(attitude: AttitudeSeries, first_ns: int, last_ns: int) -> AttitudeSeries:
+    """The samples of `attitude` (with its record place) that epochs from `first_ns` to
+    `last_ns` are interpolated from: those stamped within, and one more on each side."""
+    assert attitude.record is not None
+    stamps = attitude.stamp_ns
+    i0 = max(int(np.searchsorted(stamps, first_ns, side="left")) - 1, 0)
+    i1 = min(int(np.searchsorted(stamps, last_ns, side="right")) + 1, stamps.size)
     record = attitude.record
+    place = replace(
+        record,
+        roll_unwrapped=record.roll_unwrapped[i0:i1],
+        heading_unwrapped=record.heading_unwrapped[i0:i1],
+    )
+    return replace(
+        attitude,
+        stamp_ns=stamps[i0:i1],
+        roll=attitude.roll[i0:i1],
+        pitch=attitude.pitch[i0:i1],
+        heading=attitude.heading[i0:i1],
+        record=place,
+    )
+
+
+def _attitude_at(
+    attitude: AttitudeSeries,
+    record: RecordPlace | None,
+    stamp_ns: NDArray[np.int64],
+    origin_ns: int,
+    max_gap: float,
+    excluded_of: AttitudeSeries | None = None,
+) -> tuple[Attitude, NDArray[np.bool_]]:
+    """:func:`attitude_at` at once (`excluded_of`: the series whose excluded samples
+    count, when `attitude` is a slice of it; None: `attitude`'s)."""
     interp = interpolate_attitude(
         seconds(stamp_ns, origin_ns),
         seconds(attitude.stamp_ns, origin_ns),
@@ -81,7 +145,7 @@ def attitude_at(
         max_gap=max_gap,
         unwrapped=None if record is None else (record.roll_unwrapped, record.heading_unwrapped),
     )
-    valid = interp.valid & attitude.excluded_near(stamp_ns).usable
+    valid = interp.valid & (excluded_of or attitude).excluded_near(stamp_ns).usable
     if valid.all():
         return Attitude(interp.roll, interp.pitch, interp.heading), valid
     nan = np.where(valid, 0.0, np.nan)
@@ -344,13 +408,15 @@ def observation_chunks(
     tau = settings.time_offset_s if time_offset is None else time_offset
     attitude_epochs = theodolite.stamp_ns + round(tau * 1e9)
     origin = int(attitude.stamp_ns[0]) if len(attitude) else 0
-    att, att_ok = attitude_at(attitude, attitude_epochs, origin, max_attitude_gap)
+    # Where the attitude and T exist, for every measurement; their values a chunk of the
+    # observations at a time, below (each its own: the same bits, issue 25).
+    att_ok = attitude_at(attitude, attitude_epochs, origin, max_attitude_gap)[1]
     verdicts = _first_reasons(theodolite, attitude, attitude_epochs, att_ok)
     for k, reason in enumerate(verdicts.reasons, 1):
         excluded[reason] = int(np.count_nonzero(known & (verdicts.code == k)))
     use = known & verdicts.usable
     if isinstance(station, StationTrack):
-        t_ecef, t_ok = station.at(theodolite.stamp_ns)
+        t_ok = station.at(theodolite.stamp_ns)[1]
         excluded["no station position at the epoch (no GPS fix near it)"] = int(
             np.count_nonzero(use & ~t_ok)
         )
@@ -376,7 +442,12 @@ def observation_chunks(
     def chunk(a: int, b: int) -> tuple[Observations, Geodetic]:
         chosen = index[a:b]
         motion = derivatives.at(seconds(attitude_epochs[chosen], origin)) if derivatives else None
-        t_geo = ecef_to_geodetic(t_ecef[chosen]) if isinstance(station, StationTrack) else station
+        att = attitude_at(attitude, attitude_epochs[chosen], origin, max_attitude_gap)[0]
+        t_geo = (
+            ecef_to_geodetic(station.at(theodolite.stamp_ns[chosen])[0])
+            if isinstance(station, StationTrack)
+            else station
+        )
         truth = target_direction(
             t_geo, _targets_of(ids[chosen], settings), refraction_k=settings.refraction_coefficient
         )
@@ -384,9 +455,9 @@ def observation_chunks(
             obs = Observations.from_targets(
                 theodolite.azimuth[chosen],
                 theodolite.elevation[chosen],
-                att.roll[chosen],
-                att.pitch[chosen],
-                att.heading[chosen],
+                att.roll,
+                att.pitch,
+                att.heading,
                 ca_true=truth.azimuth,
                 ce_true=truth.elevation,
                 t=theodolite.stamp_ns[chosen] * NS,
@@ -420,7 +491,9 @@ class _RecordDerivatives:
         self.attitude = attitude
         self.t = seconds(attitude.stamp_ns, origin)
         self.grid = DerivativeGrid.of(self.t)
-        self.heading = np.unwrap(attitude.heading)
+        record = attitude.record
+        # The record's unwrap when it carries it (regress' whole record: the same values).
+        self.heading = np.unwrap(attitude.heading) if record is None else record.heading_unwrapped
 
     def at(self, epochs: FloatArray) -> AttitudeDerivatives:
         """At ``epochs`` (s from the origin; a chunk of them)."""
