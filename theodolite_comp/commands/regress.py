@@ -55,6 +55,7 @@ from theodolite_comp.procedure.calibration import (
     median_station,
     paired_gps_epochs,
     record_from_outcome,
+    record_seconds,
     regress,
     sea_state_of_samples,
     with_sea_state_spikes,
@@ -266,8 +267,9 @@ def _observed(
     spooled = _spooled(made.chunks, stack.enter_context(ArraySpool()))
     report_exclusions("regress", made.head, attitude)
     topic = attitude.source_topic
-    swing = (attitude.stamp_ns, attitude.roll, attitude.pitch)
-    del data, track, attitude
+    del data, track
+    swing = (record_seconds(attitude.stamp_ns), attitude.roll, attitude.pitch)
+    del attitude
     sea = sea_state_of_samples(*swing)
     del swing
     observed = made.joined(spooled)

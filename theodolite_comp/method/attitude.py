@@ -444,8 +444,22 @@ class DerivativeGrid:
         cls, t_attitude: FloatArray, window_s: float = DEFAULT_DERIVATIVE_WINDOW_S
     ) -> DerivativeGrid:
         """The grid of a whole record (epochs strictly increasing, s)."""
-        step = float(np.median(np.diff(t_attitude)))
-        return cls.spanning(float(t_attitude[0]), float(t_attitude[-1]), step, window_s)
+        return cls.of_steps(
+            float(t_attitude[0]), float(t_attitude[-1]), np.diff(t_attitude), window_s
+        )
+
+    @classmethod
+    def of_steps(
+        cls,
+        start: float,
+        end: float,
+        steps: FloatArray,
+        window_s: float = DEFAULT_DERIVATIVE_WINDOW_S,
+    ) -> DerivativeGrid:
+        """:meth:`of` a record from its first and last epochs and its steps (``np.diff`` of
+        its epochs; a temporary the caller gives up: reordered in place)."""
+        step = float(np.median(steps, overwrite_input=True))
+        return cls.spanning(start, end, step, window_s)
 
     @property
     def length(self) -> int:

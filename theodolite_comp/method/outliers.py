@@ -150,10 +150,7 @@ def measurement_outliers(
             part = exact_residuals(c, theta, t, terms)
             r[a:b], r[n + a : n + b] = part[: b - a], part[b - a :]
         tables = _target_scales(r, groups, ~outlier, n)
-        # Each observation's larger distance from its target's median, A or E, in their σ.
-        distance = np.maximum(
-            *(np.abs(r[rows] - centre[groups]) / sigma[groups] for rows, (centre, sigma) in tables)
-        )
+        distance = _distances(r, groups, tables, n)
         found = distance > OUTLIER_SIGMA
         step = _step(chunks, bounds, theta, terms, (r, groups, tables, ~outlier), whole_series)
         theta = theta + step
@@ -167,6 +164,19 @@ def measurement_outliers(
 
 #: Per axis (its rows of the stacked residuals): each target's median and σ.
 _Tables = list[tuple[slice, tuple[FloatArray, FloatArray]]]
+
+
+def _distances(r: FloatArray, groups: NDArray[np.intp], tables: _Tables, n: int) -> FloatArray:
+    """Each observation's larger distance from its target's median, A or E, in their σ
+    (``r`` the stacked residuals; a chunk of observations at a time: each its own value,
+    the temporaries a chunk's)."""
+    out = np.empty(n)
+    for a, b in chunk_bounds(n):
+        g = groups[a:b]
+        out[a:b] = np.maximum(
+            *(np.abs(r[rows][a:b] - centre[g]) / sigma[g] for rows, (centre, sigma) in tables)
+        )
+    return out
 
 
 def _step(
@@ -225,11 +235,14 @@ def _target_scales(
 
 
 def _median_and_sigma(x: FloatArray) -> tuple[float, float]:
-    """Median and MAD σ (floored) of some residuals."""
+    """Median and MAD σ (floored) of some residuals, `x` (a temporary) reused in place
+    (the same values: order does not change a median)."""
     if x.size == 0:
         return 0.0, SIGMA_FLOOR
-    centre = float(np.median(x))
-    return centre, max(MAD_SCALE * float(np.median(np.abs(x - centre))), SIGMA_FLOOR)
+    centre = _median_of(x)
+    x -= centre
+    np.abs(x, out=x)
+    return centre, max(MAD_SCALE * _median_of(x), SIGMA_FLOOR)
 
 
 def spikes(t: FloatArray, x: FloatArray) -> NDArray[np.bool_]:
@@ -297,9 +310,11 @@ def _deviation(t: FloatArray, x: FloatArray) -> FloatArray:
     """Each sample minus the line through its two neighbours; at the ends, through the
     third and fourth samples (not the second: a spike there would be the end's too)."""
     d = np.empty_like(x)
-    t0, t1, t2 = t[:-2], t[1:-1], t[2:]
-    w = (t1 - t0) / (t2 - t0)
-    d[1:-1] = x[1:-1] - (x[:-2] + w * (x[2:] - x[:-2]))
+    # A chunk of samples at a time: each its own value, the temporaries a chunk's (issue 25).
+    for a, b in chunk_bounds(x.size - 2):
+        t0, t1, t2 = t[a:b], t[a + 1 : b + 1], t[a + 2 : b + 2]
+        w = (t1 - t0) / (t2 - t0)
+        d[a + 1 : b + 1] = x[a + 1 : b + 1] - (x[a:b] + w * (x[a + 2 : b + 2] - x[a:b]))
     for end, a, b in ((0, 2, 3), (-1, -3, -4)):
         d[end] = x[end] - (x[a] + (x[a] - x[b]) * (t[end] - t[a]) / (t[a] - t[b]))
     return d

@@ -211,6 +211,8 @@ def estimate_sea_state(
             f"segment of {duration:.3g} s with steps of {median_step:.3g} s cannot resolve "
             f"swing periods from {min_period_s:g} s (needs at least two swings of the period)"
         )
+    even = bool(np.all(np.abs(steps - median_step) <= EVEN_SAMPLING_TOLERANCE * median_step))
+    del steps  # made again where an uneven record needs them (a long record's size)
 
     # A long record's whole-series vectors are each let go when done with (issue 25).
     roll_spikes, pitch_spikes = spikes(t, roll), spikes(t, pitch)
@@ -222,9 +224,7 @@ def estimate_sea_state(
     roll_swings = float(np.ptp(roll_d)) > _FLAT_RAD
     pitch_swings = float(np.ptp(pitch_d)) > _FLAT_RAD
 
-    even = bool(np.all(np.abs(steps - median_step) <= EVEN_SAMPLING_TOLERANCE * median_step))
-    filled = None if even else _filled_grid(steps, median_step, roll_d, pitch_d)
-    del steps
+    filled = None if even else _filled_grid(np.diff(t), median_step, roll_d, pitch_d)
     if filled is not None:
         even = True
     if even:

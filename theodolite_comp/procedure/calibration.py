@@ -406,15 +406,18 @@ def merge_observations(observations: ObservationSet | Sequence[ObservationSet]) 
 
 def sea_state_of(attitude: AttitudeSeries) -> SeaState:
     """Ks and the swing (Eq. 13) of an attitude record."""
-    return sea_state_of_samples(attitude.stamp_ns, attitude.roll, attitude.pitch)
+    return sea_state_of_samples(record_seconds(attitude.stamp_ns), attitude.roll, attitude.pitch)
 
 
-def sea_state_of_samples(
-    stamp_ns: NDArray[np.int64], roll: FloatArray, pitch: FloatArray
-) -> SeaState:
-    """:func:`sea_state_of` of an attitude record's stamps, roll and pitch alone (what a
-    caller that lets the rest of the record go keeps)."""
-    t = seconds(stamp_ns, int(stamp_ns[0])) if stamp_ns.size else np.empty(0)
+def record_seconds(stamp_ns: NDArray[np.int64]) -> FloatArray:
+    """An attitude record's stamps as float seconds from its first (what Ks takes)."""
+    return seconds(stamp_ns, int(stamp_ns[0])) if stamp_ns.size else np.empty(0)
+
+
+def sea_state_of_samples(t: FloatArray, roll: FloatArray, pitch: FloatArray) -> SeaState:
+    """:func:`sea_state_of` of an attitude record's times (:func:`record_seconds`), roll and
+    pitch alone (what a caller that lets the rest of the record go, its stamps included,
+    keeps)."""
     return estimate_sea_state(t, roll, pitch)
 
 

@@ -38,6 +38,7 @@ from theodolite_comp.method.geodesy import (
 )
 from theodolite_comp.method.residuals import CHUNK_SAMPLES, Observations, chunk_bounds
 from theodolite_comp.method.validation import FloatArray
+from theodolite_comp.procedure.attitude_window import Unwrap
 from theodolite_comp.procedure.sample_validation import Tally, Verdicts
 from theodolite_comp.procedure.series import (
     AttitudeSeries,
@@ -99,8 +100,18 @@ def with_unwrapped_record(attitude: AttitudeSeries) -> AttitudeSeries:
     the whole record (it then holds them: what each interpolation of it would make)."""
     if attitude.record is not None:
         return attitude
-    place = RecordPlace(attitude.origin_ns, np.unwrap(attitude.roll), np.unwrap(attitude.heading))
-    return replace(attitude, record=place)
+    roll, heading = (_unwrapped_in_parts(v) for v in (attitude.roll, attitude.heading))
+    return replace(attitude, record=RecordPlace(attitude.origin_ns, roll, heading))
+
+
+def _unwrapped_in_parts(values: FloatArray) -> FloatArray:
+    """``np.unwrap(values)``, a chunk at a time (:class:`Unwrap`: the same bits; the
+    temporaries a chunk's)."""
+    out = np.empty_like(values)
+    unwrap = Unwrap()
+    for a, b in chunk_bounds(values.size):
+        out[a:b] = unwrap(values[a:b])
+    return out
 
 
 def _about(attitude: AttitudeSeries, first_ns: int, last_ns: int) -> AttitudeSeries:
@@ -441,7 +452,7 @@ def observation_chunks(
 
     def chunk(a: int, b: int) -> tuple[Observations, Geodetic]:
         chosen = index[a:b]
-        motion = derivatives.at(seconds(attitude_epochs[chosen], origin)) if derivatives else None
+        motion = derivatives.at(attitude_epochs[chosen]) if derivatives else None
         att = attitude_at(attitude, attitude_epochs[chosen], origin, max_attitude_gap)[0]
         t_geo = (
             ecef_to_geodetic(station.at(theodolite.stamp_ns[chosen])[0])
@@ -485,36 +496,47 @@ class _RecordDerivatives:
     """The attitude's rates and accelerations at some epochs as :func:`attitude_derivatives`
     gives them on the whole record, from the slice of the record about the epochs on the
     whole record's grid, with the heading unwrapped over the whole record: only a chunk's
-    filter temporaries are held."""
+    filter temporaries are held (and the slice's float seconds, each the whole's)."""
 
     def __init__(self, attitude: AttitudeSeries, origin: int) -> None:
         self.attitude = attitude
-        self.t = seconds(attitude.stamp_ns, origin)
-        self.grid = DerivativeGrid.of(self.t)
+        self.origin = origin
+        self.grid = _record_grid(attitude.stamp_ns, origin)
         record = attitude.record
         # The record's unwrap when it carries it (regress' whole record: the same values).
         self.heading = np.unwrap(attitude.heading) if record is None else record.heading_unwrapped
 
-    def at(self, epochs: FloatArray) -> AttitudeDerivatives:
-        """At ``epochs`` (s from the origin; a chunk of them)."""
-        t, attitude = self.t, self.attitude
-        lo, hi = 0, t.size
-        if epochs.size:
-            lo = int(np.searchsorted(t, float(epochs.min()) - DERIVATIVE_MARGIN_S))
-            hi = int(np.searchsorted(t, float(epochs.max()) + DERIVATIVE_MARGIN_S, "right"))
+    def at(self, epochs_ns: NDArray[np.int64]) -> AttitudeDerivatives:
+        """At epochs (stamps, ns; a chunk of them)."""
+        stamps, attitude = self.attitude.stamp_ns, self.attitude
+        lo, hi = 0, stamps.size
+        if epochs_ns.size:
+            margin = round(DERIVATIVE_MARGIN_S * 1e9)
+            lo = int(np.searchsorted(stamps, int(epochs_ns.min()) - margin))
+            hi = int(np.searchsorted(stamps, int(epochs_ns.max()) + margin, "right"))
             lo = max(0, lo - DERIVATIVE_EXTRA_SAMPLES)
-            hi = min(t.size, hi + DERIVATIVE_EXTRA_SAMPLES)
+            hi = min(stamps.size, hi + DERIVATIVE_EXTRA_SAMPLES)
             if hi - lo < 3:
-                lo, hi = 0, t.size
+                lo, hi = 0, stamps.size
         return attitude_derivatives(
-            epochs,
-            t[lo:hi],
+            seconds(epochs_ns, self.origin),
+            seconds(stamps[lo:hi], self.origin),
             attitude.roll[lo:hi],
             attitude.pitch[lo:hi],
             attitude.heading[lo:hi],
             grid=self.grid,
             heading_unwrapped=self.heading[lo:hi],
         )
+
+
+def _record_grid(stamp_ns: NDArray[np.int64], origin: int) -> DerivativeGrid:
+    """``DerivativeGrid.of(seconds(stamp_ns, origin))``, the steps made a chunk of samples
+    at a time (each its own value): the record's float seconds are never held whole."""
+    steps = np.empty(stamp_ns.size - 1)
+    for a, b in chunk_bounds(steps.size):
+        steps[a:b] = np.diff(seconds(stamp_ns[a : b + 1], origin))
+    first, last = seconds(stamp_ns[[0, -1]], origin)
+    return DerivativeGrid.of_steps(float(first), float(last), steps)
 
 
 def _target_exclusions(

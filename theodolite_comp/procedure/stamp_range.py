@@ -79,6 +79,11 @@ EVERY_STAMP = StampRange(int(np.iinfo(np.int64).min), int(np.iinfo(np.int64).max
 QUANTUM_NS = 10_000_000_000
 
 
+#: Stamps :meth:`StampCounts.of` counts at once (a long record's sort of them all held
+#: some 40 bytes a stamp).
+COUNTED_AT_ONCE = 1 << 20
+
+
 class StampCounts:
     """A topic's stamps counted per quantum (:data:`QUANTUM_NS`), with each quantum's first
     and last, added a part at a time: what the rule takes (:meth:`range`)."""
@@ -91,9 +96,11 @@ class StampCounts:
 
     @classmethod
     def of(cls, stamp_ns: NDArray[np.int64]) -> StampCounts:
-        """The counts of these stamps."""
+        """The counts of these stamps (added :data:`COUNTED_AT_ONCE` at a time: the same
+        counts, the temporaries of a part, issue 25)."""
         counts = cls()
-        counts.add(stamp_ns)
+        for start in range(0, stamp_ns.size, COUNTED_AT_ONCE):
+            counts.add(stamp_ns[start : start + COUNTED_AT_ONCE])
         return counts
 
     @property
