@@ -255,6 +255,7 @@ def _observed(
         args.bag,
         topics_of(args),
         need_gps=True,
+        lean=True,
         progress=stack.enter_context(ProgressLine("regress: reading bag", not args.quiet)),
     )
     report_reading("regress", data.altered)

@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import NDArray
 
 from theodolite_comp.errors import BagError
 from theodolite_comp.io.bag_files import READ_ERRORS, BagReader
@@ -105,6 +106,10 @@ FIX_FIELDS = (
     "status.status",
     "position_covariance",
 )
+#: Fields `regress` does not use, not read by a lean read (`read_bag_data`): 72 bytes a fix
+#: (and as many again while the fixes are sorted) that a long recording held (issue 25).
+#: The measurements' frame ids are read (what bounds them is said) but not kept.
+UNUSED_BY_REGRESSION = frozenset({"position_covariance"})
 #: The type each topic of `TopicNames` is read as, for the message when a topic lacks its
 #: fields (a topic of another type is read if it has them: the bag's definitions decide).
 EXPECTED_TYPES: dict[str, str] = {
@@ -338,17 +343,32 @@ def _floats(column: Column) -> FloatArray:
 
 
 def _theodolite_series(
-    cols: dict[str, Column], topic: str, kept: StampRange | None = None
+    cols: dict[str, Column], topic: str, kept: StampRange | None = None, frames: bool = True
 ) -> TheodoliteSeries:
+    """The measurements of a topic's columns (`frames`: their frame ids kept)."""
     return TheodoliteSeries(
         stamp_ns=cols["stamp_ns"],
         target_id=cols["target_id"].astype(np.str_, copy=False),
         azimuth=_floats(cols["azimuth"]),
         elevation=_floats(cols["elevation"]),
-        frame_id=cols["header.frame_id"].astype(np.str_, copy=False),
+        frame_id=_frame_ids(cols, frames),
         source_topic=topic,
         kept=kept,
     )
+
+
+def _fix_covariance(cols: dict[str, Column]) -> FloatArray:
+    """The fixes' covariance, (n, 9); zero, as a view of one row, when not read (lean)."""
+    if "position_covariance" in cols:
+        return _floats(cols["position_covariance"]).reshape(-1, 9)
+    return np.broadcast_to(np.zeros(9), (len(cols["stamp_ns"]), 9))
+
+
+def _frame_ids(cols: dict[str, Column], kept: bool) -> NDArray[np.str_]:
+    """The measurements' frame ids; "", as a view of one, when not `kept` (lean)."""
+    if kept:
+        return cols["header.frame_id"].astype(np.str_, copy=False)
+    return np.broadcast_to(np.array("", dtype=np.str_), (len(cols["stamp_ns"]),))
 
 
 def _attitude_series(cols: dict[str, Column], topic: str) -> AttitudeSeries:
@@ -372,7 +392,7 @@ def _fix_series(cols: dict[str, Column], topic: str, kept: StampRange | None = N
         _floats(cols["latitude"]),
         _floats(cols["longitude"]),
         _floats(cols["altitude"]),
-        _floats(cols["position_covariance"]).reshape(-1, 9),
+        _fix_covariance(cols),
         cols["status.status"].astype(np.int8, copy=False),
         topic,
         kept,
@@ -430,6 +450,8 @@ class ChosenTopics:
     imu: bool
     gps: tuple[str | None, str | None]
     roles: dict[str, str]  # topic -> what it is read as (a key of EXPECTED_TYPES)
+    #: Leave out the fields a regression does not use (:data:`UNUSED_BY_REGRESSION`).
+    lean: bool = False
 
     def fields(self) -> dict[str, tuple[str, ...]]:
         """Topic → the fields read of it."""
@@ -438,7 +460,9 @@ class ChosenTopics:
             self.attitude: IMU_FIELDS if self.imu else ATTITUDE_FIELDS,
         }
         fields.update({g: FIX_FIELDS for g in self.gps if g is not None})
-        return fields
+        if not self.lean:
+            return fields
+        return {t: tuple(f for f in v if f not in UNUSED_BY_REGRESSION) for t, v in fields.items()}
 
 
 def chosen_topics(
@@ -448,6 +472,7 @@ def chosen_topics(
     *,
     need_gps: bool = False,
     read_gps: bool = True,
+    lean: bool = False,
 ) -> ChosenTopics:
     """The topics `read_bag_data` reads (its arguments).
 
@@ -490,7 +515,7 @@ def chosen_topics(
         gps1=gps[0],
         gps2=gps[1],
     )
-    return ChosenTopics(theo, att_topic, att is None, gps, roles)
+    return ChosenTopics(theo, att_topic, att is None, gps, roles, lean)
 
 
 def read_bag_data(
@@ -499,6 +524,7 @@ def read_bag_data(
     *,
     need_gps: bool = False,
     read_gps: bool = True,
+    lean: bool = False,
     progress: Progress | None = None,
 ) -> BagData:
     """Read the theodolite, attitude (or Imu) and GPS topics of a bag.
@@ -508,6 +534,9 @@ def read_bag_data(
         topics: Topic names (CONTRACT defaults).
         need_gps: Refuse a bag with neither GPS topic.
         read_gps: Read the GPS topics (compensation does not need them).
+        lean: Leave out what a regression does not use (:data:`UNUSED_BY_REGRESSION`):
+            the fixes' covariance is then zero and the measurements' frame ids "",
+            neither taking memory.
         progress: Called as ``progress(messages_read, total)``.
 
     Raises:
@@ -517,23 +546,26 @@ def read_bag_data(
     """
     with BagReader(path) as reader:
         present = reader.topics()
-        chosen = chosen_topics(reader, Path(path), topics, need_gps=need_gps, read_gps=read_gps)
+        chosen = chosen_topics(
+            reader, Path(path), topics, need_gps=need_gps, read_gps=read_gps, lean=lean
+        )
         theo, att_topic, gps = chosen.theodolite, chosen.attitude, chosen.gps
         fields = chosen.fields()
         total = sum(present[t][1] for t in fields)
         # One pass over the bag for every topic (the storage decodes each chunk once).
         columns, altered = _read_topics(reader, fields, progress, total, chosen.roles)
+        # Each topic's columns let go once its series is made (sorting copies them).
         attitude = (
-            _imu_series(columns[att_topic], att_topic)
+            _imu_series(columns.pop(att_topic), att_topic)
             if chosen.imu
-            else _attitude_series(columns[att_topic], att_topic)
+            else _attitude_series(columns.pop(att_topic), att_topic)
         )
         data = BagData(
             path=Path(path),
-            theodolite=_theodolite_series(columns[theo], theo),
+            theodolite=_theodolite_series(columns.pop(theo), theo, frames=not lean),
             attitude=attitude,
-            gps1=_fix_series(columns[gps[0]], gps[0]) if gps[0] else None,
-            gps2=_fix_series(columns[gps[1]], gps[1]) if gps[1] else None,
+            gps1=_fix_series(columns.pop(gps[0]), gps[0]) if gps[0] else None,
+            gps2=_fix_series(columns.pop(gps[1]), gps[1]) if gps[1] else None,
             topics=present,
             altered=altered,
         )

@@ -339,6 +339,15 @@ def orientation_angles(
     return (float(att.roll), float(att.pitch), float(att.heading)), ""
 
 
+def _rows(values: FloatArray, order: IntArray) -> FloatArray:
+    """``values[order]``; one row broadcast (a stride of 0: the same for every fix) stays
+    one row broadcast, taking no memory."""
+    if values.ndim and values.strides[0] == 0:
+        return np.broadcast_to(values[0], (order.size, *values.shape[1:]))
+    out: FloatArray = values[order]
+    return out
+
+
 def sorted_fix_series(
     stamps: IntArray,
     latitude: FloatArray,
@@ -362,7 +371,7 @@ def sorted_fix_series(
         latitude=latitude[order],
         longitude=longitude[order],
         altitude=altitude[order],
-        covariance=covariance[order],
+        covariance=_rows(covariance, order),
         status=status[order],
         source_topic=topic,
         excluded=found.counts(),
