@@ -278,3 +278,72 @@ def test_observations_kept_in_a_spool_are_those_made_in_memory(
     assert back.station is not None and kept.station is not None
     for a, b in zip(back.station, kept.station, strict=True):
         assert np.array_equal(np.asarray(a), np.asarray(b))
+
+
+def _attitude_with_gaps_and_exclusions() -> Any:
+    """A long-ish attitude record (heading across north, a gap, excluded samples)."""
+    from theodolite_comp.procedure.series import sorted_attitude_series
+
+    rng = np.random.default_rng(25)
+    n = 20 * SMALL_CHUNK
+    stamps = np.cumsum(rng.integers(9_000_000, 11_000_000, n)).astype(np.int64)
+    stamps[n // 2 :] += 2_000_000_000  # a 2 s gap, beyond the interpolation's limit
+    roll = 0.1 * np.sin(np.arange(n) / 50.0)
+    pitch = 0.05 * np.cos(np.arange(n) / 70.0)
+    heading = np.mod(6.2 + np.arange(n) * 2e-3, 2 * np.pi)  # across north
+    roll[[7, 3 * SMALL_CHUNK]] = np.nan  # excluded by the sample rule
+    return sorted_attitude_series(stamps, roll, pitch, heading, "attitude")
+
+
+def test_attitude_interpolated_in_chunks_is_the_whole_records(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """`attitude_at` on a long record takes each chunk of epochs from the slice of the
+    record about it, the record's unwrap made once (issue 25): the same bits and masks as
+    at once, also across a gap, beside excluded samples and outside the record."""
+    from theodolite_comp.procedure.observations import attitude_at, with_unwrapped_record
+
+    attitude = _attitude_with_gaps_and_exclusions()
+    assert len(attitude.excluded) == 2
+    rng = np.random.default_rng(3)
+    first, last = int(attitude.stamp_ns[0]), int(attitude.stamp_ns[-1])
+    epochs = rng.integers(first - 10**9, last + 10**9, 7 * SMALL_CHUNK).astype(np.int64)
+    epochs[:5] = attitude.stamp_ns[:5]  # on samples, the excluded one's neighbours
+    monkeypatch.setattr(residuals, "CHUNK_SAMPLES", 10**9)
+    whole, whole_ok = attitude_at(attitude, epochs, first)
+    monkeypatch.setattr(residuals, "CHUNK_SAMPLES", SMALL_CHUNK)
+    for series in (attitude, with_unwrapped_record(attitude)):
+        got, ok = attitude_at(series, epochs, first)
+        assert np.array_equal(ok, whole_ok)
+        assert 0 < np.count_nonzero(ok) < ok.size
+        for axis in ("roll", "pitch", "heading"):
+            assert np.array_equal(getattr(got, axis), getattr(whole, axis), equal_nan=True)
+
+
+def test_the_records_unwrap_and_grid_in_chunks_are_the_whole_records(small_chunks: None) -> None:
+    from theodolite_comp.method.attitude import DerivativeGrid
+    from theodolite_comp.procedure import observations
+
+    attitude = _attitude_with_gaps_and_exclusions()
+    record = observations.with_unwrapped_record(attitude).record
+    assert record is not None
+    assert np.array_equal(record.heading_unwrapped, np.unwrap(attitude.heading))
+    assert record.roll_unwrapped is attitude.roll  # no bit changed: no copy
+    origin = int(attitude.stamp_ns[0])
+    want = DerivativeGrid.of(observations.seconds(attitude.stamp_ns, origin))
+    assert observations._record_grid(attitude.stamp_ns, origin) == want
+
+
+def test_stamps_counted_in_parts_are_counted_as_one(monkeypatch: pytest.MonkeyPatch) -> None:
+    from theodolite_comp.procedure import stamp_range
+
+    rng = np.random.default_rng(4)
+    stamps = np.sort(rng.integers(0, 3600 * 10**9, 50_000)).astype(np.int64)
+    stamps[:3] = [-(10**15), 10**15, 7]  # far ones
+    whole = stamp_range.StampCounts()
+    whole.add(stamps)
+    monkeypatch.setattr(stamp_range, "COUNTED_AT_ONCE", 997)
+    parts = stamp_range.StampCounts.of(stamps)
+    for name in ("quanta", "counts", "first_ns", "last_ns"):
+        assert np.array_equal(getattr(parts, name), getattr(whole, name)), name
+    assert parts.range() == whole.range()

@@ -27,7 +27,7 @@ from file_systems import full_disk
 from theodolite_comp.cli import EXIT_OK, main
 from theodolite_comp.io.bag_chunks import BagChunk, SpooledBag, bag_chunks
 from theodolite_comp.io.bag_files import BagReader
-from theodolite_comp.io.bag_reading import chosen_topics
+from theodolite_comp.io.bag_reading import chosen_topics, read_bag_data
 from theodolite_comp.io.bag_writing import COMPENSATED_TOPIC
 from theodolite_comp.procedure.calibration_record import CalibrationRecord, Conditions
 from theodolite_comp.procedure.stamp_range import StampCounts
@@ -183,3 +183,26 @@ def test_a_spool_that_cannot_be_written_costs_time_not_records(
     assert said.count("the decoded records could not be kept on disk") == 1, said
     assert "the bag is read again for each pass" in said
     assert _records(tmp_path / "again") == _records(tmp_path / "spooled")
+
+
+@pytest.mark.parametrize("kind", ["mcap", "sqlite3", "imu"])
+def test_a_lean_read_is_the_read_without_what_regress_does_not_use(
+    bags: dict[str, Path], kind: str
+) -> None:
+    """`read_bag_data(lean=True)` (regress, issue 25): every series the same but the fixes'
+    covariance (zero, taking no memory) and the measurements' frame ids (""); the same
+    counts of what was bounded or left out."""
+    full = read_bag_data(bags[kind], need_gps=True)
+    lean = read_bag_data(bags[kind], need_gps=True, lean=True)
+    assert lean.altered == full.altered
+    for name in ("theodolite", "attitude", "gps1", "gps2"):
+        got: dict[str, Any] = {}
+        want: dict[str, Any] = {}
+        _flat(name, getattr(lean, name), got)
+        _flat(name, getattr(full, name), want)
+        unread = {k: got.pop(k) for k in list(got) if k.endswith((".covariance", ".frame_id"))}
+        for key, value in unread.items():
+            other = want.pop(key)
+            assert value.shape == other.shape and value.strides[0] == 0, key
+            assert not value.any() if key.endswith("covariance") else set(value) == {""}
+        _same(got, want, name)

@@ -636,7 +636,9 @@ class _ChunkedFit:
         """Standardized residuals ``u`` (2n) back in radians (``u / w``)."""
         n = self.obs.n_samples
         sa, se = self.sigmas
-        out: FloatArray = np.concatenate((u[:n] / (1.0 / sa), u[n:] / (1.0 / se)))
+        out: FloatArray = np.empty_like(u)  # each half written in place: no halves held
+        np.divide(u[:n], 1.0 / sa, out=out[:n])
+        np.divide(u[n:], 1.0 / se, out=out[n:])
         return out
 
     def _first_order(self, chunk: Observations) -> FloatArray:

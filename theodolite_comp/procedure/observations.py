@@ -36,7 +36,7 @@ from theodolite_comp.method.geodesy import (
     station_position,
     target_direction,
 )
-from theodolite_comp.method.residuals import CHUNK_SAMPLES, Observations, chunk_bounds
+from theodolite_comp.method.residuals import Observations, chunk_bounds
 from theodolite_comp.method.validation import FloatArray
 from theodolite_comp.procedure.attitude_window import Unwrap
 from theodolite_comp.procedure.sample_validation import Tally, Verdicts
@@ -82,7 +82,7 @@ def attitude_at(
     if len(attitude) < 2:
         nan = np.full(n, np.nan)
         return Attitude(nan, nan.copy(), nan.copy()), np.zeros(n, dtype=bool)
-    if n == 0 or len(attitude) <= CHUNK_SAMPLES:
+    if n == 0 or len(chunk_bounds(len(attitude))) == 1:  # a record of one chunk: at once
         return _attitude_at(attitude, attitude.record, stamp_ns, origin_ns, max_gap)
     whole = with_unwrapped_record(attitude)
     angles = np.empty((3, n))
@@ -106,12 +106,18 @@ def with_unwrapped_record(attitude: AttitudeSeries) -> AttitudeSeries:
 
 def _unwrapped_in_parts(values: FloatArray) -> FloatArray:
     """``np.unwrap(values)``, a chunk at a time (:class:`Unwrap`: the same bits; the
-    temporaries a chunk's)."""
-    out = np.empty_like(values)
+    temporaries a chunk's); `values` themselves while the unwrap changes no bit of them (a
+    roll that never passes ±π, a heading that never passes north: no copy held)."""
+    out: FloatArray | None = None
     unwrap = Unwrap()
     for a, b in chunk_bounds(values.size):
-        out[a:b] = unwrap(values[a:b])
-    return out
+        part = unwrap(values[a:b])
+        if out is None and np.array_equal(part.view(np.int64), values[a:b].view(np.int64)):
+            continue
+        if out is None:
+            out = values.copy()
+        out[a:b] = part
+    return values if out is None else out
 
 
 def _about(attitude: AttitudeSeries, first_ns: int, last_ns: int) -> AttitudeSeries:
