@@ -6,10 +6,10 @@ terms). A record of a day has some 3 700 of them, and the two-sided sum at each 
 
     S_q = Σ_w e^{-|q - w|·W/T} · row_w,
 
-is as large again. :class:`WindowRows` keeps the rows in blocks of :data:`BLOCK_ROWS`,
-the full blocks in an :class:`~theodolite_comp.array_spool.ArraySpool` on disk;
-:class:`TwoSidedSums` makes the sum over the windows after each query in one backward
-pass (kept in blocks on disk too) and the sum over those up to it forward, as the queries
+is as large again. :class:`RowBlocks` keeps rows in blocks of :data:`BLOCK_ROWS`, the
+full blocks in an :class:`~theodolite_comp.array_spool.ArraySpool` on disk: the windows'
+rows (:class:`WindowRows`) and the sums over the windows after each query, which
+:class:`TwoSidedSums` makes in one backward pass and the sum over those up to it forward, as the queries
 are asked for in turn. What stays in memory is each window's number and two blocks: the
 memory of a record's smoothed estimate no longer grows with its length (a day's rows and
 sums: 14 MB before).
@@ -34,8 +34,9 @@ from theodolite_comp.method.validation import FloatArray
 BLOCK_ROWS: int = 256
 
 
-class WindowRows:
-    """Packed rows of ascending windows, appended in turn and read forward or backward.
+class RowBlocks:
+    """Rows of one width appended in turn, kept in blocks of :data:`BLOCK_ROWS`, the full
+    blocks on disk; read forward, backward or one at a time (the block last read kept).
 
     Args:
         width: The length of a row.
@@ -43,14 +44,15 @@ class WindowRows:
 
     def __init__(self, width: int) -> None:
         self.width = width
-        self.windows: list[int] = []
+        self._count = 0
         self._pending: list[FloatArray] = []
         self._spool: ArraySpool | None = None
+        self._read: tuple[int, FloatArray] | None = None
 
-    def append(self, window: int, row: FloatArray) -> None:
-        """The next window's row (windows ascending)."""
-        self.windows.append(int(window))
+    def append(self, row: FloatArray) -> None:
+        """The next row."""
         self._pending.append(np.asarray(row, dtype=np.float64).reshape(self.width))
+        self._count += 1
         if len(self._pending) == BLOCK_ROWS:
             if self._spool is None:
                 self._spool = ArraySpool()
@@ -58,7 +60,7 @@ class WindowRows:
             self._pending = []
 
     def __len__(self) -> int:
-        return len(self.windows)
+        return self._count
 
     def _blocks(self) -> int:
         return 0 if self._spool is None else len(self._spool)
@@ -66,17 +68,26 @@ class WindowRows:
     def _block(self, b: int) -> FloatArray:
         if b == self._blocks():
             return np.stack(self._pending) if self._pending else np.zeros((0, self.width))
-        assert self._spool is not None
-        block: FloatArray = self._spool.batch(b)["rows"]
-        return block
+        if self._read is None or self._read[0] != b:
+            assert self._spool is not None
+            self._read = (b, self._spool.batch(b)["rows"])
+        return self._read[1]
+
+    def row(self, i: int) -> FloatArray:
+        """Row i (0: the first appended)."""
+        b, k = divmod(i, BLOCK_ROWS)
+        if b == self._blocks():
+            return self._pending[k]
+        row: FloatArray = self._block(b)[k]
+        return row
 
     def forward(self) -> Iterator[FloatArray]:
-        """The rows in window order."""
+        """The rows in the order appended."""
         for b in range(self._blocks() + 1):
             yield from self._block(b)
 
     def backward(self) -> Iterator[FloatArray]:
-        """The rows from the last window to the first."""
+        """The rows from the last appended to the first."""
         for b in range(self._blocks(), -1, -1):
             yield from self._block(b)[::-1]
 
@@ -85,7 +96,45 @@ class WindowRows:
         if self._spool is not None:
             self._spool.close()
             self._spool = None
-        self._pending = []
+        self._pending, self._read, self._count = [], None, 0
+
+
+class WindowRows:
+    """Packed rows of ascending windows, appended in turn (:class:`RowBlocks`), with each
+    row's window.
+
+    Args:
+        width: The length of a row.
+    """
+
+    def __init__(self, width: int) -> None:
+        self.windows: list[int] = []
+        self.rows = RowBlocks(width)
+
+    @property
+    def width(self) -> int:
+        """The length of a row."""
+        return self.rows.width
+
+    def append(self, window: int, row: FloatArray) -> None:
+        """The next window's row (windows ascending)."""
+        self.windows.append(int(window))
+        self.rows.append(row)
+
+    def __len__(self) -> int:
+        return len(self.windows)
+
+    def forward(self) -> Iterator[FloatArray]:
+        """The rows in window order."""
+        return self.rows.forward()
+
+    def backward(self) -> Iterator[FloatArray]:
+        """The rows from the last window to the first."""
+        return self.rows.backward()
+
+    def close(self) -> None:
+        """Let the rows go (the spool's file is removed)."""
+        self.rows.close()
         self.windows = []
 
 
@@ -129,41 +178,19 @@ class TwoSidedSums:
         self.rows = rows
         self.queries = np.asarray(queries, dtype=np.int64)
         self._weight = weight
-        self._spool: ArraySpool | None = None
-        self._kept: list[FloatArray] = []  # the backward sums of the last queries (< a block)
-        self._backward_sums()
+        self._after = self._backward_sums()
         self._forward: Iterator[FloatArray | None] | None = None
         self._next = 0  # the forward sums' next query
-        self._block: tuple[int, FloatArray] | None = None
 
-    def _backward_sums(self) -> None:
+    def _backward_sums(self) -> RowBlocks:
         """The sums over windows after each query, from the last query to the first (the
         windows negated, so that they ascend), zeros where none is after it."""
         at = [-w for w in reversed(self.rows.windows)]
         queries = [-int(q) for q in self.queries[::-1]]
-        width = self.rows.width
-        block: list[FloatArray] = []
+        out = RowBlocks(self.rows.width)
         for s in one_sided_sums(self.rows.backward(), at, queries, self._weight, inclusive=False):
-            block.append(np.zeros(width) if s is None else s)
-            if len(block) == BLOCK_ROWS:
-                if self._spool is None:
-                    self._spool = ArraySpool()
-                self._spool.append({"sums": np.stack(block)})
-                block = []
-        self._kept = block
-
-    def _after(self, r: int) -> FloatArray:
-        """The backward sum of query r."""
-        from_end = len(self.queries) - 1 - r
-        b, i = divmod(from_end, BLOCK_ROWS)
-        full = 0 if self._spool is None else len(self._spool)
-        if b == full:
-            return self._kept[i]
-        if self._block is None or self._block[0] != b:
-            assert self._spool is not None
-            self._block = (b, self._spool.batch(b)["sums"])
-        row: FloatArray = self._block[1][i]
-        return row
+            out.append(np.zeros(self.rows.width) if s is None else s)
+        return out
 
     def at(self, window: int) -> FloatArray:
         """S at `window` (one of the queries), packed as the rows are."""
@@ -185,14 +212,10 @@ class TwoSidedSums:
         out = np.zeros(self.rows.width)
         if before is not None:
             out += before
-        out += self._after(r)
+        out += self._after.row(len(self.queries) - 1 - r)
         return out
 
     def close(self) -> None:
         """Let the backward sums go (the spool's file is removed)."""
-        if self._spool is not None:
-            self._spool.close()
-            self._spool = None
-        self._kept = []
-        self._block = None
+        self._after.close()
         self._forward = None
