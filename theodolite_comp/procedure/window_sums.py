@@ -9,10 +9,10 @@ terms). A record of a day has some 3 700 of them, and the two-sided sum at each 
 is as large again. :class:`RowBlocks` keeps rows in blocks of :data:`BLOCK_ROWS`, the
 full blocks in an :class:`~theodolite_comp.array_spool.ArraySpool` on disk: the windows'
 rows (:class:`WindowRows`) and the sums over the windows after each query, which
-:class:`TwoSidedSums` makes in one backward pass and the sum over those up to it forward, as the queries
-are asked for in turn. What stays in memory is each window's number and two blocks: the
-memory of a record's smoothed estimate no longer grows with its length (a day's rows and
-sums: 14 MB before).
+:class:`TwoSidedSums` makes in one backward pass, and the sum over those up to it
+forward, as the queries are asked for in turn. What stays in memory is each window's
+number and two blocks: the memory of a record's smoothed estimate no longer grows with
+its length (a day's rows and sums: 14 MB before).
 
 Every S_q is the same float for float as the sum over all rows at once: each one-sided
 sum is made in the same order of operations (:func:`one_sided_sums`), and S_q is
