@@ -14,6 +14,7 @@ a number, a sequence of ``count`` numbers for a fixed array, a str for a string.
 
 from __future__ import annotations
 
+import operator
 import struct
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -262,3 +263,9 @@ def values_of(layout: CdrLayout, msg: Any) -> tuple[Any, ...]:
             tuple(value.tolist() if hasattr(value, "tolist") else value) if f.count else value
         )
     return tuple(out)
+
+
+def path_picker(layout: CdrLayout, paths: Sequence[str]) -> Callable[[tuple[Any, ...]], Any]:
+    """The values at ``paths``, in that order, of a record's values in the layout's order
+    (:meth:`RecordDecoder.decode`); a tuple for two paths or more."""
+    return operator.itemgetter(*(layout.paths.index(p) for p in paths))

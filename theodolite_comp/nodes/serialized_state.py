@@ -16,7 +16,6 @@ state by state with :class:`~theodolite_comp.io.cdr_struct.RecordEncoder`
 from __future__ import annotations
 
 import functools
-import operator
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
@@ -26,7 +25,7 @@ from sensor_msgs.msg import NavSatFix
 
 from theodolite_comp.io.cdr_encoding import encode_records
 from theodolite_comp.io.cdr_layout import CdrLayout, cdr_layout
-from theodolite_comp.io.cdr_struct import RecordDecoder, RecordEncoder, values_of
+from theodolite_comp.io.cdr_struct import RecordDecoder, RecordEncoder, path_picker, values_of
 from theodolite_comp.io.interfaces import typestore
 from theodolite_comp_msgs.msg import ShipAttitude
 
@@ -110,7 +109,7 @@ def ship_state_records(states: Sequence[Mapping[str, Any]]) -> list[bytes]:
 @functools.cache
 def _picker(msgtype: str, paths: tuple[str, ...]) -> Callable[[tuple[Any, ...]], Any]:
     """The decoded values at ``paths``, in that order (wherever the layout has them)."""
-    return operator.itemgetter(*(layout(msgtype).paths.index(p) for p in paths))
+    return path_picker(layout(msgtype), paths)
 
 
 def attitude_samples(records: Sequence[bytes]) -> list[AttitudeSample]:
