@@ -19,6 +19,7 @@ from test_database import db_url, make_record
 
 from theodolite_comp.database import RegressionDatabase, mask_url, migrations
 from theodolite_comp.database.engines import url_secrets
+from theodolite_comp.database.service_connection import ServiceConnection
 from theodolite_comp.database.store_retry import keep_dirs_of, keep_unstored, store_or_keep
 from theodolite_comp.errors import DatabaseConfigError, DatabaseUnavailableError, InputError
 from theodolite_comp.procedure.calibration_record import CalibrationRecord
@@ -150,6 +151,20 @@ def test_malformed_and_unsupported_urls_are_configuration_errors(tmp_path: Path)
             RegressionDatabase(url)
         assert isinstance(caught.value, ValueError)  # bad configuration: exit status 2
         assert "secret" not in str(caught.value) and ":pw@" not in str(caught.value)
+
+
+def test_no_url_is_a_configuration_error_a_service_reports(tmp_path: Path) -> None:
+    """A node started without a parameter file has database_url None: the calibration
+    node's start-up connection raised AttributeError from deep in the URL masking, which
+    stopped `node all`."""
+    for url in (None, ""):
+        with pytest.raises(DatabaseConfigError, match="database_url is not set"):
+            RegressionDatabase(url)  # type: ignore[arg-type]
+    said: list[str] = []
+    service = ServiceConnection(lambda: None, said.append)  # type: ignore[arg-type, return-value]
+    assert service.connect() is False
+    assert "database_url is not set" in service.problem
+    assert said == ["regression database unreachable: no database URL (database_url is not set)"]
 
 
 # -- a held write lock ----------------------------------------------------------------------

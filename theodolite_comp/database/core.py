@@ -52,7 +52,12 @@ from theodolite_comp.database.rows import (
     results_query,
     write_entries,
 )
-from theodolite_comp.errors import DatabaseError, DatabaseUnavailableError, InputError
+from theodolite_comp.errors import (
+    DatabaseConfigError,
+    DatabaseError,
+    DatabaseUnavailableError,
+    InputError,
+)
 from theodolite_comp.method.extrapolation import Extrapolation, SimilarityKernel
 from theodolite_comp.procedure.calibration_record import (
     IN_FORCE_DECISIONS,
@@ -115,6 +120,10 @@ class RegressionDatabase:
         busy_timeout_s: float = 30.0,
         connect_timeout_s: float = 5.0,
     ) -> None:
+        if not isinstance(url, str) or not url:
+            # A node whose database_url was never set passes None: one reason, not a traceback.
+            msg = "no database URL (database_url is not set)"
+            raise DatabaseConfigError(msg)
         self._masked = mask_url(url)
         self._closed = False
         self._unreadable: dict[int, UnreadableRow] = {}
