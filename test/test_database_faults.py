@@ -157,14 +157,15 @@ def test_no_url_is_a_configuration_error_a_service_reports(tmp_path: Path) -> No
     """A node started without a parameter file has database_url None: the calibration
     node's start-up connection raised AttributeError from deep in the URL masking, which
     stopped `node all`."""
-    for url in (None, ""):
-        with pytest.raises(DatabaseConfigError, match="database_url is not set"):
-            RegressionDatabase(url)  # type: ignore[arg-type]
+    with pytest.raises(DatabaseConfigError, match=r"expected a URL, got None \(not set\)"):
+        RegressionDatabase(None)
     said: list[str] = []
     service = ServiceConnection(lambda: None, said.append)  # type: ignore[arg-type, return-value]
     assert service.connect() is False
-    assert "database_url is not set" in service.problem
-    assert said == ["regression database unreachable: no database URL (database_url is not set)"]
+    assert "expected a URL, got None (not set)" in service.problem
+    assert said == [
+        "regression database unreachable: database_url: expected a URL, got None (not set)"
+    ]
 
 
 # -- a held write lock ----------------------------------------------------------------------

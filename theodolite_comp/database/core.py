@@ -115,14 +115,13 @@ class RegressionDatabase:
 
     def __init__(
         self,
-        url: str = DEFAULT_URL,
+        url: str | None = DEFAULT_URL,
         *,
         busy_timeout_s: float = 30.0,
         connect_timeout_s: float = 5.0,
     ) -> None:
-        if not isinstance(url, str) or not url:
-            # A node whose database_url was never set passes None: one reason, not a traceback.
-            msg = "no database URL (database_url is not set)"
+        if url is None:  # a node's database_url never set (no parameter file)
+            msg = "database_url: expected a URL, got None (not set)"
             raise DatabaseConfigError(msg)
         self._masked = mask_url(url)
         self._closed = False
